@@ -87,7 +87,10 @@ def _as_coefficients(name, value, num_params):
     ):
         items = list(value)
     else:
-        arr = np.asarray(value, dtype=float)
+        try:
+            arr = np.asarray(value, dtype=float)
+        except (TypeError, ValueError) as e:
+            raise ValueError(f"{name} must hold real numbers: {e}") from None
         if arr.ndim != 2:
             raise ValueError(
                 f"{name} must be a 2-D matrix or a sequence of 2-D matrices "
