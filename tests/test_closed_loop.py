@@ -1,0 +1,370 @@
+"""System tests of the closed-loop simulation (drake_sparse.closed_loop).
+
+Each test builds the whole Diagram (nonlinear wing, controller, disturbance,
+loggers) and simulates a short horizon. The controller under test is a
+genuine stabilizing gain: continuous-time LQR (scipy Riccati solution) for
+the wing's linearization at rest with actuators 1, 3, 4 only, not the
+sparse-design path; a real sparse design from
+drake_sparse.reweighting is exercised in the last test.
+"""
+
+import base64
+import re
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+import scipy.linalg
+from pydrake.common import RandomGenerator
+from pydrake.common.yaml import yaml_load_typed
+from pydrake.geometry import StartMeshcat
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import LogVectorOutput
+
+from drake_sparse.closed_loop import (
+    DisturbanceConfig,
+    Trajectory,
+    build_closed_loop,
+    initial_condition,
+    linearize_closed_loop,
+    make_disturbance,
+    metrics,
+    simulate,
+)
+from drake_sparse.wing_lpv import wing_lpv_model
+
+N = 5
+NX = 2 * N
+ACTIVE = [1, 3, 4]
+PRUNED = [0, 2]
+# Quiet: only the initial condition (0.1 rad on every joint) excites.
+QUIET = DisturbanceConfig(noise_amplitude=0.0, gust_amplitude=0.0)
+
+
+@dataclass
+class _GainDesign:
+    """A test double with SparseDesign's controller interface."""
+
+    K: np.ndarray
+    model: object
+    actuators: list
+
+    def gain_coefficients(self):
+        return self.K
+
+
+@pytest.fixture(scope="module")
+def lqr_design():
+    model = wing_lpv_model()
+    A0, Bu = model.A[0], model.Bu[0]
+    Bs = Bu[:, ACTIVE]
+    # Angles weighted 100, rates 1, unit control weight.
+    Q = np.diag([100.0] * N + [1.0] * N)
+    P = scipy.linalg.solve_continuous_are(A0, Bs, Q, np.eye(len(ACTIVE)))
+    K = np.zeros((1 + N, N, NX))
+    K[0][ACTIVE] = -Bs.T @ P
+    return _GainDesign(K, model, ACTIVE)
+
+
+@pytest.fixture(scope="module")
+def meshcat():
+    # One shared Meshcat server for the module (port chosen by Drake).
+    return StartMeshcat()
+
+
+def test_linearization_is_stable_and_matches_design(lqr_design):
+    lin = linearize_closed_loop(design=lqr_design)
+    model = lqr_design.model
+    expected = model.A[0] + model.Bu[0] @ lqr_design.K[0]
+    np.testing.assert_allclose(lin.A(), expected, rtol=1e-9, atol=1e-9)
+    # Riccati closed loop: slowest eigenvalue about -0.47 (computed here).
+    slowest = np.max(np.linalg.eigvals(lin.A()).real)
+    assert slowest < -0.1
+    np.testing.assert_allclose(
+        slowest,
+        np.max(np.linalg.eigvals(expected).real),
+        rtol=1e-9,
+    )
+    # The open loop is undamped: eigenvalues on the imaginary axis.
+    ol = linearize_closed_loop()
+    np.testing.assert_allclose(
+        np.linalg.eigvals(ol.A()).real, 0.0, atol=1e-9
+    )
+
+
+def test_initial_condition_response_decays_and_open_loop_does_not(
+    lqr_design,
+):
+    cl = simulate(build_closed_loop(design=lqr_design, disturbance=QUIET),
+                  duration=10.0)
+    ol = simulate(build_closed_loop(disturbance=QUIET), duration=10.0)
+    np.testing.assert_allclose(cl.q[0], 0.1, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(cl.t[1] - cl.t[0], 0.02, rtol=1e-12)
+    # No disturbance: w is exactly zero.
+    assert np.all(cl.w == 0.0)
+    # After 10 s with slowest pole -0.47, |q| < 0.1 * e^-4.7 * (transient
+    # gain); measured 6e-4 rad. The undamped open loop keeps its energy:
+    # its last-second peak is above the initial 0.1 rad.
+    last = cl.t >= 9.0
+    assert np.max(np.abs(cl.q[last])) < 5e-3
+    assert np.max(np.abs(ol.q[ol.t >= 9.0])) > 0.1
+    m_cl, m_ol = metrics(cl), metrics(ol)
+    # Measured: closed loop settles (5 % band) at about 6.4 s, overshoot
+    # 0.17; the open loop never settles and swings past the mirror angle.
+    assert m_cl["settling_time"] < 9.0
+    assert m_ol["settling_time"] == float("inf")
+    assert m_cl["overshoot_max"] < 0.5 < 1.0 < m_ol["overshoot_max"]
+
+
+def test_closed_loop_beats_open_loop_under_paper_disturbance(lqr_design):
+    # Same seed for both; the RMS joint angle over a 5 s run (measured:
+    # 0.044 closed, 0.070 open) and the RMS rate (0.095 vs 0.24).
+    cl = simulate(build_closed_loop(design=lqr_design), duration=5.0,
+                  seed=0)
+    ol = simulate(build_closed_loop(), duration=5.0, seed=0)
+    np.testing.assert_array_equal(cl.w, ol.w)
+    m_cl, m_ol = metrics(cl), metrics(ol)
+    assert m_cl["rms_q"] < 0.8 * m_ol["rms_q"]
+    assert m_cl["rms_v"] < 0.6 * m_ol["rms_v"]
+    # The rate envelope settles under feedback (measured 3.0 s), not open.
+    assert m_cl["envelope_settling_time"] < 4.5
+    assert m_ol["envelope_settling_time"] == float("inf")
+
+
+def test_pruned_actuators_are_exactly_zero(lqr_design):
+    loop = build_closed_loop(design=lqr_design)
+    tr = simulate(loop, duration=3.0, seed=2)
+    assert tr.actuators == ACTIVE
+    assert np.all(tr.u[:, PRUNED] == 0.0)
+    assert np.all(np.max(np.abs(tr.u[:, ACTIVE]), axis=0) > 0.1)
+    m = metrics(tr, design=lqr_design)
+    assert m["pruned_peak_u"] == 0.0
+    assert m["pruned_actuators"] == PRUNED and m["num_active"] == 3
+    np.testing.assert_allclose(
+        m["peak_u"], np.max(np.abs(tr.u), axis=0), rtol=0, atol=0
+    )
+
+
+def test_controller_output_in_simulation_is_K_rho_x(lqr_design):
+    # Logged u equals numpy's K(clip(q**2)) x at every sample; this design
+    # has K_j = 0 so take a scheduled double with random K_j small enough.
+    rng = np.random.default_rng(0)
+    K = lqr_design.K.copy()
+    K[1:][:, ACTIVE, :] = 0.5 * rng.normal(size=(N, len(ACTIVE), NX))
+    design = _GainDesign(K, lqr_design.model, ACTIVE)
+    tr = simulate(build_closed_loop(design=design), duration=2.0, seed=1)
+    lo, hi = design.model.rho_lower, design.model.rho_upper
+    x = np.hstack([tr.q, tr.v])
+    rho = np.clip(tr.q**2, lo, hi)
+    gains = K[0] + np.einsum("tj,jab->tab", rho, K[1:])
+    expected = np.einsum("tab,tb->ta", gains, x)
+    np.testing.assert_allclose(tr.u, expected, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(tr.rho, tr.q**2, rtol=1e-14, atol=0)
+
+
+def test_same_seed_same_run_different_seed_different_run(lqr_design):
+    loop = build_closed_loop(design=lqr_design)
+    a = simulate(loop, duration=2.0, seed=7)
+    b = simulate(loop, duration=2.0, seed=7)
+    c = simulate(loop, duration=2.0, seed=8)
+    for key in ("t", "q", "v", "u", "w", "rho"):
+        np.testing.assert_array_equal(getattr(a, key), getattr(b, key))
+    # Different noise: w differs by up to 2 * 0.3 N, so q moves visibly.
+    assert np.max(np.abs(a.w - c.w)) > 0.1
+    assert np.max(np.abs(a.q - c.q)) > 1e-3
+    # A fresh build with the same seed also repeats the run.
+    d = simulate(build_closed_loop(design=lqr_design), duration=2.0, seed=7)
+    np.testing.assert_array_equal(a.q, d.q)
+
+
+def test_disturbance_is_uniform_noise_held_plus_sine():
+    config = DisturbanceConfig(noise_period=0.1, gust_frequency=0.5)
+    builder = DiagramBuilder()
+    source = builder.AddSystem(make_disturbance(config, size=N))
+    log = LogVectorOutput(source.GetOutputPort("w"), builder, 0.025)
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    diagram.SetRandomContext(context, RandomGenerator(3))
+    Simulator(diagram, context).AdvanceTo(200.0)
+    data = log.FindLog(context)
+    t, w = data.sample_times(), data.data().T
+    noise = w - np.sin(0.5 * t)[:, None]
+    # a * wn with wn ~ U[-1, 1]: inside [-0.3, 0.3]; mean 0 and standard
+    # deviation 0.3 / sqrt(3) = 0.1732 (uniform), with 2000 draws a channel.
+    samples = noise[1::4]  # one log sample per noise sample
+    assert np.all(np.abs(noise) <= 0.3 + 1e-12)
+    assert abs(np.mean(samples)) < 4 * 0.1732 / np.sqrt(samples.size)
+    np.testing.assert_allclose(np.std(samples), 0.3 / np.sqrt(3), rtol=0.05)
+    # Held over each 0.1 s period: the 4 log samples (0.1 k, 0.1 (k + 1)]
+    # show the draw made at 0.1 k (a log at a draw instant precedes it).
+    held = noise[1:].reshape(-1, 4, N)
+    assert held.shape == (2000, 4, N)
+    np.testing.assert_allclose(held - held[:, :1], 0.0, atol=1e-12)
+    # Channels are independent draws (correlation about 0).
+    corr = np.corrcoef(samples.T)
+    assert np.max(np.abs(corr - np.eye(N))) < 0.1
+    # Gust only: exactly g sin(f t).
+    builder = DiagramBuilder()
+    gust = builder.AddSystem(
+        make_disturbance(DisturbanceConfig(noise_amplitude=0.0), size=2)
+    )
+    log = LogVectorOutput(gust.GetOutputPort("w"), builder, 0.5)
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    Simulator(diagram, context).AdvanceTo(100.0)
+    data = log.FindLog(context)
+    np.testing.assert_allclose(
+        data.data().T,
+        np.sin(0.005 * data.sample_times())[:, None] * np.ones(2),
+        rtol=0,
+        atol=1e-14,
+    )
+
+
+def test_open_loop_logs_rho_and_excess_against_wing_box():
+    # A large initial deflection leaves the quasi-LPV box rho <= 0.5**2.
+    loop = build_closed_loop(disturbance=QUIET)
+    x0 = np.zeros(NX)
+    x0[0] = 0.7
+    tr = simulate(loop, duration=1.0, initial_state=x0)
+    assert loop.controller is None and tr.actuators == []
+    assert np.all(tr.u == 0.0)
+    np.testing.assert_allclose(tr.rho, tr.q**2, rtol=1e-14, atol=0)
+    np.testing.assert_allclose(
+        tr.rho_excess, np.maximum(0.0, tr.q**2 - 0.25), rtol=0, atol=1e-15
+    )
+    m = metrics(tr)
+    assert m["rho_outside_fraction"] > 0.0
+    assert m["max_rho_excess"] == pytest.approx(0.49 - 0.25, abs=1e-12)
+
+
+def test_constant_gain_design_runs(lqr_design):
+    # An LTI design (gain_coefficients of shape (1, nu, nx), empty box).
+    from drake_sparse.wing_lpv import wing_lti_model
+
+    design = _GainDesign(lqr_design.K[:1], wing_lti_model(), ACTIVE)
+    loop = build_closed_loop(design=design, disturbance=QUIET)
+    assert loop.controller.num_params == 0
+    tr = simulate(loop, duration=1.0)
+    # Monitoring still uses the quasi-LPV wing box.
+    assert tr.rho.shape == (tr.t.size, N)
+    np.testing.assert_allclose(
+        tr.u, np.hstack([tr.q, tr.v]) @ lqr_design.K[0].T, rtol=1e-10,
+        atol=1e-12,
+    )
+
+
+def test_html_replay_is_self_contained_and_marks_actuators(
+    lqr_design, meshcat, tmp_path
+):
+    loop = build_closed_loop(design=lqr_design, meshcat=meshcat)
+    path = tmp_path / "replay.html"
+    tr = simulate(loop, duration=1.0, seed=0, record=True, html_path=path)
+    html = path.read_text()
+    # Loads no external script or stylesheet.
+    assert not re.search(r"<script[^>]*\bsrc\s*=", html)
+    assert not re.search(r"<link[^>]*\bhref\s*=\s*[\"']?https?:", html)
+    assert len(html) > 100_000
+    # Decode the embedded Meshcat commands: an animation and one colour
+    # per bar marker, green for active, grey for pruned.
+    commands = [
+        base64.b64decode(c)
+        for c in re.findall(
+            r"data:application/octet-binary;base64,([A-Za-z0-9+/=]+)", html
+        )
+    ]
+    assert any(b"set_animation" in c for c in commands)
+    colours = {}
+    for c in commands:
+        m = re.search(rb"/wing/bar_(\d)/wing/actuator_marker", c)
+        if m and b"set_property" in c and b"color" in c:
+            colours[int(m.group(1))] = c
+    assert sorted(colours) == list(range(N))
+    green = np.array([0.1, 0.75, 0.2, 1.0]).astype(">f8").tobytes()
+    for j, c in colours.items():
+        # msgpack float64s are big-endian, each prefixed by 0xcb.
+        packed = b"".join(b"\xcb" + green[8 * k : 8 * k + 8]
+                          for k in range(4))
+        assert (packed in c) == (j in ACTIVE), j
+    assert tr.t[-1] == pytest.approx(1.0, abs=1e-12)
+
+
+def test_metrics_on_a_constructed_trajectory():
+    # Piecewise-linear angle 0.1 -> -0.05 -> 0.02 -> 0.001 (held), so the
+    # swing past zero is 0.05 (overshoot 0.5) and the 5 % band (0.005) is
+    # entered for good at t = 3; u_0 = 2 (peak = rms = 2), u_1 a sine over
+    # whole periods (rms 1/sqrt(2)); rho outside the box on 25 of 100.
+    t = np.arange(100) * 0.05
+    q1 = np.interp(t, [0, 1, 2, 3, 5], [0.1, -0.05, 0.02, 0.001, 0.001])
+    q = np.column_stack([q1, np.zeros(100)])
+    u = np.column_stack([np.full(100, 2.0), np.sin(2 * np.pi * t / 1.0)])
+    excess = np.zeros((100, 2))
+    excess[:25, 1] = 0.01
+    tr = Trajectory(
+        t=t, q=q, v=np.gradient(q1, t)[:, None] * np.ones(2), u=u,
+        w=np.zeros((100, 2)), rho=q**2, rho_excess=excess, actuators=[0, 1],
+        seed=0, wall_time=0.0,
+    )
+    m = metrics(tr)
+    np.testing.assert_allclose(m["overshoot"][0], 0.5, rtol=1e-12)
+    assert np.isnan(m["overshoot"][1])
+    assert m["overshoot_max"] == pytest.approx(0.5, rel=1e-12)
+    # First sample inside the band for good: q <= 0.005 from t = 2.85 on
+    # (interpolation between 0.02 at t=2 and 0.001 at t=3).
+    inside = t[np.interp(t, [2, 3], [0.02, 0.001]) <= 0.005 + 1e-15]
+    assert m["settling_time"] == pytest.approx(inside[inside >= 2][0])
+    np.testing.assert_allclose(m["peak_u"], [2.0, 1.0], rtol=1e-12)
+    np.testing.assert_allclose(
+        m["rms_u"], [2.0, 1 / np.sqrt(2)], rtol=1e-12
+    )
+    assert m["peak_q_max"] == pytest.approx(0.1)
+    assert m["peak_ratio"] == pytest.approx(1.0)
+    assert m["rho_outside_fraction"] == pytest.approx(0.25)
+    np.testing.assert_allclose(m["rho_outside_fraction_param"], [0, 0.25])
+    np.testing.assert_allclose(
+        m["rms_q"], np.sqrt(np.mean(q1**2) / 2), rtol=1e-12
+    )
+
+
+def test_disturbance_config_yaml_and_validation():
+    config = yaml_load_typed(
+        schema=DisturbanceConfig,
+        data="noise_period: 0.05\ninitial_angles: [0.1, 0, 0, 0, 0.2]\n",
+    )
+    assert config.noise_period == 0.05
+    np.testing.assert_array_equal(
+        initial_condition(config, N), [0.1, 0, 0, 0, 0.2, 0, 0, 0, 0, 0]
+    )
+    with pytest.raises(ValueError, match="noise_period"):
+        DisturbanceConfig(noise_period=0.0).validate()
+    with pytest.raises(ValueError, match="initial_angles must have 1 or 5"):
+        initial_condition(DisturbanceConfig(initial_angles=[0.1, 0.2]), N)
+    loop = build_closed_loop(disturbance=QUIET)
+    with pytest.raises(ValueError, match="initial_state must be 10"):
+        simulate(loop, duration=1.0, initial_state=np.zeros(3))
+    with pytest.raises(ValueError, match="duration"):
+        simulate(loop, duration=0.0)
+    with pytest.raises(ValueError, match="meshcat"):
+        simulate(loop, duration=1.0, record=True)
+
+
+def test_real_sparse_design_on_lti_model():
+    # The design path end to end (about 3 s of solves): reweighted l1
+    # H-infinity design on the LTI wing (gamma0 = 0.15, sqrt(gamma_UB) =
+    # 14, the paper's values), then the nonlinear closed loop under the
+    # paper's disturbance.
+    reweighting = pytest.importorskip("drake_sparse.reweighting")
+    from drake_sparse.wing_lpv import wing_lti_model
+
+    design = reweighting.design_sparse_actuators(
+        wing_lti_model(), norm="hinf", gamma0=0.15, gamma_ub=14.0**2,
+        progress=lambda *args: None,
+    )
+    pruned = [i for i in range(N) if i not in design.actuators]
+    lin = linearize_closed_loop(design=design)
+    assert np.max(np.linalg.eigvals(lin.A()).real) < 0.0
+    cl = simulate(build_closed_loop(design=design), duration=5.0, seed=0)
+    ol = simulate(build_closed_loop(), duration=5.0, seed=0)
+    assert np.all(cl.u[:, pruned] == 0.0)
+    assert metrics(cl)["rms_v"] < metrics(ol)["rms_v"]
