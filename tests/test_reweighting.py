@@ -1,0 +1,229 @@
+"""Tests of drake_sparse.reweighting on a small model with a known answer.
+
+The model: two decoupled, undamped unit masses (stiffness 1 + rho and 2,
+rho in [0, 1]), disturbed by a force on each. Candidate actuators:
+
+- 0: a force on mass 0;  1: a force on mass 1;
+- 2: a weak copy of 0 (column 0.3 times actuator 0's): any gain it provides
+  costs 1/0.3^2 = 11 times more gamma than the same effect through 0;
+- 3: a zero column (acts on nothing).
+
+Each undamped mass needs an actuator of its own (no coupling), so every
+feasible set contains 1 and one of {0, 2}. With gamma_ub = 1.5 (measured
+below: actuator 0 alone on mass 0 needs gamma_0 of about 0.57 in H-infinity,
+the weak one would need 11 times that), the unique minimum set is {0, 1}.
+"""
+
+import numpy as np
+import pytest
+
+import drake_sparse.reweighting as rw
+from drake_sparse.design import SparseDesign
+from drake_sparse.lpv import AffineLpvModel
+from drake_sparse.reweighting import (
+    CertificationError,
+    compare_with_baselines,
+    design_sparse_actuators,
+    exhaustive_minimum_set,
+    greedy_elimination,
+)
+from drake_sparse.synthesis import InfeasibleSpecificationError
+
+GAMMA0 = 2.0
+GAMMA_UB = 1.5
+
+
+def two_oscillators(nu_extra=0):
+    A0 = np.block([
+        [np.zeros((2, 2)), np.eye(2)],
+        [-np.diag([1.0, 2.0]), np.zeros((2, 2))],
+    ])
+    A1 = np.zeros((4, 4))
+    A1[2, 0] = -1.0
+    b = np.vstack([np.zeros((2, 2)), np.eye(2)])
+    Bu = np.hstack([b, 0.3 * b[:, :1], np.zeros((4, 1 + nu_extra))])
+    nu = Bu.shape[1]
+    return AffineLpvModel(
+        A=[A0, A1], Bu=Bu, Bw=b,
+        Cz=np.vstack([np.eye(4), np.zeros((nu, 4))]),
+        Du=np.vstack([np.zeros((4, nu)), 0.1 * np.eye(nu)]),
+        Dw=np.zeros((4 + nu, 2)), rho_lower=[0.0], rho_upper=[1.0],
+        name="two_oscillators",
+    )
+
+
+@pytest.fixture(scope="module")
+def model():
+    return two_oscillators()
+
+
+@pytest.fixture(scope="module", params=["hinf", "h2"])
+def run(request, model):
+    lines = []
+    design = design_sparse_actuators(
+        model, norm=request.param, gamma0=GAMMA0, gamma_ub=GAMMA_UB,
+        progress=lines.append,
+    )
+    return request.param, design, lines
+
+
+def test_reweighting_finds_the_known_set(run):
+    norm, design, _ = run
+    assert design.actuators == [0, 1]
+    assert design.certificate.passed, design.certificate.failures
+    # Pruned: exact zeros in gammas and in every gain coefficient.
+    assert design.gammas[2] == 0.0 and design.gammas[3] == 0.0
+    assert np.all(design.gain_coefficients()[:, 2:, :] == 0.0)
+    # The unweighted l1 solve (iteration 0) is not sparse: the weak copy
+    # gets gamma_2 > 1e-3; the reweighting removes it.
+    first = design.history[0]
+    assert first.stage == "reweight" and first.weights == [1.0] * 4
+    assert 2 in first.active_set
+    assert design.history[-1].stage == "final"
+    assert design.history[-1].active_set == [0, 1]
+    # Weights follow alpha_i = 1 / (eps + gamma_i) of the previous solve.
+    for prev, cur in zip(design.history[:-2], design.history[1:-1],
+                         strict=True):
+        np.testing.assert_allclose(
+            cur.weights, 1.0 / (1e-3 + np.asarray(prev.gammas)), rtol=1e-12)
+    assert design.solver_stats["converged"]
+    assert design.solver_stats["restored_actuators"] == []
+
+
+def test_progress_lines_are_printed(run):
+    _, design, lines = run
+    reweight = [s for s in lines if s.startswith("[reweight")]
+    assert len(reweight) == sum(h.stage == "reweight" for h in design.history)
+    assert reweight[0].startswith("[reweight  0] active [0, 1, 2] (3/4)")
+    assert any(s.startswith("[prune] converged") for s in lines)
+    assert any(s.startswith("[final] actuators [0, 1]") for s in lines)
+    assert lines[-1].startswith("[certify] passed")
+
+
+def test_default_progress_prints_and_none_is_silent(model, capsys):
+    design_sparse_actuators(model, norm="h2", gamma0=GAMMA0,
+                            gamma_ub=GAMMA_UB, max_iterations=2,
+                            num_samples=4)
+    out = capsys.readouterr().out
+    assert "[reweight  0]" in out and "[reweight  1]" in out
+    assert "[prune] iteration cap (2)" in out
+    design_sparse_actuators(model, norm="h2", gamma0=GAMMA0,
+                            gamma_ub=GAMMA_UB, max_iterations=2,
+                            num_samples=4, progress=None)
+    assert capsys.readouterr().out == ""
+
+
+def test_agrees_with_exhaustive_and_greedy(run):
+    norm, design, _ = run
+    out = compare_with_baselines(design)
+    assert out["reweighted"] == [0, 1]
+    assert out["exhaustive"]["minimum_sets"] == [[0, 1]]
+    assert out["exhaustive"]["verdict"] == "same set"
+    assert out["greedy"]["actuators"] == [0, 1]
+    assert out["greedy"]["verdict"] == "same set"
+
+
+def test_exhaustive_and_greedy_directly(model):
+    ex = exhaustive_minimum_set(model, norm="hinf", gamma0=GAMMA0,
+                                gamma_ub=GAMMA_UB)
+    # Subsets tried: the empty set, 4 singletons, then the 6 pairs
+    # (find_all): 11 solves; {0, 1} is the only feasible pair.
+    assert (ex.actuators, ex.cardinality, ex.num_solves) == ([0, 1], 2, 11)
+    gr = greedy_elimination(model, norm="hinf", gamma0=GAMMA0,
+                            gamma_ub=GAMMA_UB)
+    # Dropped first: the zero column (gamma 0), then the weak copy.
+    assert gr.actuators == [0, 1]
+    assert gr.removal_order == [3, 2]
+
+
+def test_verdicts():
+    ex = rw.BaselineResult("exhaustive", [0, 1], 2, [[0, 1], [1, 2]], [], 0,
+                           0.0)
+    assert rw._verdict([1, 2], ex) == "same set"
+    assert rw._verdict([0, 3], ex) == "same cardinality"
+    assert rw._verdict([0, 1, 2], ex) == "worse"
+    gr = rw.BaselineResult("greedy", [0, 1, 2], 3, [[0, 1, 2]], [], 0, 0.0)
+    assert rw._verdict([0, 1], gr) == "better"
+
+
+def test_exhaustive_refuses_more_than_ten_actuators():
+    big = two_oscillators(nu_extra=7)  # nu = 11
+    with pytest.raises(ValueError, match="refuses nu = 11"):
+        exhaustive_minimum_set(big, norm="h2", gamma0=GAMMA0,
+                               gamma_ub=GAMMA_UB)
+
+
+def test_final_resolve_restores_actuators(model, tmp_path):
+    # A threshold above gamma_1 (about 0.39 in H-infinity) prunes actuator
+    # 1, which the undamped mass 1 needs: the re-solve on [0] is infeasible
+    # and actuator 1 is restored.
+    lines = []
+    design = design_sparse_actuators(
+        model, norm="hinf", gamma0=GAMMA0, gamma_ub=GAMMA_UB,
+        prune_threshold=0.45, progress=lines.append, num_samples=4,
+    )
+    assert design.actuators == [0, 1]
+    assert design.solver_stats["restored_actuators"] == [1]
+    final, restore = design.history[-2:]
+    assert (final.stage, final.status) == (
+        "final", "failed: InfeasibleSpecificationError")
+    assert np.all(np.isnan(final.gammas))
+    assert (restore.stage, restore.active_set) == ("restore", [0, 1])
+    assert any("restoring actuator 1" in s for s in lines)
+    assert design.certificate.passed
+    # The failed solve (NaN gammas) survives the strict-JSON round trip.
+    back = SparseDesign.load(design.save(tmp_path / "restored.json"))
+    assert np.all(np.isnan(back.history[-2].gammas))
+    assert back.history[-1] == design.history[-1]
+
+
+def test_infeasible_specification_is_reported(model):
+    with pytest.raises(InfeasibleSpecificationError, match="gamma0"):
+        design_sparse_actuators(model, norm="hinf", gamma0=0.05,
+                                gamma_ub=GAMMA_UB, progress=None)
+
+
+def test_failed_certificate_is_never_returned(model, monkeypatch):
+    real = rw.certify_design
+
+    def strict(model, **kw):
+        # The real certificate, asked for half the performance bound.
+        return real(model, **{**kw, "gamma0": 0.5 * kw["gamma0"]})
+
+    monkeypatch.setattr(rw, "certify_design", strict)
+    with pytest.raises(CertificationError, match="norm of w -> z") as info:
+        design_sparse_actuators(model, norm="h2", gamma0=GAMMA0,
+                                gamma_ub=GAMMA_UB, progress=None,
+                                num_samples=4)
+    assert not info.value.certificate.passed
+    assert info.value.design.actuators == [0, 1]
+
+
+def test_constant_gain_design(model):
+    design = design_sparse_actuators(model, norm="hinf", gamma0=GAMMA0,
+                                     gamma_ub=GAMMA_UB, scheduled=False,
+                                     progress=None, num_samples=8)
+    assert design.W.shape == (1, 4, 4)
+    assert design.actuators == [0, 1]
+    assert design.certificate.passed
+
+
+@pytest.mark.parametrize(
+    "kw, match",
+    [
+        ({"norm": "l1"}, "norm must be one of"),
+        ({"gamma0": 0.0}, "gamma0 must be positive"),
+        ({"gamma_ub": -1.0}, "gamma_ub must be positive"),
+        ({"eps": 0.0}, "eps must be positive"),
+        ({"max_iterations": 0}, "max_iterations must be an integer"),
+        ({"tol": -1.0}, "tol must be positive"),
+        ({"prune_threshold": -1e-3}, "prune_threshold must be >= 0"),
+        ({"progress": "loud"}, "progress must be callable"),
+        ({"num_samples": -1}, "num_samples must be an integer"),
+        ({"scheduled": "yes"}, "scheduled must be True or False"),
+    ],
+)
+def test_argument_validation(model, kw, match):
+    args = {"norm": "hinf", "gamma0": GAMMA0, "gamma_ub": GAMMA_UB, **kw}
+    with pytest.raises(ValueError, match=match):
+        design_sparse_actuators(model, **args)
