@@ -1,0 +1,153 @@
+"""drake-sparse: sparse actuator co-design for the flexible wing.
+
+Sub-commands:
+
+- ``design``: one certified sparse design (reweighted l1 on Theorem 1 or 2)
+  for the wing, written as a JSON design file;
+- ``study``: the paper's whole study (designs, nonlinear simulations,
+  figures, summary tables, Meshcat replays) into one folder.
+"""
+
+import argparse
+import os
+import sys
+import time
+
+
+def _design(args):
+    from drake_sparse.reweighting import design_sparse_actuators
+    from drake_sparse.wing import WingParams
+    from drake_sparse.wing_lpv import (
+        OutputWeights,
+        wing_lpv_model,
+        wing_lti_model,
+    )
+
+    params = WingParams(num_bars=args.num_bars)
+    weights = OutputWeights()
+    if args.model == "lti":
+        model = wing_lti_model(params, weights=weights)
+    else:
+        model = wing_lpv_model(
+            params, max_angle=args.max_angle, weights=weights
+        )
+    gamma_ub = args.gamma_ub
+    if args.sqrt_gamma_ub is not None:
+        gamma_ub = args.sqrt_gamma_ub**2
+    print(
+        f"[design] {args.norm} on the {args.model.upper()} wing model: "
+        f"nx={model.nx}, nu={model.nu}, {model.vertices().shape[0]} "
+        f"vertices, gamma0={args.gamma0:g}, gamma_ub={gamma_ub:g}, "
+        f"W {'scheduled' if args.scheduling == 'scheduled' else 'constant'}"
+    )
+    t0 = time.time()
+    design = design_sparse_actuators(
+        model,
+        norm=args.norm,
+        gamma0=args.gamma0,
+        gamma_ub=gamma_ub,
+        scheduled=args.scheduling == "scheduled",
+        max_iterations=args.max_iterations,
+        prune_threshold=args.prune_threshold,
+        solver=args.solver,
+        progress=lambda line: print(f"[design] {line}", flush=True),
+    )
+    design.save(args.output)
+    print(design.summary())
+    print(f"[design] wrote {args.output} ({time.time() - t0:.1f} s)")
+    return 0
+
+
+def _study(args):
+    from drake_sparse.study import load_study_config, run_study
+
+    config = load_study_config(args.config, overrides=args.set or ())
+    run_study(
+        config,
+        output_dir=args.output,
+        progress=lambda line: print(line, flush=True),
+    )
+    return 0
+
+
+def _default_scenario():
+    here = os.path.dirname(os.path.abspath(__file__))
+    path = os.path.join(os.path.dirname(here), "models", "study.yaml")
+    return path if os.path.exists(path) else None
+
+
+def make_parser():
+    """The argument parser of the ``drake-sparse`` command."""
+    parser = argparse.ArgumentParser(
+        prog="drake-sparse",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    d = sub.add_parser("design", help="one certified sparse wing design")
+    d.add_argument("--model", choices=["lti", "lpv"], default="lpv")
+    d.add_argument("--norm", choices=["hinf", "h2"], default="hinf")
+    d.add_argument("--gamma0", type=float, default=0.15, help="bound on w -> z")
+    ub = d.add_mutually_exclusive_group()
+    ub.add_argument(
+        "--gamma-ub",
+        type=float,
+        default=196.0,
+        help="bound on every gamma_i (default 196 = 14^2)",
+    )
+    ub.add_argument(
+        "--sqrt-gamma-ub",
+        type=float,
+        default=None,
+        help="the same bound given as sqrt(gamma_UB), as in the paper",
+    )
+    d.add_argument(
+        "--max-angle",
+        type=float,
+        default=0.5,
+        help="largest joint angle of the LPV box [rad]",
+    )
+    d.add_argument(
+        "--scheduling",
+        choices=["scheduled", "robust"],
+        default="scheduled",
+        help="W(rho) affine in rho, or one constant W",
+    )
+    d.add_argument("--num-bars", type=int, default=5)
+    d.add_argument("--max-iterations", type=int, default=10)
+    d.add_argument("--prune-threshold", type=float, default=1e-3)
+    d.add_argument("--solver", default="clarabel")
+    d.add_argument("--output", "-o", default="design.json")
+    d.set_defaults(func=_design)
+
+    s = sub.add_parser("study", help="the paper's study, into one folder")
+    s.add_argument(
+        "--config",
+        default=_default_scenario(),
+        help="YAML scenario (default models/study.yaml)",
+    )
+    s.add_argument(
+        "--set",
+        action="append",
+        metavar="KEY=VALUE",
+        help="override a scenario field, e.g. --set duration=20 "
+        "--set sqrt_gamma_ub=[14]",
+    )
+    s.add_argument("--output", "-o", default="study_out")
+    s.set_defaults(func=_study)
+    return parser
+
+
+def main(argv=None):
+    """Entry point of ``drake-sparse``."""
+    args = make_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except (ValueError, RuntimeError) as e:
+        print(f"drake-sparse {args.command}: error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,552 @@
+"""The paper's study: designs, nonlinear simulations, figures and replays.
+
+This is the last stage of the pipeline. For each norm (H-infinity, H2) and
+each actuator limit sqrt(gamma_UB) it designs a sparse controller on the LTI
+model (k2 = 0) and on the quasi-LPV model, simulates both and the open loop
+on the nonlinear Drake plant under the same disturbance and seed, and writes
+into one folder:
+
+- ``design_<norm>_<model>_ub<sqrt(gamma_ub)>.json``: the certified designs;
+- ``theta_<norm>_ub<..>.png``, ``theta_dot_<norm>_ub<..>.png``: angle and
+  angle-rate trajectories, open loop vs LTI-model vs LPV-model controller
+  (the paper's Figs. 2, 3, 6, 7);
+- ``peak_u_<norm>_ub<..>.png``: peak |u_i| per actuator, LTI vs LPV (the
+  paper's Figs. 4, 5, 8, 9);
+- ``summary.md`` and ``summary.json``: every metric of every run;
+- ``replay_<run>.html``: self-contained Meshcat replays (with
+  ``replays: true``), active actuators green, pruned ones grey.
+
+Every field of :class:`StudyConfig` can be set in the YAML scenario
+(``models/study.yaml``) and overridden on the command line.
+"""
+
+import dataclasses
+import json
+import math
+import os
+import tempfile
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
+
+from drake_sparse.closed_loop import (
+    DisturbanceConfig,
+    build_closed_loop,
+    initial_condition,
+    metrics,
+    simulate,
+)
+from drake_sparse.reweighting import design_sparse_actuators
+from drake_sparse.wing import WingParams
+from drake_sparse.wing_lpv import (
+    OutputWeights,
+    wing_lpv_model,
+    wing_lti_model,
+    wing_scheduling,
+)
+
+__all__ = [
+    "ReweightingConfig",
+    "StudyConfig",
+    "load_study_config",
+    "run_study",
+]
+
+_NORMS = ("hinf", "h2")
+_MODELS = ("lti", "lpv")
+
+
+@dataclass
+class ReweightingConfig:
+    """Settings of the iterative reweighted l1 loop (paper Sec. III-C)."""
+
+    # eps in alpha_i <- 1 / (eps + gamma_i) (Candes, Wakin, Boyd 2008).
+    eps: float = 1e-3
+    # Iteration cap of the reweighting loop.
+    max_iterations: int = 10
+    # Convergence: relative change of Gamma below this (and the active set
+    # unchanged) stops the loop.
+    tol: float = 1e-3
+    # Actuators with gamma_i below this are pruned (the paper's 1e-3).
+    prune_threshold: float = 1e-3
+
+
+@dataclass
+class StudyConfig:
+    """The paper's study, every field overridable.
+
+    Defaults reproduce the paper's Results section with the modelling
+    choices documented in the README.
+    """
+
+    # The physical wing (the paper's Table I).
+    wing: WingParams = field(default_factory=WingParams)
+    # What the regulated output z penalises (README: "the regulated output").
+    weights: OutputWeights = field(default_factory=OutputWeights)
+    # Largest joint angle of the LPV parameter box [rad]:
+    # rho_j = q_j^2 in [0, max_angle^2].
+    max_angle: float = 0.5
+    # Performance bound gamma0 on w -> z (the paper's 0.15), for both norms.
+    gamma0: float = 0.15
+    # Actuator limits sqrt(gamma_UB) on ||w -> u_i||_H2 (the paper's 14, 8).
+    sqrt_gamma_ub: list[float] = field(default_factory=lambda: [14.0, 8.0])
+    # Norms to design for: "hinf" (Theorem 1) and/or "h2" (Theorem 2).
+    norms: list[str] = field(default_factory=lambda: ["hinf", "h2"])
+    # Design models: "lti" (k2 = 0, one vertex) and/or "lpv" (rho_j = q_j^2).
+    models: list[str] = field(default_factory=lambda: ["lti", "lpv"])
+    # True: W(rho) affine in rho, K(rho) = W(rho) X^-1 (gain scheduled).
+    # False: one constant W (robust) for the LPV model.
+    scheduled: bool = True
+    # The reweighted l1 loop.
+    reweighting: ReweightingConfig = field(default_factory=ReweightingConfig)
+    # SDP solver by Drake name: clarabel, scs, csdp, mosek.
+    solver: str = "clarabel"
+    # Frozen-rho samples per certificate (besides the box vertices).
+    certificate_samples: int = 64
+    # Disturbance and initial condition of the nonlinear simulations.
+    disturbance: DisturbanceConfig = field(default_factory=DisturbanceConfig)
+    # Simulated time of every run [s].
+    duration: float = 60.0
+    # Noise seed, the same for every run.
+    seed: int = 0
+    # Write a self-contained Meshcat HTML replay of every run.
+    replays: bool = True
+
+    def validate(self):
+        """Raises ValueError naming the first field that is out of range."""
+        self.wing.validate()
+        self.weights.validate()
+        self.disturbance.validate()
+        for name in ("max_angle", "gamma0", "duration"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be finite and > 0, got {v}")
+        if not self.sqrt_gamma_ub or any(
+            not (math.isfinite(g) and g > 0) for g in self.sqrt_gamma_ub
+        ):
+            raise ValueError(
+                "sqrt_gamma_ub must be a non-empty list of positive numbers, "
+                f"got {self.sqrt_gamma_ub}"
+            )
+        bad = [n for n in self.norms if n not in _NORMS]
+        if not self.norms or bad:
+            raise ValueError(
+                f"norms must be a non-empty subset of {list(_NORMS)}, got "
+                f"{self.norms}"
+            )
+        bad = [m for m in self.models if m not in _MODELS]
+        if not self.models or bad:
+            raise ValueError(
+                f"models must be a non-empty subset of {list(_MODELS)}, got "
+                f"{self.models}"
+            )
+        if self.certificate_samples < 0:
+            raise ValueError(
+                "certificate_samples must be >= 0, got "
+                f"{self.certificate_samples}"
+            )
+
+
+def load_study_config(path=None, *, overrides=()):
+    """Loads a study scenario, then applies ``key=value`` overrides.
+
+    Parameters
+    ----------
+    path : str or os.PathLike, optional
+        A YAML file in the :class:`StudyConfig` schema; None starts from the
+        defaults.
+    overrides : sequence of str
+        Each ``dotted.key=value`` with a YAML value, e.g.
+        ``duration=10``, ``sqrt_gamma_ub=[14]``, ``wing.k2=0``.
+
+    Returns
+    -------
+    StudyConfig
+    """
+    config = StudyConfig()
+    if path is not None:
+        config = yaml_load_typed(
+            schema=StudyConfig, filename=str(path), defaults=config
+        )
+    for item in overrides:
+        key, sep, value = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise ValueError(
+                f"override {item!r} must look like key=value, e.g. duration=10"
+            )
+        parts = key.split(".")
+        data = value.strip()
+        for part in reversed(parts):
+            data = f"{{{part}: {data}}}"
+        try:
+            config = yaml_load_typed(
+                schema=StudyConfig, data=data, defaults=config
+            )
+        except RuntimeError as e:
+            raise ValueError(f"override {item!r} does not fit: {e}") from None
+    config.validate()
+    return config
+
+
+def _ub_label(sqrt_ub):
+    return f"{sqrt_ub:g}".replace(".", "p")
+
+
+def _run_name(norm, model, sqrt_ub):
+    return f"{norm}_{model}_ub{_ub_label(sqrt_ub)}"
+
+
+def _write_atomic(path, text):
+    folder = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(dir=folder, suffix=".tmp")
+    with os.fdopen(fd, "w") as f:
+        f.write(text)
+    os.chmod(tmp, 0o644)
+    os.replace(tmp, path)
+
+
+def _json_ready(value):
+    if isinstance(value, dict):
+        return {str(k): _json_ready(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_ready(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _json_ready(value.tolist())
+    if isinstance(value, (np.floating, float)):
+        v = float(value)
+        return v if math.isfinite(v) else str(v)
+    if isinstance(value, np.integer):
+        return int(value)
+    return value
+
+
+def _design(config, norm, model_name, sqrt_ub, progress):
+    if model_name == "lti":
+        model = wing_lti_model(config.wing, weights=config.weights)
+    else:
+        model = wing_lpv_model(
+            config.wing, max_angle=config.max_angle, weights=config.weights
+        )
+    rw = config.reweighting
+    return design_sparse_actuators(
+        model,
+        norm=norm,
+        gamma0=config.gamma0,
+        gamma_ub=sqrt_ub**2,
+        scheduled=config.scheduled,
+        eps=rw.eps,
+        max_iterations=rw.max_iterations,
+        tol=rw.tol,
+        prune_threshold=rw.prune_threshold,
+        solver=config.solver,
+        progress=progress,
+        num_samples=config.certificate_samples,
+        seed=config.seed,
+    )
+
+
+def _simulate(config, design, out_dir, name, meshcat):
+    """Two runs of one controller: the paper's disturbance and a free decay.
+
+    The disturbance run gives the trajectories, peak controls and the
+    replay; the free decay (same initial condition, no noise, no gust) gives
+    overshoot and settling time, which the persistent noise would otherwise
+    blur.
+    """
+    rho_box = None
+    if design is None:
+        n = config.wing.num_bars
+        rho_box = (np.zeros(n), np.full(n, config.max_angle**2))
+    x0 = initial_condition(config.disturbance, config.wing.num_bars)
+    quiet = dataclasses.replace(
+        config.disturbance, noise_amplitude=0.0, gust_amplitude=0.0
+    )
+    results = []
+    for disturbance, record in ((config.disturbance, True), (quiet, False)):
+        record = record and config.replays
+        loop = build_closed_loop(
+            wing_params=config.wing,
+            design=design,
+            scheduling=wing_scheduling,
+            disturbance=disturbance,
+            meshcat=meshcat if record else None,
+            rho_box=rho_box,
+        )
+        traj = simulate(
+            loop,
+            duration=config.duration,
+            initial_state=x0,
+            seed=config.seed,
+            record=record,
+            html_path=(
+                os.path.join(out_dir, f"replay_{name}.html") if record else None
+            ),
+        )
+        results.append((traj, metrics(traj, design=design)))
+    (traj, m), (_, m_free) = results
+    m = dict(m)
+    m["free_decay"] = m_free
+    return traj, m
+
+
+def _plot_trajectories(path, title, runs, key, ylabel):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n = next(iter(runs.values())).q.shape[1]
+    fig, axes = plt.subplots(n, 1, figsize=(8, 1.7 * n + 1), sharex=True)
+    styles = {
+        "open loop": dict(color="0.6", lw=1.0),
+        "LTI model": dict(color="tab:red", lw=1.2, ls="--"),
+        "LPV model": dict(color="tab:blue", lw=1.4),
+    }
+    for j, ax in enumerate(np.atleast_1d(axes)):
+        for label, traj in runs.items():
+            data = getattr(traj, key)[:, j]
+            ax.plot(traj.t, data, label=label, **styles[label])
+        ax.set_ylabel(f"{ylabel}{j + 1}")
+        ax.grid(alpha=0.3)
+    np.atleast_1d(axes)[0].legend(loc="upper right", ncol=3, fontsize=8)
+    np.atleast_1d(axes)[-1].set_xlabel("time [s]")
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _plot_peak_u(path, title, peaks, sqrt_ub):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n = len(next(iter(peaks.values())))
+    x = np.arange(n)
+    fig, ax = plt.subplots(figsize=(7, 3.6))
+    width = 0.38
+    colors = {"LTI model": "tab:red", "LPV model": "tab:blue"}
+    for k, (label, values) in enumerate(peaks.items()):
+        ax.bar(
+            x + (k - 0.5) * width,
+            values,
+            width,
+            label=label,
+            color=colors.get(label),
+        )
+    ax.set_xticks(x, [f"{i + 1}" for i in x])
+    ax.set_xlabel("actuator (bar)")
+    ax.set_ylabel(r"$\|u_i\|_\infty$ [N]")
+    ax.set_title(f"{title}, $\\sqrt{{\\gamma_{{UB}}}}$ = {sqrt_ub:g}")
+    ax.grid(axis="y", alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+_NORM_TITLE = {"hinf": "H-infinity", "h2": "H2"}
+_MODEL_LABEL = {"lti": "LTI model", "lpv": "LPV model"}
+
+
+def _fmt(v, digits=3):
+    if isinstance(v, (int, np.integer)):
+        return str(int(v))
+    v = float(v)
+    if not math.isfinite(v):
+        return str(v)
+    return f"{v:.{digits}g}"
+
+
+def _summary_markdown(config, rows, open_loop):
+    lines = [
+        "# drake_sparse study summary",
+        "",
+        f"gamma0 = {config.gamma0:g}; box |q_j| <= {config.max_angle:g} rad; "
+        f"duration {config.duration:g} s; seed {config.seed}; "
+        f"W {'scheduled' if config.scheduled else 'constant (robust)'}.",
+        "",
+        "| run | active | sqrt(gamma_i) | peak abs u_i [N] | RMS q [rad] "
+        "| RMS qdot [rad/s] | envelope settling [s] | free decay: "
+        "overshoot | free decay: settling [s] | rho outside box "
+        "| certified | design [s] |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+
+    def row(name, active, sqrt_g, peak_u, m, cert, t):
+        f = m["free_decay"]
+        return (
+            f"| {name} | {active} | {sqrt_g} | {peak_u} | {_fmt(m['rms_q'])} "
+            f"| {_fmt(m['rms_v'])} | {_fmt(m['envelope_settling_time'])} "
+            f"| {_fmt(f['overshoot_max'])} | {_fmt(f['settling_time'])} "
+            f"| {_fmt(m['rho_outside_fraction'])} | {cert} | {t} |"
+        )
+
+    for r in rows:
+        m = r["metrics"]
+        lines.append(
+            row(
+                r["name"],
+                ", ".join(str(i + 1) for i in r["active"]),
+                ", ".join(_fmt(math.sqrt(max(g, 0.0))) for g in r["gammas"]),
+                ", ".join(_fmt(u) for u in m["peak_u"]),
+                m,
+                "yes" if r["certified"] else "NO",
+                _fmt(r["design_time"]),
+            )
+        )
+    lines.append(row("open loop", "none", "-", "-", open_loop, "-", "-"))
+    lines += [
+        "",
+        "Actuators are numbered 1..N from the wall (the JSON files use "
+        "0-based indices). Peak |u_i| is the paper's ||u_i||_inf in the "
+        "nonlinear simulation under the paper's disturbance. Envelope "
+        "settling: the first time after which the 2 s RMS of the joint rates "
+        "stays below half its peak (inf: never). Free decay: the same "
+        "initial condition without noise or gust; overshoot is the swing "
+        "past zero relative to the initial deflection, settling the first "
+        "time after which every |q_j| stays within 5 % of it.",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def run_study(config=None, *, output_dir="study_out", progress=print):
+    """Runs the paper's study and writes every output into ``output_dir``.
+
+    Parameters
+    ----------
+    config : StudyConfig, optional
+        Default :class:`StudyConfig` (the paper's settings).
+    output_dir : str or os.PathLike
+        Created if missing. Files are written only once the whole study has
+        succeeded (into a temporary folder that is then moved in place), so
+        nothing is left half-way.
+    progress : callable or None
+        Receives one line per step; None is silent.
+
+    Returns
+    -------
+    dict
+        The summary (also written as ``summary.json``).
+    """
+    config = config or StudyConfig()
+    config.validate()
+    say = progress or (lambda *_: None)
+    out_dir = os.path.abspath(os.fspath(output_dir))
+    parent = os.path.dirname(out_dir)
+    os.makedirs(parent, exist_ok=True)
+    work = tempfile.mkdtemp(prefix=".study-", dir=parent)
+    os.chmod(work, 0o755)
+    meshcat = None
+    if config.replays:
+        from pydrake.geometry import StartMeshcat
+
+        meshcat = StartMeshcat()
+    t_start = time.time()
+    try:
+        say("[study] open loop: simulating")
+        ol_traj, ol_metrics = _simulate(
+            config, None, work, "open_loop", meshcat
+        )
+        rows = []
+        for norm in config.norms:
+            for sqrt_ub in config.sqrt_gamma_ub:
+                trajs = {"open loop": ol_traj}
+                peaks = {}
+                for model_name in config.models:
+                    name = _run_name(norm, model_name, sqrt_ub)
+                    say(f"[study] {name}: designing")
+                    t0 = time.time()
+                    design = _design(
+                        config,
+                        norm,
+                        model_name,
+                        sqrt_ub,
+                        lambda line, _n=name: say(f"[study] {_n}: {line}"),
+                    )
+                    t_design = time.time() - t0
+                    design.save(os.path.join(work, f"design_{name}.json"))
+                    say(
+                        f"[study] {name}: active "
+                        f"{[i + 1 for i in design.actuators]}, simulating"
+                    )
+                    traj, m = _simulate(config, design, work, name, meshcat)
+                    label = _MODEL_LABEL[model_name]
+                    trajs[label] = traj
+                    peaks[label] = m["peak_u"]
+                    rows.append(
+                        dict(
+                            name=name,
+                            norm=norm,
+                            model=model_name,
+                            sqrt_gamma_ub=sqrt_ub,
+                            active=list(design.actuators),
+                            gammas=list(design.gammas),
+                            certified=bool(design.certificate.passed),
+                            design_time=t_design,
+                            metrics=m,
+                        )
+                    )
+                tag = f"{norm}_ub{_ub_label(sqrt_ub)}"
+                title = (
+                    f"{_NORM_TITLE[norm]}, gamma0 = {config.gamma0:g}, "
+                    f"sqrt(gamma_UB) = {sqrt_ub:g}"
+                )
+                _plot_trajectories(
+                    os.path.join(work, f"theta_{tag}.png"),
+                    f"Joint angles, {title}",
+                    trajs,
+                    "q",
+                    "q",
+                )
+                _plot_trajectories(
+                    os.path.join(work, f"theta_dot_{tag}.png"),
+                    f"Joint rates, {title}",
+                    trajs,
+                    "v",
+                    "qdot",
+                )
+                _plot_peak_u(
+                    os.path.join(work, f"peak_u_{tag}.png"),
+                    f"Peak control, {_NORM_TITLE[norm]}",
+                    peaks,
+                    sqrt_ub,
+                )
+        summary = dict(
+            config=yaml_dump_typed(config),
+            open_loop=ol_metrics,
+            runs=rows,
+            wall_time=time.time() - t_start,
+        )
+        _write_atomic(
+            os.path.join(work, "summary.json"),
+            json.dumps(_json_ready(summary), indent=1),
+        )
+        _write_atomic(
+            os.path.join(work, "summary.md"),
+            _summary_markdown(config, rows, ol_metrics),
+        )
+        if os.path.isdir(out_dir):
+            old = tempfile.mkdtemp(prefix=".study-old-", dir=parent)
+            os.replace(out_dir, os.path.join(old, "prev"))
+            os.replace(work, out_dir)
+            import shutil
+
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.replace(work, out_dir)
+        say(
+            f"[study] done in {time.time() - t_start:.0f} s; outputs in "
+            f"{out_dir}"
+        )
+        return summary
+    except BaseException:
+        import shutil
+
+        shutil.rmtree(work, ignore_errors=True)
+        raise
