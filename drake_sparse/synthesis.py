@@ -38,14 +38,14 @@ as ``M <= -delta I`` and every linear inequality ``a v < b`` as
 so the margin is relative to it too (on the wing, ``delta`` is 1.3e-5 and
 moves the optimum by 0.06%). After every solve each LMI, those left out
 because they are implied included, is evaluated with numpy at the returned
-point; unless its largest eigenvalue is below ``-1e-9 max(1, max |M|)``
+point; unless its largest eigenvalue is below ``-1e-12 max(1, max |M|)``
 (strictly negative beyond rounding), the point counts as a failure, whatever
 status the solver reported. A failure is retried in the coordinates
 ``x = t x~`` (``t`` = 0.3, then 3: a congruence, so the same problem, better
 or worse conditioned), and, when the solver converged but its point missed,
-once with a 30x margin; then :class:`SolverFailureError` carries the
-solver's status. After the first failure the minimum-gamma0 problem is
-solved to tell an infeasible specification
+once with a 100x margin; then :class:`SolverFailureError` carries the
+solver's status. After the first solver failure the minimum-gamma0 problem
+is solved to tell an infeasible specification
 (:class:`InfeasibleSpecificationError`) from a numerical failure.
 
 The LMIs are added with ``AddLinearMatrixInequalityConstraint`` and constant
@@ -64,6 +64,10 @@ each proved next to its code:
   ``r^T G_a r < gamma_a``, ``r = [1; rho]``. This adds the symmetric
   ``G_a`` (``(1+p) x (1+p)``) to the variables but removes 160 of the 192
   cones of the paper's wing problem.
+- H2: with ``z0 = C0 x`` the rows of ``z`` without ``u`` and ``F1`` the
+  others, the congruence ``z0 <- z0 + C0 x`` turns Theorem 2's output LMI
+  into one with a zero ``(z0, x)`` block, which splits into two cliques
+  (on the wing with ``u`` in ``z``: 553 s to 126 s).
 
 Clarabel runs with ``chordal_decomposition_compact = 0``: its default
 (compact) chordal decomposition of the bounded-real LMIs ends in
@@ -124,7 +128,7 @@ _SOLVERS = {
 _EPS = {"clarabel": 1e-7, "mosek": 1e-7, "csdp": 1e-7, "scs": 1e-5}
 
 # Strictness of the numpy check, relative to the LMI's size at the point.
-_STRICT = 1e-9
+_STRICT = 1e-12
 
 # The exact reductions applied by _build (all on; switched off one by one in
 # benchmarks/bench_synthesis.py --ablation to measure what each buys):
@@ -837,9 +841,12 @@ def _build(model, *, norm, gamma0, gamma_ub, alpha, selected, pw, eps,
         row[lay.z_diagonal()] = 1.0
         linear.append(("tr(Z) < gamma0^2", row, gamma0**2))
     # One margin for every imposed LMI and linear inequality: solvers meet
-    # their tolerances relative to the whole problem's data (and solution),
-    # so a margin relative to the single LMI's data can be below the
-    # solver's error (measured on the wing's per-actuator blocks).
+    # their tolerances relative to the whole problem's data and solution,
+    # so a margin relative to one LMI's data can be below the solver's
+    # error (measured on the wing's per-actuator Gram LMIs, whose data is
+    # O(1) but whose G is O(gamma)). The price: an LMI with a -X block
+    # forces X >= delta I, which is felt when X is small (see
+    # minimum_gamma0).
     delta = eps * max(1.0, _data_scale(lmis))
     for lmi in lmis:
         lmi.delta = delta if lmi.imposed else 0.0
@@ -889,7 +896,7 @@ def _violations(problem, v):
     """The LMIs (imposed or implied) not satisfied at `v` (numpy check).
 
     An LMI counts as violated unless its largest eigenvalue is below
-    ``-1e-9 max(1, max |M(v)|)``: strictly negative, by more than rounding
+    ``-1e-12 max(1, max |M(v)|)``: strictly negative, by more than rounding
     (the theorems need < 0). The margin imposed in the program is there to
     make this hold although the solver meets the LMIs only to its
     tolerance. Linear inequalities likewise.
@@ -1005,7 +1012,7 @@ class _Attempt:
 # (first-attempt failures on the wing were cured by t = 0.3), and a larger
 # LMI margin when the solver's point misses the margin.
 _STATE_SCALINGS = (1.0, 0.3, 3.0)
-_MARGIN_GROWTH = 30.0
+_MARGIN_GROWTH = 100.0
 
 
 def _solve(model, build_kw, name, solver, opts, on_failure=None):
@@ -1015,7 +1022,8 @@ def _solve(model, build_kw, name, solver, opts, on_failure=None):
     it; the caller finds out which bound fails). ``on_failure`` is called
     once, after the first failed attempt, and may raise (an infeasible
     specification often ends in a numerical failure rather than a
-    certificate of infeasibility).
+    certificate of infeasibility); not after a converged point that only
+    misses the margin.
     """
     eps = _EPS[name]
     last = None
@@ -1046,7 +1054,9 @@ def _solve(model, build_kw, name, solver, opts, on_failure=None):
                         prog.num_vars(), count, viol, t)
         if last.ok:
             return last
-        if on_failure is not None:
+        if on_failure is not None and not result.is_success():
+            # (A converged point that misses the margin is no sign of an
+            # infeasible specification.)
             on_failure()
             on_failure = None
         if result.is_success() and x is not None and not grown:
@@ -1101,8 +1111,11 @@ def minimum_gamma0(model, *, norm, gamma_ub, actuators=None, scheduled=True,
     Returns
     -------
     float
-        The infimum of ``gamma0`` (up to the solver's accuracy and the LMI
-        margin); designs exist for every larger ``gamma0``.
+        The infimum of ``gamma0`` up to the solver's accuracy and the LMI
+        margin: the value is that of a point meeting every LMI with the
+        margin, so designs exist for every larger ``gamma0``. Where the
+        infimum is approached only as ``X`` turns singular, the margin
+        (``X >= delta I``) raises it by up to a few percent.
 
     Raises
     ------
@@ -1132,6 +1145,15 @@ def minimum_gamma0(model, *, norm, gamma_ub, actuators=None, scheduled=True,
         )
     if not att.ok:
         raise _failure(name, att, "minimum gamma0")
+    # This is a gamma0 of a point that satisfies every LMI with the margin:
+    # achievable. When the infimum is approached only as X turns singular
+    # (the wing's H2 with z = x), the margin X >= delta I moves it (there
+    # 0.0844 against 0.0808 with a 100x smaller margin).
+    return _gamma0_of(att, norm)
+
+
+def _gamma0_of(att, norm):
+    """gamma0 of a minimum-gamma0 solution (the variable, or sqrt tr Z)."""
     lay = att.problem.layout
     if norm == "hinf":
         return float(att.v[lay.ig])
@@ -1213,9 +1235,12 @@ def solve_sparse_lmi(model, *, norm, gamma0, gamma_ub, weights=None,
     spec = dict(norm=norm, gamma0=gamma0, gamma_ub=gamma_ub,
                 actuators=selected, scheduled=scheduled, solver=name)
 
+    diagnosed = []
+
     def diagnose():
         # Only an infeasible specification is reported from here; when the
         # minimum-gamma0 solve itself fails, the retries go on.
+        diagnosed.append(True)
         try:
             _compare_with_minimum(model, **spec)
         except SolverFailureError:
@@ -1232,6 +1257,8 @@ def solve_sparse_lmi(model, *, norm, gamma0, gamma_ub, weights=None,
             status=att.status,
         )
     if not att.ok:
+        if not diagnosed:
+            diagnose()
         raise _failure(name, att, f"{norm} synthesis with gamma0 = "
                                   f"{gamma0:g}, gamma_ub = {gamma_ub:g}")
     X, W, gammas, Z = att.unpack()

@@ -234,6 +234,14 @@ def test_lpv_frozen_closed_loops_respect_the_bounds(norm, scheduled):
     if norm == "h2":
         assert sol.Z.shape == (m.nz, m.nz)
         assert np.trace(sol.Z) < sol.gamma0**2
+        # Theorem 2's output LMI as written, with the constant Z returned.
+        for rho in m.vertices():
+            f = m.evaluate(rho)
+            Wr = sol.W[0] + (np.tensordot(rho, sol.W[1:], axes=1)
+                             if scheduled else 0.0)
+            F = f.Cz @ sol.X + f.Du @ Wr
+            L = np.block([[-sol.Z, F], [F.T, -sol.X]])
+            assert np.max(np.linalg.eigvalsh(L)) < 0
     rhos = np.vstack([m.vertices(), m.sample(12, seed=1)])
     for rho in rhos:
         perf, per_act = closed_loop_norms(m, sol, rho)
@@ -242,6 +250,30 @@ def test_lpv_frozen_closed_loops_respect_the_bounds(norm, scheduled):
         assert perf < sol.gamma0, (rho, perf)
         for i in range(m.nu):
             assert per_act[i] < math.sqrt(sol.gammas[i]), (rho, i)
+
+
+def test_h2_without_u_in_z():
+    """z = x (Du = 0): Theorem 2's output LMI does not depend on rho (one
+    copy) and the congruence leaves [[-Z + Cz X Cz^T, 0], [0, -X]]."""
+    full = lpv_model()
+    nx = full.nx
+    m = AffineLpvModel(A=list(full.A), Bu=list(full.Bu), Bw=list(full.Bw),
+                       Cz=np.eye(nx), Du=np.zeros((nx, full.nu)),
+                       Dw=np.zeros((nx, full.nw)), rho_lower=full.rho_lower,
+                       rho_upper=full.rho_upper)
+    gmin = minimum_gamma0(m, norm="h2", gamma_ub=20.0)
+    sol = solve_sparse_lmi(m, norm="h2", gamma0=1.2 * gmin, gamma_ub=20.0)
+    for rho in np.vstack([m.vertices(), m.sample(8, seed=3)]):
+        perf, per_act = closed_loop_norms(m, sol, rho)
+        assert perf < sol.gamma0
+        assert all(per_act[i] < math.sqrt(sol.gammas[i]) for i in range(2))
+    # Theorem 2's LMI as written holds at the returned Z (constant).
+    for rho in m.vertices():
+        f = m.evaluate(rho)
+        F = f.Cz @ sol.X + f.Du @ (sol.W[0] + np.tensordot(rho, sol.W[1:],
+                                                            axes=1))
+        L = np.block([[-sol.Z, F], [F.T, -sol.X]])
+        assert np.max(np.linalg.eigvalsh(L)) < 0
 
 
 def test_selected_actuators_only():
