@@ -9,6 +9,7 @@ Sub-commands:
 """
 
 import argparse
+import logging
 import os
 import sys
 import time
@@ -55,6 +56,20 @@ def _design(args):
     design.save(args.output)
     print(design.summary())
     print(f"[design] wrote {args.output} ({time.time() - t0:.1f} s)")
+    if args.baselines:
+        from drake_sparse.reweighting import compare_with_baselines
+
+        report = compare_with_baselines(design)
+        print(f"[baselines] reweighted: {report['reweighted']}")
+        for name in ("exhaustive", "greedy"):
+            if name in report:
+                r = report[name]
+                print(
+                    f"[baselines] {name}: {r['actuators']} "
+                    f"(cardinality {r['cardinality']}, {r['num_solves']} "
+                    f"solves, {r['wall_time']:.1f} s): reweighted is "
+                    f"{r['verdict']}"
+                )
     return 0
 
 
@@ -118,6 +133,12 @@ def make_parser():
     d.add_argument("--max-iterations", type=int, default=10)
     d.add_argument("--prune-threshold", type=float, default=1e-3)
     d.add_argument("--solver", default="clarabel")
+    d.add_argument(
+        "--baselines",
+        action="store_true",
+        help="also run the exhaustive (nu <= 10) and greedy actuator "
+        "searches at the same gamma0, gamma_UB and report the verdict",
+    )
     d.add_argument("--output", "-o", default="design.json")
     d.set_defaults(func=_design)
 
@@ -142,6 +163,10 @@ def make_parser():
 def main(argv=None):
     """Entry point of ``drake-sparse``."""
     args = make_parser().parse_args(argv)
+    # Drake logs every failed Clarabel attempt at INFO (through Python's
+    # "drake" logger); our own progress lines already say when a solve
+    # failed and what was done about it.
+    logging.getLogger("drake").setLevel(logging.WARNING)
     try:
         return args.func(args)
     except (ValueError, RuntimeError) as e:

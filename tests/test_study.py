@@ -1,0 +1,98 @@
+"""System test of the study command on a reduced configuration."""
+
+import json
+import os
+
+import pytest
+
+from drake_sparse.cli import main
+from drake_sparse.study import StudyConfig, load_study_config, run_study
+
+_SCENARIO = os.path.join(
+    os.path.dirname(__file__), "..", "models", "study.yaml"
+)
+
+
+def test_scenario_file_matches_the_defaults():
+    # models/study.yaml restates StudyConfig's defaults, field for field.
+    assert load_study_config(_SCENARIO) == StudyConfig()
+
+
+def test_overrides_and_bad_overrides():
+    config = load_study_config(
+        _SCENARIO,
+        overrides=["duration=5", "sqrt_gamma_ub=[14]", "wing.k2=0.5"],
+    )
+    assert config.duration == 5.0
+    assert config.sqrt_gamma_ub == [14.0]
+    assert config.wing.k2 == 0.5
+    with pytest.raises(ValueError, match="key=value"):
+        load_study_config(overrides=["duration"])
+    with pytest.raises(ValueError, match="does not fit"):
+        load_study_config(overrides=["no_such_field=3"])
+    with pytest.raises(ValueError, match="norms"):
+        load_study_config(overrides=["norms=[hinf, h3]"])
+    with pytest.raises(ValueError, match="gamma0"):
+        load_study_config(overrides=["gamma0=-1"])
+
+
+def test_reduced_study_writes_every_output(tmp_path, capsys):
+    out = tmp_path / "out"
+    code = main(
+        [
+            "study",
+            "--config",
+            _SCENARIO,
+            "--output",
+            str(out),
+            "--set",
+            "norms=[hinf]",
+            "--set",
+            "models=[lti]",
+            "--set",
+            "sqrt_gamma_ub=[14]",
+            "--set",
+            "duration=4",
+        ]
+    )
+    assert code == 0
+    expected = {
+        "design_hinf_lti_ub14.json",
+        "theta_hinf_ub14.png",
+        "theta_dot_hinf_ub14.png",
+        "peak_u_hinf_ub14.png",
+        "summary.md",
+        "summary.json",
+        "replay_open_loop.html",
+        "replay_hinf_lti_ub14.html",
+    }
+    assert set(os.listdir(out)) == expected
+    for name in expected:
+        assert (out / name).stat().st_size > 0, name
+    summary = json.loads((out / "summary.json").read_text())
+    (run,) = summary["runs"]
+    assert run["certified"] is True
+    # The pruned actuators of the design are exactly silent on the plant.
+    pruned = [i for i in range(5) if i not in run["active"]]
+    assert pruned, "the LTI H-inf design at 14 is sparse (3 of 5)"
+    assert all(run["metrics"]["peak_u"][i] == 0.0 for i in pruned)
+    html = (out / "replay_hinf_lti_ub14.html").read_text()
+    assert "<script src=" not in html.replace(" ", "")
+    assert "[study] done" in capsys.readouterr().out
+
+
+def test_failed_study_leaves_no_output(tmp_path):
+    out = tmp_path / "out"
+    config = load_study_config(
+        overrides=[
+            "norms=[hinf]",
+            "models=[lti]",
+            "sqrt_gamma_ub=[0.5]",  # far too small to stabilise the wing
+            "duration=1",
+            "replays=false",
+        ]
+    )
+    with pytest.raises(ValueError, match="gamma_ub"):
+        run_study(config, output_dir=out, progress=None)
+    assert not out.exists()
+    assert os.listdir(tmp_path) == []
