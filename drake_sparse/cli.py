@@ -165,7 +165,10 @@ def main(argv=None):
     args = make_parser().parse_args(argv)
     # Drake logs every failed Clarabel attempt at INFO (through Python's
     # "drake" logger); our own progress lines already say when a solve
-    # failed and what was done about it.
+    # failed and what was done about it. Import pydrake first: it sets the
+    # logger's level when it loads.
+    import pydrake.all  # noqa: F401
+
     logging.getLogger("drake").setLevel(logging.WARNING)
     try:
         return args.func(args)
