@@ -1,5 +1,8 @@
 """Shared pytest fixtures and markers."""
 
+from dataclasses import dataclass
+
+import numpy as np
 import pytest
 from pydrake.solvers import MosekSolver
 
@@ -17,3 +20,19 @@ def pytest_collection_modifyitems(config, items):
     for item in items:
         if "mosek" in item.keywords:
             item.add_marker(skip)
+
+
+@dataclass
+class GainDesign:
+    """A test double with SparseDesign's controller interface.
+
+    Holds a gain stack ``[K0, ..., Kp]`` (for example a scipy LQR gain),
+    a model (for its rho box) and the active actuators.
+    """
+
+    K: np.ndarray
+    model: object
+    actuators: list
+
+    def gain_coefficients(self):
+        return self.K

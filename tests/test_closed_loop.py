@@ -10,11 +10,11 @@ drake_sparse.reweighting is exercised in the last test.
 
 import base64
 import re
-from dataclasses import dataclass
 
 import numpy as np
 import pytest
 import scipy.linalg
+from conftest import GainDesign as _GainDesign
 from pydrake.common import RandomGenerator
 from pydrake.common.yaml import yaml_load_typed
 from pydrake.geometry import StartMeshcat
@@ -40,18 +40,6 @@ ACTIVE = [1, 3, 4]
 PRUNED = [0, 2]
 # Quiet: only the initial condition (0.1 rad on every joint) excites.
 QUIET = DisturbanceConfig(noise_amplitude=0.0, gust_amplitude=0.0)
-
-
-@dataclass
-class _GainDesign:
-    """A test double with SparseDesign's controller interface."""
-
-    K: np.ndarray
-    model: object
-    actuators: list
-
-    def gain_coefficients(self):
-        return self.K
 
 
 @pytest.fixture(scope="module")
@@ -88,16 +76,15 @@ def test_linearization_is_stable_and_matches_design(lqr_design):
     )
     # The open loop is undamped: eigenvalues on the imaginary axis.
     ol = linearize_closed_loop()
-    np.testing.assert_allclose(
-        np.linalg.eigvals(ol.A()).real, 0.0, atol=1e-9
-    )
+    np.testing.assert_allclose(np.linalg.eigvals(ol.A()).real, 0.0, atol=1e-9)
 
 
 def test_initial_condition_response_decays_and_open_loop_does_not(
     lqr_design,
 ):
-    cl = simulate(build_closed_loop(design=lqr_design, disturbance=QUIET),
-                  duration=10.0)
+    cl = simulate(
+        build_closed_loop(design=lqr_design, disturbance=QUIET), duration=10.0
+    )
     ol = simulate(build_closed_loop(disturbance=QUIET), duration=10.0)
     np.testing.assert_allclose(cl.q[0], 0.1, rtol=0, atol=1e-15)
     np.testing.assert_allclose(cl.t[1] - cl.t[0], 0.02, rtol=1e-12)
@@ -120,8 +107,7 @@ def test_initial_condition_response_decays_and_open_loop_does_not(
 def test_closed_loop_beats_open_loop_under_paper_disturbance(lqr_design):
     # Same seed for both; the RMS joint angle over a 5 s run (measured:
     # 0.044 closed, 0.070 open) and the RMS rate (0.095 vs 0.24).
-    cl = simulate(build_closed_loop(design=lqr_design), duration=5.0,
-                  seed=0)
+    cl = simulate(build_closed_loop(design=lqr_design), duration=5.0, seed=0)
     ol = simulate(build_closed_loop(), duration=5.0, seed=0)
     np.testing.assert_array_equal(cl.w, ol.w)
     m_cl, m_ol = metrics(cl), metrics(ol)
@@ -250,7 +236,9 @@ def test_constant_gain_design_runs(lqr_design):
     # Monitoring still uses the quasi-LPV wing box.
     assert tr.rho.shape == (tr.t.size, N)
     np.testing.assert_allclose(
-        tr.u, np.hstack([tr.q, tr.v]) @ lqr_design.K[0].T, rtol=1e-10,
+        tr.u,
+        np.hstack([tr.q, tr.v]) @ lqr_design.K[0].T,
+        rtol=1e-10,
         atol=1e-12,
     )
 
@@ -284,8 +272,7 @@ def test_html_replay_is_self_contained_and_marks_actuators(
     green = np.array([0.1, 0.75, 0.2, 1.0]).astype(">f8").tobytes()
     for j, c in colours.items():
         # msgpack float64s are big-endian, each prefixed by 0xcb.
-        packed = b"".join(b"\xcb" + green[8 * k : 8 * k + 8]
-                          for k in range(4))
+        packed = b"".join(b"\xcb" + green[8 * k : 8 * k + 8] for k in range(4))
         assert (packed in c) == (j in ACTIVE), j
     assert tr.t[-1] == pytest.approx(1.0, abs=1e-12)
 
@@ -302,9 +289,16 @@ def test_metrics_on_a_constructed_trajectory():
     excess = np.zeros((100, 2))
     excess[:25, 1] = 0.01
     tr = Trajectory(
-        t=t, q=q, v=np.gradient(q1, t)[:, None] * np.ones(2), u=u,
-        w=np.zeros((100, 2)), rho=q**2, rho_excess=excess, actuators=[0, 1],
-        seed=0, wall_time=0.0,
+        t=t,
+        q=q,
+        v=np.gradient(q1, t)[:, None] * np.ones(2),
+        u=u,
+        w=np.zeros((100, 2)),
+        rho=q**2,
+        rho_excess=excess,
+        actuators=[0, 1],
+        seed=0,
+        wall_time=0.0,
     )
     m = metrics(tr)
     np.testing.assert_allclose(m["overshoot"][0], 0.5, rtol=1e-12)
@@ -315,9 +309,7 @@ def test_metrics_on_a_constructed_trajectory():
     inside = t[np.interp(t, [2, 3], [0.02, 0.001]) <= 0.005 + 1e-15]
     assert m["settling_time"] == pytest.approx(inside[inside >= 2][0])
     np.testing.assert_allclose(m["peak_u"], [2.0, 1.0], rtol=1e-12)
-    np.testing.assert_allclose(
-        m["rms_u"], [2.0, 1 / np.sqrt(2)], rtol=1e-12
-    )
+    np.testing.assert_allclose(m["rms_u"], [2.0, 1 / np.sqrt(2)], rtol=1e-12)
     assert m["peak_q_max"] == pytest.approx(0.1)
     assert m["peak_ratio"] == pytest.approx(1.0)
     assert m["rho_outside_fraction"] == pytest.approx(0.25)
@@ -358,7 +350,10 @@ def test_real_sparse_design_on_lti_model():
     from drake_sparse.wing_lpv import wing_lti_model
 
     design = reweighting.design_sparse_actuators(
-        wing_lti_model(), norm="hinf", gamma0=0.15, gamma_ub=14.0**2,
+        wing_lti_model(),
+        norm="hinf",
+        gamma0=0.15,
+        gamma_ub=14.0**2,
         progress=lambda *args: None,
     )
     pruned = [i for i in range(N) if i not in design.actuators]

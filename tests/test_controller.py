@@ -5,11 +5,10 @@ u = K(clip(rho(x))) x, K(rho) = K0 + sum_j rho_j K_j (the paper's u = K x
 with K = W X^-1), or from the wing's LPV matrices (wing_lpv_model).
 """
 
-from dataclasses import dataclass
-
 import numpy as np
 import pytest
 import scipy.linalg
+from conftest import GainDesign as _GainDesign
 from pydrake.autodiffutils import (
     ExtractGradient,
     ExtractValue,
@@ -84,8 +83,9 @@ def test_output_matches_numpy_inside_and_outside_the_box():
         # Joints 0 and 3 far outside the box (|q| > 0.5), joint 1 inside.
         x[0], x[1], x[3] = 0.9, 0.2, -1.3
         u, rho, excess = _eval(controller, x)
-        np.testing.assert_allclose(u, _reference_u(K, x), rtol=1e-12,
-                                   atol=1e-12)
+        np.testing.assert_allclose(
+            u, _reference_u(K, x), rtol=1e-12, atol=1e-12
+        )
         np.testing.assert_allclose(
             rho, np.clip(x[:N] ** 2, LOWER, UPPER), rtol=0, atol=1e-15
         )
@@ -237,18 +237,6 @@ def test_template_instantiations_exist():
         actuators=ACTIVE,
     )
     assert ad.num_params == N
-
-
-@dataclass
-class _GainDesign:
-    """A test double with SparseDesign's controller interface."""
-
-    K: np.ndarray
-    model: object
-    actuators: list
-
-    def gain_coefficients(self):
-        return self.K
 
 
 def test_closed_loop_linearization_is_A0_plus_Bu_K0():
