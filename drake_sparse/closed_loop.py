@@ -136,12 +136,9 @@ class DisturbanceConfig:
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0.0):
                 raise ValueError(
-                    f"DisturbanceConfig.{name} must be finite and >= 0, got "
-                    f"{v}"
+                    f"DisturbanceConfig.{name} must be finite and >= 0, got {v}"
                 )
-        if not (
-            math.isfinite(self.noise_period) and self.noise_period > 0.0
-        ):
+        if not (math.isfinite(self.noise_period) and self.noise_period > 0.0):
             raise ValueError(
                 "DisturbanceConfig.noise_period must be finite and > 0 [s], "
                 f"got {self.noise_period}"
@@ -321,9 +318,7 @@ def SchedulingMonitor_(T):
             self._lo, self._hi = lo, hi
             self._x = self.DeclareVectorInputPort("x", nx)
             self.DeclareVectorOutputPort("rho", p, self._calc_rho)
-            self.DeclareVectorOutputPort(
-                "rho_excess", p, self._calc_excess
-            )
+            self.DeclareVectorOutputPort("rho_excess", p, self._calc_excess)
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(
@@ -899,6 +894,13 @@ def simulate(
     simulator.Initialize()
     if closed_loop.meshcat is not None:
         add_actuator_markers(closed_loop, context)
+        # Frame the whole wing (N bars along +x from the wall), seen from
+        # the side and a little above, instead of meshcat's default view.
+        span = closed_loop.wing_params.num_bars * closed_loop.wing_params.length
+        closed_loop.meshcat.SetCameraPose(
+            camera_in_world=[0.5 * span, -1.3 * span, 0.35 * span],
+            target_in_world=[0.5 * span, 0.0, 0.0],
+        )
     simulator.AdvanceTo(float(duration))
     wall = time.perf_counter() - start
     if record:
@@ -1084,9 +1086,7 @@ def metrics(
         "rms_q_joint": np.sqrt(np.mean(q**2, axis=0)).tolist(),
         "rms_v": float(np.sqrt(np.mean(v**2))),
         "rho_outside_fraction": float(np.mean(out_any)),
-        "rho_outside_fraction_param": (
-            np.mean(excess > 0.0, axis=0).tolist()
-        ),
+        "rho_outside_fraction_param": (np.mean(excess > 0.0, axis=0).tolist()),
         "max_rho_excess": float(excess.max()) if excess.size else 0.0,
     }
     if design is not None:
