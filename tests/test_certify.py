@@ -9,6 +9,7 @@ import pytest
 import scipy.integrate
 import scipy.linalg
 import scipy.optimize
+from conftest import two_oscillators
 
 from drake_sparse.certify import (
     Certificate,
@@ -56,27 +57,6 @@ def sweep_peak(A, B, C, D):
         method="bounded", options={"xatol": 1e-12},
     )
     return max(s.max(), -res.fun, np.linalg.norm(D, 2))
-
-
-def two_oscillators(weak=0.3, damping=0.0):
-    """Two decoupled unit masses (stiffness 1 + rho and 2), rho in [0, 1].
-
-    Actuators: 0 on mass 0, 1 on mass 1, 2 a weak copy of 0, 3 no effect.
-    """
-    A0 = np.block([
-        [np.zeros((2, 2)), np.eye(2)],
-        [-np.diag([1.0, 2.0]), -damping * np.eye(2)],
-    ])
-    A1 = np.zeros((4, 4))
-    A1[2, 0] = -1.0
-    b = np.vstack([np.zeros((2, 2)), np.eye(2)])
-    Bu = np.hstack([b, weak * b[:, :1], np.zeros((4, 1))])
-    Cz = np.vstack([np.eye(4), np.zeros((4, 4))])
-    Du = np.vstack([np.zeros((4, 4)), 0.1 * np.eye(4)])
-    return AffineLpvModel(
-        A=[A0, A1], Bu=Bu, Bw=b, Cz=Cz, Du=Du, Dw=np.zeros((8, 2)),
-        rho_lower=[0.0], rho_upper=[1.0], name="two_oscillators",
-    )
 
 
 def solve_lmis_cvxpy(model, norm, gamma0, gamma_ub, actuators):

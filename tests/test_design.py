@@ -7,6 +7,7 @@ import re
 
 import numpy as np
 import pytest
+from conftest import two_oscillators
 
 import drake_sparse.design as design_module
 from drake_sparse.certify import certify_design
@@ -16,28 +17,7 @@ from drake_sparse.design import (
     ReweightIteration,
     SparseDesign,
 )
-from drake_sparse.lpv import AffineLpvModel
 from drake_sparse.synthesis import solve_sparse_lmi
-
-
-def two_oscillators():
-    """Two decoupled unit masses (stiffness 1 + rho and 2), rho in [0, 1];
-    actuators 0 and 1 on the masses, 2 a weak copy of 0, 3 with no effect."""
-    A0 = np.block([
-        [np.zeros((2, 2)), np.eye(2)],
-        [-np.diag([1.0, 2.0]), np.zeros((2, 2))],
-    ])
-    A1 = np.zeros((4, 4))
-    A1[2, 0] = -1.0
-    b = np.vstack([np.zeros((2, 2)), np.eye(2)])
-    Bu = np.hstack([b, 0.3 * b[:, :1], np.zeros((4, 1))])
-    return AffineLpvModel(
-        A=[A0, A1], Bu=Bu, Bw=b,
-        Cz=np.vstack([np.eye(4), np.zeros((4, 4))]),
-        Du=np.vstack([np.zeros((4, 4)), 0.1 * np.eye(4)]),
-        Dw=np.zeros((8, 2)), rho_lower=[0.0], rho_upper=[1.0],
-        parameter_names=["extra_stiffness"], name="two_oscillators",
-    )
 
 
 def make_design(norm="h2", scheduled=True, actuators=(0, 1)):

@@ -16,10 +16,10 @@ the weak one would need 11 times that), the unique minimum set is {0, 1}.
 
 import numpy as np
 import pytest
+from conftest import two_oscillators
 
 import drake_sparse.reweighting as rw
 from drake_sparse.design import SparseDesign
-from drake_sparse.lpv import AffineLpvModel
 from drake_sparse.reweighting import (
     CertificationError,
     compare_with_baselines,
@@ -31,25 +31,6 @@ from drake_sparse.synthesis import InfeasibleSpecificationError
 
 GAMMA0 = 2.0
 GAMMA_UB = 1.5
-
-
-def two_oscillators(nu_extra=0):
-    A0 = np.block([
-        [np.zeros((2, 2)), np.eye(2)],
-        [-np.diag([1.0, 2.0]), np.zeros((2, 2))],
-    ])
-    A1 = np.zeros((4, 4))
-    A1[2, 0] = -1.0
-    b = np.vstack([np.zeros((2, 2)), np.eye(2)])
-    Bu = np.hstack([b, 0.3 * b[:, :1], np.zeros((4, 1 + nu_extra))])
-    nu = Bu.shape[1]
-    return AffineLpvModel(
-        A=[A0, A1], Bu=Bu, Bw=b,
-        Cz=np.vstack([np.eye(4), np.zeros((nu, 4))]),
-        Du=np.vstack([np.zeros((4, nu)), 0.1 * np.eye(nu)]),
-        Dw=np.zeros((4 + nu, 2)), rho_lower=[0.0], rho_upper=[1.0],
-        name="two_oscillators",
-    )
 
 
 @pytest.fixture(scope="module")
