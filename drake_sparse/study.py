@@ -31,6 +31,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 
+# One JSON encoding for the whole package (non-finite floats as strings).
+from drake_sparse.certify import _encode
 from drake_sparse.closed_loop import (
     DisturbanceConfig,
     build_closed_loop,
@@ -199,28 +201,11 @@ def _run_name(norm, model, sqrt_ub):
     return f"{norm}_{model}_ub{_ub_label(sqrt_ub)}"
 
 
-def _write_atomic(path, text):
-    folder = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(dir=folder, suffix=".tmp")
-    with os.fdopen(fd, "w") as f:
+def _write_text(path, text):
+    # Plain writes: the whole study folder is private until it is moved
+    # into place at the end, which is what makes the output atomic.
+    with open(path, "w", encoding="utf-8") as f:
         f.write(text)
-    os.chmod(tmp, 0o644)
-    os.replace(tmp, path)
-
-
-def _json_ready(value):
-    if isinstance(value, dict):
-        return {str(k): _json_ready(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_json_ready(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return _json_ready(value.tolist())
-    if isinstance(value, (np.floating, float)):
-        v = float(value)
-        return v if math.isfinite(v) else str(v)
-    if isinstance(value, np.integer):
-        return int(value)
-    return value
 
 
 def _design(config, norm, model_name, sqrt_ub, progress):
@@ -523,11 +508,11 @@ def run_study(config=None, *, output_dir="study_out", progress=print):
             runs=rows,
             wall_time=time.time() - t_start,
         )
-        _write_atomic(
+        _write_text(
             os.path.join(work, "summary.json"),
-            json.dumps(_json_ready(summary), indent=1),
+            json.dumps(_encode(summary), indent=1),
         )
-        _write_atomic(
+        _write_text(
             os.path.join(work, "summary.md"),
             _summary_markdown(config, rows, ol_metrics),
         )
