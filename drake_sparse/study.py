@@ -24,6 +24,7 @@ import dataclasses
 import json
 import math
 import os
+import shutil
 import tempfile
 import time
 from dataclasses import dataclass, field
@@ -520,8 +521,6 @@ def run_study(config=None, *, output_dir="study_out", progress=print):
             old = tempfile.mkdtemp(prefix=".study-old-", dir=parent)
             os.replace(out_dir, os.path.join(old, "prev"))
             os.replace(work, out_dir)
-            import shutil
-
             shutil.rmtree(old, ignore_errors=True)
         else:
             os.replace(work, out_dir)
@@ -531,7 +530,5 @@ def run_study(config=None, *, output_dir="study_out", progress=print):
         )
         return summary
     except BaseException:
-        import shutil
-
         shutil.rmtree(work, ignore_errors=True)
         raise
