@@ -40,7 +40,7 @@ import cvxpy as cp
 import numpy as np
 
 from drake_sparse import synthesis
-from drake_sparse.wing_lpv import OutputWeights, wing_lpv_model
+from drake_sparse.wing import OutputWeights, wing_lpv_model
 
 # Same relative strictness margin as drake_sparse (synthesis._EPS, times the
 # largest data entry of the LMI).

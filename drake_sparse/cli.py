@@ -17,9 +17,9 @@ import time
 
 def _design(args):
     from drake_sparse.reweighting import design_sparse_actuators
-    from drake_sparse.wing import WingParams
-    from drake_sparse.wing_lpv import (
+    from drake_sparse.wing import (
         OutputWeights,
+        WingParams,
         wing_lpv_model,
         wing_lti_model,
     )

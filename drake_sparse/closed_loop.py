@@ -69,8 +69,13 @@ from drake_sparse.controller import (
     GainScheduledController,
     box_excess,
 )
-from drake_sparse.wing import MakeWingPlant, WingParams, wing_plant
-from drake_sparse.wing_lpv import wing_lpv_model, wing_scheduling
+from drake_sparse.wing import (
+    MakeWingPlant,
+    WingParams,
+    wing_lpv_model,
+    wing_plant,
+    wing_scheduling,
+)
 
 __all__ = [
     "ClosedLoop",
@@ -486,7 +491,7 @@ def build_closed_loop(
         ``rho_upper`` and ``actuators``. None gives the open loop (``u``
         held at zero).
     scheduling : callable, optional
-        ``x -> rho``; default ``wing_lpv.wing_scheduling`` (``q**2``).
+        ``x -> rho``; default ``drake_sparse.wing.wing_scheduling`` (``q**2``).
     disturbance : DisturbanceConfig, optional
         Default: the paper's (``DisturbanceConfig()``).
     meshcat : pydrake.geometry.Meshcat, optional

@@ -200,7 +200,7 @@ def GainScheduledController_(T):
         scheduling : callable
             ``scheduling(x) -> rho`` of length ``p`` on a numpy array of
             float, AutoDiffXd or Expression (e.g.
-            ``drake_sparse.wing_lpv.wing_scheduling``). Unused (may be None)
+            ``drake_sparse.wing.wing_scheduling``). Unused (may be None)
             when ``p = 0``.
         actuators : sequence of int, optional
             Active actuators (0-based). Rows of the others must be zero in

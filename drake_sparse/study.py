@@ -42,9 +42,9 @@ from drake_sparse.closed_loop import (
     simulate,
 )
 from drake_sparse.reweighting import design_sparse_actuators
-from drake_sparse.wing import WingParams
-from drake_sparse.wing_lpv import (
+from drake_sparse.wing import (
     OutputWeights,
+    WingParams,
     wing_lpv_model,
     wing_lti_model,
     wing_scheduling,

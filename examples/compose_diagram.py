@@ -16,8 +16,12 @@ from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
 from drake_sparse.controller import GainScheduledController
 from drake_sparse.reweighting import design_sparse_actuators
-from drake_sparse.wing import MakeWingPlant, WingParams
-from drake_sparse.wing_lpv import wing_lti_model, wing_scheduling
+from drake_sparse.wing import (
+    MakeWingPlant,
+    WingParams,
+    wing_lti_model,
+    wing_scheduling,
+)
 
 
 def main():

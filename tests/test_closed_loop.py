@@ -32,7 +32,7 @@ from drake_sparse.closed_loop import (
     metrics,
     simulate,
 )
-from drake_sparse.wing_lpv import wing_lpv_model
+from drake_sparse.wing import wing_lpv_model
 
 N = 5
 NX = 2 * N
@@ -227,7 +227,7 @@ def test_open_loop_logs_rho_and_excess_against_wing_box():
 
 def test_constant_gain_design_runs(lqr_design):
     # An LTI design (gain_coefficients of shape (1, nu, nx), empty box).
-    from drake_sparse.wing_lpv import wing_lti_model
+    from drake_sparse.wing import wing_lti_model
 
     design = _GainDesign(lqr_design.K[:1], wing_lti_model(), ACTIVE)
     loop = build_closed_loop(design=design, disturbance=QUIET)
@@ -347,7 +347,7 @@ def test_real_sparse_design_on_lti_model():
     # 14, the paper's values), then the nonlinear closed loop under the
     # paper's disturbance.
     reweighting = pytest.importorskip("drake_sparse.reweighting")
-    from drake_sparse.wing_lpv import wing_lti_model
+    from drake_sparse.wing import wing_lti_model
 
     design = reweighting.design_sparse_actuators(
         wing_lti_model(),

@@ -28,8 +28,7 @@ from drake_sparse.controller import (
     box_excess,
     clip_to_box,
 )
-from drake_sparse.wing import MakeWingPlant
-from drake_sparse.wing_lpv import wing_lpv_model, wing_scheduling
+from drake_sparse.wing import MakeWingPlant, wing_lpv_model, wing_scheduling
 
 N = 5
 NX = 2 * N

@@ -1,4 +1,4 @@
-"""Tests of the wing plant (wing.py) and its quasi-LPV model (wing_lpv.py).
+"""Tests of the wing plant (wing/plant.py) and its LPV model (wing/lpv.py).
 
 Every reference value is derived here, independently of Drake, from the
 planar kinematics of a chain of uniform bars with relative joint angles
@@ -20,17 +20,15 @@ from pydrake.systems.primitives import Linearize
 
 from drake_sparse.wing import (
     MakeWingPlant,
+    OutputWeights,
     WingForce,
     WingForce_,
     WingParams,
-    wing_plant,
-    wing_sdf,
-)
-from drake_sparse.wing_lpv import (
-    OutputWeights,
     wing_lpv_model,
     wing_lti_model,
+    wing_plant,
     wing_scheduling,
+    wing_sdf,
 )
 
 MODELS = Path(__file__).resolve().parent.parent / "models"

@@ -40,7 +40,7 @@ import numpy as np
 from pydrake.systems.primitives import Linearize
 
 from drake_sparse.lpv import AffineLpvModel
-from drake_sparse.wing import MakeWingPlant, _validated, wing_plant
+from drake_sparse.wing.plant import MakeWingPlant, _validated, wing_plant
 
 __all__ = [
     "OutputWeights",
