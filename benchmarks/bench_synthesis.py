@@ -42,9 +42,9 @@ import numpy as np
 from drake_sparse import synthesis
 from drake_sparse.wing import OutputWeights, wing_lpv_model
 
-# Same relative strictness margin as drake_sparse (synthesis._EPS, times the
-# largest data entry of the LMI).
-_EPS = synthesis._EPS["clarabel"]
+# Same relative strictness margin as drake_sparse (times the largest data
+# entry of the LMI).
+_EPS = synthesis.lmi_margin_eps("clarabel")
 
 _CVXPY_BACKENDS = ("cvxpy-paper", "cvxpy-paper-noncompact", "cvxpy-reduced",
                    "cvxpy-reduced-qdldl")
@@ -53,17 +53,11 @@ _CVXPY_BACKENDS = ("cvxpy-paper", "cvxpy-paper-noncompact", "cvxpy-reduced",
 def _margins(model, gamma0, gamma_ub, reduced, actuators):
     """drake_sparse's LMI margins (by LMI name) for the same problem, so
     that both backends solve exactly the same LMIs."""
-    saved = dict(synthesis._REDUCTIONS)
-    if not reduced:
-        synthesis._REDUCTIONS.update(eliminate_w=False, drop_implied=False,
-                                     gram=False)
-    try:
-        problem = synthesis._build(
-            model, norm="hinf", gamma0=gamma0, gamma_ub=gamma_ub,
-            alpha=np.ones(len(actuators)), selected=actuators,
-            pw=model.num_params, eps=_EPS)
-    finally:
-        synthesis._REDUCTIONS.update(saved)
+    reductions = synthesis.Reductions() if reduced else synthesis.Reductions(
+        eliminate_w=False, drop_implied=False, gram=False)
+    problem = synthesis.build_lmi_problem(
+        model, norm="hinf", gamma0=gamma0, gamma_ub=gamma_ub,
+        actuators=actuators, reductions=reductions)
     return {lmi.name: lmi.delta for lmi in problem.lmis}
 
 
@@ -249,7 +243,7 @@ def _cvxpy_design(model, gamma0, gamma_ub, *, eps=1e-3, max_iterations=10,
 
 
 # Ablation: drake_sparse's formulation with its exact reductions switched on
-# one at a time (synthesis._REDUCTIONS), one Clarabel solve each, no retry.
+# one at a time (synthesis.Reductions), one Clarabel solve each, no retry.
 _ABLATION = [
     ("paper LMIs, Clarabel defaults", dict(eliminate_w=False,
                                           drop_implied=False, gram=False),
@@ -273,40 +267,34 @@ def _ablation(model, gamma0, gamma_ub, repeats):
     from pydrake.solvers import ClarabelSolver, SolverOptions
 
     solver = ClarabelSolver()
-    saved = dict(synthesis._REDUCTIONS)
     print("\nablation (drake_sparse, one Clarabel solve each, no retries):")
     print(f"  {'formulation':40s} {'vars':>5s} {'LMIs':>5s} {'iters':>5s} "
           f"{'Clarabel [s]':>12s} {'total [s]':>9s}  status")
-    try:
-        for label, red, opts in _ABLATION:
-            synthesis._REDUCTIONS.update(red)
-            rows = []
-            for _ in range(repeats):
-                t0 = time.perf_counter()
-                problem = synthesis._build(
-                    model, norm="hinf", gamma0=gamma0, gamma_ub=gamma_ub,
-                    alpha=np.ones(model.nu), selected=list(range(model.nu)),
-                    pw=model.num_params, eps=_EPS)
-                prog, v, count = synthesis._to_program(problem)
-                o = SolverOptions()
-                for k, val in opts.items():
-                    o.SetOption(solver.solver_id(), k, val)
-                result = solver.Solve(prog, None, o)
-                d = result.get_solver_details()
-                x = result.GetSolution(v)
-                bad = synthesis._violations(problem, x)
-                rows.append(dict(total=time.perf_counter() - t0,
-                                 solver=d.solve_time, iters=d.iterations,
-                                 status=d.status + (
-                                     f", {len(bad)} LMIs violated" if bad
-                                     else ", LMIs hold")))
-            print(f"  {label:40s} {prog.num_vars():5d} {count:5d} "
-                  f"{rows[0]['iters']:5d} {_median(rows, 'solver'):12.2f} "
-                  f"{_median(rows, 'total'):9.2f}  {rows[0]['status']}",
-                  flush=True)
-    finally:
-        synthesis._REDUCTIONS.clear()
-        synthesis._REDUCTIONS.update(saved)
+    for label, red, opts in _ABLATION:
+        reductions = synthesis.Reductions(**red)
+        rows = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            problem = synthesis.build_lmi_problem(
+                model, norm="hinf", gamma0=gamma0, gamma_ub=gamma_ub,
+                reductions=reductions)
+            prog, v, count = problem.to_program()
+            o = SolverOptions()
+            for k, val in opts.items():
+                o.SetOption(solver.solver_id(), k, val)
+            result = solver.Solve(prog, None, o)
+            d = result.get_solver_details()
+            x = result.GetSolution(v)
+            bad = problem.violations(x)
+            rows.append(dict(total=time.perf_counter() - t0,
+                             solver=d.solve_time, iters=d.iterations,
+                             status=d.status + (
+                                 f", {len(bad)} LMIs violated" if bad
+                                 else ", LMIs hold")))
+        print(f"  {label:40s} {prog.num_vars():5d} {count:5d} "
+              f"{rows[0]['iters']:5d} {_median(rows, 'solver'):12.2f} "
+              f"{_median(rows, 'total'):9.2f}  {rows[0]['status']}",
+              flush=True)
 
 
 def _median(rows, key):
