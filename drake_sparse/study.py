@@ -34,17 +34,14 @@ from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 
 # One JSON encoding for the whole package (non-finite floats as strings).
 from drake_sparse.certify import _encode
-from drake_sparse.closed_loop import (
-    DisturbanceConfig,
-    build_closed_loop,
-    initial_condition,
-    metrics,
-    simulate,
-)
+from drake_sparse.disturbance import DisturbanceConfig, initial_condition
+from drake_sparse.metrics import metrics
 from drake_sparse.reweighting import design_sparse_actuators
+from drake_sparse.simulation import simulate
 from drake_sparse.wing import (
     OutputWeights,
     WingParams,
+    build_wing_closed_loop,
     wing_lpv_model,
     wing_lti_model,
     wing_scheduling,
@@ -253,7 +250,7 @@ def _simulate(config, design, out_dir, name, meshcat):
     results = []
     for disturbance, record in ((config.disturbance, True), (quiet, False)):
         record = record and config.replays
-        loop = build_closed_loop(
+        loop = build_wing_closed_loop(
             wing_params=config.wing,
             design=design,
             scheduling=wing_scheduling,

@@ -22,17 +22,25 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
-from drake_sparse.closed_loop import (
+from drake_sparse.closed_loop import check_plant_model
+from drake_sparse.disturbance import (
     DisturbanceConfig,
-    Trajectory,
-    build_closed_loop,
     initial_condition,
-    linearize_closed_loop,
     make_disturbance,
-    metrics,
-    simulate,
 )
-from drake_sparse.wing import wing_lpv_model
+from drake_sparse.metrics import metrics
+from drake_sparse.reweighting import design_sparse_actuators
+from drake_sparse.simulation import Trajectory, simulate
+from drake_sparse.wing import (
+    WING_PORTS,
+    MakeWingPlant,
+    WingParams,
+    build_wing_closed_loop,
+    linearize_wing_closed_loop,
+    wing_lpv_model,
+    wing_lti_model,
+    wing_scheduling,
+)
 
 N = 5
 NX = 2 * N
@@ -62,7 +70,7 @@ def meshcat():
 
 
 def test_linearization_is_stable_and_matches_design(lqr_design):
-    lin = linearize_closed_loop(design=lqr_design)
+    lin = linearize_wing_closed_loop(design=lqr_design)
     model = lqr_design.model
     expected = model.A[0] + model.Bu[0] @ lqr_design.K[0]
     np.testing.assert_allclose(lin.A(), expected, rtol=1e-9, atol=1e-9)
@@ -75,7 +83,7 @@ def test_linearization_is_stable_and_matches_design(lqr_design):
         rtol=1e-9,
     )
     # The open loop is undamped: eigenvalues on the imaginary axis.
-    ol = linearize_closed_loop()
+    ol = linearize_wing_closed_loop()
     np.testing.assert_allclose(np.linalg.eigvals(ol.A()).real, 0.0, atol=1e-9)
 
 
@@ -83,9 +91,10 @@ def test_initial_condition_response_decays_and_open_loop_does_not(
     lqr_design,
 ):
     cl = simulate(
-        build_closed_loop(design=lqr_design, disturbance=QUIET), duration=10.0
+        build_wing_closed_loop(design=lqr_design, disturbance=QUIET),
+        duration=10.0,
     )
-    ol = simulate(build_closed_loop(disturbance=QUIET), duration=10.0)
+    ol = simulate(build_wing_closed_loop(disturbance=QUIET), duration=10.0)
     np.testing.assert_allclose(cl.q[0], 0.1, rtol=0, atol=1e-15)
     np.testing.assert_allclose(cl.t[1] - cl.t[0], 0.02, rtol=1e-12)
     # No disturbance: w is exactly zero.
@@ -107,8 +116,10 @@ def test_initial_condition_response_decays_and_open_loop_does_not(
 def test_closed_loop_beats_open_loop_under_paper_disturbance(lqr_design):
     # Same seed for both; the RMS joint angle over a 5 s run (measured:
     # 0.044 closed, 0.070 open) and the RMS rate (0.095 vs 0.24).
-    cl = simulate(build_closed_loop(design=lqr_design), duration=5.0, seed=0)
-    ol = simulate(build_closed_loop(), duration=5.0, seed=0)
+    cl = simulate(
+        build_wing_closed_loop(design=lqr_design), duration=5.0, seed=0
+    )
+    ol = simulate(build_wing_closed_loop(), duration=5.0, seed=0)
     np.testing.assert_array_equal(cl.w, ol.w)
     m_cl, m_ol = metrics(cl), metrics(ol)
     assert m_cl["rms_q"] < 0.8 * m_ol["rms_q"]
@@ -119,7 +130,7 @@ def test_closed_loop_beats_open_loop_under_paper_disturbance(lqr_design):
 
 
 def test_pruned_actuators_are_exactly_zero(lqr_design):
-    loop = build_closed_loop(design=lqr_design)
+    loop = build_wing_closed_loop(design=lqr_design)
     tr = simulate(loop, duration=3.0, seed=2)
     assert tr.actuators == ACTIVE
     assert np.all(tr.u[:, PRUNED] == 0.0)
@@ -139,7 +150,7 @@ def test_controller_output_in_simulation_is_K_rho_x(lqr_design):
     K = lqr_design.K.copy()
     K[1:][:, ACTIVE, :] = 0.5 * rng.normal(size=(N, len(ACTIVE), NX))
     design = _GainDesign(K, lqr_design.model, ACTIVE)
-    tr = simulate(build_closed_loop(design=design), duration=2.0, seed=1)
+    tr = simulate(build_wing_closed_loop(design=design), duration=2.0, seed=1)
     lo, hi = design.model.rho_lower, design.model.rho_upper
     x = np.hstack([tr.q, tr.v])
     rho = np.clip(tr.q**2, lo, hi)
@@ -150,7 +161,7 @@ def test_controller_output_in_simulation_is_K_rho_x(lqr_design):
 
 
 def test_same_seed_same_run_different_seed_different_run(lqr_design):
-    loop = build_closed_loop(design=lqr_design)
+    loop = build_wing_closed_loop(design=lqr_design)
     a = simulate(loop, duration=2.0, seed=7)
     b = simulate(loop, duration=2.0, seed=7)
     c = simulate(loop, duration=2.0, seed=8)
@@ -160,7 +171,9 @@ def test_same_seed_same_run_different_seed_different_run(lqr_design):
     assert np.max(np.abs(a.w - c.w)) > 0.1
     assert np.max(np.abs(a.q - c.q)) > 1e-3
     # A fresh build with the same seed also repeats the run.
-    d = simulate(build_closed_loop(design=lqr_design), duration=2.0, seed=7)
+    d = simulate(
+        build_wing_closed_loop(design=lqr_design), duration=2.0, seed=7
+    )
     np.testing.assert_array_equal(a.q, d.q)
 
 
@@ -210,7 +223,7 @@ def test_disturbance_is_uniform_noise_held_plus_sine():
 
 def test_open_loop_logs_rho_and_excess_against_wing_box():
     # A large initial deflection leaves the quasi-LPV box rho <= 0.5**2.
-    loop = build_closed_loop(disturbance=QUIET)
+    loop = build_wing_closed_loop(disturbance=QUIET)
     x0 = np.zeros(NX)
     x0[0] = 0.7
     tr = simulate(loop, duration=1.0, initial_state=x0)
@@ -227,10 +240,8 @@ def test_open_loop_logs_rho_and_excess_against_wing_box():
 
 def test_constant_gain_design_runs(lqr_design):
     # An LTI design (gain_coefficients of shape (1, nu, nx), empty box).
-    from drake_sparse.wing import wing_lti_model
-
     design = _GainDesign(lqr_design.K[:1], wing_lti_model(), ACTIVE)
-    loop = build_closed_loop(design=design, disturbance=QUIET)
+    loop = build_wing_closed_loop(design=design, disturbance=QUIET)
     assert loop.controller.num_params == 0
     tr = simulate(loop, duration=1.0)
     # Monitoring still uses the quasi-LPV wing box.
@@ -246,7 +257,7 @@ def test_constant_gain_design_runs(lqr_design):
 def test_html_replay_is_self_contained_and_marks_actuators(
     lqr_design, meshcat, tmp_path
 ):
-    loop = build_closed_loop(design=lqr_design, meshcat=meshcat)
+    loop = build_wing_closed_loop(design=lqr_design, meshcat=meshcat)
     path = tmp_path / "replay.html"
     tr = simulate(loop, duration=1.0, seed=0, record=True, html_path=path)
     html = path.read_text()
@@ -332,7 +343,7 @@ def test_disturbance_config_yaml_and_validation():
         DisturbanceConfig(noise_period=0.0).validate()
     with pytest.raises(ValueError, match="initial_angles must have 1 or 5"):
         initial_condition(DisturbanceConfig(initial_angles=[0.1, 0.2]), N)
-    loop = build_closed_loop(disturbance=QUIET)
+    loop = build_wing_closed_loop(disturbance=QUIET)
     with pytest.raises(ValueError, match="initial_state must be 10"):
         simulate(loop, duration=1.0, initial_state=np.zeros(3))
     with pytest.raises(ValueError, match="duration"):
@@ -346,10 +357,7 @@ def test_real_sparse_design_on_lti_model():
     # H-infinity design on the LTI wing (gamma0 = 0.15, sqrt(gamma_UB) =
     # 14, the paper's values), then the nonlinear closed loop under the
     # paper's disturbance.
-    reweighting = pytest.importorskip("drake_sparse.reweighting")
-    from drake_sparse.wing import wing_lti_model
-
-    design = reweighting.design_sparse_actuators(
+    design = design_sparse_actuators(
         wing_lti_model(),
         norm="hinf",
         gamma0=0.15,
@@ -357,9 +365,55 @@ def test_real_sparse_design_on_lti_model():
         progress=lambda *args: None,
     )
     pruned = [i for i in range(N) if i not in design.actuators]
-    lin = linearize_closed_loop(design=design)
+    lin = linearize_wing_closed_loop(design=design)
     assert np.max(np.linalg.eigvals(lin.A()).real) < 0.0
-    cl = simulate(build_closed_loop(design=design), duration=5.0, seed=0)
-    ol = simulate(build_closed_loop(), duration=5.0, seed=0)
+    cl = simulate(build_wing_closed_loop(design=design), duration=5.0, seed=0)
+    ol = simulate(build_wing_closed_loop(), duration=5.0, seed=0)
     assert np.all(cl.u[:, pruned] == 0.0)
     assert metrics(cl)["rms_v"] < metrics(ol)["rms_v"]
+
+
+def _lqr_for(model, actuators):
+    """A stabilizing LQR gain stack for ``model`` on ``actuators``."""
+    A0, Bs = model.A[0], model.Bu[0][:, actuators]
+    n = A0.shape[0] // 2
+    Q = np.diag([100.0] * n + [1.0] * n)
+    P = scipy.linalg.solve_continuous_are(A0, Bs, Q, np.eye(len(actuators)))
+    K = np.zeros((1 + model.num_params, model.nu, model.nx))
+    K[0][actuators] = -Bs.T @ P
+    return _GainDesign(K, model, list(actuators))
+
+
+def test_design_for_another_plant_is_refused(lqr_design):
+    # A 2-bar design on the 5-bar wing: its gains do not fit the plant.
+    two = WingParams(num_bars=2)
+    two_bar = _lqr_for(wing_lpv_model(two), [0, 1])
+    with pytest.raises(ValueError, match=r"gains have shape \(3, 2, 4\)"):
+        build_wing_closed_loop(design=two_bar)
+    # The 2-bar design on a 15 kg 2-bar wing, and the 5-bar design on a
+    # 15 kg 5-bar wing: the shapes fit, but the mass matrix is 10 times the
+    # model's, so A's spring block and Bu, Bw are a tenth of the model's,
+    # far beyond MODEL_RTOL (1e-6 of the largest entry).
+    for params, design in (
+        (WingParams(num_bars=2, mass=15.0), two_bar),
+        (WingParams(mass=15.0), lqr_design),
+    ):
+        with pytest.raises(ValueError, match="does not match the plant: A"):
+            build_wing_closed_loop(wing_params=params, design=design)
+    # A damper the model does not have is refused too (A differs by the
+    # damping term -c M^-1 in the rate block).
+    with pytest.raises(ValueError, match="does not match the plant: A"):
+        build_wing_closed_loop(
+            wing_params=WingParams(damping=0.01), design=lqr_design
+        )
+    # On their own plants both pass: the wing's models are derived from
+    # the plant (measured mismatch: exactly 0), well inside the tolerance.
+    for params, design in ((two, two_bar), (WingParams(), lqr_design)):
+        worst = check_plant_model(
+            MakeWingPlant(params),
+            design.model,
+            scheduling=wing_scheduling,
+            **WING_PORTS,
+        )
+        assert 0.0 <= worst < 1e-2
+        build_wing_closed_loop(wing_params=params, design=design)
