@@ -56,6 +56,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg
 
+from drake_sparse.codec import decode, encode
 from drake_sparse.lpv import AffineLpvModel
 
 __all__ = [
@@ -67,6 +68,10 @@ __all__ = [
 ]
 
 NORMS = ("hinf", "h2")
+
+# Compatibility only: drake_sparse/study.py still imports certify._encode;
+# delete once it imports drake_sparse.codec.encode (the public codec).
+_encode = encode
 
 #: Default tolerances of :func:`certify_design` (see the module docstring).
 DEFAULT_TOLERANCES = {
@@ -294,37 +299,6 @@ def h2_norm(A, B, C, D=None):
 # ----------------------------------------------------------- certificate --
 
 
-def _encode(value):
-    """JSON-ready copy: non-finite floats become "inf", "-inf", "nan"."""
-    if isinstance(value, dict):
-        return {str(k): _encode(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_encode(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return _encode(value.tolist())
-    if isinstance(value, bool | np.bool_):
-        return bool(value)
-    if isinstance(value, int | np.integer):
-        return int(value)
-    if isinstance(value, float | np.floating):
-        v = float(value)
-        if math.isfinite(v):
-            return v
-        return "nan" if math.isnan(v) else ("inf" if v > 0 else "-inf")
-    return value
-
-
-def _decode(value):
-    """Inverse of :func:`_encode`."""
-    if isinstance(value, dict):
-        return {k: _decode(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [_decode(v) for v in value]
-    if value in ("inf", "-inf", "nan"):
-        return float(value)
-    return value
-
-
 @dataclass
 class Certificate:
     """The outcome of :func:`certify_design`.
@@ -384,7 +358,7 @@ class Certificate:
 
     def to_dict(self):
         """A JSON-ready dict (non-finite floats written as strings)."""
-        return _encode({
+        return encode({
             "passed": self.passed,
             "failures": list(self.failures),
             "margins": self.margins,
@@ -421,7 +395,7 @@ class Certificate:
             )
         if not isinstance(d["margins"], dict):
             raise ValueError("certificate key 'margins' must be a dict")
-        d = _decode(d)
+        d = decode(d)
         return cls(
             passed=d["passed"],
             failures=list(d["failures"]),

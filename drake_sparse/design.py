@@ -80,7 +80,8 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_sparse.certify import Certificate, _decode, _encode
+from drake_sparse.certify import Certificate
+from drake_sparse.codec import decode, encode
 from drake_sparse.lpv import AffineLpvModel
 
 __all__ = [
@@ -155,7 +156,7 @@ class ReweightIteration:
 
     def to_dict(self):
         """A JSON-ready dict."""
-        return _encode({
+        return encode({
             "iteration": self.iteration,
             "stage": self.stage,
             "weights": [float(a) for a in self.weights],
@@ -180,7 +181,7 @@ class ReweightIteration:
         ]
         if missing:
             raise DesignFileError(f"history entry is missing keys {missing}")
-        d = _decode(d)
+        d = decode(d)
         stage = d.get("stage", "reweight")
         if stage not in _STAGES:
             raise DesignFileError(
@@ -395,7 +396,7 @@ class SparseDesign:
             "version": DESIGN_VERSION,
             "norm": self.norm,
             "gamma0": self.gamma0,
-            "gamma_ub": _encode(self.gamma_ub),
+            "gamma_ub": encode(self.gamma_ub),
             "scheduled": self.scheduled,
             "actuators": list(self.actuators),
             "gammas": self.gammas.tolist(),
@@ -405,7 +406,7 @@ class SparseDesign:
             "gain_coefficients": self.gain_coefficients().tolist(),
             "model": self.model.to_dict(),
             "history": [h.to_dict() for h in self.history],
-            "solver_stats": _encode(self.solver_stats),
+            "solver_stats": encode(self.solver_stats),
             "certificate": (
                 None if self.certificate is None
                 else self.certificate.to_dict()
@@ -446,7 +447,7 @@ class SparseDesign:
                 f"key 'norm': must be one of {_NORMS}, got {d['norm']!r}"
             )
         for key in ("gamma0", "gamma_ub"):
-            v = _decode(d[key])
+            v = decode(d[key])
             finite = key == "gamma0"
             if isinstance(v, bool) or not isinstance(v, int | float) or not (
                 v > 0 and (math.isfinite(v) or not finite)
@@ -500,7 +501,7 @@ class SparseDesign:
             design = cls(
                 norm=d["norm"],
                 gamma0=d["gamma0"],
-                gamma_ub=_decode(d["gamma_ub"]),
+                gamma_ub=decode(d["gamma_ub"]),
                 actuators=act,
                 gammas=gammas,
                 X=X,
@@ -509,7 +510,7 @@ class SparseDesign:
                 model=model,
                 scheduled=d["scheduled"],
                 history=history,
-                solver_stats=_decode(stats),
+                solver_stats=decode(stats),
                 certificate=cert,
             )
         except DesignFileError:

@@ -215,3 +215,20 @@ def test_summary_reports_design_and_certificate(design):
     assert f"{g0:.6g}" in row and f"{math.sqrt(g0):.6g}" in row
     assert "min eig X" in text and "LMI gramian" in text
     assert "1 LMI solves" in text
+
+
+def test_codec_round_trip_and_strict_json():
+    from drake_sparse.codec import decode, encode
+
+    value = {"a": np.array([[1.5, np.inf], [-np.inf, np.nan]]),
+             "b": (np.int64(3), np.float32(0.25), np.bool_(True)),
+             "c": "text", 4: None}
+    text = json.dumps(encode(value), allow_nan=False)
+    back = decode(json.loads(text))
+    assert back["b"] == [3, 0.25, True] and back["c"] == "text"
+    assert back["4"] is None
+    a = np.array(back["a"])
+    assert a[0, 0] == 1.5 and a[0, 1] == math.inf and a[1, 0] == -math.inf
+    assert math.isnan(a[1, 1])
+    # Only the three exact strings are numbers; others stay strings.
+    assert decode(["Inf", "infinity", "nan"])[:2] == ["Inf", "infinity"]
