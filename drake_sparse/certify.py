@@ -47,22 +47,44 @@ Tolerances (all relative, defaults in :data:`DEFAULT_TOLERANCES`):
 - ``stability_rtol = 1e-9``: the closed loop passes when
   ``max Re(eig(Acl)) < -1e-9 ||Acl||_2`` (an undamped mode left alone can
   come out of ``eigvals`` with real part -1e-17).
-- ``X > 0`` is checked strictly (``min eig(X) > 0``).
+- ``X > 0`` is checked strictly (``min eig(X) > 0``), and so are
+  ``gamma_i > 0`` for active actuators and exact zeros in pruned rows.
+
+Strict or within tolerance: every check is recorded in
+``Certificate.checks`` with its value, the theorem's relation and threshold
+(``lambda_max(L) < 0``, ``||G|| < gamma0``, ...) and the tolerance above;
+``strict`` says whether the relation held exactly at every point, so a
+design whose LMIs reach ``lambda_max = +1e-9 * scale`` is reported as
+passed *within tolerance*, not as strictly feasible. The solver's status for
+the solve a design came from is recorded (``solver_status``), never used.
+
+Which LMIs are evaluated at each frozen rho is chosen in one place,
+``_POINT_LMIS`` (one function per formulation, see the end of the module).
 """
 
 import math
-from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.linalg
 
-from drake_sparse.codec import decode, encode
+from drake_sparse.certificate import (
+    FULL_ACCURACY_STATUSES,
+    Certificate,
+    check_record,
+    design_fingerprints,
+    is_full_accuracy_status,
+)
+from drake_sparse.codec import encode
 from drake_sparse.lpv import AffineLpvModel
+from drake_sparse.norms import h2_norm, hinf_norm
 
 __all__ = [
     "Certificate",
     "DEFAULT_TOLERANCES",
+    "FULL_ACCURACY_STATUSES",
     "certify_design",
+    "check_record",
+    "design_fingerprints",
+    "is_full_accuracy_status",
     "h2_norm",
     "hinf_norm",
 ]
@@ -81,331 +103,6 @@ DEFAULT_TOLERANCES = {
     "symmetry_rtol": 1e-9,
     "stability_rtol": 1e-9,
 }
-
-
-# ----------------------------------------------------------------- norms --
-
-
-def _state_space(A, B, C, D):
-    """Validates (A, B, C, D) and returns float arrays (D zero if None)."""
-    A = np.asarray(A, dtype=float)
-    B = np.asarray(B, dtype=float)
-    C = np.asarray(C, dtype=float)
-    if A.ndim != 2 or A.shape[0] != A.shape[1]:
-        raise ValueError(f"A must be a square matrix, got shape {A.shape}")
-    n = A.shape[0]
-    if B.ndim != 2 or B.shape[0] != n:
-        raise ValueError(
-            f"B must have shape ({n}, m) to match A, got {B.shape}"
-        )
-    if C.ndim != 2 or C.shape[1] != n:
-        raise ValueError(
-            f"C must have shape (p, {n}) to match A, got {C.shape}"
-        )
-    if D is None:
-        D = np.zeros((C.shape[0], B.shape[1]))
-    D = np.asarray(D, dtype=float)
-    if D.shape != (C.shape[0], B.shape[1]):
-        raise ValueError(
-            f"D must have shape {(C.shape[0], B.shape[1])} to match C and "
-            f"B, got {D.shape}"
-        )
-    for name, M in (("A", A), ("B", B), ("C", C), ("D", D)):
-        if not np.all(np.isfinite(M)):
-            raise ValueError(f"{name} has non-finite entries")
-    return A, B, C, D
-
-
-def _is_hurwitz(A):
-    return A.shape[0] == 0 or np.max(np.linalg.eigvals(A).real) < 0.0
-
-
-def _sigma_max(A, B, C, D, omega):
-    """Largest singular value of G(j omega) = C (j omega I - A)^-1 B + D."""
-    n = A.shape[0]
-    if n == 0:
-        G = D
-    else:
-        G = C @ np.linalg.solve(1j * omega * np.eye(n) - A, B) + D
-    if G.size == 0:
-        return 0.0
-    return float(np.linalg.norm(G, 2))
-
-
-def _is_zero_system(A, B, C, D):
-    """True when G(s) is identically zero (all Markov parameters vanish)."""
-    if np.any(D):
-        return False
-    M = B
-    for _ in range(A.shape[0]):
-        if np.any(C @ M):
-            return False
-        M = A @ M
-    return True
-
-
-def hinf_norm(A, B, C, D=None, *, rtol=1e-6):
-    """H-infinity norm of ``G(s) = C (sI - A)^-1 B + D``.
-
-    Bisection on gamma with the Hamiltonian test of Boyd, Balakrishnan and
-    Kabamba (1989): for ``gamma > sigma_max(D)``, ``gamma`` is above the norm
-    iff the Hamiltonian
-
-    ``[[A + B R^-1 D^T C, B R^-1 B^T], [-C^T (I + D R^-1 D^T) C,
-    -(A + B R^-1 D^T C)^T]]``, ``R = gamma^2 I - D^T D``,
-
-    has no eigenvalue on the imaginary axis. Lower bounds are never taken
-    from the test alone: each candidate frequency (imaginary part of a
-    near-axis eigenvalue, and the midpoints between consecutive ones, as in
-    Boyd and Balakrishnan's quadratically convergent step) is checked by
-    evaluating ``sigma_max(G(j omega))``, so the lower bound is always an
-    attained value.
-
-    Parameters
-    ----------
-    A, B, C : array_like
-        Shapes ``(n, n)``, ``(n, m)``, ``(p, n)``.
-    D : array_like, shape (p, m), optional
-        Zero when omitted.
-    rtol : float, optional
-        Relative accuracy: the returned value ``hi`` and the attained lower
-        bound ``lo`` satisfy ``lo <= ||G|| <= hi`` and
-        ``hi - lo <= rtol * hi``.
-
-    Returns
-    -------
-    float
-        The upper bound ``hi`` (conservative for certification); ``inf``
-        when ``A`` is not Hurwitz (internal stability is required); ``0``
-        when ``G`` is identically zero.
-
-    Raises
-    ------
-    ValueError
-        For mismatched shapes, non-finite entries, or ``rtol`` not in
-        ``(0, 1)``.
-
-    Examples
-    --------
-    >>> round(hinf_norm([[-2.0]], [[1.0]], [[1.0]]), 6)  # 1/(s+2)
-    0.5
-    """
-    A, B, C, D = _state_space(A, B, C, D)
-    if not (0.0 < rtol < 1.0):
-        raise ValueError(f"rtol must be in (0, 1), got {rtol}")
-    if not _is_hurwitz(A):
-        return math.inf
-    if B.shape[1] == 0 or C.shape[0] == 0 or _is_zero_system(A, B, C, D):
-        return 0.0
-    n = A.shape[0]
-    sigma = lambda w: _sigma_max(A, B, C, D, w)  # noqa: E731
-    lo = float(np.linalg.norm(D, 2)) if D.size else 0.0
-    if n:
-        # Starting frequencies: zero, the modes' frequencies and magnitudes,
-        # and a log grid over their range (so that lo > 0 for G != 0).
-        lam = np.linalg.eigvals(A)
-        mags = np.abs(lam)
-        w0 = [0.0, *np.abs(lam.imag), *mags]
-        span = mags[mags > 0]
-        if span.size:
-            w0 += list(np.logspace(np.log10(span.min()) - 2,
-                                   np.log10(span.max()) + 2, 25))
-        lo = max(lo, *(sigma(w) for w in w0))
-    if n == 0:
-        return lo
-    DtD = D.T @ D
-    Im = np.eye(B.shape[1])
-    Ip = np.eye(C.shape[0])
-
-    def below_norm(gamma):
-        """(True, lower bound) if gamma < ||G|| is proved, else (False, _)."""
-        R = gamma**2 * Im - DtD
-        Rinv_Dt_C = np.linalg.solve(R, D.T @ C)
-        Rinv_Bt = np.linalg.solve(R, B.T)
-        F = A + B @ Rinv_Dt_C
-        H = np.block([
-            [F, B @ Rinv_Bt],
-            [-C.T @ (Ip + D @ np.linalg.solve(R, D.T)) @ C, -F.T],
-        ])
-        eig = np.linalg.eigvals(H)
-        scale = max(np.linalg.norm(H, 1), np.finfo(float).tiny)
-        # Generous detection is safe: a candidate only counts once
-        # sigma_max(G(j omega)) >= gamma is verified at its frequency.
-        near = eig[np.abs(eig.real) <= 1e-6 * scale]
-        freqs = np.unique(np.abs(near.imag))
-        if freqs.size == 0:
-            return False, lo
-        cands = list(freqs)
-        cands += list(0.5 * (freqs[1:] + freqs[:-1]))
-        best = max(sigma(w) for w in cands)
-        return best >= gamma, best
-
-    hi = 2.0 * lo
-    while True:
-        is_below, best = below_norm(hi)
-        if not is_below:
-            break
-        lo = max(lo, best)
-        hi = 2.0 * max(hi, lo)
-    while hi - lo > rtol * hi:
-        gamma = math.sqrt(lo * hi)
-        is_below, best = below_norm(gamma)
-        if is_below:
-            lo = max(lo, best)
-        else:
-            hi = gamma
-    # lo is an attained value: never report less.
-    return float(max(hi, lo))
-
-
-def h2_norm(A, B, C, D=None):
-    """H2 norm of ``G(s) = C (sI - A)^-1 B + D``.
-
-    ``||G||_2^2 = tr(C P C^T)`` with the controllability Gramian ``P``,
-    ``A P + P A^T + B B^T = 0`` (solved by
-    ``scipy.linalg.solve_continuous_lyapunov``).
-
-    Parameters
-    ----------
-    A, B, C : array_like
-        Shapes ``(n, n)``, ``(n, m)``, ``(p, n)``.
-    D : array_like, shape (p, m), optional
-        Zero when omitted.
-
-    Returns
-    -------
-    float
-        ``inf`` when ``A`` is not Hurwitz or ``D`` is not exactly zero.
-
-    Raises
-    ------
-    ValueError
-        For mismatched shapes or non-finite entries.
-
-    Examples
-    --------
-    >>> round(h2_norm([[-2.0]], [[1.0]], [[1.0]]) ** 2, 6)  # 1/(2 a)
-    0.25
-    """
-    A, B, C, D = _state_space(A, B, C, D)
-    if np.any(D) or not _is_hurwitz(A):
-        return math.inf
-    if A.shape[0] == 0:
-        return 0.0
-    P = scipy.linalg.solve_continuous_lyapunov(A, -B @ B.T)
-    return float(math.sqrt(max(0.0, float(np.trace(C @ P @ C.T)))))
-
-
-# ----------------------------------------------------------- certificate --
-
-
-@dataclass
-class Certificate:
-    """The outcome of :func:`certify_design`.
-
-    Attributes
-    ----------
-    passed : bool
-        True when every check passed.
-    failures : list of str
-        One human-readable line per failed check (empty when passed).
-    margins : dict
-        Measured margins (JSON-ready except for non-finite floats):
-
-        - ``lmi_max_eigenvalue``: ``{family: float}``, the largest
-          eigenvalue of each LMI family, worst over the vertices. Families:
-          ``bounded_real`` (Theorem 1's first LMI) or ``h2_output``
-          (Theorem 2's ``[[-Z, Cz X + Du W], [*, -X]]``), ``gramian``
-          (``He(A X + Bu W) + Bw Bw^T``), ``actuator`` (the blocks
-          ``[[-gamma_i, row_i(W)], [*, -X]]`` of the active actuators) and,
-          for H2, ``trace`` (``tr(Z) - gamma0^2``).
-        - ``lmi_max_eigenvalue_samples``: the same at the interior samples.
-        - ``lmi_relative_max_eigenvalue``: ``{family: float}``, the worst
-          ``lambda_max(L) / scale`` over all points (what ``lmi_rtol`` is
-          applied to; the scales are in the module docstring).
-        - ``lmi_actuator_max_eigenvalue``: list (nu), per actuator, worst
-          over all points (None for pruned actuators).
-        - ``min_eig_X``, ``max_eig_X``.
-        - ``max_closed_loop_real_part``: over all points.
-        - ``performance_norm``: the worst closed-loop norm of ``w -> z``
-          (H-infinity or H2, as the design), ``performance_ratio`` = that /
-          gamma0, ``worst_performance_rho``: where.
-        - ``actuator_h2_norm``: list (nu), worst ``||G_{w->u_i}||_H2``;
-          ``actuator_h2_ratio``: that / ``sqrt(gamma_i)`` (None for pruned).
-        - ``max_gamma_over_ub``: ``max(gamma_i) / gamma_ub`` (None when no
-          gamma_ub was given).
-        - ``num_vertices``, ``num_samples``, ``num_points``.
-    norm : str
-        ``"hinf"`` or ``"h2"``.
-    gamma0 : float
-        The performance bound checked.
-    actuators : list of int
-        The active (0-based) actuators checked.
-    tolerances : dict
-        The tolerances used (see the module docstring).
-    notes : list of str
-        Remarks that are not failures (e.g. LMIs not affine in rho).
-    """
-
-    passed: bool
-    failures: list[str]
-    margins: dict
-    norm: str = ""
-    gamma0: float = math.nan
-    actuators: list[int] = field(default_factory=list)
-    tolerances: dict = field(default_factory=dict)
-    notes: list[str] = field(default_factory=list)
-
-    def to_dict(self):
-        """A JSON-ready dict (non-finite floats written as strings)."""
-        return encode({
-            "passed": self.passed,
-            "failures": list(self.failures),
-            "margins": self.margins,
-            "norm": self.norm,
-            "gamma0": self.gamma0,
-            "actuators": list(self.actuators),
-            "tolerances": self.tolerances,
-            "notes": list(self.notes),
-        })
-
-    @classmethod
-    def from_dict(cls, d):
-        """Inverse of :meth:`to_dict`.
-
-        Raises
-        ------
-        ValueError
-            Naming the missing or malformed key.
-        """
-        if not isinstance(d, dict):
-            raise ValueError(
-                f"certificate must be a dict, got {type(d).__name__}"
-            )
-        for key in ("passed", "failures", "margins"):
-            if key not in d:
-                raise ValueError(f"certificate is missing the key {key!r}")
-        if not isinstance(d["passed"], bool):
-            raise ValueError("certificate key 'passed' must be a bool")
-        if not isinstance(d["failures"], list) or not all(
-            isinstance(s, str) for s in d["failures"]
-        ):
-            raise ValueError(
-                "certificate key 'failures' must be a list of strings"
-            )
-        if not isinstance(d["margins"], dict):
-            raise ValueError("certificate key 'margins' must be a dict")
-        d = decode(d)
-        return cls(
-            passed=d["passed"],
-            failures=list(d["failures"]),
-            margins=dict(d["margins"]),
-            norm=str(d.get("norm", "")),
-            gamma0=float(d.get("gamma0", math.nan)),
-            actuators=[int(i) for i in d.get("actuators", [])],
-            tolerances=dict(d.get("tolerances", {})),
-            notes=list(d.get("notes", [])),
-        )
 
 
 def _max_eig(L):
@@ -465,6 +162,7 @@ def certify_design(
     seed=0,
     gamma_ub=None,
     tolerances=None,
+    solver_status=None,
 ):
     """Checks a design against Theorem 1/2 without using the LMI solver.
 
@@ -497,11 +195,17 @@ def certify_design(
         ``norm_rtol``).
     tolerances : dict, optional
         Overrides of :data:`DEFAULT_TOLERANCES`.
+    solver_status : str, optional
+        The status the solver reported for the solve the design came from;
+        recorded in the certificate (and noted when it is not in
+        :data:`FULL_ACCURACY_STATUSES`), never used by the checks.
 
     Returns
     -------
     Certificate
-        ``passed`` is False when any check fails; ``failures`` says which.
+        ``passed`` is False when any check fails; ``failures`` says which;
+        ``checks`` says, for every check, its value, threshold and
+        tolerance and whether it held strictly or only within tolerance.
 
     Raises
     ------
@@ -555,34 +259,54 @@ def certify_design(
                 f"gamma_ub must be positive and finite, got {gamma_ub}"
             )
 
-    failures, notes = [], []
-    lmi_ok = lambda lam, scale: lam <= tol["lmi_rtol"] * scale  # noqa: E731
-    norm_ok = lambda v, b: v <= b * (1.0 + tol["norm_rtol"])  # noqa: E731
+    failures, notes, checks = [], [], []
+    rel_lmi, rel_norm = tol["lmi_rtol"], tol["norm_rtol"]
+    fingerprints = design_fingerprints(model, X=X, W=W, gammas=gammas, Z=Z)
+    if solver_status is not None:
+        solver_status = str(solver_status)
+        if not is_full_accuracy_status(solver_status):
+            notes.append(
+                f"the solve this design came from reported "
+                f"{solver_status!r}, not full accuracy "
+                f"({', '.join(FULL_ACCURACY_STATUSES)}); the checks below "
+                "do not use the solver and decide alone"
+            )
+
+    def certificate(margins):
+        return Certificate(
+            passed=not failures, failures=failures, margins=margins,
+            norm=norm, gamma0=gamma0, actuators=act, tolerances=tol,
+            notes=notes, checks=checks, solver_status=solver_status,
+            fingerprints=fingerprints, seed=int(seed), gamma_ub=gamma_ub,
+        )
 
     # X > 0, symmetric.
     asym = float(np.max(np.abs(X - X.T))) if nx else 0.0
-    if asym > tol["symmetry_rtol"] * max(float(np.max(np.abs(X))), 1e-300):
+    x_scale = float(np.max(np.abs(X))) if nx else 0.0
+    checks.append(check_record(
+        "X symmetric: max |X - X^T|", asym, "==", 0.0,
+        tol["symmetry_rtol"] * x_scale,
+    ))
+    if not checks[-1]["passed"]:
         failures.append(f"X is not symmetric (max |X - X^T| = {asym:.3e})")
     X = 0.5 * (X + X.T)
     eig_X = np.linalg.eigvalsh(X)
     min_eig_X, max_eig_X = float(eig_X[0]), float(eig_X[-1])
+    checks.append(check_record("X > 0: min eig X", min_eig_X, ">", 0.0, 0.0))
     if not min_eig_X > 0.0:
         failures.append(
             f"X is not positive definite (min eigenvalue {min_eig_X:.3e})"
         )
         # K = W X^-1 is meaningless; report what we have.
-        return Certificate(
-            passed=False,
-            failures=failures,
-            margins={"min_eig_X": min_eig_X, "max_eig_X": max_eig_X},
-            norm=norm,
-            gamma0=gamma0,
-            actuators=act,
-            tolerances=tol,
-            notes=notes,
-        )
+        return certificate({"min_eig_X": min_eig_X, "max_eig_X": max_eig_X})
 
     # Pruned actuators: their rows of W (and so of K) must be exactly zero.
+    if pruned:
+        worst_w = float(np.max(np.abs(W[:, pruned, :])))
+        checks.append(check_record(
+            f"pruned rows of W exactly 0 (actuators {pruned})", worst_w,
+            "==", 0.0, 0.0,
+        ))
     for i in pruned:
         if np.any(W[:, i, :]):
             failures.append(
@@ -591,10 +315,19 @@ def certify_design(
             )
     if gamma_ub is not None and act:
         worst = max(gammas[i] for i in act)
-        if not norm_ok(worst, gamma_ub):
+        checks.append(check_record(
+            "max gamma_i <= gamma_ub", worst, "<=", gamma_ub,
+            rel_norm * gamma_ub,
+        ))
+        if not checks[-1]["passed"]:
             failures.append(
                 f"gamma_i = {worst:.6g} exceeds gamma_ub = {gamma_ub:.6g}"
             )
+    if act:
+        checks.append(check_record(
+            "min gamma_i > 0 (active actuators)",
+            min(gammas[i] for i in act), ">", 0.0, 0.0,
+        ))
     for i in act:
         if not gammas[i] > 0:
             failures.append(
@@ -621,62 +354,47 @@ def certify_design(
         np.zeros((0, p))
     )
     points = np.vstack([vertices, samples])
+    num_points = points.shape[0]
     num_vertices = vertices.shape[0]
     X_inv = np.linalg.inv(X)
-    perf_family = "bounded_real" if norm == "hinf" else "h2_output"
+    lmis_at = _POINT_LMIS[norm]
+    perf_family = _PERF_FAMILY[norm]
     families = [perf_family, "gramian", "actuator"]
     lmi_v = dict.fromkeys(families, -math.inf)
     lmi_s = dict.fromkeys(families, -math.inf)
     lmi_rel = dict.fromkeys(families, -math.inf)
     lmi_act = [None] * nu
-    first_lmi_failure = {}
+    # Per check key ("gramian", "actuator 3", ...): the worst point
+    # (relative eigenvalue, eigenvalue, scale, point index) and how many
+    # points were not strictly negative.
+    lmi_worst, lmi_not_strict = {}, {}
     max_re = -math.inf
-    perf_worst, perf_rho = -math.inf, None
+    stab_worst = (-math.inf, -math.inf, 0.0, None)  # (re/||Acl||, re, ..)
+    stab_not_strict = 0
+    perf_worst, perf_rho, perf_k = -math.inf, None, None
     act_h2 = [0.0 if i in pruned else -math.inf for i in range(nu)]
-    unstable_at = None
-    perf_fail_at = None
-    act_fail = {}
+    act_k = {}
+    perf_not_strict, act_not_strict = 0, dict.fromkeys(act, 0)
 
     def record(family, k, lam, scale, i=None):
-        is_vertex = k < num_vertices
-        bucket = lmi_v if is_vertex else lmi_s
+        bucket = lmi_v if k < num_vertices else lmi_s
         bucket[family] = max(bucket[family], lam)
-        lmi_rel[family] = max(lmi_rel[family], lam / scale)
+        rel = lam / scale if scale > 0 else (math.inf if lam > 0 else lam)
+        lmi_rel[family] = max(lmi_rel[family], rel)
         if i is not None:
             lmi_act[i] = lam if lmi_act[i] is None else max(lmi_act[i], lam)
-        if not lmi_ok(lam, scale):
-            key = family if i is None else f"{family} {i}"
-            first_lmi_failure.setdefault(key, (k, lam, scale))
+        key = family if i is None else f"{family} {i}"
+        if key not in lmi_worst or rel > lmi_worst[key][0]:
+            lmi_worst[key] = (rel, lam, scale, k)
+        lmi_not_strict[key] = lmi_not_strict.get(key, 0) + (not lam < 0)
 
     for k, rho in enumerate(points):
         m = model.evaluate(rho)
         Wr = _w_at(W, rho)
-        # Theorem 1/2 in the paper's variables, He(M) = M + M^T.
-        M = m.A @ X + m.Bu @ Wr
-        He = M + M.T
-        CX = m.Cz @ X + m.Du @ Wr
-        if norm == "hinf":
-            nw = m.Bw.shape[1]
-            L = np.block([
-                [He, m.Bw, CX.T],
-                [m.Bw.T, -gamma0 * np.eye(nw), m.Dw.T],
-                [CX, m.Dw, -gamma0 * np.eye(nz)],
-            ])
-        else:
-            L = np.block([[-Z, CX], [CX.T, -X]])
-        # Scales for the relative tolerance: the size of the terms that
-        # cancel (the Gramian bound can be tight, with L itself near 0).
-        lam, scale = _max_eig(L)
-        record(perf_family, k, lam, max(scale, _norm2(He)))
-        BBt = m.Bw @ m.Bw.T
-        lam, _ = _max_eig(He + BBt)
-        record("gramian", k, lam, _norm2(He) + _norm2(BBt))
-        for i in act:
-            Li = np.block([
-                [np.array([[-gammas[i]]]), Wr[i:i + 1, :]],
-                [Wr[i:i + 1, :].T, -X],
-            ])
-            record("actuator", k, *_max_eig(Li), i=i)
+        for family, i, lam, scale in lmis_at(
+            m, X=X, Wr=Wr, gamma0=gamma0, gammas=gammas, Z=Z, actuators=act
+        ):
+            record(family, k, lam, scale, i)
 
         # Closed loop at the frozen rho.
         K = Wr @ X_inv
@@ -686,9 +404,12 @@ def certify_design(
         max_re = max(max_re, re)
         # A marginal mode can come out at -1e-17: ask for a decay rate
         # that rounding cannot produce.
-        stable = re < -tol["stability_rtol"] * _norm2(Acl)
-        if not stable and unstable_at is None:
-            unstable_at = (k, re)
+        acl_norm = _norm2(Acl)
+        stable = re < -tol["stability_rtol"] * acl_norm
+        stab_not_strict += not stable
+        rel_re = re / acl_norm if acl_norm > 0 else re
+        if rel_re > stab_worst[0]:
+            stab_worst = (rel_re, re, acl_norm, k)
         if not stable:
             perf = math.inf  # both norms need internal stability
         elif norm == "hinf":
@@ -696,57 +417,94 @@ def certify_design(
         else:
             perf = h2_norm(Acl, Bw, Ccl, Dw)
         if perf > perf_worst:
-            perf_worst, perf_rho = perf, rho
-        if not norm_ok(perf, gamma0) and perf_fail_at is None:
-            perf_fail_at = (k, perf)
+            perf_worst, perf_rho, perf_k = perf, rho, k
+        perf_not_strict += not perf < gamma0
         for i in act:
             v = h2_norm(Acl, Bw, K[i:i + 1, :]) if stable else math.inf
-            act_h2[i] = max(act_h2[i], v)
-            if not norm_ok(v, math.sqrt(max(gammas[i], 0.0))):
-                act_fail.setdefault(i, (k, v))
-
-    if norm == "h2":
-        # tr(Z) < gamma0^2 (Theorem 2); Z is constant, so one check.
-        tr = float(np.trace(Z)) - gamma0**2
-        lmi_v["trace"] = tr
-        lmi_rel["trace"] = tr / gamma0**2
-        if not tr < tol["lmi_rtol"] * gamma0**2:
-            first_lmi_failure["trace"] = (None, tr, gamma0**2)
-        asym_z = float(np.max(np.abs(Z - Z.T)))
-        if asym_z > tol["symmetry_rtol"] * max(np.max(np.abs(Z)), 1e-300):
-            failures.append(
-                f"Z is not symmetric (max |Z - Z^T| = {asym_z:.3e})"
-            )
+            if v > act_h2[i]:
+                act_h2[i], act_k[i] = v, k
+            act_not_strict[i] += not v < math.sqrt(max(gammas[i], 0.0))
 
     def where(k):
         if k is None:
-            return ""
+            return None
         kind = "vertex" if k < num_vertices else "sample"
-        return f" at {kind} rho = {np.round(points[k], 6).tolist()}"
+        return f"{kind} rho = {np.round(points[k], 6).tolist()}"
 
-    for key, (k, lam, scale) in first_lmi_failure.items():
+    def at(k):
+        w = where(k)
+        return "" if w is None else f" at {w}"
+
+    lmi_failures = []
+    for key, (_, lam, scale, k) in lmi_worst.items():
+        checks.append(check_record(
+            f"LMI {key}: max eigenvalue", lam, "<", 0.0, rel_lmi * scale,
+            where=where(k), num_points=num_points,
+            num_not_strict=lmi_not_strict[key],
+        ))
+        if not checks[-1]["passed"]:
+            lmi_failures.append(
+                f"LMI '{key}' violated{at(k)}: largest eigenvalue "
+                f"{lam:.3e} > {rel_lmi:.0e} * {scale:.3e}"
+            )
+    if norm == "h2":
+        # tr(Z) < gamma0^2 (Theorem 2); Z is constant, so one check.
+        tr = float(np.trace(Z))
+        lmi_v["trace"] = tr - gamma0**2
+        lmi_rel["trace"] = (tr - gamma0**2) / gamma0**2
+        checks.append(check_record(
+            "trace(Z) < gamma0^2", tr, "<", gamma0**2, rel_lmi * gamma0**2,
+        ))
+        if not checks[-1]["passed"]:
+            lmi_failures.append(
+                f"LMI 'trace' violated: largest eigenvalue "
+                f"{tr - gamma0**2:.3e} > {rel_lmi:.0e} * {gamma0**2:.3e}"
+            )
+        asym_z = float(np.max(np.abs(Z - Z.T)))
+        checks.append(check_record(
+            "Z symmetric: max |Z - Z^T|", asym_z, "==", 0.0,
+            tol["symmetry_rtol"] * float(np.max(np.abs(Z))),
+        ))
+        if not checks[-1]["passed"]:
+            failures.append(
+                f"Z is not symmetric (max |Z - Z^T| = {asym_z:.3e})"
+            )
+    failures.extend(lmi_failures)
+
+    _, re, acl_norm, k = stab_worst
+    checks.append(check_record(
+        "closed loop Hurwitz: max Re eig(A + Bu K)", re, "<",
+        -tol["stability_rtol"] * acl_norm, 0.0, where=where(k),
+        num_points=num_points, num_not_strict=stab_not_strict,
+    ))
+    if not checks[-1]["passed"]:
         failures.append(
-            f"LMI '{key}' violated{where(k)}: largest eigenvalue "
-            f"{lam:.3e} > {tol['lmi_rtol']:.0e} * {scale:.3e}"
-        )
-    if unstable_at is not None:
-        k, re = unstable_at
-        failures.append(
-            f"closed loop not Hurwitz{where(k)}: max real part {re:.3e} "
+            f"closed loop not Hurwitz{at(k)}: max real part {re:.3e} "
             f"(required < -{tol['stability_rtol']:.0e} ||Acl||)"
         )
-    if perf_fail_at is not None:
-        k, v = perf_fail_at
-        label = "H-infinity" if norm == "hinf" else "H2"
+    label = "H-infinity" if norm == "hinf" else "H2"
+    checks.append(check_record(
+        f"{label} norm w -> z < gamma0", perf_worst, "<", gamma0,
+        rel_norm * gamma0, where=where(perf_k), num_points=num_points,
+        num_not_strict=perf_not_strict,
+    ))
+    if not checks[-1]["passed"]:
         failures.append(
-            f"closed-loop {label} norm of w -> z is {v:.6g} > gamma0 = "
-            f"{gamma0:.6g}{where(k)}"
+            f"closed-loop {label} norm of w -> z is {perf_worst:.6g} > "
+            f"gamma0 = {gamma0:.6g}{at(perf_k)}"
         )
-    for i, (k, v) in sorted(act_fail.items()):
-        failures.append(
-            f"H2 norm of w -> u_{i} is {v:.6g} > sqrt(gamma_{i}) = "
-            f"{math.sqrt(max(gammas[i], 0.0)):.6g}{where(k)}"
-        )
+    for i in act:
+        bound = math.sqrt(max(gammas[i], 0.0))
+        checks.append(check_record(
+            f"H2 norm w -> u_{i} < sqrt(gamma_{i})", act_h2[i], "<", bound,
+            rel_norm * bound, where=where(act_k.get(i)),
+            num_points=num_points, num_not_strict=act_not_strict[i],
+        ))
+        if not checks[-1]["passed"]:
+            failures.append(
+                f"H2 norm of w -> u_{i} is {act_h2[i]:.6g} > sqrt(gamma_{i})"
+                f" = {bound:.6g}{at(act_k.get(i))}"
+            )
 
     for bucket in (lmi_v, lmi_s, lmi_rel):
         if not act:
@@ -778,15 +536,59 @@ def certify_design(
         ),
         "num_vertices": int(num_vertices),
         "num_samples": int(samples.shape[0]),
-        "num_points": int(points.shape[0]),
+        "num_points": int(num_points),
     }
-    return Certificate(
-        passed=not failures,
-        failures=failures,
-        margins=margins,
-        norm=norm,
-        gamma0=gamma0,
-        actuators=act,
-        tolerances=tol,
-        notes=notes,
-    )
+    return certificate(margins)
+
+
+# ------------------------------------------------ LMIs at one frozen rho --
+#
+# Which LMIs are checked at each point is chosen here, per norm: a new
+# formulation (e.g. a multiplier one) adds a function with the same
+# signature to _POINT_LMIS (and its performance family to _PERF_FAMILY).
+# Each yields (family, actuator index or None, largest eigenvalue, scale);
+# the LMI passes when eigenvalue <= lmi_rtol * scale.
+
+
+def _common_lmis(m, X, Wr, gammas, actuators, He):
+    """The Gramian bound and the per-actuator blocks (Theorems 1 and 2)."""
+    BBt = m.Bw @ m.Bw.T
+    lam, _ = _max_eig(He + BBt)
+    yield "gramian", None, lam, _norm2(He) + _norm2(BBt)
+    for i in actuators:
+        Li = np.block([
+            [np.array([[-gammas[i]]]), Wr[i:i + 1, :]],
+            [Wr[i:i + 1, :].T, -X],
+        ])
+        yield ("actuator", i, *_max_eig(Li))
+
+
+def _theorem1_lmis(m, *, X, Wr, gamma0, gammas, Z, actuators):
+    """Theorem 1 (H-infinity), full form, He(M) = M + M^T."""
+    M = m.A @ X + m.Bu @ Wr
+    He = M + M.T
+    CX = m.Cz @ X + m.Du @ Wr
+    nw, nz = m.Bw.shape[1], m.Cz.shape[0]
+    L = np.block([
+        [He, m.Bw, CX.T],
+        [m.Bw.T, -gamma0 * np.eye(nw), m.Dw.T],
+        [CX, m.Dw, -gamma0 * np.eye(nz)],
+    ])
+    # Scale: the size of the terms that cancel (the LMI can be tight).
+    lam, scale = _max_eig(L)
+    yield "bounded_real", None, lam, max(scale, _norm2(He))
+    yield from _common_lmis(m, X, Wr, gammas, actuators, He)
+
+
+def _theorem2_lmis(m, *, X, Wr, gamma0, gammas, Z, actuators):
+    """Theorem 2 (H2): [[-Z, Cz X + Du W], [*, -X]] < 0 and the rest."""
+    M = m.A @ X + m.Bu @ Wr
+    He = M + M.T
+    CX = m.Cz @ X + m.Du @ Wr
+    lam, scale = _max_eig(np.block([[-Z, CX], [CX.T, -X]]))
+    yield "h2_output", None, lam, max(scale, _norm2(He))
+    yield from _common_lmis(m, X, Wr, gammas, actuators, He)
+
+
+_POINT_LMIS = {"hinf": _theorem1_lmis, "h2": _theorem2_lmis}
+_PERF_FAMILY = {"hinf": "bounded_real", "h2": "h2_output"}

@@ -8,11 +8,12 @@ numpy scalars and arrays as plain numbers and (nested) lists, so that
 lists).
 """
 
+import hashlib
 import math
 
 import numpy as np
 
-__all__ = ["decode", "encode"]
+__all__ = ["decode", "encode", "fingerprint"]
 
 _NON_FINITE = ("inf", "-inf", "nan")
 
@@ -73,3 +74,25 @@ def decode(value):
     if isinstance(value, str) and value in _NON_FINITE:
         return float(value)
     return value
+
+
+def fingerprint(array):
+    """SHA-256 of a float array's shape and float64 values, as hex.
+
+    Identical for arrays that are equal bit for bit (whatever their
+    memory layout or dtype before conversion to float64), so it detects any
+    edit of numbers that round-trip exactly through the JSON files (as the
+    design file's do). A check against corruption and accidental edits, not
+    a signature: anyone can recompute it.
+
+    Examples
+    --------
+    >>> fingerprint([1.0, 2.0]) == fingerprint(np.array([1, 2]))
+    True
+    >>> fingerprint([1.0, 2.0]) == fingerprint([1.0, 2.0 + 1e-15])
+    False
+    """
+    a = np.ascontiguousarray(np.asarray(array, dtype="<f8"))
+    h = hashlib.sha256(repr(a.shape).encode("ascii"))
+    h.update(a.tobytes())
+    return h.hexdigest()

@@ -354,6 +354,7 @@ def design_sparse_actuators(
         gammas=design.gammas, Z=design.Z, actuators=design.actuators,
         num_samples=num_samples, seed=seed,
         gamma_ub=gamma_ub if math.isfinite(gamma_ub) else None,
+        solver_status=final.status,
     )
     design.certificate = cert
     design.solver_stats["certify_time"] = float(time.perf_counter() - t0)

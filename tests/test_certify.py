@@ -14,6 +14,8 @@ from conftest import two_oscillators
 from drake_sparse.certify import (
     Certificate,
     certify_design,
+    check_record,
+    design_fingerprints,
     h2_norm,
     hinf_norm,
 )
@@ -359,3 +361,126 @@ def test_certify_validates_input(model, lmi_design):
         certify_design(model, norm=norm, gamma0=-1.0, **d)
     with pytest.raises(ValueError, match="Z is required"):
         certify_design(model, norm="h2", gamma0=gamma0, **dict(d, Z=None))
+
+
+# ------------------------------------------- what the certificate says --
+
+
+@pytest.mark.parametrize(
+    "value, relation, threshold, tolerance, strict, passed",
+    [
+        (-1e-3, "<", 0.0, 1e-7, True, True),
+        (0.0, "<", 0.0, 1e-7, False, True),  # on the boundary: tolerance
+        (5e-8, "<", 0.0, 1e-7, False, True),
+        (2e-7, "<", 0.0, 1e-7, False, False),
+        (0.0, "<", 0.0, 0.0, False, False),  # no tolerance: exact
+        (5.0, "<=", 5.0, 0.0, True, True),
+        (5.000001, "<=", 5.0, 5e-6, False, True),
+        (1e-300, ">", 0.0, 0.0, True, True),
+        (0.0, ">", 0.0, 0.0, False, False),
+        (0.0, "==", 0.0, 0.0, True, True),
+        (1e-12, "==", 0.0, 1e-9, False, True),
+        (1e-12, "==", 0.0, 0.0, False, False),
+    ],
+)
+def test_check_record_strict_and_within_tolerance(
+        value, relation, threshold, tolerance, strict, passed):
+    r = check_record("c", value, relation, threshold, tolerance)
+    assert (r["strict"], r["passed"]) == (strict, passed)
+    assert (r["value"], r["threshold"], r["tolerance"]) == (
+        value, threshold, tolerance)
+    assert r["num_not_strict"] == (0 if strict else 1)
+
+
+def test_margin_design_passes_every_check_strictly(model):
+    # solve_sparse_lmi imposes M <= -delta I with delta = 1e-7 max(1,
+    # |data|), so every LMI eigenvalue is below zero, not only within the
+    # tolerance; the norms then sit strictly below their bounds.
+    synthesis = pytest.importorskip("drake_sparse.synthesis")
+    sol = synthesis.solve_sparse_lmi(model, norm="hinf", gamma0=2.0,
+                                     gamma_ub=5.0, actuators=[0, 1])
+    cert = certify_design(model, norm="hinf", gamma0=2.0, X=sol.X, W=sol.W,
+                          gammas=sol.gammas, Z=sol.Z, actuators=sol.actuators,
+                          gamma_ub=5.0, solver_status=sol.status,
+                          num_samples=8, seed=3)
+    assert cert.passed, cert.failures
+    assert cert.num_within_tolerance == 0
+    assert cert.num_strict == len(cert.checks)
+    names = [c["name"] for c in cert.checks]
+    # X (2), pruned rows, gamma_ub, gamma_i > 0, 4 LMI families (bounded
+    # real, gramian, actuators 0 and 1), Hurwitz, w -> z, w -> u_0, u_1.
+    assert len(names) == 13, names
+    for c in cert.checks:
+        if c["name"].startswith("LMI"):
+            assert c["value"] < 0 and c["threshold"] == 0
+            assert c["num_points"] == 10 and c["num_not_strict"] == 0
+            assert 0 < c["tolerance"] <= 1e-7 * 1e3
+    perf = next(c for c in cert.checks if "w -> z" in c["name"])
+    assert perf["value"] == cert.margins["performance_norm"]
+    assert (perf["threshold"], perf["tolerance"]) == (2.0, 2.0 * 1e-6)
+    assert cert.solver_status == sol.status and cert.seed == 3
+    assert cert.gamma_ub == 5.0
+    assert cert.fingerprints == design_fingerprints(
+        model, X=sol.X, W=sol.W, gammas=sol.gammas)
+
+
+def test_check_passed_only_within_tolerance_is_reported(model):
+    # Theorem 2's tr(Z) < gamma0^2 made to fail strictly by 5e-8 relative
+    # (< lmi_rtol = 1e-7): the certificate passes, and says that this one
+    # check held only within its tolerance.
+    synthesis = pytest.importorskip("drake_sparse.synthesis")
+    sol = synthesis.solve_sparse_lmi(model, norm="h2", gamma0=2.0,
+                                     gamma_ub=5.0, actuators=[0, 1])
+    tr = float(np.trace(sol.Z))
+    gamma0 = math.sqrt(tr * (1 - 5e-8))
+    cert = certify_design(model, norm="h2", gamma0=gamma0, X=sol.X, W=sol.W,
+                          gammas=sol.gammas, Z=sol.Z, actuators=sol.actuators,
+                          num_samples=4)
+    assert cert.passed, cert.failures
+    loose = [c for c in cert.checks if c["passed"] and not c["strict"]]
+    assert [c["name"] for c in loose] == ["trace(Z) < gamma0^2"]
+    c = loose[0]
+    assert c["value"] == tr
+    assert c["threshold"] == pytest.approx(tr * (1 - 5e-8), rel=1e-15)
+    assert c["tolerance"] == pytest.approx(1e-7 * gamma0**2, rel=1e-15)
+    assert cert.num_within_tolerance == 1
+    assert cert.num_strict == len(cert.checks) - 1
+    # 1e-7 beyond the bound: now it fails, with the same record.
+    gamma0 = math.sqrt(tr * (1 - 2e-7))
+    cert = certify_design(model, norm="h2", gamma0=gamma0, X=sol.X, W=sol.W,
+                          gammas=sol.gammas, Z=sol.Z, actuators=sol.actuators,
+                          num_samples=4)
+    assert not cert.passed
+    assert any("LMI 'trace'" in f for f in cert.failures)
+
+
+def test_reduced_accuracy_solve_is_noted(model, lmi_design):
+    norm, gamma0, d = lmi_design
+    cert = certify_design(model, norm=norm, gamma0=gamma0,
+                          solver_status="AlmostSolved", **d)
+    assert cert.solver_status == "AlmostSolved"
+    assert cert.full_accuracy_solve is False
+    assert any("'AlmostSolved', not full accuracy" in n for n in cert.notes)
+    cert = certify_design(model, norm=norm, gamma0=gamma0,
+                          solver_status="Solved", **d)
+    assert cert.full_accuracy_solve is True and not any(
+        "full accuracy" in n for n in cert.notes)
+    assert certify_design(model, norm=norm, gamma0=gamma0,
+                          **d).full_accuracy_solve is None
+
+
+def test_old_certificate_dict_is_still_readable(model, lmi_design):
+    # A certificate written before checks/solver_status/fingerprints/seed/
+    # gamma_ub were kept reads with their empty defaults.
+    norm, gamma0, d = lmi_design
+    full = certify_design(model, norm=norm, gamma0=gamma0, **d).to_dict()
+    old = {k: full[k] for k in ("passed", "failures", "margins", "norm",
+                                "gamma0", "actuators", "tolerances",
+                                "notes")}
+    back = Certificate.from_dict(json.loads(json.dumps(old)))
+    assert back.passed and back.checks == [] and back.fingerprints == {}
+    assert (back.solver_status, back.seed, back.gamma_ub) == (None, 0, None)
+    with pytest.raises(ValueError, match="'checks'"):
+        Certificate.from_dict({**full, "checks": [{"name": "x"}]})
+    with pytest.raises(ValueError, match="'fingerprints'"):
+        Certificate.from_dict({**full, "fingerprints": {"X": 1}})
