@@ -1,0 +1,388 @@
+"""A MathematicalProgram solved by the pip Clarabel (faer), without Drake.
+
+Drake 1.51's ``ClarabelSolver`` factors the KKT system with qdldl only; the
+pip ``clarabel`` package (0.11) defaults to the supernodal faer, about twice
+as fast per iteration on the LMI programs of :mod:`drake_sparse.synthesis`
+(``benchmarks/bench_synthesis.py``). :func:`solve_with_clarabel` reads the
+program's costs and constraints and hands them to ``clarabel.DefaultSolver``
+in its conic form
+
+    minimise ``q^T x``  subject to  ``A x + s = b``, ``s`` in ``K``,
+
+with ``K`` a product of zero, nonnegative and ``PSDTriangleConeT`` cones.
+Clarabel's PSD cone holds a symmetric ``S`` as its upper triangle, column by
+column, off-diagonal entries times ``sqrt(2)`` (so that the inner product
+is the trace inner product; Clarabel's documentation, "PSDTriangleConeT",
+and CVXPY's interface, ``PSD_TRIANGLE_KIND = UPPER``,
+``PSD_SQRT2_SCALING = True``).
+
+Supported: linear costs; ``LinearConstraint`` and its subclasses
+``BoundingBoxConstraint`` and ``LinearEqualityConstraint``;
+``LinearMatrixInequalityConstraint`` (``F0 + sum_k x_k F_k >= 0``) and
+``PositiveSemidefiniteConstraint``. Anything else raises
+:class:`NotImplementedError` naming the type.
+
+A Rust panic inside Clarabel reaches Python as pyo3's ``PanicException``
+(a ``BaseException``): it is turned into :class:`ClarabelError` here, as are
+non-finite entries in the data, which are refused before Clarabel sees them
+(Drake's bundled Clarabel aborts the interpreter on such data).
+"""
+
+import math
+from dataclasses import dataclass, field
+
+import clarabel
+import numpy as np
+import scipy.sparse as sp
+from pydrake.solvers import (
+    BoundingBoxConstraint,
+    LinearConstraint,
+    LinearMatrixInequalityConstraint,
+    MathematicalProgram,
+    PositiveSemidefiniteConstraint,
+    SolutionResult,
+)
+
+__all__ = [
+    "ClarabelError",
+    "ClarabelResult",
+    "DEFAULT_SETTINGS",
+    "STATUS_RESULTS",
+    "solve_with_clarabel",
+]
+
+# Settings given to Clarabel unless the caller overrides them: the
+# standard (not compact) chordal decomposition, as drake_sparse gives
+# Drake's Clarabel (the compact one ends in NumericalError on the wing's
+# bounded-real LMIs), and the faer factorisation.
+DEFAULT_SETTINGS = {
+    "verbose": False,
+    "chordal_decomposition_compact": False,
+    "direct_solve_method": "faer",
+}
+
+# Clarabel's statuses and the Drake SolutionResult each one stands for (as
+# Drake's own ClarabelSolver maps them: an "Almost" status counts as its
+# full form; the caller decides whether to trust it).
+STATUS_RESULTS = {
+    "Solved": SolutionResult.kSolutionFound,
+    "AlmostSolved": SolutionResult.kSolutionFound,
+    "PrimalInfeasible": SolutionResult.kInfeasibleConstraints,
+    "AlmostPrimalInfeasible": SolutionResult.kInfeasibleConstraints,
+    "DualInfeasible": SolutionResult.kDualInfeasible,
+    "AlmostDualInfeasible": SolutionResult.kDualInfeasible,
+    "MaxIterations": SolutionResult.kIterationLimit,
+    "MaxTime": SolutionResult.kIterationLimit,
+    "NumericalError": SolutionResult.kSolverSpecificError,
+    "InsufficientProgress": SolutionResult.kSolverSpecificError,
+    "Unsolved": SolutionResult.kSolverSpecificError,
+}
+
+_SQRT2 = math.sqrt(2.0)
+
+
+class ClarabelError(RuntimeError):
+    """Clarabel could not be run on the program (bad data or a panic)."""
+
+
+@dataclass
+class ClarabelResult:
+    """The outcome of one :func:`solve_with_clarabel` call.
+
+    Attributes
+    ----------
+    x : numpy.ndarray, shape (prog.num_vars(),)
+        Clarabel's primal point in the order of
+        ``prog.decision_variables()`` (whatever the status; it may be
+        meaningless when the solve failed).
+    status : str
+        Clarabel's status name (``"Solved"``, ``"AlmostSolved"``,
+        ``"PrimalInfeasible"``, ...; see :data:`STATUS_RESULTS`).
+    solution_result : pydrake.solvers.SolutionResult
+        The Drake result that status stands for.
+    iterations : int
+        Interior-point iterations.
+    solve_time : float
+        Clarabel's own solve time [s].
+    objective : float
+        The program's cost at ``x`` (linear costs' constants included).
+    settings : dict
+        The Clarabel settings used (defaults and overrides).
+    """
+
+    x: np.ndarray
+    status: str
+    solution_result: SolutionResult
+    iterations: int
+    solve_time: float
+    objective: float
+    settings: dict = field(default_factory=dict)
+
+    def is_success(self):
+        """True when Clarabel reports ``Solved`` or ``AlmostSolved``."""
+        return self.solution_result == SolutionResult.kSolutionFound
+
+
+def _svec_indices(m):
+    """(rows, cols, scale) of Clarabel's triangle: the upper triangle column
+    by column, off-diagonals times sqrt(2)."""
+    j, i = np.tril_indices(m)  # (j, i) row-major lower = (i, j) col-major
+    scale = np.where(i == j, 1.0, _SQRT2)
+    return i, j, scale
+
+
+class _Rows:
+    """Collects rows ``a x + s = b`` of one cone kind as COO triplets."""
+
+    def __init__(self):
+        self.r, self.c, self.v, self.b = [], [], [], []
+        self.n = 0
+
+    def add(self, A, b, cols):
+        """Appends dense rows ``A`` (k x len(cols)) acting on ``cols``."""
+        A = np.asarray(A, dtype=float)
+        rr, cc = np.nonzero(A)
+        self.r.append(rr + self.n)
+        self.c.append(np.asarray(cols)[cc])
+        self.v.append(A[rr, cc])
+        self.b.append(np.asarray(b, dtype=float).reshape(-1))
+        self.n += A.shape[0]
+
+
+def _check_finite(what, *arrays):
+    for a in arrays:
+        if not np.all(np.isfinite(a)):
+            raise ClarabelError(
+                f"{what} has a non-finite entry (NaN or inf): Clarabel "
+                "needs finite data"
+            )
+
+
+def _linear_rows(prog, zero, nonneg, binding, where):
+    ev = binding.evaluator()
+    cols = prog.FindDecisionVariableIndices(binding.variables())
+    if isinstance(ev, BoundingBoxConstraint):
+        A = np.eye(len(cols))
+    else:
+        A = ev.GetDenseA()
+    lb, ub = ev.lower_bound().copy(), ev.upper_bound().copy()
+    # Clarabel's presolve drops rows whose bound is beyond its "infinity"
+    # (1e20) and then panics in its chordal decomposition (a dimension
+    # mismatch; Drake's bundled Clarabel aborts the process on it): such
+    # a bound is no constraint, so it is left out here.
+    big = clarabel.get_infinity()
+    lb[lb <= -big] = -np.inf
+    ub[ub >= big] = np.inf
+    _check_finite(where, A)
+    if np.any(np.isnan(lb)) or np.any(np.isnan(ub)):
+        raise ClarabelError(f"{where} has a NaN bound")
+    eq = lb == ub
+    if np.any(eq & ~np.isfinite(lb)):
+        raise ClarabelError(f"{where} has an infinite equality bound")
+    if np.any(eq):
+        zero.add(A[eq], ub[eq], cols)  # a x + s = ub, s = 0
+    up = ~eq & np.isfinite(ub)
+    if np.any(up):
+        nonneg.add(A[up], ub[up], cols)  # a x + s = ub, s >= 0
+    lo = ~eq & np.isfinite(lb)
+    if np.any(lo):
+        nonneg.add(-A[lo], -lb[lo], cols)  # -a x + s = -lb, s >= 0
+
+
+def _psd_block(F0, Fk, cols):
+    """``F0 + sum_k x_k Fk[k] >= 0`` as (A, b, cols) of one PSD cone:
+    s = svec(F(x)) = b - A x."""
+    m = F0.shape[0]
+    i, j, scale = _svec_indices(m)
+    b = scale * 0.5 * (F0[i, j] + F0[j, i])
+    A = -(scale * 0.5 * (Fk[:, i, j] + Fk[:, j, i])).T  # (ntri, k)
+    return A, b, cols
+
+
+def _assemble(prog):
+    """(q, const, A, b, cones) of Clarabel's conic form of ``prog``."""
+    n = prog.num_vars()
+    supported = (LinearConstraint, LinearMatrixInequalityConstraint,
+                 PositiveSemidefiniteConstraint)
+    for binding in prog.GetAllConstraints():
+        ev = binding.evaluator()
+        if not isinstance(ev, supported):
+            raise NotImplementedError(
+                f"solve_with_clarabel does not support {type(ev).__name__} "
+                f"({binding}); supported: LinearConstraint, "
+                "BoundingBoxConstraint, LinearEqualityConstraint, "
+                "LinearMatrixInequalityConstraint, "
+                "PositiveSemidefiniteConstraint"
+            )
+    q = np.zeros(n)
+    const = 0.0
+    for binding in prog.GetAllCosts():
+        ev = binding.evaluator()
+        if type(ev).__name__ != "LinearCost":
+            raise NotImplementedError(
+                f"solve_with_clarabel does not support {type(ev).__name__} "
+                f"({binding}); supported costs: LinearCost"
+            )
+        a = np.asarray(ev.a(), dtype=float)
+        _check_finite(f"linear cost {binding}", a, [ev.b()])
+        cols = prog.FindDecisionVariableIndices(binding.variables())
+        np.add.at(q, cols, a)
+        const += float(ev.b())
+    zero, nonneg = _Rows(), _Rows()
+    for binding in prog.GetAllConstraints():
+        if isinstance(binding.evaluator(), LinearConstraint):
+            _linear_rows(prog, zero, nonneg, binding,
+                         f"linear constraint {binding}")
+    psd = _Rows()
+    sizes = []
+    for binding in prog.linear_matrix_inequality_constraints():
+        ev = binding.evaluator()
+        F = [np.asarray(f, dtype=float) for f in ev.F()]
+        F0, Fk = F[0], np.array(F[1:]).reshape(len(F) - 1, *F[0].shape)
+        _check_finite("a linear matrix inequality", F0, Fk)
+        cols = prog.FindDecisionVariableIndices(binding.variables())
+        if F0.shape[0] == 1:
+            # A 1 x 1 LMI is a linear inequality F0 + f^T x >= 0.
+            nonneg.add(-Fk[:, 0, 0].reshape(1, -1), F0[0, 0], cols)
+            continue
+        A, b, cols = _psd_block(F0, Fk, cols)
+        psd.add(A, b, cols)
+        sizes.append(F0.shape[0])
+    for binding in prog.positive_semidefinite_constraints():
+        m = binding.evaluator().matrix_rows()
+        cols = np.asarray(prog.FindDecisionVariableIndices(
+            binding.variables())).reshape(m, m, order="F")
+        i, j, scale = _svec_indices(m)
+        # s = svec(S) with S[i, j] = (x[cols[i, j]] + x[cols[j, i]]) / 2:
+        # A = -d s / d x.
+        k = len(i)
+        rows = np.concatenate([np.arange(k), np.arange(k)])
+        cc = np.concatenate([cols[i, j], cols[j, i]])
+        vals = -0.5 * np.concatenate([scale, scale])
+        A = np.zeros((k, n))
+        np.add.at(A, (rows, cc), vals)
+        used = np.flatnonzero(np.any(A != 0, axis=0))
+        psd.add(A[:, used], np.zeros(k), used)
+        sizes.append(m)
+    blocks = [zero, nonneg, psd]
+    rows, cols_, vals, b = [], [], [], []
+    off = 0
+    for blk in blocks:
+        for r, c, v in zip(blk.r, blk.c, blk.v, strict=True):
+            rows.append(r + off)
+            cols_.append(c)
+            vals.append(v)
+        b.extend(blk.b)
+        off += blk.n
+    def cat(xs, dt):
+        return (np.concatenate(xs).astype(dt) if xs
+               else np.zeros(0, dt))
+    A = sp.csc_matrix((cat(vals, float), (cat(rows, np.int64),
+                                          cat(cols_, np.int64))),
+                      shape=(off, n))
+    A.sum_duplicates()
+    A.eliminate_zeros()
+    b = cat(b, float)
+    _check_finite("the constraint right-hand side", b)
+    cones = []
+    if zero.n:
+        cones.append(clarabel.ZeroConeT(zero.n))
+    if nonneg.n:
+        cones.append(clarabel.NonnegativeConeT(nonneg.n))
+    cones.extend(clarabel.PSDTriangleConeT(m) for m in sizes)
+    return q, const, A, b, cones
+
+
+def _settings(overrides):
+    s = clarabel.DefaultSettings()
+    merged = dict(DEFAULT_SETTINGS)
+    merged.update(overrides or {})
+    for k, val in merged.items():
+        if not hasattr(s, k):
+            raise ValueError(f"unknown Clarabel setting {k!r}")
+        cur = getattr(s, k)
+        if isinstance(cur, bool):
+            val = bool(val)
+        elif isinstance(cur, int) and not isinstance(val, bool):
+            val = int(val)
+        elif isinstance(cur, float):
+            val = float(val)
+        try:
+            setattr(s, k, val)
+        except (TypeError, ValueError, OverflowError) as e:
+            raise ValueError(
+                f"Clarabel setting {k!r} cannot be {val!r}: {e}"
+            ) from None
+    return s, merged
+
+
+def _run(P, q, A, b, cones, settings):
+    """Clarabel's solve, a panic turned into ClarabelError."""
+    try:
+        return clarabel.DefaultSolver(P, q, A, b, cones, settings).solve()
+    except (KeyboardInterrupt, SystemExit):
+        raise
+    except BaseException as e:  # pyo3's PanicException is a BaseException
+        raise ClarabelError(
+            f"Clarabel failed ({type(e).__name__}: {e})"
+        ) from e
+
+
+def solve_with_clarabel(prog, settings=None):
+    """Solves ``prog`` with the pip Clarabel.
+
+    Parameters
+    ----------
+    prog : pydrake.solvers.MathematicalProgram
+        A program with linear costs and linear, LMI and PSD constraints.
+    settings : dict, optional
+        Clarabel settings (``clarabel.DefaultSettings`` attribute names)
+        over :data:`DEFAULT_SETTINGS`.
+
+    Returns
+    -------
+    ClarabelResult
+
+    Raises
+    ------
+    NotImplementedError
+        For a cost or constraint type Clarabel's conic form here does not
+        cover (the message names it).
+    ClarabelError
+        For non-finite data, or when Clarabel panics.
+    ValueError
+        For an unknown setting.
+
+    Examples
+    --------
+    >>> from pydrake.solvers import MathematicalProgram
+    >>> prog = MathematicalProgram()
+    >>> x = prog.NewContinuousVariables(2)
+    >>> _ = prog.AddLinearCost([1.0, 1.0], 0.0, x)
+    >>> _ = prog.AddBoundingBoxConstraint(1.0, 2.0, x)
+    >>> r = solve_with_clarabel(prog)
+    >>> r.status, round(r.objective, 6)
+    ('Solved', 2.0)
+    """
+    if not isinstance(prog, MathematicalProgram):
+        raise ValueError(
+            f"prog must be a MathematicalProgram, got {type(prog).__name__}"
+        )
+    s, merged = _settings(settings)
+    q, const, A, b, cones = _assemble(prog)
+    n = prog.num_vars()
+    sol = _run(sp.csc_matrix((n, n)), q, A, b, cones, s)
+    status = str(sol.status)
+    x = np.asarray(sol.x, dtype=float)
+    if x.shape != (n,):
+        x = np.full(n, np.nan)
+    return ClarabelResult(
+        x=x,
+        status=status,
+        solution_result=STATUS_RESULTS.get(
+            status, SolutionResult.kSolverSpecificError),
+        iterations=int(sol.iterations),
+        solve_time=float(sol.solve_time),
+        objective=float(q @ x + const),
+        settings=merged,
+    )
