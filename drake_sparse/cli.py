@@ -24,19 +24,24 @@ def _design(args):
         wing_lti_model,
     )
 
-    params = WingParams(num_bars=args.num_bars)
-    weights = OutputWeights()
-    if args.model == "lti":
-        model = wing_lti_model(params, weights=weights)
+    if args.model_file is not None:
+        model = _model_from_file(args)
+        label = f"model file {args.model_file} ({model.name or 'unnamed'})"
     else:
-        model = wing_lpv_model(
-            params, max_angle=args.max_angle, weights=weights
-        )
+        params = WingParams(num_bars=args.num_bars)
+        weights = OutputWeights()
+        if args.model == "lti":
+            model = wing_lti_model(params, weights=weights)
+        else:
+            model = wing_lpv_model(
+                params, max_angle=args.max_angle, weights=weights
+            )
+        label = f"{args.model.upper()} wing model"
     gamma_ub = args.gamma_ub
     if args.sqrt_gamma_ub is not None:
         gamma_ub = args.sqrt_gamma_ub**2
     print(
-        f"[design] {args.norm} on the {args.model.upper()} wing model: "
+        f"[design] {args.norm} on the {label}: "
         f"nx={model.nx}, nu={model.nu}, {model.vertices().shape[0]} "
         f"vertices, gamma0={args.gamma0:g}, gamma_ub={gamma_ub:g}, "
         f"W {'scheduled' if args.scheduling == 'scheduled' else 'constant'}"
@@ -71,6 +76,28 @@ def _design(args):
                     f"{r['verdict']}"
                 )
     return 0
+
+
+_WING_FLAGS = {"model": "--model", "max_angle": "--max-angle",
+               "num_bars": "--num-bars"}
+
+
+def _model_from_file(args):
+    """The plant of ``--model-file``; the wing's own flags do not apply."""
+    from drake_sparse.model_file import load_lpv_model
+
+    defaults = make_parser().parse_args(["design"])
+    changed = [flag for key, flag in _WING_FLAGS.items()
+               if getattr(args, key) != getattr(defaults, key)]
+    if changed:
+        raise ValueError(
+            f"{changed[0]} describes the wing model and cannot be combined "
+            "with --model-file (the file is the model)"
+        )
+    try:
+        return load_lpv_model(args.model_file)
+    except FileNotFoundError as e:
+        raise ValueError(f"--model-file: {e}") from None
 
 
 def _study(args):
@@ -130,6 +157,14 @@ def make_parser():
         help="W(rho) affine in rho, or one constant W",
     )
     d.add_argument("--num-bars", type=int, default=5)
+    d.add_argument(
+        "--model-file",
+        default=None,
+        metavar="FILE",
+        help="design for your own plant: an LPV model file (.json or .npz; "
+        "see the README's 'LPV model file') instead of the wing; "
+        "--model, --max-angle and --num-bars do not apply",
+    )
     d.add_argument("--max-iterations", type=int, default=10)
     d.add_argument("--prune-threshold", type=float, default=1e-3)
     d.add_argument("--solver", default="clarabel")

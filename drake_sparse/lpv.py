@@ -419,14 +419,17 @@ class AffineLpvModel:
 
     @classmethod
     def from_dict(cls, d):
-        """Inverse of :meth:`to_dict`."""
-        return cls(
-            **{n: np.asarray(d[n], dtype=float) for n in _MATRIX_NAMES},
-            rho_lower=d.get("rho_lower", ()),
-            rho_upper=d.get("rho_upper", ()),
-            parameter_names=d.get("parameter_names"),
-            name=d.get("name", ""),
-        )
+        """Inverse of :meth:`to_dict`, strictly checked.
+
+        The keys are those of the LPV model file
+        (:mod:`drake_sparse.model_file`); a bad one raises
+        :class:`~drake_sparse.model_file.ModelFileError` (a ValueError)
+        naming the first wrong key and shape.
+        """
+        # Deferred: model_file imports this module.
+        from drake_sparse.model_file import lpv_model_from_dict
+
+        return lpv_model_from_dict(d)
 
     def __repr__(self):
         return (
