@@ -1,0 +1,524 @@
+"""LTI and LPV models from any Drake System that supports AutoDiffXd.
+
+Drake's own :func:`pydrake.systems.primitives.Linearize` takes one input
+port and one output port, and needs every other input fixed. A
+sparse-actuation problem has two kinds of input (candidate actuators ``u``
+and disturbances ``w``) and a performance output ``z`` that may be the
+state itself, so :func:`linearize_ports` differentiates the System once in
+AutoDiffXd with respect to the state and both input groups
+(the first-order Taylor expansion of
+:func:`~pydrake.systems.primitives.FirstOrderTaylorApproximation`, with the
+ports of your choice), and :func:`lti_from_drake_system` turns the result
+into an :class:`~drake_sparse.lpv.AffineLpvModel`.
+
+An LPV model comes either from the caller's coefficient matrices (the
+:class:`~drake_sparse.lpv.AffineLpvModel` constructor) or from
+:func:`lpv_from_drake_system`: linearise at several values of a parameter
+(a physical parameter set in the context, an operating point), fit
+``M(rho) = M0 + sum_j rho_j M_j`` to every matrix by least squares and
+refuse the fit, giving the residual, when the dependence is not affine
+(:func:`lpv_from_samples`).
+"""
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.autodiffutils import AutoDiffXd
+from pydrake.systems.framework import InputPort, OutputPort, PortDataType
+
+from drake_sparse.lpv import AffineLpvModel
+
+__all__ = [
+    "Linearization",
+    "linearize_ports",
+    "lpv_from_drake_system",
+    "lpv_from_samples",
+    "lti_from_drake_system",
+    "trim_actuation",
+]
+
+_MATRICES = ("A", "Bu", "Bw", "Cz", "Du", "Dw")
+
+
+@dataclass(frozen=True)
+class Linearization:
+    """``dx/dt ~ xdot0 + A dx + Bu du + Bw dw``, ``y ~ y0 + C dx + ...``.
+
+    Attributes
+    ----------
+    A, Bu, Bw : numpy.ndarray
+        Jacobians of the time derivatives at the operating point.
+    C, Du, Dw : numpy.ndarray
+        Jacobians of the concatenated performance outputs (``C`` is the
+        identity and ``Du``, ``Dw`` zero when no output port was named).
+    x0, u0, w0 : numpy.ndarray
+        The operating point.
+    xdot0 : numpy.ndarray
+        The time derivatives there (zero at an equilibrium).
+    """
+
+    A: np.ndarray
+    Bu: np.ndarray
+    Bw: np.ndarray
+    C: np.ndarray
+    Du: np.ndarray
+    Dw: np.ndarray
+    x0: np.ndarray
+    u0: np.ndarray
+    w0: np.ndarray
+    xdot0: np.ndarray
+
+
+def _ports(system, ports, kind, arg):
+    """Port objects (of ``system``) from ports, names or indices."""
+    if ports is None:
+        return []
+    if isinstance(ports, InputPort | OutputPort | str | int):
+        ports = [ports]
+    get = system.GetInputPort if kind == "input" else system.GetOutputPort
+    get_i = (system.get_input_port if kind == "input"
+             else system.get_output_port)
+    n = (system.num_input_ports() if kind == "input"
+         else system.num_output_ports())
+    out = []
+    for p in ports:
+        if isinstance(p, str):
+            if not (system.HasInputPort(p) if kind == "input"
+                    else system.HasOutputPort(p)):
+                raise ValueError(
+                    f"{arg}: the system has no {kind} port named {p!r}"
+                )
+            p = get(p)
+        elif isinstance(p, int) and not isinstance(p, bool):
+            if not 0 <= p < n:
+                raise ValueError(f"{arg}: no {kind} port {p} (has {n})")
+            p = get_i(p)
+        elif not isinstance(p, InputPort | OutputPort) or (
+            p.get_system() is not system
+        ):
+            raise ValueError(
+                f"{arg}: {p!r} is not a {kind} port of this system (export "
+                "ports of subsystems from the Diagram)"
+            )
+        if p.get_data_type() != PortDataType.kVectorValued:
+            raise ValueError(f"{arg}: port {p.get_name()!r} is not a vector")
+        out.append(p)
+    return out
+
+
+def _gradient(values, nvars):
+    return np.array([
+        v.derivatives() if v.derivatives().size else np.zeros(nvars)
+        for v in values
+    ]).reshape(len(values), nvars)
+
+
+def linearize_ports(
+    system,
+    context,
+    *,
+    actuation,
+    disturbance,
+    performance=None,
+    equilibrium_tolerance: float | None = 1e-6,
+) -> Linearization:
+    """First-order Taylor expansion of a System in two input groups.
+
+    Parameters
+    ----------
+    system : System
+        Any System with continuous state (no discrete state) that supports
+        AutoDiffXd (``system.ToAutoDiffXd()``).
+    context : Context
+        The operating point: its state, time and parameters, and a value for
+        every input port. Inputs in ``actuation`` and ``disturbance`` are
+        taken at their fixed value when they have one, else at zero; every
+        other input port must be fixed.
+    actuation, disturbance : port, name, index, or a list of them
+        The input ports of ``u`` (candidate actuators, concatenated in
+        order) and ``w``.
+    performance : port, name, index, list of them, or None
+        The output ports of ``z`` (concatenated); None for the state.
+    equilibrium_tolerance : float or None, optional
+        Refuse an operating point whose ``|dx/dt|`` exceeds this (None:
+        accept any, e.g. for a Taylor expansion along a trajectory).
+
+    Returns
+    -------
+    Linearization
+
+    Raises
+    ------
+    ValueError
+        Naming the argument: unknown ports, an unfixed input, discrete
+        state, no AutoDiffXd support, or not an equilibrium (with the
+        largest ``|dx/dt|`` and its index).
+    """
+    u_ports = _ports(system, actuation, "input", "actuation")
+    w_ports = _ports(system, disturbance, "input", "disturbance")
+    z_ports = _ports(system, performance, "output", "performance")
+    if not u_ports:
+        raise ValueError("actuation must name at least one input port")
+    chosen = {int(p.get_index()) for p in u_ports + w_ports}
+    if len(chosen) != len(u_ports) + len(w_ports):
+        raise ValueError("actuation and disturbance must be distinct ports")
+    for i in range(system.num_input_ports()):
+        port = system.get_input_port(i)
+        if i not in chosen and not port.HasValue(context):
+            raise ValueError(
+                f"input port {port.get_name()!r} has no value: fix it in the "
+                "context (port.FixValue(context, value)) or name it as "
+                "actuation or disturbance"
+            )
+    if context.num_discrete_state_groups() or (
+        context.num_abstract_states()
+    ):
+        raise ValueError(
+            "the system has discrete or abstract state; linearize_ports "
+            "needs a continuous-time system (MultibodyPlant(time_step=0))"
+        )
+    nx = context.num_continuous_states()
+    if nx == 0:
+        raise ValueError("the system has no continuous state")
+    try:
+        ad = system.ToAutoDiffXd()
+    except RuntimeError as e:
+        raise ValueError(
+            f"the system does not support AutoDiffXd: {e}".splitlines()[0]
+        ) from None
+    ad_ctx = ad.CreateDefaultContext()
+    ad_ctx.SetTimeStateAndParametersFrom(context)
+    ad.FixInputPortsFrom(system, context, ad_ctx)
+
+    def value(p):
+        if p.HasValue(context):
+            return np.asarray(p.Eval(context), dtype=float).reshape(-1)
+        return np.zeros(p.size())
+
+    u0 = np.concatenate([value(p) for p in u_ports])
+    w0 = (np.concatenate([value(p) for p in w_ports]) if w_ports
+          else np.zeros(0))
+    x0 = context.get_continuous_state_vector().CopyToVector()
+    nu, nw = u0.size, w0.size
+    nvars = nx + nu + nw
+    eye = np.eye(nvars)
+
+    def seed(val, start):
+        return np.array([AutoDiffXd(v, eye[start + k])
+                         for k, v in enumerate(val)], dtype=object)
+
+    ad_ctx.SetContinuousState(seed(x0, 0))
+    offset = nx
+    for group in (u_ports, w_ports):
+        for p in group:
+            n = p.size()
+            val = value(p)
+            ad.get_input_port(p.get_index()).FixValue(
+                ad_ctx, seed(val, offset)
+            )
+            offset += n
+    xdot = ad.EvalTimeDerivatives(ad_ctx).CopyToVector()
+    J = _gradient(xdot, nvars)
+    xdot0 = np.array([v.value() for v in xdot])
+    if equilibrium_tolerance is not None:
+        k = int(np.argmax(np.abs(xdot0)))
+        if abs(xdot0[k]) > equilibrium_tolerance:
+            raise ValueError(
+                f"not an equilibrium: |dx/dt[{k}]| = {abs(xdot0[k]):.3g} > "
+                f"equilibrium_tolerance = {equilibrium_tolerance:g} (trim "
+                "the inputs, e.g. with trim_actuation, or pass "
+                "equilibrium_tolerance=None)"
+            )
+    if z_ports:
+        ys = [np.asarray(ad.get_output_port(p.get_index()).Eval(ad_ctx))
+              .reshape(-1) for p in z_ports]
+        Jz = _gradient(np.concatenate(ys), nvars)
+    else:
+        Jz = np.hstack([np.eye(nx), np.zeros((nx, nu + nw))])
+    s = (slice(0, nx), slice(nx, nx + nu), slice(nx + nu, nvars))
+    return Linearization(
+        A=J[:, s[0]], Bu=J[:, s[1]], Bw=J[:, s[2]],
+        C=Jz[:, s[0]], Du=Jz[:, s[1]], Dw=Jz[:, s[2]],
+        x0=x0, u0=u0, w0=w0, xdot0=xdot0,
+    )
+
+
+def trim_actuation(system, context, *, actuation, actuators=None,
+                   tolerance=1e-9):
+    """The least-norm actuation that makes ``context``'s state an equilibrium.
+
+    For a system affine in ``u`` (a plant driven by :class:`PointForces`):
+    ``dx/dt(x0, u) = dx/dt(x0, 0) + Bu u``, solved by least squares over
+    the ``actuators`` columns (default: all).
+
+    Returns
+    -------
+    numpy.ndarray
+        ``u0`` (zero on actuators not listed).
+
+    Raises
+    ------
+    ValueError
+        When no such ``u`` exists (the residual ``|dx/dt|`` is given).
+    """
+    ports = _ports(system, actuation, "input", "actuation")
+    ctx = context.Clone()
+    for p in ports:
+        p.FixValue(ctx, np.zeros(p.size()))
+    lin = linearize_ports(system, ctx, actuation=ports, disturbance=None,
+                          equilibrium_tolerance=None)
+    nu = lin.Bu.shape[1]
+    idx = list(range(nu)) if actuators is None else list(actuators)
+    u = np.zeros(nu)
+    if idx:
+        u[idx] = np.linalg.lstsq(lin.Bu[:, idx], -lin.xdot0, rcond=None)[0]
+    residual = float(np.max(np.abs(lin.xdot0 + lin.Bu @ u)))
+    if residual > tolerance * max(1.0, float(np.max(np.abs(lin.xdot0)))):
+        raise ValueError(
+            f"no actuation in {idx} holds this state: residual |dx/dt| = "
+            f"{residual:.3g}"
+        )
+    return u
+
+
+def lti_from_drake_system(
+    system,
+    context,
+    *,
+    actuation,
+    disturbance,
+    performance=None,
+    state_weights: Sequence[float] | None = None,
+    control_weight: float | None = None,
+    equilibrium_tolerance: float | None = 1e-6,
+    name: str = "",
+) -> AffineLpvModel:
+    """An LTI model of a Drake System linearised at ``context``.
+
+    Parameters
+    ----------
+    system, context, actuation, disturbance, performance, \
+equilibrium_tolerance
+        As :func:`linearize_ports`.
+    state_weights : sequence of float, optional
+        With ``performance=None``: ``z`` starts with ``diag(state_weights)
+        x`` instead of ``x``.
+    control_weight : float, optional
+        Appends ``control_weight * u`` to ``z`` (so the design pays for
+        control effort).
+    name : str, optional
+
+    Returns
+    -------
+    AffineLpvModel
+        ``num_params = 0``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from pydrake.systems.primitives import LinearSystem
+    >>> sys = LinearSystem(A=[[-1.0]], B=[[1.0]], C=[[1.0]], D=[[0.0]])
+    >>> m = lti_from_drake_system(sys, sys.CreateDefaultContext(),
+    ...     actuation=0, disturbance=None, control_weight=0.5)
+    >>> m.A[0], m.Du[0]
+    (array([[-1.]]), array([[0. ],
+           [0.5]]))
+    """
+    lin = linearize_ports(
+        system, context, actuation=actuation, disturbance=disturbance,
+        performance=performance,
+        equilibrium_tolerance=equilibrium_tolerance,
+    )
+    return _model_from(lin, state_weights, control_weight, performance,
+                       name=name)
+
+
+def _model_from(lin, state_weights, control_weight, performance, *, name,
+                rho_lower=(), rho_upper=(), parameter_names=None):
+    Cz, Du, Dw = lin.C, lin.Du, lin.Dw
+    nx, nu, nw = lin.A.shape[0], lin.Bu.shape[1], lin.Bw.shape[1]
+    if state_weights is not None:
+        if performance is not None:
+            raise ValueError(
+                "state_weights applies only with performance=None"
+            )
+        q = np.asarray(state_weights, dtype=float).reshape(-1)
+        if q.size != nx or not np.all(np.isfinite(q)):
+            raise ValueError(
+                f"state_weights must have {nx} finite entries, got {q.size}"
+            )
+        Cz = np.diag(q) @ Cz
+    if control_weight is not None:
+        r = float(control_weight)
+        if not (np.isfinite(r) and r > 0):
+            raise ValueError(
+                f"control_weight must be positive and finite, got {r}"
+            )
+        Cz = np.vstack([Cz, np.zeros((nu, nx))])
+        Du = np.vstack([Du, r * np.eye(nu)])
+        Dw = np.vstack([Dw, np.zeros((nu, nw))])
+    return AffineLpvModel(
+        A=lin.A, Bu=lin.Bu, Bw=lin.Bw, Cz=Cz, Du=Du, Dw=Dw,
+        rho_lower=rho_lower, rho_upper=rho_upper,
+        parameter_names=parameter_names, name=name,
+    )
+
+
+def lpv_from_samples(rhos, models, *, rho_lower, rho_upper,
+                     parameter_names=None, tol=1e-8, name=""):
+    """An affine LPV model fitted to LTI models at sampled parameters.
+
+    Every entry of every matrix is fitted as ``M0 + sum_j rho_j M_j`` by
+    least squares over the samples.
+
+    Parameters
+    ----------
+    rhos : array_like, shape (N, p)
+        The parameter values; at least ``p + 2`` that are not all on one
+        affine hyperplane (so that a non-affine dependence can show; the
+        vertices of the box and its centre will do).
+    models : sequence of AffineLpvModel or LtiMatrices
+        LTI models (``num_params = 0``) at those values, of one shape.
+    rho_lower, rho_upper : array_like, shape (p,)
+        The box of the LPV model.
+    tol : float, optional
+        Largest accepted residual of the fit, relative to the largest entry
+        of that matrix over the samples (or absolute when that is below 1).
+
+    Returns
+    -------
+    AffineLpvModel
+
+    Raises
+    ------
+    ValueError
+        When the dependence is not affine beyond ``tol``: the message gives
+        the matrix, the entry, the sample and the residual.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from drake_sparse.lpv import LtiMatrices
+    >>> def at(r):  # A = -1 - 2 r, affine
+    ...     return LtiMatrices(A=np.array([[-1.0 - 2 * r]]), Bu=np.eye(1),
+    ...         Bw=np.eye(1), Cz=np.eye(1), Du=np.zeros((1, 1)),
+    ...         Dw=np.zeros((1, 1)))
+    >>> m = lpv_from_samples([[0.0], [0.5], [1.0]], [at(0), at(.5), at(1)],
+    ...                      rho_lower=[0.0], rho_upper=[1.0])
+    >>> np.round(m.A[:, 0, 0], 12)
+    array([-1., -2.])
+    """
+    R = np.asarray(rhos, dtype=float)
+    if R.ndim != 2 or len(R) != len(models):
+        raise ValueError(
+            f"rhos must have shape (N, p) with N = len(models) = "
+            f"{len(models)}, got {R.shape}"
+        )
+    p = R.shape[1]
+    X = np.hstack([np.ones((len(R), 1)), R])
+    if len(R) < p + 2 or np.linalg.matrix_rank(X) < p + 1:
+        raise ValueError(
+            f"need at least p + 2 = {p + 2} samples spanning the box to fit "
+            f"and check an affine model, got {len(R)}"
+        )
+    mats = []
+    for m in models:
+        if isinstance(m, AffineLpvModel):
+            if m.num_params:
+                raise ValueError("models must be LTI (num_params = 0)")
+            m = m.evaluate()
+        mats.append(m)
+    coeffs = {}
+    for key in _MATRICES:
+        Y = np.stack([np.asarray(getattr(m, key), dtype=float)
+                      for m in mats])
+        if any(np.shape(getattr(m, key)) != Y.shape[1:] for m in mats):
+            raise ValueError(f"{key} has different shapes across samples")
+        flat = Y.reshape(len(R), -1)
+        theta = np.linalg.lstsq(X, flat, rcond=None)[0]
+        res = np.abs(X @ theta - flat)
+        scale = max(1.0, float(np.max(np.abs(flat))) if flat.size else 1.0)
+        if res.size and res.max() > tol * scale:
+            s, e = np.unravel_index(int(np.argmax(res)), res.shape)
+            entry = np.unravel_index(e, Y.shape[1:])
+            raise ValueError(
+                f"{key}{list(map(int, entry))} is not affine in rho: the "
+                f"least-squares fit misses sample {int(s)} (rho = "
+                f"{R[s].tolist()}) by {res.max():.3g} (tol {tol:g} x "
+                f"scale {scale:.3g})"
+            )
+        # Exact zeros stay zeros (depends_on_parameter stays meaningful).
+        theta[np.abs(theta) <= tol * scale * 1e-3] = 0.0
+        coeffs[key] = theta.reshape(p + 1, *Y.shape[1:])
+    return AffineLpvModel(
+        **coeffs, rho_lower=rho_lower, rho_upper=rho_upper,
+        parameter_names=parameter_names, name=name,
+    )
+
+
+def lpv_from_drake_system(
+    configure: Callable,
+    *,
+    rho_lower,
+    rho_upper,
+    actuation,
+    disturbance,
+    performance=None,
+    samples=None,
+    state_weights=None,
+    control_weight=None,
+    equilibrium_tolerance: float | None = 1e-6,
+    tol: float = 1e-8,
+    parameter_names=None,
+    name: str = "",
+    progress=None,
+) -> AffineLpvModel:
+    """An LPV model from linearisations of a System at several rho.
+
+    Parameters
+    ----------
+    configure : callable
+        ``configure(rho) -> (system, context)``: the System and the
+        operating point for parameter value ``rho`` (e.g. one plant with a
+        mass or stiffness set in the context; the ports are named on the
+        returned system).
+    rho_lower, rho_upper : array_like, shape (p,)
+    actuation, disturbance, performance, state_weights, control_weight, \
+equilibrium_tolerance
+        As :func:`lti_from_drake_system`.
+    samples : array_like, shape (N, p), optional
+        Where to linearise; default the ``2**p`` vertices and the centre.
+    tol : float, optional
+        As :func:`lpv_from_samples`.
+    progress : callable, optional
+        Called with one line per linearisation.
+
+    Returns
+    -------
+    AffineLpvModel
+    """
+    lo = np.asarray(rho_lower, dtype=float).reshape(-1)
+    hi = np.asarray(rho_upper, dtype=float).reshape(-1)
+    if samples is None:
+        box = AffineLpvModel(A=np.zeros((1, 1)), Bu=np.zeros((1, 1)),
+                             Bw=np.zeros((1, 0)), Cz=np.zeros((0, 1)),
+                             Du=np.zeros((0, 1)), Dw=np.zeros((0, 0)),
+                             rho_lower=lo, rho_upper=hi)
+        samples = np.vstack([box.vertices(), 0.5 * (lo + hi)])
+    samples = np.asarray(samples, dtype=float).reshape(-1, lo.size)
+    models = []
+    for k, rho in enumerate(samples):
+        system, context = configure(rho)
+        models.append(lti_from_drake_system(
+            system, context, actuation=actuation, disturbance=disturbance,
+            performance=performance, state_weights=state_weights,
+            control_weight=control_weight,
+            equilibrium_tolerance=equilibrium_tolerance,
+        ))
+        if progress is not None:
+            progress(f"[linearise] {k + 1}/{len(samples)} at rho = "
+                     f"{np.round(rho, 6).tolist()}")
+    return lpv_from_samples(samples, models, rho_lower=lo, rho_upper=hi,
+                            parameter_names=parameter_names, tol=tol,
+                            name=name)
