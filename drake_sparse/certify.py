@@ -73,7 +73,6 @@ from drake_sparse.certificate import (
     design_fingerprints,
     is_full_accuracy_status,
 )
-from drake_sparse.codec import encode
 from drake_sparse.lpv import AffineLpvModel
 from drake_sparse.norms import h2_norm, hinf_norm
 
@@ -90,10 +89,6 @@ __all__ = [
 ]
 
 NORMS = ("hinf", "h2")
-
-# Compatibility only: drake_sparse/study.py still imports certify._encode;
-# delete once it imports drake_sparse.codec.encode (the public codec).
-_encode = encode
 
 #: Default tolerances of :func:`certify_design` (see the module docstring).
 DEFAULT_TOLERANCES = {

@@ -33,7 +33,7 @@ import numpy as np
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 
 # One JSON encoding for the whole package (non-finite floats as strings).
-from drake_sparse.certify import _encode
+from drake_sparse.codec import encode
 from drake_sparse.disturbance import DisturbanceConfig, initial_condition
 from drake_sparse.metrics import metrics
 from drake_sparse.reweighting import design_sparse_actuators
@@ -508,7 +508,7 @@ def run_study(config=None, *, output_dir="study_out", progress=print):
         )
         _write_text(
             os.path.join(work, "summary.json"),
-            json.dumps(_encode(summary), indent=1),
+            json.dumps(encode(summary), indent=1),
         )
         _write_text(
             os.path.join(work, "summary.md"),
