@@ -74,13 +74,16 @@ def _design(args):
 
 
 def _study(args):
+    from drake_sparse.output import check_output_dir
     from drake_sparse.study import load_study_config, run_study
 
     config = load_study_config(args.config, overrides=args.set or ())
+    check_output_dir(args.output, "--output", overwrite=args.overwrite)
     run_study(
         config,
         output_dir=args.output,
         progress=lambda line: print(line, flush=True),
+        overwrite=args.overwrite,
     )
     return 0
 
@@ -155,7 +158,20 @@ def make_parser():
         help="override a scenario field, e.g. --set duration=20 "
         "--set sqrt_gamma_ub=[14]",
     )
-    s.add_argument("--output", "-o", default="study_out")
+    s.add_argument(
+        "--output",
+        "-o",
+        default="study_out",
+        help="output folder: new or empty (its parent must exist), or an "
+        "earlier study output with --overwrite; never the current folder, "
+        "one of its parents or the home folder; a symbolic link is followed",
+    )
+    s.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace an earlier study output (recognised by its "
+        ".drake_sparse_study.json marker; refused if it holds other files)",
+    )
     s.set_defaults(func=_study)
     return parser
 

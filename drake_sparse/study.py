@@ -24,8 +24,6 @@ import dataclasses
 import json
 import math
 import os
-import shutil
-import tempfile
 import time
 from dataclasses import dataclass, field
 
@@ -40,6 +38,13 @@ from drake_sparse.closed_loop import (
     initial_condition,
     metrics,
     simulate,
+)
+from drake_sparse.output import (
+    check_output_dir,
+    discard_work_dir,
+    make_work_dir,
+    publish_dir,
+    write_marker,
 )
 from drake_sparse.reweighting import design_sparse_actuators
 from drake_sparse.wing import (
@@ -401,7 +406,9 @@ def _summary_markdown(config, rows, open_loop):
     return "\n".join(lines)
 
 
-def run_study(config=None, *, output_dir="study_out", progress=print):
+def run_study(
+    config=None, *, output_dir="study_out", progress=print, overwrite=False
+):
     """Runs the paper's study and writes every output into ``output_dir``.
 
     Parameters
@@ -409,11 +416,20 @@ def run_study(config=None, *, output_dir="study_out", progress=print):
     config : StudyConfig, optional
         Default :class:`StudyConfig` (the paper's settings).
     output_dir : str or os.PathLike
-        Created if missing. Files are written only once the whole study has
-        succeeded (into a temporary folder that is then moved in place), so
-        nothing is left half-way.
+        A new or empty folder (its parent must exist), or with
+        ``overwrite`` an earlier study output. Checked before any work
+        (:func:`drake_sparse.output.check_output_dir`: never the current
+        folder, one of its parents or the home folder; a symbolic link is
+        followed). The study is built in a hidden sibling folder, which
+        gets the marker file ``.drake_sparse_study.json`` listing every
+        file, and is renamed into place only once everything succeeded; on
+        any error or interrupt it is removed and ``output_dir`` is
+        unchanged.
     progress : callable or None
         Receives one line per step; None is silent.
+    overwrite : bool
+        Replace an earlier study output (a folder with the marker and
+        only the files the marker lists); anything else is refused.
 
     Returns
     -------
@@ -423,18 +439,15 @@ def run_study(config=None, *, output_dir="study_out", progress=print):
     config = config or StudyConfig()
     config.validate()
     say = progress or (lambda *_: None)
-    out_dir = os.path.abspath(os.fspath(output_dir))
-    parent = os.path.dirname(out_dir)
-    os.makedirs(parent, exist_ok=True)
-    work = tempfile.mkdtemp(prefix=".study-", dir=parent)
-    os.chmod(work, 0o755)
-    meshcat = None
-    if config.replays:
-        from pydrake.geometry import StartMeshcat
-
-        meshcat = StartMeshcat()
+    out_dir = check_output_dir(output_dir, overwrite=overwrite)
     t_start = time.time()
+    work = make_work_dir(out_dir)
     try:
+        meshcat = None
+        if config.replays:
+            from pydrake.geometry import StartMeshcat
+
+            meshcat = StartMeshcat()
         say("[study] open loop: simulating")
         ol_traj, ol_metrics = _simulate(
             config, None, work, "open_loop", meshcat
@@ -517,18 +530,18 @@ def run_study(config=None, *, output_dir="study_out", progress=print):
             os.path.join(work, "summary.md"),
             _summary_markdown(config, rows, ol_metrics),
         )
-        if os.path.isdir(out_dir):
-            old = tempfile.mkdtemp(prefix=".study-old-", dir=parent)
-            os.replace(out_dir, os.path.join(old, "prev"))
-            os.replace(work, out_dir)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.replace(work, out_dir)
+        write_marker(work, config=summary["config"])
+        left = publish_dir(work, out_dir, overwrite=overwrite)
+        if left:
+            say(
+                f"[study] note: {left} keeps files that appeared in the "
+                "earlier output during the run; look at them and remove it"
+            )
         say(
             f"[study] done in {time.time() - t_start:.0f} s; outputs in "
             f"{out_dir}"
         )
         return summary
     except BaseException:
-        shutil.rmtree(work, ignore_errors=True)
+        discard_work_dir(work)
         raise

@@ -6,6 +6,7 @@ import os
 import pytest
 
 from drake_sparse.cli import main
+from drake_sparse.output import MARKER
 from drake_sparse.study import StudyConfig, load_study_config, run_study
 
 _SCENARIO = os.path.join(
@@ -66,7 +67,9 @@ def test_reduced_study_writes_every_output(tmp_path, capsys):
         "replay_open_loop.html",
         "replay_hinf_lti_ub14.html",
     }
-    assert set(os.listdir(out)) == expected
+    assert set(os.listdir(out)) == expected | {MARKER}
+    marker = json.loads((out / MARKER).read_text())
+    assert set(marker["files"]) == expected
     for name in expected:
         assert (out / name).stat().st_size > 0, name
     summary = json.loads((out / "summary.json").read_text())
