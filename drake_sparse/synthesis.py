@@ -40,6 +40,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from drake_sparse.formulations import (
+    FORMULATIONS,
+    build_lmi_problem,
+    lmi_margin_eps,
+    make_builder,
+)
 from drake_sparse.lmi_args import (
     _check_common,
     _check_positive,
@@ -52,23 +58,27 @@ from drake_sparse.lmi_errors import (
     SolverUnavailableError,
 )
 from drake_sparse.lmi_solve import (
-    _EPS,
     _INFEASIBLE,
     LmiProblem,
     Reductions,
     _failure,
-    _in_coordinates,
     _make_solver,
     _options,
     available_solvers,
     solve_with_retries,
 )
-from drake_sparse.vertex_lmis import build_vertex_problem
+from drake_sparse.multiplier_lmis import (
+    ParameterFactor,
+    multiplier_data,
+    parameter_factors,
+)
 
 __all__ = [
+    "FORMULATIONS",
     "InfeasibleSpecificationError",
     "LmiProblem",
     "LmiSolution",
+    "ParameterFactor",
     "Reductions",
     "SolverFailureError",
     "SolverUnavailableError",
@@ -76,6 +86,7 @@ __all__ = [
     "build_lmi_problem",
     "lmi_margin_eps",
     "minimum_gamma0",
+    "parameter_factors",
     "solve_sparse_lmi",
 ]
 
@@ -130,6 +141,16 @@ class LmiSolution:
         solved in the coordinates ``x = t x~``; 1.0 if no retry was
         needed). ``X``, ``W`` and ``Z`` are always in the model's own
         coordinates.
+    formulation : str
+        ``"vertices"`` or ``"multiplier"`` (the one used).
+    multipliers : dict or None
+        For the multiplier formulation, what its certificate needs, in the
+        model's coordinates: ``center``, ``half_width`` (the box), ``L``,
+        ``R`` (the parameter factors), ``V`` (``W_j = V_j R_xj^T``), ``W_c``,
+        ``eliminated`` (the bounded-real LMI's ``w`` block eliminated) and
+        ``lmis`` (per LMI: ``name``, ``rows``, ``actuator``, ``implied``,
+        ``terms`` and ``S``, the multipliers by parameter); see
+        :mod:`drake_sparse.multiplier_lmis`. None for the vertex form.
     """
 
     X: np.ndarray
@@ -150,6 +171,8 @@ class LmiSolution:
     num_lmi_constraints: int
     iterations: int | None
     scaling: float
+    formulation: str = "vertices"
+    multipliers: dict | None = None
 
     def gain(self, rho=()):
         """The gain ``K(rho) = W(rho) X^-1``, shape ``(nu, nx)``.
@@ -174,7 +197,8 @@ class LmiSolution:
 
 
 def minimum_gamma0(model, *, norm, gamma_ub, actuators=None, scheduled=True,
-                   solver="clarabel", reductions=None):
+                   solver="clarabel", reductions=None, formulation="vertices",
+                   factors=None):
     """The smallest ``gamma0`` achievable with every ``gamma_i <= gamma_ub``.
 
     Solves Theorem 1 with ``gamma0`` as a decision variable in the
@@ -198,6 +222,10 @@ def minimum_gamma0(model, *, norm, gamma_ub, actuators=None, scheduled=True,
         A Drake SDP solver name (see :func:`available_solvers`).
     reductions : Reductions, optional
         The exact reductions to apply (default: all).
+    formulation : {"vertices", "multiplier", "auto"}, optional
+        As in :func:`solve_sparse_lmi`.
+    factors : list of ParameterFactor, optional
+        As in :func:`solve_sparse_lmi`.
 
     Returns
     -------
@@ -221,10 +249,12 @@ def minimum_gamma0(model, *, norm, gamma_ub, actuators=None, scheduled=True,
     gamma_ub = _check_positive("gamma_ub", gamma_ub, allow_inf=True)
     reductions = _check_reductions(reductions)
     name, _ = _make_solver(solver)
-    kw = dict(norm=norm, gamma0=1.0, gamma_ub=gamma_ub,
-              alpha=np.ones(len(selected)), selected=selected, pw=pw,
-              minimise_gamma0=True, reductions=reductions)
-    att = solve_with_retries(_builder(model, kw), name, _options(name, None))
+    build = make_builder(
+        model, formulation=formulation, factors=factors, norm=norm,
+        gamma0=1.0, gamma_ub=gamma_ub, alpha=np.ones(len(selected)),
+        selected=selected, pw=pw, minimise_gamma0=True,
+        reductions=reductions)
+    att = solve_with_retries(build, name, _options(name, None))
     if att.v is None and att.result in _INFEASIBLE:
         raise InfeasibleSpecificationError(
             f"gamma_ub = {gamma_ub:g} is infeasible: no {norm} design with "
@@ -254,7 +284,8 @@ def _gamma0_of(att, norm):
 
 def solve_sparse_lmi(model, *, norm, gamma0, gamma_ub, weights=None,
                      actuators=None, scheduled=True, solver="clarabel",
-                     solver_options=None, reductions=None):
+                     solver_options=None, reductions=None,
+                     formulation="vertices", factors=None):
     """Solves Theorem 1 (H-infinity) or Theorem 2 (H2) for one weight vector.
 
     Minimises ``alpha^T Gamma`` subject to the LMIs of the theorem at every
@@ -288,6 +319,17 @@ def solve_sparse_lmi(model, *, norm, gamma0, gamma_ub, weights=None,
     reductions : Reductions, optional
         The exact reductions to apply (default: all; switching one off
         gives the same optimum with a larger program).
+    formulation : {"vertices", "multiplier", "auto"}, optional
+        ``"vertices"`` (default): the LMIs at the ``2**p`` vertices, exact
+        for a full ``W_j`` per parameter. ``"multiplier"``: one LMI per
+        condition over the box with multipliers, size linear in ``p``,
+        ``W_j = V_j R_xj^T`` of the parameter's rank; sufficient only (its
+        optimum is never below the vertex form's). ``"auto"``: vertices up
+        to ``AUTO_MAX_VERTEX_PARAMS`` parameters, multipliers beyond (see
+        :mod:`drake_sparse.formulations`).
+    factors : list of ParameterFactor, optional
+        The multiplier form's factors ``[[A_j, Bw_j], [Cz_j, Dw_j]] =
+        L_j R_j^T`` (default: :func:`parameter_factors`).
 
     Returns
     -------
@@ -326,11 +368,14 @@ def solve_sparse_lmi(model, *, norm, gamma0, gamma_ub, weights=None,
     reductions = _check_reductions(reductions)
     name, _ = _make_solver(solver)
     opts = _options(name, solver_options)
-    kw = dict(norm=norm, gamma0=gamma0, gamma_ub=gamma_ub, alpha=alpha,
-              selected=selected, pw=pw, reductions=reductions)
+    build = make_builder(
+        model, formulation=formulation, factors=factors, norm=norm,
+        gamma0=gamma0, gamma_ub=gamma_ub, alpha=alpha, selected=selected,
+        pw=pw, minimise_gamma0=False, reductions=reductions)
     spec = dict(norm=norm, gamma0=gamma0, gamma_ub=gamma_ub,
                 actuators=selected, scheduled=scheduled, solver=name,
-                reductions=reductions)
+                reductions=reductions, formulation=formulation,
+                factors=build.factors)
 
     diagnosed = []
 
@@ -343,7 +388,7 @@ def solve_sparse_lmi(model, *, norm, gamma0, gamma_ub, weights=None,
         except SolverFailureError:
             pass
 
-    att = solve_with_retries(_builder(model, kw), name, opts,
+    att = solve_with_retries(build, name, opts,
                              on_failure=diagnose)
     if att.v is None and att.result in _INFEASIBLE:
         g_min = _compare_with_minimum(model, **spec)
@@ -379,16 +424,22 @@ def solve_sparse_lmi(model, *, norm, gamma0, gamma_ub, weights=None,
         num_lmi_constraints=att.num_lmis,
         iterations=att.iterations,
         scaling=att.scaling,
+        formulation=att.problem.formulation,
+        multipliers=(None if att.problem.formulation != "multiplier" else
+                     multiplier_data(att.problem, att.v, att.scaling,
+                                     build.factors)),
     )
 
 
 def _compare_with_minimum(model, *, norm, gamma0, gamma_ub, actuators,
-                          scheduled, solver, reductions):
+                          scheduled, solver, reductions, formulation,
+                          factors):
     """Raises InfeasibleSpecificationError when ``gamma0`` (or ``gamma_ub``)
     cannot be met; else returns the minimum gamma0."""
     g_min = minimum_gamma0(model, norm=norm, gamma_ub=gamma_ub,
                            actuators=actuators, scheduled=scheduled,
-                           solver=solver, reductions=reductions)
+                           solver=solver, reductions=reductions,
+                           formulation=formulation, factors=factors)
     # (minimum_gamma0 raises for gamma_ub itself.)
     label = "H-infinity" if norm == "hinf" else "H2"
     if gamma0 <= g_min * (1 + 1e-3):
@@ -402,74 +453,3 @@ def _compare_with_minimum(model, *, norm, gamma0, gamma_ub, actuators,
             feasible_gamma0=g_min,
         )
     return g_min
-
-
-def _builder(model, kw):
-    """``build(t, eps)`` for solve_with_retries: the problem in the
-    coordinates ``x = t x~`` with the margin ``eps``."""
-    def build(t, eps):
-        return build_vertex_problem(_in_coordinates(model, t), eps=eps, **kw)
-    return build
-
-
-def lmi_margin_eps(solver="clarabel"):
-    """The relative LMI margin ``eps`` used with ``solver``.
-
-    Every LMI ``M < 0`` is posed as ``M <= -delta I`` with ``delta = eps *
-    max(1, largest |entry| of the problem's LMI data)``.
-
-    Parameters
-    ----------
-    solver : str, optional
-        A solver name (see :func:`available_solvers`).
-
-    Returns
-    -------
-    float
-
-    Examples
-    --------
-    >>> lmi_margin_eps("clarabel")
-    1e-07
-    """
-    if solver not in _EPS:
-        raise ValueError(f"solver must be one of {list(_EPS)}, got {solver!r}")
-    return _EPS[solver]
-
-
-def build_lmi_problem(model, *, norm, gamma0, gamma_ub, weights=None,
-                      actuators=None, scheduled=True, solver="clarabel",
-                      reductions=None, minimise_gamma0=False):
-    """The LMI program that :func:`solve_sparse_lmi` solves first.
-
-    The same arguments as :func:`solve_sparse_lmi` (``solver`` only sets
-    the margin); with ``minimise_gamma0=True`` the program of
-    :func:`minimum_gamma0` (``gamma0`` is then ignored).
-
-    Returns
-    -------
-    LmiProblem
-        Its ``lmis`` (names, margins ``delta``), ``to_program()`` and
-        ``violations(v)`` (the numpy check).
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> from drake_sparse.lpv import AffineLpvModel
-    >>> m = AffineLpvModel(A=np.zeros((1, 1)), Bu=np.ones((1, 1)),
-    ...     Bw=np.ones((1, 1)), Cz=np.ones((1, 1)), Du=np.zeros((1, 1)),
-    ...     Dw=np.zeros((1, 1)))
-    >>> p = build_lmi_problem(m, norm="hinf", gamma0=2.0, gamma_ub=10.0)
-    >>> [lmi.name for lmi in p.lmis][0]
-    'bounded-real LMI at vertex 0'
-    """
-    selected, pw = _check_common(model, norm, actuators, scheduled)
-    gamma0 = 1.0 if minimise_gamma0 else _check_positive("gamma0", gamma0)
-    gamma_ub = _check_positive("gamma_ub", gamma_ub, allow_inf=True)
-    alpha = _check_weights(weights, model.nu, selected, actuators)
-    name, _ = _make_solver(solver)
-    return build_vertex_problem(
-        model, norm=norm, gamma0=gamma0, gamma_ub=gamma_ub, alpha=alpha,
-        selected=selected, pw=pw, eps=_EPS[name],
-        minimise_gamma0=bool(minimise_gamma0),
-        reductions=_check_reductions(reductions))
