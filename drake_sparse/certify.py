@@ -73,6 +73,11 @@ from drake_sparse.certificate import (
     design_fingerprints,
     is_full_accuracy_status,
 )
+from drake_sparse.certify_box import (
+    MAX_VERTEX_PARAMS,
+    adversarial_vertices,
+    box_lmi_eigenvalues,
+)
 from drake_sparse.codec import encode
 from drake_sparse.lpv import AffineLpvModel
 from drake_sparse.norms import h2_norm, hinf_norm
@@ -163,6 +168,7 @@ def certify_design(
     gamma_ub=None,
     tolerances=None,
     solver_status=None,
+    multipliers=None,
 ):
     """Checks a design against Theorem 1/2 without using the LMI solver.
 
@@ -199,6 +205,15 @@ def certify_design(
         The status the solver reported for the solve the design came from;
         recorded in the certificate (and noted when it is not in
         :data:`FULL_ACCURACY_STATUSES`), never used by the checks.
+    multipliers : dict, optional
+        ``LmiSolution.multipliers`` of a multiplier-form design: its LMIs
+        are re-evaluated on the whole box in numpy
+        (:func:`drake_sparse.certify_box.box_lmi_eigenvalues`). With more
+        than ``MAX_VERTEX_PARAMS`` = 10 parameters the vertices are not
+        enumerated: the frozen checks run at adversarial vertices
+        (:func:`drake_sparse.certify_box.adversarial_vertices`) and the
+        random samples, and the box is certified by the multipliers alone
+        (required then).
 
     Returns
     -------
@@ -348,7 +363,17 @@ def certify_design(
     if W.shape[0] == 1 and p > 0:
         notes.append("constant (robust, unscheduled) gain")
 
-    vertices = model.vertices()
+    if p > MAX_VERTEX_PARAMS:
+        # 2**p vertices are too many: the worst ones found by a search.
+        vertices = adversarial_vertices(model, X=X, W=W, norm=norm,
+                                        seed=seed)
+        notes.append(
+            f"p = {p} > {MAX_VERTEX_PARAMS}: frozen checks at "
+            f"{len(vertices)} adversarial vertices and the samples; the "
+            "box is certified by the multiplier LMIs"
+        )
+    else:
+        vertices = model.vertices()
     samples = (
         model.sample(num_samples, seed=seed) if p > 0 and num_samples else
         np.zeros((0, p))
@@ -470,6 +495,9 @@ def certify_design(
                 f"Z is not symmetric (max |Z - Z^T| = {asym_z:.3e})"
             )
     failures.extend(lmi_failures)
+    if multipliers is not None or p > MAX_VERTEX_PARAMS:
+        _box_checks(model, norm, gamma0, X, W, gammas, Z, multipliers,
+                    rel_lmi, checks, failures)
 
     _, re, acl_norm, k = stab_worst
     checks.append(check_record(
@@ -592,3 +620,26 @@ def _theorem2_lmis(m, *, X, Wr, gamma0, gammas, Z, actuators):
 
 _POINT_LMIS = {"hinf": _theorem1_lmis, "h2": _theorem2_lmis}
 _PERF_FAMILY = {"hinf": "bounded_real", "h2": "h2_output"}
+
+
+def _box_checks(model, norm, gamma0, X, W, gammas, Z, multipliers, rel_lmi,
+                checks, failures):
+    """The multiplier LMIs on the whole box (drake_sparse.certify_box)."""
+    if multipliers is None:
+        failures.append(
+            f"p = {model.num_params} > {MAX_VERTEX_PARAMS} parameters and "
+            "no multipliers: the vertices are not enumerated, so nothing "
+            "certifies the box (design with formulation='multiplier')"
+        )
+        return
+    for name, lam, scale in box_lmi_eigenvalues(
+            model, norm=norm, gamma0=gamma0, X=X, W=W, gammas=gammas, Z=Z,
+            multipliers=multipliers):
+        strict_zero = "max |" in name  # data checks: rounding only
+        checks.append(check_record(
+            f"box: {name}", lam, "<=" if strict_zero else "<", 0.0,
+            (1e-10 if strict_zero else rel_lmi) * scale,
+        ))
+        if not checks[-1]["passed"]:
+            failures.append(f"box certificate: {name} = {lam:.3e} "
+                            f"(scale {scale:.3e})")

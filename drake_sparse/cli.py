@@ -56,6 +56,7 @@ def _design(args):
         max_iterations=args.max_iterations,
         prune_threshold=args.prune_threshold,
         solver=args.solver,
+        formulation=args.formulation,
         progress=lambda line: print(f"[design] {line}", flush=True),
     )
     design.save(args.output)
@@ -168,6 +169,13 @@ def make_parser():
     d.add_argument("--max-iterations", type=int, default=10)
     d.add_argument("--prune-threshold", type=float, default=1e-3)
     d.add_argument("--solver", default="clarabel")
+    d.add_argument(
+        "--formulation",
+        choices=["vertices", "multiplier", "auto"],
+        default="vertices",
+        help="LMIs at the 2**p vertices (exact), with multipliers (size "
+        "linear in p, sufficient only), or auto (vertices up to p = 6)",
+    )
     d.add_argument(
         "--baselines",
         action="store_true",

@@ -258,6 +258,12 @@ class SparseDesign:
         Solver name, times and sizes (JSON-ready values).
     certificate : Certificate or None
         The result of :func:`drake_sparse.certify.certify_design`.
+    formulation : str
+        The LMI formulation the design came from, ``"vertices"`` or
+        ``"multiplier"`` (:mod:`drake_sparse.formulations`).
+    multipliers : dict or None
+        For ``"multiplier"``: the multipliers and factors its box
+        certificate re-evaluates (``LmiSolution.multipliers``).
 
     Raises
     ------
@@ -279,6 +285,8 @@ class SparseDesign:
     history: list[ReweightIteration] = field(default_factory=list)
     solver_stats: dict = field(default_factory=dict)
     certificate: Certificate | None = None
+    formulation: str = "vertices"
+    multipliers: dict | None = None
 
     def __post_init__(self):
         if not isinstance(self.model, AffineLpvModel):
@@ -339,6 +347,14 @@ class SparseDesign:
                 )
         self.history = list(self.history)
         self.solver_stats = dict(self.solver_stats)
+        if self.formulation not in ("vertices", "multiplier"):
+            raise ValueError(
+                "formulation must be 'vertices' or 'multiplier', got "
+                f"{self.formulation!r}"
+            )
+        if self.multipliers is not None and not isinstance(
+                self.multipliers, dict):
+            raise ValueError("multipliers must be a dict or None")
         if self.certificate is not None and not isinstance(
             self.certificate, Certificate
         ):
@@ -411,6 +427,8 @@ class SparseDesign:
                 None if self.certificate is None
                 else self.certificate.to_dict()
             ),
+            "formulation": self.formulation,
+            "multipliers": encode(self.multipliers),
         }
 
     @classmethod
@@ -512,6 +530,8 @@ class SparseDesign:
                 history=history,
                 solver_stats=decode(stats),
                 certificate=cert,
+                formulation=d.get("formulation", "vertices"),
+                multipliers=decode(d.get("multipliers")),
             )
         except DesignFileError:
             raise

@@ -131,6 +131,7 @@ def design_sparse_actuators(
     progress=print,
     num_samples=64,
     seed=0,
+    formulation="vertices",
 ):
     """Sparse actuator selection by reweighted l1 minimisation of Gamma.
 
@@ -167,6 +168,10 @@ def design_sparse_actuators(
         Random frozen rho checked by the certificate besides the vertices.
     seed : int, optional
         Seed of those samples.
+    formulation : {"vertices", "multiplier", "auto"}, optional
+        Passed to :func:`~drake_sparse.synthesis.solve_sparse_lmi`; the
+        design records the one used (and its multipliers, which the
+        certificate re-evaluates on the whole box).
 
     Returns
     -------
@@ -217,7 +222,7 @@ def design_sparse_actuators(
     nu = model.nu
     kw = dict(norm=norm, gamma0=gamma0, gamma_ub=gamma_ub,
               scheduled=scheduled, solver=solver,
-              solver_options=solver_options)
+              solver_options=solver_options, formulation=formulation)
     t_start = time.perf_counter()
     history = []
     counter = itertools.count()
@@ -347,6 +352,7 @@ def design_sparse_actuators(
         actuators=list(final.actuators), gammas=final.gammas, X=final.X,
         W=final.W, Z=final.Z, model=model, scheduled=scheduled,
         history=history, solver_stats=stats,
+        formulation=final.formulation, multipliers=final.multipliers,
     )
     t0 = time.perf_counter()
     cert = certify_design(
@@ -354,7 +360,7 @@ def design_sparse_actuators(
         gammas=design.gammas, Z=design.Z, actuators=design.actuators,
         num_samples=num_samples, seed=seed,
         gamma_ub=gamma_ub if math.isfinite(gamma_ub) else None,
-        solver_status=final.status,
+        solver_status=final.status, multipliers=final.multipliers,
     )
     design.certificate = cert
     design.solver_stats["certify_time"] = float(time.perf_counter() - t0)
