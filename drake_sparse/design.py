@@ -64,6 +64,14 @@ statistics and certificate are written as the strings ``"inf"``, ``"-inf"``,
     ``max_closed_loop_real_part``, ``performance_norm`` and ratio,
     ``actuator_h2_norm`` and ratio, point counts), ``norm``, ``gamma0``,
     ``actuators``, ``tolerances``, ``notes``.
+``formulation``
+    ``"vertices"`` or ``"multiplier"``: the LMI formulation of the solve
+    (absent in older files: ``"vertices"``).
+``multipliers``
+    null, or for ``"multiplier"`` what its box certificate re-evaluates
+    (:func:`drake_sparse.certify_box.box_lmi_eigenvalues`): ``center``,
+    ``half_width``, the factors ``L``, ``R``, ``V``, ``W_c``,
+    ``eliminated`` and ``lmis`` (each with its multipliers ``S``).
 
 To verify a design without this package: rebuild the matrices of ``model``
 at each vertex of the box ``[rho_lower, rho_upper]``, evaluate the LMIs of
