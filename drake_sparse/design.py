@@ -80,7 +80,13 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_sparse.certify import Certificate
+from drake_sparse.certify import (
+    DEFAULT_TOLERANCES,
+    Certificate,
+    certify_design,
+    design_fingerprints,
+    is_full_accuracy_status,
+)
 from drake_sparse.codec import decode, encode
 from drake_sparse.lpv import AffineLpvModel
 
@@ -88,6 +94,7 @@ __all__ = [
     "DESIGN_FORMAT",
     "DESIGN_VERSION",
     "DesignFileError",
+    "ModelMismatchError",
     "ReweightIteration",
     "SparseDesign",
 ]
@@ -113,6 +120,24 @@ class DesignFileError(ValueError):
 
     The message names the bad key (and the file, when loading one).
     """
+
+
+class ModelMismatchError(ValueError):
+    """A plant that is not the model a design was made (and certified) for.
+
+    Raised by :meth:`SparseDesign.check_model`; the message names the first
+    matrix and coefficient (or the box bound) that differs.
+    """
+
+
+# The design's numbers checked on load, with the certificate's tolerances:
+# a file that was not edited meets them exactly; beyond them it was.
+_SYMMETRY_RTOL = DEFAULT_TOLERANCES["symmetry_rtol"]
+_GAMMA_UB_RTOL = DEFAULT_TOLERANCES["norm_rtol"]
+# Recomputing W_j X^-1 can differ in the last bits across platforms
+# (LAPACK); anything beyond 1e-9 of the largest gain means an edit.
+_GAIN_RTOL = 1e-9
+_MATRIX_NAMES = ("A", "Bu", "Bw", "Cz", "Du", "Dw")
 
 
 @dataclass
@@ -223,6 +248,142 @@ def _array(key, value, shape=None, ndim=None):
     if not np.all(np.isfinite(arr)):
         raise DesignFileError(f"key {key!r}: has non-finite entries")
     return arr
+
+
+def _coefficients(M, p):
+    """``(1 + p, rows, cols)``: a constant matrix padded with zero terms."""
+    M = np.asarray(M, dtype=float)
+    if M.shape[0] == 1 + p:
+        return M
+    out = np.zeros((1 + p, *M.shape[1:]))
+    out[0] = M[0]
+    return out
+
+
+def _check_numbers(design, d):
+    """The cheap invariants of a loaded design (see ``from_dict``)."""
+    X, nu = design.X, design.model.nu
+    scale = float(np.max(np.abs(X))) if X.size else 0.0
+    asym = float(np.max(np.abs(X - X.T))) if X.size else 0.0
+    if asym > _SYMMETRY_RTOL * scale:
+        raise DesignFileError(
+            f"key 'X': not symmetric (max |X - X^T| = {asym:.3e} > "
+            f"{_SYMMETRY_RTOL:g} * max |X| = {scale:.3e})"
+        )
+    try:
+        np.linalg.cholesky(0.5 * (X + X.T))
+    except np.linalg.LinAlgError:
+        ev = float(np.linalg.eigvalsh(0.5 * (X + X.T))[0])
+        raise DesignFileError(
+            f"key 'X': not positive definite (min eigenvalue {ev:.3e})"
+        ) from None
+    g, act = design.gammas, design.actuators
+    for i in range(nu):
+        if g[i] < 0:
+            raise DesignFileError(
+                f"key 'gammas': gamma_{i} = {g[i]:.6g} is negative"
+            )
+        if i in act and not g[i] > 0:
+            raise DesignFileError(
+                f"key 'gammas': actuator {i} is active but gamma_{i} = "
+                f"{g[i]:.6g} is not positive"
+            )
+        if i not in act and g[i] != 0:
+            raise DesignFileError(
+                f"key 'gammas': actuator {i} is pruned but gamma_{i} = "
+                f"{g[i]:.6g} (must be 0)"
+            )
+        if g[i] > design.gamma_ub * (1 + _GAMMA_UB_RTOL):
+            raise DesignFileError(
+                f"key 'gammas': gamma_{i} = {g[i]:.9g} is above gamma_ub = "
+                f"{design.gamma_ub:.9g} (tolerance {_GAMMA_UB_RTOL:g} "
+                "relative)"
+            )
+    K = _array("gain_coefficients", d["gain_coefficients"], design.W.shape)
+    for i in design.pruned:
+        if np.any(K[:, i, :]):
+            raise DesignFileError(
+                f"key 'gain_coefficients': actuator {i} is pruned but its "
+                "gain rows are not exactly zero"
+            )
+    ref = design.gain_coefficients()
+    scale = max(float(np.max(np.abs(ref))), 1e-300)
+    if np.max(np.abs(K - ref)) > _GAIN_RTOL * scale:
+        raise DesignFileError(
+            "key 'gain_coefficients': does not match W X^-1 (max "
+            f"difference {np.max(np.abs(K - ref)):.3e}); the file "
+            "is corrupted or was edited"
+        )
+
+
+def _check_certificate(design, *, allow_uncertified):
+    """The certificate is present, passed and about this design's data."""
+    cert = design.certificate
+    if cert is None:
+        if allow_uncertified:
+            return
+        raise DesignFileError(
+            "key 'certificate': missing (the design was never certified); "
+            "re-run the design, or pass allow_uncertified=True to inspect it"
+        )
+    if not cert.passed and not allow_uncertified:
+        first = cert.failures[0] if cert.failures else "no failure recorded"
+        raise DesignFileError(
+            f"key 'certificate': says passed: false ({first}); pass "
+            "allow_uncertified=True to inspect it"
+        )
+    for key, mine, theirs in (
+        ("norm", design.norm, cert.norm),
+        ("gamma0", design.gamma0, cert.gamma0),
+        ("actuators", list(design.actuators), list(cert.actuators)),
+    ):
+        if mine != theirs:
+            raise DesignFileError(
+                f"key {key!r}: is {mine!r} but the certificate checked "
+                f"{theirs!r}; the file was edited after certification"
+            )
+    if cert.gamma_ub is not None and cert.gamma_ub != design.gamma_ub:
+        raise DesignFileError(
+            f"key 'gamma_ub': is {design.gamma_ub!r} but the certificate "
+            f"checked {cert.gamma_ub!r}; the file was edited after "
+            "certification"
+        )
+    if not cert.fingerprints:
+        return
+    now = design_fingerprints(design.model, X=design.X, W=design.W,
+                              gammas=design.gammas, Z=design.Z)
+    for key in sorted(set(now) | set(cert.fingerprints)):
+        if now.get(key) != cert.fingerprints.get(key):
+            top, _, sub = key.partition(".")
+            what = f"key {top!r}" + (f" ({key})" if sub else "")
+            raise DesignFileError(
+                f"{what}: differs from the data its certificate checked "
+                "(SHA-256 fingerprint mismatch); the file was edited after "
+                "certification"
+            )
+
+
+def _recertify(design):
+    """Runs certify_design on the design's own data; refuses a failure."""
+    old = design.certificate
+    num_samples = 64
+    if old is not None and "num_samples" in old.margins:
+        num_samples = int(old.margins["num_samples"])
+    ub = design.gamma_ub
+    cert = certify_design(
+        design.model, norm=design.norm, gamma0=design.gamma0, X=design.X,
+        W=design.W, gammas=design.gammas, Z=design.Z,
+        actuators=design.actuators, num_samples=num_samples,
+        seed=0 if old is None else old.seed,
+        gamma_ub=ub if math.isfinite(ub) else None,
+        solver_status=None if old is None else old.solver_status,
+    )
+    if not cert.passed:
+        raise DesignFileError(
+            "key 'certificate': re-running the certificate on the file's "
+            f"data fails: {cert.failures[0]}"
+        )
+    return cert
 
 
 @dataclass
@@ -414,13 +575,45 @@ class SparseDesign:
         }
 
     @classmethod
-    def from_dict(cls, d):
-        """Inverse of :meth:`to_dict`, validating every key.
+    def from_dict(cls, d, *, recertify=False, allow_uncertified=False):
+        """Inverse of :meth:`to_dict`, validating every key and invariant.
+
+        Besides the types and shapes of every key, it checks what can be
+        checked cheaply (no LMI and no norm is evaluated): ``X`` symmetric
+        (to ``1e-9`` relative) and positive definite (Cholesky);
+        ``gain_coefficients`` equal to ``W_j X^-1`` (to ``1e-9`` of the
+        largest gain); ``gamma_i >= 0``, ``gamma_i <= gamma_ub`` (to the
+        certificate's ``1e-6`` relative), ``gamma_i > 0`` for active and
+        ``gamma_i = 0`` and exactly zero rows of ``W`` and of
+        ``gain_coefficients`` for pruned actuators; a certificate that is
+        present and passed; its ``norm``, ``gamma0``, ``actuators`` and
+        ``gamma_ub`` equal to the design's; and the SHA-256 fingerprints
+        it recorded of ``model``, ``X``, ``W``, ``gammas`` and ``Z`` equal
+        to those of the file's data, so that any edit of a number after
+        certification is refused. A certificate without fingerprints
+        (written by an earlier version) is re-run instead, as with
+        ``recertify=True``.
+
+        Parameters
+        ----------
+        d : dict
+            As written by :meth:`to_dict`.
+        recertify : bool
+            Also re-run :func:`~drake_sparse.certify.certify_design` on the
+            file's own data (the same frozen rho: the vertices and
+            ``num_samples`` points of the recorded seed; the recorded
+            solver status is kept) and refuse the design when it fails;
+            the fresh certificate replaces the stored one.
+        allow_uncertified : bool
+            Accept a design whose certificate is missing or failed (to
+            inspect it; the controller still refuses it unless told
+            otherwise). The other checks still apply.
 
         Raises
         ------
         DesignFileError
-            (a ValueError) naming the missing or malformed key.
+            (a ValueError) naming the missing, malformed or inconsistent
+            key.
         """
         if not isinstance(d, dict):
             raise DesignFileError(
@@ -428,7 +621,7 @@ class SparseDesign:
             )
         required = ("format", "version", "norm", "gamma0", "gamma_ub",
                     "scheduled", "actuators", "gammas", "X", "W", "Z",
-                    "model")
+                    "gain_coefficients", "model")
         missing = [k for k in required if k not in d]
         if missing:
             raise DesignFileError(f"missing keys {missing}")
@@ -481,6 +674,14 @@ class SparseDesign:
         W = _array("W", d["W"], ndim=3)
         gammas = _array("gammas", d["gammas"], (nu,))
         Z = None if d["Z"] is None else _array("Z", d["Z"], (nz, nz))
+        for i in range(nu):
+            if i not in act and W.ndim == 3 and W.shape[1] == nu and np.any(
+                W[:, i, :]
+            ):
+                raise DesignFileError(
+                    f"key 'W': actuator {i} is pruned (not in 'actuators') "
+                    "but its rows of W are not exactly zero"
+                )
         history = d.get("history", [])
         if not isinstance(history, list):
             raise DesignFileError("key 'history': must be a list")
@@ -517,18 +718,13 @@ class SparseDesign:
             raise
         except ValueError as e:
             raise DesignFileError(str(e)) from None
-        if "gain_coefficients" in d:
-            K = _array("gain_coefficients", d["gain_coefficients"], W.shape)
-            # Recomputing W_j X^-1 can differ in the last bits across
-            # platforms; anything beyond rounding means a corrupted file.
-            ref = design.gain_coefficients()
-            scale = max(float(np.max(np.abs(ref))), 1e-300)
-            if np.max(np.abs(K - ref)) > 1e-9 * scale:
-                raise DesignFileError(
-                    "key 'gain_coefficients': does not match W X^-1 (max "
-                    f"difference {np.max(np.abs(K - ref)):.3e}); the file "
-                    "is corrupted or was edited"
-                )
+        _check_numbers(design, d)
+        _check_certificate(design, allow_uncertified=allow_uncertified)
+        cert = design.certificate
+        if recertify or (cert is not None and not cert.fingerprints):
+            # A certificate without fingerprints (written before they were
+            # kept) cannot show that the data it checked is this data.
+            design.certificate = _recertify(design)
         return design
 
     def save(self, path):
@@ -569,29 +765,153 @@ class SparseDesign:
         return path
 
     @classmethod
-    def load(cls, path):
-        """Reads a design written by :meth:`save`.
+    def load(cls, path, *, recertify=False, allow_uncertified=False):
+        """Reads a design written by :meth:`save`, checking it.
+
+        Every invariant that can be checked cheaply is checked (see
+        :meth:`from_dict`): a design whose certificate is missing or
+        failed, whose numbers do not fit together (``X`` not symmetric
+        positive definite, gains not ``W X^-1``, ``gamma_i`` negative or
+        above ``gamma_ub``, a pruned actuator with a gain) or whose
+        ``model``, ``X``, ``W``, ``gammas``, ``Z``, ``gamma0`` differ from
+        what its certificate checked is refused.
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            The design file.
+        recertify : bool
+            Re-run the certificate on the file's own data and refuse the
+            design when it fails (about as long as the certificate took
+            when the design was made: seconds for the 5-bar wing).
+        allow_uncertified : bool
+            Accept a missing or failed certificate (for inspection).
 
         Raises
         ------
         DesignFileError
-            (a ValueError) for a file that is not valid JSON or not a valid
-            design; the message names the file and the bad key.
+            (a ValueError) for a file that is not UTF-8 text, not strict
+            JSON, not a valid design or not consistent with its
+            certificate; one line that names the file and the bad key.
         FileNotFoundError
             When ``path`` does not exist.
         """
         path = Path(path)
-        text = path.read_text(encoding="utf-8")
+        if path.is_dir():
+            raise DesignFileError(f"design file {path}: is a directory")
+        raw = path.read_bytes()
         try:
-            d = json.loads(text)
-        except json.JSONDecodeError as e:
+            text = raw.decode("utf-8")
+        except UnicodeDecodeError as e:
             raise DesignFileError(
-                f"design file {path}: not valid JSON ({e})"
+                f"design file {path}: not UTF-8 text (byte "
+                f"0x{raw[e.start]:02x} at offset {e.start}); a design file "
+                "is JSON written by SparseDesign.save"
+            ) from None
+
+        def no_constants(name):
+            raise ValueError(f"{name} is not strict JSON")
+
+        try:
+            d = json.loads(text, parse_constant=no_constants)
+        except ValueError as e:
+            # json.JSONDecodeError's message has line and column.
+            msg = str(e).splitlines()[0] if str(e) else type(e).__name__
+            raise DesignFileError(
+                f"design file {path}: not valid JSON ({msg})"
             ) from None
         try:
-            return cls.from_dict(d)
+            return cls.from_dict(d, recertify=recertify,
+                                 allow_uncertified=allow_uncertified)
         except DesignFileError as e:
             raise DesignFileError(f"design file {path}: {e}") from None
+
+    def check_model(self, model, *, rtol=1e-6, atol=1e-9):
+        """Raises unless ``model`` is this design's model, up to rounding.
+
+        Use it before running the design on a plant: the certificate
+        covers ``self.model`` (and its box) only. Every coefficient
+        ``M_j`` of ``A``, ``Bu``, ``Bw``, ``Cz``, ``Du``, ``Dw`` must
+        satisfy ``max |M_j - M_j^design| <= atol + rtol * max
+        |M_j^design|`` (a matrix that does not depend on rho has
+        ``M_j = 0`` for ``j >= 1``), and the plant's box must lie inside the
+        design's, each bound to the same tolerance.
+
+        The defaults accept a model rebuilt from the same parameters on
+        another machine or by another route (linearising the
+        MultibodyPlant again gives differences near 1e-12 relative), and
+        refuse any physical change (a different mass, length, stiffness or
+        actuator position changes entries by far more than 1e-6 relative).
+        They are not a robustness margin: the design is certified for its
+        own model only.
+
+        Parameters
+        ----------
+        model : AffineLpvModel
+            The plant the design is about to control, in LPV form.
+        rtol, atol : float
+            Relative (to the largest entry of each design coefficient) and
+            absolute tolerances, >= 0.
+
+        Raises
+        ------
+        ModelMismatchError
+            (a ValueError) naming the first dimension, matrix and
+            coefficient (0: constant term, j: coefficient of rho_{j-1}), or
+            box bound that differs, with both values.
+        ValueError
+            For a ``model`` that is not an AffineLpvModel or bad tolerances.
+
+        Examples
+        --------
+        >>> d.check_model(d.model)  # doctest: +SKIP
+        """
+        if not isinstance(model, AffineLpvModel):
+            raise ValueError(
+                f"model must be an AffineLpvModel, got {type(model).__name__}"
+            )
+        rtol, atol = float(rtol), float(atol)
+        if not (rtol >= 0 and atol >= 0):
+            raise ValueError(
+                f"rtol and atol must be >= 0, got {rtol} and {atol}"
+            )
+        mine = self.model
+        for dim in ("nx", "nu", "nw", "nz", "num_params"):
+            a, b = getattr(model, dim), getattr(mine, dim)
+            if a != b:
+                raise ModelMismatchError(
+                    f"the plant has {dim} = {a}, the design's model "
+                    f"{mine.name or '(unnamed)'} has {dim} = {b}"
+                )
+        p = mine.num_params
+        for name in _MATRIX_NAMES:
+            given = _coefficients(getattr(model, name), p)
+            ref = _coefficients(getattr(mine, name), p)
+            for j in range(1 + p):
+                diff = np.abs(given[j] - ref[j])
+                scale = float(np.max(np.abs(ref[j]))) if ref[j].size else 0.0
+                allowed = atol + rtol * scale
+                if diff.size and float(np.max(diff)) > allowed:
+                    r, c = np.unravel_index(int(np.argmax(diff)), diff.shape)
+                    term = "constant term" if j == 0 else f"rho_{j - 1} term"
+                    raise ModelMismatchError(
+                        f"the plant's {name} differs from the design's model "
+                        f"in coefficient {j} ({term}) at entry ({r}, {c}): "
+                        f"{given[j][r, c]:.9g} vs {ref[j][r, c]:.9g} (max "
+                        f"difference {float(np.max(diff)):.3e} > atol "
+                        f"{atol:g} + rtol {rtol:g} * {scale:.3e})"
+                    )
+        for j in range(p):
+            lo, hi = float(model.rho_lower[j]), float(model.rho_upper[j])
+            dlo, dhi = float(mine.rho_lower[j]), float(mine.rho_upper[j])
+            if lo < dlo - (atol + rtol * abs(dlo)) or hi > dhi + (
+                atol + rtol * abs(dhi)
+            ):
+                raise ModelMismatchError(
+                    f"the plant's box for rho_{j} is [{lo:.9g}, {hi:.9g}], "
+                    f"outside the design's [{dlo:.9g}, {dhi:.9g}] (the "
+                    "certificate covers only the design's box)"
+                )
 
     # --------------------------------------------------------- reports --
 
@@ -640,6 +960,33 @@ class SparseDesign:
                 f"{mg.get('num_vertices', 0)} vertices + "
                 f"{mg.get('num_samples', 0)} samples)"
             )
+            if cert.checks:
+                failed = sum(1 for c in cert.checks if not c["passed"])
+                lines.append(
+                    f"  checks: {cert.num_strict} passed strictly, "
+                    f"{cert.num_within_tolerance} only within tolerance, "
+                    f"{failed} failed"
+                )
+                for c in cert.checks:
+                    if c["passed"] and not c["strict"]:
+                        lines.append(
+                            f"  WITHIN TOLERANCE: {c['name']} = "
+                            f"{c['value']:.9g}, required {c['relation']} "
+                            f"{c['threshold']:.9g} (tolerance "
+                            f"{c['tolerance']:.3e}; not strict at "
+                            f"{c['num_not_strict']} of {c['num_points']} "
+                            "points)"
+                        )
+            status = cert.solver_status
+            if status is None:
+                status = self.solver_stats.get("status")
+            if status is not None:
+                mark = (
+                    "" if is_full_accuracy_status(status)
+                    else "   [!] not a full-accuracy solve (the checks "
+                    "above do not use the solver)"
+                )
+                lines.append(f"  solver status (final solve): {status}{mark}")
             for fam, v in mg.get("lmi_max_eigenvalue", {}).items():
                 lines.append(f"  LMI {fam:<22} max eigenvalue {v:.3e}")
             for key, text in (

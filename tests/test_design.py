@@ -1,5 +1,6 @@
 """Tests of drake_sparse.design: gains, the JSON file, validation, summary."""
 
+import dataclasses
 import json
 import math
 import os
@@ -10,13 +11,15 @@ import pytest
 from conftest import two_oscillators
 
 import drake_sparse.design as design_module
-from drake_sparse.certify import certify_design
+from drake_sparse.certify import certify_design, design_fingerprints
 from drake_sparse.design import (
     DESIGN_FORMAT,
     DesignFileError,
+    ModelMismatchError,
     ReweightIteration,
     SparseDesign,
 )
+from drake_sparse.lpv import AffineLpvModel
 from drake_sparse.synthesis import solve_sparse_lmi
 
 
@@ -26,7 +29,8 @@ def make_design(norm="h2", scheduled=True, actuators=(0, 1)):
                            actuators=list(actuators), scheduled=scheduled)
     cert = certify_design(model, norm=norm, gamma0=2.0, X=sol.X, W=sol.W,
                           gammas=sol.gammas, Z=sol.Z,
-                          actuators=sol.actuators, num_samples=8)
+                          actuators=sol.actuators, num_samples=8,
+                          gamma_ub=5.0, solver_status=sol.status)
     history = [ReweightIteration(
         iteration=0, weights=[1.0, 1.0, 0.0, 0.0],
         gammas=sol.gammas.tolist(), objective=sol.objective,
@@ -232,3 +236,218 @@ def test_codec_round_trip_and_strict_json():
     assert math.isnan(a[1, 1])
     # Only the three exact strings are numbers; others stay strings.
     assert decode(["Inf", "infinity", "nan"])[:2] == ["Inf", "infinity"]
+
+
+
+# ------------------------------------------- load refuses what is unsafe --
+
+
+def _set(d, path, value):
+    """d[path[0]][path[1]]... = value."""
+    for k in path[:-1]:
+        d = d[k]
+    d[path[-1]] = value
+
+
+def _scale(d, path, factor):
+    for k in path[:-1]:
+        d = d[k]
+    d[path[-1]] *= factor
+
+
+@pytest.mark.parametrize(
+    "edit, match",
+    [
+        # The certificate.
+        (lambda d: d.update(certificate=None),
+         "key 'certificate': missing"),
+        (lambda d: d["certificate"].update(passed=False, failures=["bad"]),
+         r"key 'certificate': says passed: false \(bad\)"),
+        # X: not symmetric (1e-3 >> 1e-9 max |X|), not positive definite.
+        (lambda d: _set(d, ["X", 0, 1], d["X"][0][1] + 1e-3),
+         "key 'X': not symmetric"),
+        (lambda d: d.update(X=(-np.array(d["X"])).tolist()),
+         "key 'X': not positive definite"),
+        # The model's matrices and box, edited after certification.
+        (lambda d: _scale(d, ["model", "A", 0, 2, 0], 1.01),
+         r"key 'model' \(model.A\): differs from the data its certificate"),
+        (lambda d: _set(d, ["model", "Bu", 0, 2, 0], 0.5),
+         r"key 'model' \(model.Bu\)"),
+        (lambda d: _set(d, ["model", "rho_upper"], [2.0]),
+         r"key 'model' \(model.rho_upper\)"),
+        # The specification.
+        (lambda d: d.update(gamma0=3.0),
+         "key 'gamma0': is 3.0 but the certificate checked 2.0"),
+        (lambda d: d.update(norm="hinf"), "key 'norm': is 'hinf'"),
+        (lambda d: d.update(gamma_ub=100.0),
+         "key 'gamma_ub': is 100.0 but the certificate checked 5.0"),
+        # gamma_i: negative, above gamma_ub, non-zero on a pruned actuator,
+        # zero on an active one.
+        (lambda d: _set(d, ["gammas", 1], -0.1),
+         "key 'gammas': gamma_1 = -0.1 is negative"),
+        (lambda d: _set(d, ["gammas", 0], 6.0),
+         "key 'gammas': gamma_0 = 6 is above gamma_ub = 5"),
+        (lambda d: d.update(gamma_ub=0.3),
+         "key 'gammas': gamma_0 = .* is above gamma_ub = 0.3"),
+        (lambda d: _set(d, ["gammas", 2], 0.1),
+         "key 'gammas': actuator 2 is pruned but gamma_2 = 0.1"),
+        (lambda d: d.update(actuators=[0, 1, 2]),
+         "key 'gammas': actuator 2 is active but gamma_2 = 0"),
+        # Pruned actuators with a gain.
+        (lambda d: _set(d, ["W", 0, 2, 0], 0.1),
+         "key 'W': actuator 2 is pruned"),
+        (lambda d: _set(d, ["gain_coefficients", 0, 3, 1], 0.1),
+         "key 'gain_coefficients': actuator 3 is pruned"),
+        (lambda d: _scale(d, ["Z", 0, 0], 1.0 + 1e-12),
+         r"key 'Z': differs from the data its certificate checked"),
+    ],
+)
+def test_load_refuses_unsafe_design(design, tmp_path, edit, match):
+    d = json.loads(json.dumps(design.to_dict()))
+    edit(d)
+    path = tmp_path / "edited.json"
+    path.write_text(json.dumps(d))
+    with pytest.raises(DesignFileError, match=match) as info:
+        SparseDesign.load(path)
+    msg = str(info.value)
+    assert "\n" not in msg and msg.startswith(f"design file {path}: key ")
+
+
+def _consistent_edit(design, W):
+    """A file whose W was changed with gains and fingerprints made to fit:
+    only re-running the certificate can tell."""
+    d = json.loads(json.dumps(design.to_dict()))
+    d["W"] = W.tolist()
+    X_inv = np.linalg.inv(design.X)
+    d["gain_coefficients"] = np.stack([Wj @ X_inv for Wj in W]).tolist()
+    d["certificate"]["fingerprints"] = design_fingerprints(
+        design.model, X=design.X, W=W, gammas=design.gammas, Z=design.Z)
+    return d
+
+
+def test_recertify_reruns_the_certificate(design, tmp_path):
+    path = design.save(tmp_path / "good.json")
+    back = SparseDesign.load(path, recertify=True)
+    # Same data, same points (2 vertices + 8 samples of the same seed):
+    # the fresh certificate is the stored one, number for number.
+    assert back.certificate == design.certificate
+    # W tripled (the gains' bounds no longer hold), everything else made
+    # to fit: load's cheap checks pass, the certificate does not.
+    W = 3.0 * design.W
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps(_consistent_edit(design, W)))
+    assert SparseDesign.load(bad).certificate.passed  # the stored claim
+    with pytest.raises(DesignFileError,
+                       match="re-running the certificate on the file's "
+                             "data fails: LMI"):
+        SparseDesign.load(bad, recertify=True)
+
+
+def test_old_certificate_without_fingerprints_is_rerun(design, tmp_path):
+    d = json.loads(json.dumps(design.to_dict()))
+    for key in ("checks", "solver_status", "fingerprints", "seed",
+                "gamma_ub"):
+        del d["certificate"][key]
+    path = tmp_path / "old.json"
+    path.write_text(json.dumps(d))
+    back = SparseDesign.load(path)
+    # Re-run on the file's data: the same numbers as the original.
+    assert back.certificate.fingerprints == design.certificate.fingerprints
+    assert back.certificate.margins == design.certificate.margins
+    # An old file with an edited model is refused by the re-run: stiffness
+    # of mass 0 flipped to -3 (the design's gain cannot hold it).
+    d["model"]["A"][0][2][0] = 3.0
+    path.write_text(json.dumps(d))
+    with pytest.raises(DesignFileError, match="re-running the certificate"):
+        SparseDesign.load(path)
+
+
+def test_allow_uncertified_reads_for_inspection(design, tmp_path):
+    d = design.to_dict()
+    d["certificate"] = None
+    path = tmp_path / "uncertified.json"
+    path.write_text(json.dumps(d))
+    back = SparseDesign.load(path, allow_uncertified=True)
+    assert back.certificate is None
+    np.testing.assert_array_equal(back.X, design.X)
+    # The other checks still apply.
+    d["gammas"][1] = -1.0
+    path.write_text(json.dumps(d))
+    with pytest.raises(DesignFileError, match="key 'gammas'"):
+        SparseDesign.load(path, allow_uncertified=True)
+
+
+@pytest.mark.parametrize(
+    "content, match",
+    [
+        (b"\xff\xfe{\x00", "not UTF-8 text \\(byte 0xff at offset 0\\)"),
+        (b'{"a": NaN}', "not valid JSON \\(NaN is not strict JSON"),
+        (b"", "not valid JSON"),
+    ],
+)
+def test_unreadable_content_is_one_line(tmp_path, content, match):
+    path = tmp_path / "x.json"
+    path.write_bytes(content)
+    with pytest.raises(DesignFileError, match=match) as info:
+        SparseDesign.load(path)
+    assert "\n" not in str(info.value)
+    with pytest.raises(DesignFileError, match="is a directory"):
+        SparseDesign.load(tmp_path)
+
+
+# ------------------------------------------------------- model matching --
+
+
+def _model_with(model, **changes):
+    kw = {n: getattr(model, n) for n in ("A", "Bu", "Bw", "Cz", "Du", "Dw",
+                                         "rho_lower", "rho_upper")}
+    kw.update(changes)
+    return AffineLpvModel(**kw)
+
+
+def test_check_model_accepts_the_same_plant_up_to_rounding(design):
+    m = design.model
+    design.check_model(m)
+    # 1e-12 relative on every entry (a rebuild elsewhere): accepted.
+    design.check_model(_model_with(m, A=m.A * (1 + 1e-12)))
+    # A smaller box is covered by the certificate.
+    design.check_model(_model_with(m, rho_upper=[0.5]))
+
+
+def test_check_model_names_the_first_difference(design):
+    m = design.model
+    A = m.A.copy()
+    A[1, 2, 0] = -1.01  # the rho_0 coefficient of the stiffness term
+    with pytest.raises(ModelMismatchError,
+                       match=r"A differs .* coefficient 1 \(rho_0 term\) "
+                             r"at entry \(2, 0\): -1.01 vs -1 "):
+        design.check_model(_model_with(m, A=A))
+    # 2e-6 relative is beyond the default rtol = 1e-6 ...
+    Bw = m.Bw * (1 + 2e-6)
+    with pytest.raises(ModelMismatchError, match="the plant's Bw differs"):
+        design.check_model(_model_with(m, Bw=Bw))
+    # ... and within a looser one.
+    design.check_model(_model_with(m, Bw=Bw), rtol=1e-5)
+    with pytest.raises(ModelMismatchError,
+                       match=r"box for rho_0 is \[0, 2\], outside the "
+                             r"design's \[0, 1\]"):
+        design.check_model(_model_with(m, rho_upper=[2.0]))
+    with pytest.raises(ModelMismatchError, match="the plant has nx = 2"):
+        design.check_model(AffineLpvModel(
+            A=-np.eye(2), Bu=np.ones((2, 4)), Bw=np.ones((2, 2)),
+            Cz=np.eye(2), Du=np.zeros((2, 4)), Dw=np.zeros((2, 2))))
+    with pytest.raises(ValueError, match="must be an AffineLpvModel"):
+        design.check_model("wing")
+
+
+def test_summary_marks_reduced_accuracy_solve(design):
+    assert "solver status (final solve): Solved\n" in design.summary() + "\n"
+    cert = dataclasses.replace(design.certificate,
+                               solver_status="AlmostSolved")
+    d = dataclasses.replace(design, certificate=cert)
+    line = next(r for r in d.summary().splitlines() if "solver status" in r)
+    assert "AlmostSolved   [!] not a full-accuracy solve" in line
+    counts = next(r for r in d.summary().splitlines() if "checks:" in r)
+    n = len(cert.checks)
+    assert counts.strip() == (
+        f"checks: {n} passed strictly, 0 only within tolerance, 0 failed")
