@@ -12,6 +12,12 @@ reports how far the raw value left it.
 The system is templated on the scalar type (float, AutoDiffXd, Expression):
 Drake converts it to AutoDiffXd to linearize a closed loop and to Expression
 at ``DiagramBuilder.Build()`` to find direct feedthrough.
+
+Two refusals keep an unchecked loop from running silently:
+:meth:`GainScheduledController_.AddToBuilder` refuses a design whose
+certificate is missing or failed (unless ``allow_uncertified=True``), and a
+non-finite state reaching the (float) controller raises an error naming the
+port and the time instead of commanding a NaN force.
 """
 
 import numpy as np
@@ -22,6 +28,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 __all__ = [
     "GainScheduledController",
     "GainScheduledController_",
+    "UncertifiedDesignError",
     "clip_to_box",
     "box_excess",
 ]
@@ -30,6 +37,31 @@ __all__ = [
 # actuator list and the gains disagree (for example a 1-based index), which
 # is an error; anything below it is numerical dust and is zeroed.
 _PRUNED_ROW_RTOL = 1e-9
+
+
+class UncertifiedDesignError(ValueError):
+    """A design without a passed certificate given to the controller."""
+
+
+def _check_certified(design, allow_uncertified):
+    """Refuses a design whose certificate is missing or failed."""
+    if allow_uncertified or not hasattr(design, "certificate"):
+        # No certificate attribute: gains built by the caller (an LQR
+        # baseline, a test double), taken as given like ``gains=``.
+        return
+    cert = design.certificate
+    if cert is None:
+        raise UncertifiedDesignError(
+            "design has no certificate (it was never checked by "
+            "drake_sparse.certify.certify_design); certify it, or pass "
+            "allow_uncertified=True to run it anyway"
+        )
+    if getattr(cert, "passed", False) is not True:
+        failures = getattr(cert, "failures", None) or ["no failure recorded"]
+        raise UncertifiedDesignError(
+            f"design's certificate failed ({failures[0]}); pass "
+            "allow_uncertified=True to run it anyway"
+        )
 
 
 def clip_to_box(rho, lower, upper):
@@ -189,6 +221,14 @@ def GainScheduledController_(T):
         exactly 0.0. With ``p = 0`` (an LTI or robust design) the gain is
         constant, ``scheduling`` is not used and ``rho``/``rho_excess`` have
         size 0.
+
+        A state with a NaN or infinite entry is an error, not a NaN force:
+        evaluating any output of the float controller then raises
+        ``RuntimeError`` naming the system, the input port ``x``, the
+        simulation time and the first bad entry (a Simulator stops there;
+        a diverged plant or an unset state is the usual cause). The
+        AutoDiffXd and Expression instantiations do not check (their
+        values are derivatives or symbols).
 
         Parameters
         ----------
@@ -356,8 +396,21 @@ def GainScheduledController_(T):
             u[list(self._pruned)] = 0.0
             return u
 
-        def _calc_u(self, context, output):
+        def _state(self, context):
+            """The input x; non-finite entries raise (float only)."""
             x = self._x_port.Eval(context)
+            if x.dtype != object and not np.all(np.isfinite(x)):
+                k = int(np.flatnonzero(~np.isfinite(x))[0])
+                raise RuntimeError(
+                    f"GainScheduledController {self.get_name()!r}: input "
+                    f"port 'x' has a non-finite entry at t = "
+                    f"{context.get_time():.9g} s (x[{k}] = {x[k]}); the "
+                    "plant's state diverged or was never set"
+                )
+            return x
+
+        def _calc_u(self, context, output):
+            x = self._state(context)
             if x.dtype != object:
                 u = self._control_float(x)
             else:
@@ -370,7 +423,7 @@ def GainScheduledController_(T):
         def _calc_rho(self, context, output):
             if self.num_params == 0:
                 return
-            x = self._x_port.Eval(context)
+            x = self._state(context)
             output.SetFromVector(
                 clip_to_box(self._raw_rho(x), self._lo, self._hi)
             )
@@ -378,7 +431,7 @@ def GainScheduledController_(T):
         def _calc_rho_excess(self, context, output):
             if self.num_params == 0:
                 return
-            x = self._x_port.Eval(context)
+            x = self._state(context)
             output.SetFromVector(
                 box_excess(self._raw_rho(x), self._lo, self._hi)
             )
@@ -392,8 +445,18 @@ def GainScheduledController_(T):
             state_port=None,
             control_input_port=None,
             name="controller",
+            allow_uncertified=False,
         ):
             """Adds a controller for ``design`` to ``builder`` and returns it.
+
+            A design with a ``certificate`` attribute (every
+            :class:`~drake_sparse.design.SparseDesign`) must carry a
+            certificate that passed; one that is missing (None) or failed
+            is refused unless ``allow_uncertified=True``. Objects without
+            the attribute hold gains the caller computed (an LQR baseline,
+            say) and are taken as given, as the ``gains=`` constructor
+            takes any gains. This does not check that the plant is the
+            design's model: use ``SparseDesign.check_model`` for that.
 
             Parameters
             ----------
@@ -412,11 +475,21 @@ def GainScheduledController_(T):
                 When given, the controller's ``u`` output is connected to it.
             name : str
                 The system's name in the Diagram.
+            allow_uncertified : bool
+                Run a design whose certificate is missing or failed anyway
+                (an explicit decision of the caller).
 
             Returns
             -------
             GainScheduledController
+
+            Raises
+            ------
+            UncertifiedDesignError
+                (a ValueError) for a design without a passed certificate,
+                unless ``allow_uncertified=True``.
             """
+            _check_certified(design, allow_uncertified)
             K = np.asarray(design.gain_coefficients(), dtype=float)
             p = K.shape[0] - 1 if K.ndim == 3 else 0
             lo = np.asarray(design.model.rho_lower, dtype=float)

@@ -278,3 +278,137 @@ def test_closed_loop_linearization_is_A0_plus_Bu_K0():
     np.testing.assert_allclose(lin.A(), expected, rtol=1e-9, atol=1e-9)
     # The LQR closed loop is Hurwitz (margin from the Riccati solution).
     assert np.max(np.linalg.eigvals(lin.A()).real) < -1e-2
+
+
+# ------------------------------------ certified designs and bad states --
+
+
+@pytest.fixture(scope="module")
+def oscillator_design():
+    """A certified SparseDesign of conftest's two_oscillators (p = 1)."""
+    from conftest import two_oscillators
+
+    from drake_sparse.certify import certify_design
+    from drake_sparse.design import SparseDesign
+    from drake_sparse.synthesis import solve_sparse_lmi
+
+    model = two_oscillators(damping=0.1)
+    sol = solve_sparse_lmi(model, norm="hinf", gamma0=2.0, gamma_ub=5.0,
+                           actuators=[0, 1])
+    cert = certify_design(model, norm="hinf", gamma0=2.0, X=sol.X, W=sol.W,
+                          gammas=sol.gammas, actuators=sol.actuators,
+                          num_samples=4)
+    assert cert.passed, cert.failures
+    return SparseDesign(
+        norm="hinf", gamma0=2.0, gamma_ub=5.0, actuators=sol.actuators,
+        gammas=sol.gammas, X=sol.X, W=sol.W, Z=None, model=model,
+        scheduled=True, certificate=cert,
+    )
+
+
+def _osc_scheduling(x):
+    # Any map into R^1 (clipped to [0, 1]); scalar * scalar, so no numpy
+    # ufunc on object arrays (which warns spuriously for Expression).
+    return np.array([x[0] * x[0]])
+
+
+def test_add_to_builder_refuses_an_uncertified_design(oscillator_design):
+    import dataclasses
+
+    from drake_sparse.controller import UncertifiedDesignError
+
+    d = oscillator_design
+    GainScheduledController.AddToBuilder(
+        builder=DiagramBuilder(), design=d, scheduling=_osc_scheduling)
+    none = dataclasses.replace(d, certificate=None)
+    with pytest.raises(UncertifiedDesignError, match="has no certificate"):
+        GainScheduledController.AddToBuilder(
+            builder=DiagramBuilder(), design=none, scheduling=_osc_scheduling)
+    failed = dataclasses.replace(d, certificate=dataclasses.replace(
+        d.certificate, passed=False, failures=["LMI 'gramian' violated"]))
+    with pytest.raises(UncertifiedDesignError,
+                       match=r"certificate failed \(LMI 'gramian' violated\)"
+                             r"; pass allow_uncertified=True"):
+        GainScheduledController.AddToBuilder(
+            builder=DiagramBuilder(), design=failed,
+            scheduling=_osc_scheduling)
+    # The explicit override runs it, with the same gains.
+    c = GainScheduledController.AddToBuilder(
+        builder=DiagramBuilder(), design=failed, scheduling=_osc_scheduling,
+        allow_uncertified=True)
+    np.testing.assert_array_equal(c.gains, d.gain_coefficients())
+
+
+def _oscillator_loop(design, x0):
+    """two_oscillators at rho = 0 as a LinearSystem (x -> x output) under
+    the controller, with u logged every 0.125 s."""
+    from pydrake.systems.primitives import LinearSystem, LogVectorOutput
+
+    m = design.model.evaluate([0.0])
+    builder = DiagramBuilder()
+    plant = builder.AddSystem(LinearSystem(
+        m.A, m.Bu, np.eye(4), np.zeros((4, 4))))
+    controller = GainScheduledController.AddToBuilder(
+        builder=builder, design=design, scheduling=_osc_scheduling,
+        state_port=plant.get_output_port(),
+        control_input_port=plant.get_input_port())
+    logger = LogVectorOutput(controller.get_control_output_port(), builder,
+                             publish_period=0.125)
+    diagram = builder.Build()
+    from pydrake.systems.analysis import Simulator
+
+    simulator = Simulator(diagram)
+    ctx = plant.GetMyMutableContextFromRoot(simulator.get_mutable_context())
+    ctx.SetContinuousState(x0)
+    return simulator, logger
+
+
+def test_nan_state_in_simulation_is_an_error(oscillator_design):
+    # A finite state simulates and logs finite forces.
+    simulator, logger = _oscillator_loop(oscillator_design,
+                                         [0.1, -0.1, 0.0, 0.0])
+    simulator.AdvanceTo(1.0)
+    u = logger.FindLog(simulator.get_context()).data()
+    assert u.shape == (4, 9) and np.all(np.isfinite(u))
+    # A NaN in the state: the first evaluation (t = 0) raises, naming the
+    # port, the time and the entry, instead of commanding a NaN force.
+    # (The plant's output C x with C = I spreads it: 0 * nan = nan.)
+    simulator, _ = _oscillator_loop(oscillator_design,
+                                    [np.nan, 0.1, 0.0, 0.0])
+    with pytest.raises(RuntimeError,
+                       match=r"'controller': input port 'x' has a "
+                             r"non-finite entry at t = 0 s \(x\[0\] = nan\)"):
+        simulator.AdvanceTo(1.0)
+
+
+def test_state_turning_infinite_mid_run_names_the_time():
+    # A source that is finite before t = 0.5 and +inf from then on, logged
+    # every 0.125 s: the error is raised at the sample t = 0.5 (= 4 * 0.125
+    # exactly in binary).
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import LeafSystem
+    from pydrake.systems.primitives import LogVectorOutput
+
+    class Source(LeafSystem):
+        def __init__(self):
+            super().__init__()
+            self.DeclareVectorOutputPort("y", NX, self._calc)
+
+        def _calc(self, context, output):
+            bad = context.get_time() >= 0.5
+            output.SetFromVector(np.full(NX, np.inf if bad else 0.1))
+
+    builder = DiagramBuilder()
+    source = builder.AddSystem(Source())
+    controller = builder.AddSystem(_controller(_random_gains(9)))
+    controller.set_name("ctl")
+    builder.Connect(source.get_output_port(),
+                    controller.get_state_input_port())
+    LogVectorOutput(controller.get_rho_output_port(), builder,
+                    publish_period=0.125)
+    simulator = Simulator(builder.Build())
+    simulator.AdvanceTo(0.4)
+    with pytest.raises(RuntimeError,
+                       match=r"'ctl': input port 'x' has a non-finite entry "
+                             r"at t = 0.5 s \(x\[0\] = inf\)"):
+        simulator.AdvanceTo(1.0)
