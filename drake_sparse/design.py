@@ -59,11 +59,19 @@ statistics and certificate are written as the strings ``"inf"``, ``"-inf"``,
 ``solver_stats``
     Solver name, times and sizes (free-form, JSON-ready).
 ``certificate``
-    :meth:`Certificate.to_dict` or null: ``passed``, ``failures``,
+    :meth:`Certificate.to_dict`: ``passed``, ``failures``,
     ``margins`` (LMI eigenvalues, ``min_eig_X``,
     ``max_closed_loop_real_part``, ``performance_norm`` and ratio,
     ``actuator_h2_norm`` and ratio, point counts), ``norm``, ``gamma0``,
-    ``actuators``, ``tolerances``, ``notes``.
+    ``actuators``, ``gamma_ub`` and ``seed`` checked, ``tolerances``,
+    ``notes``, ``checks`` (per check its value, relation, threshold,
+    tolerance and whether it held ``strict`` or only within tolerance),
+    ``solver_status`` (of the final solve), ``fingerprints`` (SHA-256 of
+    the model's matrices and box, ``X``, ``W``, ``gammas``, ``Z``).
+    :meth:`SparseDesign.load` refuses a file whose certificate is null or
+    failed (unless ``allow_uncertified=True``) or does not fit the file's
+    data; certificates written before ``checks`` and ``fingerprints`` were
+    kept are still read (and re-run on load).
 
 To verify a design without this package: rebuild the matrices of ``model``
 at each vertex of the box ``[rho_lower, rho_upper]``, evaluate the LMIs of
@@ -984,7 +992,7 @@ class SparseDesign:
                 mark = (
                     "" if is_full_accuracy_status(status)
                     else "   [!] not a full-accuracy solve (the checks "
-                    "above do not use the solver)"
+                    "do not use the solver)"
                 )
                 lines.append(f"  solver status (final solve): {status}{mark}")
             for fam, v in mg.get("lmi_max_eigenvalue", {}).items():
