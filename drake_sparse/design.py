@@ -88,14 +88,17 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_sparse.certify import (
-    DEFAULT_TOLERANCES,
-    Certificate,
-    certify_design,
-    design_fingerprints,
-    is_full_accuracy_status,
-)
+from drake_sparse.certify import Certificate, is_full_accuracy_status
 from drake_sparse.codec import decode, encode
+from drake_sparse.design_checks import (
+    DesignFileError,
+    ModelMismatchError,
+    as_array,
+    check_certificate,
+    check_model_matches,
+    check_numbers,
+)
+from drake_sparse.design_checks import recertify as _recertify
 from drake_sparse.lpv import AffineLpvModel
 
 __all__ = [
@@ -121,31 +124,6 @@ def _umask():
     mask = os.umask(0o022)
     os.umask(mask)
     return mask
-
-
-class DesignFileError(ValueError):
-    """A design file or dict that is not a valid :class:`SparseDesign`.
-
-    The message names the bad key (and the file, when loading one).
-    """
-
-
-class ModelMismatchError(ValueError):
-    """A plant that is not the model a design was made (and certified) for.
-
-    Raised by :meth:`SparseDesign.check_model`; the message names the first
-    matrix and coefficient (or the box bound) that differs.
-    """
-
-
-# The design's numbers checked on load, with the certificate's tolerances:
-# a file that was not edited meets them exactly; beyond them it was.
-_SYMMETRY_RTOL = DEFAULT_TOLERANCES["symmetry_rtol"]
-_GAMMA_UB_RTOL = DEFAULT_TOLERANCES["norm_rtol"]
-# Recomputing W_j X^-1 can differ in the last bits across platforms
-# (LAPACK); anything beyond 1e-9 of the largest gain means an edit.
-_GAIN_RTOL = 1e-9
-_MATRIX_NAMES = ("A", "Bu", "Bw", "Cz", "Du", "Dw")
 
 
 @dataclass
@@ -236,164 +214,6 @@ class ReweightIteration:
             raise DesignFileError(f"history entry is malformed: {e}") from None
 
 
-def _array(key, value, shape=None, ndim=None):
-    """A float array from ``value``, with errors naming ``key``."""
-    try:
-        arr = np.array(value, dtype=float)
-    except (TypeError, ValueError) as e:
-        raise DesignFileError(
-            f"key {key!r}: must be a (nested) list of numbers ({e})"
-        ) from None
-    if ndim is not None and arr.ndim != ndim:
-        raise DesignFileError(
-            f"key {key!r}: must be a {ndim}-D array, got ndim {arr.ndim} "
-            f"(shape {arr.shape})"
-        )
-    if shape is not None and arr.shape != shape:
-        raise DesignFileError(
-            f"key {key!r}: must have shape {shape}, got {arr.shape}"
-        )
-    if not np.all(np.isfinite(arr)):
-        raise DesignFileError(f"key {key!r}: has non-finite entries")
-    return arr
-
-
-def _coefficients(M, p):
-    """``(1 + p, rows, cols)``: a constant matrix padded with zero terms."""
-    M = np.asarray(M, dtype=float)
-    if M.shape[0] == 1 + p:
-        return M
-    out = np.zeros((1 + p, *M.shape[1:]))
-    out[0] = M[0]
-    return out
-
-
-def _check_numbers(design, d):
-    """The cheap invariants of a loaded design (see ``from_dict``)."""
-    X, nu = design.X, design.model.nu
-    scale = float(np.max(np.abs(X))) if X.size else 0.0
-    asym = float(np.max(np.abs(X - X.T))) if X.size else 0.0
-    if asym > _SYMMETRY_RTOL * scale:
-        raise DesignFileError(
-            f"key 'X': not symmetric (max |X - X^T| = {asym:.3e} > "
-            f"{_SYMMETRY_RTOL:g} * max |X| = {scale:.3e})"
-        )
-    try:
-        np.linalg.cholesky(0.5 * (X + X.T))
-    except np.linalg.LinAlgError:
-        ev = float(np.linalg.eigvalsh(0.5 * (X + X.T))[0])
-        raise DesignFileError(
-            f"key 'X': not positive definite (min eigenvalue {ev:.3e})"
-        ) from None
-    g, act = design.gammas, design.actuators
-    for i in range(nu):
-        if g[i] < 0:
-            raise DesignFileError(
-                f"key 'gammas': gamma_{i} = {g[i]:.6g} is negative"
-            )
-        if i in act and not g[i] > 0:
-            raise DesignFileError(
-                f"key 'gammas': actuator {i} is active but gamma_{i} = "
-                f"{g[i]:.6g} is not positive"
-            )
-        if i not in act and g[i] != 0:
-            raise DesignFileError(
-                f"key 'gammas': actuator {i} is pruned but gamma_{i} = "
-                f"{g[i]:.6g} (must be 0)"
-            )
-        if g[i] > design.gamma_ub * (1 + _GAMMA_UB_RTOL):
-            raise DesignFileError(
-                f"key 'gammas': gamma_{i} = {g[i]:.9g} is above gamma_ub = "
-                f"{design.gamma_ub:.9g} (tolerance {_GAMMA_UB_RTOL:g} "
-                "relative)"
-            )
-    K = _array("gain_coefficients", d["gain_coefficients"], design.W.shape)
-    for i in design.pruned:
-        if np.any(K[:, i, :]):
-            raise DesignFileError(
-                f"key 'gain_coefficients': actuator {i} is pruned but its "
-                "gain rows are not exactly zero"
-            )
-    ref = design.gain_coefficients()
-    scale = max(float(np.max(np.abs(ref))), 1e-300)
-    if np.max(np.abs(K - ref)) > _GAIN_RTOL * scale:
-        raise DesignFileError(
-            "key 'gain_coefficients': does not match W X^-1 (max "
-            f"difference {np.max(np.abs(K - ref)):.3e}); the file "
-            "is corrupted or was edited"
-        )
-
-
-def _check_certificate(design, *, allow_uncertified):
-    """The certificate is present, passed and about this design's data."""
-    cert = design.certificate
-    if cert is None:
-        if allow_uncertified:
-            return
-        raise DesignFileError(
-            "key 'certificate': missing (the design was never certified); "
-            "re-run the design, or pass allow_uncertified=True to inspect it"
-        )
-    if not cert.passed and not allow_uncertified:
-        first = cert.failures[0] if cert.failures else "no failure recorded"
-        raise DesignFileError(
-            f"key 'certificate': says passed: false ({first}); pass "
-            "allow_uncertified=True to inspect it"
-        )
-    for key, mine, theirs in (
-        ("norm", design.norm, cert.norm),
-        ("gamma0", design.gamma0, cert.gamma0),
-        ("actuators", list(design.actuators), list(cert.actuators)),
-    ):
-        if mine != theirs:
-            raise DesignFileError(
-                f"key {key!r}: is {mine!r} but the certificate checked "
-                f"{theirs!r}; the file was edited after certification"
-            )
-    if cert.gamma_ub is not None and cert.gamma_ub != design.gamma_ub:
-        raise DesignFileError(
-            f"key 'gamma_ub': is {design.gamma_ub!r} but the certificate "
-            f"checked {cert.gamma_ub!r}; the file was edited after "
-            "certification"
-        )
-    if not cert.fingerprints:
-        return
-    now = design_fingerprints(design.model, X=design.X, W=design.W,
-                              gammas=design.gammas, Z=design.Z)
-    for key in sorted(set(now) | set(cert.fingerprints)):
-        if now.get(key) != cert.fingerprints.get(key):
-            top, _, sub = key.partition(".")
-            what = f"key {top!r}" + (f" ({key})" if sub else "")
-            raise DesignFileError(
-                f"{what}: differs from the data its certificate checked "
-                "(SHA-256 fingerprint mismatch); the file was edited after "
-                "certification"
-            )
-
-
-def _recertify(design):
-    """Runs certify_design on the design's own data; refuses a failure."""
-    old = design.certificate
-    num_samples = 64
-    if old is not None and "num_samples" in old.margins:
-        num_samples = int(old.margins["num_samples"])
-    ub = design.gamma_ub
-    cert = certify_design(
-        design.model, norm=design.norm, gamma0=design.gamma0, X=design.X,
-        W=design.W, gammas=design.gammas, Z=design.Z,
-        actuators=design.actuators, num_samples=num_samples,
-        seed=0 if old is None else old.seed,
-        gamma_ub=ub if math.isfinite(ub) else None,
-        solver_status=None if old is None else old.solver_status,
-    )
-    if not cert.passed:
-        raise DesignFileError(
-            "key 'certificate': re-running the certificate on the file's "
-            f"data fails: {cert.failures[0]}"
-        )
-    return cert
-
-
 @dataclass
 class SparseDesign:
     """A sparse-actuation state-feedback design (Theorem 1 or 2).
@@ -469,8 +289,8 @@ class SparseDesign:
         m = self.model
         nx, nu, nz, p = m.nx, m.nu, m.nz, m.num_params
         self.scheduled = bool(self.scheduled)
-        self.X = _array("X", self.X, (nx, nx))
-        self.W = _array("W", self.W, ndim=3)
+        self.X = as_array("X", self.X, (nx, nx))
+        self.W = as_array("W", self.W, ndim=3)
         # A scheduled design on a model whose matrices do not depend on rho
         # may carry one slice (the synthesis drops the unused W_j).
         if not self.scheduled or p == 0:
@@ -483,9 +303,9 @@ class SparseDesign:
                 f"{nx}) for a {'scheduled' if self.scheduled else 'constant'}"
                 f" gain on a model with {p} parameters, got {self.W.shape}"
             )
-        self.gammas = _array("gammas", self.gammas, (nu,))
+        self.gammas = as_array("gammas", self.gammas, (nu,))
         if self.Z is not None:
-            self.Z = _array("Z", self.Z, (nz, nz))
+            self.Z = as_array("Z", self.Z, (nz, nz))
         elif self.norm == "h2":
             raise ValueError('Z is required for norm="h2" (Theorem 2)')
         try:
@@ -678,10 +498,10 @@ class SparseDesign:
         except (TypeError, ValueError) as e:
             raise DesignFileError(f"key 'model': {e}") from None
         nx, nu, nz = model.nx, model.nu, model.nz
-        X = _array("X", d["X"], (nx, nx))
-        W = _array("W", d["W"], ndim=3)
-        gammas = _array("gammas", d["gammas"], (nu,))
-        Z = None if d["Z"] is None else _array("Z", d["Z"], (nz, nz))
+        X = as_array("X", d["X"], (nx, nx))
+        W = as_array("W", d["W"], ndim=3)
+        gammas = as_array("gammas", d["gammas"], (nu,))
+        Z = None if d["Z"] is None else as_array("Z", d["Z"], (nz, nz))
         for i in range(nu):
             if i not in act and W.ndim == 3 and W.shape[1] == nu and np.any(
                 W[:, i, :]
@@ -726,8 +546,8 @@ class SparseDesign:
             raise
         except ValueError as e:
             raise DesignFileError(str(e)) from None
-        _check_numbers(design, d)
-        _check_certificate(design, allow_uncertified=allow_uncertified)
+        check_numbers(design, d)
+        check_certificate(design, allow_uncertified=allow_uncertified)
         cert = design.certificate
         if recertify or (cert is not None and not cert.fingerprints):
             # A certificate without fingerprints (written before they were
@@ -837,89 +657,21 @@ class SparseDesign:
     def check_model(self, model, *, rtol=1e-6, atol=1e-9):
         """Raises unless ``model`` is this design's model, up to rounding.
 
-        Use it before running the design on a plant: the certificate
-        covers ``self.model`` (and its box) only. Every coefficient
-        ``M_j`` of ``A``, ``Bu``, ``Bw``, ``Cz``, ``Du``, ``Dw`` must
-        satisfy ``max |M_j - M_j^design| <= atol + rtol * max
-        |M_j^design|`` (a matrix that does not depend on rho has
-        ``M_j = 0`` for ``j >= 1``), and the plant's box must lie inside the
-        design's, each bound to the same tolerance.
-
-        The defaults accept a model rebuilt from the same parameters on
-        another machine or by another route (linearising the
-        MultibodyPlant again gives differences near 1e-12 relative), and
-        refuse any physical change (a different mass, length, stiffness or
-        actuator position changes entries by far more than 1e-6 relative).
-        They are not a robustness margin: the design is certified for its
-        own model only.
-
-        Parameters
-        ----------
-        model : AffineLpvModel
-            The plant the design is about to control, in LPV form.
-        rtol, atol : float
-            Relative (to the largest entry of each design coefficient) and
-            absolute tolerances, >= 0.
+        See :func:`drake_sparse.design_checks.check_model_matches` (this
+        calls it with ``self``): every coefficient of every matrix within
+        ``atol + rtol * max |design coefficient|``, the plant's box inside
+        the design's. The defaults accept a model rebuilt from the same
+        parameters (equal up to rounding) and refuse physical changes (0.1
+        % more stiffness on the wing moves entries by 1e-3 relative); the
+        certificate covers the design's model only.
 
         Raises
         ------
         ModelMismatchError
-            (a ValueError) naming the first dimension, matrix and
-            coefficient (0: constant term, j: coefficient of rho_{j-1}), or
-            box bound that differs, with both values.
-        ValueError
-            For a ``model`` that is not an AffineLpvModel or bad tolerances.
-
-        Examples
-        --------
-        >>> d.check_model(d.model)  # doctest: +SKIP
+            (a ValueError) naming the first dimension, matrix, coefficient
+            and entry, or box bound, that differs.
         """
-        if not isinstance(model, AffineLpvModel):
-            raise ValueError(
-                f"model must be an AffineLpvModel, got {type(model).__name__}"
-            )
-        rtol, atol = float(rtol), float(atol)
-        if not (rtol >= 0 and atol >= 0):
-            raise ValueError(
-                f"rtol and atol must be >= 0, got {rtol} and {atol}"
-            )
-        mine = self.model
-        for dim in ("nx", "nu", "nw", "nz", "num_params"):
-            a, b = getattr(model, dim), getattr(mine, dim)
-            if a != b:
-                raise ModelMismatchError(
-                    f"the plant has {dim} = {a}, the design's model "
-                    f"{mine.name or '(unnamed)'} has {dim} = {b}"
-                )
-        p = mine.num_params
-        for name in _MATRIX_NAMES:
-            given = _coefficients(getattr(model, name), p)
-            ref = _coefficients(getattr(mine, name), p)
-            for j in range(1 + p):
-                diff = np.abs(given[j] - ref[j])
-                scale = float(np.max(np.abs(ref[j]))) if ref[j].size else 0.0
-                allowed = atol + rtol * scale
-                if diff.size and float(np.max(diff)) > allowed:
-                    r, c = np.unravel_index(int(np.argmax(diff)), diff.shape)
-                    term = "constant term" if j == 0 else f"rho_{j - 1} term"
-                    raise ModelMismatchError(
-                        f"the plant's {name} differs from the design's model "
-                        f"in coefficient {j} ({term}) at entry ({r}, {c}): "
-                        f"{given[j][r, c]:.9g} vs {ref[j][r, c]:.9g} (max "
-                        f"difference {float(np.max(diff)):.3e} > atol "
-                        f"{atol:g} + rtol {rtol:g} * {scale:.3e})"
-                    )
-        for j in range(p):
-            lo, hi = float(model.rho_lower[j]), float(model.rho_upper[j])
-            dlo, dhi = float(mine.rho_lower[j]), float(mine.rho_upper[j])
-            if lo < dlo - (atol + rtol * abs(dlo)) or hi > dhi + (
-                atol + rtol * abs(dhi)
-            ):
-                raise ModelMismatchError(
-                    f"the plant's box for rho_{j} is [{lo:.9g}, {hi:.9g}], "
-                    f"outside the design's [{dlo:.9g}, {dhi:.9g}] (the "
-                    "certificate covers only the design's box)"
-                )
+        check_model_matches(self, model, rtol=rtol, atol=atol)
 
     # --------------------------------------------------------- reports --
 
