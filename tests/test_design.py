@@ -451,3 +451,28 @@ def test_summary_marks_reduced_accuracy_solve(design):
     n = len(cert.checks)
     assert counts.strip() == (
         f"checks: {n} passed strictly, 0 only within tolerance, 0 failed")
+
+
+def test_check_model_refuses_another_wing():
+    # The case: a design for one wing run on another. Only the
+    # model matters to check_model, so the design's numbers are a
+    # placeholder (X = I, no active actuator).
+    from drake_sparse.wing import WingParams, wing_lpv_model
+
+    params = WingParams()
+    model = wing_lpv_model(params)
+    nx, nu, p = model.nx, model.nu, model.num_params
+    d = SparseDesign(norm="hinf", gamma0=1.0, gamma_ub=1.0, actuators=[],
+                     gammas=np.zeros(nu), X=np.eye(nx),
+                     W=np.zeros((1 + p, nu, nx)), Z=None, model=model,
+                     scheduled=True)
+    d.check_model(wing_lpv_model(params))  # rebuilt: equal bit for bit
+    heavier = dataclasses.replace(params, mass=1.01 * params.mass)
+    # 1 % more mass changes entries by about 1e-2 relative (>> 1e-6).
+    with pytest.raises(ModelMismatchError, match="the plant's A differs"):
+        d.check_model(wing_lpv_model(heavier))
+    two_bars = dataclasses.replace(params, num_bars=2)
+    with pytest.raises(ModelMismatchError,
+                       match=f"the plant has nx = 4, the design's model "
+                             f"{model.name} has nx = {nx}"):
+        d.check_model(wing_lpv_model(two_bars))
