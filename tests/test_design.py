@@ -476,3 +476,26 @@ def test_check_model_refuses_another_wing():
                        match=f"the plant has nx = 4, the design's model "
                              f"{model.name} has nx = {nx}"):
         d.check_model(wing_lpv_model(two_bars))
+
+
+def test_summary_lists_checks_passed_only_within_tolerance(design):
+    # A certificate whose trace check held within tolerance only (as
+    # tests/test_certify.py produces with gamma0^2 = tr(Z) (1 - 5e-8)).
+    from drake_sparse.certify import check_record
+
+    tr = float(np.trace(design.Z))
+    rec = check_record("trace(Z) < gamma0^2", tr, "<", tr * (1 - 5e-8),
+                       1e-7 * tr)
+    assert rec["passed"] and not rec["strict"]
+    checks = [c for c in design.certificate.checks
+              if c["name"] != "trace(Z) < gamma0^2"] + [rec]
+    d = dataclasses.replace(design, certificate=dataclasses.replace(
+        design.certificate, checks=checks))
+    lines = d.summary().splitlines()
+    n = len(checks)
+    assert f"  checks: {n - 1} passed strictly, 1 only within tolerance, " \
+           "0 failed" in lines
+    line = next(r for r in lines if "WITHIN TOLERANCE" in r)
+    assert line.startswith(f"  WITHIN TOLERANCE: trace(Z) < gamma0^2 = "
+                           f"{tr:.9g}, required < {tr * (1 - 5e-8):.9g}")
+    assert "not strict at 1 of 1 points" in line
