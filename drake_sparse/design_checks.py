@@ -195,13 +195,18 @@ def recertify(design):
     if old is not None and "num_samples" in old.margins:
         num_samples = int(old.margins["num_samples"])
     ub = design.gamma_ub
+    # A multiplier-form design (drake_sparse.formulations) is re-certified
+    # with its stored multipliers, as when it was made.
+    extra = {}
+    if getattr(design, "multipliers", None) is not None:
+        extra["multipliers"] = design.multipliers
     cert = certify_design(
         design.model, norm=design.norm, gamma0=design.gamma0, X=design.X,
         W=design.W, gammas=design.gammas, Z=design.Z,
         actuators=design.actuators, num_samples=num_samples,
         seed=0 if old is None else old.seed,
         gamma_ub=ub if math.isfinite(ub) else None,
-        solver_status=None if old is None else old.solver_status,
+        solver_status=None if old is None else old.solver_status, **extra,
     )
     if not cert.passed:
         raise DesignFileError(
