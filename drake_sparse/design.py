@@ -654,7 +654,8 @@ class SparseDesign:
         except DesignFileError as e:
             raise DesignFileError(f"design file {path}: {e}") from None
 
-    def check_model(self, model, *, rtol=1e-6, atol=1e-9):
+    def check_model(self, model, *, rtol=1e-6, atol=1e-9,
+                    matrices=("A", "Bu", "Bw", "Cz", "Du", "Dw"), box=True):
         """Raises unless ``model`` is this design's model, up to rounding.
 
         See :func:`drake_sparse.design_checks.check_model_matches` (this
@@ -663,7 +664,9 @@ class SparseDesign:
         the design's. The defaults accept a model rebuilt from the same
         parameters (equal up to rounding) and refuse physical changes (0.1
         % more stiffness on the wing moves entries by 1e-3 relative); the
-        certificate covers the design's model only.
+        certificate covers the design's model only. ``matrices`` and
+        ``box`` restrict the comparison (e.g. ``("A", "Bu", "Bw")`` and
+        ``box=False`` for the physical plant alone).
 
         Raises
         ------
@@ -671,7 +674,8 @@ class SparseDesign:
             (a ValueError) naming the first dimension, matrix, coefficient
             and entry, or box bound, that differs.
         """
-        check_model_matches(self, model, rtol=rtol, atol=atol)
+        check_model_matches(self, model, rtol=rtol, atol=atol,
+                            matrices=matrices, box=box)
 
     # --------------------------------------------------------- reports --
 

@@ -216,7 +216,8 @@ def recertify(design):
     return cert
 
 
-def check_model_matches(design, model, *, rtol=1e-6, atol=1e-9):
+def check_model_matches(design, model, *, rtol=1e-6, atol=1e-9,
+                        matrices=_MATRIX_NAMES, box=True):
     """Raises unless ``model`` is ``design.model``, up to rounding.
 
     Use it before running the design on a plant: the certificate
@@ -245,6 +246,16 @@ def check_model_matches(design, model, *, rtol=1e-6, atol=1e-9):
     rtol, atol : float
         Relative (to the largest entry of each design coefficient) and
         absolute tolerances, >= 0.
+    matrices : sequence of str
+        Which of ``A``, ``Bu``, ``Bw``, ``Cz``, ``Du``, ``Dw`` to compare
+        (default all). ``("A", "Bu", "Bw")`` compares the physical plant
+        only, for a caller that rebuilt the model with its own performance
+        output (``Cz``, ``Du``, ``Dw`` are design weights, not physics).
+    box : bool
+        Also require the plant's box inside the design's (default). False
+        for a caller whose box is not a property of the plant (the wing's
+        box comes from the chosen ``max_angle``; the controller clips rho
+        to the design's box anyway).
 
     Raises
     ------
@@ -266,6 +277,12 @@ def check_model_matches(design, model, *, rtol=1e-6, atol=1e-9):
             f"rtol and atol must be >= 0, got {rtol} and {atol}"
         )
     mine = design.model
+    matrices = tuple(matrices)
+    unknown = [n for n in matrices if n not in _MATRIX_NAMES]
+    if unknown:
+        raise ValueError(
+            f"matrices must be among {_MATRIX_NAMES}, got {unknown}"
+        )
     for dim in ("nx", "nu", "nw", "nz", "num_params"):
         a, b = getattr(model, dim), getattr(mine, dim)
         if a != b:
@@ -274,7 +291,7 @@ def check_model_matches(design, model, *, rtol=1e-6, atol=1e-9):
                 f"{mine.name or '(unnamed)'} has {dim} = {b}"
             )
     p = mine.num_params
-    for name in _MATRIX_NAMES:
+    for name in matrices:
         given = _coefficients(getattr(model, name), p)
         ref = _coefficients(getattr(mine, name), p)
         for j in range(1 + p):
@@ -291,7 +308,7 @@ def check_model_matches(design, model, *, rtol=1e-6, atol=1e-9):
                     f"difference {float(np.max(diff)):.3e} > atol "
                     f"{atol:g} + rtol {rtol:g} * {scale:.3e})"
                 )
-    for j in range(p):
+    for j in range(p if box else 0):
         lo, hi = float(model.rho_lower[j]), float(model.rho_upper[j])
         dlo, dhi = float(mine.rho_lower[j]), float(mine.rho_upper[j])
         if lo < dlo - (atol + rtol * abs(dlo)) or hi > dhi + (

@@ -499,3 +499,21 @@ def test_summary_lists_checks_passed_only_within_tolerance(design):
     assert line.startswith(f"  WITHIN TOLERANCE: trace(Z) < gamma0^2 = "
                            f"{tr:.9g}, required < {tr * (1 - 5e-8):.9g}")
     assert "not strict at 1 of 1 points" in line
+
+
+def test_check_model_can_compare_the_physical_plant_only(design):
+    # Other performance weights (Cz, Du) and a larger box: refused by
+    # default, accepted when only A, Bu, Bw are compared without the box.
+    m = design.model
+    other = _model_with(m, Cz=2.0 * m.Cz, Du=3.0 * m.Du, rho_upper=[4.0])
+    with pytest.raises(ModelMismatchError, match="the plant's Cz differs"):
+        design.check_model(other)
+    design.check_model(other, matrices=("A", "Bu", "Bw"), box=False)
+    with pytest.raises(ModelMismatchError, match="box for rho_0"):
+        design.check_model(other, matrices=("A", "Bu", "Bw"))
+    A = m.A.copy()
+    A[0, 2, 0] = -1.5
+    with pytest.raises(ModelMismatchError, match="the plant's A differs"):
+        design.check_model(_model_with(m, A=A), matrices=("A",), box=False)
+    with pytest.raises(ValueError, match="matrices must be among"):
+        design.check_model(m, matrices=("K",))
