@@ -1,21 +1,211 @@
 """drake_sparse: sparse actuation with H2/H-infinity gain-scheduled state
 feedback for quasi-LPV systems, built on Drake.
 
-The pipeline, one module a stage:
+The public API is this package's top level (``from drake_sparse import
+...``, names in ``__all__``); the core, one module a stage:
 
+- ``spec``: the vocabulary (norm names, actuator sets, ``DesignSpec``).
 - ``lpv``: affine LPV models over a parameter box.
 - ``synthesis``: Theorems 1 and 2 as LMIs in MathematicalProgram.
 - ``certify``: independent checks of a design (norms, eigenvalues, margins).
 - ``reweighting``: iterative reweighted l1, pruning, baselines.
 - ``design``: the design result and its JSON file.
 - ``controller``: the gain-scheduled controller as a Drake System.
-- ``closed_loop``: disturbance, closed-loop Diagram, simulation, metrics.
+- ``disturbance``: the paper's disturbance and initial condition.
+- ``closed_loop``: any plant under the controller, as one Diagram.
+- ``simulation``: running it; ``run_metrics``: summary numbers of a run;
+  ``replay``: Meshcat replays with actuator markers.
 
-Applications on top of the core:
+Applications on top of the core (not imported by it):
 
-- ``wing``: the paper's flexible wing (MultibodyPlant from generated SDF)
-  and its LPV and LTI models derived from the plant.
+- ``wing``: the paper's flexible wing (MultibodyPlant from generated SDF),
+  its LPV and LTI models and its closed loop.
 - ``study``: the paper's study, figures and Meshcat replays.
+
+Names are imported on first use, so ``import drake_sparse`` stays cheap.
+
+Examples
+--------
+>>> import drake_sparse
+>>> drake_sparse.NORMS
+('hinf', 'h2')
+>>> from drake_sparse import AffineLpvModel, design_sparse_actuators
 """
 
+import importlib
+from typing import TYPE_CHECKING, Any
+
 __version__ = "0.1.0"
+
+# Public name -> the module that defines it.
+_EXPORTS = {
+    # spec
+    "NORMS": "spec",
+    "DesignSpec": "spec",
+    "validate_actuators": "spec",
+    "validate_norm": "spec",
+    # lpv
+    "AffineLpvModel": "lpv",
+    "LtiMatrices": "lpv",
+    # synthesis
+    "InfeasibleSpecificationError": "synthesis",
+    "LmiSolution": "synthesis",
+    "SolverFailureError": "synthesis",
+    "SolverUnavailableError": "synthesis",
+    "available_solvers": "synthesis",
+    "minimum_gamma0": "synthesis",
+    "solve_sparse_lmi": "synthesis",
+    # certify
+    "Certificate": "certify",
+    "certify_design": "certify",
+    "h2_norm": "certify",
+    "hinf_norm": "certify",
+    # reweighting
+    "BaselineResult": "reweighting",
+    "CertificationError": "reweighting",
+    "compare_with_baselines": "reweighting",
+    "design_sparse_actuators": "reweighting",
+    "exhaustive_minimum_set": "reweighting",
+    "greedy_elimination": "reweighting",
+    # design
+    "DesignFileError": "design",
+    "SparseDesign": "design",
+    # controller
+    "GainScheduledController": "controller",
+    # disturbance
+    "DisturbanceConfig": "disturbance",
+    "initial_condition": "disturbance",
+    "make_disturbance": "disturbance",
+    # closed_loop
+    "ClosedLoop": "closed_loop",
+    "build_closed_loop": "closed_loop",
+    "check_plant_model": "closed_loop",
+    "linearize_closed_loop": "closed_loop",
+    "plant_linearization": "closed_loop",
+    # simulation
+    "Trajectory": "simulation",
+    "default_simulator_config": "simulation",
+    "simulate": "simulation",
+    # metrics
+    "metrics": "run_metrics",
+    # replay
+    "ActuatorMarker": "replay",
+    "add_actuator_markers": "replay",
+    "body_markers": "replay",
+}
+
+__all__ = [
+    "ActuatorMarker",
+    "AffineLpvModel",
+    "BaselineResult",
+    "Certificate",
+    "CertificationError",
+    "ClosedLoop",
+    "DesignFileError",
+    "DesignSpec",
+    "DisturbanceConfig",
+    "GainScheduledController",
+    "InfeasibleSpecificationError",
+    "LmiSolution",
+    "LtiMatrices",
+    "NORMS",
+    "SolverFailureError",
+    "SolverUnavailableError",
+    "SparseDesign",
+    "Trajectory",
+    "add_actuator_markers",
+    "available_solvers",
+    "body_markers",
+    "build_closed_loop",
+    "certify_design",
+    "check_plant_model",
+    "compare_with_baselines",
+    "default_simulator_config",
+    "design_sparse_actuators",
+    "exhaustive_minimum_set",
+    "greedy_elimination",
+    "h2_norm",
+    "hinf_norm",
+    "initial_condition",
+    "linearize_closed_loop",
+    "make_disturbance",
+    "metrics",
+    "minimum_gamma0",
+    "plant_linearization",
+    "simulate",
+    "solve_sparse_lmi",
+    "validate_actuators",
+    "validate_norm",
+    "__version__",
+]
+
+if TYPE_CHECKING:
+    from drake_sparse.certify import (
+        Certificate,
+        certify_design,
+        h2_norm,
+        hinf_norm,
+    )
+    from drake_sparse.closed_loop import (
+        ClosedLoop,
+        build_closed_loop,
+        check_plant_model,
+        linearize_closed_loop,
+        plant_linearization,
+    )
+    from drake_sparse.controller import GainScheduledController
+    from drake_sparse.design import DesignFileError, SparseDesign
+    from drake_sparse.disturbance import (
+        DisturbanceConfig,
+        initial_condition,
+        make_disturbance,
+    )
+    from drake_sparse.lpv import AffineLpvModel, LtiMatrices
+    from drake_sparse.replay import (
+        ActuatorMarker,
+        add_actuator_markers,
+        body_markers,
+    )
+    from drake_sparse.reweighting import (
+        BaselineResult,
+        CertificationError,
+        compare_with_baselines,
+        design_sparse_actuators,
+        exhaustive_minimum_set,
+        greedy_elimination,
+    )
+    from drake_sparse.run_metrics import metrics
+    from drake_sparse.simulation import (
+        Trajectory,
+        default_simulator_config,
+        simulate,
+    )
+    from drake_sparse.spec import (
+        NORMS,
+        DesignSpec,
+        validate_actuators,
+        validate_norm,
+    )
+    from drake_sparse.synthesis import (
+        InfeasibleSpecificationError,
+        LmiSolution,
+        SolverFailureError,
+        SolverUnavailableError,
+        available_solvers,
+        minimum_gamma0,
+        solve_sparse_lmi,
+    )
+
+
+def __getattr__(name: str) -> Any:
+    # PEP 562: import the defining module on first use of a public name.
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'drake_sparse' has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"drake_sparse.{module}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_EXPORTS))

@@ -35,8 +35,8 @@ from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 # One JSON encoding for the whole package (non-finite floats as strings).
 from drake_sparse.certify import _encode
 from drake_sparse.disturbance import DisturbanceConfig, initial_condition
-from drake_sparse.metrics import metrics
 from drake_sparse.reweighting import design_sparse_actuators
+from drake_sparse.run_metrics import metrics
 from drake_sparse.simulation import simulate
 from drake_sparse.wing import (
     OutputWeights,

@@ -14,8 +14,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
-from drake_sparse.controller import GainScheduledController
-from drake_sparse.reweighting import design_sparse_actuators
+from drake_sparse import GainScheduledController, design_sparse_actuators
 from drake_sparse.wing import (
     MakeWingPlant,
     WingParams,

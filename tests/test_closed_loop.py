@@ -28,8 +28,8 @@ from drake_sparse.disturbance import (
     initial_condition,
     make_disturbance,
 )
-from drake_sparse.metrics import metrics
 from drake_sparse.reweighting import design_sparse_actuators
+from drake_sparse.run_metrics import metrics
 from drake_sparse.simulation import Trajectory, simulate
 from drake_sparse.wing import (
     WING_PORTS,
@@ -365,6 +365,9 @@ def test_real_sparse_design_on_lti_model():
         progress=lambda *args: None,
     )
     pruned = [i for i in range(N) if i not in design.actuators]
+    # The design prunes (regression: 2 of 5, as examples/compose_diagram.py
+    # prints), so the exact-zero check below checks something.
+    assert pruned
     lin = linearize_wing_closed_loop(design=design)
     assert np.max(np.linalg.eigvals(lin.A()).real) < 0.0
     cl = simulate(build_wing_closed_loop(design=design), duration=5.0, seed=0)

@@ -1,0 +1,146 @@
+"""The public API: top-level exports, the core/application boundary, the
+README's example, and type checking of a user script."""
+
+import ast
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import drake_sparse
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGE = ROOT / "drake_sparse"
+# Applications on top of the core; everything else in the package is core.
+APPLICATIONS = {"study", "cli", "output"}
+FORBIDDEN = ("drake_sparse.wing", "drake_sparse.study", "drake_sparse.cli")
+
+
+def _env():
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(ROOT)
+    return env
+
+
+def _core_modules():
+    return sorted(
+        p
+        for p in PACKAGE.glob("*.py")
+        if p.stem not in APPLICATIONS and p.stem != "__init__"
+    ) + [PACKAGE / "__init__.py"]
+
+
+def _imports(text, package=("drake_sparse",)):
+    """Every module an import statement names, at any depth of the code.
+
+    ``package`` is the package the code lives in (for relative imports).
+    """
+    out = []
+    for node in ast.walk(ast.parse(text)):
+        if isinstance(node, ast.Import):
+            out += [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            stem = node.module or ""
+            if node.level:
+                base = list(package)[: len(package) - (node.level - 1)]
+                stem = ".".join(base + ([node.module] if node.module else []))
+            out.append(stem)
+            out += [f"{stem}.{a.name}" for a in node.names]
+    return out
+
+
+def _module_imports(path):
+    parts = ("drake_sparse", *path.relative_to(PACKAGE).parent.parts)
+    return _imports(path.read_text(), parts)
+
+
+def test_the_import_scanner_sees_function_level_and_relative_imports():
+    # The scanner must find what the next test forbids, wherever it hides.
+    found = _imports(
+        "def f():\n"
+        "    from drake_sparse.wing import MakeWingPlant\n"
+        "    from . import study\n"
+        "    if True:\n"
+        "        import drake_sparse.cli as c\n"
+    )
+    assert {"drake_sparse.wing", "drake_sparse.study", "drake_sparse.cli"} <= (
+        set(found)
+    )
+    assert _imports("from ..wing import x", ("drake_sparse", "sub")) == [
+        "drake_sparse.wing",
+        "drake_sparse.wing.x",
+    ]
+
+
+def test_no_core_module_imports_the_wing_or_the_study():
+    modules = _core_modules()
+    assert {p.stem for p in modules} >= {
+        "lpv", "synthesis", "certify", "reweighting", "design",
+        "controller", "closed_loop", "simulation", "replay",
+        "disturbance", "run_metrics", "spec", "__init__",
+    }  # fmt: skip
+    offenders = [
+        f"{p.name}: {name}"
+        for p in modules
+        for name in _module_imports(p)
+        if name and name.startswith(FORBIDDEN)
+    ]
+    assert offenders == []
+
+
+def test_every_public_name_resolves_and_import_is_lazy():
+    missing = [n for n in drake_sparse.__all__ if not hasattr(drake_sparse, n)]
+    assert missing == []
+    for name in ("AffineLpvModel", "design_sparse_actuators", "SparseDesign",
+                 "GainScheduledController", "build_closed_loop", "simulate",
+                 "certify_design", "solve_sparse_lmi", "minimum_gamma0",
+                 "metrics", "DesignSpec", "NORMS"):  # fmt: skip
+        assert name in drake_sparse.__all__
+    # The function, not the module of the same stage.
+    assert callable(drake_sparse.metrics)
+    with pytest.raises(AttributeError, match="no attribute 'nope'"):
+        drake_sparse.nope  # noqa: B018
+    # ``import drake_sparse`` alone loads neither pydrake nor scipy.
+    out = subprocess.run(
+        [sys.executable, "-c",
+         "import sys, drake_sparse; "
+         "print(sorted(m for m in ('pydrake', 'scipy') if m in sys.modules))"],
+        capture_output=True, text=True, env=_env(), check=True,
+    )  # fmt: skip
+    assert out.stdout.strip() == "[]"
+
+
+def _readme_example():
+    text = (ROOT / "README.md").read_text()
+    section = text.split("## Using it in your own Diagram", 1)[1]
+    return re.search(r"```python\n(.*?)```", section, re.S).group(1)
+
+
+def test_readme_example_imports_only_the_top_level_and_runs(capsys):
+    code = _readme_example()
+    # Only ``from drake_sparse import <public names>``: no submodule.
+    ours = [m for m in _imports(code) if m.startswith("drake_sparse")]
+    names = {m.split(".", 1)[1] for m in ours if "." in m}
+    assert "drake_sparse" in ours and names <= set(drake_sparse.__all__)
+    namespace = {}
+    exec(compile(code, "README.md", "exec"), namespace)
+    design, run = namespace["design"], namespace["run"]
+    assert design.certificate.passed
+    pruned = [i for i in range(3) if i not in design.actuators]
+    # The example is meant to prune (regression: it keeps actuator 1 only);
+    # a pruned actuator's force is exactly zero in the simulation.
+    assert pruned
+    assert all(run["peak_u"][i] == 0.0 for i in pruned)
+    assert all(run["peak_u"][i] > 0.0 for i in design.actuators)
+    assert np.isfinite(run["rms_q"])
+
+
+def test_all_lists_exactly_the_lazy_exports():
+    assert set(drake_sparse.__all__) == set(drake_sparse._EXPORTS) | {
+        "__version__"
+    }
+    assert len(drake_sparse.__all__) == len(set(drake_sparse.__all__))
