@@ -11,6 +11,8 @@ The public API is this package's top level (``from drake_sparse import
 - ``reweighting``: iterative reweighted l1, pruning, baselines.
 - ``design``: the design result and its JSON file.
 - ``controller``: the gain-scheduled controller as a Drake System.
+- ``from_drake``, ``point_forces``, ``interop``, ``model_file``: models
+  from a Drake System, from python-control/scipy and from a file.
 - ``disturbance``: the paper's disturbance and initial condition.
 - ``closed_loop``: any plant under the controller, as one Diagram.
 - ``simulation``: running it; ``run_metrics``: summary numbers of a run;
@@ -88,6 +90,24 @@ _EXPORTS = {
     "simulate": "simulation",
     # metrics
     "metrics": "run_metrics",
+    # from_drake
+    "Linearization": "from_drake",
+    "linearize_ports": "from_drake",
+    "lpv_from_drake_system": "from_drake",
+    "lpv_from_samples": "from_drake",
+    "lti_from_drake_system": "from_drake",
+    # interop
+    "closed_loop_statespace": "interop",
+    "lti_from_statespace": "interop",
+    "model_statespace": "interop",
+    # model_file
+    "ModelFileError": "model_file",
+    "load_lpv_model": "model_file",
+    "save_lpv_model": "model_file",
+    # point_forces
+    "PointForce": "point_forces",
+    "PointForces": "point_forces",
+    "add_point_forces": "point_forces",
     # replay
     "ActuatorMarker": "replay",
     "add_actuator_markers": "replay",
@@ -106,19 +126,25 @@ __all__ = [
     "DisturbanceConfig",
     "GainScheduledController",
     "InfeasibleSpecificationError",
+    "Linearization",
     "LmiSolution",
     "LtiMatrices",
+    "ModelFileError",
     "NORMS",
+    "PointForce",
+    "PointForces",
     "SolverFailureError",
     "SolverUnavailableError",
     "SparseDesign",
     "Trajectory",
     "add_actuator_markers",
+    "add_point_forces",
     "available_solvers",
     "body_markers",
     "build_closed_loop",
     "certify_design",
     "check_plant_model",
+    "closed_loop_statespace",
     "compare_with_baselines",
     "default_simulator_config",
     "design_sparse_actuators",
@@ -128,10 +154,18 @@ __all__ = [
     "hinf_norm",
     "initial_condition",
     "linearize_closed_loop",
+    "linearize_ports",
+    "load_lpv_model",
+    "lpv_from_drake_system",
+    "lpv_from_samples",
+    "lti_from_drake_system",
+    "lti_from_statespace",
     "make_disturbance",
     "metrics",
     "minimum_gamma0",
+    "model_statespace",
     "plant_linearization",
+    "save_lpv_model",
     "simulate",
     "solve_sparse_lmi",
     "validate_actuators",
@@ -160,7 +194,29 @@ if TYPE_CHECKING:
         initial_condition,
         make_disturbance,
     )
+    from drake_sparse.from_drake import (
+        Linearization,
+        linearize_ports,
+        lpv_from_drake_system,
+        lpv_from_samples,
+        lti_from_drake_system,
+    )
+    from drake_sparse.interop import (
+        closed_loop_statespace,
+        lti_from_statespace,
+        model_statespace,
+    )
     from drake_sparse.lpv import AffineLpvModel, LtiMatrices
+    from drake_sparse.model_file import (
+        ModelFileError,
+        load_lpv_model,
+        save_lpv_model,
+    )
+    from drake_sparse.point_forces import (
+        PointForce,
+        PointForces,
+        add_point_forces,
+    )
     from drake_sparse.replay import (
         ActuatorMarker,
         add_actuator_markers,

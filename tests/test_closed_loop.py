@@ -100,22 +100,26 @@ def test_initial_condition_response_decays_and_open_loop_does_not(
     # No disturbance: w is exactly zero.
     assert np.all(cl.w == 0.0)
     # After 10 s with slowest pole -0.47, |q| < 0.1 * e^-4.7 * (transient
-    # gain); measured 6e-4 rad. The undamped open loop keeps its energy:
-    # its last-second peak is above the initial 0.1 rad.
+    # gain). Regression bounds with margins: measured 6e-4 rad (bound
+    # 5e-3); the undamped open loop keeps its energy and its last-second
+    # peak (measured 0.20 rad) is above the initial 0.1 rad.
     last = cl.t >= 9.0
     assert np.max(np.abs(cl.q[last])) < 5e-3
     assert np.max(np.abs(ol.q[ol.t >= 9.0])) > 0.1
     m_cl, m_ol = metrics(cl), metrics(ol)
-    # Measured: closed loop settles (5 % band) at about 6.4 s, overshoot
-    # 0.17; the open loop never settles and swings past the mirror angle.
+    # Regression values with margins: the closed loop settles (5 % band)
+    # at 6.4 s (bound 9 s), overshoot 0.17 (bound 0.5); the open loop
+    # never settles (no damping: derived) and swings past the mirror angle
+    # (measured overshoot 2.0).
     assert m_cl["settling_time"] < 9.0
     assert m_ol["settling_time"] == float("inf")
     assert m_cl["overshoot_max"] < 0.5 < 1.0 < m_ol["overshoot_max"]
 
 
 def test_closed_loop_beats_open_loop_under_paper_disturbance(lqr_design):
-    # Same seed for both; the RMS joint angle over a 5 s run (measured:
-    # 0.044 closed, 0.070 open) and the RMS rate (0.095 vs 0.24).
+    # Same seed for both. Regression ratios with margins: the RMS joint
+    # angle over a 5 s run (measured 0.044 closed, 0.070 open: ratio 0.63,
+    # bound 0.8) and the RMS rate (0.095 vs 0.24: 0.40, bound 0.6).
     cl = simulate(
         build_wing_closed_loop(design=lqr_design), duration=5.0, seed=0
     )
@@ -124,7 +128,8 @@ def test_closed_loop_beats_open_loop_under_paper_disturbance(lqr_design):
     m_cl, m_ol = metrics(cl), metrics(ol)
     assert m_cl["rms_q"] < 0.8 * m_ol["rms_q"]
     assert m_cl["rms_v"] < 0.6 * m_ol["rms_v"]
-    # The rate envelope settles under feedback (measured 3.0 s), not open.
+    # The rate envelope settles under feedback (regression: measured
+    # 3.0 s, bound 4.5 s), not in the undamped open loop.
     assert m_cl["envelope_settling_time"] < 4.5
     assert m_ol["envelope_settling_time"] == float("inf")
 
@@ -134,6 +139,7 @@ def test_pruned_actuators_are_exactly_zero(lqr_design):
     tr = simulate(loop, duration=3.0, seed=2)
     assert tr.actuators == ACTIVE
     assert np.all(tr.u[:, PRUNED] == 0.0)
+    # Active ones push (regression: peaks 1.0, 1.4, 1.5 N; bound 0.1 N).
     assert np.all(np.max(np.abs(tr.u[:, ACTIVE]), axis=0) > 0.1)
     m = metrics(tr, design=lqr_design)
     assert m["pruned_peak_u"] == 0.0
@@ -167,7 +173,10 @@ def test_same_seed_same_run_different_seed_different_run(lqr_design):
     c = simulate(loop, duration=2.0, seed=8)
     for key in ("t", "q", "v", "u", "w", "rho"):
         np.testing.assert_array_equal(getattr(a, key), getattr(b, key))
-    # Different noise: w differs by up to 2 * 0.3 N, so q moves visibly.
+    # Different noise: the difference of two independent U[-0.3, 0.3]
+    # draws exceeds 0.1 N in size with probability 0.69, so among 20 x 5
+    # draws at least one does but with probability 0.31**100; q moves
+    # visibly (regression: measured 1e-2 rad, bound 1e-3 rad).
     assert np.max(np.abs(a.w - c.w)) > 0.1
     assert np.max(np.abs(a.q - c.q)) > 1e-3
     # A fresh build with the same seed also repeats the run.

@@ -3,9 +3,11 @@
 import json
 import os
 
+import numpy as np
 import pytest
 
 from drake_sparse.cli import main
+from drake_sparse.design import SparseDesign
 from drake_sparse.study import StudyConfig, load_study_config, run_study
 
 _SCENARIO = os.path.join(
@@ -71,7 +73,23 @@ def test_reduced_study_writes_every_output(tmp_path, capsys):
         assert (out / name).stat().st_size > 0, name
     summary = json.loads((out / "summary.json").read_text())
     (run,) = summary["runs"]
-    assert run["certified"] is True
+    # "certified" is always true in a finished study (an uncertified
+    # design raises), so check the written design instead, independently
+    # of the certificate: the closed loop of the file's model and gain is
+    # stable, and sigma_max(G_wz(j omega)) on a frequency grid (a lower
+    # bound of the H-infinity norm) stays below the file's gamma0.
+    design = SparseDesign.load(out / "design_hinf_lti_ub14.json")
+    assert run["active"] == design.actuators and run["certified"]
+    Acl, Bw, Ccl, Dw = design.model.evaluate(()).closed_loop(design.gain(()))
+    assert np.max(np.linalg.eigvals(Acl).real) < 0.0
+    n = Acl.shape[0]
+    peak = max(
+        np.linalg.norm(
+            Ccl @ np.linalg.solve(1j * w * np.eye(n) - Acl, Bw) + Dw, 2
+        )
+        for w in np.concatenate([[0.0], np.logspace(-2, 2, 400)])
+    )
+    assert peak <= design.gamma0
     # The pruned actuators of the design are exactly silent on the plant.
     pruned = [i for i in range(5) if i not in run["active"]]
     assert pruned, "the LTI H-inf design at 14 is sparse (3 of 5)"

@@ -398,12 +398,30 @@ def test_lpv_rhs_against_plant(wing):
             f"{len(errors)} samples: median {np.median(errors):.3g}, "
             f"max {errors.max():.3g}"
         )
-    # Box corners (v = 0, u = 0): same-sign and zigzag deflections.
+    # Box corners (v = 0, u = 0): same-sign and zigzag deflections. There
+    # c = 0 and u = 0, so the plant's v rows are M(q)^-1 s and the model's
+    # M0^-1 s with s the spring torque: the relative error is derived in
+    # closed form from the analytic chain mass matrix (measured: 0.17
+    # same-sign, 3.4 zigzag, where bending changes the high-mode inertia).
     model = wing_lpv_model(max_angle=0.5)
+    corner = {}
     for label, sign in (("same-sign", 1.0), ("zigzag", -1.0)):
-        x = np.concatenate([0.5 * sign ** np.arange(n), np.zeros(n)])
+        q = 0.5 * sign ** np.arange(n)
+        x = np.concatenate([q, np.zeros(n)])
         e = _relative_error(wing, model, x, np.zeros(n))
-        print(f"LPV rhs relative error at the {label} corner: {e:.3g}")
+        s = -wing.params.k1 * q - wing.params.k2 * q**3
+        f_v = np.linalg.solve(
+            _chain_mass_matrix(q, wing.params.mass, wing.params.length), s
+        )
+        g_v = np.linalg.solve(M0, s)
+        expected = np.linalg.norm(f_v - g_v) / np.linalg.norm(
+            np.concatenate([np.zeros(n), f_v])
+        )
+        np.testing.assert_allclose(e, expected, rtol=1e-9)
+        corner[label] = e
+    # The zigzag corner is the worse one (regression value: measured a
+    # factor of 20; asserted with a margin of 2).
+    assert corner["zigzag"] > 10 * corner["same-sign"]
 
 
 def test_lpv_rhs_exact_at_rest_with_force(wing, lpv):
@@ -426,6 +444,8 @@ def test_lpv_rhs_error_scales_like_q_squared(wing, lpv):
         e1 = _relative_error(wing, lpv, 0.02 * x, 0.02 * u)
         e2 = _relative_error(wing, lpv, 0.01 * x, 0.01 * u)
         print(f"\nrel. error at s = 0.02: {e1:.3e}, at 0.01: {e2:.3e}")
+        # Loose sanity bounds around the O(s^2) size; the derived check is
+        # the ratio below.
         assert 1e-7 < e2 < e1 < 1e-2
         assert abs(e2 / e1 - 0.25) < 0.01
 
