@@ -10,7 +10,6 @@ Sub-commands:
 
 import argparse
 import logging
-import os
 import sys
 import time
 
@@ -113,9 +112,13 @@ def _study(args):
 
 
 def _default_scenario():
-    here = os.path.dirname(os.path.abspath(__file__))
-    path = os.path.join(os.path.dirname(here), "models", "study.yaml")
-    return path if os.path.exists(path) else None
+    # Installed (drake_sparse/models) or in a checkout (models/).
+    from drake_sparse.resources import model_path
+
+    try:
+        return str(model_path("study.yaml"))
+    except FileNotFoundError:
+        return None
 
 
 def make_parser():
