@@ -132,9 +132,9 @@ def linearize_ports(
         AutoDiffXd (``system.ToAutoDiffXd()``).
     context : Context
         The operating point: its state, time and parameters, and a value for
-        every input port. Inputs in ``actuation`` and ``disturbance`` are
-        taken at their fixed value when they have one, else at zero; every
-        other input port must be fixed.
+        every input port the system reads. Inputs in ``actuation`` and
+        ``disturbance`` are taken at their fixed value when they have one,
+        else at zero; other fixed inputs are held at their values.
     actuation, disturbance : port, name, index, or a list of them
         The input ports of ``u`` (candidate actuators, concatenated in
         order) and ``w``.
@@ -163,14 +163,6 @@ def linearize_ports(
     chosen = {int(p.get_index()) for p in u_ports + w_ports}
     if len(chosen) != len(u_ports) + len(w_ports):
         raise ValueError("actuation and disturbance must be distinct ports")
-    for i in range(system.num_input_ports()):
-        port = system.get_input_port(i)
-        if i not in chosen and not port.HasValue(context):
-            raise ValueError(
-                f"input port {port.get_name()!r} has no value: fix it in the "
-                "context (port.FixValue(context, value)) or name it as "
-                "actuation or disturbance"
-            )
     if context.num_discrete_state_groups() or (
         context.num_abstract_states()
     ):
@@ -218,7 +210,16 @@ def linearize_ports(
                 ad_ctx, seed(val, offset)
             )
             offset += n
-    xdot = ad.EvalTimeDerivatives(ad_ctx).CopyToVector()
+    try:
+        xdot = ad.EvalTimeDerivatives(ad_ctx).CopyToVector()
+    except RuntimeError as e:
+        # Typically an input port the system needs but has no value (the
+        # message names it); ports it does not read may stay unfixed.
+        raise ValueError(
+            f"cannot evaluate the system at this operating point: {e} (fix "
+            "every input port it reads, or name it as actuation or "
+            "disturbance)".replace("\n", " ")
+        ) from None
     J = _gradient(xdot, nvars)
     xdot0 = np.array([v.value() for v in xdot])
     if equilibrium_tolerance is not None:
