@@ -194,3 +194,20 @@ def test_cli_refuses_wing_flags_and_bad_files(tmp_path):
     assert r.stderr.count("\n") == 1, r.stderr
     assert "key 'Du': shape (5, 3), expected (2, 3)" in r.stderr
     assert not (tmp_path / "d.json").exists()
+
+
+def test_readme_drake_example_runs():
+    # The README's "Models from python-control, scipy and Drake" block,
+    # run as written: a URDF string to a certified design.
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    section = text.split("## Models from python-control, scipy and Drake",
+                         1)[1].split("\n## ", 1)[0]
+    blocks = re.findall(r"```python\n(.*?)```", section, flags=re.S)
+    assert len(blocks) == 1
+    scope = {}
+    exec(compile(blocks[0], "README.md", "exec"), scope)
+    design = scope["design"]
+    assert design.certificate.passed
+    assert scope["loop"].ninputs == 1
+    # z = [x weighted; 0.1 u]: 4 + 2 outputs.
+    assert scope["loop"].noutputs == 6
