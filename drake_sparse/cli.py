@@ -95,9 +95,17 @@ def _model_from_file(args):
             "with --model-file (the file is the model)"
         )
     try:
-        return load_lpv_model(args.model_file)
+        model = load_lpv_model(args.model_file)
     except FileNotFoundError as e:
         raise ValueError(f"--model-file: {e}") from None
+    varying = [n for n in ("Bu", "Du") if model.depends_on_parameter(n)]
+    if varying and args.scheduling == "scheduled":
+        raise ValueError(
+            f"{varying[0]} of {args.model_file} depends on rho, so a scheduled "
+            "gain would make Bu(rho) W(rho) quadratic in rho: pass "
+            "--scheduling robust (one constant gain over the box)"
+        )
+    return model
 
 
 def _study(args):

@@ -196,6 +196,23 @@ def test_cli_refuses_wing_flags_and_bad_files(tmp_path):
     assert not (tmp_path / "d.json").exists()
 
 
+def test_cli_robust_design_when_bu_depends_on_rho(tmp_path):
+    d = json.loads(EXAMPLE.read_text())
+    d["Bu"] = [d["Bu"], [[0.0, 0.0, 0.0], [0.5, 0.0, 0.0]]]
+    f = tmp_path / "varying.json"
+    f.write_text(json.dumps(d))
+    out = tmp_path / "d.json"
+    r = _cli("--model-file", str(f), "--gamma0", "1", "-o", str(out),
+             cwd=tmp_path)
+    assert r.returncode == 2
+    assert "Bu of" in r.stderr and "--scheduling robust" in r.stderr
+    r = _cli("--model-file", str(f), "--gamma0", "1", "--scheduling",
+             "robust", "-o", str(out), cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    design = SparseDesign.load(out)
+    assert design.certificate.passed and not design.scheduled
+
+
 def test_readme_drake_example_runs():
     # The README's "Models from python-control, scipy and Drake" block,
     # run as written: a URDF string to a certified design.
