@@ -110,6 +110,8 @@ def test_example_end_to_end_fast(tmp_path, capsys):
     # Regression value of this configuration: the two outer thrusters.
     assert design.actuators == [0, 4] == summary["active"]
     assert summary["pruned_peak_u"] == 0.0
+    # One marker per candidate in the replay (green active, grey pruned).
+    assert summary["replay_markers"] == 6
     # The controller brings the vehicle back towards hover at the origin
     # from 0.5 m, -0.2 m, 0.2 rad.
     assert np.linalg.norm(summary["final_position"]) < 0.5 * np.hypot(

@@ -24,6 +24,7 @@ import json
 import os
 import sys
 import time
+from dataclasses import dataclass
 
 import numpy as np
 from pydrake.geometry import Meshcat
@@ -32,7 +33,7 @@ from drake_sparse.closed_loop import build_closed_loop
 from drake_sparse.disturbance import DisturbanceConfig
 from drake_sparse.from_drake import lti_from_drake_system
 from drake_sparse.metrics import metrics
-from drake_sparse.replay import body_markers
+from drake_sparse.replay import ActuatorMarker, body_markers
 from drake_sparse.reweighting import design_sparse_actuators
 from drake_sparse.simulation import simulate
 
@@ -49,17 +50,26 @@ from quadrotor_model import (  # noqa: E402
 LABELS = [f"thrust x={x:+.2f}" for x in THRUSTER_X] + ["lateral"]
 
 
+@dataclass
+class _PointMarker(ActuatorMarker):
+    # Several candidates sit on one body: one sphere path each (the base
+    # class's path is one per frame).
+    index: int = 0
+
+    @property
+    def marker_path(self) -> str:
+        return f"{self.frame_path}/actuator_marker_{self.index}"
+
+
 def _markers(plant):
     def markers(closed_loop, context):
         body = plant.GetBodyByName("base_link")
         base = body_markers(closed_loop, context, plant, [body])[0]
-        out = []
-        for f in CANDIDATES:
-            out.append(type(base)(
-                frame_path=base.frame_path, position=f.point,
-                direction=f.direction, clearance=0.03,
-            ))
-        return out
+        return [
+            _PointMarker(frame_path=base.frame_path, position=f.point,
+                         direction=f.direction, clearance=0.03, index=i)
+            for i, f in enumerate(CANDIDATES)
+        ]
 
     return markers
 
@@ -144,6 +154,9 @@ def main(argv=None):
     traj = simulate(loop, duration=args.duration, initial_state=x0,
                     seed=args.seed, record=True, html_path=html)
     m = metrics(traj, design=design)
+    drawn = [mk.marker_path for mk in loop.markers(
+        loop, loop.diagram.CreateDefaultContext()) if meshcat.HasPath(
+        mk.marker_path)]
     print(f"[simulate] {args.duration:g} s in {time.time() - t0:.1f} s; "
           f"wrote {html}")
     summary = {
@@ -163,6 +176,7 @@ def main(argv=None):
             traj.q[traj.t >= 0.5 * traj.t[-1], :2] ** 2))),
         "settling_time": m["settling_time"],
         "rho_outside_fraction": m["rho_outside_fraction"],
+        "replay_markers": len(set(drawn)),
     }
     with open(os.path.join(args.output_dir, "summary.json"), "w",
               encoding="utf-8") as f:
