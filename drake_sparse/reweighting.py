@@ -1,52 +1,71 @@
-"""Iterative reweighted l1 actuator selection, pruning and baselines.
+"""Iterative reweighted l1 actuator selection, early removal and polish.
 
 This is the "reweighting" stage of the pipeline (the paper's Section
 "Iterative Reweighted l1 Minimization", after Candes, Wakin and Boyd, 2008).
 :func:`design_sparse_actuators` repeatedly solves Theorem 1 or 2
 (:func:`drake_sparse.synthesis.solve_sparse_lmi`) minimising
-``alpha^T Gamma``:
+``alpha^T Gamma`` over the actuators still in play:
 
-1. ``alpha = 1``; solve; ``alpha_i <- 1 / (eps + gamma_i)``; repeat.
-2. Stop when the active set ``{i : gamma_i > prune_threshold}`` is the same
-   as in the previous solve AND the relative change of Gamma,
-   ``max_i |gamma_i - gamma_i^prev| / max_i gamma_i^prev``, is below
-   ``tol``; or after ``max_iterations`` solves.
-3. Prune the actuators with ``gamma_i <= prune_threshold`` and re-solve on
-   the others with equal weights (the paper's final refinement).
-4. If that final re-solve is infeasible (the pruned actuators were small but
-   not negligible for this ``gamma0``) or fails numerically, the pruned
-   actuators are put back one at a time, largest ``gamma_i`` first, until
-   the re-solve succeeds; each attempt (the failed ones too) is an entry of
-   the history (stage ``"final"``, then ``"restore"``) and a progress line.
-   The design is never returned with a bound that does not hold.
+1. ``alpha = 1``; solve; ``alpha_i <- 1 / (eps_k + gamma_i)``; repeat, with
+   ``eps_k`` decreasing from ``eps_start`` to ``eps`` by ``eps_decay`` per
+   solve (Candes, Wakin and Boyd, Sec. 2.2, and Chartrand and Yin, 2008: a
+   large eps first avoids locking in the first solve's small entries).
+2. Early removal: an actuator whose ``gamma_i <= prune_threshold`` leaves
+   the problem at once (its variables are dropped, so the later solves are
+   smaller). The next solve checks the removal: if it is infeasible or
+   fails, the removed actuators come back and are kept to the end.
+3. Stop when (a) the active set is unchanged and the relative change of
+   Gamma, ``max_i |gamma_i - gamma_i^prev| / max_i gamma_i^prev``, is
+   below ``tol`` ("converged"); or (b) the active set has been unchanged
+   for ``patience`` solves and no active ``gamma_i`` is falling fast enough
+   to reach ``prune_threshold`` within ``horizon`` more solves at its
+   current geometric rate ("settled": more solves would move Gamma but not
+   the set); or after ``max_iterations`` solves ("iteration cap").
+4. Re-solve on the remaining actuators with equal weights (the paper's
+   final refinement). If that fails, the actuators removed in the last
+   step come back one at a time, largest ``gamma_i`` first (stage
+   ``"restore"``). The design is never returned with a bound that does not
+   hold.
 5. Certify with :func:`drake_sparse.certify.certify_design` (independent
    of the LMI solver). A design whose certificate fails is not returned:
    :class:`CertificationError` is raised, carrying the certificate.
+
+:func:`polish_design` then tries to drop each remaining actuator, smallest
+``gamma_i`` first (one minimum-``gamma0`` solve per try, see
+:mod:`drake_sparse.subset_search`), and returns a re-solved, certified
+design on the smaller set when one is feasible. One pass suffices: an
+actuator that cannot be dropped from a set cannot be dropped from any of
+its subsets either.
 
 The threshold is on ``gamma_i`` (the bound on ``||G_{w->u_i}||_H2^2``), as
 the project's interface fixes; the paper words its example threshold 1e-3
 on the norm itself, which is ``gamma_i = 1e-6``. Pass
 ``prune_threshold=1e-6`` for that reading.
 
-Baselines (in this module, since they share its solve-and-classify code):
-:func:`exhaustive_minimum_set` (every subset, by increasing cardinality; up
-to 10 actuators), :func:`greedy_elimination` (drop the actuator with the
-smallest ``gamma_i`` whose removal keeps the problem feasible, repeat), and
-:func:`compare_with_baselines`. Feasibility of a set means that
-``solve_sparse_lmi`` returns a solution for it at the same ``gamma0`` and
-``gamma_ub``.
+The baselines (exact minimum, greedy elimination, comparison) live in
+:mod:`drake_sparse.baselines` and are re-exported here.
 """
 
 import itertools
 import math
 import time
-from dataclasses import dataclass, field
 
 import numpy as np
 
+from drake_sparse.baselines import (
+    BaselineResult,
+    compare_with_baselines,
+    exhaustive_minimum_set,
+    greedy_elimination,
+)
 from drake_sparse.certify import certify_design
 from drake_sparse.design import ReweightIteration, SparseDesign
 from drake_sparse.lpv import AffineLpvModel
+from drake_sparse.subset_search import (
+    FEASIBILITY_MARGIN,
+    MAX_EXHAUSTIVE_ACTUATORS,
+    subset_min_gamma0,
+)
 from drake_sparse.synthesis import (
     InfeasibleSpecificationError,
     SolverFailureError,
@@ -57,17 +76,16 @@ __all__ = [
     "BaselineResult",
     "CertificationError",
     "MAX_EXHAUSTIVE_ACTUATORS",
+    "certified_design",
     "compare_with_baselines",
     "design_sparse_actuators",
     "exhaustive_minimum_set",
     "greedy_elimination",
+    "polish_design",
 ]
 
 _NORMS = ("hinf", "h2")
-
-#: Largest number of candidate actuators :func:`exhaustive_minimum_set`
-#: accepts (2**10 = 1024 subsets at most).
-MAX_EXHAUSTIVE_ACTUATORS = 10
+_FAILURES = (InfeasibleSpecificationError, SolverFailureError)
 
 
 class CertificationError(RuntimeError):
@@ -111,8 +129,90 @@ def _check_common(model, norm, gamma0, gamma_ub, scheduled):
     return gamma0, gamma_ub, bool(scheduled)
 
 
+def _check_number(name, value, *, minimum=0.0, strict=True):
+    ok = isinstance(value, int | float | np.floating | np.integer) and (
+        not isinstance(value, bool)) and math.isfinite(value) and (
+        value > minimum if strict else value >= minimum)
+    if not ok:
+        rel = ">" if strict else ">="
+        raise ValueError(
+            f"{name} must be finite and {rel} {minimum:g}, got {value!r}"
+        )
+
+
+def _check_int(name, value, minimum):
+    if isinstance(value, bool) or not isinstance(
+        value, int | np.integer
+    ) or value < minimum:
+        raise ValueError(
+            f"{name} must be an integer >= {minimum}, got {value!r}"
+        )
+
+
 def _fmt_vec(v):
     return "[" + ", ".join(f"{x:.3g}" for x in v) + "]"
+
+
+def certified_design(model, sol, *, history=(), stats=None, num_samples=64,
+                     seed=0):
+    """A certified :class:`SparseDesign` from an LMI solution.
+
+    Parameters
+    ----------
+    model : AffineLpvModel
+        The plant the solution is for.
+    sol : LmiSolution
+        From :func:`~drake_sparse.synthesis.solve_sparse_lmi`.
+    history : sequence of ReweightIteration, optional
+        The solves that led to it.
+    stats : dict, optional
+        Extra ``solver_stats`` entries.
+    num_samples, seed : int, optional
+        Random frozen rho checked by the certificate, and their seed.
+
+    Returns
+    -------
+    SparseDesign
+        With ``certificate.passed`` True.
+
+    Raises
+    ------
+    CertificationError
+        When the certificate fails.
+    """
+    t0 = time.perf_counter()
+    base = {
+        "solver": sol.solver,
+        "status": sol.status,
+        "solver_time": float(sol.solver_time),
+        "num_variables": int(sol.num_variables),
+        "num_lmi_constraints": int(sol.num_lmi_constraints),
+        "iterations": sol.iterations,
+        "scaling": float(sol.scaling),
+    }
+    design = SparseDesign(
+        norm=sol.norm, gamma0=sol.gamma0, gamma_ub=sol.gamma_ub,
+        actuators=list(sol.actuators), gammas=sol.gammas, X=sol.X, W=sol.W,
+        Z=sol.Z, model=model, scheduled=sol.scheduled, history=list(history),
+        solver_stats={**base, **(stats or {})},
+    )
+    gamma_ub = sol.gamma_ub
+    cert = certify_design(
+        model, norm=sol.norm, gamma0=sol.gamma0, X=design.X, W=design.W,
+        gammas=design.gammas, Z=design.Z, actuators=design.actuators,
+        num_samples=num_samples, seed=seed,
+        gamma_ub=gamma_ub if math.isfinite(gamma_ub) else None,
+    )
+    design.certificate = cert
+    design.solver_stats["certify_time"] = float(time.perf_counter() - t0)
+    if not cert.passed:
+        raise CertificationError(
+            "the design failed its independent certificate: "
+            + "; ".join(cert.failures),
+            certificate=cert,
+            design=design,
+        )
+    return design
 
 
 def design_sparse_actuators(
@@ -123,9 +223,13 @@ def design_sparse_actuators(
     gamma_ub,
     scheduled=True,
     eps=1e-3,
-    max_iterations=10,
+    eps_start=None,
+    eps_decay=0.1,
+    max_iterations=30,
     tol=1e-3,
     prune_threshold=1e-3,
+    patience=3,
+    horizon=20,
     solver="clarabel",
     solver_options=None,
     progress=print,
@@ -147,14 +251,19 @@ def design_sparse_actuators(
     scheduled : bool, optional
         Scheduled ``K(rho)`` (default) or a constant gain.
     eps : float, optional
-        ``alpha_i = 1 / (eps + gamma_i)`` (Candes, Wakin, Boyd 2008).
+        The final ``eps`` in ``alpha_i = 1 / (eps + gamma_i)``.
+    eps_start : float, optional
+        The first reweighting's ``eps`` (default ``eps``: no schedule).
+    eps_decay : float, optional
+        ``eps_{k+1} = max(eps, eps_decay * eps_k)``, in (0, 1].
     max_iterations : int, optional
         Cap on the reweighting solves (the first, unweighted, included).
     tol : float, optional
-        Convergence tolerance on the relative change of Gamma (see the
-        module docstring).
+        Convergence tolerance on the relative change of Gamma.
     prune_threshold : float, optional
         Actuators with ``gamma_i <= prune_threshold`` are removed.
+    patience, horizon : int, optional
+        The "settled" stop (see the module docstring).
     solver : str, optional
         Drake SDP solver name (``"clarabel"``, ``"mosek"``, ``"scs"``,
         ``"csdp"``).
@@ -172,7 +281,8 @@ def design_sparse_actuators(
     -------
     SparseDesign
         Certified (``design.certificate.passed`` is True), with the history
-        of every solve.
+        of every solve; ``solver_stats`` has ``converged``,
+        ``stop_reason`` and ``num_solves``.
 
     Raises
     ------
@@ -189,30 +299,22 @@ def design_sparse_actuators(
     gamma0, gamma_ub, scheduled = _check_common(
         model, norm, gamma0, gamma_ub, scheduled
     )
-    if not (math.isfinite(eps) and eps > 0):
-        raise ValueError(f"eps must be positive and finite, got {eps}")
-    if isinstance(max_iterations, bool) or not isinstance(
-        max_iterations, int | np.integer
-    ) or max_iterations < 1:
-        raise ValueError(
-            f"max_iterations must be an integer >= 1, got {max_iterations!r}"
-        )
-    if not (math.isfinite(tol) and tol > 0):
-        raise ValueError(f"tol must be positive and finite, got {tol}")
-    if not (math.isfinite(prune_threshold) and prune_threshold >= 0):
-        raise ValueError(
-            f"prune_threshold must be >= 0 and finite, got {prune_threshold}"
-        )
+    _check_number("eps", eps)
+    eps_start = eps if eps_start is None else eps_start
+    _check_number("eps_start", eps_start)
+    _check_number("eps_decay", eps_decay)
+    if eps_decay > 1:
+        raise ValueError(f"eps_decay must be in (0, 1], got {eps_decay}")
+    _check_int("max_iterations", max_iterations, 1)
+    _check_number("tol", tol)
+    _check_number("prune_threshold", prune_threshold, strict=False)
+    _check_int("patience", patience, 1)
+    _check_int("horizon", horizon, 1)
     if progress is not None and not callable(progress):
         raise ValueError(
             f"progress must be callable or None, got {type(progress).__name__}"
         )
-    if isinstance(num_samples, bool) or not isinstance(
-        num_samples, int | np.integer
-    ) or num_samples < 0:
-        raise ValueError(
-            f"num_samples must be an integer >= 0, got {num_samples!r}"
-        )
+    _check_int("num_samples", num_samples, 0)
     say = progress if progress is not None else (lambda _line: None)
     nu = model.nu
     kw = dict(norm=norm, gamma0=gamma0, gamma_ub=gamma_ub,
@@ -223,21 +325,17 @@ def design_sparse_actuators(
     counter = itertools.count()
 
     def run(actuators, alpha, stage):
-        """One solve, recorded in the history (failures too).
-
-        Returns the LmiSolution, the active set and the solve time. In the
-        "final" and "restore" stages the active set is the re-solve's
-        actuator set (every actuator in it stays in the design).
-        """
+        """One solve on `actuators`, recorded in the history (failures
+        too). Returns the LmiSolution and the solve time."""
         k = next(counter)
-        sel = list(range(nu)) if actuators is None else list(actuators)
         weights = np.zeros(nu)
-        weights[sel] = 1.0 if alpha is None else np.asarray(alpha)[sel]
+        weights[actuators] = 1.0 if alpha is None else alpha[actuators]
         t0 = time.perf_counter()
         try:
-            sol = solve_sparse_lmi(model, actuators=actuators, weights=alpha,
-                                   **kw)
-        except (InfeasibleSpecificationError, SolverFailureError) as e:
+            sol = solve_sparse_lmi(
+                model, actuators=actuators,
+                weights=None if alpha is None else alpha[actuators], **kw)
+        except _FAILURES as e:
             history.append(ReweightIteration(
                 iteration=k, weights=weights.tolist(),
                 gammas=[math.nan] * nu, objective=math.nan, active_set=[],
@@ -246,415 +344,226 @@ def design_sparse_actuators(
             ))
             raise
         dt = time.perf_counter() - t0
+        active = list(sol.actuators)
         if stage == "reweight":
-            active = [i for i in range(nu) if sol.gammas[i] > prune_threshold]
-        else:
-            active = list(sol.actuators)
+            active = [i for i in active if sol.gammas[i] > prune_threshold]
         history.append(ReweightIteration(
             iteration=k, weights=weights.tolist(),
             gammas=sol.gammas.tolist(), objective=float(sol.objective),
             active_set=active, solve_time=dt, status=str(sol.status),
             stage=stage,
         ))
-        return sol, active, dt
+        return sol, dt
 
-    # Reweighting loop (alpha^0 = 1).
     alpha = np.ones(nu)
-    sol = prev = None
-    prev_active = None
+    current = list(range(nu))   # the actuators with variables
+    kept = set()                # put back after a failed early removal
+    removed = []                # removed before the coming solve
+    sol = None
+    gam_prev = None
+    unchanged = 0
+    eps_k = eps_start
+    eps_solve = math.inf  # eps of the weights of the coming solve
     converged = False
     stop_reason = f"iteration cap ({max_iterations})"
     for it in range(max_iterations):
         try:
-            new, active, dt = run(None, alpha, "reweight")
-        except (SolverFailureError, InfeasibleSpecificationError) as e:
+            new, dt = run(current, alpha, "reweight")
+        except _FAILURES as e:
             if sol is None:
                 raise
+            if removed:
+                # The early removal was not negligible after all: put back
+                # the largest of the removed (kept to the end), retry.
+                i = max(removed, key=lambda j: (sol.gammas[j], j))
+                say(f"[reweight {it:2d}] without {removed} the solve fails "
+                    f"({type(e).__name__}); keeping actuator {i}")
+                kept.add(i)
+                removed.remove(i)
+                current = sorted(current + [i])
+                unchanged = 0
+                continue
             # Reweighting only changes the objective, not the feasible set:
             # a failure here is numerical. Keep the last good iterate.
             say(f"[reweight {it:2d}] solve failed ({e}); stopping with the "
                 "previous iterate")
             stop_reason = "solver failure"
             break
-        sol = new
+        sol, removed = new, []
         g = sol.gammas
-        if prev is None:
+        small = [i for i in current
+                 if g[i] <= prune_threshold and i not in kept]
+        if gam_prev is None:
             change = math.inf
         else:
-            change = float(np.max(np.abs(g - prev))) / max(
-                float(np.max(np.abs(prev))), np.finfo(float).tiny
-            )
+            change = float(np.max(np.abs(g - gam_prev))) / max(
+                float(np.max(np.abs(gam_prev))), np.finfo(float).tiny)
         say(
-            f"[reweight {it:2d}] active {active} ({len(active)}/{nu})  "
-            f"Gamma {_fmt_vec(g)}  objective {sol.objective:.6g}  "
-            f"change {change:.2e}  {dt:.2f} s  {sol.status}"
+            f"[reweight {it:2d}] actuators {current} ({len(current)}/{nu})  "
+            f"Gamma {_fmt_vec(g)}  eps {eps_solve:.3g}  objective "
+            f"{sol.objective:.6g}  change {change:.2e}  {dt:.2f} s  "
+            f"{sol.status}" + (f"  removing {small}" if small else "")
         )
-        if prev is not None and active == prev_active and change < tol:
-            converged = True
-            stop_reason = f"converged (change {change:.2e} < tol {tol:g})"
-            break
-        prev, prev_active = g.copy(), active
-        alpha = 1.0 / (eps + g)
+        if small:
+            removed = small
+            current = [i for i in current if i not in small]
+            unchanged = 0
+        else:
+            unchanged += 1
+            if change < tol and eps_solve <= eps:
+                converged = True
+                stop_reason = f"converged (change {change:.2e} < tol {tol:g})"
+                break
+            if unchanged >= patience and eps_solve <= eps:
+                falling = []
+                for i in current:
+                    if i in kept or not g[i] < gam_prev[i]:
+                        continue
+                    rate = g[i] / gam_prev[i]
+                    steps = math.log(prune_threshold / g[i]) / math.log(rate)
+                    if steps <= horizon:
+                        falling.append(i)
+                if not falling:
+                    converged = True
+                    stop_reason = (
+                        f"settled (set unchanged for {unchanged} solves, no "
+                        f"gamma_i reaching {prune_threshold:g} within "
+                        f"{horizon} more)")
+                    break
+        gam_prev = g.copy()
+        alpha = 1.0 / (eps_k + g)
+        eps_solve, eps_k = eps_k, max(eps, eps_decay * eps_k)
 
-    # Prune and re-solve with equal weights on the remaining actuators.
-    gam_last = sol.gammas
-    keep = [i for i in range(nu) if gam_last[i] > prune_threshold]
-    pruned = [i for i in range(nu) if i not in keep]
-    say(f"[prune] {stop_reason}; keeping {keep}, pruning {pruned} "
-        f"(gamma_i <= {prune_threshold:g})")
-    restored = []
-    # Put back pruned actuators, largest gamma first, if the re-solve fails.
-    queue = sorted(pruned, key=lambda i: -gam_last[i])
-    final = None
+    say(f"[prune] {stop_reason}; keeping {current}" + (
+        f", pruning {removed} (gamma_i <= {prune_threshold:g})"
+        if removed else ""))
+    # Equal-weight re-solve; put back the last removals (largest gamma_i
+    # first) if it fails.
+    queue = sorted(removed, key=lambda i: -sol.gammas[i])
+    restored, final, keep = [], None, list(current)
     while final is None:
         stage = "final" if not restored else "restore"
         try:
-            final, active, dt = run(keep, None, stage)
-        except (InfeasibleSpecificationError, SolverFailureError) as e:
+            final, dt = run(keep, None, stage)
+        except _FAILURES as e:
             if not queue:
                 raise
             i = queue.pop(0)
             say(f"[{stage}] equal-weight re-solve on {keep} failed ({e}); "
-                f"restoring actuator {i} (gamma_{i} = {gam_last[i]:.3g})")
+                f"restoring actuator {i} (gamma_{i} = {sol.gammas[i]:.3g})")
             restored.append(i)
             keep = sorted(keep + [i])
             continue
         say(f"[{stage}] actuators {keep}  Gamma {_fmt_vec(final.gammas)}  "
             f"objective {final.objective:.6g}  {dt:.2f} s  {final.status}")
 
-    total_solve = sum(h.solve_time for h in history)
     stats = {
-        "solver": final.solver,
-        "status": final.status,
-        "solver_time": float(final.solver_time),
-        "num_variables": int(final.num_variables),
-        "num_lmi_constraints": int(final.num_lmi_constraints),
-        "iterations": final.iterations,
-        "scaling": float(final.scaling),
         "num_solves": len(history),
-        "total_solve_time": float(total_solve),
-        "wall_time": float(time.perf_counter() - t_start),
+        "total_solve_time": float(sum(h.solve_time for h in history)),
         "converged": bool(converged),
         "stop_reason": stop_reason,
-        "restored_actuators": restored,
+        "restored_actuators": restored + sorted(kept),
         "eps": float(eps),
+        "eps_start": float(eps_start),
+        "eps_decay": float(eps_decay),
         "tol": float(tol),
         "prune_threshold": float(prune_threshold),
         "max_iterations": int(max_iterations),
     }
-    design = SparseDesign(
-        norm=norm, gamma0=gamma0, gamma_ub=gamma_ub,
-        actuators=list(final.actuators), gammas=final.gammas, X=final.X,
-        W=final.W, Z=final.Z, model=model, scheduled=scheduled,
-        history=history, solver_stats=stats,
-    )
-    t0 = time.perf_counter()
-    cert = certify_design(
-        model, norm=norm, gamma0=gamma0, X=design.X, W=design.W,
-        gammas=design.gammas, Z=design.Z, actuators=design.actuators,
-        num_samples=num_samples, seed=seed,
-        gamma_ub=gamma_ub if math.isfinite(gamma_ub) else None,
-    )
-    design.certificate = cert
-    design.solver_stats["certify_time"] = float(time.perf_counter() - t0)
+    design = certified_design(model, final, history=history, stats=stats,
+                              num_samples=num_samples, seed=seed)
     design.solver_stats["wall_time"] = float(time.perf_counter() - t_start)
-    if not cert.passed:
-        raise CertificationError(
-            "the design failed its independent certificate: "
-            + "; ".join(cert.failures),
-            certificate=cert,
-            design=design,
-        )
+    cert = design.certificate
     say(f"[certify] passed at {cert.margins['num_points']} frozen rho: "
         f"performance {cert.margins['performance_norm']:.6g} <= gamma0 "
         f"{gamma0:.6g}")
     return design
 
 
-# ------------------------------------------------------------ baselines --
+def polish_design(design, *, solver=None, solver_options=None,
+                  progress=print, num_samples=64, seed=0):
+    """Tries to drop each actuator of a design, smallest gamma_i first.
 
-
-@dataclass
-class BaselineResult:
-    """The actuator set found by a baseline search.
-
-    Attributes
-    ----------
-    method : str
-        ``"exhaustive"`` or ``"greedy"``.
-    actuators : list of int
-        The set found (0-based, sorted): for ``"exhaustive"`` the first
-        feasible set of minimum cardinality in lexicographic order.
-    cardinality : int
-        ``len(actuators)``.
-    minimum_sets : list of list of int
-        Exhaustive: every feasible set of that cardinality (when
-        ``find_all``); greedy: ``[actuators]``.
-    gammas : list of float
-        The equal-weight solution's gamma_i (length nu) on ``actuators``.
-    num_solves : int
-        LMI solves made.
-    wall_time : float
-        Seconds.
-    solver_failures : list of list of int
-        Sets for which the solver failed numerically (counted infeasible).
-    removal_order : list of int
-        Greedy: the actuators in the order they were dropped.
-    """
-
-    method: str
-    actuators: list[int]
-    cardinality: int
-    minimum_sets: list[list[int]]
-    gammas: list[float]
-    num_solves: int
-    wall_time: float
-    solver_failures: list[list[int]] = field(default_factory=list)
-    removal_order: list[int] = field(default_factory=list)
-
-
-def _feasible(model, subset, kw, failures):
-    """The LmiSolution for `subset`, or None when it is infeasible."""
-    try:
-        return solve_sparse_lmi(model, actuators=list(subset), **kw)
-    except InfeasibleSpecificationError:
-        return None
-    except SolverFailureError:
-        failures.append(list(subset))
-        return None
-
-
-def exhaustive_minimum_set(
-    model,
-    *,
-    norm,
-    gamma0,
-    gamma_ub,
-    scheduled=True,
-    solver="clarabel",
-    solver_options=None,
-    find_all=True,
-    progress=None,
-):
-    """The minimum-cardinality feasible actuator set, by brute force.
-
-    Tries every subset by increasing cardinality (the empty set first) at
-    the same ``gamma0`` and ``gamma_ub``; the first cardinality with a
-    feasible subset is the minimum.
-
-    Parameters
-    ----------
-    model, norm, gamma0, gamma_ub, scheduled, solver, solver_options
-        As :func:`design_sparse_actuators`.
-    find_all : bool, optional
-        Also test the remaining subsets of the minimum cardinality, so that
-        ``minimum_sets`` lists all of them (default True).
-    progress : callable or None, optional
-        Called with one line per subset tried (default silent).
-
-    Returns
-    -------
-    BaselineResult
-
-    Raises
-    ------
-    ValueError
-        When ``model.nu > 10`` (up to 1024 subsets are tried; the count
-        doubles per actuator), for invalid arguments, or when no subset
-        (not even all actuators) is feasible.
-    """
-    gamma0, gamma_ub, scheduled = _check_common(
-        model, norm, gamma0, gamma_ub, scheduled
-    )
-    if model.nu > MAX_EXHAUSTIVE_ACTUATORS:
-        raise ValueError(
-            f"exhaustive_minimum_set refuses nu = {model.nu} > "
-            f"{MAX_EXHAUSTIVE_ACTUATORS} candidate actuators (2**nu = "
-            f"{2**model.nu} subsets); use greedy_elimination or "
-            "design_sparse_actuators"
-        )
-    say = progress if progress is not None else (lambda _line: None)
-    kw = dict(norm=norm, gamma0=gamma0, gamma_ub=gamma_ub,
-              scheduled=scheduled, solver=solver,
-              solver_options=solver_options)
-    t0 = time.perf_counter()
-    failures, found, best = [], [], None
-    num = 0
-    for k in range(model.nu + 1):
-        for subset in itertools.combinations(range(model.nu), k):
-            sol = _feasible(model, subset, kw, failures)
-            num += 1
-            say(f"[exhaustive] {list(subset)}: "
-                f"{'feasible' if sol is not None else 'infeasible'}")
-            if sol is not None:
-                found.append(list(subset))
-                if best is None:
-                    best = sol
-                if not find_all:
-                    break
-        if found:
-            break
-    if best is None:
-        raise ValueError(
-            f"no actuator set is feasible for {norm} with gamma0 = "
-            f"{gamma0:g}, gamma_ub = {gamma_ub:g} (not even all actuators)"
-        )
-    return BaselineResult(
-        method="exhaustive", actuators=list(found[0]),
-        cardinality=len(found[0]), minimum_sets=found,
-        gammas=best.gammas.tolist(), num_solves=num,
-        wall_time=time.perf_counter() - t0, solver_failures=failures,
-    )
-
-
-def greedy_elimination(
-    model,
-    *,
-    norm,
-    gamma0,
-    gamma_ub,
-    scheduled=True,
-    solver="clarabel",
-    solver_options=None,
-    progress=None,
-):
-    """Backward greedy actuator elimination.
-
-    Starting from all actuators, solve with equal weights; try removing the
-    active actuators in increasing order of ``gamma_i`` and drop the first
-    whose removal keeps the problem feasible; repeat until no single removal
-    is feasible.
-
-    Parameters
-    ----------
-    model, norm, gamma0, gamma_ub, scheduled, solver, solver_options
-        As :func:`design_sparse_actuators`.
-    progress : callable or None, optional
-        Called with one line per removal (default silent).
-
-    Returns
-    -------
-    BaselineResult
-
-    Raises
-    ------
-    InfeasibleSpecificationError
-        When the specification is infeasible with all actuators.
-    ValueError
-        For invalid arguments.
-    """
-    gamma0, gamma_ub, scheduled = _check_common(
-        model, norm, gamma0, gamma_ub, scheduled
-    )
-    say = progress if progress is not None else (lambda _line: None)
-    kw = dict(norm=norm, gamma0=gamma0, gamma_ub=gamma_ub,
-              scheduled=scheduled, solver=solver,
-              solver_options=solver_options)
-    t0 = time.perf_counter()
-    failures = []
-    current = list(range(model.nu))
-    sol = solve_sparse_lmi(model, actuators=current, **kw)
-    num = 1
-    order = []
-    while current:
-        candidates = sorted(current, key=lambda i: sol.gammas[i])
-        for i in candidates:
-            trial = [j for j in current if j != i]
-            new = _feasible(model, trial, kw, failures)
-            num += 1
-            if new is not None:
-                say(f"[greedy] dropped {i} (gamma_{i} = "
-                    f"{sol.gammas[i]:.3g}); now {trial}")
-                current, sol = trial, new
-                order.append(i)
-                break
-        else:
-            break
-    return BaselineResult(
-        method="greedy", actuators=current, cardinality=len(current),
-        minimum_sets=[current], gammas=sol.gammas.tolist(), num_solves=num,
-        wall_time=time.perf_counter() - t0, solver_failures=failures,
-        removal_order=order,
-    )
-
-
-def _verdict(actuators, result):
-    if result.method == "exhaustive" and actuators in result.minimum_sets:
-        return "same set"
-    if actuators == result.actuators:
-        return "same set"
-    if len(actuators) == result.cardinality:
-        return "same cardinality"
-    return "worse" if len(actuators) > result.cardinality else "better"
-
-
-def compare_with_baselines(
-    design,
-    *,
-    baselines=None,
-    solver=None,
-    solver_options=None,
-    progress=None,
-):
-    """Compares a reweighted design's actuator set with the baselines.
+    Each try is one minimum-``gamma0`` solve on the set without that
+    actuator (:func:`drake_sparse.subset_search.subset_min_gamma0`); the
+    actuator goes when the set stays feasible at the design's ``gamma0``.
+    A smaller set is re-solved with equal weights and certified.
 
     Parameters
     ----------
     design : SparseDesign
-        The result of :func:`design_sparse_actuators`; the baselines use its
-        model, norm, gamma0, gamma_ub and scheduling.
-    baselines : sequence of {"exhaustive", "greedy"}, optional
-        Default: both when ``nu <= 10``, else greedy only.
+        A certified design (e.g. from :func:`design_sparse_actuators`).
     solver : str, optional
-        Default: the design's solver (``solver_stats["solver"]``), else
-        ``"clarabel"``.
+        Default: the design's solver.
     solver_options : dict or SolverOptions, optional
-        Passed to the solver.
+        For the re-solve.
     progress : callable or None, optional
-        Passed to the baselines.
+        One line per try.
+    num_samples, seed : int, optional
+        For the certificate of the re-solved design.
 
     Returns
     -------
-    dict
-        ``{"reweighted": [...], name: {"actuators", "minimum_sets",
-        "cardinality", "num_solves", "wall_time", "verdict"}}`` where the
-        verdict is ``"same set"`` (the reweighted set is the baseline's, or
-        one of the exhaustive minimum sets), ``"same cardinality"``,
-        ``"worse"`` (more actuators) or ``"better"`` (fewer: possible
-        against greedy; against the exhaustive search it means a numerical
-        disagreement on feasibility).
+    design : SparseDesign
+        The polished design (``design`` itself when nothing could be
+        dropped or the re-solve failed), certified.
+    report : dict
+        ``tried`` (``[set, g(set)]`` per try, g NaN for a numerical
+        failure, inf for no design at any gamma0), ``actuators`` (the
+        polished set), ``changed``, ``num_solves`` and ``error`` (why a
+        smaller feasible set was not used, or None).
     """
     if not isinstance(design, SparseDesign):
         raise ValueError(
             f"design must be a SparseDesign, got {type(design).__name__}"
         )
-    nu = design.model.nu
-    if baselines is None:
-        baselines = ("exhaustive", "greedy") if (
-            nu <= MAX_EXHAUSTIVE_ACTUATORS) else ("greedy",)
-    funcs = {"exhaustive": exhaustive_minimum_set,
-             "greedy": greedy_elimination}
-    bad = [b for b in baselines if b not in funcs]
-    if bad:
-        raise ValueError(
-            f"baselines must be among {sorted(funcs)}, got {list(baselines)}"
-        )
-    if solver is None:
-        solver = design.solver_stats.get("solver", "clarabel")
-    out = {"reweighted": list(design.actuators)}
-    for name in baselines:
-        res = funcs[name](
-            design.model, norm=design.norm, gamma0=design.gamma0,
-            gamma_ub=design.gamma_ub, scheduled=design.scheduled,
-            solver=solver, solver_options=solver_options, progress=progress,
-        )
-        out[name] = {
-            "actuators": res.actuators,
-            "minimum_sets": res.minimum_sets,
-            "cardinality": res.cardinality,
-            "num_solves": res.num_solves,
-            "wall_time": res.wall_time,
-            "solver_failures": res.solver_failures,
-            "verdict": _verdict(list(design.actuators), res),
-        }
-    return out
+    say = progress if progress is not None else (lambda _line: None)
+    solver = solver or design.solver_stats.get("solver", "clarabel")
+    model = design.model
+    t0 = time.perf_counter()
+    base = dict(model=model, norm=design.norm, gamma_ub=design.gamma_ub,
+                scheduled=design.scheduled, solver=solver)
+    current = list(design.actuators)
+    tried = []
+    for i in sorted(current, key=lambda j: (design.gammas[j], j)):
+        trial = [j for j in current if j != i]
+        r = subset_min_gamma0(dict(base, actuators=trial))
+        tried.append([trial, r["value"]])
+        ok = r["value"] * (1 + FEASIBILITY_MARGIN) < design.gamma0
+        say(f"[polish] without actuator {i}: minimum gamma0 "
+            f"{r['value']:.6g} ({'feasible: dropped' if ok else 'needed'})")
+        if ok:
+            current = trial
+    report = {"tried": tried, "actuators": list(design.actuators),
+              "changed": False, "num_solves": len(tried), "error": None}
+    if current != list(design.actuators):
+        try:
+            sol = solve_sparse_lmi(
+                model, norm=design.norm, gamma0=design.gamma0,
+                gamma_ub=design.gamma_ub, actuators=current,
+                scheduled=design.scheduled, solver=solver,
+                solver_options=solver_options)
+            entry = ReweightIteration(
+                iteration=len(design.history),
+                weights=[1.0 if j in current else 0.0
+                         for j in range(model.nu)],
+                gammas=sol.gammas.tolist(), objective=float(sol.objective),
+                active_set=list(current), solve_time=float(sol.wall_time),
+                status=str(sol.status), stage="final")
+            stats = {k: v for k, v in design.solver_stats.items()
+                     if k not in ("certify_time", "wall_time")}
+            new = certified_design(
+                model, sol, history=list(design.history) + [entry],
+                stats=stats, num_samples=num_samples, seed=seed)
+            report.update(actuators=list(current), changed=True)
+            say(f"[polish] {list(design.actuators)} -> {current}, certified")
+            design = new
+        except (*_FAILURES, CertificationError) as e:
+            report["error"] = f"{type(e).__name__}: {e}"
+            say(f"[polish] the re-solve on {current} failed ({e}); keeping "
+                f"{list(design.actuators)}")
+    report["num_solves"] += int(report["changed"] or bool(report["error"]))
+    report["wall_time"] = time.perf_counter() - t0
+    design.solver_stats["polish"] = {
+        k: v for k, v in report.items() if k != "tried"}
+    return design, report

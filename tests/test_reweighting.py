@@ -18,7 +18,9 @@ import numpy as np
 import pytest
 from conftest import two_oscillators
 
+import drake_sparse.baselines as baselines
 import drake_sparse.reweighting as rw
+import drake_sparse.subset_search as subset_search
 from drake_sparse.design import SparseDesign
 from drake_sparse.reweighting import (
     CertificationError,
@@ -26,8 +28,12 @@ from drake_sparse.reweighting import (
     design_sparse_actuators,
     exhaustive_minimum_set,
     greedy_elimination,
+    polish_design,
 )
-from drake_sparse.synthesis import InfeasibleSpecificationError
+from drake_sparse.synthesis import (
+    InfeasibleSpecificationError,
+    SolverFailureError,
+)
 
 GAMMA0 = 2.0
 GAMMA_UB = 1.5
@@ -60,14 +66,22 @@ def test_reweighting_finds_the_known_set(run):
     first = design.history[0]
     assert first.stage == "reweight" and first.weights == [1.0] * 4
     assert 2 in first.active_set
+    # Early removal: the zero column (gamma_3 = 0) leaves the problem after
+    # the first solve; later solves have no variables for it (weight 0).
+    assert 3 not in first.active_set
+    assert all(h.weights[3] == 0.0 for h in design.history[1:])
     assert design.history[-1].stage == "final"
     assert design.history[-1].active_set == [0, 1]
-    # Weights follow alpha_i = 1 / (eps + gamma_i) of the previous solve.
+    # Weights follow alpha_i = 1 / (eps + gamma_i) of the previous solve
+    # on the actuators still in the problem.
     for prev, cur in zip(design.history[:-2], design.history[1:-1],
                          strict=True):
+        w = np.asarray(cur.weights)
+        on = w > 0
         np.testing.assert_allclose(
-            cur.weights, 1.0 / (1e-3 + np.asarray(prev.gammas)), rtol=1e-12)
+            w[on], 1.0 / (1e-3 + np.asarray(prev.gammas)[on]), rtol=1e-12)
     assert design.solver_stats["converged"]
+    assert not design.solver_stats["stop_reason"].startswith("iteration cap")
     assert design.solver_stats["restored_actuators"] == []
 
 
@@ -75,8 +89,10 @@ def test_progress_lines_are_printed(run):
     _, design, lines = run
     reweight = [s for s in lines if s.startswith("[reweight")]
     assert len(reweight) == sum(h.stage == "reweight" for h in design.history)
-    assert reweight[0].startswith("[reweight  0] active [0, 1, 2] (3/4)")
-    assert any(s.startswith("[prune] converged") for s in lines)
+    assert reweight[0].startswith("[reweight  0] actuators [0, 1, 2, 3] (4/4)")
+    assert reweight[0].endswith("removing [3]")
+    assert any(s.startswith(("[prune] converged", "[prune] settled"))
+               for s in lines)
     assert any(s.startswith("[final] actuators [0, 1]") for s in lines)
     assert lines[-1].startswith("[certify] passed")
 
@@ -94,6 +110,23 @@ def test_default_progress_prints_and_none_is_silent(model, capsys):
     assert capsys.readouterr().out == ""
 
 
+def test_eps_schedule_decreases_to_eps(model):
+    design = design_sparse_actuators(
+        model, norm="hinf", gamma0=GAMMA0, gamma_ub=GAMMA_UB,
+        eps_start=1.0, eps_decay=0.1, progress=None, num_samples=4)
+    rw_steps = [h for h in design.history if h.stage == "reweight"]
+    # Solve k uses eps_{k-1} = max(1e-3, 0.1^(k-1)): 1, 0.1, 0.01, 1e-3.
+    for k, (prev, cur) in enumerate(
+            zip(rw_steps[:-1], rw_steps[1:], strict=True)):
+        e = max(1e-3, 0.1**k)
+        w = np.asarray(cur.weights)
+        on = w > 0
+        np.testing.assert_allclose(
+            w[on], 1.0 / (e + np.asarray(prev.gammas)[on]), rtol=1e-12)
+    assert design.actuators == [0, 1]
+    assert design.solver_stats["converged"]
+
+
 def test_agrees_with_exhaustive_and_greedy(run):
     norm, design, _ = run
     out = compare_with_baselines(design)
@@ -107,24 +140,100 @@ def test_agrees_with_exhaustive_and_greedy(run):
 def test_exhaustive_and_greedy_directly(model):
     ex = exhaustive_minimum_set(model, norm="hinf", gamma0=GAMMA0,
                                 gamma_ub=GAMMA_UB)
-    # Subsets tried: the empty set, 4 singletons, then the 6 pairs
-    # (find_all): 11 solves; {0, 1} is the only feasible pair.
-    assert (ex.actuators, ex.cardinality, ex.num_solves) == ([0, 1], 2, 11)
+    # Top-down: the full set, the 4 triples, then only the pair {0, 1}
+    # (every other pair lies in an infeasible triple: {0,2,3} or {1,2,3}
+    # lack an actuator on one mass); singletons and the empty set lie in
+    # infeasible pairs: 6 solves, 10 sets skipped.
+    assert (ex.actuators, ex.cardinality) == ([0, 1], 2)
+    assert (ex.num_solves, ex.num_skipped) == (6, 10)
+    assert ex.conclusive
     gr = greedy_elimination(model, norm="hinf", gamma0=GAMMA0,
                             gamma_ub=GAMMA_UB)
     # Dropped first: the zero column (gamma 0), then the weak copy.
     assert gr.actuators == [0, 1]
     assert gr.removal_order == [3, 2]
+    assert gr.conclusive
 
 
 def test_verdicts():
-    ex = rw.BaselineResult("exhaustive", [0, 1], 2, [[0, 1], [1, 2]], [], 0,
+    ex = rw.BaselineResult("exhaustive", [0, 1], 2, [[0, 1], [1, 2]], 0,
                            0.0)
-    assert rw._verdict([1, 2], ex) == "same set"
-    assert rw._verdict([0, 3], ex) == "same cardinality"
-    assert rw._verdict([0, 1, 2], ex) == "worse"
-    gr = rw.BaselineResult("greedy", [0, 1, 2], 3, [[0, 1, 2]], [], 0, 0.0)
-    assert rw._verdict([0, 1], gr) == "better"
+    assert baselines._verdict([1, 2], ex) == "same set"
+    assert baselines._verdict([0, 3], ex) == "same cardinality"
+    assert baselines._verdict([0, 1, 2], ex) == "worse"
+    gr = rw.BaselineResult("greedy", [0, 1, 2], 3, [[0, 1, 2]], 0, 0.0)
+    assert baselines._verdict([0, 1], gr) == "better"
+    ex.conclusive = False
+    assert baselines._verdict([0, 1], ex) == "inconclusive"
+
+
+def _fail_on(module, monkeypatch, name, bad):
+    """Makes `module.name` raise SolverFailureError for the set `bad`."""
+    real = getattr(module, name)
+
+    def flaky(model, **kw):
+        if sorted(kw.get("actuators") or range(model.nu)) == bad:
+            raise SolverFailureError("made to fail", status="NumericalError")
+        return real(model, **kw)
+
+    monkeypatch.setattr(module, name, flaky)
+
+
+def test_exhaustive_is_inconclusive_when_a_deciding_solve_fails(
+        model, monkeypatch):
+    # The unique minimum {0, 1} made to fail: nothing else decides it (its
+    # only subsets {0}, {1}, {} are infeasible), so the minimum is open.
+    _fail_on(subset_search, monkeypatch, "minimum_gamma0", [0, 1])
+    design = design_sparse_actuators(model, norm="hinf", gamma0=GAMMA0,
+                                     gamma_ub=GAMMA_UB, progress=None,
+                                     num_samples=4)
+    out = compare_with_baselines(design, baselines=["exhaustive"])
+    ex = out["exhaustive"]
+    assert ex["solver_failures"] == [[0, 1]]
+    assert not ex["conclusive"]
+    assert ex["verdict"] == "inconclusive"
+
+
+def test_a_failure_decided_by_monotonicity_keeps_it_conclusive(
+        model, monkeypatch):
+    # The full set made to fail: its subset {0, 1} is feasible, so the
+    # full set is too (a superset of a feasible set).
+    _fail_on(subset_search, monkeypatch, "minimum_gamma0", [0, 1, 2, 3])
+    ex = exhaustive_minimum_set(model, norm="hinf", gamma0=GAMMA0,
+                                gamma_ub=GAMMA_UB)
+    assert ex.solver_failures == [[0, 1, 2, 3]]
+    assert ex.conclusive and ex.minimum_sets == [[0, 1]]
+
+
+def test_greedy_is_inconclusive_when_a_removal_fails(model, monkeypatch):
+    _fail_on(baselines, monkeypatch, "solve_sparse_lmi", [0, 1, 2])
+    gr = greedy_elimination(model, norm="hinf", gamma0=GAMMA0,
+                            gamma_ub=GAMMA_UB)
+    assert [0, 1, 2] in gr.solver_failures
+    assert not gr.conclusive
+    assert baselines._verdict([0, 1], gr) == "inconclusive"
+
+
+def test_polish_drops_what_a_short_reweighting_kept(model):
+    # One solve only: the weak copy is still in (gamma_2 > 1e-3); the
+    # polish finds {0, 1} and re-solves and certifies it.
+    lines = []
+    design = design_sparse_actuators(model, norm="hinf", gamma0=GAMMA0,
+                                     gamma_ub=GAMMA_UB, max_iterations=1,
+                                     progress=None, num_samples=4)
+    assert design.actuators == [0, 1, 2]
+    polished, report = polish_design(design, progress=lines.append,
+                                     num_samples=4)
+    assert polished.actuators == [0, 1] and report["changed"]
+    assert polished.certificate.passed
+    # Tried smallest gamma_i first: the weak copy (2) is dropped, then 1
+    # (gamma_1 about 0.39 < gamma_0) and 0 are each needed.
+    assert [t[0] for t in report["tried"]] == [[0, 1], [0], [1]]
+    assert report["num_solves"] == 4  # 3 tries + the re-solve
+    assert any("without actuator 2" in s and "dropped" in s for s in lines)
+    # A 1-minimal design is returned as it is.
+    again, rep2 = polish_design(polished, progress=None)
+    assert again is polished and not rep2["changed"]
 
 
 def test_exhaustive_refuses_more_than_ten_actuators():
@@ -134,14 +243,34 @@ def test_exhaustive_refuses_more_than_ten_actuators():
                                gamma_ub=GAMMA_UB)
 
 
-def test_final_resolve_restores_actuators(model, tmp_path):
-    # A threshold above gamma_1 (about 0.39 in H-infinity) prunes actuator
-    # 1, which the undamped mass 1 needs: the re-solve on [0] is infeasible
-    # and actuator 1 is restored.
+def test_early_removal_is_undone_when_infeasible(model):
+    # A threshold above gamma_1 (about 0.39 in H-infinity) removes actuator
+    # 1 (with the negligible 2 and 3) after the first solve; mass 1 needs
+    # it, so that solve fails and actuator 1, the largest removed, comes
+    # back; the next solve, without 2 and 3, succeeds.
     lines = []
     design = design_sparse_actuators(
         model, norm="hinf", gamma0=GAMMA0, gamma_ub=GAMMA_UB,
         prune_threshold=0.45, progress=lines.append, num_samples=4,
+    )
+    assert design.actuators == [0, 1]
+    assert design.solver_stats["restored_actuators"] == [1]
+    failed = design.history[1]
+    assert (failed.stage, failed.status) == (
+        "reweight", "failed: InfeasibleSpecificationError")
+    assert design.history[2].weights[2:] == [0.0, 0.0]
+    assert any("keeping actuator 1" in s for s in lines)
+    assert design.certificate.passed
+
+
+def test_final_resolve_restores_actuators(model, tmp_path):
+    # The same threshold with a single solve: the removal is checked only
+    # by the final re-solve, which fails on [0]; actuator 1 is restored.
+    lines = []
+    design = design_sparse_actuators(
+        model, norm="hinf", gamma0=GAMMA0, gamma_ub=GAMMA_UB,
+        prune_threshold=0.45, max_iterations=1, progress=lines.append,
+        num_samples=4,
     )
     assert design.actuators == [0, 1]
     assert design.solver_stats["restored_actuators"] == [1]
@@ -195,10 +324,12 @@ def test_constant_gain_design(model):
         ({"norm": "l1"}, "norm must be one of"),
         ({"gamma0": 0.0}, "gamma0 must be positive"),
         ({"gamma_ub": -1.0}, "gamma_ub must be positive"),
-        ({"eps": 0.0}, "eps must be positive"),
+        ({"eps": 0.0}, "eps must be finite and > 0"),
+        ({"eps_decay": 2.0}, "eps_decay must be in"),
+        ({"patience": 0}, "patience must be an integer"),
         ({"max_iterations": 0}, "max_iterations must be an integer"),
-        ({"tol": -1.0}, "tol must be positive"),
-        ({"prune_threshold": -1e-3}, "prune_threshold must be >= 0"),
+        ({"tol": -1.0}, "tol must be finite and > 0"),
+        ({"prune_threshold": -1e-3}, "prune_threshold must be finite and >= 0"),
         ({"progress": "loud"}, "progress must be callable"),
         ({"num_samples": -1}, "num_samples must be an integer"),
         ({"scheduled": "yes"}, "scheduled must be True or False"),

@@ -1,0 +1,238 @@
+"""One interface for independent tasks: serial, a process pool, or Dask.
+
+Sweep points, the study's designs and simulations and the subsets of the
+exact minimum search are independent tasks. :func:`make_executor` returns
+an :class:`Executor` whose :meth:`~Executor.map` runs a module-level
+function over a list of plain-data arguments (numbers, strings, lists,
+dicts, numpy arrays: pydrake objects need not pickle, so a task rebuilds
+what it needs from the data it is sent) and returns the results in the
+order of the arguments, with a progress bar (tqdm: done/total, elapsed and
+time left) over the tasks.
+
+Back ends:
+
+- ``"serial"``: in this process, one task after another;
+- ``"process"``: a local process pool (:class:`concurrent.futures.
+  ProcessPoolExecutor`, ``workers`` processes, default the number of
+  cores). The workers come from a ``forkserver`` that has imported the
+  package once, so a worker starts in milliseconds and does not inherit
+  this process's threads (a Meshcat server, for one);
+- ``"dask"``: a Dask distributed cluster (``distributed.Client(scheduler)``,
+  e.g. ``tcp://10.0.0.5:8786``), so that a sweep which outgrows one machine
+  runs on many. Every worker needs this package installed.
+
+Examples
+--------
+>>> from drake_sparse.executor import make_executor
+>>> with make_executor(workers=1) as ex:
+...     ex.map(abs, [-1, 2, -3], progress=False)
+[1, 2, 3]
+"""
+
+import multiprocessing
+import os
+import sys
+from concurrent.futures import ProcessPoolExecutor, as_completed
+
+__all__ = ["Executor", "make_executor", "default_workers"]
+
+_BACKENDS = ("serial", "process", "dask")
+
+
+def default_workers():
+    """The number of cores this process may use (at least 1)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def _bar(total, desc, enabled):
+    from tqdm.auto import tqdm
+
+    return tqdm(
+        total=total,
+        desc=desc,
+        unit="task",
+        disable=not enabled,
+        dynamic_ncols=True,
+        file=sys.stderr,
+    )
+
+
+class Executor:
+    """Runs independent tasks on one back end; see the module docstring.
+
+    Use :func:`make_executor` to make one, and close it (or use it as a
+    context manager) to stop its pool or cluster connection.
+
+    Attributes
+    ----------
+    backend : str
+        ``"serial"``, ``"process"`` or ``"dask"``.
+    workers : int
+        Tasks that can run at once (for Dask: the cluster's worker threads
+        when connected).
+    """
+
+    def __init__(self, backend, workers, scheduler=None):
+        self.backend = backend
+        self.workers = int(workers)
+        self._scheduler = scheduler
+        self._pool = None
+        self._client = None
+
+    def __repr__(self):
+        where = f", scheduler={self._scheduler!r}" if self._scheduler else ""
+        return (
+            f"Executor(backend={self.backend!r}, workers={self.workers}"
+            f"{where})"
+        )
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def close(self):
+        """Stops the worker pool or disconnects from the cluster."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+        if self._client is not None:
+            self._client.close()
+            self._client = None
+
+    def _process_pool(self):
+        if self._pool is None:
+            ctx = multiprocessing.get_context("forkserver")
+            # Import the package (and pydrake) once in the fork server.
+            ctx.set_forkserver_preload(["drake_sparse.synthesis"])
+            self._pool = ProcessPoolExecutor(
+                max_workers=self.workers, mp_context=ctx
+            )
+        return self._pool
+
+    def _dask_client(self):
+        if self._client is None:
+            from distributed import Client
+
+            self._client = Client(self._scheduler, set_as_default=False)
+            threads = sum(self._client.nthreads().values())
+            self.workers = max(1, threads)
+        return self._client
+
+    def map(self, fn, items, *, desc=None, progress=True):
+        """``[fn(x) for x in items]``, run on this executor's back end.
+
+        Parameters
+        ----------
+        fn : callable
+            A module-level function (it is sent to the workers by
+            reference) taking one argument.
+        items : iterable
+            The arguments, plain data.
+        desc : str, optional
+            Label of the progress bar.
+        progress : bool, optional
+            Show the progress bar (on stderr).
+
+        Returns
+        -------
+        list
+            The results in the order of ``items``.
+
+        Raises
+        ------
+        Exception
+            The first exception a task raised (the remaining tasks are
+            cancelled).
+        """
+        items = list(items)
+        results = [None] * len(items)
+        if not items:
+            return results
+        with _bar(len(items), desc, progress) as bar:
+            if self.backend == "serial" or (
+                self.backend == "process" and self.workers == 1
+            ):
+                for k, x in enumerate(items):
+                    results[k] = fn(x)
+                    bar.update(1)
+                return results
+            if self.backend == "process":
+                pool = self._process_pool()
+                futures = {pool.submit(fn, x): k for k, x in enumerate(items)}
+                try:
+                    for fut in as_completed(futures):
+                        results[futures[fut]] = fut.result()
+                        bar.update(1)
+                except BaseException:
+                    for fut in futures:
+                        fut.cancel()
+                    raise
+                return results
+            from distributed import as_completed as dask_completed
+
+            client = self._dask_client()
+            futures = client.map(fn, items, pure=False)
+            index = {f.key: k for k, f in enumerate(futures)}
+            try:
+                for fut in dask_completed(futures):
+                    results[index[fut.key]] = fut.result()
+                    bar.update(1)
+            except BaseException:
+                client.cancel(futures)
+                raise
+            return results
+
+
+def make_executor(workers=None, scheduler=None, *, backend=None):
+    """An :class:`Executor` for the command line's ``--workers`` and
+    ``--scheduler``.
+
+    Parameters
+    ----------
+    workers : int, optional
+        Local processes (default: the number of cores). ``1`` runs in this
+        process (the serial back end).
+    scheduler : str, optional
+        The address of a Dask scheduler (``tcp://HOST:PORT``); selects the
+        Dask back end (``workers`` is then ignored).
+    backend : {"serial", "process", "dask"}, optional
+        Overrides the choice above.
+
+    Returns
+    -------
+    Executor
+
+    Raises
+    ------
+    ValueError
+        For a ``workers`` below 1, an unknown back end, or ``"dask"``
+        without a scheduler.
+    """
+    if workers is not None and (
+        isinstance(workers, bool) or not isinstance(workers, int)
+        or workers < 1
+    ):
+        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+    if backend is None:
+        if scheduler:
+            backend = "dask"
+        elif workers == 1:
+            backend = "serial"
+        else:
+            backend = "process"
+    if backend not in _BACKENDS:
+        raise ValueError(f"backend must be one of {_BACKENDS}, got {backend!r}")
+    if backend == "dask":
+        if not scheduler:
+            raise ValueError(
+                "backend 'dask' needs scheduler (e.g. tcp://127.0.0.1:8786)"
+            )
+        return Executor("dask", 1, scheduler)
+    if backend == "serial":
+        return Executor("serial", 1)
+    return Executor("process", workers or default_workers())

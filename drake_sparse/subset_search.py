@@ -1,0 +1,359 @@
+"""Exact minimum actuator sets (pruned top-down search) and greedy removal.
+
+Feasibility of an actuator set S at ``gamma0`` (for a fixed norm,
+``gamma_ub`` and scheduling) is decided from one number: ``g(S)``, the
+smallest achievable ``gamma0`` with only the actuators in S
+(:func:`drake_sparse.synthesis.minimum_gamma0`, one solve per set). S is
+feasible at ``gamma0`` when ``gamma0 > g(S) (1 + FEASIBILITY_MARGIN)``,
+the rule :func:`~drake_sparse.synthesis.solve_sparse_lmi` uses to call a
+specification infeasible. ``g`` is monotone: removing an actuator (its row
+of ``W`` forced to zero) can only raise it. So
+
+- every subset of an infeasible set is infeasible: the search from the
+  full set downwards (:func:`search_subsets`) solves for a set only when
+  none of its tested supersets is infeasible at the largest ``gamma0`` of
+  interest, which skips most sets;
+- every superset of a feasible set is feasible: sets known feasible
+  (a certified design's set, passed as ``known_feasible``) and their
+  supersets need no solve, and a set whose solve failed numerically is
+  resolved from either side when it can be.
+
+One search answers every ``gamma0`` up to its threshold
+(:meth:`SubsetTable.minimum`), which is what a sweep over ``gamma0``
+needs. A solve that fails numerically leaves its set unknown; a minimum
+that such a set could change is reported as not conclusive.
+"""
+
+import itertools
+import math
+import time
+from dataclasses import dataclass, field
+
+from drake_sparse.lpv import AffineLpvModel
+from drake_sparse.synthesis import (
+    InfeasibleSpecificationError,
+    SolverFailureError,
+    minimum_gamma0,
+)
+
+__all__ = [
+    "FEASIBILITY_MARGIN",
+    "MAX_EXHAUSTIVE_ACTUATORS",
+    "MinimumResult",
+    "SubsetTable",
+    "search_subsets",
+]
+
+#: Relative margin of the feasibility rule (as in solve_sparse_lmi).
+FEASIBILITY_MARGIN = 1e-3
+
+#: Largest number of candidate actuators the exact search accepts
+#: (2**10 = 1024 sets at most).
+MAX_EXHAUSTIVE_ACTUATORS = 10
+
+
+def _members(mask):
+    return [i for i in range(mask.bit_length()) if mask >> i & 1]
+
+
+def _mask(subset):
+    m = 0
+    for i in subset:
+        m |= 1 << int(i)
+    return m
+
+
+@dataclass
+class MinimumResult:
+    """The minimum-cardinality feasible actuator sets at one ``gamma0``.
+
+    Attributes
+    ----------
+    gamma0 : float
+        The performance bound asked for.
+    cardinality : int or None
+        The minimum number of actuators (None: no set is known feasible).
+    sets : list of list of int
+        The feasible sets of that cardinality (0-based, sorted), the one
+        with the smallest ``g(S)`` (the most margin) first.
+    conclusive : bool
+        False when a set with at most ``cardinality`` actuators is unknown
+        (its solve failed numerically and neither a feasible subset nor an
+        infeasible superset decides it): a smaller or another minimum set
+        may exist.
+    unknown : list of list of int
+        Those undecided sets.
+    min_gamma0 : list of float
+        ``g(S)`` of each of ``sets`` (an upper bound where only implied).
+    """
+
+    gamma0: float
+    cardinality: int | None
+    sets: list[list[int]]
+    conclusive: bool
+    unknown: list[list[int]] = field(default_factory=list)
+    min_gamma0: list[float] = field(default_factory=list)
+
+
+@dataclass
+class SubsetTable:
+    """``g(S)`` of the actuator sets a :func:`search_subsets` tested.
+
+    Attributes
+    ----------
+    nu : int
+        Candidate actuators.
+    threshold : float
+        The search decided every set's feasibility for all ``gamma0`` up to
+        this value (sets skipped have a tested superset with ``g`` at or
+        above it).
+    values : dict
+        Tested set (a tuple of 0-based actuators) -> ``g(S)``; ``inf``
+        when ``gamma_ub`` admits no design with S, NaN when the solve
+        failed numerically.
+    known_feasible : list of tuple
+        ``(set, gamma0)`` pairs known feasible without a solve here.
+    num_solves : int
+        Solves made (``len(values)``).
+    num_skipped : int
+        Sets never solved, because an infeasible superset or a feasible
+        subset decided them.
+    wall_time : float
+        Seconds.
+    """
+
+    nu: int
+    threshold: float
+    values: dict
+    known_feasible: list = field(default_factory=list)
+    num_solves: int = 0
+    num_skipped: int = 0
+    wall_time: float = 0.0
+
+    def _masks(self):
+        return {_mask(s): v for s, v in self.values.items()}
+
+    def bounds(self, subset, _masks=None):
+        """Lower and upper bounds on ``g(subset)`` from the tested sets.
+
+        The lower bound is the largest ``g`` of a tested superset, the
+        upper bound the smallest ``g`` of a tested subset (monotonicity);
+        ``(nan, nan)`` bounds become ``(0, inf)``.
+        """
+        masks = self._masks() if _masks is None else _masks
+        m = _mask(subset)
+        lo, hi = 0.0, math.inf
+        for s, v in masks.items():
+            if math.isnan(v):
+                continue
+            if s & m == m:
+                lo = max(lo, v)
+            if s & m == s:
+                hi = min(hi, v)
+        return lo, hi
+
+    def status(self, subset, gamma0, _masks=None):
+        """``"feasible"``, ``"infeasible"`` or ``"unknown"`` at gamma0."""
+        m = _mask(subset)
+        for s, g in self.known_feasible:
+            if _mask(s) & m == _mask(s) and gamma0 >= g:
+                return "feasible"
+        lo, hi = self.bounds(subset, _masks)
+        if hi * (1 + FEASIBILITY_MARGIN) < gamma0:
+            return "feasible"
+        if lo * (1 + FEASIBILITY_MARGIN) >= gamma0:
+            return "infeasible"
+        return "unknown"
+
+    def minimum(self, gamma0):
+        """The minimum-cardinality feasible sets at ``gamma0``.
+
+        Parameters
+        ----------
+        gamma0 : float
+            At most :attr:`threshold` (beyond it the skipped sets are not
+            decided).
+
+        Returns
+        -------
+        MinimumResult
+        """
+        if gamma0 > self.threshold * (1 + 1e-12):
+            raise ValueError(
+                f"gamma0 = {gamma0:g} is above the search threshold "
+                f"{self.threshold:g}; search again with a larger threshold"
+            )
+        masks = self._masks()
+        best, unknown = None, []
+        for k in range(self.nu + 1):
+            feas = []
+            for subset in itertools.combinations(range(self.nu), k):
+                st = self.status(subset, gamma0, masks)
+                if st == "feasible":
+                    feas.append(list(subset))
+                elif st == "unknown":
+                    unknown.append(list(subset))
+            if feas:
+                best = (k, feas)
+                break
+        if best is None:
+            return MinimumResult(gamma0, None, [], not unknown, unknown)
+        k, feas = best
+        ub = [self.bounds(s, masks)[1] for s in feas]
+        order = sorted(range(len(feas)), key=lambda j: (ub[j], feas[j]))
+        return MinimumResult(
+            gamma0=float(gamma0),
+            cardinality=k,
+            sets=[feas[j] for j in order],
+            conclusive=not unknown,
+            unknown=unknown,
+            min_gamma0=[float(ub[j]) for j in order],
+        )
+
+
+def subset_min_gamma0(task):
+    """``g(S)`` for one set: an executor task on plain data.
+
+    Parameters
+    ----------
+    task : dict
+        ``model`` (:meth:`AffineLpvModel.to_dict`), ``norm``, ``gamma_ub``,
+        ``scheduled``, ``solver``, ``actuators``.
+
+    Returns
+    -------
+    dict
+        ``value`` (inf: infeasible for every gamma0; NaN: numerical
+        failure), ``error`` (the message, or None) and ``time`` [s].
+    """
+    model = task["model"]
+    if not isinstance(model, AffineLpvModel):
+        model = AffineLpvModel.from_dict(model)
+    t0 = time.perf_counter()
+    error = None
+    try:
+        value = minimum_gamma0(
+            model, norm=task["norm"], gamma_ub=task["gamma_ub"],
+            actuators=list(task["actuators"]), scheduled=task["scheduled"],
+            solver=task["solver"],
+        )
+    except InfeasibleSpecificationError as e:
+        value, error = math.inf, str(e)
+    except SolverFailureError as e:
+        value, error = math.nan, str(e)
+    return {"value": float(value), "error": error,
+            "time": time.perf_counter() - t0}
+
+
+def search_subsets(
+    model,
+    *,
+    norm,
+    gamma_ub,
+    threshold,
+    scheduled=True,
+    solver="clarabel",
+    known_feasible=(),
+    executor=None,
+    progress=None,
+):
+    """Pruned top-down search for ``g(S)`` over the actuator sets.
+
+    Level by level from the full set down to the empty set, solves for
+    ``g(S)`` only for the sets S whose feasibility at some
+    ``gamma0 <= threshold`` is still open: no tested superset has
+    ``g >= threshold`` (every subset of an infeasible set is infeasible)
+    and no known-feasible set is inside S at ``threshold`` (every superset
+    of a feasible set is feasible). The sets of one level are independent
+    tasks for ``executor``.
+
+    Parameters
+    ----------
+    model : AffineLpvModel
+        The plant with all candidate actuators (``nu <= 10``).
+    norm : {"hinf", "h2"}
+        The performance norm.
+    gamma_ub : float
+        Upper bound on every gamma_i (``inf`` for none).
+    threshold : float
+        The largest ``gamma0`` the answers are wanted for.
+    scheduled : bool, optional
+        Scheduled ``W(rho)`` or a constant ``W``.
+    solver : str, optional
+        Drake SDP solver name.
+    known_feasible : sequence of (sequence of int, float), optional
+        Sets known feasible at a ``gamma0`` (e.g. a certified design's set
+        and its ``gamma0``).
+    executor : Executor, optional
+        Default: serial.
+    progress : callable or None, optional
+        One line per level.
+
+    Returns
+    -------
+    SubsetTable
+
+    Raises
+    ------
+    ValueError
+        When ``model.nu > 10`` or for invalid arguments.
+    """
+    from drake_sparse.executor import make_executor
+
+    if not isinstance(model, AffineLpvModel):
+        raise ValueError(
+            f"model must be an AffineLpvModel, got {type(model).__name__}"
+        )
+    nu = model.nu
+    if nu > MAX_EXHAUSTIVE_ACTUATORS:
+        raise ValueError(
+            f"the exact search refuses nu = {nu} > "
+            f"{MAX_EXHAUSTIVE_ACTUATORS} candidate actuators (2**nu = "
+            f"{2**nu} sets); use greedy_elimination or the reweighting"
+        )
+    threshold = float(threshold)
+    if not (math.isfinite(threshold) and threshold > 0):
+        raise ValueError(f"threshold must be positive, got {threshold}")
+    say = progress if progress is not None else (lambda _line: None)
+    known = [(tuple(sorted(int(i) for i in s)), float(g))
+             for s, g in known_feasible]
+    table = SubsetTable(nu=nu, threshold=threshold, values={},
+                        known_feasible=known)
+    own = executor is None
+    ex = make_executor(workers=1) if own else executor
+    base = dict(model=model.to_dict(), norm=norm, gamma_ub=float(gamma_ub),
+                scheduled=bool(scheduled), solver=solver)
+    t0 = time.perf_counter()
+    try:
+        for k in range(nu, -1, -1):
+            masks = table._masks()
+            todo, skipped = [], 0
+            for subset in itertools.combinations(range(nu), k):
+                st = table.status(subset, threshold, masks)
+                if st == "unknown":
+                    todo.append(subset)
+                else:
+                    skipped += 1
+            table.num_skipped += skipped
+            if not todo:
+                say(f"[exact] {k} actuators: all {skipped} sets decided "
+                    "without a solve")
+                continue
+            out = ex.map(subset_min_gamma0,
+                         [dict(base, actuators=list(s)) for s in todo],
+                         desc=f"exact search, {k} actuators",
+                         progress=progress is not None)
+            for subset, r in zip(todo, out, strict=True):
+                table.values[subset] = r["value"]
+            feas = sum(r["value"] * (1 + FEASIBILITY_MARGIN) < threshold
+                       for r in out)
+            fail = sum(math.isnan(r["value"]) for r in out)
+            say(f"[exact] {k} actuators: {len(todo)} solved ({feas} feasible "
+                f"at gamma0 {threshold:g}, {fail} failed), {skipped} decided "
+                "without a solve")
+    finally:
+        if own:
+            ex.close()
+    table.num_solves = len(table.values)
+    table.wall_time = time.perf_counter() - t0
+    return table
