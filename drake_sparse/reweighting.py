@@ -202,6 +202,7 @@ def certified_design(model, sol, *, history=(), stats=None, num_samples=64,
         gammas=design.gammas, Z=design.Z, actuators=design.actuators,
         num_samples=num_samples, seed=seed,
         gamma_ub=gamma_ub if math.isfinite(gamma_ub) else None,
+        solver_status=sol.status,
     )
     design.certificate = cert
     design.solver_stats["certify_time"] = float(time.perf_counter() - t0)
