@@ -338,8 +338,18 @@ def WingForce_(T):
             self._state_port = self.DeclareVectorInputPort("state", 2 * n)
             self._u_port = self.DeclareVectorInputPort("u", n)
             self._w_port = self.DeclareVectorInputPort("w", n)
+            # Declared prerequisites let Diagram Build read the feedthrough
+            # off the dependency graph; by default it would evaluate this
+            # output in Expression and walk the kinematics' expression
+            # trees, which grows exponentially with N (22 s at N = 14).
             self._force_port = self.DeclareVectorOutputPort(
-                "generalized_force", n, self._calc_generalized_force
+                "generalized_force",
+                n,
+                self._calc_generalized_force,
+                prerequisites_of_calc={
+                    self.input_port_ticket(port.get_index())
+                    for port in (self._state_port, self._u_port, self._w_port)
+                },
             )
 
         def _construct_copy(self, other, converter=None):
