@@ -1,0 +1,410 @@
+"""How the wing design scales with the number of bars N (issue 8, items 3-4).
+
+Every N-bar wing has p = N scheduling parameters rho_j = q_j^2, so the
+vertex formulation has 2**N vertices; the multiplier formulation grows
+polynomially in N. Three parts, each printing its table as it goes:
+
+- ``build``: seconds to generate the SDF, build the Drake plant
+  (``MakeWingPlant``) and derive the quasi-LPV model (``wing_lpv_model``).
+- ``conservatism`` (N = 2..7 by default), both formulations: the smallest
+  feasible gamma0 (``drake_sparse.synthesis.minimum_gamma0``) and the time
+  of that one solve, and a certified reweighted design
+  (``drake_sparse.reweighting.design_sparse_actuators``) at the paper's
+  specifications -- H-infinity, gamma0 = 0.15, sqrt(gamma_UB) = 14, LPV
+  with |q| <= 0.5 rad, scheduled W(rho) -- with its sparse set, the median
+  time of its solves and the whole design time (certificate included). The
+  vertex form is skipped above ``--max-vertex-bars`` (N = 7 is minutes a
+  solve), and the table says so.
+- ``scale`` (N = 8, 10, 12, 16, 20 by default), the multiplier form only:
+  a certified reweighted design at ``--scale-gamma0`` (default 1.0, the
+  issue's done-when specification), and its nonlinear closed-loop
+  simulation under the default disturbance (``build_wing_closed_loop``,
+  ``simulate``, ``metrics``).
+
+With ``--plot`` the design time against N of both formulations goes to a
+log-scale figure (docs/scaling.png in the README). Public API only.
+
+Run from the repository root, e.g.::
+
+    python3 benchmarks/bench_scaling.py --parts build conservatism \\
+        --conservatism-bars 2 3 4 5 --max-vertex-bars 5
+
+The machine's load changes the absolute times (it is shared); compare the
+ratios within one run.
+"""
+
+import argparse
+import inspect
+import json
+import math
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from drake_sparse.metrics import metrics
+from drake_sparse.reweighting import design_sparse_actuators
+from drake_sparse.simulation import simulate
+from drake_sparse.synthesis import (
+    InfeasibleSpecificationError,
+    SolverFailureError,
+    minimum_gamma0,
+)
+from drake_sparse.wing import (
+    MakeWingPlant,
+    WingParams,
+    build_wing_closed_loop,
+    wing_lpv_model,
+    wing_sdf,
+)
+
+_FORMS = ("vertices", "multiplier")
+_PARTS = ("build", "conservatism", "scale")
+
+
+def _has_formulation():
+    """Whether this checkout's design API takes ``formulation=``."""
+    return "formulation" in inspect.signature(
+        design_sparse_actuators
+    ).parameters
+
+
+def _timed(f, *args, **kwargs):
+    t0 = time.perf_counter()
+    out = f(*args, **kwargs)
+    return out, time.perf_counter() - t0
+
+
+def _say(prefix):
+    def say(line):
+        print(f"  [{prefix}] {line}", flush=True)
+
+    return say
+
+
+def _form_kw(form):
+    return {} if form == "vertices" and not _has_formulation() else {
+        "formulation": form
+    }
+
+
+# --- build ----------------------------------------------------------------
+
+
+def run_build(bars):
+    """Seconds of wing_sdf, MakeWingPlant and wing_lpv_model per N."""
+    print("\n## Model building [s]", flush=True)
+    print(f"{'N':>4s} {'sdf':>8s} {'plant':>8s} {'lpv model':>10s}")
+    rows = []
+    for n in bars:
+        params = WingParams(num_bars=n)
+        _, t_sdf = _timed(wing_sdf, params)
+        _, t_plant = _timed(MakeWingPlant, params)
+        _, t_lpv = _timed(wing_lpv_model, params)
+        rows.append(dict(N=n, sdf=t_sdf, plant=t_plant, lpv=t_lpv))
+        print(f"{n:4d} {t_sdf:8.3f} {t_plant:8.3f} {t_lpv:10.3f}",
+              flush=True)
+    return rows
+
+
+# --- one design ------------------------------------------------------------
+
+
+def _design(model, *, form, gamma0, gamma_ub, label):
+    """A certified reweighted design, or the reason there is none."""
+    t0 = time.perf_counter()
+    try:
+        design = design_sparse_actuators(
+            model, norm="hinf", gamma0=gamma0, gamma_ub=gamma_ub,
+            scheduled=True, progress=_say(label), **_form_kw(form))
+    except (InfeasibleSpecificationError, SolverFailureError,
+            RuntimeError) as e:
+        return dict(error=f"{type(e).__name__}: {e}".splitlines()[0],
+                    design_time=time.perf_counter() - t0)
+    wall = time.perf_counter() - t0
+    solves = [h.solve_time for h in design.history]
+    cert = design.certificate
+    return dict(
+        design=design,
+        design_time=wall,
+        num_solves=len(solves),
+        median_solve=statistics.median(solves) if solves else math.nan,
+        active=[int(i) for i in design.actuators],
+        certified=bool(cert is not None and cert.passed),
+        num_points=(cert.margins.get("num_points") if cert else None),
+        formulation=getattr(design, "formulation", "vertices"),
+    )
+
+
+# --- conservatism ----------------------------------------------------------
+
+
+def run_conservatism(bars, *, max_vertex_bars, gamma0, gamma_ub, max_angle):
+    """Both formulations at the paper's specifications, small N."""
+    forms = _FORMS if _has_formulation() else ("vertices",)
+    print(f"\n## Conservatism: H-infinity, gamma0 = {gamma0:g}, sqrt(gamma_UB)"
+          f" = {math.sqrt(gamma_ub):g}, |q| <= {max_angle:g} rad, scheduled W",
+          flush=True)
+    if len(forms) == 1:
+        print("  (this checkout has no formulation= argument: vertex form "
+              "only)", flush=True)
+    rows = []
+    for n in bars:
+        model = wing_lpv_model(WingParams(num_bars=n), max_angle=max_angle)
+        for form in forms:
+            row = dict(N=n, form=form)
+            rows.append(row)
+            if form == "vertices" and n > max_vertex_bars:
+                row["skipped"] = f"N > --max-vertex-bars {max_vertex_bars}"
+                print(f"  N={n} {form}: skipped ({row['skipped']})",
+                      flush=True)
+                continue
+            label = f"N={n} {form}"
+            print(f"  {label}: minimum gamma0 ...", flush=True)
+            try:
+                g, t = _timed(minimum_gamma0, model, norm="hinf",
+                              gamma_ub=gamma_ub, **_form_kw(form))
+                row.update(min_gamma0=g, min_gamma0_time=t)
+                print(f"  {label}: minimum gamma0 {g:.5f} ({t:.2f} s)",
+                      flush=True)
+            except (InfeasibleSpecificationError, SolverFailureError) as e:
+                row["min_gamma0_error"] = type(e).__name__
+                print(f"  {label}: minimum gamma0 failed: {e}", flush=True)
+            d = _design(model, form=form, gamma0=gamma0, gamma_ub=gamma_ub,
+                        label=label)
+            d.pop("design", None)
+            row.update(d)
+            print(f"  {label}: {_design_summary(row)}", flush=True)
+    print(conservatism_table(rows), flush=True)
+    return rows
+
+
+def _design_summary(row):
+    if "error" in row:
+        return f"no design ({row['error']}) after {row['design_time']:.1f} s"
+    return (f"design {row['design_time']:.1f} s, {row['num_solves']} solves "
+            f"(median {row['median_solve']:.2f} s), active {row['active']}, "
+            f"certified {row['certified']}")
+
+
+def _cell(row, key, fmt):
+    return fmt.format(row[key]) if key in row else "-"
+
+
+def conservatism_table(rows):
+    """Markdown table of :func:`run_conservatism`'s rows."""
+    vertex_g0 = {r["N"]: r.get("min_gamma0") for r in rows
+                 if r["form"] == "vertices"}
+    vertex_set = {r["N"]: r.get("active") for r in rows
+                  if r["form"] == "vertices"}
+    lines = [
+        "",
+        "| N | formulation | min gamma0 | / vertex | solve [s] | design [s] "
+        "| solves (median [s]) | sparse set | same set | certified |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        if "skipped" in r:
+            lines.append(f"| {r['N']} | {r['form']} | skipped: {r['skipped']}"
+                         " | | | | | | | |")
+            continue
+        g, gv = r.get("min_gamma0"), vertex_g0.get(r["N"])
+        ratio = f"{g / gv:.3f}" if g and gv and r["form"] != "vertices" \
+            else "-"
+        if "error" in r:
+            design_cells = f"{r['design_time']:.1f} | - | {r['error']} | - | -"
+        else:
+            vs = vertex_set.get(r["N"])
+            same = "-" if r["form"] == "vertices" or vs is None else (
+                "yes" if vs == r["active"] else "no")
+            design_cells = (
+                f"{r['design_time']:.1f} | {r['num_solves']} "
+                f"({r['median_solve']:.2f}) | {r['active']} | {same} | "
+                f"{'yes' if r['certified'] else 'NO'}")
+        lines.append(
+            f"| {r['N']} | {r['form']} | {_cell(r, 'min_gamma0', '{:.4f}')} "
+            f"| {ratio} | {_cell(r, 'min_gamma0_time', '{:.2f}')} | "
+            f"{design_cells} |")
+    return "\n".join(lines)
+
+
+# --- scale -----------------------------------------------------------------
+
+
+def _simulation(design, params, duration):
+    loop, t_build = _timed(build_wing_closed_loop, wing_params=params,
+                           design=design)
+    traj, t_sim = _timed(simulate, loop, duration=duration)
+    m = metrics(traj, design=design)
+    active = design.actuators
+    peak_u = np.asarray(m["peak_u"])
+    return dict(
+        sim_build_time=t_build,
+        sim_time=t_sim,
+        peak_q_max=float(m["peak_q_max"]),
+        rms_q=float(m["rms_q"]),
+        envelope_settling_time=float(m["envelope_settling_time"]),
+        rho_outside_fraction=float(m["rho_outside_fraction"]),
+        max_peak_u=float(peak_u[active].max()) if len(active) else 0.0,
+        pruned_peak_u=float(m["pruned_peak_u"]),
+    )
+
+
+def run_scale(bars, *, gamma0, gamma_ub, max_angle, duration, form):
+    """Certified designs and simulations for larger N."""
+    print(f"\n## Scale: {form} formulation, H-infinity, gamma0 = {gamma0:g}, "
+          f"sqrt(gamma_UB) = {math.sqrt(gamma_ub):g}, |q| <= {max_angle:g} "
+          f"rad; {duration:g} s simulations", flush=True)
+    rows = []
+    for n in bars:
+        params = WingParams(num_bars=n)
+        label = f"N={n} {form}"
+        model, t_model = _timed(wing_lpv_model, params, max_angle=max_angle)
+        print(f"  {label}: model in {t_model:.2f} s; designing ...",
+              flush=True)
+        row = dict(N=n, form=form, model_time=t_model)
+        rows.append(row)
+        d = _design(model, form=form, gamma0=gamma0, gamma_ub=gamma_ub,
+                    label=label)
+        design = d.pop("design", None)
+        row.update(d)
+        print(f"  {label}: {_design_summary(row)}", flush=True)
+        if design is not None:
+            print(f"  {label}: simulating {duration:g} s ...", flush=True)
+            row.update(_simulation(design, params, duration))
+            print(f"  {label}: simulated in {row['sim_time']:.1f} s, peak |q|"
+                  f" {row['peak_q_max']:.3f} rad", flush=True)
+    print(scale_table(rows), flush=True)
+    return rows
+
+
+def scale_table(rows):
+    """Markdown table of :func:`run_scale`'s rows."""
+    lines = [
+        "",
+        "| N | vertices if enumerated | design [s] | solves (median [s]) | "
+        "certified (points) | active | sim [s] | peak abs(q) [rad] | "
+        "rms q [rad] | rho outside box | envelope settling [s] | "
+        "max peak abs(u) [N] | pruned peak abs(u) [N] |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        head = f"| {r['N']} | {2 ** r['N']:,} | {r['design_time']:.1f} |"
+        if "error" in r:
+            lines.append(f"{head} {r['error']} | | | | | | | | | |")
+            continue
+        cert = f"{'yes' if r['certified'] else 'NO'} ({r['num_points']})"
+        sim = "-" if "sim_time" not in r else (
+            f"{r['sim_time']:.1f} | {r['peak_q_max']:.3f} | "
+            f"{r['rms_q']:.4f} | {r['rho_outside_fraction']:.3f} | "
+            f"{r['envelope_settling_time']:.1f} | {r['max_peak_u']:.2f} | "
+            f"{r['pruned_peak_u']:.2g}")
+        lines.append(
+            f"{head} {r['num_solves']} ({r['median_solve']:.2f}) | {cert} | "
+            f"{len(r['active'])}: {r['active']} | {sim} |")
+    return "\n".join(lines)
+
+
+# --- plot ------------------------------------------------------------------
+
+
+def plot(rows, path):
+    """Design time against N, log scale, one line per formulation."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    for form, marker in zip(_FORMS, ("o", "s"), strict=True):
+        pts = sorted({r["N"]: r["design_time"] for r in rows
+                      if r["form"] == form and "design_time" in r
+                      and "error" not in r}.items())
+        if pts:
+            ax.semilogy(*zip(*pts, strict=True), marker=marker,
+                        label=f"{form} formulation")
+    ax.axhline(600.0, color="grey", linestyle=":", label="10 min")
+    ax.set_xlabel("number of bars N (= scheduling parameters p)")
+    ax.set_ylabel("certified reweighted design [s]")
+    ax.set_title("H-infinity sparse design of the N-bar LPV wing")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    print(f"\nwrote {path}", flush=True)
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--parts", nargs="+", choices=_PARTS,
+                        default=list(_PARTS))
+    parser.add_argument("--build-bars", type=int, nargs="+",
+                        default=[5, 10, 20, 32])
+    parser.add_argument("--conservatism-bars", type=int, nargs="+",
+                        default=[2, 3, 4, 5, 6, 7])
+    parser.add_argument("--max-vertex-bars", type=int, default=6,
+                        help="skip the vertex form above this N")
+    parser.add_argument("--scale-bars", type=int, nargs="+",
+                        default=[8, 10, 12, 16, 20])
+    parser.add_argument("--gamma0", type=float, default=0.15,
+                        help="gamma0 of the conservatism designs (paper)")
+    parser.add_argument("--scale-gamma0", type=float, default=1.0,
+                        help="gamma0 of the scale designs")
+    parser.add_argument("--sqrt-gamma-ub", type=float, default=14.0)
+    parser.add_argument("--max-angle", type=float, default=0.5)
+    parser.add_argument("--duration", type=float, default=20.0,
+                        help="simulated time of each scale design [s]")
+    parser.add_argument("--plot", default=None,
+                        help="write the design-time figure here")
+    parser.add_argument("--json", default=None,
+                        help="write every row here (to redraw the plot)")
+    parser.add_argument("--from-json", nargs="+", default=[],
+                        help="also plot and tabulate the rows of these "
+                             "--json files (runs made separately)")
+    args = parser.parse_args(argv)
+    for name in ("build_bars", "conservatism_bars", "scale_bars"):
+        if any(n < 1 for n in getattr(args, name)):
+            parser.error(f"--{name.replace('_', '-')} must be >= 1")
+    gamma_ub = args.sqrt_gamma_ub**2
+    print(f"python {sys.version.split()[0]}; formulation= available: "
+          f"{_has_formulation()}", flush=True)
+    out = {}
+    if "build" in args.parts:
+        out["build"] = run_build(args.build_bars)
+    if "conservatism" in args.parts:
+        out["conservatism"] = run_conservatism(
+            args.conservatism_bars, max_vertex_bars=args.max_vertex_bars,
+            gamma0=args.gamma0, gamma_ub=gamma_ub, max_angle=args.max_angle)
+    if "scale" in args.parts:
+        if not _has_formulation():
+            print("\n## Scale: skipped (no multiplier formulation in this "
+                  "checkout)", flush=True)
+        else:
+            out["scale"] = run_scale(
+                args.scale_bars, gamma0=args.scale_gamma0, gamma_ub=gamma_ub,
+                max_angle=args.max_angle, duration=args.duration,
+                form="multiplier")
+    if args.json:
+        Path(args.json).write_text(json.dumps(out, indent=1, default=str))
+        print(f"wrote {args.json}", flush=True)
+    rows = out.get("conservatism", []) + out.get("scale", [])
+    for path in args.from_json:
+        old = json.loads(Path(path).read_text())
+        print(f"\nrows of {path}:", flush=True)
+        if old.get("conservatism"):
+            print(conservatism_table(old["conservatism"]), flush=True)
+        if old.get("scale"):
+            print(scale_table(old["scale"]), flush=True)
+        rows += old.get("conservatism", []) + old.get("scale", [])
+    if args.plot:
+        plot(rows, args.plot)
+
+
+if __name__ == "__main__":
+    main()
