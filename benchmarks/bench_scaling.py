@@ -44,8 +44,8 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_sparse.metrics import metrics
 from drake_sparse.reweighting import design_sparse_actuators
+from drake_sparse.run_metrics import metrics
 from drake_sparse.simulation import simulate
 from drake_sparse.synthesis import (
     InfeasibleSpecificationError,

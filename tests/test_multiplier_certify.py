@@ -14,7 +14,7 @@ from drake_sparse.certify import certify_design
 from drake_sparse.certify_box import adversarial_vertices, box_lmi_eigenvalues
 from drake_sparse.design import SparseDesign
 from drake_sparse.norms import hinf_norm
-from drake_sparse.reweighting import design_sparse_actuators
+from drake_sparse.reweighting import certified_design, design_sparse_actuators
 from drake_sparse.synthesis import minimum_gamma0, solve_sparse_lmi
 from drake_sparse.wing import WingParams, wing_lpv_model
 
@@ -107,11 +107,8 @@ def test_certify_design_without_vertex_enumeration(wing3, design,
 
 def test_design_file_keeps_the_multipliers(wing3, design, tmp_path):
     norm, g, sol = design
-    d = SparseDesign(norm=norm, gamma0=g, gamma_ub=196.0,
-                     actuators=sol.actuators, gammas=sol.gammas, X=sol.X,
-                     W=sol.W, Z=sol.Z, model=wing3, scheduled=True,
-                     formulation=sol.formulation,
-                     multipliers=sol.multipliers)
+    # load refuses an uncertified file, so certify it first.
+    d = certified_design(wing3, sol, num_samples=8)
     path = tmp_path / "d.json"
     d.save(path)
     back = SparseDesign.load(path)

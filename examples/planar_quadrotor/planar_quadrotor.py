@@ -32,9 +32,9 @@ from pydrake.geometry import Meshcat
 from drake_sparse.closed_loop import build_closed_loop
 from drake_sparse.disturbance import DisturbanceConfig
 from drake_sparse.from_drake import lti_from_drake_system
-from drake_sparse.metrics import metrics
 from drake_sparse.replay import ActuatorMarker, body_markers
 from drake_sparse.reweighting import design_sparse_actuators
+from drake_sparse.run_metrics import metrics
 from drake_sparse.simulation import simulate
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
