@@ -84,6 +84,11 @@ def _say(prefix):
     return say
 
 
+def _done(on_row, rows):
+    if on_row is not None:
+        on_row(rows)
+
+
 def _form_kw(form):
     return {} if form == "vertices" and not _has_formulation() else {
         "formulation": form
@@ -93,7 +98,7 @@ def _form_kw(form):
 # --- build ----------------------------------------------------------------
 
 
-def run_build(bars):
+def run_build(bars, on_row=None):
     """Seconds of wing_sdf, MakeWingPlant and wing_lpv_model per N."""
     print("\n## Model building [s]", flush=True)
     print(f"{'N':>4s} {'sdf':>8s} {'plant':>8s} {'lpv model':>10s}")
@@ -104,6 +109,7 @@ def run_build(bars):
         _, t_plant = _timed(MakeWingPlant, params)
         _, t_lpv = _timed(wing_lpv_model, params)
         rows.append(dict(N=n, sdf=t_sdf, plant=t_plant, lpv=t_lpv))
+        _done(on_row, rows)
         print(f"{n:4d} {t_sdf:8.3f} {t_plant:8.3f} {t_lpv:10.3f}",
               flush=True)
     return rows
@@ -141,7 +147,8 @@ def _design(model, *, form, gamma0, gamma_ub, label):
 # --- conservatism ----------------------------------------------------------
 
 
-def run_conservatism(bars, *, max_vertex_bars, gamma0, gamma_ub, max_angle):
+def run_conservatism(bars, *, max_vertex_bars, gamma0, gamma_ub, max_angle,
+                     on_row=None):
     """Both formulations at the paper's specifications, small N."""
     forms = _FORMS if _has_formulation() else ("vertices",)
     print(f"\n## Conservatism: H-infinity, gamma0 = {gamma0:g}, sqrt(gamma_UB)"
@@ -160,6 +167,7 @@ def run_conservatism(bars, *, max_vertex_bars, gamma0, gamma_ub, max_angle):
                 row["skipped"] = f"N > --max-vertex-bars {max_vertex_bars}"
                 print(f"  N={n} {form}: skipped ({row['skipped']})",
                       flush=True)
+                _done(on_row, rows)
                 continue
             label = f"N={n} {form}"
             print(f"  {label}: minimum gamma0 ...", flush=True)
@@ -177,6 +185,7 @@ def run_conservatism(bars, *, max_vertex_bars, gamma0, gamma_ub, max_angle):
             d.pop("design", None)
             row.update(d)
             print(f"  {label}: {_design_summary(row)}", flush=True)
+            _done(on_row, rows)
     print(conservatism_table(rows), flush=True)
     return rows
 
@@ -252,7 +261,8 @@ def _simulation(design, params, duration):
     )
 
 
-def run_scale(bars, *, gamma0, gamma_ub, max_angle, duration, form):
+def run_scale(bars, *, gamma0, gamma_ub, max_angle, duration, form,
+              on_row=None):
     """Certified designs and simulations for larger N."""
     print(f"\n## Scale: {form} formulation, H-infinity, gamma0 = {gamma0:g}, "
           f"sqrt(gamma_UB) = {math.sqrt(gamma_ub):g}, |q| <= {max_angle:g} "
@@ -276,6 +286,7 @@ def run_scale(bars, *, gamma0, gamma_ub, max_angle, duration, form):
             row.update(_simulation(design, params, duration))
             print(f"  {label}: simulated in {row['sim_time']:.1f} s, peak |q|"
                   f" {row['peak_q_max']:.3f} rad", flush=True)
+        _done(on_row, rows)
     print(scale_table(rows), flush=True)
     return rows
 
@@ -375,23 +386,35 @@ def main(argv=None):
     print(f"python {sys.version.split()[0]}; formulation= available: "
           f"{_has_formulation()}", flush=True)
     out = {}
+
+    def saver(part):
+        # Every finished row is saved at once: a long run cut short keeps
+        # what it measured.
+        def save(rows):
+            out[part] = rows
+            if args.json:
+                Path(args.json).write_text(
+                    json.dumps(out, indent=1, default=str))
+
+        return save
+
     if "build" in args.parts:
-        out["build"] = run_build(args.build_bars)
+        run_build(args.build_bars, on_row=saver("build"))
     if "conservatism" in args.parts:
-        out["conservatism"] = run_conservatism(
+        run_conservatism(
             args.conservatism_bars, max_vertex_bars=args.max_vertex_bars,
-            gamma0=args.gamma0, gamma_ub=gamma_ub, max_angle=args.max_angle)
+            gamma0=args.gamma0, gamma_ub=gamma_ub, max_angle=args.max_angle,
+            on_row=saver("conservatism"))
     if "scale" in args.parts:
         if not _has_formulation():
             print("\n## Scale: skipped (no multiplier formulation in this "
                   "checkout)", flush=True)
         else:
-            out["scale"] = run_scale(
+            run_scale(
                 args.scale_bars, gamma0=args.scale_gamma0, gamma_ub=gamma_ub,
                 max_angle=args.max_angle, duration=args.duration,
-                form="multiplier")
+                form="multiplier", on_row=saver("scale"))
     if args.json:
-        Path(args.json).write_text(json.dumps(out, indent=1, default=str))
         print(f"wrote {args.json}", flush=True)
     rows = out.get("conservatism", []) + out.get("scale", [])
     for path in args.from_json:
