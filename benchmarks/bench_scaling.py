@@ -84,6 +84,11 @@ def _say(prefix):
     return say
 
 
+def _rank(row):
+    """Skipped < cut short or failed < measured: which of two rows to keep."""
+    return 0 if "skipped" in row else 1 if "error" in row else 2
+
+
 def _done(on_row, rows):
     if on_row is not None:
         on_row(rows)
@@ -223,7 +228,7 @@ def conservatism_table(rows):
         ratio = f"{g / gv:.3f}" if g and gv and r["form"] != "vertices" \
             else "-"
         if "error" in r:
-            design_cells = f"{r['design_time']:.1f} | - | {r['error']} | - | -"
+            design_cells = f"- | - | {r['error']} | - | -"
         else:
             vs = vertex_set.get(r["N"])
             same = "-" if r["form"] == "vertices" or vs is None else (
@@ -284,11 +289,24 @@ def run_scale(bars, *, gamma0, gamma_ub, max_angle, duration, form,
         if design is not None:
             print(f"  {label}: simulating {duration:g} s ...", flush=True)
             row.update(_simulation(design, params, duration))
-            print(f"  {label}: simulated in {row['sim_time']:.1f} s, peak |q|"
-                  f" {row['peak_q_max']:.3f} rad", flush=True)
+            print(f"  {label}: simulated: " + ", ".join(
+                f"{key} {_cell(row, key, fmt)}" for key, fmt in _SIM_CELLS),
+                flush=True)
         _done(on_row, rows)
     print(scale_table(rows), flush=True)
     return rows
+
+
+# The simulation columns of the scale table, in order.
+_SIM_CELLS = (
+    ("sim_time", "{:.1f}"),
+    ("peak_q_max", "{:.3f}"),
+    ("rms_q", "{:.4f}"),
+    ("rho_outside_fraction", "{:.3f}"),
+    ("envelope_settling_time", "{:.1f}"),
+    ("max_peak_u", "{:.2f}"),
+    ("pruned_peak_u", "{:.2g}"),
+)
 
 
 def scale_table(rows):
@@ -307,11 +325,7 @@ def scale_table(rows):
             lines.append(f"{head} {r['error']} | | | | | | | | | |")
             continue
         cert = f"{'yes' if r['certified'] else 'NO'} ({r['num_points']})"
-        sim = "-" if "sim_time" not in r else (
-            f"{r['sim_time']:.1f} | {r['peak_q_max']:.3f} | "
-            f"{r['rms_q']:.4f} | {r['rho_outside_fraction']:.3f} | "
-            f"{r['envelope_settling_time']:.1f} | {r['max_peak_u']:.2f} | "
-            f"{r['pruned_peak_u']:.2g}")
+        sim = " | ".join(_cell(r, key, fmt) for key, fmt in _SIM_CELLS)
         lines.append(
             f"{head} {r['num_solves']} ({r['median_solve']:.2f}) | {cert} | "
             f"{len(r['active'])}: {r['active']} | {sim} |")
@@ -416,18 +430,28 @@ def main(argv=None):
                 form="multiplier", on_row=saver("scale"))
     if args.json:
         print(f"wrote {args.json}", flush=True)
-    rows = out.get("conservatism", []) + out.get("scale", [])
-    for path in args.from_json:
-        old = json.loads(Path(path).read_text())
-        print(f"\nrows of {path}:", flush=True)
-        if old.get("conservatism"):
-            print(conservatism_table(old["conservatism"]), flush=True)
-        if old.get("scale"):
-            print(scale_table(old["scale"]), flush=True)
-        rows += old.get("conservatism", []) + old.get("scale", [])
+    if args.from_json:
+        # One table per part over this run's rows and those of the files
+        # (of two rows of the same N and formulation the more complete is
+        # kept, the later of two alike).
+        merged = {}
+        for part_rows in [out] + [json.loads(Path(path).read_text())
+                                  for path in args.from_json]:
+            for part in ("conservatism", "scale"):
+                for r in part_rows.get(part, []):
+                    key = (part, r["N"], r["form"])
+                    if key not in merged or _rank(r) >= _rank(merged[key]):
+                        merged[key] = r
+        for part, table in (("conservatism", conservatism_table),
+                            ("scale", scale_table)):
+            rows = sorted((r for (p, _, _), r in merged.items() if p == part),
+                          key=lambda r: (r["N"], _FORMS.index(r["form"])))
+            out[part] = rows
+            if rows:
+                print(f"\n## {part}, with {', '.join(args.from_json)}:")
+                print(table(rows), flush=True)
     if args.plot:
-        plot(rows, args.plot)
-
+        plot(out.get("conservatism", []) + out.get("scale", []), args.plot)
 
 if __name__ == "__main__":
     main()
