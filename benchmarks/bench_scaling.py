@@ -37,6 +37,7 @@ import argparse
 import inspect
 import json
 import math
+import os
 import statistics
 import sys
 import time
@@ -75,6 +76,12 @@ def _timed(f, *args, **kwargs):
     t0 = time.perf_counter()
     out = f(*args, **kwargs)
     return out, time.perf_counter() - t0
+
+
+def _cpu():
+    """CPU seconds of this process and its finished children."""
+    t = os.times()
+    return t.user + t.system + t.children_user + t.children_system
 
 
 def _say(prefix):
@@ -125,7 +132,7 @@ def run_build(bars, on_row=None):
 
 def _design(model, *, form, gamma0, gamma_ub, label):
     """A certified reweighted design, or the reason there is none."""
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), _cpu()
     try:
         design = design_sparse_actuators(
             model, norm="hinf", gamma0=gamma0, gamma_ub=gamma_ub,
@@ -140,6 +147,9 @@ def _design(model, *, form, gamma0, gamma_ub, label):
     return dict(
         design=design,
         design_time=wall,
+        # CPU time (all threads, finished child processes): on a shared
+        # machine closer to what the design costs than the wall time.
+        design_cpu=_cpu() - cpu0,
         num_solves=len(solves),
         median_solve=statistics.median(solves) if solves else math.nan,
         active=[int(i) for i in design.actuators],
@@ -198,7 +208,9 @@ def run_conservatism(bars, *, max_vertex_bars, gamma0, gamma_ub, max_angle,
 def _design_summary(row):
     if "error" in row:
         return f"no design ({row['error']}) after {row['design_time']:.1f} s"
-    return (f"design {row['design_time']:.1f} s, {row['num_solves']} solves "
+    cpu = _cell(row, "design_cpu", "{:.1f}")
+    return (f"design {row['design_time']:.1f} s (CPU {cpu} s), "
+            f"{row['num_solves']} solves "
             f"(median {row['median_solve']:.2f} s), active {row['active']}, "
             f"certified {row['certified']}")
 
@@ -216,25 +228,27 @@ def conservatism_table(rows):
     lines = [
         "",
         "| N | formulation | min gamma0 | / vertex | solve [s] | design [s] "
-        "| solves (median [s]) | sparse set | same set | certified |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| design CPU [s] | solves (median [s]) | sparse set | same set | "
+        "certified |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         if "skipped" in r:
             lines.append(f"| {r['N']} | {r['form']} | skipped: {r['skipped']}"
-                         " | | | | | | | |")
+                         " | | | | | | | | |")
             continue
         g, gv = r.get("min_gamma0"), vertex_g0.get(r["N"])
         ratio = f"{g / gv:.3f}" if g and gv and r["form"] != "vertices" \
             else "-"
         if "error" in r:
-            design_cells = f"- | - | {r['error']} | - | -"
+            design_cells = f"- | - | - | {r['error']} | - | -"
         else:
             vs = vertex_set.get(r["N"])
             same = "-" if r["form"] == "vertices" or vs is None else (
                 "yes" if vs == r["active"] else "no")
             design_cells = (
-                f"{r['design_time']:.1f} | {r['num_solves']} "
+                f"{r['design_time']:.1f} | "
+                f"{_cell(r, 'design_cpu', '{:.1f}')} | {r['num_solves']} "
                 f"({r['median_solve']:.2f}) | {r['active']} | {same} | "
                 f"{'yes' if r['certified'] else 'NO'}")
         lines.append(
@@ -313,14 +327,16 @@ def scale_table(rows):
     """Markdown table of :func:`run_scale`'s rows."""
     lines = [
         "",
-        "| N | vertices if enumerated | design [s] | solves (median [s]) | "
+        "| N | vertices if enumerated | design [s] | design CPU [s] | "
+        "solves (median [s]) | "
         "certified (points) | active | sim [s] | peak abs(q) [rad] | "
         "rms q [rad] | rho outside box | envelope settling [s] | "
         "max peak abs(u) [N] | pruned peak abs(u) [N] |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
-        head = f"| {r['N']} | {2 ** r['N']:,} | {r['design_time']:.1f} |"
+        head = (f"| {r['N']} | {2 ** r['N']:,} | {r['design_time']:.1f} | "
+                f"{_cell(r, 'design_cpu', '{:.1f}')} |")
         if "error" in r:
             lines.append(f"{head} {r['error']} | | | | | | | | | |")
             continue
@@ -335,27 +351,26 @@ def scale_table(rows):
 # --- plot ------------------------------------------------------------------
 
 
-def plot(rows, path):
-    """Design time against N, log scale, one line per formulation."""
+def plot(series, path):
+    """Design time against N, log scale, one line per labelled row list."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6.4, 4.0))
-    for form, marker in zip(_FORMS, ("o", "s"), strict=True):
+    for (label, rows), marker in zip(series, "os^v", strict=False):
         pts = sorted({r["N"]: r["design_time"] for r in rows
-                      if r["form"] == form and "design_time" in r
-                      and "error" not in r}.items())
+                      if "error" not in r and "skipped" not in r}.items())
         if pts:
-            ax.semilogy(*zip(*pts, strict=True), marker=marker,
-                        label=f"{form} formulation")
+            ax.semilogy(*zip(*pts, strict=True), marker=marker, label=label)
     ax.axhline(600.0, color="grey", linestyle=":", label="10 min")
     ax.set_xlabel("number of bars N (= scheduling parameters p)")
     ax.set_ylabel("certified reweighted design [s]")
-    ax.set_title("H-infinity sparse design of the N-bar LPV wing")
+    ax.set_title("H-infinity sparse design of the N-bar LPV wing "
+                 "(shared 2-core machine)", fontsize=10)
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend()
+    ax.legend(fontsize=8)
     fig.tight_layout()
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=120)
@@ -451,7 +466,13 @@ def main(argv=None):
                 print(f"\n## {part}, with {', '.join(args.from_json)}:")
                 print(table(rows), flush=True)
     if args.plot:
-        plot(out.get("conservatism", []) + out.get("scale", []), args.plot)
+        series = [
+            (f"{form}, gamma0 = {args.gamma0:g}",
+             [r for r in out.get("conservatism", []) if r["form"] == form])
+            for form in _FORMS
+        ] + [(f"multiplier, gamma0 = {args.scale_gamma0:g}",
+              out.get("scale", []))]
+        plot(series, args.plot)
 
 if __name__ == "__main__":
     main()
