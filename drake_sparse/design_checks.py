@@ -157,6 +157,13 @@ def check_certificate(design, *, allow_uncertified):
             f"key 'certificate': says passed: false ({first}); pass "
             "allow_uncertified=True to inspect it"
         )
+    failed = [c["name"] for c in cert.checks if not c["passed"]]
+    if cert.passed and (cert.failures or failed):
+        what = cert.failures[0] if cert.failures else f"check {failed[0]!r}"
+        raise DesignFileError(
+            "key 'certificate': says passed: true but records a failure "
+            f"({what}); the file was edited"
+        )
     for key, mine, theirs in (
         ("norm", design.norm, cert.norm),
         ("gamma0", design.gamma0, cert.gamma0),

@@ -263,6 +263,14 @@ def _scale(d, path, factor):
          "key 'certificate': missing"),
         (lambda d: d["certificate"].update(passed=False, failures=["bad"]),
          r"key 'certificate': says passed: false \(bad\)"),
+        (lambda d: d["certificate"].update(failures=["bad"]),
+         r"key 'certificate': says passed: true but records a failure "
+         r"\(bad\)"),
+        (lambda d: next(c for c in d["certificate"]["checks"]
+                        if c["name"].startswith("LMI gramian")).update(
+                            passed=False),
+         "key 'certificate': says passed: true but records a failure "
+         "\\(check 'LMI gramian: max eigenvalue'\\)"),
         # X: not symmetric (1e-3 >> 1e-9 max |X|), not positive definite.
         (lambda d: _set(d, ["X", 0, 1], d["X"][0][1] + 1e-3),
          "key 'X': not symmetric"),
