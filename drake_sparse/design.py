@@ -72,6 +72,14 @@ statistics and certificate are written as the strings ``"inf"``, ``"-inf"``,
     failed (unless ``allow_uncertified=True``) or does not fit the file's
     data; certificates written before ``checks`` and ``fingerprints`` were
     kept are still read (and re-run on load).
+``formulation``
+    ``"vertices"`` or ``"multiplier"``: the LMI formulation of the solve
+    (absent in older files: ``"vertices"``).
+``multipliers``
+    null, or for ``"multiplier"`` what its box certificate re-evaluates
+    (:func:`drake_sparse.certify_box.box_lmi_eigenvalues`): ``center``,
+    ``half_width``, the factors ``L``, ``R``, ``V``, ``W_c``,
+    ``eliminated`` and ``lmis`` (each with its multipliers ``S``).
 
 To verify a design without this package: rebuild the matrices of ``model``
 at each vertex of the box ``[rho_lower, rho_upper]``, evaluate the LMIs of
@@ -247,6 +255,12 @@ class SparseDesign:
         Solver name, times and sizes (JSON-ready values).
     certificate : Certificate or None
         The result of :func:`drake_sparse.certify.certify_design`.
+    formulation : str
+        The LMI formulation the design came from, ``"vertices"`` or
+        ``"multiplier"`` (:mod:`drake_sparse.formulations`).
+    multipliers : dict or None
+        For ``"multiplier"``: the multipliers and factors its box
+        certificate re-evaluates (``LmiSolution.multipliers``).
 
     Raises
     ------
@@ -268,6 +282,8 @@ class SparseDesign:
     history: list[ReweightIteration] = field(default_factory=list)
     solver_stats: dict = field(default_factory=dict)
     certificate: Certificate | None = None
+    formulation: str = "vertices"
+    multipliers: dict | None = None
 
     def __post_init__(self):
         if not isinstance(self.model, AffineLpvModel):
@@ -328,6 +344,14 @@ class SparseDesign:
                 )
         self.history = list(self.history)
         self.solver_stats = dict(self.solver_stats)
+        if self.formulation not in ("vertices", "multiplier"):
+            raise ValueError(
+                "formulation must be 'vertices' or 'multiplier', got "
+                f"{self.formulation!r}"
+            )
+        if self.multipliers is not None and not isinstance(
+                self.multipliers, dict):
+            raise ValueError("multipliers must be a dict or None")
         if self.certificate is not None and not isinstance(
             self.certificate, Certificate
         ):
@@ -400,6 +424,8 @@ class SparseDesign:
                 None if self.certificate is None
                 else self.certificate.to_dict()
             ),
+            "formulation": self.formulation,
+            "multipliers": encode(self.multipliers),
         }
 
     @classmethod
@@ -541,6 +567,8 @@ class SparseDesign:
                 history=history,
                 solver_stats=decode(stats),
                 certificate=cert,
+                formulation=d.get("formulation", "vertices"),
+                multipliers=decode(d.get("multipliers")),
             )
         except DesignFileError:
             raise
