@@ -111,9 +111,7 @@ def test_design_file_keeps_the_multipliers(wing3, design, tmp_path):
     d = certified_design(wing3, sol, num_samples=8)
     path = tmp_path / "d.json"
     d.save(path)
-    # Not certified here (only its box LMIs are compared): load must be
-    # told so since load refuses uncertified designs.
-    back = SparseDesign.load(path, allow_uncertified=True)
+    back = SparseDesign.load(path)
     assert back.formulation == "multiplier"
     rows = box_lmi_eigenvalues(wing3, norm=norm, gamma0=g, X=back.X,
                                W=back.W, gammas=back.gammas, Z=back.Z,
