@@ -6,16 +6,147 @@ Sub-commands:
   for the wing, written as a JSON design file;
 - ``study``: the paper's whole study (designs, nonlinear simulations,
   figures, summary tables, Meshcat replays) into one folder.
+
+Output paths are checked before any work. ``design -o FILE`` replaces an
+existing file only if it is a design file; ``study -o DIR`` writes a new or
+empty folder, or replaces an earlier study output with ``--overwrite``.
+Symbolic links are followed (the link is kept, its target written). Ctrl-C
+or SIGTERM removes the unfinished output and exits with 130 or 143. Errors
+are one line on stderr, exit code 2.
 """
 
 import argparse
+import json
 import logging
+import math
 import os
 import sys
 import time
 
+# Beyond this box the quasi-LPV wing model means little: at |q| = pi/2 a
+# bar stands perpendicular to its neighbour, so the force directions and
+# mass matrix the model keeps from q = 0 are off by 100 %; its geometric
+# error grows like |q|^2 (README, "The quasi-LPV model").
+BOX_WARNING_ANGLE = math.pi / 2
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (exit code 2, no usage block)."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
+
+
+class _Progress:
+    """Progress lines on stdout; tells the supervisor what runs next.
+
+    Call it with each progress line; :meth:`step` announces a step. The
+    supervising process (:func:`drake_sparse.interrupt.supervise`) prints
+    ``<prefix> still <doing> (<t> s)`` on stderr while a step is silent
+    for longer than the heartbeat period, so a long solve is never silent.
+    """
+
+    def __init__(self, prefix):
+        self.prefix = prefix
+        self.doing = "working"
+
+    def __call__(self, line):
+        print(f"{self.prefix} {line}", flush=True)
+        self.set_doing(_next_step(line))
+
+    def step(self, doing):
+        """Announces a step (``building the model``) and tracks it."""
+        print(f"{self.prefix} {doing} ...", flush=True)
+        self.set_doing(doing)
+
+    def set_doing(self, doing):
+        """What the heartbeat says runs now."""
+        from drake_sparse.interrupt import notify
+
+        self.doing = doing
+        notify("step", f"{self.prefix} still {doing}")
+
+
+def _next_step(line):
+    """What runs after a progress line of the reweighting loop or study."""
+    for key, doing in (
+        ("[reweight", "solving the next reweighting SDP"),
+        ("[prune]", "solving the final SDP on the kept actuators"),
+        ("[final]", "certifying the design"),
+        ("[restore]", "certifying the design"),
+        ("designing", "solving the first reweighting SDP"),
+        ("simulating", "simulating"),
+    ):
+        if key in line:
+            return doing
+    return "working"
+
+
+def _quiet_drake():
+    # Drake logs every failed Clarabel attempt at INFO (through Python's
+    # "drake" logger); our own progress lines already say when a solve
+    # failed and what was done about it. Import pydrake first: it sets the
+    # logger's level when it loads.
+    import pydrake.all  # noqa: F401
+
+    logging.getLogger("drake").setLevel(logging.WARNING)
+
+
+def _warn(command, message):
+    print(f"drake-sparse {command}: warning: {message}", file=sys.stderr)
+
+
+def box_warning(max_angle, arg_name):
+    """The warning for a box too large for the model, or None."""
+    if max_angle <= BOX_WARNING_ANGLE:
+        return None
+    return (
+        f"{arg_name} {max_angle:g} rad exceeds pi/2: the quasi-LPV model "
+        "keeps the mass matrix and force directions at q = 0 (its error "
+        "grows like |q|^2; README 'The quasi-LPV model'), so a certificate "
+        "on this box says little about the wing there"
+    )
+
+
+def _is_design_file(path):
+    """True if ``path`` holds a JSON design file (``format`` matches)."""
+    from drake_sparse.design import DESIGN_FORMAT
+
+    try:
+        with open(path, encoding="utf-8") as f:
+            data = json.load(f)
+    except (OSError, ValueError):
+        return False
+    return isinstance(data, dict) and data.get("format") == DESIGN_FORMAT
+
+
+def _check_design_args(args):
+    """Input checks that need no model (before any work)."""
+    for name in ("gamma_ub", "sqrt_gamma_ub", "gamma0"):
+        v = getattr(args, name)
+        if v is not None and not (math.isfinite(v) and v > 0):
+            flag = "--" + name.replace("_", "-")
+            raise ValueError(f"{flag} must be a finite number > 0, got {v:g}")
+    if args.model == "lti" and args.max_angle is not None:
+        raise ValueError(
+            "--max-angle has no effect with --model lti (the LTI model has "
+            "no parameter box); drop it or use --model lpv"
+        )
+
 
 def _design(args):
+    from drake_sparse.output import check_output_file
+
+    _check_design_args(args)
+    output = check_output_file(
+        args.output, "--output", may_replace=_is_design_file
+    )
+    max_angle = 0.5 if args.max_angle is None else args.max_angle
+    if args.model == "lpv":
+        warning = box_warning(max_angle, "--max-angle")
+        if warning:
+            _warn("design", warning)
+    _quiet_drake()
     from drake_sparse.reweighting import design_sparse_actuators
     from drake_sparse.wing import (
         OutputWeights,
@@ -25,23 +156,30 @@ def _design(args):
     )
 
     params = WingParams(num_bars=args.num_bars)
+    params.validate()
     weights = OutputWeights()
+    gamma_ub = args.gamma_ub
+    if args.sqrt_gamma_ub is not None:
+        gamma_ub = args.sqrt_gamma_ub**2
+    t0 = time.time()
+    say = _Progress("[design]")
+    say.step(
+        f"building the {args.model.upper()} wing model "
+        f"({args.num_bars} bars)"
+    )
     if args.model == "lti":
         model = wing_lti_model(params, weights=weights)
     else:
         model = wing_lpv_model(
-            params, max_angle=args.max_angle, weights=weights
+            params, max_angle=max_angle, weights=weights
         )
-    gamma_ub = args.gamma_ub
-    if args.sqrt_gamma_ub is not None:
-        gamma_ub = args.sqrt_gamma_ub**2
-    print(
-        f"[design] {args.norm} on the {args.model.upper()} wing model: "
+    say(
+        f"model built in {time.time() - t0:.1f} s: {args.norm}, "
         f"nx={model.nx}, nu={model.nu}, {model.vertices().shape[0]} "
         f"vertices, gamma0={args.gamma0:g}, gamma_ub={gamma_ub:g}, "
         f"W {'scheduled' if args.scheduling == 'scheduled' else 'constant'}"
     )
-    t0 = time.time()
+    say.set_doing("solving the first reweighting SDP")
     design = design_sparse_actuators(
         model,
         norm=args.norm,
@@ -51,38 +189,50 @@ def _design(args):
         max_iterations=args.max_iterations,
         prune_threshold=args.prune_threshold,
         solver=args.solver,
-        progress=lambda line: print(f"[design] {line}", flush=True),
+        progress=say,
     )
-    design.save(args.output)
+    design.save(output)
     print(design.summary())
-    print(f"[design] wrote {args.output} ({time.time() - t0:.1f} s)")
+    say(f"wrote {args.output} ({time.time() - t0:.1f} s)")
     if args.baselines:
         from drake_sparse.reweighting import compare_with_baselines
 
-        report = compare_with_baselines(design)
-        print(f"[baselines] reweighted: {report['reweighted']}")
-        for name in ("exhaustive", "greedy"):
-            if name in report:
-                r = report[name]
-                print(
-                    f"[baselines] {name}: {r['actuators']} "
-                    f"(cardinality {r['cardinality']}, {r['num_solves']} "
-                    f"solves, {r['wall_time']:.1f} s): reweighted is "
-                    f"{r['verdict']}"
-                )
+        say.step("running the exhaustive and greedy baselines")
+        report = compare_with_baselines(design, progress=say)
+        _print_baselines(report)
     return 0
+
+
+def _print_baselines(report):
+    print(f"[baselines] reweighted: {report['reweighted']}")
+    for name in ("exhaustive", "greedy"):
+        if name in report:
+            r = report[name]
+            print(
+                f"[baselines] {name}: {r['actuators']} "
+                f"(cardinality {r['cardinality']}, {r['num_solves']} "
+                f"solves, {r['wall_time']:.1f} s): reweighted is "
+                f"{r['verdict']}"
+            )
 
 
 def _study(args):
     from drake_sparse.output import check_output_dir
+
+    check_output_dir(args.output, "--output", overwrite=args.overwrite)
+    _quiet_drake()
     from drake_sparse.study import load_study_config, run_study
 
     config = load_study_config(args.config, overrides=args.set or ())
-    check_output_dir(args.output, "--output", overwrite=args.overwrite)
+    if "lpv" in config.models:
+        warning = box_warning(config.max_angle, "max_angle")
+        if warning:
+            _warn("study", warning)
+    say = _Progress("[study]")
     run_study(
         config,
         output_dir=args.output,
-        progress=lambda line: print(line, flush=True),
+        progress=lambda line: say(line.removeprefix("[study] ")),
         overwrite=args.overwrite,
     )
     return 0
@@ -96,12 +246,14 @@ def _default_scenario():
 
 def make_parser():
     """The argument parser of the ``drake-sparse`` command."""
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="drake-sparse",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    sub = parser.add_subparsers(dest="command", required=True)
+    sub = parser.add_subparsers(
+        dest="command", required=True, parser_class=_Parser
+    )
 
     d = sub.add_parser("design", help="one certified sparse wing design")
     d.add_argument("--model", choices=["lti", "lpv"], default="lpv")
@@ -112,19 +264,20 @@ def make_parser():
         "--gamma-ub",
         type=float,
         default=196.0,
-        help="bound on every gamma_i (default 196 = 14^2)",
+        help="bound on every gamma_i, > 0 (default 196 = 14^2)",
     )
     ub.add_argument(
         "--sqrt-gamma-ub",
         type=float,
         default=None,
-        help="the same bound given as sqrt(gamma_UB), as in the paper",
+        help="the same bound given as sqrt(gamma_UB) > 0, as in the paper",
     )
     d.add_argument(
         "--max-angle",
         type=float,
-        default=0.5,
-        help="largest joint angle of the LPV box [rad]",
+        default=None,
+        help="largest joint angle of the LPV box [rad] (default 0.5; "
+        "--model lpv only; above pi/2 a warning)",
     )
     d.add_argument(
         "--scheduling",
@@ -142,7 +295,14 @@ def make_parser():
         help="also run the exhaustive (nu <= 10) and greedy actuator "
         "searches at the same gamma0, gamma_UB and report the verdict",
     )
-    d.add_argument("--output", "-o", default="design.json")
+    d.add_argument(
+        "--output",
+        "-o",
+        default="design.json",
+        help="design file (its folder must exist; a trailing '/' is "
+        "refused; an existing file is replaced only if it is a design "
+        "file; a symbolic link is written through)",
+    )
     d.set_defaults(func=_design)
 
     s = sub.add_parser("study", help="the paper's study, into one folder")
@@ -176,21 +336,88 @@ def make_parser():
     return parser
 
 
-def main(argv=None):
-    """Entry point of ``drake-sparse``."""
-    args = make_parser().parse_args(argv)
-    # Drake logs every failed Clarabel attempt at INFO (through Python's
-    # "drake" logger); our own progress lines already say when a solve
-    # failed and what was done about it. Import pydrake first: it sets the
-    # logger's level when it loads.
-    import pydrake.all  # noqa: F401
+def _ours(exc):
+    """True if ``exc`` was raised by drake_sparse code (a documented error)."""
+    tb = exc.__traceback__
+    if tb is None:
+        return False
+    while tb.tb_next is not None:
+        tb = tb.tb_next
+    here = os.path.dirname(os.path.abspath(__file__))
+    return os.path.abspath(tb.tb_frame.f_code.co_filename).startswith(
+        here + os.sep
+    )
 
-    logging.getLogger("drake").setLevel(logging.WARNING)
+
+def _interrupt_message(command):
+    return lambda name: (
+        f"drake-sparse {command}: interrupted by {name}; the unfinished "
+        "output was removed, earlier outputs are untouched"
+    )
+
+
+def _run(args):
+    """Runs a parsed command; documented errors become one line (2)."""
     try:
         return args.func(args)
-    except (ValueError, RuntimeError) as e:
-        print(f"drake-sparse {args.command}: error: {e}", file=sys.stderr)
+    except (ValueError, OSError, RuntimeError) as e:
+        if isinstance(e, RuntimeError) and not _ours(e):
+            raise
+        message = " ".join(str(e).split())  # one line
+        print(
+            f"drake-sparse {args.command}: error: {message}", file=sys.stderr
+        )
         return 2
+
+
+def _worker_main(argv):
+    """The supervised child process of :func:`main` (see interrupt.py)."""
+    from drake_sparse import interrupt
+
+    interrupt.install_worker_handlers()
+    args = make_parser().parse_args(argv)
+    try:
+        return _run(args)
+    except interrupt.Interrupted as e:
+        return e.exit_code  # the supervisor prints the line
+
+
+def main(argv=None):
+    """Entry point of ``drake-sparse``.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        None (the real command line, ``sys.argv``): the work runs in a
+        supervised child process (:func:`drake_sparse.interrupt.supervise`:
+        heartbeat during long solves, SIGINT/SIGTERM remove the unfinished
+        output and exit with 130/143). A list: runs in this process, no
+        signal handling (for tests and scripts).
+
+    Returns
+    -------
+    int
+        The exit code: 0, 2 for an error (one line on stderr), 130 or 143
+        after SIGINT or SIGTERM. Unexpected exceptions (bugs) propagate
+        with their traceback.
+    """
+    args = make_parser().parse_args(argv)
+    if argv is not None:
+        return _run(args)
+    from drake_sparse.interrupt import supervise
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    # The child imports this very checkout, whatever the current folder.
+    code = (
+        f"import sys; sys.path.insert(0, {root!r}); "
+        "from drake_sparse.cli import _worker_main; "
+        "sys.exit(_worker_main(sys.argv[1:]))"
+    )
+    return supervise(
+        args.command,
+        [sys.executable, "-c", code, *sys.argv[1:]],
+        message=_interrupt_message(args.command),
+    )
 
 
 if __name__ == "__main__":

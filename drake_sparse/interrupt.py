@@ -1,42 +1,60 @@
-"""Interrupted runs: SIGINT and SIGTERM end cleanly, with one line.
+"""Interrupted runs and long silent steps: a supervisor around the work.
 
-:func:`install` (the command line calls it first thing) makes both signals
-raise :class:`Interrupted` (a ``KeyboardInterrupt``) in the main thread, so
-the ``try``/``except`` blocks that remove temporary output run as for
-Ctrl-C, and the command exits with ``128 + signal`` (130, 143).
+The ``drake-sparse`` command runs its work in a child process and watches
+it (:func:`supervise`). The reason: the SDP solvers run inside Drake's C++
+``Solve`` while holding Python's global interpreter lock, for minutes on
+large problems, so no Python signal handler and no heartbeat thread in
+that process can run until the solve returns. The supervisor process is
+idle and always responsive:
 
-Python runs signal handlers only between bytecodes of the main thread; a
-long solve inside the solver's C++ code would delay them for minutes, and
-a SIGKILL that usually follows a SIGTERM would leave the temporary folder
-behind. So a watcher thread wakes on the signal (``signal.set_wakeup_fd``)
-and, if the main thread has not finished within :data:`GRACE` seconds (or
-at a second signal), removes the registered temporary folders itself
-(``drake_sparse.output``), prints the same line and ends the process with
-``os._exit``. :func:`deferred_signals` holds an interrupt back while an
-output is being swapped into place.
+- it prints ``<prefix> still <step> (<t> s)`` on stderr whenever the work
+  has said nothing for :data:`HEARTBEAT_PERIOD` seconds;
+- on SIGINT or SIGTERM it passes the signal on; the worker raises
+  :class:`Interrupted` at its next Python bytecode, so its ``except``
+  blocks remove temporary output as for Ctrl-C; a worker still stuck in
+  C++ after :data:`GRACE` seconds is killed, and the supervisor removes
+  the temporary folders the worker announced (``work``/``gone`` lines of
+  the status pipe, written by :mod:`drake_sparse.output`);
+- it prints one line and exits with ``128 + signal`` (130, 143).
+
+The worker side: :func:`install_worker_handlers`, :func:`notify`,
+:func:`deferred_signals` (no interrupt while an output is swapped in).
 """
 
 import contextlib
+import json
 import os
+import select
 import shutil
 import signal
+import subprocess
 import sys
-import threading
 import time
 
-__all__ = ["GRACE", "Interrupted", "deferred_signals", "install", "report"]
+__all__ = [
+    "GRACE",
+    "HEARTBEAT_PERIOD",
+    "Interrupted",
+    "deferred_signals",
+    "install_worker_handlers",
+    "notify",
+    "supervise",
+]
 
-# Seconds the main thread gets to clean up before the watcher does it.
+# Seconds a worker gets to clean up after a signal before it is killed.
 GRACE = 3.0
+# Seconds of silence after which a long step says it is still running
+# (the environment variable DRAKE_SPARSE_HEARTBEAT overrides it).
+HEARTBEAT_PERIOD = 10.0
+# The environment variable naming the worker's status pipe.
+STATUS_ENV = "DRAKE_SPARSE_STATUS_FD"
 
 _SIGNALS = (signal.SIGINT, signal.SIGTERM)
-_lock = threading.Lock()
-_state = dict(first=None, pending=None, defer=0, reported=False,
-              message=None, installed=False)
+_state = dict(first=None, pending=None, defer=0)
 
 
 class Interrupted(KeyboardInterrupt):
-    """Raised in the main thread on SIGINT or SIGTERM."""
+    """Raised in the worker's main thread on SIGINT or SIGTERM."""
 
     def __init__(self, signum):
         super().__init__(signal.Signals(signum).name)
@@ -58,9 +76,15 @@ def _handler(signum, frame):
     raise Interrupted(signum)
 
 
+def install_worker_handlers():
+    """SIGINT and SIGTERM raise :class:`Interrupted` (main thread only)."""
+    for s in _SIGNALS:
+        signal.signal(s, _handler)
+
+
 @contextlib.contextmanager
 def deferred_signals():
-    """Holds SIGINT/SIGTERM back inside the block, raises after it."""
+    """Holds :class:`Interrupted` back inside the block, raises after it."""
     _state["defer"] += 1
     try:
         yield
@@ -74,68 +98,132 @@ def deferred_signals():
                 raise Interrupted(pending)
 
 
-def report(signum):
-    """Prints the interrupt line (once per process) to stderr."""
-    with _lock:
-        if _state["reported"] or _state["message"] is None:
-            return
-        _state["reported"] = True
-    print(_state["message"](signum), file=sys.stderr, flush=True)
+def notify(kind, text):
+    """Tells the supervisor (if any) one status line; never raises.
+
+    Kinds: ``work`` (a temporary folder now exists), ``gone`` (it was
+    published or removed), ``step`` (the heartbeat text of the running
+    step).
+    """
+    fd = os.environ.get(STATUS_ENV)
+    if not fd:
+        return
+    line = f"{kind} {json.dumps(text)}\n"  # one line whatever the path
+    try:
+        os.write(int(fd), line.encode("utf-8", "replace"))
+    except (OSError, ValueError):
+        pass
 
 
-def _hard_exit(signum):
-    from drake_sparse.output import _WORK_DIRS
-
-    for work in list(_WORK_DIRS):
-        shutil.rmtree(work, ignore_errors=True)
-    report(signum)
-    sys.stdout.flush()
-    os._exit(128 + signum)
+def _heartbeat_period():
+    try:
+        value = float(os.environ.get("DRAKE_SPARSE_HEARTBEAT", ""))
+    except ValueError:
+        return HEARTBEAT_PERIOD
+    return value if value > 0 else HEARTBEAT_PERIOD
 
 
-def _watch(fd):
-    first = None
-    deadline = None
-    while True:
-        timeout = None if deadline is None else deadline - time.monotonic()
-        if timeout is not None and timeout <= 0:
-            if _state["defer"]:
-                deadline = time.monotonic() + 0.05
-                continue
-            _hard_exit(first)
-        import select
-
-        ready, _, _ = select.select([fd], [], [], timeout)
-        if not ready:
-            continue
-        data = os.read(fd, 64)
-        for signum in data:
-            if signum not in _SIGNALS:
-                continue
-            if first is None:
-                first = signum
-                deadline = time.monotonic() + GRACE
-            else:
-                deadline = time.monotonic()  # second signal: now
+def _signal_name(signum):
+    try:
+        return signal.Signals(signum).name
+    except ValueError:
+        return f"signal {signum}"
 
 
-def install(message):
-    """Installs the handlers and the watcher (main thread, once).
+def supervise(command, worker_argv, *, message):
+    """Runs ``worker_argv`` as a child process and watches it.
 
     Parameters
     ----------
+    command : str
+        The sub-command, for the heartbeat's and messages' prefix.
+    worker_argv : list of str
+        The child's command line (inherits stdin, stdout, stderr).
     message : callable
-        ``message(signum) -> str``: the one line printed on interrupt.
+        ``message(signal_name) -> str``: the line printed when the run was
+        interrupted or the worker killed.
+
+    Returns
+    -------
+    int
+        The worker's exit code, or ``128 + signal`` after an interrupt.
     """
-    _state["message"] = message
-    if _state["installed"]:
-        return
     r, w = os.pipe()
-    os.set_blocking(w, False)
-    signal.set_wakeup_fd(w, warn_on_full_buffer=False)
-    for s in _SIGNALS:
-        signal.signal(s, _handler)
-    threading.Thread(
-        target=_watch, args=(r,), name="drake-sparse-interrupt", daemon=True
-    ).start()
-    _state["installed"] = True
+    caught = []
+
+    def on_signal(signum, frame):
+        caught.append(signum)
+
+    old = {s: signal.signal(s, on_signal) for s in _SIGNALS}
+    try:
+        proc = subprocess.Popen(
+            worker_argv, env=dict(os.environ, **{STATUS_ENV: str(w)}),
+            pass_fds=(w,),
+        )
+    except BaseException:
+        os.close(r)
+        os.close(w)
+        for s, h in old.items():
+            signal.signal(s, h)
+        raise
+    os.close(w)
+    every = _heartbeat_period()
+    work, beat, buf = set(), None, b""
+    since = last = time.monotonic()
+    forwarded = None
+    kill_at = None
+    try:
+        while True:
+            now = time.monotonic()
+            if caught and forwarded is None:
+                forwarded = caught[0]
+                with contextlib.suppress(ProcessLookupError):
+                    proc.send_signal(forwarded)
+                kill_at = now + GRACE
+            if kill_at is not None and now >= kill_at:
+                proc.kill()
+                break
+            ready, _, _ = select.select([r], [], [], 0.2)
+            if ready:
+                data = os.read(r, 65536)
+                if not data:
+                    break  # the worker closed its end: it has ended
+                buf += data
+                *lines, buf = buf.split(b"\n")
+                for raw in lines:
+                    kind, _, text = raw.decode("utf-8", "replace").partition(
+                        " "
+                    )
+                    try:
+                        text = json.loads(text)
+                    except ValueError:
+                        continue
+                    if kind == "work":
+                        work.add(text)
+                    elif kind == "gone":
+                        work.discard(text)
+                    elif kind == "step":
+                        beat = text
+                        since = last = time.monotonic()
+            elif beat and forwarded is None and now - last >= every:
+                last = now
+                print(
+                    f"{beat} ({now - since:.0f} s)", file=sys.stderr,
+                    flush=True,
+                )
+        code = proc.wait()
+    finally:
+        os.close(r)
+        for s, h in old.items():
+            signal.signal(s, h)
+    for path in work:
+        # Only folders the worker announced as its temporary output.
+        shutil.rmtree(path, ignore_errors=True)
+    if forwarded is not None:
+        print(message(_signal_name(forwarded)), file=sys.stderr, flush=True)
+        return 128 + forwarded
+    if code < 0 or code in (128 + signal.SIGINT, 128 + signal.SIGTERM):
+        signum = -code if code < 0 else code - 128
+        print(message(_signal_name(signum)), file=sys.stderr, flush=True)
+        return 128 + signum
+    return code

@@ -27,6 +27,8 @@ import os
 import shutil
 import tempfile
 
+from drake_sparse.interrupt import deferred_signals, notify
+
 __all__ = [
     "MARKER",
     "MARKER_FORMAT",
@@ -44,10 +46,6 @@ __all__ = [
 MARKER = ".drake_sparse_study.json"
 MARKER_FORMAT = "drake_sparse.study-output"
 MARKER_VERSION = 1
-
-# Temporary folders being built, removed by the interrupt handling
-# (drake_sparse.interrupt) when the process has to exit the hard way.
-_WORK_DIRS = set()
 
 
 class OutputPathError(ValueError):
@@ -272,14 +270,15 @@ def make_work_dir(target):
     umask = os.umask(0)
     os.umask(umask)
     os.chmod(work, 0o777 & ~umask)
-    _WORK_DIRS.add(work)
+    # The supervisor removes it if this process is killed.
+    notify("work", work)
     return work
 
 
 def discard_work_dir(work):
     """Removes a work folder of :func:`make_work_dir` (never raises)."""
     shutil.rmtree(work, ignore_errors=True)
-    _WORK_DIRS.discard(work)
+    notify("gone", work)
 
 
 def write_marker(work, **info):
@@ -325,8 +324,6 @@ def publish_dir(work, target, arg_name="output_dir", *, overwrite=False):
         files the earlier output's marker did not list (a race: they were
         not there at the check).
     """
-    from drake_sparse.interrupt import deferred_signals
-
     target = check_output_dir(target, arg_name, overwrite=overwrite)
     left = None
     # No interrupt between the renames: either the old or the new output
@@ -342,12 +339,12 @@ def publish_dir(work, target, arg_name="output_dir", *, overwrite=False):
                 os.rename(os.path.join(old, "prev"), target)
                 os.rmdir(old)
                 raise
-            _WORK_DIRS.discard(work)
+            notify("gone", work)
             if _remove_listed(os.path.join(old, "prev")):
                 os.rmdir(old)
             else:
                 left = old
         else:
             os.rename(work, target)
-            _WORK_DIRS.discard(work)
+            notify("gone", work)
     return left

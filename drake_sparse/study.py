@@ -64,6 +64,9 @@ __all__ = [
 
 _NORMS = ("hinf", "h2")
 _MODELS = ("lti", "lpv")
+# Shortest simulated run [s]: 50 samples of the 0.02 s log and 10 periods
+# of the disturbance's held noise (0.1 s), so every metric has data.
+MIN_DURATION = 1.0
 
 
 @dataclass
@@ -131,6 +134,11 @@ class StudyConfig:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be finite and > 0, got {v}")
+        if self.duration < MIN_DURATION:
+            raise ValueError(
+                f"duration must be >= {MIN_DURATION:g} s (50 log samples, "
+                f"10 noise periods), got {self.duration:g}"
+            )
         if not self.sqrt_gamma_ub or any(
             not (math.isfinite(g) and g > 0) for g in self.sqrt_gamma_ub
         ):
@@ -150,11 +158,55 @@ class StudyConfig:
                 f"models must be a non-empty subset of {list(_MODELS)}, got "
                 f"{self.models}"
             )
+        # A repeated entry would run the same designs twice and duplicate
+        # summary rows and file names.
+        for name in ("sqrt_gamma_ub", "norms", "models"):
+            values = getattr(self, name)
+            labels = (
+                [_ub_label(v) for v in values]
+                if name == "sqrt_gamma_ub"
+                else values
+            )
+            if len(set(labels)) != len(labels):
+                raise ValueError(
+                    f"{name} lists an entry twice, got {values}"
+                )
         if self.certificate_samples < 0:
             raise ValueError(
                 "certificate_samples must be >= 0, got "
                 f"{self.certificate_samples}"
             )
+
+
+def _read_config_text(path):
+    """The text of a scenario file, or a one-line ValueError naming it."""
+    name = os.fspath(path)
+    if not os.path.exists(name):
+        raise ValueError(f"config file {name!r}: does not exist")
+    if os.path.isdir(name):
+        raise ValueError(f"config file {name!r}: is a folder, not a file")
+    try:
+        with open(name, "rb") as f:
+            raw = f.read()
+    except OSError as e:
+        raise ValueError(f"config file {name!r}: {e.strerror}") from None
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise ValueError(
+            f"config file {name!r}: not UTF-8 text (byte "
+            f"0x{raw[e.start]:02x} at offset {e.start})"
+        ) from None
+
+
+def _yaml_problem(e):
+    """A one-line description of a YAML syntax error."""
+    mark = getattr(e, "problem_mark", None)
+    where = ""
+    if mark is not None:
+        where = f" at line {mark.line + 1}, column {mark.column + 1}"
+    problem = getattr(e, "problem", None) or str(e)
+    return f"invalid YAML{where}: {' '.join(str(problem).split())}"
 
 
 def load_study_config(path=None, *, overrides=()):
@@ -172,12 +224,38 @@ def load_study_config(path=None, *, overrides=()):
     Returns
     -------
     StudyConfig
+
+    Raises
+    ------
+    ValueError
+        One line naming the file (missing, a folder, not UTF-8, invalid
+        YAML, a value that does not fit the schema) or the override's key.
+
+    Examples
+    --------
+    >>> load_study_config(overrides=["duration=abc"])
+    Traceback (most recent call last):
+    ...
+    ValueError: override 'duration=abc': key 'duration': could not convert \
+string to float: 'abc'
     """
+    import yaml
+
     config = StudyConfig()
     if path is not None:
-        config = yaml_load_typed(
-            schema=StudyConfig, filename=str(path), defaults=config
-        )
+        text = _read_config_text(path)
+        try:
+            config = yaml_load_typed(
+                schema=StudyConfig, data=text, defaults=config
+            )
+        except yaml.YAMLError as e:
+            raise ValueError(
+                f"config file {os.fspath(path)!r}: {_yaml_problem(e)}"
+            ) from None
+        except (RuntimeError, ValueError, TypeError) as e:
+            raise ValueError(
+                f"config file {os.fspath(path)!r}: {' '.join(str(e).split())}"
+            ) from None
     for item in overrides:
         key, sep, value = item.partition("=")
         key = key.strip()
@@ -193,8 +271,15 @@ def load_study_config(path=None, *, overrides=()):
             config = yaml_load_typed(
                 schema=StudyConfig, data=data, defaults=config
             )
-        except RuntimeError as e:
-            raise ValueError(f"override {item!r} does not fit: {e}") from None
+        except yaml.YAMLError:
+            raise ValueError(
+                f"override {item!r}: key {key!r}: {value.strip()!r} is not "
+                "a YAML value (e.g. 20, [14, 8], true)"
+            ) from None
+        except (RuntimeError, ValueError, TypeError) as e:
+            raise ValueError(
+                f"override {item!r}: key {key!r}: {' '.join(str(e).split())}"
+            ) from None
     config.validate()
     return config
 
@@ -214,13 +299,24 @@ def _write_text(path, text):
         f.write(text)
 
 
-def _design(config, norm, model_name, sqrt_ub, progress):
+def _build_model(config, model_name, say):
+    say(f"[study] building the {model_name.upper()} wing model")
+    t0 = time.time()
     if model_name == "lti":
         model = wing_lti_model(config.wing, weights=config.weights)
     else:
         model = wing_lpv_model(
             config.wing, max_angle=config.max_angle, weights=config.weights
         )
+    say(
+        f"[study] {model_name.upper()} model built in {time.time() - t0:.1f} "
+        f"s: nx={model.nx}, nu={model.nu}, {model.vertices().shape[0]} "
+        "vertices"
+    )
+    return model
+
+
+def _design(config, model, norm, sqrt_ub, progress):
     rw = config.reweighting
     return design_sparse_actuators(
         model,
@@ -453,6 +549,7 @@ def run_study(
             config, None, work, "open_loop", meshcat
         )
         rows = []
+        models = {}  # built once, used for every norm and limit
         for norm in config.norms:
             for sqrt_ub in config.sqrt_gamma_ub:
                 trajs = {"open loop": ol_traj}
@@ -461,10 +558,14 @@ def run_study(
                     name = _run_name(norm, model_name, sqrt_ub)
                     say(f"[study] {name}: designing")
                     t0 = time.time()
+                    if model_name not in models:
+                        models[model_name] = _build_model(
+                            config, model_name, say
+                        )
                     design = _design(
                         config,
+                        models[model_name],
                         norm,
-                        model_name,
                         sqrt_ub,
                         lambda line, _n=name: say(f"[study] {_n}: {line}"),
                     )

@@ -29,7 +29,7 @@ def test_overrides_and_bad_overrides():
     assert config.wing.k2 == 0.5
     with pytest.raises(ValueError, match="key=value"):
         load_study_config(overrides=["duration"])
-    with pytest.raises(ValueError, match="does not fit"):
+    with pytest.raises(ValueError, match="no_such_field"):
         load_study_config(overrides=["no_such_field=3"])
     with pytest.raises(ValueError, match="norms"):
         load_study_config(overrides=["norms=[hinf, h3]"])

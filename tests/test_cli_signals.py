@@ -1,0 +1,179 @@
+"""Interrupted runs: SIGINT/SIGTERM remove the unfinished output (issue 7,
+item 2), and a long solve is never silent (item 7).
+
+Real subprocess runs of the command line (supervisor + worker). Before the
+supervisor, SIGTERM left a hidden half-written ``.study-XXXX/`` and SIGINT
+printed a traceback; a solve inside Drake's C++ held the interpreter lock,
+so neither a signal handler nor a heartbeat thread could run until it
+returned.
+"""
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import pytest
+from test_cli_output import _ROOT, TINY, run_cli
+
+from drake_sparse import interrupt
+
+# The wait for a state of the child (a temporary folder, a line) [s].
+_WAIT = 90
+
+
+class Child:
+    """A CLI subprocess whose stdout and stderr lines are collected."""
+
+    def __init__(self, args, cwd, env=None):
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "drake_sparse.cli", *args],
+            cwd=cwd,
+            env=dict(os.environ, PYTHONPATH=_ROOT, **(env or {})),
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        self.out, self.err = [], []
+        self._readers = [
+            threading.Thread(target=self._read, args=(s, lines), daemon=True)
+            for s, lines in ((self.proc.stdout, self.out),
+                             (self.proc.stderr, self.err))
+        ]
+        for t in self._readers:
+            t.start()
+
+    @staticmethod
+    def _read(stream, lines):
+        for line in stream:
+            lines.append(line.rstrip("\n"))
+
+    def wait_for(self, condition, what):
+        deadline = time.monotonic() + _WAIT
+        while not condition():
+            if self.proc.poll() is not None:
+                pytest.fail(f"ended ({self.proc.returncode}) before {what}: "
+                            f"{self.out} {self.err}")
+            if time.monotonic() > deadline:
+                self.proc.kill()
+                pytest.fail(f"no {what} within {_WAIT} s")
+            time.sleep(0.05)
+
+    def finish(self):
+        try:
+            code = self.proc.wait(timeout=_WAIT)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            pytest.fail("did not end after the signal")
+        for t in self._readers:
+            t.join()
+        return code
+
+
+def tree_bytes(folder):
+    return {
+        p.name: p.read_bytes() for p in sorted(folder.iterdir()) if p.is_file()
+    }
+
+
+@pytest.fixture(scope="module")
+def earlier_output(tmp_path_factory):
+    """One finished tiny study (copied by each test)."""
+    base = tmp_path_factory.mktemp("earlier")
+    proc = run_cli(["study", "-o", "out", *TINY], cwd=base)
+    assert proc.returncode == 0, proc.stderr
+    return base / "out"
+
+
+@pytest.mark.parametrize(
+    "sig, code", [(signal.SIGTERM, 143), (signal.SIGINT, 130)]
+)
+def test_interrupted_study_leaves_earlier_output(
+    tmp_path, earlier_output, sig, code
+):
+    shutil.copytree(earlier_output, tmp_path / "out")
+    before = tree_bytes(tmp_path / "out")
+    # A long simulation, so the run is surely still going at the signal.
+    args = ["study", "-o", "out", "--overwrite", *TINY,
+            "--set", "duration=5000"]
+    child = Child(args, cwd=tmp_path)
+    child.wait_for(
+        lambda: any(n.startswith(".out.tmp-") for n in os.listdir(tmp_path)),
+        "temporary folder",
+    )
+    child.proc.send_signal(sig)
+    assert child.finish() == code
+    assert child.err == [
+        f"drake-sparse study: interrupted by {sig.name}; the unfinished "
+        "output was removed, earlier outputs are untouched"
+    ]
+    assert sorted(os.listdir(tmp_path)) == ["out"]  # nothing hidden left
+    assert tree_bytes(tmp_path / "out") == before
+
+
+def test_design_interrupted_in_a_solve_writes_nothing(tmp_path):
+    # The default LPV design: SIGINT right after the model build lands in
+    # the first SDP solve (C++), so the worker is killed after GRACE.
+    child = Child(["design", "-o", "d.json"], cwd=tmp_path)
+    child.wait_for(
+        lambda: any("model built" in line for line in child.out),
+        "model built line",
+    )
+    child.proc.send_signal(signal.SIGINT)
+    assert child.finish() == 130
+    lines = [e for e in child.err if " still " not in e]
+    assert lines == [
+        "drake-sparse design: interrupted by SIGINT; the unfinished output "
+        "was removed, earlier outputs are untouched"
+    ]
+    assert os.listdir(tmp_path) == []
+
+
+def test_heartbeat_during_a_long_solve(tmp_path):
+    child = Child(
+        ["design", "-o", "d.json"], cwd=tmp_path,
+        env={"DRAKE_SPARSE_HEARTBEAT": "0.5"},
+    )
+    child.wait_for(
+        lambda: any("still solving" in line for line in child.err),
+        "heartbeat line",
+    )
+    child.proc.send_signal(signal.SIGTERM)
+    assert child.finish() == 143
+    beats = [e for e in child.err if " still " in e]
+    assert beats[0].startswith(
+        "[design] still solving the first reweighting SDP ("
+    )
+    assert beats[0].endswith(" s)")
+    assert child.err[-1].startswith("drake-sparse design: interrupted by "
+                                    "SIGTERM")
+    # The build step is announced before and after, with its time.
+    assert child.out[0] == "[design] building the LPV wing model (5 bars) ..."
+    assert child.out[1].startswith("[design] model built in ")
+    assert os.listdir(tmp_path) == []
+
+
+def test_deferred_signals_hold_the_interrupt(monkeypatch):
+    old = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    monkeypatch.setattr(
+        interrupt, "_state", dict(first=None, pending=None, defer=0)
+    )
+    try:
+        interrupt.install_worker_handlers()
+        reached = False
+        with pytest.raises(interrupt.Interrupted) as info:
+            with interrupt.deferred_signals():
+                os.kill(os.getpid(), signal.SIGTERM)
+                time.sleep(0.01)  # the handler runs here, and defers
+                reached = True
+        assert reached
+        assert info.value.exit_code == 143
+        # A second signal while unwinding is ignored.
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(0.01)
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
