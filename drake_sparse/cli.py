@@ -142,7 +142,7 @@ def _design(args):
         args.output, "--output", may_replace=_is_design_file
     )
     max_angle = 0.5 if args.max_angle is None else args.max_angle
-    if args.model == "lpv":
+    if args.model_file is None and args.model == "lpv":
         warning = box_warning(max_angle, "--max-angle")
         if warning:
             _warn("design", warning)
@@ -155,26 +155,33 @@ def _design(args):
         wing_lti_model,
     )
 
-    params = WingParams(num_bars=args.num_bars)
-    params.validate()
-    weights = OutputWeights()
+    t0 = time.time()
+    say = _Progress("[design]")
+    if args.model_file is not None:
+        say.step(f"reading the model file {args.model_file}")
+        model = _model_from_file(args)
+        label = f"model file {args.model_file} ({model.name or 'unnamed'})"
+    else:
+        params = WingParams(num_bars=args.num_bars)
+        params.validate()
+        say.step(
+            f"building the {args.model.upper()} wing model "
+            f"({args.num_bars} bars)"
+        )
+        weights = OutputWeights()
+        if args.model == "lti":
+            model = wing_lti_model(params, weights=weights)
+        else:
+            model = wing_lpv_model(
+                params, max_angle=max_angle, weights=weights
+            )
+        label = f"{args.model.upper()} wing model"
     gamma_ub = args.gamma_ub
     if args.sqrt_gamma_ub is not None:
         gamma_ub = args.sqrt_gamma_ub**2
-    t0 = time.time()
-    say = _Progress("[design]")
-    say.step(
-        f"building the {args.model.upper()} wing model "
-        f"({args.num_bars} bars)"
-    )
-    if args.model == "lti":
-        model = wing_lti_model(params, weights=weights)
-    else:
-        model = wing_lpv_model(
-            params, max_angle=max_angle, weights=weights
-        )
     say(
-        f"model built in {time.time() - t0:.1f} s: {args.norm}, "
+        f"model built in {time.time() - t0:.1f} s: {args.norm} on the "
+        f"{label}, "
         f"nx={model.nx}, nu={model.nu}, {model.vertices().shape[0]} "
         f"vertices, gamma0={args.gamma0:g}, gamma_ub={gamma_ub:g}, "
         f"W {'scheduled' if args.scheduling == 'scheduled' else 'constant'}"
@@ -189,6 +196,7 @@ def _design(args):
         max_iterations=args.max_iterations,
         prune_threshold=args.prune_threshold,
         solver=args.solver,
+        formulation=args.formulation,
         progress=say,
     )
     design.save(output)
@@ -216,6 +224,36 @@ def _print_baselines(report):
             )
 
 
+_WING_FLAGS = {"model": "--model", "max_angle": "--max-angle",
+               "num_bars": "--num-bars"}
+
+
+def _model_from_file(args):
+    """The plant of ``--model-file``; the wing's own flags do not apply."""
+    from drake_sparse.model_file import load_lpv_model
+
+    defaults = make_parser().parse_args(["design"])
+    changed = [flag for key, flag in _WING_FLAGS.items()
+               if getattr(args, key) != getattr(defaults, key)]
+    if changed:
+        raise ValueError(
+            f"{changed[0]} describes the wing model and cannot be combined "
+            "with --model-file (the file is the model)"
+        )
+    try:
+        model = load_lpv_model(args.model_file)
+    except FileNotFoundError as e:
+        raise ValueError(f"--model-file: {e}") from None
+    varying = [n for n in ("Bu", "Du") if model.depends_on_parameter(n)]
+    if varying and args.scheduling == "scheduled":
+        raise ValueError(
+            f"{varying[0]} of {args.model_file} depends on rho, so a scheduled "
+            "gain would make Bu(rho) W(rho) quadratic in rho: pass "
+            "--scheduling robust (one constant gain over the box)"
+        )
+    return model
+
+
 def _study(args):
     from drake_sparse.output import check_output_dir
 
@@ -239,9 +277,13 @@ def _study(args):
 
 
 def _default_scenario():
-    here = os.path.dirname(os.path.abspath(__file__))
-    path = os.path.join(os.path.dirname(here), "models", "study.yaml")
-    return path if os.path.exists(path) else None
+    # Installed (drake_sparse/models) or in a checkout (models/).
+    from drake_sparse.resources import model_path
+
+    try:
+        return str(model_path("study.yaml"))
+    except FileNotFoundError:
+        return None
 
 
 def make_parser():
@@ -257,6 +299,14 @@ def make_parser():
 
     d = sub.add_parser("design", help="one certified sparse wing design")
     d.add_argument("--model", choices=["lti", "lpv"], default="lpv")
+    d.add_argument(
+        "--model-file",
+        default=None,
+        metavar="FILE",
+        help="design for your own plant: an LPV model file (.json or .npz; "
+        "see the README's 'LPV model file') instead of the wing; "
+        "--model, --max-angle and --num-bars do not apply",
+    )
     d.add_argument("--norm", choices=["hinf", "h2"], default="hinf")
     d.add_argument("--gamma0", type=float, default=0.15, help="bound on w -> z")
     ub = d.add_mutually_exclusive_group()
@@ -284,6 +334,13 @@ def make_parser():
         choices=["scheduled", "robust"],
         default="scheduled",
         help="W(rho) affine in rho, or one constant W",
+    )
+    d.add_argument(
+        "--formulation",
+        choices=["vertices", "multiplier", "auto"],
+        default="vertices",
+        help="LMIs at the 2**p vertices (exact), with multipliers (size "
+        "linear in p, sufficient only), or auto (vertices up to p = 6)",
     )
     d.add_argument("--num-bars", type=int, default=5)
     d.add_argument("--max-iterations", type=int, default=10)
