@@ -17,13 +17,41 @@ design's model is a model of this plant: the plant linearised at ``x = 0``
 model ``dx/dt = A(rho(x)) x + Bu(rho(x)) u + Bw(rho(x)) w`` that is exact:
 at ``x = 0`` the derivative of ``A(rho(x))`` multiplies ``x = 0``, so the
 Jacobian is ``A(rho(0))``.
+
+Examples
+--------
+A mass on a damped spring, ``x = [q; v]``, with one actuator and one
+disturbance force, as a Diagram with ports ``u``, ``w`` and ``state``:
+
+>>> import numpy as np
+>>> from pydrake.systems.framework import DiagramBuilder
+>>> from pydrake.systems.primitives import LinearSystem, Multiplexer
+>>> builder = DiagramBuilder()
+>>> mux = builder.AddSystem(Multiplexer([1, 1]))
+>>> A = np.array([[0.0, 1.0], [-1.0, -0.1]])
+>>> B = np.array([[0.0, 0.0], [1.0, 1.0]])
+>>> mass = builder.AddSystem(LinearSystem(A, B, np.eye(2), np.zeros((2, 2))))
+>>> builder.Connect(mux.get_output_port(), mass.get_input_port())
+>>> _ = builder.ExportInput(mux.get_input_port(0), "u")
+>>> _ = builder.ExportInput(mux.get_input_port(1), "w")
+>>> _ = builder.ExportOutput(mass.get_output_port(), "state")
+>>> plant = builder.Build()
+>>> ports = dict(actuation_input="u", disturbance_input="w",
+...              state_output="state")
+>>> A_, Bu, Bw = plant_linearization(plant, **ports)
+>>> Bu.ravel().tolist(), Bw.ravel().tolist()
+([0.0, 1.0], [0.0, 1.0])
+>>> loop = build_closed_loop(plant, **ports, scheduling=lambda x: x[:0])
+>>> loop.diagram.get_name(), loop.num_states
+('open_loop', 2)
 """
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, TypeAlias
 
 import numpy as np
+from numpy.typing import ArrayLike
 from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
 from pydrake.geometry import Meshcat
 from pydrake.systems.framework import (
@@ -75,12 +103,16 @@ __all__ = [
 MODEL_RTOL = 1e-6
 MODEL_ATOL = 1e-9
 
-PortName = str | int | InputPort | OutputPort
-Scheduling = Callable[[np.ndarray], Any]
+#: A port of the plant: its name, its index, or the port itself.
+PortName: TypeAlias = str | int | InputPort | OutputPort
+#: The scheduling map ``x -> rho`` (numpy in, numpy out; any Drake scalar).
+Scheduling: TypeAlias = Callable[[np.ndarray], Any]
+#: A box ``(rho_lower, rho_upper)``.
+Box: TypeAlias = tuple[ArrayLike, ArrayLike]
 
 
 @TemplateSystem.define("SchedulingMonitor_")
-def SchedulingMonitor_(T):
+def SchedulingMonitor_(T: Any) -> type:
     """Instantiates the monitor for scalar type ``T``."""
 
     class Impl(LeafSystem_[T]):
@@ -488,7 +520,7 @@ def build_closed_loop(
     scheduling: Scheduling,
     design: Any = None,
     disturbance: DisturbanceConfig | None = None,
-    rho_box: tuple[Sequence[float], Sequence[float]] | None = None,
+    rho_box: Box | None = None,
     log_period: float = 0.02,
     num_positions: int | None = None,
     meshcat: Meshcat | None = None,
@@ -619,11 +651,12 @@ def build_closed_loop(
     builder.Connect(source.GetOutputPort("w"), w_in)
 
     p = np.asarray(scheduling(np.zeros(nx)), dtype=float).size
-    if rho_box is None:
-        rho_box = (np.full(p, -np.inf), np.full(p, np.inf))
-        if design is not None and design.model.num_params == p:
-            rho_box = (design.model.rho_lower, design.model.rho_upper)
-    lo, hi = (np.asarray(b, dtype=float).reshape(-1) for b in rho_box)
+    box: Box = (np.full(p, -np.inf), np.full(p, np.inf))
+    if rho_box is not None:
+        box = rho_box
+    elif design is not None and design.model.num_params == p:
+        box = (design.model.rho_lower, design.model.rho_upper)
+    lo, hi = (np.asarray(b, dtype=float).reshape(-1) for b in box)
     monitor = builder.AddSystem(
         SchedulingMonitor(
             scheduling=scheduling, num_states=nx, rho_lower=lo, rho_upper=hi

@@ -20,8 +20,10 @@ Examples
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 from pydrake.geometry import (
     Cylinder,
     Meshcat,
@@ -33,6 +35,9 @@ from pydrake.geometry import (
 )
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import Context, DiagramBuilder, OutputPort
+
+if TYPE_CHECKING:
+    from drake_sparse.closed_loop import ClosedLoop
 
 __all__ = [
     "ACTIVE_RGBA",
@@ -73,8 +78,8 @@ class ActuatorMarker:
     """
 
     frame_path: str
-    position: Sequence[float]
-    direction: Sequence[float] = (0.0, 0.0, 1.0)
+    position: ArrayLike
+    direction: ArrayLike = (0.0, 0.0, 1.0)
     clearance: float = 0.0
     geometry_path: str | None = field(default=None)
 
@@ -105,13 +110,13 @@ def add_visualizer(
 
 
 def body_markers(
-    closed_loop,
+    closed_loop: "ClosedLoop",
     context: Context,
-    plant,
-    bodies: Sequence,
+    plant: Any,
+    bodies: Sequence[Any],
     *,
     geometry_name: str = "actuator_marker",
-    direction: Sequence[float] = (0.0, 0.0, 1.0),
+    direction: ArrayLike = (0.0, 0.0, 1.0),
     clearance: float = 0.0,
 ) -> list[ActuatorMarker]:
     """Markers for point forces at the centres of mass of ``bodies``.
@@ -199,10 +204,10 @@ def add_actuator_markers(
     list of str
         Per actuator, the Meshcat path that was coloured.
     """
-    active = set(int(i) for i in active)
+    on = {int(i) for i in active}
     paths = []
     for j, marker in enumerate(markers):
-        rgba = ACTIVE_RGBA if j in active else PRUNED_RGBA
+        rgba = ACTIVE_RGBA if j in on else PRUNED_RGBA
         position = np.asarray(marker.position, dtype=float)
         path = marker.marker_path
         if marker.geometry_path is None:
@@ -212,7 +217,7 @@ def add_actuator_markers(
             meshcat.SetProperty(
                 path, "color", [rgba.r(), rgba.g(), rgba.b(), rgba.a()]
             )
-        if j in active:
+        if j in on:
             # Meshcat cylinders lie along their own z axis: turn it onto
             # the force direction.
             rod = f"{marker.frame_path}/actuator_force_{j}"

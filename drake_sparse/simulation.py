@@ -3,6 +3,34 @@
 A run is repeatable: :func:`simulate` seeds the Diagram's random context
 (``SetRandomContext`` with a ``RandomGenerator(seed)``), so the same seed
 gives the same trajectory.
+
+Examples
+--------
+A mass on a damped spring, ``x = [q; v]``, with one actuator and one
+disturbance force, as a Diagram with ports ``u``, ``w`` and ``state``:
+
+>>> import numpy as np
+>>> from pydrake.systems.framework import DiagramBuilder
+>>> from pydrake.systems.primitives import LinearSystem, Multiplexer
+>>> builder = DiagramBuilder()
+>>> mux = builder.AddSystem(Multiplexer([1, 1]))
+>>> A = np.array([[0.0, 1.0], [-1.0, -0.1]])
+>>> B = np.array([[0.0, 0.0], [1.0, 1.0]])
+>>> mass = builder.AddSystem(LinearSystem(A, B, np.eye(2), np.zeros((2, 2))))
+>>> builder.Connect(mux.get_output_port(), mass.get_input_port())
+>>> _ = builder.ExportInput(mux.get_input_port(0), "u")
+>>> _ = builder.ExportInput(mux.get_input_port(1), "w")
+>>> _ = builder.ExportOutput(mass.get_output_port(), "state")
+>>> plant = builder.Build()
+>>> ports = dict(actuation_input="u", disturbance_input="w",
+...              state_output="state")
+>>> from drake_sparse import build_closed_loop
+>>> loop = build_closed_loop(plant, **ports, scheduling=lambda x: x[:0])
+>>> traj = simulate(loop, duration=1.0, seed=0)
+>>> float(traj.t[-1]), traj.q.shape, traj.x.shape
+(1.0, (51, 1), (51, 2))
+>>> float(traj.q[0, 0])  # DisturbanceConfig().initial_angles
+0.1
 """
 
 import math
@@ -210,7 +238,7 @@ def simulate(
     if record:
         visualizer.StopRecording()
         visualizer.PublishRecording()
-        if html_path is not None:
+        if html_path is not None and meshcat is not None:
             with open(html_path, "w", encoding="utf-8") as f:
                 f.write(meshcat.StaticHtml())
 

@@ -144,3 +144,127 @@ def test_all_lists_exactly_the_lazy_exports():
         "__version__"
     }
     assert len(drake_sparse.__all__) == len(set(drake_sparse.__all__))
+
+
+# Modules whose every public function and class is annotated, checked by
+# mypy (with the configuration in pyproject.toml).
+TYPED = [
+    "__init__.py", "spec.py", "disturbance.py", "closed_loop.py",
+    "simulation.py", "replay.py", "run_metrics.py", "resources.py",
+    "wing/closed_loop.py",
+]  # fmt: skip
+
+USER_SCRIPT = '''
+import numpy as np
+from drake_sparse import (
+    DesignSpec, DisturbanceConfig, Trajectory, build_closed_loop, metrics,
+    simulate, validate_actuators,
+)
+from drake_sparse.wing import MakeWingPlant, build_wing_closed_loop
+
+spec = DesignSpec(norm="h2", gamma0=0.5)
+spec.validate(nu=5)
+kwargs: dict = spec.reweighting_kwargs()
+active: list[int] = validate_actuators([2, 0], 5)
+loop = build_closed_loop(
+    MakeWingPlant(), actuation_input="u", disturbance_input="w",
+    state_output="state", scheduling=lambda x: x[:0],
+    disturbance=DisturbanceConfig(noise_amplitude=0.0),
+)
+traj: Trajectory = simulate(loop, duration=1.0, seed=0)
+rms: float = metrics(traj)["rms_q"]
+x: np.ndarray = traj.x
+n: int = build_wing_closed_loop().num_states
+'''
+
+# Each line is a type error mypy must report (the line number is checked).
+USER_ERRORS = '''
+from drake_sparse import DesignSpec, DisturbanceConfig, simulate
+from drake_sparse.wing import build_wing_closed_loop
+
+simulate(build_wing_closed_loop(), duration="long")
+DesignSpec(gamma0="0.15")
+spec: int = DesignSpec()
+DisturbanceConfig(seed=1.5)
+build_wing_closed_loop(log_period=None)
+'''
+
+
+def _pydrake_overlay(folder):
+    """Stubs that make pydrake untyped (see pyproject.toml's mypy notes)."""
+    import pydrake
+
+    root = Path(pydrake.__file__).parent
+    stub = "from typing import Any\n\ndef __getattr__(name: str) -> Any: ...\n"
+    paths = [p.with_suffix("") for p in root.rglob("*.pyi")]
+    paths += [d / "__init__" for d in root.rglob("*") if d.is_dir()]
+    for p in paths + [root / "__init__"]:
+        if "__pycache__" in p.parts:
+            continue
+        target = folder / p.relative_to(root.parent)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        target.with_suffix(".pyi").write_text(stub)
+
+
+def _mypy(tmp_path, *files):
+    overlay = tmp_path / "overlay"
+    if not overlay.exists():
+        _pydrake_overlay(overlay)
+    env = _env()
+    env["MYPYPATH"] = str(overlay)
+    return subprocess.run(
+        [sys.executable, "-m", "mypy",
+         "--config-file", str(ROOT / "pyproject.toml"),
+         "--cache-dir", str(tmp_path / "cache"), *map(str, files)],
+        capture_output=True, text=True, env=env, cwd=ROOT, timeout=600,
+    )  # fmt: skip
+
+
+def test_mypy_passes_on_the_typed_modules_and_a_user_script(tmp_path):
+    script = tmp_path / "user.py"
+    script.write_text(USER_SCRIPT)
+    out = _mypy(tmp_path, *(PACKAGE / m for m in TYPED), script)
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert "Success" in out.stdout
+    # The user script also runs.
+    subprocess.run(
+        [sys.executable, str(script)], env=_env(), check=True, timeout=300
+    )
+    # And mypy does see the API's types: each wrong call is reported.
+    bad = tmp_path / "bad.py"
+    bad.write_text(USER_ERRORS)
+    out = _mypy(tmp_path, bad)
+    lines = sorted(
+        {int(m) for m in re.findall(r"bad\.py:(\d+): error", out.stdout)}
+    )
+    assert lines == [5, 6, 7, 8, 9], out.stdout
+
+
+def test_public_functions_of_the_typed_modules_are_annotated():
+    missing = []
+    for name in TYPED:
+        tree = ast.parse((PACKAGE / name).read_text())
+        for node in tree.body:
+            nodes = [node]
+            if isinstance(node, ast.ClassDef) and not node.name.startswith(
+                "_"
+            ):
+                nodes += [
+                    n for n in node.body if isinstance(n, ast.FunctionDef)
+                ]
+            for fn in nodes:
+                if not isinstance(fn, ast.FunctionDef):
+                    continue
+                if fn.name.startswith("_") and fn.name not in (
+                    "__getattr__", "__dir__",
+                ):  # fmt: skip
+                    continue
+                args = [
+                    a for a in fn.args.args + fn.args.kwonlyargs
+                    if a.arg not in ("self", "cls")
+                ]  # fmt: skip
+                if fn.returns is None or any(
+                    a.annotation is None for a in args
+                ):
+                    missing.append(f"{name}:{fn.lineno} {fn.name}")
+    assert missing == []

@@ -25,6 +25,7 @@ from pydrake.systems.primitives import LinearSystem
 from drake_sparse.closed_loop import (
     MODEL_ATOL,
     MODEL_RTOL,
+    Box,
     ClosedLoop,
     Scheduling,
     build_closed_loop,
@@ -98,7 +99,7 @@ def build_wing_closed_loop(
     disturbance: DisturbanceConfig | None = None,
     meshcat: Meshcat | None = None,
     log_period: float = 0.02,
-    rho_box: tuple[Sequence[float], Sequence[float]] | None = None,
+    rho_box: Box | None = None,
     visualizer_period: float = 1.0 / 32.0,
     model_rtol: float = MODEL_RTOL,
     model_atol: float = MODEL_ATOL,
@@ -127,13 +128,13 @@ def build_wing_closed_loop(
     """
     params = WingParams() if wing_params is None else wing_params
     scheduling = wing_scheduling if scheduling is None else scheduling
-    if rho_box is None:
-        p = np.asarray(scheduling(np.zeros(2 * params.num_bars))).size
-        if design is not None and design.model.num_params == p:
+    p = np.asarray(scheduling(np.zeros(2 * params.num_bars))).size
+    if rho_box is None and design is not None:
+        if design.model.num_params == p:
             rho_box = (design.model.rho_lower, design.model.rho_upper)
-        else:
-            # Open loop or an LTI/robust design: the quasi-LPV model's box.
-            rho_box = _wing_box(params)
+    if rho_box is None:
+        # Open loop or an LTI/robust design: the quasi-LPV model's box.
+        rho_box = _wing_box(params)
     return build_closed_loop(
         MakeWingPlant(params),
         **WING_PORTS,
