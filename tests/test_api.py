@@ -268,3 +268,19 @@ def test_public_functions_of_the_typed_modules_are_annotated():
                 ):
                     missing.append(f"{name}:{fn.lineno} {fn.name}")
     assert missing == []
+
+
+def test_no_test_skips_on_an_import_error_of_the_project():
+    # An import error of the package must fail the suite, not skip tests.
+    offenders = []
+    for path in sorted((ROOT / "tests").glob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if (
+                isinstance(node, ast.Call)
+                and getattr(node.func, "attr", None) == "importorskip"
+                and node.args
+                and isinstance(node.args[0], ast.Constant)
+                and str(node.args[0].value).startswith("drake_sparse")
+            ):
+                offenders.append(f"{path.name}:{node.lineno}")
+    assert offenders == []
