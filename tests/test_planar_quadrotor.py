@@ -9,6 +9,7 @@ set is a labelled regression value.
 """
 
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -135,3 +136,12 @@ def test_example_lpv_design_is_certified_over_the_box(tmp_path):
     assert design.model.num_params == 4
     assert design.certificate.margins["performance_norm"] <= 0.2
     assert summary["rho_outside_fraction"] == 0.0
+
+
+def test_a_failed_run_leaves_nothing(tmp_path):
+    # gamma0 below the smallest feasible bound (about 0.09 for the LTI
+    # model, measured by synthesis.minimum_gamma0) fails in the design.
+    with pytest.raises(ValueError, match="cannot be met"):
+        main(["--model", "lti", "--gamma0", "0.01", "-o",
+              str(tmp_path / "out")])
+    assert os.listdir(tmp_path) == []

@@ -22,7 +22,9 @@ lateral thruster at the centre). Steps:
 import argparse
 import json
 import os
+import shutil
 import sys
+import tempfile
 import time
 from dataclasses import dataclass
 
@@ -117,7 +119,25 @@ def main(argv=None):
     if os.path.exists(args.output_dir) and os.listdir(args.output_dir):
         parser.error(f"--output-dir {args.output_dir} exists and is not "
                      "empty (choose a new folder)")
-    os.makedirs(args.output_dir, exist_ok=True)
+    # Everything is written into a private folder beside the output and
+    # moved into place at the end: a failed run leaves nothing half-written.
+    out = os.path.abspath(args.output_dir)
+    os.makedirs(os.path.dirname(out), exist_ok=True)
+    work = tempfile.mkdtemp(prefix=".quadrotor-", dir=os.path.dirname(out))
+    try:
+        summary = _run(args, work)
+        os.chmod(work, 0o755)
+        if os.path.isdir(out):
+            os.rmdir(out)  # empty (checked above)
+        os.rename(work, out)
+    except BaseException:
+        shutil.rmtree(work, ignore_errors=True)
+        raise
+    print(f"[done] wrote {out}")
+    return summary
+
+
+def _run(args, output_dir):
 
     model = _models(args)
     print(f"[design] hinf on {model.name}: nx={model.nx}, nu={model.nu}, "
@@ -128,12 +148,12 @@ def main(argv=None):
         max_iterations=args.max_iterations,
         progress=lambda line: print(f"[design] {line}", flush=True),
     )
-    design_path = os.path.join(args.output_dir, f"design_{args.model}.json")
+    design_path = os.path.join(output_dir, f"design_{args.model}.json")
     design.save(design_path)
     print(design.summary())
     active = list(design.actuators)
     print(f"[design] active: {[LABELS[i] for i in active]}; wrote "
-          f"{design_path}")
+          f"{os.path.basename(design_path)}")
 
     vertical = [i for i in active if i < len(THRUSTER_X)]
     plant_diagram, plant = make_plant(trim_on=vertical)
@@ -150,7 +170,7 @@ def main(argv=None):
     )
     x0 = np.array([0.5, -0.2, 0.2, 0.0, 0.0, 0.0])
     t0 = time.time()
-    html = os.path.join(args.output_dir, "replay.html")
+    html = os.path.join(output_dir, "replay.html")
     traj = simulate(loop, duration=args.duration, initial_state=x0,
                     seed=args.seed, record=True, html_path=html)
     m = metrics(traj, design=design)
@@ -158,7 +178,7 @@ def main(argv=None):
         loop, loop.diagram.CreateDefaultContext()) if meshcat.HasPath(
         mk.marker_path)]
     print(f"[simulate] {args.duration:g} s in {time.time() - t0:.1f} s; "
-          f"wrote {html}")
+          f"recorded {os.path.basename(html)}")
     summary = {
         "model": model.name,
         "active": active,
@@ -178,10 +198,10 @@ def main(argv=None):
         "rho_outside_fraction": m["rho_outside_fraction"],
         "replay_markers": len(set(drawn)),
     }
-    with open(os.path.join(args.output_dir, "summary.json"), "w",
+    with open(os.path.join(output_dir, "summary.json"), "w",
               encoding="utf-8") as f:
         json.dump(summary, f, indent=1)
-    _figure(traj, active, os.path.join(args.output_dir, "response.png"),
+    _figure(traj, active, os.path.join(output_dir, "response.png"),
             title=f"{model.name}: actuators {summary['active_labels']}")
     for k, v in summary.items():
         print(f"[summary] {k}: {v}")
