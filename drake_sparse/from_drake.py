@@ -22,10 +22,18 @@ refuse the fit, giving the residual, when the dependence is not affine
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 from pydrake.autodiffutils import AutoDiffXd
-from pydrake.systems.framework import InputPort, OutputPort, PortDataType
+from pydrake.systems.framework import (
+    Context,
+    InputPort,
+    OutputPort,
+    PortDataType,
+    System,
+)
 
 from drake_sparse.lpv import AffineLpvModel
 
@@ -39,6 +47,9 @@ __all__ = [
 ]
 
 _MATRICES = ("A", "Bu", "Bw", "Cz", "Du", "Dw")
+
+#: A port, its name or index, or a list of them.
+Ports = InputPort | OutputPort | str | int | Sequence[Any]
 
 
 @dataclass(frozen=True)
@@ -115,12 +126,12 @@ def _gradient(values, nvars):
 
 
 def linearize_ports(
-    system,
-    context,
+    system: System,
+    context: Context,
     *,
-    actuation,
-    disturbance,
-    performance=None,
+    actuation: Ports,
+    disturbance: Ports | None,
+    performance: Ports | None = None,
     equilibrium_tolerance: float | None = 1e-6,
 ) -> Linearization:
     """First-order Taylor expansion of a System in two input groups.
@@ -191,7 +202,8 @@ def linearize_ports(
     u0 = np.concatenate([value(p) for p in u_ports])
     w0 = (np.concatenate([value(p) for p in w_ports]) if w_ports
           else np.zeros(0))
-    x0 = context.get_continuous_state_vector().CopyToVector()
+    x0 = np.array(context.get_continuous_state_vector().CopyToVector(),
+                  dtype=float)
     nu, nw = u0.size, w0.size
     nvars = nx + nu + nw
     eye = np.eye(nvars)
@@ -245,8 +257,14 @@ def linearize_ports(
     )
 
 
-def trim_actuation(system, context, *, actuation, actuators=None,
-                   tolerance=1e-9):
+def trim_actuation(
+    system: System,
+    context: Context,
+    *,
+    actuation: Ports,
+    actuators: Sequence[int] | None = None,
+    tolerance: float = 1e-9,
+) -> np.ndarray:
     """The least-norm actuation that makes ``context``'s state an equilibrium.
 
     For a system affine in ``u`` (a plant driven by :class:`PointForces`):
@@ -284,12 +302,12 @@ def trim_actuation(system, context, *, actuation, actuators=None,
 
 
 def lti_from_drake_system(
-    system,
-    context,
+    system: System,
+    context: Context,
     *,
-    actuation,
-    disturbance,
-    performance=None,
+    actuation: Ports,
+    disturbance: Ports | None,
+    performance: Ports | None = None,
     state_weights: Sequence[float] | None = None,
     control_weight: float | None = None,
     equilibrium_tolerance: float | None = 1e-6,
@@ -318,6 +336,7 @@ equilibrium_tolerance
     Examples
     --------
     >>> import numpy as np
+from numpy.typing import ArrayLike
     >>> from pydrake.systems.primitives import LinearSystem
     >>> sys = LinearSystem(A=[[-1.0]], B=[[1.0]], C=[[1.0]], D=[[0.0]])
     >>> m = lti_from_drake_system(sys, sys.CreateDefaultContext(),
@@ -366,8 +385,16 @@ def _model_from(lin, state_weights, control_weight, performance, *, name,
     )
 
 
-def lpv_from_samples(rhos, models, *, rho_lower, rho_upper,
-                     parameter_names=None, tol=1e-8, name=""):
+def lpv_from_samples(
+    rhos: Any,
+    models: Sequence[Any],
+    *,
+    rho_lower: ArrayLike,
+    rho_upper: ArrayLike,
+    parameter_names: Sequence[str] | None = None,
+    tol: float = 1e-8,
+    name: str = "",
+) -> AffineLpvModel:
     """An affine LPV model fitted to LTI models at sampled parameters.
 
     Every entry of every matrix is fitted as ``M0 + sum_j rho_j M_j`` by
@@ -400,6 +427,7 @@ def lpv_from_samples(rhos, models, *, rho_lower, rho_upper,
     Examples
     --------
     >>> import numpy as np
+from numpy.typing import ArrayLike
     >>> from drake_sparse.lpv import LtiMatrices
     >>> def at(r):  # A = -1 - 2 r, affine
     ...     return LtiMatrices(A=np.array([[-1.0 - 2 * r]]), Bu=np.eye(1),
@@ -459,21 +487,21 @@ def lpv_from_samples(rhos, models, *, rho_lower, rho_upper,
 
 
 def lpv_from_drake_system(
-    configure: Callable,
+    configure: Callable[[np.ndarray], tuple[System, Context]],
     *,
-    rho_lower,
-    rho_upper,
-    actuation,
-    disturbance,
-    performance=None,
-    samples=None,
-    state_weights=None,
-    control_weight=None,
+    rho_lower: ArrayLike,
+    rho_upper: ArrayLike,
+    actuation: Ports,
+    disturbance: Ports | None,
+    performance: Ports | None = None,
+    samples: Any = None,
+    state_weights: Sequence[float] | None = None,
+    control_weight: float | None = None,
     equilibrium_tolerance: float | None = 1e-6,
     tol: float = 1e-8,
-    parameter_names=None,
+    parameter_names: Sequence[str] | None = None,
     name: str = "",
-    progress=None,
+    progress: Callable[[str], None] | None = None,
 ) -> AffineLpvModel:
     """An LPV model from linearisations of a System at several rho.
 

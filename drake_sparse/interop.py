@@ -16,6 +16,7 @@ step responses). python-control is an optional dependency
 """
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -80,7 +81,7 @@ def _indices(name, value, size, labels):
 
 
 def lti_from_statespace(
-    sys,
+    sys: Any,
     *,
     actuation: Sequence[int | str],
     disturbance: Sequence[int | str],
@@ -176,7 +177,12 @@ def _output(A, B, C, D, inputs, outputs, library, name):
                       name=name or None)
 
 
-def model_statespace(model, rho=(), *, library="control"):
+def model_statespace(
+    model: AffineLpvModel,
+    rho: Sequence[float] = (),
+    *,
+    library: str = "control",
+) -> Any:
     """The open-loop model frozen at ``rho``: inputs ``[u; w]``, output z.
 
     Parameters
@@ -197,8 +203,13 @@ def model_statespace(model, rho=(), *, library="control"):
     )
 
 
-def closed_loop_statespace(design, rho=(), *, include_control=False,
-                           library="control"):
+def closed_loop_statespace(
+    design: Any,
+    rho: Sequence[float] = (),
+    *,
+    include_control: bool = False,
+    library: str = "control",
+) -> Any:
     """A design's closed loop ``w -> z`` at a frozen ``rho``.
 
     With ``u = K(rho) x`` the loop is ``dx/dt = (A + Bu K) x + Bw w``,

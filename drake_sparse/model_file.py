@@ -33,7 +33,9 @@ import json
 import math
 import os
 import tempfile
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -136,7 +138,7 @@ def _stack(key, value, p):
     return arr, False
 
 
-def lpv_model_from_dict(d):
+def lpv_model_from_dict(d: Mapping[str, Any]) -> AffineLpvModel:
     """An :class:`AffineLpvModel` from a model-file dict, strictly checked.
 
     Parameters
@@ -167,7 +169,7 @@ def lpv_model_from_dict(d):
     drake_sparse.model_file.ModelFileError: key 'Du': shape (1, 1), \
 expected (1, 2) (nz = 1 from 'Cz', nu = 2 from 'Bu')
     """
-    if not isinstance(d, dict):
+    if not isinstance(d, Mapping):
         raise ModelFileError(
             f"a model must be a JSON object, got {type(d).__name__}"
         )
@@ -270,7 +272,7 @@ def _read_npz(path):
     return d
 
 
-def load_lpv_model(path):
+def load_lpv_model(path: str | os.PathLike) -> AffineLpvModel:
     """Reads an LPV model file (``.json``, or ``.npz`` with the same keys).
 
     A design file (:meth:`SparseDesign.save`) is accepted too: its
@@ -323,7 +325,9 @@ def _refuse_constant(name):
     raise ModelFileError(f"{name} is not a finite number (not allowed)")
 
 
-def save_lpv_model(model, path, *, overwrite=False):
+def save_lpv_model(
+    model: AffineLpvModel, path: str | os.PathLike, *, overwrite: bool = False
+) -> Path:
     """Writes ``model`` as a model file, atomically.
 
     Parameters
@@ -362,7 +366,9 @@ def save_lpv_model(model, path, *, overwrite=False):
     try:
         with os.fdopen(fd, "wb") as f:
             if path.suffix.lower() == ".npz":
-                arrays = {k: np.asarray(v) for k, v in d.items()}
+                arrays: dict[str, Any] = {
+                    k: np.asarray(v) for k, v in d.items()
+                }
                 arrays["parameter_names"] = np.array(
                     list(model.parameter_names), dtype=str
                 ).reshape(-1)

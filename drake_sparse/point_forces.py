@@ -11,6 +11,7 @@ linearise the plant with those magnitudes as its inputs
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
@@ -18,9 +19,10 @@ from pydrake.common.value import AbstractValue
 from pydrake.multibody.math import SpatialForce_
 from pydrake.multibody.plant import (
     ExternallyAppliedSpatialForce_,
+    MultibodyPlant,
     MultibodyPlant_,
 )
-from pydrake.systems.framework import LeafSystem_
+from pydrake.systems.framework import DiagramBuilder, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 __all__ = ["PointForce", "PointForces", "PointForces_", "add_point_forces"]
@@ -228,7 +230,13 @@ PointForces = PointForces_[None]
 """The float instantiation of :class:`PointForces_`."""
 
 
-def add_point_forces(builder, plant, groups, *, name="point_forces"):
+def add_point_forces(
+    builder: DiagramBuilder,
+    plant: MultibodyPlant,
+    groups: Mapping[str, Sequence[PointForce]],
+    *,
+    name: str = "point_forces",
+) -> Any:
     """Adds :class:`PointForces` for ``plant`` and wires it to the plant.
 
     Connects the plant's state output to the system's ``state`` input and

@@ -108,7 +108,9 @@ def test_example_end_to_end_fast(tmp_path, capsys):
     design = SparseDesign.load(out / "design_lti.json")
     assert design.certificate.passed
     assert design.certificate.margins["performance_norm"] <= 0.2
-    # Regression value of this configuration: the two outer thrusters.
+    # Regression value of this configuration: the two outer thrusters
+    # (after polish_design; an exhaustive search over the 63 subsets finds
+    # 2 the minimum, with this pair among the minimum sets).
     assert design.actuators == [0, 4] == summary["active"]
     assert summary["pruned_peak_u"] == 0.0
     # One marker per candidate in the replay (green active, grey pruned).
@@ -130,7 +132,8 @@ def test_example_lpv_design_is_certified_over_the_box(tmp_path):
     # Two reweighting solves only (the full run takes 10): the point is
     # the 16-vertex certificate and the loop staying in the pitch box.
     summary = main(["--model", "lpv", "--max-iterations", "2",
-                    "--duration", "1", "-o", str(tmp_path / "out")])
+                    "--no-polish", "--duration", "1",
+                    "-o", str(tmp_path / "out")])
     design = SparseDesign.load(tmp_path / "out" / "design_lpv.json")
     assert design.certificate.passed
     assert design.model.num_params == 4

@@ -8,7 +8,8 @@ lateral thruster at the centre). Steps:
 1. the plant as a Drake Diagram from a URDF string, with the candidates as
    point forces (``drake_sparse.point_forces``); its linearisation at hover
    (``drake_sparse.from_drake``) checked against the exact quasi-LPV model;
-2. a certified sparse H-infinity design (``design_sparse_actuators``) on
+2. a certified sparse H-infinity design (``design_sparse_actuators``, then
+   ``polish_design``) on
    the LPV model over ``|pitch| <= theta_max`` (a constant gain, robust
    over the box: the thrust direction turns with the body, so ``Bu``
    depends on rho and a scheduled ``W`` would not be sound) or on the LTI
@@ -31,13 +32,17 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.geometry import Meshcat
 
-from drake_sparse.closed_loop import build_closed_loop
-from drake_sparse.disturbance import DisturbanceConfig
-from drake_sparse.from_drake import lti_from_drake_system
-from drake_sparse.metrics import metrics
-from drake_sparse.replay import ActuatorMarker, body_markers
-from drake_sparse.reweighting import design_sparse_actuators
-from drake_sparse.simulation import simulate
+from drake_sparse import (
+    ActuatorMarker,
+    DisturbanceConfig,
+    body_markers,
+    build_closed_loop,
+    design_sparse_actuators,
+    lti_from_drake_system,
+    metrics,
+    simulate,
+)
+from drake_sparse.reweighting import polish_design
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from quadrotor_model import (  # noqa: E402
@@ -112,6 +117,10 @@ def main(argv=None):
     parser.add_argument("--control-weight", type=float, default=0.2,
                         help="weight of u in z (per N)")
     parser.add_argument("--max-iterations", type=int, default=10)
+    parser.add_argument("--polish", action=argparse.BooleanOptionalAction,
+                        default=True,
+                        help="try to drop each remaining actuator after the "
+                        "reweighting (polish_design)")
     parser.add_argument("--duration", type=float, default=10.0, help="[s]")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--output-dir", "-o", default="quadrotor_out")
@@ -148,6 +157,12 @@ def _run(args, output_dir):
         max_iterations=args.max_iterations,
         progress=lambda line: print(f"[design] {line}", flush=True),
     )
+    reweighted = list(design.actuators)
+    # The reweighting can stop with gamma_i still shrinking; polishing tries
+    # to drop each remaining actuator (one minimum-gamma0 solve each) and
+    # re-solves and certifies the smaller set.
+    if args.polish:
+        design, _ = polish_design(design, progress=print)
     design_path = os.path.join(output_dir, f"design_{args.model}.json")
     design.save(design_path)
     print(design.summary())
@@ -181,6 +196,7 @@ def _run(args, output_dir):
           f"recorded {os.path.basename(html)}")
     summary = {
         "model": model.name,
+        "reweighted": reweighted,
         "active": active,
         "active_labels": [LABELS[i] for i in active],
         "gammas": design.gammas.tolist(),

@@ -36,9 +36,8 @@ from pydrake.symbolic import Expression, if_then_else
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Adder, ConstantVectorSource
 
+from drake_sparse import AffineLpvModel, PointForce, add_point_forces
 from drake_sparse.from_drake import trim_actuation
-from drake_sparse.lpv import AffineLpvModel
-from drake_sparse.point_forces import PointForce, add_point_forces
 
 URDF = """<?xml version="1.0"?>
 <!-- Inertial data and box: Drake's examples/quadrotor/quadrotor.urdf
