@@ -138,14 +138,14 @@ def _design(args):
     from drake_sparse.output import check_output_file
 
     _check_design_args(args)
-    output = check_output_file(
-        args.output, "--output", may_replace=_is_design_file
-    )
     max_angle = 0.5 if args.max_angle is None else args.max_angle
     if args.model_file is None and args.model == "lpv":
         warning = box_warning(max_angle, "--max-angle")
         if warning:
             _warn("design", warning)
+    output = check_output_file(
+        args.output, "--output", may_replace=_is_design_file
+    )
     _quiet_drake()
     from drake_sparse.reweighting import design_sparse_actuators
     from drake_sparse.wing import (
@@ -394,7 +394,10 @@ def make_parser():
 
 
 def _ours(exc):
-    """True if ``exc`` was raised by drake_sparse code (a documented error)."""
+    """True for a documented error: a drake_sparse exception class, or one
+    raised by drake_sparse code itself (not deep inside a library)."""
+    if type(exc).__module__.split(".")[0] == "drake_sparse":
+        return True
     tb = exc.__traceback__
     if tb is None:
         return False
