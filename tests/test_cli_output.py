@@ -187,3 +187,22 @@ def test_output_file_paths(tmp_path):
     assert check_output_file(tmp_path / "link.json") == os.path.join(
         real, "runs.json"
     )
+
+
+def test_link_and_empty_folder_outputs(tmp_path, capsys):
+    # In-process (no supervisor). A link to a new folder is written through
+    # (the link stays); an empty folder is replaced by the output.
+    from drake_sparse.cli import main
+
+    (tmp_path / "link").symlink_to(tmp_path / "target")
+    (tmp_path / "empty").mkdir()
+    for output in ("link", "empty"):
+        assert main(["study", "-o", str(tmp_path / output), *TINY]) == 0
+    assert (tmp_path / "link").is_symlink()
+    for folder in ("target", "empty"):
+        marker = json.loads((tmp_path / folder / MARKER).read_text())
+        assert set(os.listdir(tmp_path / folder)) == {
+            MARKER, *marker["files"]
+        }
+    assert sorted(os.listdir(tmp_path)) == ["empty", "link", "target"]
+    capsys.readouterr()
