@@ -476,7 +476,6 @@ def main(argv=None):
         "sys.exit(_worker_main(sys.argv[1:]))"
     )
     return supervise(
-        args.command,
         [sys.executable, "-c", code, *sys.argv[1:]],
         message=_interrupt_message(args.command),
     )

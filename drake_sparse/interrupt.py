@@ -130,13 +130,11 @@ def _signal_name(signum):
         return f"signal {signum}"
 
 
-def supervise(command, worker_argv, *, message):
+def supervise(worker_argv, *, message):
     """Runs ``worker_argv`` as a child process and watches it.
 
     Parameters
     ----------
-    command : str
-        The sub-command, for the heartbeat's and messages' prefix.
     worker_argv : list of str
         The child's command line (inherits stdin, stdout, stderr).
     message : callable

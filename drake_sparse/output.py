@@ -35,6 +35,7 @@ __all__ = [
     "OutputPathError",
     "check_output_dir",
     "check_output_file",
+    "discard_work_dir",
     "make_work_dir",
     "publish_dir",
     "read_marker",
