@@ -75,6 +75,8 @@ def _next_step(line):
         ("[final]", "certifying the design"),
         ("[restore]", "certifying the design"),
         ("designing", "solving the first reweighting SDP"),
+        ("model built", "solving the first reweighting SDP"),
+        ("building the", "building the model"),
         ("[exhaustive]", "running the exhaustive search"),
         ("[greedy]", "running the greedy elimination"),
         ("simulating", "simulating"),

@@ -187,3 +187,21 @@ def test_unexpected_errors_keep_their_traceback(capsys):
     assert capsys.readouterr().err == (
         "drake-sparse design: error: clarabel: NumericalError\n"
     )
+
+
+def test_heartbeat_names_the_step_after_each_progress_line():
+    # What the supervisor's heartbeat says while the next step runs.
+    for line, doing in [
+        ("hinf_lti_ub14: designing", "solving the first reweighting SDP"),
+        ("building the LPV wing model", "building the model"),
+        ("LPV model built in 0.2 s: nx=10", "solving the first reweighting"
+                                           " SDP"),
+        ("[reweight  3] active [0, 2]", "solving the next reweighting SDP"),
+        ("[prune] converged; keeping [0]", "solving the final SDP on the "
+                                           "kept actuators"),
+        ("x: [final] actuators [0, 2]", "certifying the design"),
+        ("open loop: simulating", "simulating"),
+        ("[greedy] dropped 3", "running the greedy elimination"),
+        ("something else", "working"),
+    ]:
+        assert cli._next_step(line) == doing, line
