@@ -7,10 +7,12 @@ LMI per condition over the whole box, size linear in ``p``, for a
 controller with a rank-``r_j`` term per parameter and with the Young /
 D-scaling bound: sufficient only, so its optimum is never below the vertex
 form's. ``"auto"`` picks the vertex form up to
-``AUTO_MAX_VERTEX_PARAMS`` parameters and the multiplier form beyond: on
-the wing (README "Formulations") the vertex form's solve time grows about
-4x per parameter past p = 4 while the multiplier form's stays seconds, and
-below p = 6 the vertex form is affordable and exact.
+``AUTO_MAX_VERTEX_PARAMS`` = 6 parameters and the multiplier form beyond.
+Why 6: on the wing (README "Formulations") one vertex-form solve took 2.2,
+22, 38 and 157 s at p = 4..7 (issue 8's figures), growing about 4x per
+parameter, while the multiplier form took 0.15 s at p = 4 and 0.5 s at
+p = 5 for a smallest gamma0 1 to 6 % higher; up to 64 vertices the exact
+form is still affordable, beyond it is not.
 """
 
 from drake_sparse.lmi_args import (

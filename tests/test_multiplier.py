@@ -27,8 +27,8 @@ from drake_sparse.synthesis import (
 from drake_sparse.wing import WingParams, wing_lpv_model
 
 # Measured (README "Formulations"): the multiplier form's smallest gamma0
-# is 0.6 % to 5 % above the vertex form's on the wing, N = 2..5, H-infinity
-# and H2; the tests allow 10 % (the target).
+# is 0.6 % (N = 2, H-infinity) to 6.4 % (N = 5, H2) above the vertex
+# form's on the wing; the tests allow 10 % (the target).
 FACTOR = 1.10
 # The accuracy of a minimum gamma0: the margins (relative to each
 # program's data, so different in the two forms) bias it; measured: a

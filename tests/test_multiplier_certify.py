@@ -131,3 +131,22 @@ def test_reweighted_multiplier_design_is_certified(wing3):
     assert design.certificate.passed
     assert any(c["name"].startswith("box: ")
                for c in design.certificate.checks)
+
+
+def test_cli_formulation_flag(tmp_path):
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    env = dict(os.environ, PYTHONPATH=str(root))
+    out = tmp_path / "d.json"
+    subprocess.run(
+        [sys.executable, "-m", "drake_sparse.cli", "design", "--model", "lpv",
+         "--num-bars", "2", "--formulation", "multiplier", "--gamma0", "0.3",
+         "--sqrt-gamma-ub", "14", "-o", str(out)],
+        check=True, env=env, capture_output=True, text=True, timeout=600)
+    d = SparseDesign.load(out)
+    assert d.formulation == "multiplier"
+    assert d.multipliers is not None and d.certificate.passed
