@@ -22,10 +22,18 @@ refuse the fit, giving the residual, when the dependence is not affine
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 from pydrake.autodiffutils import AutoDiffXd
-from pydrake.systems.framework import InputPort, OutputPort, PortDataType
+from pydrake.systems.framework import (
+    Context,
+    InputPort,
+    OutputPort,
+    PortDataType,
+    System,
+)
 
 from drake_sparse.lpv import AffineLpvModel
 
@@ -39,6 +47,9 @@ __all__ = [
 ]
 
 _MATRICES = ("A", "Bu", "Bw", "Cz", "Du", "Dw")
+
+#: A port, its name or index, or a list of them.
+Ports = InputPort | OutputPort | str | int | Sequence[Any]
 
 
 @dataclass(frozen=True)
@@ -115,12 +126,12 @@ def _gradient(values, nvars):
 
 
 def linearize_ports(
-    system,
-    context,
+    system: System,
+    context: Context,
     *,
-    actuation,
-    disturbance,
-    performance=None,
+    actuation: Ports,
+    disturbance: Ports | None,
+    performance: Ports | None = None,
     equilibrium_tolerance: float | None = 1e-6,
 ) -> Linearization:
     """First-order Taylor expansion of a System in two input groups.
@@ -132,9 +143,9 @@ def linearize_ports(
         AutoDiffXd (``system.ToAutoDiffXd()``).
     context : Context
         The operating point: its state, time and parameters, and a value for
-        every input port. Inputs in ``actuation`` and ``disturbance`` are
-        taken at their fixed value when they have one, else at zero; every
-        other input port must be fixed.
+        every input port the system reads. Inputs in ``actuation`` and
+        ``disturbance`` are taken at their fixed value when they have one,
+        else at zero; other fixed inputs are held at their values.
     actuation, disturbance : port, name, index, or a list of them
         The input ports of ``u`` (candidate actuators, concatenated in
         order) and ``w``.
@@ -163,14 +174,6 @@ def linearize_ports(
     chosen = {int(p.get_index()) for p in u_ports + w_ports}
     if len(chosen) != len(u_ports) + len(w_ports):
         raise ValueError("actuation and disturbance must be distinct ports")
-    for i in range(system.num_input_ports()):
-        port = system.get_input_port(i)
-        if i not in chosen and not port.HasValue(context):
-            raise ValueError(
-                f"input port {port.get_name()!r} has no value: fix it in the "
-                "context (port.FixValue(context, value)) or name it as "
-                "actuation or disturbance"
-            )
     if context.num_discrete_state_groups() or (
         context.num_abstract_states()
     ):
@@ -199,7 +202,8 @@ def linearize_ports(
     u0 = np.concatenate([value(p) for p in u_ports])
     w0 = (np.concatenate([value(p) for p in w_ports]) if w_ports
           else np.zeros(0))
-    x0 = context.get_continuous_state_vector().CopyToVector()
+    x0 = np.array(context.get_continuous_state_vector().CopyToVector(),
+                  dtype=float)
     nu, nw = u0.size, w0.size
     nvars = nx + nu + nw
     eye = np.eye(nvars)
@@ -218,7 +222,16 @@ def linearize_ports(
                 ad_ctx, seed(val, offset)
             )
             offset += n
-    xdot = ad.EvalTimeDerivatives(ad_ctx).CopyToVector()
+    try:
+        xdot = ad.EvalTimeDerivatives(ad_ctx).CopyToVector()
+    except RuntimeError as e:
+        # Typically an input port the system needs but has no value (the
+        # message names it); ports it does not read may stay unfixed.
+        raise ValueError(
+            f"cannot evaluate the system at this operating point: {e} (fix "
+            "every input port it reads, or name it as actuation or "
+            "disturbance)".replace("\n", " ")
+        ) from None
     J = _gradient(xdot, nvars)
     xdot0 = np.array([v.value() for v in xdot])
     if equilibrium_tolerance is not None:
@@ -244,8 +257,14 @@ def linearize_ports(
     )
 
 
-def trim_actuation(system, context, *, actuation, actuators=None,
-                   tolerance=1e-9):
+def trim_actuation(
+    system: System,
+    context: Context,
+    *,
+    actuation: Ports,
+    actuators: Sequence[int] | None = None,
+    tolerance: float = 1e-9,
+) -> np.ndarray:
     """The least-norm actuation that makes ``context``'s state an equilibrium.
 
     For a system affine in ``u`` (a plant driven by :class:`PointForces`):
@@ -283,12 +302,12 @@ def trim_actuation(system, context, *, actuation, actuators=None,
 
 
 def lti_from_drake_system(
-    system,
-    context,
+    system: System,
+    context: Context,
     *,
-    actuation,
-    disturbance,
-    performance=None,
+    actuation: Ports,
+    disturbance: Ports | None,
+    performance: Ports | None = None,
     state_weights: Sequence[float] | None = None,
     control_weight: float | None = None,
     equilibrium_tolerance: float | None = 1e-6,
@@ -317,6 +336,7 @@ equilibrium_tolerance
     Examples
     --------
     >>> import numpy as np
+from numpy.typing import ArrayLike
     >>> from pydrake.systems.primitives import LinearSystem
     >>> sys = LinearSystem(A=[[-1.0]], B=[[1.0]], C=[[1.0]], D=[[0.0]])
     >>> m = lti_from_drake_system(sys, sys.CreateDefaultContext(),
@@ -365,8 +385,16 @@ def _model_from(lin, state_weights, control_weight, performance, *, name,
     )
 
 
-def lpv_from_samples(rhos, models, *, rho_lower, rho_upper,
-                     parameter_names=None, tol=1e-8, name=""):
+def lpv_from_samples(
+    rhos: Any,
+    models: Sequence[Any],
+    *,
+    rho_lower: ArrayLike,
+    rho_upper: ArrayLike,
+    parameter_names: Sequence[str] | None = None,
+    tol: float = 1e-8,
+    name: str = "",
+) -> AffineLpvModel:
     """An affine LPV model fitted to LTI models at sampled parameters.
 
     Every entry of every matrix is fitted as ``M0 + sum_j rho_j M_j`` by
@@ -399,6 +427,7 @@ def lpv_from_samples(rhos, models, *, rho_lower, rho_upper,
     Examples
     --------
     >>> import numpy as np
+from numpy.typing import ArrayLike
     >>> from drake_sparse.lpv import LtiMatrices
     >>> def at(r):  # A = -1 - 2 r, affine
     ...     return LtiMatrices(A=np.array([[-1.0 - 2 * r]]), Bu=np.eye(1),
@@ -458,21 +487,21 @@ def lpv_from_samples(rhos, models, *, rho_lower, rho_upper,
 
 
 def lpv_from_drake_system(
-    configure: Callable,
+    configure: Callable[[np.ndarray], tuple[System, Context]],
     *,
-    rho_lower,
-    rho_upper,
-    actuation,
-    disturbance,
-    performance=None,
-    samples=None,
-    state_weights=None,
-    control_weight=None,
+    rho_lower: ArrayLike,
+    rho_upper: ArrayLike,
+    actuation: Ports,
+    disturbance: Ports | None,
+    performance: Ports | None = None,
+    samples: Any = None,
+    state_weights: Sequence[float] | None = None,
+    control_weight: float | None = None,
     equilibrium_tolerance: float | None = 1e-6,
     tol: float = 1e-8,
-    parameter_names=None,
+    parameter_names: Sequence[str] | None = None,
     name: str = "",
-    progress=None,
+    progress: Callable[[str], None] | None = None,
 ) -> AffineLpvModel:
     """An LPV model from linearisations of a System at several rho.
 

@@ -24,8 +24,6 @@ import dataclasses
 import json
 import math
 import os
-import shutil
-import tempfile
 import time
 from dataclasses import dataclass, field
 
@@ -35,8 +33,15 @@ from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 # One JSON encoding for the whole package (non-finite floats as strings).
 from drake_sparse.codec import encode
 from drake_sparse.disturbance import DisturbanceConfig, initial_condition
-from drake_sparse.metrics import metrics
+from drake_sparse.output import (
+    check_output_dir,
+    discard_work_dir,
+    make_work_dir,
+    publish_dir,
+    write_marker,
+)
 from drake_sparse.reweighting import design_sparse_actuators
+from drake_sparse.run_metrics import metrics
 from drake_sparse.simulation import simulate
 from drake_sparse.wing import (
     OutputWeights,
@@ -56,6 +61,9 @@ __all__ = [
 
 _NORMS = ("hinf", "h2")
 _MODELS = ("lti", "lpv")
+# Shortest simulated run [s]: 50 samples of the 0.02 s log and 10 periods
+# of the disturbance's held noise (0.1 s), so every metric has data.
+MIN_DURATION = 1.0
 
 
 @dataclass
@@ -123,6 +131,11 @@ class StudyConfig:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be finite and > 0, got {v}")
+        if self.duration < MIN_DURATION:
+            raise ValueError(
+                f"duration must be >= {MIN_DURATION:g} s (50 log samples, "
+                f"10 noise periods), got {self.duration:g}"
+            )
         if not self.sqrt_gamma_ub or any(
             not (math.isfinite(g) and g > 0) for g in self.sqrt_gamma_ub
         ):
@@ -142,11 +155,55 @@ class StudyConfig:
                 f"models must be a non-empty subset of {list(_MODELS)}, got "
                 f"{self.models}"
             )
+        # A repeated entry would run the same designs twice and duplicate
+        # summary rows and file names.
+        for name in ("sqrt_gamma_ub", "norms", "models"):
+            values = getattr(self, name)
+            labels = (
+                [_ub_label(v) for v in values]
+                if name == "sqrt_gamma_ub"
+                else values
+            )
+            if len(set(labels)) != len(labels):
+                raise ValueError(
+                    f"{name} lists an entry twice, got {values}"
+                )
         if self.certificate_samples < 0:
             raise ValueError(
                 "certificate_samples must be >= 0, got "
                 f"{self.certificate_samples}"
             )
+
+
+def _read_config_text(path):
+    """The text of a scenario file, or a one-line ValueError naming it."""
+    name = os.fspath(path)
+    if not os.path.exists(name):
+        raise ValueError(f"config file {name!r}: does not exist")
+    if os.path.isdir(name):
+        raise ValueError(f"config file {name!r}: is a folder, not a file")
+    try:
+        with open(name, "rb") as f:
+            raw = f.read()
+    except OSError as e:
+        raise ValueError(f"config file {name!r}: {e.strerror}") from None
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise ValueError(
+            f"config file {name!r}: not UTF-8 text (byte "
+            f"0x{raw[e.start]:02x} at offset {e.start})"
+        ) from None
+
+
+def _yaml_problem(e):
+    """A one-line description of a YAML syntax error."""
+    mark = getattr(e, "problem_mark", None)
+    where = ""
+    if mark is not None:
+        where = f" at line {mark.line + 1}, column {mark.column + 1}"
+    problem = getattr(e, "problem", None) or str(e)
+    return f"invalid YAML{where}: {' '.join(str(problem).split())}"
 
 
 def load_study_config(path=None, *, overrides=()):
@@ -164,12 +221,38 @@ def load_study_config(path=None, *, overrides=()):
     Returns
     -------
     StudyConfig
+
+    Raises
+    ------
+    ValueError
+        One line naming the file (missing, a folder, not UTF-8, invalid
+        YAML, a value that does not fit the schema) or the override's key.
+
+    Examples
+    --------
+    >>> load_study_config(overrides=["duration=abc"])
+    Traceback (most recent call last):
+    ...
+    ValueError: override 'duration=abc': key 'duration': could not convert \
+string to float: 'abc'
     """
+    import yaml
+
     config = StudyConfig()
     if path is not None:
-        config = yaml_load_typed(
-            schema=StudyConfig, filename=str(path), defaults=config
-        )
+        text = _read_config_text(path)
+        try:
+            config = yaml_load_typed(
+                schema=StudyConfig, data=text, defaults=config
+            )
+        except yaml.YAMLError as e:
+            raise ValueError(
+                f"config file {os.fspath(path)!r}: {_yaml_problem(e)}"
+            ) from None
+        except (RuntimeError, ValueError, TypeError) as e:
+            raise ValueError(
+                f"config file {os.fspath(path)!r}: {' '.join(str(e).split())}"
+            ) from None
     for item in overrides:
         key, sep, value = item.partition("=")
         key = key.strip()
@@ -185,8 +268,15 @@ def load_study_config(path=None, *, overrides=()):
             config = yaml_load_typed(
                 schema=StudyConfig, data=data, defaults=config
             )
-        except RuntimeError as e:
-            raise ValueError(f"override {item!r} does not fit: {e}") from None
+        except yaml.YAMLError:
+            raise ValueError(
+                f"override {item!r}: key {key!r}: {value.strip()!r} is not "
+                "a YAML value (e.g. 20, [14, 8], true)"
+            ) from None
+        except (RuntimeError, ValueError, TypeError) as e:
+            raise ValueError(
+                f"override {item!r}: key {key!r}: {' '.join(str(e).split())}"
+            ) from None
     config.validate()
     return config
 
@@ -206,13 +296,24 @@ def _write_text(path, text):
         f.write(text)
 
 
-def _design(config, norm, model_name, sqrt_ub, progress):
+def _build_model(config, model_name, say):
+    say(f"[study] building the {model_name.upper()} wing model")
+    t0 = time.time()
     if model_name == "lti":
         model = wing_lti_model(config.wing, weights=config.weights)
     else:
         model = wing_lpv_model(
             config.wing, max_angle=config.max_angle, weights=config.weights
         )
+    say(
+        f"[study] {model_name.upper()} model built in {time.time() - t0:.1f} "
+        f"s: nx={model.nx}, nu={model.nu}, {model.vertices().shape[0]} "
+        "vertices"
+    )
+    return model
+
+
+def _design(config, model, norm, sqrt_ub, progress):
     rw = config.reweighting
     return design_sparse_actuators(
         model,
@@ -398,7 +499,9 @@ def _summary_markdown(config, rows, open_loop):
     return "\n".join(lines)
 
 
-def run_study(config=None, *, output_dir="study_out", progress=print):
+def run_study(
+    config=None, *, output_dir="study_out", progress=print, overwrite=False
+):
     """Runs the paper's study and writes every output into ``output_dir``.
 
     Parameters
@@ -406,11 +509,20 @@ def run_study(config=None, *, output_dir="study_out", progress=print):
     config : StudyConfig, optional
         Default :class:`StudyConfig` (the paper's settings).
     output_dir : str or os.PathLike
-        Created if missing. Files are written only once the whole study has
-        succeeded (into a temporary folder that is then moved in place), so
-        nothing is left half-way.
+        A new or empty folder (its parent must exist), or with
+        ``overwrite`` an earlier study output. Checked before any work
+        (:func:`drake_sparse.output.check_output_dir`: never the current
+        folder, one of its parents or the home folder; a symbolic link is
+        followed). The study is built in a hidden sibling folder, which
+        gets the marker file ``.drake_sparse_study.json`` listing every
+        file, and is renamed into place only once everything succeeded; on
+        any error or interrupt it is removed and ``output_dir`` is
+        unchanged.
     progress : callable or None
         Receives one line per step; None is silent.
+    overwrite : bool
+        Replace an earlier study output (a folder with the marker and
+        only the files the marker lists); anything else is refused.
 
     Returns
     -------
@@ -420,23 +532,21 @@ def run_study(config=None, *, output_dir="study_out", progress=print):
     config = config or StudyConfig()
     config.validate()
     say = progress or (lambda *_: None)
-    out_dir = os.path.abspath(os.fspath(output_dir))
-    parent = os.path.dirname(out_dir)
-    os.makedirs(parent, exist_ok=True)
-    work = tempfile.mkdtemp(prefix=".study-", dir=parent)
-    os.chmod(work, 0o755)
-    meshcat = None
-    if config.replays:
-        from pydrake.geometry import StartMeshcat
-
-        meshcat = StartMeshcat()
+    out_dir = check_output_dir(output_dir, overwrite=overwrite)
     t_start = time.time()
+    work = make_work_dir(out_dir)
     try:
+        meshcat = None
+        if config.replays:
+            from pydrake.geometry import StartMeshcat
+
+            meshcat = StartMeshcat()
         say("[study] open loop: simulating")
         ol_traj, ol_metrics = _simulate(
             config, None, work, "open_loop", meshcat
         )
         rows = []
+        models = {}  # built once, used for every norm and limit
         for norm in config.norms:
             for sqrt_ub in config.sqrt_gamma_ub:
                 trajs = {"open loop": ol_traj}
@@ -445,10 +555,14 @@ def run_study(config=None, *, output_dir="study_out", progress=print):
                     name = _run_name(norm, model_name, sqrt_ub)
                     say(f"[study] {name}: designing")
                     t0 = time.time()
+                    if model_name not in models:
+                        models[model_name] = _build_model(
+                            config, model_name, say
+                        )
                     design = _design(
                         config,
+                        models[model_name],
                         norm,
-                        model_name,
                         sqrt_ub,
                         lambda line, _n=name: say(f"[study] {_n}: {line}"),
                     )
@@ -514,18 +628,18 @@ def run_study(config=None, *, output_dir="study_out", progress=print):
             os.path.join(work, "summary.md"),
             _summary_markdown(config, rows, ol_metrics),
         )
-        if os.path.isdir(out_dir):
-            old = tempfile.mkdtemp(prefix=".study-old-", dir=parent)
-            os.replace(out_dir, os.path.join(old, "prev"))
-            os.replace(work, out_dir)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.replace(work, out_dir)
+        write_marker(work, config=summary["config"])
+        left = publish_dir(work, out_dir, overwrite=overwrite)
+        if left:
+            say(
+                f"[study] note: {left} keeps files that appeared in the "
+                "earlier output during the run; look at them and remove it"
+            )
         say(
             f"[study] done in {time.time() - t_start:.0f} s; outputs in "
             f"{out_dir}"
         )
         return summary
     except BaseException:
-        shutil.rmtree(work, ignore_errors=True)
+        discard_work_dir(work)
         raise
