@@ -141,11 +141,22 @@ def parameter_factors(model, tol=1e-10):
     for j in range(model.num_params):
         M = np.block([[model.A[1 + j], model.Bw[1 + j]],
                       [model.Cz[1 + j], model.Dw[1 + j]]])
-        U, s, Vt = np.linalg.svd(M, full_matrices=False)
-        keep = s > tol * s[0] if s.size and s[0] > 0 else np.zeros(
-            s.size, bool)
-        sq = np.sqrt(s[keep])
-        out.append(ParameterFactor(L=U[:, keep] * sq, R=Vt[keep].T * sq))
+        # The SVD of the nonzero rows and columns only (on the wing one
+        # column of A_j): the same factors, at a fraction of the cost.
+        rows = np.flatnonzero(np.any(M != 0, axis=1))
+        cols = np.flatnonzero(np.any(M != 0, axis=0))
+        L = np.zeros((M.shape[0], 0))
+        R = np.zeros((M.shape[1], 0))
+        if rows.size:
+            U, s, Vt = np.linalg.svd(M[np.ix_(rows, cols)],
+                                     full_matrices=False)
+            keep = s > tol * s[0]
+            sq = np.sqrt(s[keep])
+            L = np.zeros((M.shape[0], int(keep.sum())))
+            R = np.zeros((M.shape[1], int(keep.sum())))
+            L[rows] = U[:, keep] * sq
+            R[cols] = Vt[keep].T * sq
+        out.append(ParameterFactor(L=L, R=R))
     return out
 
 
@@ -430,16 +441,20 @@ def _robust_lmi(name, Mc, terms, keys, d, lay, X):
     """``[[Mc + sum_j d_j C_j S_j C_j^T, sqrt(d_j) Y_j ...], [*, -S_j]]``
     over the parameters with a term (``keys[j]`` its multiplier)."""
     n = lay.n
-    top = Mc
+    top = Mc  # built for this LMI alone: updated in place
     side = []
     for t in terms:
         if not t.width:
             continue
         C, Y = t.factors(X)
-        S = lay.S(keys[t.j])
-        top = top + S.lmul(d[t.j] * C).rmul(C.T)
+        k = keys[t.j]
+        _, sl, m = lay.sym[k]
+        # d_j C S_j C^T, filled in on S_j's few entries only (a dense
+        # product over all of v costs seconds at N = 16).
+        top.coef[sl] += d[t.j] * np.einsum("ia,kab,jb->kij", C,
+                                           _sym_basis(m), C)
         side.append((_Affine(math.sqrt(d[t.j]) * Y.const,
-                             math.sqrt(d[t.j]) * Y.coef), S))
+                             math.sqrt(d[t.j]) * Y.coef), lay.S(k)))
     rows = [[top]]
     for i, (Y, S) in enumerate(side):
         rows.append([Y.T] + [None] * i + [-S])
