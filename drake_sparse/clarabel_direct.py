@@ -48,6 +48,7 @@ __all__ = [
     "ClarabelResult",
     "DEFAULT_SETTINGS",
     "STATUS_RESULTS",
+    "drake_abort_risk",
     "solve_with_clarabel",
 ]
 
@@ -291,6 +292,43 @@ def _assemble(prog):
         cones.append(clarabel.NonnegativeConeT(nonneg.n))
     cones.extend(clarabel.PSDTriangleConeT(m) for m in sizes)
     return q, const, A, b, cones
+
+
+def drake_abort_risk(prog):
+    """Why Drake's bundled Clarabel would abort on ``prog``, or None.
+
+    Drake 1.51's ClarabelSolver passes a finite bound beyond Clarabel's
+    infinity (1e20) on to Clarabel, whose presolve drops the row and then
+    panics in the chordal decomposition; the panic aborts the interpreter.
+    Non-finite costs likewise reach Clarabel unchecked.
+
+    Parameters
+    ----------
+    prog : pydrake.solvers.MathematicalProgram
+
+    Returns
+    -------
+    str or None
+    """
+    big = clarabel.get_infinity()
+    for binding in prog.GetAllConstraints():
+        ev = binding.evaluator()
+        if not isinstance(ev, LinearConstraint):
+            continue
+        for b in (ev.lower_bound(), ev.upper_bound()):
+            if np.any(np.isnan(b)):
+                return f"a NaN bound in {binding}"
+            huge = np.isfinite(b) & (np.abs(b) >= big)
+            if np.any(huge):
+                return (f"a bound of {float(b[huge][0]):g} (beyond "
+                        f"Clarabel's infinity {big:g}) in a linear "
+                        "constraint")
+    for binding in prog.GetAllCosts():
+        ev = binding.evaluator()
+        if type(ev).__name__ == "LinearCost" and not (
+                np.all(np.isfinite(ev.a())) and np.isfinite(ev.b())):
+            return "a non-finite linear cost"
+    return None
 
 
 def _settings(overrides):

@@ -26,14 +26,27 @@ or worse conditioned), and, when the solver converged but its point missed,
 once with a 100x margin; then :class:`SolverFailureError` carries the
 solver's status.
 
-Clarabel runs with ``chordal_decomposition_compact = 0``: its default
-(compact) chordal decomposition of the bounded-real LMIs ends in
-``NumericalError`` on the wing (from two vertices on); the standard
-decomposition converges. Drake 1.51 accepts but ignores
-``chordal_decomposition_enable`` and has no ``direct_solve_method`` option:
-its Clarabel always factors with qdldl, about twice as slow on these SDPs as
-the supernodal faer that CVXPY's Clarabel uses (see
-``benchmarks/bench_synthesis.py``).
+Solver ``"clarabel"`` is the pip Clarabel, given the program by
+:mod:`drake_sparse.clarabel_direct` and factoring with the supernodal faer;
+``"clarabel-drake"`` is Drake's bundled ``ClarabelSolver``, which always
+factors with qdldl (Drake 1.51 has no ``direct_solve_method`` option and
+ignores ``chordal_decomposition_enable``), about twice as slow on these SDPs
+(``benchmarks/bench_synthesis.py``). Both run with
+``chordal_decomposition_compact = 0``: the default (compact) chordal
+decomposition of the bounded-real LMIs ends in ``NumericalError`` on the
+wing (from two vertices on); the standard decomposition converges. faer
+ends some programs in ``NumericalError`` or ``InsufficientProgress`` where
+qdldl converges (the 10-bar wing's H2 problem with ``u`` in ``z``: the
+outcome depends on the order of the variables); such an attempt is
+repeated once with qdldl, in the same call, before the retries below.
+
+Drake's bundled Clarabel aborts the interpreter (a Rust panic) on a bound
+beyond Clarabel's "infinity" 1e20 (its presolve drops the row, then the
+chordal decomposition panics on the mismatched dimensions: ``design --model
+lti --norm h2 --gamma0 1e12`` posed ``tr(Z) < 1e24``). The adapter leaves
+such bounds out and turns any panic into an exception; before Drake's
+Clarabel is called the program's data is checked for them and for
+non-finite entries (:class:`SolverFailureError` instead of an abort).
 """
 
 import time
@@ -51,6 +64,7 @@ from pydrake.solvers import (
     SolverOptions,
 )
 
+from drake_sparse import clarabel_direct
 from drake_sparse.lmi_algebra import _Affine
 from drake_sparse.lmi_errors import (
     SolverFailureError,
@@ -58,9 +72,25 @@ from drake_sparse.lmi_errors import (
 )
 from drake_sparse.lpv import AffineLpvModel
 
-# Drake solver names accepted by `solver=`, in order of preference.
+
+class _DirectClarabel:
+    """The pip Clarabel through :mod:`drake_sparse.clarabel_direct` (the
+    few SolverInterface methods this module uses)."""
+
+    def available(self):
+        return True
+
+    def enabled(self):
+        return True
+
+    def solver_id(self):
+        return ClarabelSolver.id()
+
+
+# Solver names accepted by `solver=`, in order of preference.
 _SOLVERS = {
-    "clarabel": ClarabelSolver,
+    "clarabel": _DirectClarabel,
+    "clarabel-drake": ClarabelSolver,
     "mosek": MosekSolver,
     "scs": ScsSolver,
     "csdp": CsdpSolver,
@@ -70,7 +100,8 @@ _SOLVERS = {
 # max(1, largest |entry| of the problem's LMI data). Solvers meet their
 # tolerances relative to the data, so the margin is relative too;
 # first-order SCS is less accurate than the interior-point solvers.
-_EPS = {"clarabel": 1e-7, "mosek": 1e-7, "csdp": 1e-7, "scs": 1e-5}
+_EPS = {"clarabel": 1e-7, "clarabel-drake": 1e-7, "mosek": 1e-7,
+        "csdp": 1e-7, "scs": 1e-5}
 
 # Strictness of the numpy check, relative to the LMI's size at the point.
 _STRICT = 1e-12
@@ -88,7 +119,9 @@ def available_solvers():
     Returns
     -------
     list of str
-        A subset of ``["clarabel", "mosek", "scs", "csdp"]``.
+        A subset of ``["clarabel", "clarabel-drake", "mosek", "scs",
+        "csdp"]`` (``"clarabel"``: the pip Clarabel with faer;
+        ``"clarabel-drake"``: Drake's bundled ClarabelSolver).
     """
     return [n for n, cls in _SOLVERS.items() if _usable(cls())]
 
@@ -100,7 +133,7 @@ def _usable(solver):
 def _make_solver(name):
     if not isinstance(name, str) or name.lower() not in _SOLVERS:
         raise SolverUnavailableError(
-            f"solver must be one of the Drake SDP solvers "
+            f"solver must be one of the SDP solvers "
             f"{list(_SOLVERS)}, got {name!r}; available here: "
             f"{available_solvers()}",
             available=available_solvers(),
@@ -309,7 +342,7 @@ def _violations(problem, v):
 
 def _solver_stats(name, result, elapsed):
     d = result.get_solver_details()
-    if name == "clarabel":
+    if name == "clarabel-drake":
         return d.status, float(d.solve_time), int(d.iterations)
     if name == "scs":
         # Drake reports SCS's times in milliseconds.
@@ -327,7 +360,10 @@ _DEFAULT_OPTIONS = {
     # "compact" form of that decomposition stalls with NumericalError on the
     # wing (2 vertices suffice to trigger it), the standard form converges.
     # (Drake 1.51 ignores chordal_decomposition_enable.)
-    "clarabel": {"chordal_decomposition_compact": 0},
+    "clarabel-drake": {"chordal_decomposition_compact": 0},
+    # The pip Clarabel: the same, and the faer factorisation
+    # (clarabel_direct.DEFAULT_SETTINGS).
+    "clarabel": dict(clarabel_direct.DEFAULT_SETTINGS),
     # SCS's default accuracy (1e-4) is far from the LMI margins.
     "scs": {"eps_abs": 1e-7, "eps_rel": 1e-7, "max_iters": 200000},
     "csdp": {},
@@ -340,7 +376,7 @@ def _options(name, solver_options):
     opts = SolverOptions()
     sid = _SOLVERS[name]().solver_id()
     for k, val in _DEFAULT_OPTIONS[name].items():
-        opts.SetOption(sid, k, val)
+        opts.SetOption(sid, k, int(val) if isinstance(val, bool) else val)
     if solver_options is None:
         return opts
     if isinstance(solver_options, SolverOptions):
@@ -416,23 +452,77 @@ def solve_once(problem, name, options, *, scaling=1.0):
         point in ``violations`` (empty: all hold); ``v`` is None for an
         infeasibility verdict or non-finite values.
     """
-    solver = _SOLVERS[name]()
     prog, v, count = problem.to_program()
-    t0 = time.perf_counter()
-    result = solver.Solve(prog, None, options)
-    elapsed = time.perf_counter() - t0
-    status, stime, iters = _solver_stats(name, result, elapsed)
-    res = result.get_solution_result()
-    if res in _INFEASIBLE:
+    x, status, res, stime, iters = _solve_program(name, prog, v, options)
+    if res in _INFEASIBLE or x is None:
         return _Attempt(problem, None, status, res, stime, iters,
-                        prog.num_vars(), count, [], scaling)
-    x = result.GetSolution(v)
+                        prog.num_vars(), count,
+                        [] if res in _INFEASIBLE else [status], scaling)
     if np.all(np.isfinite(x)):
         viol = problem.violations(x)
     else:
         x, viol = None, ["the solver returned non-finite values"]
     return _Attempt(problem, x, status, res, stime, iters, prog.num_vars(),
                     count, viol, scaling)
+
+
+def _solve_program(name, prog, v, options):
+    """``(x, status, SolutionResult, solver time, iterations)`` of one
+    solve of ``prog`` (``x`` of ``v``; None when nothing came back)."""
+    if name == "clarabel":
+        return _solve_direct(prog, v, options)
+    if name == "clarabel-drake":
+        # Drake's bundled Clarabel aborts the process on these inputs.
+        why = clarabel_direct.drake_abort_risk(prog)
+        if why:
+            return (None, f"not handed to Drake's Clarabel: {why}",
+                    SolutionResult.kInvalidInput, 0.0, None)
+    solver = _SOLVERS[name]()
+    t0 = time.perf_counter()
+    result = solver.Solve(prog, None, options)
+    elapsed = time.perf_counter() - t0
+    status, stime, iters = _solver_stats(name, result, elapsed)
+    return (result.GetSolution(v), status, result.get_solution_result(),
+            stime, iters)
+
+
+# faer statuses after which the same program is solved once more with qdldl.
+_FAER_FALLBACK = ("NumericalError", "InsufficientProgress")
+
+
+def _direct_settings(options):
+    """Clarabel settings from the SolverOptions (see :func:`_options`)."""
+    entries = options.options
+    settings = dict(entries.get(ClarabelSolver.id().name(), {}))
+    if entries.get("Drake", {}).get("kPrintToConsole"):
+        settings["verbose"] = True
+    return settings
+
+
+def _solve_direct(prog, v, options):
+    settings = _direct_settings(options)
+    idx = prog.FindDecisionVariableIndices(v)
+    try:
+        r = clarabel_direct.solve_with_clarabel(prog, settings)
+    except clarabel_direct.ClarabelError as e:
+        return (None, str(e), SolutionResult.kSolverSpecificError, 0.0,
+                None)
+    status, stime = r.status, r.solve_time
+    if (r.status in _FAER_FALLBACK
+            and r.settings.get("direct_solve_method") == "faer"):
+        # faer's outcome depends on the variables' order on some programs
+        # where qdldl (Drake's factorisation) converges: once more, qdldl.
+        first = r
+        try:
+            r = clarabel_direct.solve_with_clarabel(
+                prog, dict(settings, direct_solve_method="qdldl"))
+        except clarabel_direct.ClarabelError as e:
+            return (None, f"{first.status} (faer), then {e} (qdldl)",
+                    SolutionResult.kSolverSpecificError, first.solve_time,
+                    first.iterations)
+        status = f"{r.status} (qdldl, after faer's {first.status})"
+        stime = first.solve_time + r.solve_time
+    return r.x[idx], status, r.solution_result, stime, r.iterations
 
 
 # Retries on numerical failure: state scalings x = t x~ tried in turn

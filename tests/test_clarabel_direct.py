@@ -202,3 +202,38 @@ def test_unknown_setting_named():
     prog.NewContinuousVariables(1)
     with pytest.raises(ValueError, match="no_such_setting"):
         solve_with_clarabel(prog, {"no_such_setting": 1})
+
+
+def test_synthesis_default_is_the_adapter_and_agrees_with_drake():
+    # The two-oscillator LPV model through the public entry point: the
+    # default "clarabel" (this adapter, faer) and Drake's ClarabelSolver
+    # ("clarabel-drake") solve the same LMIs to the same optimum.
+    from drake_sparse.synthesis import available_solvers, solve_sparse_lmi
+
+    assert {"clarabel", "clarabel-drake"} <= set(available_solvers())
+    model = two_oscillators(damping=0.1)
+    for norm, g0 in (("hinf", 2.0), ("h2", 3.0)):
+        a, b = (solve_sparse_lmi(model, norm=norm, gamma0=g0, gamma_ub=50.0,
+                                 solver=s)
+                for s in ("clarabel", "clarabel-drake"))
+        assert a.solver == "clarabel" and b.solver == "clarabel-drake"
+        assert a.objective == pytest.approx(b.objective, rel=1e-6)
+        np.testing.assert_allclose(a.gammas, b.gammas, rtol=1e-5,
+                                   atol=1e-7)
+
+
+def test_drake_clarabel_guard_refuses_abort_inputs():
+    # Handed to Drake's bundled Clarabel this program aborts the
+    # interpreter; the solve step refuses it instead.
+    from drake_sparse import lmi_solve
+
+    prog = _tridiagonal_program(1e24)
+    assert "beyond Clarabel's infinity" in clarabel_direct.drake_abort_risk(
+        prog)
+    assert clarabel_direct.drake_abort_risk(_tridiagonal_program(1.0)) is None
+    v = prog.decision_variables()
+    x, status, res, _, _ = lmi_solve._solve_program(
+        "clarabel-drake", prog, v, lmi_solve._options("clarabel-drake",
+                                                      None))
+    assert x is None and res == SolutionResult.kInvalidInput
+    assert "not handed to Drake's Clarabel" in status
