@@ -44,9 +44,9 @@ def test_cli_design_on_the_lpv_wing_then_the_nonlinear_loop(tmp_path):
         Acl, *_ = design.model.evaluate(rho).closed_loop(design.gain(rho))
         assert np.max(np.linalg.eigvals(Acl).real) < 0.0
     # On the nonlinear wing: the linearisation at rest is A0 + Bu K0, and
-    # the free decay from 0.1 rad shrinks (to below a tenth of the initial
-    # deflection in the last second of 10 s; the slowest frozen pole at
-    # rho = 0 bounds the decay rate, computed here).
+    # the free decay from 0.1 rad shrinks below a tenth of the initial
+    # deflection within 9 s (a requirement on any useful design: an e-fold
+    # time under 4 s; the undamped open loop keeps its full swing).
     lin = linearize_wing_closed_loop(design=design)
     frozen = design.model.evaluate(np.zeros(5))
     np.testing.assert_allclose(
