@@ -9,6 +9,7 @@ set is a labelled regression value.
 """
 
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -107,7 +108,9 @@ def test_example_end_to_end_fast(tmp_path, capsys):
     design = SparseDesign.load(out / "design_lti.json")
     assert design.certificate.passed
     assert design.certificate.margins["performance_norm"] <= 0.2
-    # Regression value of this configuration: the two outer thrusters.
+    # Regression value of this configuration: the two outer thrusters
+    # (after polish_design; an exhaustive search over the 63 subsets finds
+    # 2 the minimum, with this pair among the minimum sets).
     assert design.actuators == [0, 4] == summary["active"]
     assert summary["pruned_peak_u"] == 0.0
     # One marker per candidate in the replay (green active, grey pruned).
@@ -129,9 +132,19 @@ def test_example_lpv_design_is_certified_over_the_box(tmp_path):
     # Two reweighting solves only (the full run takes 10): the point is
     # the 16-vertex certificate and the loop staying in the pitch box.
     summary = main(["--model", "lpv", "--max-iterations", "2",
-                    "--duration", "1", "-o", str(tmp_path / "out")])
+                    "--no-polish", "--duration", "1",
+                    "-o", str(tmp_path / "out")])
     design = SparseDesign.load(tmp_path / "out" / "design_lpv.json")
     assert design.certificate.passed
     assert design.model.num_params == 4
     assert design.certificate.margins["performance_norm"] <= 0.2
     assert summary["rho_outside_fraction"] == 0.0
+
+
+def test_a_failed_run_leaves_nothing(tmp_path):
+    # gamma0 below the smallest feasible bound (about 0.09 for the LTI
+    # model, measured by synthesis.minimum_gamma0) fails in the design.
+    with pytest.raises(ValueError, match="cannot be met"):
+        main(["--model", "lti", "--gamma0", "0.01", "-o",
+              str(tmp_path / "out")])
+    assert os.listdir(tmp_path) == []
