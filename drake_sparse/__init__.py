@@ -14,6 +14,8 @@ The public API is this package's top level (``from drake_sparse import
 - ``from_drake``, ``point_forces``, ``interop``, ``model_file``: models
   from a Drake System, from python-control/scipy and from a file.
 - ``disturbance``: the paper's disturbance and initial condition.
+- ``plant_model``: a plant's ports and linearisation, the plant/model
+  check.
 - ``closed_loop``: any plant under the controller, as one Diagram.
 - ``simulation``: running it; ``run_metrics``: summary numbers of a run;
   ``replay``: Meshcat replays with actuator markers.
@@ -81,9 +83,10 @@ _EXPORTS = {
     # closed_loop
     "ClosedLoop": "closed_loop",
     "build_closed_loop": "closed_loop",
-    "check_plant_model": "closed_loop",
     "linearize_closed_loop": "closed_loop",
-    "plant_linearization": "closed_loop",
+    # plant_model
+    "check_plant_model": "plant_model",
+    "plant_linearization": "plant_model",
     # simulation
     "Trajectory": "simulation",
     "default_simulator_config": "simulation",
@@ -183,9 +186,7 @@ if TYPE_CHECKING:
     from drake_sparse.closed_loop import (
         ClosedLoop,
         build_closed_loop,
-        check_plant_model,
         linearize_closed_loop,
-        plant_linearization,
     )
     from drake_sparse.controller import GainScheduledController
     from drake_sparse.design import DesignFileError, SparseDesign
@@ -211,6 +212,10 @@ if TYPE_CHECKING:
         ModelFileError,
         load_lpv_model,
         save_lpv_model,
+    )
+    from drake_sparse.plant_model import (
+        check_plant_model,
+        plant_linearization,
     )
     from drake_sparse.point_forces import (
         PointForce,

@@ -11,12 +11,9 @@ source (:mod:`drake_sparse.disturbance`), a :class:`SchedulingMonitor` and
 loggers to one Diagram; :func:`drake_sparse.simulation.simulate` runs it.
 
 Before it wires a design in, :func:`build_closed_loop` checks that the
-design's model is a model of this plant: the plant linearised at ``x = 0``
-(AutoDiffXd, every input fixed at zero) must match the model frozen at
-``rho = scheduling(0)`` (see :func:`check_plant_model`). For a quasi-LPV
-model ``dx/dt = A(rho(x)) x + Bu(rho(x)) u + Bw(rho(x)) w`` that is exact:
-at ``x = 0`` the derivative of ``A(rho(x))`` multiplies ``x = 0``, so the
-Jacobian is ``A(rho(0))``.
+design's model is a model of this plant (the plant linearised at ``x = 0``
+against the model at ``rho = scheduling(0)``:
+:func:`drake_sparse.plant_model.check_plant_model`).
 
 Examples
 --------
@@ -38,9 +35,6 @@ disturbance force, as a Diagram with ports ``u``, ``w`` and ``state``:
 >>> plant = builder.Build()
 >>> ports = dict(actuation_input="u", disturbance_input="w",
 ...              state_output="state")
->>> A_, Bu, Bw = plant_linearization(plant, **ports)
->>> Bu.ravel().tolist(), Bw.ravel().tolist()
-([0.0, 1.0], [0.0, 1.0])
 >>> loop = build_closed_loop(plant, **ports, scheduling=lambda x: x[:0])
 >>> loop.diagram.get_name(), loop.num_states
 ('open_loop', 2)
@@ -48,22 +42,17 @@ disturbance force, as a Diagram with ports ``u``, ``w`` and ``state``:
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any, TypeAlias
+from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike
-from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
 from pydrake.geometry import Meshcat
 from pydrake.systems.framework import (
-    Context,
     Diagram,
     DiagramBuilder,
-    InputPort,
     InputPortIndex,
     LeafSystem_,
     OutputPort,
     OutputPortIndex,
-    PortDataType,
     System,
 )
 from pydrake.systems.primitives import (
@@ -74,41 +63,28 @@ from pydrake.systems.primitives import (
 )
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from drake_sparse.controller import (
-    GainScheduledController,
-    box_excess,
-    clip_to_box,
-)
+from drake_sparse.controller import GainScheduledController, box_excess
 from drake_sparse.disturbance import DisturbanceConfig, make_disturbance
+from drake_sparse.plant_model import (
+    MODEL_ATOL,
+    MODEL_RTOL,
+    Box,
+    PortName,
+    Scheduling,
+    _plant_ports,
+    _port,
+    check_plant_model,
+    set_plant_state,
+)
 from drake_sparse.replay import add_visualizer
 
 __all__ = [
     "ClosedLoop",
-    "MODEL_ATOL",
-    "MODEL_RTOL",
     "SchedulingMonitor",
     "SchedulingMonitor_",
     "build_closed_loop",
-    "check_plant_model",
     "linearize_closed_loop",
-    "plant_linearization",
-    "set_plant_state",
 ]
-
-#: Tolerance of the plant/model check: every entry of ``A``, ``Bu`` and
-#: ``Bw`` of the plant's linearisation within ``MODEL_ATOL + MODEL_RTOL *
-#: max|M|`` of the model's matrix ``M``. The wing's models (derived from
-#: the plant) match to about 1e-13; a model derived by hand in double
-#: precision to about 1e-9; a wrong mass or bar count to order 1.
-MODEL_RTOL = 1e-6
-MODEL_ATOL = 1e-9
-
-#: A port of the plant: its name, its index, or the port itself.
-PortName: TypeAlias = str | int | InputPort | OutputPort
-#: The scheduling map ``x -> rho`` (numpy in, numpy out; any Drake scalar).
-Scheduling: TypeAlias = Callable[[np.ndarray], Any]
-#: A box ``(rho_lower, rho_upper)``.
-Box: TypeAlias = tuple[ArrayLike, ArrayLike]
 
 
 @TemplateSystem.define("SchedulingMonitor_")
@@ -274,241 +250,6 @@ class ClosedLoop:
     def num_joints(self) -> int:
         """Number of positions ``q`` in ``x = [q; v]`` (bars of the wing)."""
         return self.num_positions
-
-
-def _port(system: System, port: PortName, kind: str, what: str):
-    """Resolves a port given by name, index or object, or says which exist."""
-    if kind == "input":
-        count, get, cls = (
-            system.num_input_ports(),
-            system.get_input_port,
-            InputPort,
-        )
-    else:
-        count, get, cls = (
-            system.num_output_ports(),
-            system.get_output_port,
-            OutputPort,
-        )
-    names = [get(i).get_name() for i in range(count)]
-    if isinstance(port, cls):
-        if port.get_system() is not system:
-            raise ValueError(f"{what} is a port of another system")
-        return port
-    if isinstance(port, str):
-        if port not in names:
-            raise ValueError(
-                f"{what}: the plant has no {kind} port {port!r} (it has "
-                f"{names})"
-            )
-        return get(names.index(port))
-    if isinstance(port, int | np.integer) and 0 <= int(port) < count:
-        return get(int(port))
-    raise ValueError(
-        f"{what} must name one of the plant's {kind} ports {names} (a "
-        f"name, an index or the port), got {port!r}"
-    )
-
-
-def _plant_ports(plant, actuation_input, disturbance_input, state_output):
-    if not isinstance(plant, System):
-        raise ValueError(f"plant must be a Drake System, got {plant!r}")
-    u = _port(plant, actuation_input, "input", "actuation_input")
-    w = _port(plant, disturbance_input, "input", "disturbance_input")
-    x = _port(plant, state_output, "output", "state_output")
-    if u.get_index() == w.get_index():
-        raise ValueError(
-            "actuation_input and disturbance_input are the same port "
-            f"{u.get_name()!r}; the plant needs one input for each"
-        )
-    for name, p in (("actuation_input", u), ("disturbance_input", w)):
-        if p.get_data_type() != PortDataType.kVectorValued:
-            raise ValueError(f"{name} must be a vector-valued input port")
-    return u, w, x
-
-
-def set_plant_state(plant: System, context: Context, x: np.ndarray) -> None:
-    """Sets the plant's continuous state to ``x`` (its state output's value).
-
-    Parameters
-    ----------
-    plant : System
-        A plant whose continuous state is the design's ``x`` (for a
-        MultibodyPlant, ``[q; v]``), with no discrete state.
-    context : Context
-        The plant's own context (not the root's).
-    x : numpy.ndarray, shape (nx,)
-
-    Raises
-    ------
-    ValueError
-        If the plant's continuous state does not have ``nx`` entries or it
-        has discrete state: the generic loop cannot place ``x`` there.
-    """
-    nc = plant.num_continuous_states()
-    if nc != np.size(x) or plant.num_discrete_state_groups():
-        raise ValueError(
-            f"the plant's state is {nc} continuous and "
-            f"{plant.num_discrete_state_groups()} discrete groups; the "
-            f"closed loop needs exactly the {np.size(x)} continuous states "
-            "its state output reports (a continuous-time plant)"
-        )
-    context.SetContinuousState(x)
-
-
-def plant_linearization(
-    plant: System,
-    *,
-    actuation_input: PortName,
-    disturbance_input: PortName,
-    state_output: PortName,
-    state: np.ndarray | None = None,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``A``, ``Bu``, ``Bw`` of the plant linearised at ``(x, 0, 0)``.
-
-    The plant is converted to AutoDiffXd once; its continuous state and the
-    two inputs carry the derivative directions, every other vector input is
-    fixed at zero. The state output must be the continuous state itself
-    (its Jacobian the identity), which is what makes ``A`` the model's
-    ``A``.
-
-    Parameters
-    ----------
-    plant : System
-        Supports AutoDiffXd (``ToAutoDiffXd``).
-    actuation_input, disturbance_input, state_output : str, int or port
-        The plant's ports.
-    state : array_like, shape (nx,), optional
-        The operating point (default 0).
-
-    Returns
-    -------
-    tuple of numpy.ndarray
-        ``A`` (nx, nx), ``Bu`` (nx, nu), ``Bw`` (nx, nw).
-
-    Raises
-    ------
-    ValueError
-        For unknown ports, a plant without AutoDiffXd, or a state output
-        that is not the continuous state.
-    """
-    u, w, xp = _plant_ports(
-        plant, actuation_input, disturbance_input, state_output
-    )
-    nx, nu, nw = xp.size(), u.size(), w.size()
-    x0 = np.zeros(nx) if state is None else np.asarray(state, dtype=float)
-    if x0.shape != (nx,):
-        raise ValueError(f"state must have shape ({nx},), got {x0.shape}")
-    try:
-        ad = plant.ToAutoDiffXd()
-    except RuntimeError as e:
-        raise ValueError(
-            f"the plant does not support AutoDiffXd, so it cannot be "
-            f"linearised: {e}"
-        ) from None
-    context = ad.CreateDefaultContext()
-    z = InitializeAutoDiff(np.concatenate([x0, np.zeros(nu + nw)]))[:, 0]
-    set_plant_state(ad, context, z[:nx])
-    for i in range(ad.num_input_ports()):
-        port = ad.get_input_port(i)
-        if i == u.get_index():
-            port.FixValue(context, z[nx : nx + nu])
-        elif i == w.get_index():
-            port.FixValue(context, z[nx + nu :])
-        elif port.get_data_type() == PortDataType.kVectorValued:
-            port.FixValue(context, np.zeros(port.size()))
-    y = ad.get_output_port(xp.get_index()).Eval(context)
-    C = ExtractGradient(y)[:, :nx] if nx else np.zeros((0, 0))
-    if C.shape != (nx, nx) or not np.allclose(C, np.eye(nx), atol=1e-12):
-        raise ValueError(
-            f"state_output {xp.get_name()!r} is not the plant's continuous "
-            "state (its Jacobian is not the identity)"
-        )
-    J = ExtractGradient(ad.EvalTimeDerivatives(context).CopyToVector())
-    J = J.reshape(nx, nx + nu + nw)
-    return J[:, :nx], J[:, nx : nx + nu], J[:, nx + nu :]
-
-
-def _model_rho(model, scheduling, nx):
-    if model.num_params == 0:
-        return np.zeros(0)
-    rho = np.asarray(scheduling(np.zeros(nx)), dtype=float).reshape(-1)
-    if rho.size != model.num_params:
-        raise ValueError(
-            f"scheduling(x) has {rho.size} entries but the design's model "
-            f"has {model.num_params} parameters"
-        )
-    return clip_to_box(rho, model.rho_lower, model.rho_upper)
-
-
-def check_plant_model(
-    plant: System,
-    model: Any,
-    *,
-    scheduling: Scheduling,
-    actuation_input: PortName,
-    disturbance_input: PortName,
-    state_output: PortName,
-    rtol: float = MODEL_RTOL,
-    atol: float = MODEL_ATOL,
-) -> float:
-    """Checks that ``model`` is a model of ``plant`` at ``x = 0``.
-
-    Compares ``A``, ``Bu`` and ``Bw`` of :func:`plant_linearization` at
-    ``x = 0`` with ``model.evaluate(rho0)``, ``rho0 = scheduling(0)``
-    clipped to the model's box (``rho0 = ()`` for an LTI model). The
-    performance output (``Cz``, ``Du``, ``Dw``) is the designer's choice,
-    not the plant's, and is not compared.
-
-    Parameters
-    ----------
-    plant : System
-    model : AffineLpvModel
-    scheduling : callable
-        ``x -> rho``.
-    actuation_input, disturbance_input, state_output : str, int or port
-    rtol, atol : float
-        Each matrix ``P`` of the plant must satisfy ``max|P - M| <= atol +
-        rtol * max|M|`` against the model's ``M``.
-
-    Returns
-    -------
-    float
-        The largest relative mismatch ``max|P - M| / (atol + rtol *
-        max|M|)`` (at most 1).
-
-    Raises
-    ------
-    ValueError
-        Naming the first matrix whose shape or entries differ, with the
-        mismatch.
-    """
-    A, Bu, Bw = plant_linearization(
-        plant,
-        actuation_input=actuation_input,
-        disturbance_input=disturbance_input,
-        state_output=state_output,
-    )
-    frozen = model.evaluate(_model_rho(model, scheduling, A.shape[0]))
-    worst = 0.0
-    for name, P in (("A", A), ("Bu", Bu), ("Bw", Bw)):
-        M = np.asarray(getattr(frozen, name), dtype=float)
-        if P.shape != M.shape:
-            raise ValueError(
-                f"the design's model does not fit the plant: {name} is "
-                f"{M.shape} in the model, {P.shape} in the plant"
-            )
-        err = float(np.max(np.abs(P - M))) if P.size else 0.0
-        bound = atol + rtol * (float(np.max(np.abs(M))) if M.size else 0.0)
-        if not err <= bound:
-            raise ValueError(
-                f"the design's model does not match the plant: {name} of "
-                f"the plant linearised at x = 0 differs from the model's by "
-                f"{err:.3g} (allowed {bound:.3g} = {atol:g} + {rtol:g} "
-                f"max|{name}|)"
-            )
-        worst = max(worst, err / bound)
-    return worst
 
 
 def build_closed_loop(

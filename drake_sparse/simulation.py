@@ -46,8 +46,9 @@ from pydrake.systems.analysis import (
     SimulatorConfig,
 )
 
-from drake_sparse.closed_loop import ClosedLoop, set_plant_state
+from drake_sparse.closed_loop import ClosedLoop
 from drake_sparse.disturbance import initial_condition
+from drake_sparse.plant_model import set_plant_state
 from drake_sparse.replay import add_actuator_markers
 
 __all__ = ["Trajectory", "default_simulator_config", "simulate"]

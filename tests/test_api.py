@@ -81,7 +81,7 @@ def test_no_core_module_imports_the_wing_or_the_study():
     assert {p.stem for p in modules} >= {
         "lpv", "synthesis", "certify", "reweighting", "design",
         "controller", "closed_loop", "simulation", "replay",
-        "disturbance", "run_metrics", "spec", "__init__",
+        "disturbance", "run_metrics", "spec", "plant_model", "__init__",
     }  # fmt: skip
     offenders = [
         f"{p.name}: {name}"
@@ -150,6 +150,7 @@ def test_all_lists_exactly_the_lazy_exports():
 # mypy (with the configuration in pyproject.toml).
 TYPED = [
     "__init__.py", "spec.py", "disturbance.py", "closed_loop.py",
+    "plant_model.py",
     "simulation.py", "replay.py", "run_metrics.py", "resources.py",
     "wing/closed_loop.py",
 ]  # fmt: skip

@@ -22,7 +22,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
-from drake_sparse.closed_loop import check_plant_model
+from drake_sparse import check_plant_model
 from drake_sparse.disturbance import (
     DisturbanceConfig,
     initial_condition,

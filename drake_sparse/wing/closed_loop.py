@@ -23,15 +23,12 @@ from pydrake.systems.framework import Context
 from pydrake.systems.primitives import LinearSystem
 
 from drake_sparse.closed_loop import (
-    MODEL_ATOL,
-    MODEL_RTOL,
-    Box,
     ClosedLoop,
-    Scheduling,
     build_closed_loop,
     linearize_closed_loop,
 )
 from drake_sparse.disturbance import DisturbanceConfig
+from drake_sparse.plant_model import MODEL_ATOL, MODEL_RTOL, Box, Scheduling
 from drake_sparse.replay import ActuatorMarker, body_markers
 from drake_sparse.wing.lpv import wing_lpv_model, wing_scheduling
 from drake_sparse.wing.plant import MakeWingPlant, WingParams, wing_plant
