@@ -152,7 +152,7 @@ TYPED = [
     "__init__.py", "spec.py", "disturbance.py", "closed_loop.py",
     "plant_model.py",
     "simulation.py", "replay.py", "run_metrics.py", "resources.py",
-    "wing/closed_loop.py",
+    "wing/closed_loop.py", "wing/plant.py",
 ]  # fmt: skip
 
 USER_SCRIPT = '''

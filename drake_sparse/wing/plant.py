@@ -27,6 +27,7 @@ import dataclasses
 import math
 import numbers
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
@@ -38,7 +39,7 @@ from pydrake.multibody.plant import (
 )
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.symbolic import Expression
-from pydrake.systems.framework import DiagramBuilder, LeafSystem_
+from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 __all__ = [
@@ -101,7 +102,7 @@ class WingParams:
     # Bar thickness along z, visual only (not in the paper) [m].
     thickness: float = 0.04
 
-    def validate(self):
+    def validate(self) -> None:
         """Checks every field.
 
         Raises
@@ -159,7 +160,7 @@ def _vec(*xs):
     return " ".join(_num(x) for x in xs)
 
 
-def wing_sdf(params=None):
+def wing_sdf(params: WingParams | None = None) -> str:
     """SDFormat text of the wing for any number of bars.
 
     Links ``bar_0`` .. ``bar_{N-1}`` have their frames at their root joint
@@ -283,7 +284,7 @@ def _kinematic_plant(params, T):
 
 
 @TemplateSystem.define("WingForce_")
-def WingForce_(T):
+def WingForce_(T: Any) -> type:
     """Template of :class:`WingForce` over scalar type ``T``."""
 
     class Impl(LeafSystem_[T]):
@@ -417,7 +418,7 @@ def WingForce_(T):
 WingForce = WingForce_[None]
 
 
-def MakeWingPlant(params=None):
+def MakeWingPlant(params: WingParams | None = None) -> Diagram:
     """Builds the wing: MultibodyPlant, SceneGraph and :class:`WingForce`.
 
     .. pydrake_system::
@@ -487,7 +488,7 @@ def MakeWingPlant(params=None):
     return diagram
 
 
-def wing_plant(diagram):
+def wing_plant(diagram: Diagram) -> Any:
     """The MultibodyPlant inside a wing Diagram.
 
     Parameters
