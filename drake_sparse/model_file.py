@@ -25,8 +25,9 @@ Keys (JSON)
 
 Every number must be finite; nothing else is accepted (a misspelt key is an
 error, not ignored). The first problem found is reported in one line with
-its key path, e.g. ``key 'Cz'[1]: shape (2, 3), expected (2, 4) (nz = 2
-from 'Cz', nx = 4 from 'A')`` (``[1]``: the coefficient of ``rho_0``).
+its key path, e.g. ``key 'Du': shape (5, 2), expected (5, 3) (nz = 5
+from 'Cz', nu = 3 from 'Bu')`` or ``key 'Bu'[1][0]: not finite (nan)``
+(``[1]``: the coefficient of ``rho_0``, then the row).
 """
 
 import json
