@@ -336,7 +336,6 @@ equilibrium_tolerance
     Examples
     --------
     >>> import numpy as np
-from numpy.typing import ArrayLike
     >>> from pydrake.systems.primitives import LinearSystem
     >>> sys = LinearSystem(A=[[-1.0]], B=[[1.0]], C=[[1.0]], D=[[0.0]])
     >>> m = lti_from_drake_system(sys, sys.CreateDefaultContext(),
@@ -427,7 +426,6 @@ def lpv_from_samples(
     Examples
     --------
     >>> import numpy as np
-from numpy.typing import ArrayLike
     >>> from drake_sparse.lpv import LtiMatrices
     >>> def at(r):  # A = -1 - 2 r, affine
     ...     return LtiMatrices(A=np.array([[-1.0 - 2 * r]]), Bu=np.eye(1),

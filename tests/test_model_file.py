@@ -228,3 +228,15 @@ def test_readme_drake_example_runs():
     assert scope["loop"].ninputs == 1
     # z = [x weighted; 0.1 u]: 4 + 2 outputs.
     assert scope["loop"].noutputs == 6
+
+
+@pytest.mark.parametrize(
+    "module", ["lpv", "model_file", "interop", "from_drake", "point_forces"])
+def test_docstring_examples_run(module):
+    import doctest
+    import importlib
+
+    mod = importlib.import_module(f"drake_sparse.{module}")
+    result = doctest.testmod(mod, optionflags=doctest.ELLIPSIS)
+    assert result.failed == 0
+    assert module == "point_forces" or result.attempted > 0
