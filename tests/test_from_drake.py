@@ -263,3 +263,25 @@ def test_lpv_from_samples_needs_enough_samples():
     with pytest.raises(ValueError, match="at least p \\+ 2 = 3 samples"):
         lpv_from_samples([[0.0], [1.0]], [at, at], rho_lower=[0.0],
                          rho_upper=[1.0])
+
+
+def test_performance_output_port_gives_cz_and_du():
+    # A LinearSystem's own matrices are the reference: z = C x + D u.
+    from pydrake.systems.primitives import LinearSystem
+
+    A = np.array([[-1.0, 2.0], [0.0, -3.0]])
+    B = np.array([[1.0], [0.5]])
+    C = np.array([[1.0, -1.0], [0.0, 2.0], [3.0, 0.0]])
+    D = np.array([[0.0], [0.25], [-1.0]])
+    sys = LinearSystem(A=A, B=B, C=C, D=D)
+    ctx = sys.CreateDefaultContext()
+    m = lti_from_drake_system(sys, ctx, actuation=0, disturbance=None,
+                              performance=0, control_weight=0.5)
+    np.testing.assert_array_equal(m.A[0], A)
+    np.testing.assert_array_equal(m.Bu[0], B)
+    np.testing.assert_array_equal(m.Cz[0], np.vstack([C, np.zeros((1, 2))]))
+    np.testing.assert_array_equal(m.Du[0], np.vstack([D, [[0.5]]]))
+    assert m.nw == 0
+    with pytest.raises(ValueError, match="state_weights applies only"):
+        lti_from_drake_system(sys, ctx, actuation=0, disturbance=None,
+                              performance=0, state_weights=[1, 1])
