@@ -3,7 +3,8 @@
 Sub-commands:
 
 - ``design``: one certified sparse design (reweighted l1 on Theorem 1 or 2)
-  for the wing, written as a JSON design file;
+  for the wing, or for your own plant with ``--model-file`` (an LPV model
+  file, see the README), written as a JSON design file;
 - ``study``: the paper's whole study (designs, nonlinear simulations,
   figures, summary tables, Meshcat replays) into one folder.
 
@@ -297,7 +298,10 @@ def make_parser():
         dest="command", required=True, parser_class=_Parser
     )
 
-    d = sub.add_parser("design", help="one certified sparse wing design")
+    d = sub.add_parser(
+        "design",
+        help="one certified sparse design (the wing, or --model-file)",
+    )
     d.add_argument("--model", choices=["lti", "lpv"], default="lpv")
     d.add_argument(
         "--model-file",
