@@ -5,7 +5,9 @@ Sub-commands:
 - ``design``: one certified sparse design (reweighted l1 on Theorem 1 or 2)
   for the wing, written as a JSON design file;
 - ``study``: the paper's whole study (designs, nonlinear simulations,
-  figures, summary tables, Meshcat replays) into one folder.
+  figures, summary tables, Meshcat replays) into one folder;
+- ``sweep``: the trade-off curve, actuators against gamma0
+  (:mod:`drake_sparse.sweep`).
 """
 
 import argparse
@@ -192,6 +194,10 @@ def make_parser():
     )
     s.add_argument("--output", "-o", default="study_out")
     s.set_defaults(func=_study)
+
+    from drake_sparse.sweep import add_sweep_parser
+
+    add_sweep_parser(sub)
     return parser
 
 

@@ -123,7 +123,7 @@ class Executor:
             self.workers = max(1, threads)
         return self._client
 
-    def map(self, fn, items, *, desc=None, progress=True):
+    def map(self, fn, items, *, desc=None, progress=True, on_result=None):
         """``[fn(x) for x in items]``, run on this executor's back end.
 
         Parameters
@@ -137,6 +137,9 @@ class Executor:
             Label of the progress bar.
         progress : bool, optional
             Show the progress bar (on stderr).
+        on_result : callable, optional
+            ``on_result(index, result)``, called in this process as each
+            result arrives (in completion order), e.g. to save it at once.
 
         Returns
         -------
@@ -153,21 +156,25 @@ class Executor:
         results = [None] * len(items)
         if not items:
             return results
+
+        def got(k, r):
+            results[k] = r
+            if on_result is not None:
+                on_result(k, r)
+            bar.update(1)
         with _bar(len(items), desc, progress) as bar:
             if self.backend == "serial" or (
                 self.backend == "process" and self.workers == 1
             ):
                 for k, x in enumerate(items):
-                    results[k] = fn(x)
-                    bar.update(1)
+                    got(k, fn(x))
                 return results
             if self.backend == "process":
                 pool = self._process_pool()
                 futures = {pool.submit(fn, x): k for k, x in enumerate(items)}
                 try:
                     for fut in as_completed(futures):
-                        results[futures[fut]] = fut.result()
-                        bar.update(1)
+                        got(futures[fut], fut.result())
                 except BaseException:
                     for fut in futures:
                         fut.cancel()
@@ -179,9 +186,9 @@ class Executor:
             futures = client.map(fn, items, pure=False)
             index = {f.key: k for k, f in enumerate(futures)}
             try:
-                for fut in dask_completed(futures):
-                    results[index[fut.key]] = fut.result()
-                    bar.update(1)
+                with client.as_current():
+                    for fut in dask_completed(futures):
+                        got(index[fut.key], fut.result())
             except BaseException:
                 client.cancel(futures)
                 raise

@@ -1,0 +1,576 @@
+"""The trade-off curve: how many actuators, and which, against gamma0.
+
+``drake-sparse sweep`` runs, for every point of a grid ``model x norm x
+sqrt(gamma_UB) x gamma0`` on the wing, the reweighted design
+(:func:`~drake_sparse.reweighting.design_sparse_actuators`), its polish
+(:func:`~drake_sparse.reweighting.polish_design`) and, where ``nu <= 10``,
+the exact minimum (:mod:`drake_sparse.subset_search`: one pruned search per
+``model x norm x sqrt(gamma_UB)`` answers every ``gamma0`` of the grid),
+uses the smallest certified set, and simulates it briefly on the nonlinear
+wing for its peak control. It writes into one folder:
+
+- ``design_<model>_<norm>_ub<..>_g<gamma0>.json``: the certified design
+  used at each feasible point;
+- ``sweep.json`` (everything, rewritten after every finished point) and
+  ``sweep.csv`` (one row per point);
+- ``sweep_min_actuators.png`` (the staircase, reweighted against exact),
+  ``sweep_selection.png`` (actuator by gamma0, chosen or not) and
+  ``sweep_sum_sqrt_gamma.png``.
+
+An infeasible point is a row with the reason and the smallest feasible
+``gamma0``. An interrupted sweep run again with the same arguments and
+output folder resumes: the finished points (and exact searches) in
+``sweep.json`` are not redone. The output folder must be new, empty or an
+earlier sweep output (recognised by its marker file); nothing the sweep
+did not write is ever removed or overwritten.
+
+Points and searches are independent tasks for an
+:class:`~drake_sparse.executor.Executor` (serial, local processes or a Dask
+cluster); the tasks carry plain data and rebuild the models in the worker.
+"""
+
+import csv
+import dataclasses
+import json
+import math
+import os
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from drake_sparse.codec import decode, encode
+from drake_sparse.disturbance import DisturbanceConfig
+
+__all__ = ["SweepConfig", "add_sweep_parser", "parse_values", "run_sweep"]
+
+MARKER = ".drake_sparse_sweep.json"
+_NORMS = ("hinf", "h2")
+_MODELS = ("lti", "lpv")
+
+
+@dataclass
+class SweepConfig:
+    """A sweep's grid and settings (the command line's arguments)."""
+
+    # Design models: "lti" (k2 = 0) and/or "lpv" (rho_j = q_j^2).
+    models: list[str] = field(default_factory=lambda: ["lti"])
+    # Norms: "hinf" (Theorem 1) and/or "h2" (Theorem 2).
+    norms: list[str] = field(default_factory=lambda: ["hinf", "h2"])
+    # Performance bounds gamma0 on w -> z.
+    gamma0: list[float] = field(
+        default_factory=lambda: [0.07, 0.1, 0.15, 0.2, 0.3, 0.5])
+    # Actuator limits sqrt(gamma_UB).
+    sqrt_gamma_ub: list[float] = field(default_factory=lambda: [8.0, 14.0])
+    # Number of bars (candidate actuators) of the wing.
+    num_bars: int = 5
+    # Largest joint angle of the LPV box [rad].
+    max_angle: float = 0.5
+    # Scheduled W(rho) (True) or one constant W.
+    scheduled: bool = True
+    # Run the exact minimum search (nu <= 10).
+    exact: bool = True
+    # SDP solver (Drake name).
+    solver: str = "clarabel"
+    # Frozen-rho samples per certificate.
+    certificate_samples: int = 16
+    # Simulated time of the short nonlinear run for the peak control [s].
+    duration: float = 10.0
+    # Noise seed of that run.
+    seed: int = 0
+
+    def validate(self):
+        """Raises ValueError naming the first field out of range."""
+        for name, allowed in (("models", _MODELS), ("norms", _NORMS)):
+            v = getattr(self, name)
+            if not v or any(x not in allowed for x in v) or len(set(v)) < len(
+                    v):
+                raise ValueError(
+                    f"{name} must be distinct values among {list(allowed)}, "
+                    f"got {v}")
+        for name in ("gamma0", "sqrt_gamma_ub"):
+            v = getattr(self, name)
+            if not v or any(not (math.isfinite(x) and x > 0) for x in v):
+                raise ValueError(
+                    f"{name} must be positive finite numbers, got {v}")
+            if len(set(v)) < len(v):
+                raise ValueError(f"{name} has repeated values: {v}")
+        if not (isinstance(self.num_bars, int) and self.num_bars >= 1):
+            raise ValueError(f"num_bars must be >= 1, got {self.num_bars}")
+        for name in ("max_angle", "duration"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be positive, got {v}")
+
+
+def parse_values(text, name):
+    """A list of positive numbers from ``a,b,c`` or ``start:stop:count``.
+
+    Parameters
+    ----------
+    text : str
+        E.g. ``"0.07,0.1,0.15"`` or ``"0.07:0.5:12"`` (12 values from 0.07
+        to 0.5, evenly spaced, both ends included).
+    name : str
+        The argument's name, for the error message.
+
+    Returns
+    -------
+    list of float
+
+    Raises
+    ------
+    ValueError
+        Naming ``name``.
+
+    Examples
+    --------
+    >>> parse_values("0.1:0.3:3", "--gamma0")
+    [0.1, 0.2, 0.3]
+    """
+    text = str(text).strip()
+    try:
+        if ":" in text:
+            parts = text.split(":")
+            if len(parts) != 3:
+                raise ValueError
+            a, b, n = float(parts[0]), float(parts[1]), int(parts[2])
+            if n < 1 or (n == 1 and a != b) or not a <= b:
+                raise ValueError
+            values = [float(round(x, 12)) for x in np.linspace(a, b, n)]
+        else:
+            values = [float(x) for x in text.split(",")]
+    except ValueError:
+        raise ValueError(
+            f"{name} must be a comma list (0.1,0.2) or start:stop:count "
+            f"(0.07:0.5:12, start <= stop, count >= 1), got {text!r}"
+        ) from None
+    if not values or any(not (math.isfinite(v) and v > 0) for v in values):
+        raise ValueError(f"{name} values must be positive, got {text!r}")
+    if len(set(values)) < len(values):
+        raise ValueError(f"{name} has repeated values: {text!r}")
+    return values
+
+
+def _label(x):
+    return f"{x:g}".replace(".", "p")
+
+
+def _group_key(model, norm, sqrt_ub):
+    return f"{model}_{norm}_ub{_label(sqrt_ub)}"
+
+
+def _point_key(model, norm, sqrt_ub, gamma0):
+    return f"{_group_key(model, norm, sqrt_ub)}_g{_label(gamma0)}"
+
+
+def _fingerprint(config):
+    """The settings that change a point's result (not the grid)."""
+    d = dataclasses.asdict(config)
+    for k in ("models", "norms", "gamma0", "sqrt_gamma_ub"):
+        d.pop(k)
+    return d
+
+
+def _model(config, name):
+    from drake_sparse.wing import WingParams, wing_lpv_model, wing_lti_model
+
+    params = WingParams(num_bars=config["num_bars"])
+    if name == "lti":
+        return wing_lti_model(params)
+    return wing_lpv_model(params, max_angle=config["max_angle"])
+
+
+def _search_task(task):
+    """The exact search of one model x norm x limit (an executor task)."""
+    from drake_sparse.subset_search import search_subsets
+
+    c = task["config"]
+    model = _model(c, task["model"])
+    table = search_subsets(
+        model, norm=task["norm"], gamma_ub=task["sqrt_ub"] ** 2,
+        threshold=task["threshold"], scheduled=c["scheduled"],
+        solver=c["solver"])
+    return {"values": [[list(s), v] for s, v in table.values.items()],
+            "num_solves": table.num_solves,
+            "num_skipped": table.num_skipped,
+            "threshold": table.threshold, "wall_time": table.wall_time}
+
+
+def _table(nu, data):
+    from drake_sparse.subset_search import SubsetTable
+
+    return SubsetTable(
+        nu=nu, threshold=data["threshold"],
+        values={tuple(s): float(v) for s, v in data["values"]},
+        num_solves=data["num_solves"], num_skipped=data["num_skipped"])
+
+
+def _peak_control(config, design):
+    from drake_sparse.metrics import metrics
+    from drake_sparse.simulation import simulate
+    from drake_sparse.wing import WingParams, build_wing_closed_loop
+
+    loop = build_wing_closed_loop(
+        wing_params=WingParams(num_bars=config["num_bars"]), design=design,
+        disturbance=DisturbanceConfig())
+    traj = simulate(loop, duration=config["duration"], seed=config["seed"])
+    return [float(u) for u in metrics(traj, design=design)["peak_u"]]
+
+
+def _point_task(task):
+    """One sweep point (an executor task on plain data)."""
+    from drake_sparse.reweighting import (
+        CertificationError,
+        certified_design,
+        design_sparse_actuators,
+        polish_design,
+    )
+    from drake_sparse.synthesis import (
+        InfeasibleSpecificationError,
+        SolverFailureError,
+        solve_sparse_lmi,
+    )
+
+    c = task["config"]
+    model = _model(c, task["model"])
+    spec = dict(norm=task["norm"], gamma0=task["gamma0"],
+                gamma_ub=task["sqrt_ub"] ** 2, scheduled=c["scheduled"],
+                solver=c["solver"])
+    cert = dict(num_samples=c["certificate_samples"], seed=c["seed"])
+    row = dict(model=task["model"], norm=task["norm"],
+               sqrt_gamma_ub=task["sqrt_ub"], gamma0=task["gamma0"],
+               status="done", reason="", feasible_gamma0=None)
+    t0 = time.perf_counter()
+    try:
+        design = design_sparse_actuators(model, progress=None, **spec,
+                                         **cert)
+    except InfeasibleSpecificationError as e:
+        row.update(status="infeasible", reason=str(e),
+                   feasible_gamma0=e.feasible_gamma0,
+                   time=time.perf_counter() - t0)
+        return {"row": row, "design": None}
+    except (SolverFailureError, CertificationError) as e:
+        row.update(status="failed", reason=f"{type(e).__name__}: {e}",
+                   time=time.perf_counter() - t0)
+        return {"row": row, "design": None}
+    solves = design.solver_stats["num_solves"]
+    row.update(reweighted=list(design.actuators),
+               stop_reason=design.solver_stats["stop_reason"])
+    used, report = polish_design(design, progress=None, **cert)
+    solves += report["num_solves"]
+    row["polished"] = list(used.actuators)
+    row["used"] = "polished" if report["changed"] else "reweighted"
+    exact = task.get("exact")
+    if exact is not None:
+        row.update(exact_cardinality=exact["cardinality"],
+                   exact_sets=exact["sets"],
+                   exact_conclusive=exact["conclusive"])
+        if exact["cardinality"] is not None and (
+                exact["cardinality"] < len(used.actuators)):
+            for s in exact["sets"]:
+                solves += 1
+                try:
+                    sol = solve_sparse_lmi(model, actuators=s, **spec)
+                    used = certified_design(model, sol, **cert)
+                except (InfeasibleSpecificationError, SolverFailureError,
+                        CertificationError) as e:
+                    row["reason"] = (f"exact set {s}: design failed "
+                                     f"({type(e).__name__})")
+                    continue
+                row["used"] = "exact"
+                break
+    peak = _peak_control(c, used)
+    g = np.asarray(used.gammas)
+    row.update(
+        actuators=list(used.actuators), cardinality=len(used.actuators),
+        gammas=g.tolist(), sum_gamma=float(g.sum()),
+        sum_sqrt_gamma=float(np.sqrt(np.maximum(g, 0)).sum()),
+        peak_u=peak, peak_u_max=max(peak), num_solves=solves,
+        time=time.perf_counter() - t0)
+    return {"row": row, "design": used.to_dict()}
+
+
+def _check_folder(path):
+    """The output folder: new, empty, or an earlier sweep (resume)."""
+    real = os.path.realpath(path)
+    cwd = os.path.realpath(os.getcwd())
+    home = os.path.realpath(os.path.expanduser("~"))
+    if real in (os.path.sep, home) or cwd == real or cwd.startswith(
+            real.rstrip(os.sep) + os.sep):
+        raise ValueError(
+            f"--output {path!r}: the current folder, its parents, / and the "
+            "home folder are never a sweep output folder")
+    if os.path.exists(real) and not os.path.isdir(real):
+        raise ValueError(f"--output {path!r} exists and is not a folder")
+    if not os.path.isdir(os.path.dirname(real)):
+        raise ValueError(f"--output {path!r}: its parent folder is missing")
+    if os.path.isdir(real) and os.listdir(real) and not os.path.isfile(
+            os.path.join(real, MARKER)):
+        raise ValueError(
+            f"--output {path!r} is a non-empty folder that is not a sweep "
+            f"output (no {MARKER}); choose a new or empty folder")
+    return real
+
+
+def _write(path, text):
+    """Atomic write of a file the sweep owns."""
+    tmp = f"{path}.tmp"
+    with open(tmp, "w", encoding="utf-8") as f:
+        f.write(text)
+    os.replace(tmp, path)
+
+
+_CSV = ["model", "norm", "sqrt_gamma_ub", "gamma0", "status", "reason",
+        "feasible_gamma0", "reweighted", "polished", "exact_cardinality",
+        "exact_sets", "exact_conclusive", "used", "actuators", "cardinality",
+        "sum_gamma", "sum_sqrt_gamma", "peak_u_max", "design_file",
+        "stop_reason", "num_solves", "time"]
+
+
+def _csv_text(rows):
+    import io
+
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=_CSV, extrasaction="ignore")
+    w.writeheader()
+    for r in rows:
+        out = {}
+        for k in _CSV:
+            v = r.get(k)
+            if isinstance(v, list):
+                v = " ".join(str(x) for x in v) if k not in (
+                    "exact_sets",) else ";".join(
+                        " ".join(str(i) for i in s) for s in v)
+            elif isinstance(v, float):
+                v = f"{v:.6g}"
+            out[k] = "" if v is None else v
+        w.writerow(out)
+    return buf.getvalue()
+
+
+def run_sweep(config=None, *, output_dir="sweep_out", executor=None,
+              progress=print):
+    """Runs (or resumes) a sweep and writes its outputs.
+
+    Parameters
+    ----------
+    config : SweepConfig, optional
+        The grid and settings (default :class:`SweepConfig`).
+    output_dir : str or os.PathLike
+        New, empty, or an earlier output of the same sweep settings (then
+        its finished points are kept and not redone).
+    executor : Executor, optional
+        Default: serial.
+    progress : callable or None
+        One line per finished point.
+
+    Returns
+    -------
+    dict
+        ``points`` (the rows, in grid order), ``computed`` and ``reused``
+        (points this run did and took from the file), ``searches``
+        (exact searches run here), ``wall_time``.
+    """
+    from drake_sparse.design import SparseDesign
+    from drake_sparse.executor import make_executor
+    from drake_sparse.subset_search import MAX_EXHAUSTIVE_ACTUATORS
+    from drake_sparse.sweep_plots import write_plots
+
+    config = config or SweepConfig()
+    config.validate()
+    say = progress or (lambda _line: None)
+    out = _check_folder(os.fspath(output_dir))
+    os.makedirs(out, exist_ok=True)
+    fp = _fingerprint(config)
+    results_path = os.path.join(out, "sweep.json")
+    state = {"format": "drake_sparse.sweep", "settings": fp, "points": {},
+             "searches": {}}
+    if os.path.isfile(results_path):
+        with open(results_path, encoding="utf-8") as f:
+            old = decode(json.load(f))
+        if old.get("settings") != fp:
+            raise ValueError(
+                f"--output {output_dir!r} holds a sweep with other settings "
+                f"({old.get('settings')}); use a new folder")
+        state["points"] = old.get("points", {})
+        state["searches"] = old.get("searches", {})
+    marker = {"format": "drake_sparse.sweep-output", "files": []}
+
+    def save():
+        files = sorted({"sweep.json", *(
+            r["design_file"] for r in state["points"].values()
+            if r.get("design_file"))})
+        marker["files"] = files
+        _write(os.path.join(out, MARKER), json.dumps(marker, indent=1))
+        _write(results_path, json.dumps(encode(state), indent=1))
+
+    save()
+    t0 = time.time()
+    own = executor is None
+    ex = make_executor(workers=1) if own else executor
+    cfg = dataclasses.asdict(config)
+    nu = config.num_bars
+    groups = [(m, n, u) for m in config.models for n in config.norms
+              for u in config.sqrt_gamma_ub]
+    threshold = max(config.gamma0)
+    ran_searches = 0
+    try:
+        if config.exact and nu <= MAX_EXHAUSTIVE_ACTUATORS:
+            todo = [g for g in groups if _group_key(*g) not in
+                    state["searches"] or state["searches"][_group_key(*g)][
+                        "threshold"] < threshold]
+            tasks = [dict(config=cfg, model=m, norm=n, sqrt_ub=u,
+                          threshold=threshold) for m, n, u in todo]
+
+            def got_search(k, r):
+                state["searches"][_group_key(*todo[k])] = r
+                save()
+                say(f"[sweep] exact search {_group_key(*todo[k])}: "
+                    f"{r['num_solves']} solves, {r['num_skipped']} sets "
+                    f"skipped, {r['wall_time']:.1f} s")
+
+            ex.map(_search_task, tasks, desc="sweep: exact searches",
+                   on_result=got_search, progress=progress is not None)
+            ran_searches = len(tasks)
+        points = [(m, n, u, g) for m, n, u in groups for g in config.gamma0]
+        todo = [p for p in points if _point_key(*p) not in state["points"]]
+        tasks = []
+        for m, n, u, g in todo:
+            exact = None
+            search = state["searches"].get(_group_key(m, n, u))
+            if search is not None:
+                res = _table(nu, search).minimum(g)
+                exact = dict(cardinality=res.cardinality, sets=res.sets,
+                             conclusive=res.conclusive)
+            tasks.append(dict(config=cfg, model=m, norm=n, sqrt_ub=u,
+                              gamma0=g, exact=exact))
+        done = [0]
+
+        def got_point(k, r):
+            key = _point_key(*todo[k])
+            row = r["row"]
+            if r["design"] is not None:
+                name = f"design_{key}.json"
+                SparseDesign.from_dict(r["design"]).save(
+                    os.path.join(out, name))
+                row["design_file"] = name
+            state["points"][key] = row
+            save()
+            done[0] += 1
+            say(f"[sweep] {done[0]}/{len(todo)} {key}: {row['status']}"
+                + (f", {row['cardinality']} actuators "
+                   f"{[i + 1 for i in row['actuators']]} ({row['used']})"
+                   if row["status"] == "done" else ""))
+
+        ex.map(_point_task, tasks, desc="sweep: points",
+               on_result=got_point, progress=progress is not None)
+    finally:
+        if own:
+            ex.close()
+    rows = [state["points"][_point_key(*p)] for p in points]
+    for r in rows:
+        if r["status"] != "done" and r.get("feasible_gamma0") is None:
+            search = state["searches"].get(
+                _group_key(r["model"], r["norm"], r["sqrt_gamma_ub"]))
+            if search is not None:
+                full = _table(nu, search).values.get(tuple(range(nu)))
+                r["feasible_gamma0"] = full
+    _write(os.path.join(out, "sweep.csv"), _csv_text(rows))
+    plots = write_plots(out, rows, nu)
+    marker["files"] = sorted(set(marker["files"]) | {"sweep.csv", *plots})
+    _write(os.path.join(out, MARKER), json.dumps(marker, indent=1))
+    wall = time.time() - t0
+    say(f"[sweep] {len(todo)} points computed, {len(points) - len(todo)} "
+        f"reused, {ran_searches} exact searches; {wall:.0f} s; outputs in "
+        f"{out}")
+    return {"points": rows, "computed": len(todo),
+            "reused": len(points) - len(todo), "searches": ran_searches,
+            "wall_time": wall}
+
+
+def _sweep_command(args):
+    from drake_sparse.executor import make_executor
+
+    config = SweepConfig(
+        models=args.model, norms=args.norm, gamma0=args.gamma0,
+        sqrt_gamma_ub=args.sqrt_gamma_ub, num_bars=args.num_bars,
+        max_angle=args.max_angle, exact=not args.no_exact,
+        solver=args.solver, duration=args.duration, seed=args.seed)
+    config.validate()
+    _check_folder(args.output)  # before any work
+    with make_executor(workers=args.workers,
+                       scheduler=args.scheduler) as ex:
+        run_sweep(config, output_dir=args.output, executor=ex,
+                  progress=lambda line: print(line, flush=True))
+    return 0
+
+
+def add_sweep_parser(sub):
+    """Adds the ``sweep`` sub-command to the CLI's sub-parsers."""
+
+    def names(allowed, flag):
+        def parse(text):
+            v = [x.strip() for x in text.split(",")]
+            bad = [x for x in v if x not in allowed]
+            if bad or not v:
+                raise ValueError(
+                    f"{flag} must be a comma list of {list(allowed)}")
+            return v
+        return parse
+
+    def values(flag):
+        return lambda text: parse_values(text, flag)
+
+    def workers(text):
+        try:
+            n = int(text)
+        except ValueError:
+            n = 0
+        if n < 1:
+            raise ValueError(f"--workers must be an integer >= 1, got {text}")
+        return n
+
+    import argparse
+
+    def wrap(f):
+        def g(text):
+            try:
+                return f(text)
+            except ValueError as e:
+                raise argparse.ArgumentTypeError(str(e)) from None
+        return g
+
+    p = sub.add_parser(
+        "sweep", help="the trade-off curve: actuators against gamma0",
+        description=__doc__.split("\n\n")[0])
+    p.add_argument("--model", type=wrap(names(_MODELS, "--model")),
+                   default=["lti"], help="lti,lpv (default lti)")
+    p.add_argument("--norm", type=wrap(names(_NORMS, "--norm")),
+                   default=["hinf", "h2"], help="hinf,h2 (default both)")
+    p.add_argument("--gamma0", type=wrap(values("--gamma0")),
+                   default=[0.07, 0.1, 0.15, 0.2, 0.3, 0.5],
+                   help="a,b,c or start:stop:count (default "
+                   "0.07,0.1,0.15,0.2,0.3,0.5)")
+    p.add_argument("--sqrt-gamma-ub", type=wrap(values("--sqrt-gamma-ub")),
+                   default=[8.0, 14.0], help="actuator limits (default 8,14)")
+    p.add_argument("--num-bars", type=int, default=5)
+    p.add_argument("--max-angle", type=float, default=0.5,
+                   help="largest joint angle of the LPV box [rad]")
+    p.add_argument("--duration", type=float, default=10.0,
+                   help="nonlinear simulation per point [s] (peak control)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--solver", default="clarabel")
+    p.add_argument("--no-exact", action="store_true",
+                   help="skip the exact minimum search")
+    p.add_argument("--workers", type=wrap(workers), default=None,
+                   help="local processes (default: the number of cores; 1: "
+                   "serial, in this process)")
+    p.add_argument("--scheduler", default=None,
+                   help="a Dask scheduler address, tcp://HOST:PORT (runs "
+                   "the tasks on that cluster)")
+    p.add_argument("--output", "-o", default="sweep_out",
+                   help="output folder: new, empty, or an earlier sweep "
+                   "output (resumed)")
+    p.set_defaults(func=_sweep_command)
+    return p

@@ -1,0 +1,143 @@
+"""The sweep's figures (matplotlib, Agg), from its rows.
+
+- ``sweep_min_actuators.png``: number of actuators against gamma0, one
+  staircase per model, norm and limit: the reweighted set (dashed) against
+  the exact minimum (solid);
+- ``sweep_selection.png``: one panel per model, norm and limit, actuator
+  by gamma0, filled where the design used there has the actuator;
+- ``sweep_sum_sqrt_gamma.png``: ``sum_i sqrt(gamma_i)`` (the sum of the
+  per-actuator H2 bounds) of the design used, against gamma0.
+
+Infeasible points are left out of the curves and marked with an x on the
+gamma0 axis.
+"""
+
+import os
+
+import numpy as np
+
+__all__ = ["write_plots"]
+
+_NORM = {"hinf": "H-inf", "h2": "H2"}
+
+
+def _groups(rows):
+    out = {}
+    for r in rows:
+        key = (r["model"], r["norm"], r["sqrt_gamma_ub"])
+        out.setdefault(key, []).append(r)
+    for v in out.values():
+        v.sort(key=lambda r: r["gamma0"])
+    return out
+
+
+def _name(key):
+    model, norm, ub = key
+    return f"{model.upper()} {_NORM[norm]}, sqrt(gamma_UB)={ub:g}"
+
+
+def write_plots(out_dir, rows, nu):
+    """Writes the three figures; returns their file names.
+
+    Parameters
+    ----------
+    out_dir : str
+        Folder to write into.
+    rows : list of dict
+        The sweep's rows (:func:`drake_sparse.sweep.run_sweep`).
+    nu : int
+        Candidate actuators.
+
+    Returns
+    -------
+    list of str
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    groups = _groups(rows)
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    names = []
+
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    for k, (key, rs) in enumerate(groups.items()):
+        c = colors[k % len(colors)]
+        ok = [r for r in rs if r["status"] == "done"]
+        g = [r["gamma0"] for r in ok]
+        # Drawn 0.08 above, so that it shows where it equals the exact.
+        ax.plot(g, [len(r["reweighted"]) + 0.08 for r in ok], ls="--",
+                color=c, drawstyle="steps-post", alpha=0.8, marker="o", ms=3)
+        ex = [(r["gamma0"], r["exact_cardinality"]) for r in ok
+              if r.get("exact_cardinality") is not None]
+        if ex:
+            ax.plot(*zip(*ex, strict=True), color=c, drawstyle="steps-post",
+                    lw=1.8, marker="s", ms=3, label=_name(key))
+        else:
+            ax.plot([], [], color=c, label=_name(key))
+        bad = [r["gamma0"] for r in rs if r["status"] != "done"]
+        ax.plot(bad, [0] * len(bad), "x", color=c, ms=7)
+    ax.plot([], [], "k--", label="reweighted")
+    ax.plot([], [], "k-", label="exact minimum")
+    ax.set_xscale("log")
+    ax.set_xlabel("gamma0 (bound on w -> z)")
+    ax.set_ylabel("number of actuators")
+    ax.set_yticks(range(nu + 1))
+    ax.set_ylim(-0.3, nu + 0.3)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, ncol=2)
+    ax.set_title("Minimum number of actuators against gamma0 "
+                 "(x: infeasible)")
+    fig.tight_layout()
+    names.append("sweep_min_actuators.png")
+    fig.savefig(os.path.join(out_dir, names[-1]), dpi=110)
+    plt.close(fig)
+
+    n = len(groups)
+    cols = min(n, 2)
+    nrows = (n + cols - 1) // cols
+    fig, axes = plt.subplots(nrows, cols, figsize=(4.6 * cols,
+                                                   1.0 + 0.45 * nu * nrows),
+                             squeeze=False)
+    for ax, (key, rs) in zip(axes.flat, groups.items(), strict=False):
+        grid = np.full((nu, len(rs)), np.nan)
+        for j, r in enumerate(rs):
+            if r["status"] == "done":
+                grid[:, j] = 0.0
+                grid[r["actuators"], j] = 1.0
+        ax.imshow(grid, aspect="auto", cmap="Greens", vmin=0, vmax=1.2,
+                  origin="lower")
+        ax.set_xticks(range(len(rs)),
+                      [f"{r['gamma0']:g}" for r in rs], fontsize=7,
+                      rotation=45)
+        ax.set_yticks(range(nu), [str(i + 1) for i in range(nu)])
+        ax.set_title(_name(key), fontsize=8)
+        ax.set_xlabel("gamma0", fontsize=8)
+        ax.set_ylabel("actuator", fontsize=8)
+    for ax in list(axes.flat)[n:]:
+        ax.axis("off")
+    fig.suptitle("Actuators used (green) by gamma0; blank: infeasible",
+                 fontsize=9)
+    fig.tight_layout()
+    names.append("sweep_selection.png")
+    fig.savefig(os.path.join(out_dir, names[-1]), dpi=110)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    for k, (key, rs) in enumerate(groups.items()):
+        ok = [r for r in rs if r["status"] == "done"]
+        ax.plot([r["gamma0"] for r in ok],
+                [r["sum_sqrt_gamma"] for r in ok], marker="o", ms=3,
+                color=colors[k % len(colors)], label=_name(key))
+    ax.set_xscale("log")
+    ax.set_xlabel("gamma0 (bound on w -> z)")
+    ax.set_ylabel("sum_i sqrt(gamma_i)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    ax.set_title("Control effort bound of the design used")
+    fig.tight_layout()
+    names.append("sweep_sum_sqrt_gamma.png")
+    fig.savefig(os.path.join(out_dir, names[-1]), dpi=110)
+    plt.close(fig)
+    return names
