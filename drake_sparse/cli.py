@@ -12,7 +12,6 @@ Sub-commands:
 
 import argparse
 import logging
-import os
 import sys
 import time
 
@@ -58,6 +57,7 @@ def _design(args):
         max_iterations=args.max_iterations,
         prune_threshold=args.prune_threshold,
         solver=args.solver,
+        formulation=args.formulation,
         progress=lambda line: print(f"[design] {line}", flush=True),
     )
     design.save(args.output)
@@ -97,27 +97,42 @@ def _model_from_file(args):
             "with --model-file (the file is the model)"
         )
     try:
-        return load_lpv_model(args.model_file)
+        model = load_lpv_model(args.model_file)
     except FileNotFoundError as e:
         raise ValueError(f"--model-file: {e}") from None
+    varying = [n for n in ("Bu", "Du") if model.depends_on_parameter(n)]
+    if varying and args.scheduling == "scheduled":
+        raise ValueError(
+            f"{varying[0]} of {args.model_file} depends on rho, so a scheduled "
+            "gain would make Bu(rho) W(rho) quadratic in rho: pass "
+            "--scheduling robust (one constant gain over the box)"
+        )
+    return model
 
 
 def _study(args):
+    from drake_sparse.output import check_output_dir
     from drake_sparse.study import load_study_config, run_study
 
     config = load_study_config(args.config, overrides=args.set or ())
+    check_output_dir(args.output, "--output", overwrite=args.overwrite)
     run_study(
         config,
         output_dir=args.output,
         progress=lambda line: print(line, flush=True),
+        overwrite=args.overwrite,
     )
     return 0
 
 
 def _default_scenario():
-    here = os.path.dirname(os.path.abspath(__file__))
-    path = os.path.join(os.path.dirname(here), "models", "study.yaml")
-    return path if os.path.exists(path) else None
+    # Installed (drake_sparse/models) or in a checkout (models/).
+    from drake_sparse.resources import model_path
+
+    try:
+        return str(model_path("study.yaml"))
+    except FileNotFoundError:
+        return None
 
 
 def make_parser():
@@ -171,6 +186,13 @@ def make_parser():
     d.add_argument("--prune-threshold", type=float, default=1e-3)
     d.add_argument("--solver", default="clarabel")
     d.add_argument(
+        "--formulation",
+        choices=["vertices", "multiplier", "auto"],
+        default="vertices",
+        help="LMIs at the 2**p vertices (exact), with multipliers (size "
+        "linear in p, sufficient only), or auto (vertices up to p = 6)",
+    )
+    d.add_argument(
         "--baselines",
         action="store_true",
         help="also run the exhaustive (nu <= 10) and greedy actuator "
@@ -192,7 +214,20 @@ def make_parser():
         help="override a scenario field, e.g. --set duration=20 "
         "--set sqrt_gamma_ub=[14]",
     )
-    s.add_argument("--output", "-o", default="study_out")
+    s.add_argument(
+        "--output",
+        "-o",
+        default="study_out",
+        help="output folder: new or empty (its parent must exist), or an "
+        "earlier study output with --overwrite; never the current folder, "
+        "one of its parents or the home folder; a symbolic link is followed",
+    )
+    s.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace an earlier study output (recognised by its "
+        ".drake_sparse_study.json marker; refused if it holds other files)",
+    )
     s.set_defaults(func=_study)
 
     from drake_sparse.sweep import add_sweep_parser

@@ -59,11 +59,27 @@ statistics and certificate are written as the strings ``"inf"``, ``"-inf"``,
 ``solver_stats``
     Solver name, times and sizes (free-form, JSON-ready).
 ``certificate``
-    :meth:`Certificate.to_dict` or null: ``passed``, ``failures``,
+    :meth:`Certificate.to_dict`: ``passed``, ``failures``,
     ``margins`` (LMI eigenvalues, ``min_eig_X``,
     ``max_closed_loop_real_part``, ``performance_norm`` and ratio,
     ``actuator_h2_norm`` and ratio, point counts), ``norm``, ``gamma0``,
-    ``actuators``, ``tolerances``, ``notes``.
+    ``actuators``, ``gamma_ub`` and ``seed`` checked, ``tolerances``,
+    ``notes``, ``checks`` (per check its value, relation, threshold,
+    tolerance and whether it held ``strict`` or only within tolerance),
+    ``solver_status`` (of the final solve), ``fingerprints`` (SHA-256 of
+    the model's matrices and box, ``X``, ``W``, ``gammas``, ``Z``).
+    :meth:`SparseDesign.load` refuses a file whose certificate is null or
+    failed (unless ``allow_uncertified=True``) or does not fit the file's
+    data; certificates written before ``checks`` and ``fingerprints`` were
+    kept are still read (and re-run on load).
+``formulation``
+    ``"vertices"`` or ``"multiplier"``: the LMI formulation of the solve
+    (absent in older files: ``"vertices"``).
+``multipliers``
+    null, or for ``"multiplier"`` what its box certificate re-evaluates
+    (:func:`drake_sparse.certify_box.box_lmi_eigenvalues`): ``center``,
+    ``half_width``, the factors ``L``, ``R``, ``V``, ``W_c``,
+    ``eliminated`` and ``lmis`` (each with its multipliers ``S``).
 
 To verify a design without this package: rebuild the matrices of ``model``
 at each vertex of the box ``[rho_lower, rho_upper]``, evaluate the LMIs of
@@ -80,14 +96,24 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_sparse.certify import Certificate
+from drake_sparse.certify import Certificate, is_full_accuracy_status
 from drake_sparse.codec import decode, encode
+from drake_sparse.design_checks import (
+    DesignFileError,
+    ModelMismatchError,
+    as_array,
+    check_certificate,
+    check_model_matches,
+    check_numbers,
+)
+from drake_sparse.design_checks import recertify as _recertify
 from drake_sparse.lpv import AffineLpvModel
 
 __all__ = [
     "DESIGN_FORMAT",
     "DESIGN_VERSION",
     "DesignFileError",
+    "ModelMismatchError",
     "ReweightIteration",
     "SparseDesign",
 ]
@@ -106,13 +132,6 @@ def _umask():
     mask = os.umask(0o022)
     os.umask(mask)
     return mask
-
-
-class DesignFileError(ValueError):
-    """A design file or dict that is not a valid :class:`SparseDesign`.
-
-    The message names the bad key (and the file, when loading one).
-    """
 
 
 @dataclass
@@ -203,28 +222,6 @@ class ReweightIteration:
             raise DesignFileError(f"history entry is malformed: {e}") from None
 
 
-def _array(key, value, shape=None, ndim=None):
-    """A float array from ``value``, with errors naming ``key``."""
-    try:
-        arr = np.array(value, dtype=float)
-    except (TypeError, ValueError) as e:
-        raise DesignFileError(
-            f"key {key!r}: must be a (nested) list of numbers ({e})"
-        ) from None
-    if ndim is not None and arr.ndim != ndim:
-        raise DesignFileError(
-            f"key {key!r}: must be a {ndim}-D array, got ndim {arr.ndim} "
-            f"(shape {arr.shape})"
-        )
-    if shape is not None and arr.shape != shape:
-        raise DesignFileError(
-            f"key {key!r}: must have shape {shape}, got {arr.shape}"
-        )
-    if not np.all(np.isfinite(arr)):
-        raise DesignFileError(f"key {key!r}: has non-finite entries")
-    return arr
-
-
 @dataclass
 class SparseDesign:
     """A sparse-actuation state-feedback design (Theorem 1 or 2).
@@ -258,6 +255,12 @@ class SparseDesign:
         Solver name, times and sizes (JSON-ready values).
     certificate : Certificate or None
         The result of :func:`drake_sparse.certify.certify_design`.
+    formulation : str
+        The LMI formulation the design came from, ``"vertices"`` or
+        ``"multiplier"`` (:mod:`drake_sparse.formulations`).
+    multipliers : dict or None
+        For ``"multiplier"``: the multipliers and factors its box
+        certificate re-evaluates (``LmiSolution.multipliers``).
 
     Raises
     ------
@@ -279,6 +282,8 @@ class SparseDesign:
     history: list[ReweightIteration] = field(default_factory=list)
     solver_stats: dict = field(default_factory=dict)
     certificate: Certificate | None = None
+    formulation: str = "vertices"
+    multipliers: dict | None = None
 
     def __post_init__(self):
         if not isinstance(self.model, AffineLpvModel):
@@ -300,8 +305,8 @@ class SparseDesign:
         m = self.model
         nx, nu, nz, p = m.nx, m.nu, m.nz, m.num_params
         self.scheduled = bool(self.scheduled)
-        self.X = _array("X", self.X, (nx, nx))
-        self.W = _array("W", self.W, ndim=3)
+        self.X = as_array("X", self.X, (nx, nx))
+        self.W = as_array("W", self.W, ndim=3)
         # A scheduled design on a model whose matrices do not depend on rho
         # may carry one slice (the synthesis drops the unused W_j).
         if not self.scheduled or p == 0:
@@ -314,9 +319,9 @@ class SparseDesign:
                 f"{nx}) for a {'scheduled' if self.scheduled else 'constant'}"
                 f" gain on a model with {p} parameters, got {self.W.shape}"
             )
-        self.gammas = _array("gammas", self.gammas, (nu,))
+        self.gammas = as_array("gammas", self.gammas, (nu,))
         if self.Z is not None:
-            self.Z = _array("Z", self.Z, (nz, nz))
+            self.Z = as_array("Z", self.Z, (nz, nz))
         elif self.norm == "h2":
             raise ValueError('Z is required for norm="h2" (Theorem 2)')
         try:
@@ -339,6 +344,14 @@ class SparseDesign:
                 )
         self.history = list(self.history)
         self.solver_stats = dict(self.solver_stats)
+        if self.formulation not in ("vertices", "multiplier"):
+            raise ValueError(
+                "formulation must be 'vertices' or 'multiplier', got "
+                f"{self.formulation!r}"
+            )
+        if self.multipliers is not None and not isinstance(
+                self.multipliers, dict):
+            raise ValueError("multipliers must be a dict or None")
         if self.certificate is not None and not isinstance(
             self.certificate, Certificate
         ):
@@ -411,16 +424,50 @@ class SparseDesign:
                 None if self.certificate is None
                 else self.certificate.to_dict()
             ),
+            "formulation": self.formulation,
+            "multipliers": encode(self.multipliers),
         }
 
     @classmethod
-    def from_dict(cls, d):
-        """Inverse of :meth:`to_dict`, validating every key.
+    def from_dict(cls, d, *, recertify=False, allow_uncertified=False):
+        """Inverse of :meth:`to_dict`, validating every key and invariant.
+
+        Besides the types and shapes of every key, it checks what can be
+        checked cheaply (no LMI and no norm is evaluated): ``X`` symmetric
+        (to ``1e-9`` relative) and positive definite (Cholesky);
+        ``gain_coefficients`` equal to ``W_j X^-1`` (to ``1e-9`` of the
+        largest gain); ``gamma_i >= 0``, ``gamma_i <= gamma_ub`` (to the
+        certificate's ``1e-6`` relative), ``gamma_i > 0`` for active and
+        ``gamma_i = 0`` and exactly zero rows of ``W`` and of
+        ``gain_coefficients`` for pruned actuators; a certificate that is
+        present and passed; its ``norm``, ``gamma0``, ``actuators`` and
+        ``gamma_ub`` equal to the design's; and the SHA-256 fingerprints
+        it recorded of ``model``, ``X``, ``W``, ``gammas`` and ``Z`` equal
+        to those of the file's data, so that any edit of a number after
+        certification is refused. A certificate without fingerprints
+        (written by an earlier version) is re-run instead, as with
+        ``recertify=True``.
+
+        Parameters
+        ----------
+        d : dict
+            As written by :meth:`to_dict`.
+        recertify : bool
+            Also re-run :func:`~drake_sparse.certify.certify_design` on the
+            file's own data (the same frozen rho: the vertices and
+            ``num_samples`` points of the recorded seed; the recorded
+            solver status is kept) and refuse the design when it fails;
+            the fresh certificate replaces the stored one.
+        allow_uncertified : bool
+            Accept a design whose certificate is missing or failed (to
+            inspect it; the controller still refuses it unless told
+            otherwise). The other checks still apply.
 
         Raises
         ------
         DesignFileError
-            (a ValueError) naming the missing or malformed key.
+            (a ValueError) naming the missing, malformed or inconsistent
+            key.
         """
         if not isinstance(d, dict):
             raise DesignFileError(
@@ -428,7 +475,7 @@ class SparseDesign:
             )
         required = ("format", "version", "norm", "gamma0", "gamma_ub",
                     "scheduled", "actuators", "gammas", "X", "W", "Z",
-                    "model")
+                    "gain_coefficients", "model")
         missing = [k for k in required if k not in d]
         if missing:
             raise DesignFileError(f"missing keys {missing}")
@@ -477,10 +524,18 @@ class SparseDesign:
         except (TypeError, ValueError) as e:
             raise DesignFileError(f"key 'model': {e}") from None
         nx, nu, nz = model.nx, model.nu, model.nz
-        X = _array("X", d["X"], (nx, nx))
-        W = _array("W", d["W"], ndim=3)
-        gammas = _array("gammas", d["gammas"], (nu,))
-        Z = None if d["Z"] is None else _array("Z", d["Z"], (nz, nz))
+        X = as_array("X", d["X"], (nx, nx))
+        W = as_array("W", d["W"], ndim=3)
+        gammas = as_array("gammas", d["gammas"], (nu,))
+        Z = None if d["Z"] is None else as_array("Z", d["Z"], (nz, nz))
+        for i in range(nu):
+            if i not in act and W.ndim == 3 and W.shape[1] == nu and np.any(
+                W[:, i, :]
+            ):
+                raise DesignFileError(
+                    f"key 'W': actuator {i} is pruned (not in 'actuators') "
+                    "but its rows of W are not exactly zero"
+                )
         history = d.get("history", [])
         if not isinstance(history, list):
             raise DesignFileError("key 'history': must be a list")
@@ -512,23 +567,20 @@ class SparseDesign:
                 history=history,
                 solver_stats=decode(stats),
                 certificate=cert,
+                formulation=d.get("formulation", "vertices"),
+                multipliers=decode(d.get("multipliers")),
             )
         except DesignFileError:
             raise
         except ValueError as e:
             raise DesignFileError(str(e)) from None
-        if "gain_coefficients" in d:
-            K = _array("gain_coefficients", d["gain_coefficients"], W.shape)
-            # Recomputing W_j X^-1 can differ in the last bits across
-            # platforms; anything beyond rounding means a corrupted file.
-            ref = design.gain_coefficients()
-            scale = max(float(np.max(np.abs(ref))), 1e-300)
-            if np.max(np.abs(K - ref)) > 1e-9 * scale:
-                raise DesignFileError(
-                    "key 'gain_coefficients': does not match W X^-1 (max "
-                    f"difference {np.max(np.abs(K - ref)):.3e}); the file "
-                    "is corrupted or was edited"
-                )
+        check_numbers(design, d)
+        check_certificate(design, allow_uncertified=allow_uncertified)
+        cert = design.certificate
+        if recertify or (cert is not None and not cert.fingerprints):
+            # A certificate without fingerprints (written before they were
+            # kept) cannot show that the data it checked is this data.
+            design.certificate = _recertify(design)
         return design
 
     def save(self, path):
@@ -569,29 +621,89 @@ class SparseDesign:
         return path
 
     @classmethod
-    def load(cls, path):
-        """Reads a design written by :meth:`save`.
+    def load(cls, path, *, recertify=False, allow_uncertified=False):
+        """Reads a design written by :meth:`save`, checking it.
+
+        Every invariant that can be checked cheaply is checked (see
+        :meth:`from_dict`): a design whose certificate is missing or
+        failed, whose numbers do not fit together (``X`` not symmetric
+        positive definite, gains not ``W X^-1``, ``gamma_i`` negative or
+        above ``gamma_ub``, a pruned actuator with a gain) or whose
+        ``model``, ``X``, ``W``, ``gammas``, ``Z``, ``gamma0`` differ from
+        what its certificate checked is refused.
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            The design file.
+        recertify : bool
+            Re-run the certificate on the file's own data and refuse the
+            design when it fails (about as long as the certificate took
+            when the design was made: seconds for the 5-bar wing).
+        allow_uncertified : bool
+            Accept a missing or failed certificate (for inspection).
 
         Raises
         ------
         DesignFileError
-            (a ValueError) for a file that is not valid JSON or not a valid
-            design; the message names the file and the bad key.
+            (a ValueError) for a file that is not UTF-8 text, not strict
+            JSON, not a valid design or not consistent with its
+            certificate; one line that names the file and the bad key.
         FileNotFoundError
             When ``path`` does not exist.
         """
         path = Path(path)
-        text = path.read_text(encoding="utf-8")
+        if path.is_dir():
+            raise DesignFileError(f"design file {path}: is a directory")
+        raw = path.read_bytes()
         try:
-            d = json.loads(text)
-        except json.JSONDecodeError as e:
+            text = raw.decode("utf-8")
+        except UnicodeDecodeError as e:
             raise DesignFileError(
-                f"design file {path}: not valid JSON ({e})"
+                f"design file {path}: not UTF-8 text (byte "
+                f"0x{raw[e.start]:02x} at offset {e.start}); a design file "
+                "is JSON written by SparseDesign.save"
+            ) from None
+
+        def no_constants(name):
+            raise ValueError(f"{name} is not strict JSON")
+
+        try:
+            d = json.loads(text, parse_constant=no_constants)
+        except ValueError as e:
+            # json.JSONDecodeError's message has line and column.
+            msg = str(e).splitlines()[0] if str(e) else type(e).__name__
+            raise DesignFileError(
+                f"design file {path}: not valid JSON ({msg})"
             ) from None
         try:
-            return cls.from_dict(d)
+            return cls.from_dict(d, recertify=recertify,
+                                 allow_uncertified=allow_uncertified)
         except DesignFileError as e:
             raise DesignFileError(f"design file {path}: {e}") from None
+
+    def check_model(self, model, *, rtol=1e-6, atol=1e-9,
+                    matrices=("A", "Bu", "Bw", "Cz", "Du", "Dw"), box=True):
+        """Raises unless ``model`` is this design's model, up to rounding.
+
+        See :func:`drake_sparse.design_checks.check_model_matches` (this
+        calls it with ``self``): every coefficient of every matrix within
+        ``atol + rtol * max |design coefficient|``, the plant's box inside
+        the design's. The defaults accept a model rebuilt from the same
+        parameters (equal up to rounding) and refuse physical changes (0.1
+        % more stiffness on the wing moves entries by 1e-3 relative); the
+        certificate covers the design's model only. ``matrices`` and
+        ``box`` restrict the comparison (e.g. ``("A", "Bu", "Bw")`` and
+        ``box=False`` for the physical plant alone).
+
+        Raises
+        ------
+        ModelMismatchError
+            (a ValueError) naming the first dimension, matrix, coefficient
+            and entry, or box bound, that differs.
+        """
+        check_model_matches(self, model, rtol=rtol, atol=atol,
+                            matrices=matrices, box=box)
 
     # --------------------------------------------------------- reports --
 
@@ -640,6 +752,33 @@ class SparseDesign:
                 f"{mg.get('num_vertices', 0)} vertices + "
                 f"{mg.get('num_samples', 0)} samples)"
             )
+            if cert.checks:
+                failed = sum(1 for c in cert.checks if not c["passed"])
+                lines.append(
+                    f"  checks: {cert.num_strict} passed strictly, "
+                    f"{cert.num_within_tolerance} only within tolerance, "
+                    f"{failed} failed"
+                )
+                for c in cert.checks:
+                    if c["passed"] and not c["strict"]:
+                        lines.append(
+                            f"  WITHIN TOLERANCE: {c['name']} = "
+                            f"{c['value']:.9g}, required {c['relation']} "
+                            f"{c['threshold']:.9g} (tolerance "
+                            f"{c['tolerance']:.3e}; not strict at "
+                            f"{c['num_not_strict']} of {c['num_points']} "
+                            "points)"
+                        )
+            status = cert.solver_status
+            if status is None:
+                status = self.solver_stats.get("status")
+            if status is not None:
+                mark = (
+                    "" if is_full_accuracy_status(status)
+                    else "   [!] not a full-accuracy solve (the checks "
+                    "do not use the solver)"
+                )
+                lines.append(f"  solver status (final solve): {status}{mark}")
             for fam, v in mg.get("lmi_max_eigenvalue", {}).items():
                 lines.append(f"  LMI {fam:<22} max eigenvalue {v:.3e}")
             for key, text in (

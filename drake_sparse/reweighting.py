@@ -195,6 +195,7 @@ def certified_design(model, sol, *, history=(), stats=None, num_samples=64,
         actuators=list(sol.actuators), gammas=sol.gammas, X=sol.X, W=sol.W,
         Z=sol.Z, model=model, scheduled=sol.scheduled, history=list(history),
         solver_stats={**base, **(stats or {})},
+        formulation=sol.formulation, multipliers=sol.multipliers,
     )
     gamma_ub = sol.gamma_ub
     cert = certify_design(
@@ -202,7 +203,7 @@ def certified_design(model, sol, *, history=(), stats=None, num_samples=64,
         gammas=design.gammas, Z=design.Z, actuators=design.actuators,
         num_samples=num_samples, seed=seed,
         gamma_ub=gamma_ub if math.isfinite(gamma_ub) else None,
-        solver_status=sol.status,
+        solver_status=sol.status, multipliers=sol.multipliers,
     )
     design.certificate = cert
     design.solver_stats["certify_time"] = float(time.perf_counter() - t0)
@@ -236,6 +237,7 @@ def design_sparse_actuators(
     progress=print,
     num_samples=64,
     seed=0,
+    formulation="vertices",
 ):
     """Sparse actuator selection by reweighted l1 minimisation of Gamma.
 
@@ -277,6 +279,10 @@ def design_sparse_actuators(
         Random frozen rho checked by the certificate besides the vertices.
     seed : int, optional
         Seed of those samples.
+    formulation : {"vertices", "multiplier", "auto"}, optional
+        Passed to :func:`~drake_sparse.synthesis.solve_sparse_lmi`; the
+        design records the one used (and its multipliers, which the
+        certificate re-evaluates on the whole box).
 
     Returns
     -------
@@ -320,7 +326,7 @@ def design_sparse_actuators(
     nu = model.nu
     kw = dict(norm=norm, gamma0=gamma0, gamma_ub=gamma_ub,
               scheduled=scheduled, solver=solver,
-              solver_options=solver_options)
+              solver_options=solver_options, formulation=formulation)
     t_start = time.perf_counter()
     history = []
     counter = itertools.count()
