@@ -114,7 +114,7 @@ class SubsetTable:
     known_feasible : list of tuple
         ``(set, gamma0)`` pairs known feasible without a solve here.
     num_solves : int
-        Solves made (``len(values)``).
+        Solves made by the search (``prior`` values not counted).
     num_skipped : int
         Sets never solved, because an infeasible superset or a feasible
         subset decided them.
@@ -254,6 +254,7 @@ def search_subsets(
     scheduled=True,
     solver="clarabel",
     known_feasible=(),
+    prior=(),
     executor=None,
     progress=None,
 ):
@@ -284,6 +285,9 @@ def search_subsets(
     known_feasible : sequence of (sequence of int, float), optional
         Sets known feasible at a ``gamma0`` (e.g. a certified design's set
         and its ``gamma0``).
+    prior : sequence of (sequence of int, float), optional
+        ``g(S)`` values already computed (e.g. by a polish); not solved
+        again.
     executor : Executor, optional
         Default: serial.
     progress : callable or None, optional
@@ -317,8 +321,10 @@ def search_subsets(
     say = progress if progress is not None else (lambda _line: None)
     known = [(tuple(sorted(int(i) for i in s)), float(g))
              for s, g in known_feasible]
-    table = SubsetTable(nu=nu, threshold=threshold, values={},
-                        known_feasible=known)
+    table = SubsetTable(nu=nu, threshold=threshold, values={
+        tuple(sorted(int(i) for i in s)): float(v) for s, v in prior},
+        known_feasible=known)
+    num_prior = len(table.values)
     own = executor is None
     ex = make_executor(workers=1) if own else executor
     base = dict(model=model.to_dict(), norm=norm, gamma_ub=float(gamma_ub),
@@ -329,6 +335,8 @@ def search_subsets(
             masks = table._masks()
             todo, skipped = [], 0
             for subset in itertools.combinations(range(nu), k):
+                if subset in table.values:
+                    continue
                 st = table.status(subset, threshold, masks)
                 if st == "unknown":
                     todo.append(subset)
@@ -354,6 +362,6 @@ def search_subsets(
     finally:
         if own:
             ex.close()
-    table.num_solves = len(table.values)
+    table.num_solves = len(table.values) - num_prior
     table.wall_time = time.perf_counter() - t0
     return table

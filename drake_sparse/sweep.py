@@ -207,7 +207,7 @@ def _table(nu, data):
 
 
 def _peak_control(config, design):
-    from drake_sparse.metrics import metrics
+    from drake_sparse.run_metrics import metrics
     from drake_sparse.simulation import simulate
     from drake_sparse.wing import WingParams, build_wing_closed_loop
 
@@ -220,31 +220,25 @@ def _peak_control(config, design):
 
 def _point_task(task):
     """One sweep point (an executor task on plain data)."""
-    from drake_sparse.reweighting import (
-        CertificationError,
-        certified_design,
-        design_sparse_actuators,
-        polish_design,
-    )
+    from drake_sparse.reweighting import CertificationError
+    from drake_sparse.selection import select_actuators
     from drake_sparse.synthesis import (
         InfeasibleSpecificationError,
         SolverFailureError,
-        solve_sparse_lmi,
     )
 
     c = task["config"]
     model = _model(c, task["model"])
-    spec = dict(norm=task["norm"], gamma0=task["gamma0"],
-                gamma_ub=task["sqrt_ub"] ** 2, scheduled=c["scheduled"],
-                solver=c["solver"])
-    cert = dict(num_samples=c["certificate_samples"], seed=c["seed"])
     row = dict(model=task["model"], norm=task["norm"],
                sqrt_gamma_ub=task["sqrt_ub"], gamma0=task["gamma0"],
                status="done", reason="", feasible_gamma0=None)
     t0 = time.perf_counter()
     try:
-        design = design_sparse_actuators(model, progress=None, **spec,
-                                         **cert)
+        sel = select_actuators(
+            model, norm=task["norm"], gamma0=task["gamma0"],
+            gamma_ub=task["sqrt_ub"] ** 2, scheduled=c["scheduled"],
+            solver=c["solver"], exact=task.get("exact") or False,
+            num_samples=c["certificate_samples"], seed=c["seed"])
     except InfeasibleSpecificationError as e:
         row.update(status="infeasible", reason=str(e),
                    feasible_gamma0=e.feasible_gamma0,
@@ -254,63 +248,43 @@ def _point_task(task):
         row.update(status="failed", reason=f"{type(e).__name__}: {e}",
                    time=time.perf_counter() - t0)
         return {"row": row, "design": None}
-    solves = design.solver_stats["num_solves"]
-    row.update(reweighted=list(design.actuators),
-               stop_reason=design.solver_stats["stop_reason"])
-    used, report = polish_design(design, progress=None, **cert)
-    solves += report["num_solves"]
-    row["polished"] = list(used.actuators)
-    row["used"] = "polished" if report["changed"] else "reweighted"
-    exact = task.get("exact")
-    if exact is not None:
-        row.update(exact_cardinality=exact["cardinality"],
-                   exact_sets=exact["sets"],
-                   exact_conclusive=exact["conclusive"])
-        if exact["cardinality"] is not None and (
-                exact["cardinality"] < len(used.actuators)):
-            for s in exact["sets"]:
-                solves += 1
-                try:
-                    sol = solve_sparse_lmi(model, actuators=s, **spec)
-                    used = certified_design(model, sol, **cert)
-                except (InfeasibleSpecificationError, SolverFailureError,
-                        CertificationError) as e:
-                    row["reason"] = (f"exact set {s}: design failed "
-                                     f"({type(e).__name__})")
-                    continue
-                row["used"] = "exact"
-                break
+    used = sel.design
     peak = _peak_control(c, used)
     g = np.asarray(used.gammas)
     row.update(
+        reweighted=sel.reweighted, polished=sel.polished,
+        stop_reason=sel.reweight_stop, used=sel.used, reason=sel.note,
         actuators=list(used.actuators), cardinality=len(used.actuators),
         gammas=g.tolist(), sum_gamma=float(g.sum()),
         sum_sqrt_gamma=float(np.sqrt(np.maximum(g, 0)).sum()),
-        peak_u=peak, peak_u_max=max(peak), num_solves=solves,
+        peak_u=peak, peak_u_max=max(peak),
+        num_solves=sel.num_solves + sel.design.solver_stats.get(
+            "num_solves", 0),
         time=time.perf_counter() - t0)
+    if task.get("exact"):
+        row.update(exact_cardinality=sel.exact_cardinality,
+                   exact_sets=sel.exact_sets,
+                   exact_conclusive=sel.exact_conclusive)
     return {"row": row, "design": used.to_dict()}
 
 
 def _check_folder(path):
-    """The output folder: new, empty, or an earlier sweep (resume)."""
-    real = os.path.realpath(path)
-    cwd = os.path.realpath(os.getcwd())
-    home = os.path.realpath(os.path.expanduser("~"))
-    if real in (os.path.sep, home) or cwd == real or cwd.startswith(
-            real.rstrip(os.sep) + os.sep):
+    """The output folder: new, empty, or an earlier sweep (resumed)."""
+    # The study's rules (drake_sparse.output), except that an earlier
+    # sweep output is resumed in place rather than replaced.
+    from drake_sparse.output import _protected, check_output_dir
+
+    raw = os.fspath(path)
+    real = os.path.realpath(os.path.abspath(raw)) if raw else ""
+    if real and not _protected(real) and os.path.isdir(real) and (
+            os.listdir(real)):
+        if os.path.isfile(os.path.join(real, MARKER)):
+            return real
         raise ValueError(
-            f"--output {path!r}: the current folder, its parents, / and the "
-            "home folder are never a sweep output folder")
-    if os.path.exists(real) and not os.path.isdir(real):
-        raise ValueError(f"--output {path!r} exists and is not a folder")
-    if not os.path.isdir(os.path.dirname(real)):
-        raise ValueError(f"--output {path!r}: its parent folder is missing")
-    if os.path.isdir(real) and os.listdir(real) and not os.path.isfile(
-            os.path.join(real, MARKER)):
-        raise ValueError(
-            f"--output {path!r} is a non-empty folder that is not a sweep "
-            f"output (no {MARKER}); choose a new or empty folder")
-    return real
+            f"--output {raw!r} is a non-empty folder that is not a sweep "
+            f"output (no {MARKER}); not touching it (give a new or empty "
+            "folder)")
+    return check_output_dir(raw, "--output")
 
 
 def _write(path, text):

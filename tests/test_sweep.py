@@ -134,7 +134,7 @@ def test_output_folder_rules(tmp_path, monkeypatch):
     assert os.listdir(mine) == ["thesis.tex"]
     monkeypatch.chdir(mine)
     for bad in (".", str(tmp_path)):
-        with pytest.raises(ValueError, match="never a sweep output"):
+        with pytest.raises(ValueError, match="can never be an output"):
             run_sweep(small(), output_dir=bad, progress=None)
     assert os.listdir(mine) == ["thesis.tex"]
 
