@@ -116,12 +116,16 @@ def _study(args):
 
     config = load_study_config(args.config, overrides=args.set or ())
     check_output_dir(args.output, "--output", overwrite=args.overwrite)
-    run_study(
-        config,
-        output_dir=args.output,
-        progress=lambda line: print(line, flush=True),
-        overwrite=args.overwrite,
-    )
+    from drake_sparse.executor import make_executor
+
+    with make_executor(args.workers, args.scheduler) as executor:
+        run_study(
+            config,
+            output_dir=args.output,
+            progress=lambda line: print(line, flush=True),
+            overwrite=args.overwrite,
+            executor=executor,
+        )
     return 0
 
 
@@ -228,6 +232,9 @@ def make_parser():
         help="replace an earlier study output (recognised by its "
         ".drake_sparse_study.json marker; refused if it holds other files)",
     )
+    from drake_sparse.executor import add_executor_arguments
+
+    add_executor_arguments(s)
     s.set_defaults(func=_study)
 
     from drake_sparse.sweep import add_sweep_parser

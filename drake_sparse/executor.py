@@ -34,7 +34,12 @@ import os
 import sys
 from concurrent.futures import ProcessPoolExecutor, as_completed
 
-__all__ = ["Executor", "make_executor", "default_workers"]
+__all__ = [
+    "Executor",
+    "add_executor_arguments",
+    "default_workers",
+    "make_executor",
+]
 
 _BACKENDS = ("serial", "process", "dask")
 
@@ -243,3 +248,29 @@ def make_executor(workers=None, scheduler=None, *, backend=None):
     if backend == "serial":
         return Executor("serial", 1)
     return Executor("process", workers or default_workers())
+
+
+def _workers_arg(text):
+    import argparse
+
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise argparse.ArgumentTypeError(
+            f"must be an integer >= 1, got {text!r}")
+    return n
+
+
+def add_executor_arguments(parser):
+    """Adds ``--workers`` and ``--scheduler`` to an argparse parser; pass
+    ``args.workers`` and ``args.scheduler`` to :func:`make_executor`."""
+    parser.add_argument(
+        "--workers", type=_workers_arg, default=None,
+        help="local worker processes (default: the number of cores; 1: "
+        "serial, in this process)")
+    parser.add_argument(
+        "--scheduler", default=None,
+        help="address of a Dask scheduler, tcp://HOST:PORT: run the tasks "
+        "on that cluster (every worker needs drake_sparse installed)")

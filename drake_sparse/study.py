@@ -40,15 +40,12 @@ from drake_sparse.output import (
     publish_dir,
     write_marker,
 )
-from drake_sparse.reweighting import design_sparse_actuators
 from drake_sparse.run_metrics import metrics
 from drake_sparse.simulation import simulate
 from drake_sparse.wing import (
     OutputWeights,
     WingParams,
     build_wing_closed_loop,
-    wing_lpv_model,
-    wing_lti_model,
     wing_scheduling,
 )
 
@@ -69,8 +66,9 @@ class ReweightingConfig:
 
     # eps in alpha_i <- 1 / (eps + gamma_i) (Candes, Wakin, Boyd 2008).
     eps: float = 1e-3
-    # Iteration cap of the reweighting loop.
-    max_iterations: int = 10
+    # Iteration cap of the reweighting loop (a safety net: the loop stops
+    # by its own criteria, converged or settled, well before it).
+    max_iterations: int = 30
     # Convergence: relative change of Gamma below this (and the active set
     # unchanged) stops the loop.
     tol: float = 1e-3
@@ -209,31 +207,6 @@ def _write_text(path, text):
     # into place at the end, which is what makes the output atomic.
     with open(path, "w", encoding="utf-8") as f:
         f.write(text)
-
-
-def _design(config, norm, model_name, sqrt_ub, progress):
-    if model_name == "lti":
-        model = wing_lti_model(config.wing, weights=config.weights)
-    else:
-        model = wing_lpv_model(
-            config.wing, max_angle=config.max_angle, weights=config.weights
-        )
-    rw = config.reweighting
-    return design_sparse_actuators(
-        model,
-        norm=norm,
-        gamma0=config.gamma0,
-        gamma_ub=sqrt_ub**2,
-        scheduled=config.scheduled,
-        eps=rw.eps,
-        max_iterations=rw.max_iterations,
-        tol=rw.tol,
-        prune_threshold=rw.prune_threshold,
-        solver=config.solver,
-        progress=progress,
-        num_samples=config.certificate_samples,
-        seed=config.seed,
-    )
 
 
 def _simulate(config, design, out_dir, name, meshcat):
@@ -404,7 +377,8 @@ def _summary_markdown(config, rows, open_loop):
 
 
 def run_study(
-    config=None, *, output_dir="study_out", progress=print, overwrite=False
+    config=None, *, output_dir="study_out", progress=print, overwrite=False,
+    executor=None,
 ):
     """Runs the paper's study and writes every output into ``output_dir``.
 
@@ -427,6 +401,9 @@ def run_study(
     overwrite : bool
         Replace an earlier study output (a folder with the marker and
         only the files the marker lists); anything else is refused.
+    executor : Executor, optional
+        Runs the designs and the simulations
+        (:mod:`drake_sparse.study_tasks`); default serial.
 
     Returns
     -------
@@ -439,16 +416,27 @@ def run_study(
     out_dir = check_output_dir(output_dir, overwrite=overwrite)
     t_start = time.time()
     work = make_work_dir(out_dir)
-    try:
-        meshcat = None
-        if config.replays:
-            from pydrake.geometry import StartMeshcat
+    from drake_sparse.executor import make_executor
+    from drake_sparse.study_tasks import (
+        run_designs,
+        run_simulations,
+        sets_markdown,
+    )
 
-            meshcat = StartMeshcat()
-        say("[study] open loop: simulating")
-        ol_traj, ol_metrics = _simulate(
-            config, None, work, "open_loop", meshcat
-        )
+    ex = make_executor(workers=1) if executor is None else executor
+    try:
+        # Designs, then simulations, as independent executor tasks.
+        names = {
+            _run_name(n, m, u): (n, m, u)
+            for n in config.norms
+            for u in config.sqrt_gamma_ub
+            for m in config.models
+        }
+        designs = run_designs(config, names, ex, say)
+        for name, (design, _, _) in designs.items():
+            design.save(os.path.join(work, f"design_{name}.json"))
+        sims = run_simulations(config, designs, work, ex, say)
+        ol_traj, ol_metrics = sims["open_loop"]
         rows = []
         for norm in config.norms:
             for sqrt_ub in config.sqrt_gamma_ub:
@@ -456,22 +444,8 @@ def run_study(
                 peaks = {}
                 for model_name in config.models:
                     name = _run_name(norm, model_name, sqrt_ub)
-                    say(f"[study] {name}: designing")
-                    t0 = time.time()
-                    design = _design(
-                        config,
-                        norm,
-                        model_name,
-                        sqrt_ub,
-                        lambda line, _n=name: say(f"[study] {_n}: {line}"),
-                    )
-                    t_design = time.time() - t0
-                    design.save(os.path.join(work, f"design_{name}.json"))
-                    say(
-                        f"[study] {name}: active "
-                        f"{[i + 1 for i in design.actuators]}, simulating"
-                    )
-                    traj, m = _simulate(config, design, work, name, meshcat)
+                    design, selection, t_design = designs[name]
+                    traj, m = sims[name]
                     label = _MODEL_LABEL[model_name]
                     trajs[label] = traj
                     peaks[label] = m["peak_u"]
@@ -485,6 +459,7 @@ def run_study(
                             gammas=list(design.gammas),
                             certified=bool(design.certificate.passed),
                             design_time=t_design,
+                            selection=selection,
                             metrics=m,
                         )
                     )
@@ -525,7 +500,9 @@ def run_study(
         )
         _write_text(
             os.path.join(work, "summary.md"),
-            _summary_markdown(config, rows, ol_metrics),
+            _summary_markdown(config, rows, ol_metrics)
+            + "\n"
+            + sets_markdown(rows),
         )
         write_marker(work, config=summary["config"])
         left = publish_dir(work, out_dir, overwrite=overwrite)
@@ -542,3 +519,6 @@ def run_study(
     except BaseException:
         discard_work_dir(work)
         raise
+    finally:
+        if executor is None:
+            ex.close()

@@ -482,6 +482,7 @@ def _sweep_command(args):
 
 def add_sweep_parser(sub):
     """Adds the ``sweep`` sub-command to the CLI's sub-parsers."""
+    from drake_sparse.executor import add_executor_arguments
 
     def names(allowed, flag):
         def parse(text):
@@ -495,15 +496,6 @@ def add_sweep_parser(sub):
 
     def values(flag):
         return lambda text: parse_values(text, flag)
-
-    def workers(text):
-        try:
-            n = int(text)
-        except ValueError:
-            n = 0
-        if n < 1:
-            raise ValueError(f"--workers must be an integer >= 1, got {text}")
-        return n
 
     import argparse
 
@@ -537,12 +529,7 @@ def add_sweep_parser(sub):
     p.add_argument("--solver", default="clarabel")
     p.add_argument("--no-exact", action="store_true",
                    help="skip the exact minimum search")
-    p.add_argument("--workers", type=wrap(workers), default=None,
-                   help="local processes (default: the number of cores; 1: "
-                   "serial, in this process)")
-    p.add_argument("--scheduler", default=None,
-                   help="a Dask scheduler address, tcp://HOST:PORT (runs "
-                   "the tasks on that cluster)")
+    add_executor_arguments(p)
     p.add_argument("--output", "-o", default="sweep_out",
                    help="output folder: new, empty, or an earlier sweep "
                    "output (resumed)")

@@ -30,7 +30,7 @@ scheduled: true
 
 reweighting:
   eps: 1.0e-3
-  max_iterations: 10
+  max_iterations: 30
   tol: 1.0e-3
   prune_threshold: 1.0e-3
 
