@@ -186,7 +186,7 @@ def make_parser():
         "see the README's 'LPV model file') instead of the wing; "
         "--model, --max-angle and --num-bars do not apply",
     )
-    d.add_argument("--max-iterations", type=int, default=10)
+    d.add_argument("--max-iterations", type=int, default=30)
     d.add_argument("--prune-threshold", type=float, default=1e-3)
     d.add_argument("--solver", default="clarabel")
     d.add_argument(

@@ -90,9 +90,10 @@ def run_designs(config, names, executor, say):
     from drake_sparse.design import SparseDesign
 
     text = yaml_dump_typed(config)
-    keys = list(names)
-    tasks = [dict(config=text, norm=n, model=m, sqrt_ub=u)
-             for n, m, u in names.values()]
+    # The LPV designs are the long tasks: start them first.
+    keys = sorted(names, key=lambda k: names[k][1] != "lpv")
+    tasks = [dict(config=text, norm=names[k][0], model=names[k][1],
+                  sqrt_ub=names[k][2]) for k in keys]
     out = {}
 
     def got(k, r):

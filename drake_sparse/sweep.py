@@ -29,7 +29,6 @@ Points and searches are independent tasks for an
 cluster); the tasks carry plain data and rebuild the models in the worker.
 """
 
-import csv
 import dataclasses
 import json
 import math
@@ -295,34 +294,6 @@ def _write(path, text):
     os.replace(tmp, path)
 
 
-_CSV = ["model", "norm", "sqrt_gamma_ub", "gamma0", "status", "reason",
-        "feasible_gamma0", "reweighted", "polished", "exact_cardinality",
-        "exact_sets", "exact_conclusive", "used", "actuators", "cardinality",
-        "sum_gamma", "sum_sqrt_gamma", "peak_u_max", "design_file",
-        "stop_reason", "num_solves", "time"]
-
-
-def _csv_text(rows):
-    import io
-
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=_CSV, extrasaction="ignore")
-    w.writeheader()
-    for r in rows:
-        out = {}
-        for k in _CSV:
-            v = r.get(k)
-            if isinstance(v, list):
-                v = " ".join(str(x) for x in v) if k not in (
-                    "exact_sets",) else ";".join(
-                        " ".join(str(i) for i in s) for s in v)
-            elif isinstance(v, float):
-                v = f"{v:.6g}"
-            out[k] = "" if v is None else v
-        w.writerow(out)
-    return buf.getvalue()
-
-
 def run_sweep(config=None, *, output_dir="sweep_out", executor=None,
               progress=print):
     """Runs (or resumes) a sweep and writes its outputs.
@@ -349,7 +320,7 @@ def run_sweep(config=None, *, output_dir="sweep_out", executor=None,
     from drake_sparse.design import SparseDesign
     from drake_sparse.executor import make_executor
     from drake_sparse.subset_search import MAX_EXHAUSTIVE_ACTUATORS
-    from drake_sparse.sweep_plots import write_plots
+    from drake_sparse.sweep_plots import csv_text, write_plots
 
     config = config or SweepConfig()
     config.validate()
@@ -450,7 +421,7 @@ def run_sweep(config=None, *, output_dir="sweep_out", executor=None,
             if search is not None:
                 full = _table(nu, search).values.get(tuple(range(nu)))
                 r["feasible_gamma0"] = full
-    _write(os.path.join(out, "sweep.csv"), _csv_text(rows))
+    _write(os.path.join(out, "sweep.csv"), csv_text(rows))
     plots = write_plots(out, rows, nu)
     marker["files"] = sorted(set(marker["files"]) | {"sweep.csv", *plots})
     _write(os.path.join(out, MARKER), json.dumps(marker, indent=1))

@@ -1,4 +1,4 @@
-"""The sweep's figures (matplotlib, Agg), from its rows.
+"""The sweep's figures (matplotlib, Agg) and CSV table, from its rows.
 
 - ``sweep_min_actuators.png``: number of actuators against gamma0, one
   staircase per model, norm and limit: the reweighted set (dashed) against
@@ -12,13 +12,43 @@ Infeasible points are left out of the curves and marked with an x on the
 gamma0 axis.
 """
 
+import csv
+import io
 import os
 
 import numpy as np
 
-__all__ = ["write_plots"]
+__all__ = ["csv_text", "write_plots"]
 
 _NORM = {"hinf": "H-inf", "h2": "H2"}
+
+
+_CSV = ["model", "norm", "sqrt_gamma_ub", "gamma0", "status", "reason",
+        "feasible_gamma0", "reweighted", "polished", "exact_cardinality",
+        "exact_sets", "exact_conclusive", "used", "actuators", "cardinality",
+        "sum_gamma", "sum_sqrt_gamma", "peak_u_max", "design_file",
+        "stop_reason", "num_solves", "time"]
+
+
+def csv_text(rows):
+    """The rows as CSV text (lists space-separated, sets by ';')."""
+
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=_CSV, extrasaction="ignore")
+    w.writeheader()
+    for r in rows:
+        out = {}
+        for k in _CSV:
+            v = r.get(k)
+            if isinstance(v, list):
+                v = " ".join(str(x) for x in v) if k not in (
+                    "exact_sets",) else ";".join(
+                        " ".join(str(i) for i in s) for s in v)
+            elif isinstance(v, float):
+                v = f"{v:.6g}"
+            out[k] = "" if v is None else v
+        w.writerow(out)
+    return buf.getvalue()
 
 
 def _groups(rows):

@@ -1,0 +1,77 @@
+"""The study through the executor: sets reported, serial = process pool.
+
+A tiny study (3-bar wing, LTI model, H-infinity, sqrt(gamma_UB) = 14,
+2 s runs, no replays). Reference for the exact minimum: a brute force over
+all subsets with solve_sparse_lmi at the study's gamma0, in the test.
+"""
+
+import itertools
+
+import pytest
+
+from drake_sparse.executor import make_executor
+from drake_sparse.study import load_study_config, run_study
+from drake_sparse.synthesis import (
+    InfeasibleSpecificationError,
+    solve_sparse_lmi,
+)
+from drake_sparse.wing import wing_lti_model
+
+OVERRIDES = ["wing.num_bars=3", "models=[lti]", "norms=[hinf]",
+             "sqrt_gamma_ub=[14]", "duration=2", "replays=false",
+             "certificate_samples=4"]
+
+
+@pytest.fixture(scope="module")
+def config():
+    return load_study_config(overrides=OVERRIDES)
+
+
+@pytest.fixture(scope="module")
+def serial(config, tmp_path_factory):
+    out = tmp_path_factory.mktemp("study") / "serial"
+    return run_study(config, output_dir=out, progress=None), out
+
+
+def test_summary_reports_every_set(serial, config):
+    summary, out = serial
+    (row,) = summary["runs"]
+    sel = row["selection"]
+    model = wing_lti_model(config.wing, weights=config.weights)
+    minimum = None
+    for k in range(model.nu + 1):
+        found = []
+        for s in itertools.combinations(range(model.nu), k):
+            try:
+                solve_sparse_lmi(model, norm="hinf", gamma0=config.gamma0,
+                                 gamma_ub=196.0, actuators=list(s))
+            except InfeasibleSpecificationError:
+                continue
+            found.append(list(s))
+        if found:
+            minimum = found
+            break
+    assert sorted(sel["exact_sets"]) == minimum
+    assert sel["exact_conclusive"] is True
+    assert len(sel["polished"]) <= len(sel["reweighted"])
+    assert len(row["active"]) == len(minimum[0])
+    assert not sel["reweight_stop"].startswith("iteration cap")
+    text = (out / "summary.md").read_text()
+    assert "## Actuator sets" in text
+    assert f"| {row['name']} |" in text
+
+
+def test_process_pool_gives_the_serial_study(serial, config, tmp_path):
+    summary, _ = serial
+    with make_executor(workers=2) as ex:
+        par = run_study(config, output_dir=tmp_path / "par", progress=None,
+                        executor=ex)
+    a, b = summary["runs"][0], par["runs"][0]
+    assert a["active"] == b["active"]
+    assert a["selection"]["exact_sets"] == b["selection"]["exact_sets"]
+    # The same solves and simulations: equal to the solver's accuracy.
+    assert b["gammas"] == pytest.approx(a["gammas"], rel=1e-6, abs=1e-9)
+    assert b["metrics"]["peak_u"] == pytest.approx(a["metrics"]["peak_u"],
+                                                   rel=1e-6)
+    assert par["open_loop"]["rms_q"] == pytest.approx(
+        summary["open_loop"]["rms_q"], rel=1e-9)
