@@ -74,7 +74,7 @@ class SweepConfig:
     # Frozen-rho samples per certificate.
     certificate_samples: int = 16
     # Simulated time of the short nonlinear run for the peak control [s].
-    duration: float = 10.0
+    duration: float = 5.0
     # Noise seed of that run.
     seed: int = 0
 
@@ -494,7 +494,7 @@ def add_sweep_parser(sub):
     p.add_argument("--num-bars", type=int, default=5)
     p.add_argument("--max-angle", type=float, default=0.5,
                    help="largest joint angle of the LPV box [rad]")
-    p.add_argument("--duration", type=float, default=10.0,
+    p.add_argument("--duration", type=float, default=5.0,
                    help="nonlinear simulation per point [s] (peak control)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--solver", default="clarabel")
