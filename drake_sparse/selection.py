@@ -81,7 +81,8 @@ class Selection:
 
 def select_actuators(model, *, norm, gamma0, gamma_ub, scheduled=True,
                      solver="clarabel", reweighting=None, exact=True,
-                     num_samples=64, seed=0, executor=None, progress=None):
+                     polish=True, num_samples=64, seed=0, executor=None,
+                     progress=None):
     """The smallest certified actuator set for one specification.
 
     Parameters
@@ -97,6 +98,10 @@ def select_actuators(model, *, norm, gamma0, gamma_ub, scheduled=True,
         True: search the exact minimum here (when ``nu <= 10``); False:
         skip it; a dict ``{"cardinality", "sets", "conclusive"}``: a
         minimum found elsewhere (e.g. one search for a whole sweep).
+    polish : bool, optional
+        Run :func:`~drake_sparse.reweighting.polish_design` (a sweep that
+        has the exact minimum already may skip it: ``polished`` is then the
+        reweighted set).
     num_samples, seed : int, optional
         Certificate samples and seed.
     executor : Executor, optional
@@ -121,7 +126,11 @@ def select_actuators(model, *, norm, gamma0, gamma_ub, scheduled=True,
     design = design_sparse_actuators(model, progress=progress, **spec,
                                      **(reweighting or {}), **cert)
     t1 = time.perf_counter()
-    used, report = polish_design(design, progress=progress, **cert)
+    if polish:
+        used, report = polish_design(design, progress=progress, **cert)
+    else:
+        used, report = design, {"changed": False, "num_solves": 0,
+                                "tried": []}
     t2 = time.perf_counter()
     sel = Selection(
         design=used, reweighted=list(design.actuators),

@@ -237,6 +237,8 @@ def _point_task(task):
             model, norm=task["norm"], gamma0=task["gamma0"],
             gamma_ub=task["sqrt_ub"] ** 2, scheduled=c["scheduled"],
             solver=c["solver"], exact=task.get("exact") or False,
+            # With the exact minimum known, the polish adds nothing.
+            polish=not task.get("exact"),
             num_samples=c["certificate_samples"], seed=c["seed"])
     except InfeasibleSpecificationError as e:
         row.update(status="infeasible", reason=str(e),
