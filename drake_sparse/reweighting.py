@@ -30,12 +30,10 @@ This is the "reweighting" stage of the pipeline (the paper's Section
    of the LMI solver). A design whose certificate fails is not returned:
    :class:`CertificationError` is raised, carrying the certificate.
 
-:func:`polish_design` then tries to drop each remaining actuator, smallest
-``gamma_i`` first (one minimum-``gamma0`` solve per try, see
-:mod:`drake_sparse.subset_search`), and returns a re-solved, certified
-design on the smaller set when one is feasible. One pass suffices: an
-actuator that cannot be dropped from a set cannot be dropped from any of
-its subsets either.
+:func:`polish_design` (:mod:`drake_sparse.polish`, re-exported here) then
+tries to drop each remaining actuator, smallest ``gamma_i`` first, and
+returns a re-solved, certified design on the smaller set when one is
+feasible.
 
 The threshold is on ``gamma_i`` (the bound on ``||G_{w->u_i}||_H2^2``), as
 the project's interface fixes; the paper words its example threshold 1e-3
@@ -58,14 +56,14 @@ from drake_sparse.baselines import (
     exhaustive_minimum_set,
     greedy_elimination,
 )
-from drake_sparse.certify import certify_design
-from drake_sparse.design import ReweightIteration, SparseDesign
+from drake_sparse.design import ReweightIteration
 from drake_sparse.lpv import AffineLpvModel
-from drake_sparse.subset_search import (
-    FEASIBILITY_MARGIN,
-    MAX_EXHAUSTIVE_ACTUATORS,
-    subset_min_gamma0,
+from drake_sparse.polish import (
+    CertificationError,
+    certified_design,
+    polish_design,
 )
+from drake_sparse.subset_search import MAX_EXHAUSTIVE_ACTUATORS
 from drake_sparse.synthesis import (
     InfeasibleSpecificationError,
     SolverFailureError,
@@ -86,23 +84,6 @@ __all__ = [
 
 _NORMS = ("hinf", "h2")
 _FAILURES = (InfeasibleSpecificationError, SolverFailureError)
-
-
-class CertificationError(RuntimeError):
-    """The final design failed its independent certificate.
-
-    Attributes
-    ----------
-    certificate : Certificate
-        The failed certificate (``failures`` says what failed).
-    design : SparseDesign
-        The uncertified design, for inspection only.
-    """
-
-    def __init__(self, message, *, certificate, design):
-        super().__init__(message)
-        self.certificate = certificate
-        self.design = design
 
 
 def _check_common(model, norm, gamma0, gamma_ub, scheduled):
@@ -151,70 +132,6 @@ def _check_int(name, value, minimum):
 
 def _fmt_vec(v):
     return "[" + ", ".join(f"{x:.3g}" for x in v) + "]"
-
-
-def certified_design(model, sol, *, history=(), stats=None, num_samples=64,
-                     seed=0):
-    """A certified :class:`SparseDesign` from an LMI solution.
-
-    Parameters
-    ----------
-    model : AffineLpvModel
-        The plant the solution is for.
-    sol : LmiSolution
-        From :func:`~drake_sparse.synthesis.solve_sparse_lmi`.
-    history : sequence of ReweightIteration, optional
-        The solves that led to it.
-    stats : dict, optional
-        Extra ``solver_stats`` entries.
-    num_samples, seed : int, optional
-        Random frozen rho checked by the certificate, and their seed.
-
-    Returns
-    -------
-    SparseDesign
-        With ``certificate.passed`` True.
-
-    Raises
-    ------
-    CertificationError
-        When the certificate fails.
-    """
-    t0 = time.perf_counter()
-    base = {
-        "solver": sol.solver,
-        "status": sol.status,
-        "solver_time": float(sol.solver_time),
-        "num_variables": int(sol.num_variables),
-        "num_lmi_constraints": int(sol.num_lmi_constraints),
-        "iterations": sol.iterations,
-        "scaling": float(sol.scaling),
-    }
-    design = SparseDesign(
-        norm=sol.norm, gamma0=sol.gamma0, gamma_ub=sol.gamma_ub,
-        actuators=list(sol.actuators), gammas=sol.gammas, X=sol.X, W=sol.W,
-        Z=sol.Z, model=model, scheduled=sol.scheduled, history=list(history),
-        solver_stats={**base, **(stats or {})},
-        formulation=sol.formulation, multipliers=sol.multipliers,
-    )
-    gamma_ub = sol.gamma_ub
-    cert = certify_design(
-        model, norm=sol.norm, gamma0=sol.gamma0, X=design.X, W=design.W,
-        gammas=design.gammas, Z=design.Z, actuators=design.actuators,
-        num_samples=num_samples, seed=seed,
-        gamma_ub=gamma_ub if math.isfinite(gamma_ub) else None,
-        solver_status=sol.status, multipliers=sol.multipliers,
-    )
-    design.certificate = cert
-    design.solver_stats["certify_time"] = float(time.perf_counter() - t0)
-    if not cert.passed:
-        raise CertificationError(
-            "the design failed its independent certificate: "
-            + "; ".join(cert.failures),
-            certificate=cert,
-            design=design,
-        )
-    return design
 
 
 def design_sparse_actuators(
@@ -485,92 +402,3 @@ def design_sparse_actuators(
         f"performance {cert.margins['performance_norm']:.6g} <= gamma0 "
         f"{gamma0:.6g}")
     return design
-
-
-def polish_design(design, *, solver=None, solver_options=None,
-                  progress=print, num_samples=64, seed=0):
-    """Tries to drop each actuator of a design, smallest gamma_i first.
-
-    Each try is one minimum-``gamma0`` solve on the set without that
-    actuator (:func:`drake_sparse.subset_search.subset_min_gamma0`); the
-    actuator goes when the set stays feasible at the design's ``gamma0``.
-    A smaller set is re-solved with equal weights and certified.
-
-    Parameters
-    ----------
-    design : SparseDesign
-        A certified design (e.g. from :func:`design_sparse_actuators`).
-    solver : str, optional
-        Default: the design's solver.
-    solver_options : dict or SolverOptions, optional
-        For the re-solve.
-    progress : callable or None, optional
-        One line per try.
-    num_samples, seed : int, optional
-        For the certificate of the re-solved design.
-
-    Returns
-    -------
-    design : SparseDesign
-        The polished design (``design`` itself when nothing could be
-        dropped or the re-solve failed), certified.
-    report : dict
-        ``tried`` (``[set, g(set)]`` per try, g NaN for a numerical
-        failure, inf for no design at any gamma0), ``actuators`` (the
-        polished set), ``changed``, ``num_solves`` and ``error`` (why a
-        smaller feasible set was not used, or None).
-    """
-    if not isinstance(design, SparseDesign):
-        raise ValueError(
-            f"design must be a SparseDesign, got {type(design).__name__}"
-        )
-    say = progress if progress is not None else (lambda _line: None)
-    solver = solver or design.solver_stats.get("solver", "clarabel")
-    model = design.model
-    t0 = time.perf_counter()
-    base = dict(model=model, norm=design.norm, gamma_ub=design.gamma_ub,
-                scheduled=design.scheduled, solver=solver)
-    current = list(design.actuators)
-    tried = []
-    for i in sorted(current, key=lambda j: (design.gammas[j], j)):
-        trial = [j for j in current if j != i]
-        r = subset_min_gamma0(dict(base, actuators=trial))
-        tried.append([trial, r["value"]])
-        ok = r["value"] * (1 + FEASIBILITY_MARGIN) < design.gamma0
-        say(f"[polish] without actuator {i}: minimum gamma0 "
-            f"{r['value']:.6g} ({'feasible: dropped' if ok else 'needed'})")
-        if ok:
-            current = trial
-    report = {"tried": tried, "actuators": list(design.actuators),
-              "changed": False, "num_solves": len(tried), "error": None}
-    if current != list(design.actuators):
-        try:
-            sol = solve_sparse_lmi(
-                model, norm=design.norm, gamma0=design.gamma0,
-                gamma_ub=design.gamma_ub, actuators=current,
-                scheduled=design.scheduled, solver=solver,
-                solver_options=solver_options)
-            entry = ReweightIteration(
-                iteration=len(design.history),
-                weights=[1.0 if j in current else 0.0
-                         for j in range(model.nu)],
-                gammas=sol.gammas.tolist(), objective=float(sol.objective),
-                active_set=list(current), solve_time=float(sol.wall_time),
-                status=str(sol.status), stage="final")
-            stats = {k: v for k, v in design.solver_stats.items()
-                     if k not in ("certify_time", "wall_time")}
-            new = certified_design(
-                model, sol, history=list(design.history) + [entry],
-                stats=stats, num_samples=num_samples, seed=seed)
-            report.update(actuators=list(current), changed=True)
-            say(f"[polish] {list(design.actuators)} -> {current}, certified")
-            design = new
-        except (*_FAILURES, CertificationError) as e:
-            report["error"] = f"{type(e).__name__}: {e}"
-            say(f"[polish] the re-solve on {current} failed ({e}); keeping "
-                f"{list(design.actuators)}")
-    report["num_solves"] += int(report["changed"] or bool(report["error"]))
-    report["wall_time"] = time.perf_counter() - t0
-    design.solver_stats["polish"] = {
-        k: v for k, v in report.items() if k != "tried"}
-    return design, report

@@ -19,6 +19,7 @@ import pytest
 from conftest import two_oscillators
 
 import drake_sparse.baselines as baselines
+import drake_sparse.polish as polish
 import drake_sparse.reweighting as rw
 import drake_sparse.subset_search as subset_search
 from drake_sparse.design import SparseDesign
@@ -294,13 +295,13 @@ def test_infeasible_specification_is_reported(model):
 
 
 def test_failed_certificate_is_never_returned(model, monkeypatch):
-    real = rw.certify_design
+    real = polish.certify_design
 
     def strict(model, **kw):
         # The real certificate, asked for half the performance bound.
         return real(model, **{**kw, "gamma0": 0.5 * kw["gamma0"]})
 
-    monkeypatch.setattr(rw, "certify_design", strict)
+    monkeypatch.setattr(polish, "certify_design", strict)
     with pytest.raises(CertificationError, match="norm of w -> z") as info:
         design_sparse_actuators(model, norm="h2", gamma0=GAMMA0,
                                 gamma_ub=GAMMA_UB, progress=None,
