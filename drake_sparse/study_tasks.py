@@ -40,13 +40,17 @@ def _model(config, name):
 
 def design_task(task):
     """One study design (an executor task)."""
+    from drake_sparse.lpv import AffineLpvModel
     from drake_sparse.selection import select_actuators
 
     config = _config(task["config"])
+    model = task.get("model_data")
+    model = (_model(config, task["model"]) if model is None
+             else AffineLpvModel.from_dict(model))
     rw = config.reweighting
     t0 = time.perf_counter()
     sel = select_actuators(
-        _model(config, task["model"]), norm=task["norm"],
+        model, norm=task["norm"],
         gamma0=config.gamma0, gamma_ub=task["sqrt_ub"] ** 2,
         scheduled=config.scheduled, solver=config.solver,
         reweighting=dict(eps=rw.eps, max_iterations=rw.max_iterations,
@@ -82,18 +86,22 @@ def simulation_task(task):
     return {"trajectory": traj, "metrics": m, "html": html}
 
 
-def run_designs(config, names, executor, say):
+def run_designs(config, names, executor, say, models=None):
     """Every design; returns ``{name: (design, report, seconds)}``.
 
-    ``names`` maps a run name to ``(norm, model, sqrt_ub)``.
+    ``names`` maps a run name to ``(norm, model, sqrt_ub)``; ``models``
+    (optional) the model names to built models, sent to the tasks (else
+    each task builds its own).
     """
     from drake_sparse.design import SparseDesign
 
     text = yaml_dump_typed(config)
     # The LPV designs are the long tasks: start them first.
     keys = sorted(names, key=lambda k: names[k][1] != "lpv")
+    data = {m: v.to_dict() for m, v in (models or {}).items()}
     tasks = [dict(config=text, norm=names[k][0], model=names[k][1],
-                  sqrt_ub=names[k][2]) for k in keys]
+                  sqrt_ub=names[k][2], model_data=data.get(names[k][1]))
+             for k in keys]
     out = {}
 
     def got(k, r):
