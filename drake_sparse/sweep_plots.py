@@ -91,34 +91,46 @@ def write_plots(out_dir, rows, nu):
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     names = []
 
-    fig, ax = plt.subplots(figsize=(8, 4.5))
-    for k, (key, rs) in enumerate(groups.items()):
-        c = colors[k % len(colors)]
-        ok = [r for r in rs if r["status"] == "done"]
-        g = [r["gamma0"] for r in ok]
-        # Drawn 0.08 above, so that it shows where it equals the exact.
-        ax.plot(g, [len(r["reweighted"]) + 0.08 for r in ok], ls="--",
-                color=c, drawstyle="steps-post", alpha=0.8, marker="o", ms=3)
-        ex = [(r["gamma0"], r["exact_cardinality"]) for r in ok
-              if r.get("exact_cardinality") is not None]
-        if ex:
-            ax.plot(*zip(*ex, strict=True), color=c, drawstyle="steps-post",
-                    lw=1.8, marker="s", ms=3, label=_name(key))
-        else:
-            ax.plot([], [], color=c, label=_name(key))
-        bad = [r["gamma0"] for r in rs if r["status"] != "done"]
-        ax.plot(bad, [0] * len(bad), "x", color=c, ms=7)
-    ax.plot([], [], "k--", label="reweighted")
-    ax.plot([], [], "k-", label="exact minimum")
-    ax.set_xscale("log")
-    ax.set_xlabel("gamma0 (bound on w -> z)")
-    ax.set_ylabel("number of actuators")
-    ax.set_yticks(range(nu + 1))
-    ax.set_ylim(-0.3, nu + 0.3)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, ncol=2)
-    ax.set_title("Minimum number of actuators against gamma0 "
-                 "(x: infeasible)")
+    # One panel per norm and limit; the models as colours.
+    panels = sorted({(k[1], k[2]) for k in groups},
+                    key=lambda p: (p[0] != "hinf", p[1]))
+    model_color = {"lti": "tab:red", "lpv": "tab:blue"}
+    cols = min(len(panels), 2)
+    nrows = (len(panels) + cols - 1) // cols
+    fig, axes = plt.subplots(nrows, cols, figsize=(5.2 * cols, 3.4 * nrows),
+                             squeeze=False, sharey=True)
+    for ax, (norm, ub) in zip(axes.flat, panels, strict=False):
+        for key, rs in groups.items():
+            if (key[1], key[2]) != (norm, ub):
+                continue
+            c = model_color[key[0]]
+            ok = [r for r in rs if r["status"] == "done"]
+            g = [r["gamma0"] for r in ok]
+            # Drawn 0.08 above, so that it shows where it equals the exact.
+            ax.plot(g, [len(r["reweighted"]) + 0.08 for r in ok], ls="--",
+                    color=c, drawstyle="steps-post", marker="o", ms=3,
+                    label=f"{key[0].upper()} reweighted")
+            ex = [(r["gamma0"], r["exact_cardinality"]) for r in ok
+                  if r.get("exact_cardinality") is not None]
+            if ex:
+                ax.plot(*zip(*ex, strict=True), color=c, lw=1.8,
+                        drawstyle="steps-post", marker="s", ms=3,
+                        label=f"{key[0].upper()} exact minimum")
+            bad = [r["gamma0"] for r in rs if r["status"] != "done"]
+            if bad:
+                ax.plot(bad, [0] * len(bad), "x", color=c, ms=7,
+                        label=f"{key[0].upper()} infeasible")
+        ax.set_xscale("log")
+        ax.set_title(f"{_NORM[norm]}, sqrt(gamma_UB) = {ub:g}", fontsize=9)
+        ax.set_xlabel("gamma0 (bound on w -> z)", fontsize=8)
+        ax.set_ylabel("number of actuators", fontsize=8)
+        ax.set_yticks(range(nu + 1))
+        ax.set_ylim(-0.3, nu + 0.4)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="upper right")
+    for ax in list(axes.flat)[len(panels):]:
+        ax.axis("off")
+    fig.suptitle("Minimum number of actuators against gamma0", fontsize=10)
     fig.tight_layout()
     names.append("sweep_min_actuators.png")
     fig.savefig(os.path.join(out_dir, names[-1]), dpi=110)
