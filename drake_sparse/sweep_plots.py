@@ -148,8 +148,10 @@ def write_plots(out_dir, rows, nu):
             if r["status"] == "done":
                 grid[:, j] = 0.0
                 grid[r["actuators"], j] = 1.0
-        ax.imshow(grid, aspect="auto", cmap="Greens", vmin=0, vmax=1.2,
-                  origin="lower")
+        cmap = matplotlib.colormaps["Greens"].copy()
+        cmap.set_bad("0.8")  # infeasible points
+        ax.imshow(np.ma.masked_invalid(grid), aspect="auto", cmap=cmap,
+                  vmin=0, vmax=1.2, origin="lower")
         ax.set_xticks(range(len(rs)),
                       [f"{r['gamma0']:g}" for r in rs], fontsize=7,
                       rotation=45)
@@ -159,7 +161,7 @@ def write_plots(out_dir, rows, nu):
         ax.set_ylabel("actuator", fontsize=8)
     for ax in list(axes.flat)[n:]:
         ax.axis("off")
-    fig.suptitle("Actuators used (green) by gamma0; blank: infeasible",
+    fig.suptitle("Actuators used (green) by gamma0; grey: infeasible",
                  fontsize=9)
     fig.tight_layout()
     names.append("sweep_selection.png")
