@@ -3,9 +3,12 @@
 Sub-commands:
 
 - ``design``: one certified sparse design (reweighted l1 on Theorem 1 or 2)
-  for the wing, written as a JSON design file;
+  for the wing, or for your own plant with ``--model-file`` (an LPV model
+  file, see the README), written as a JSON design file;
 - ``study``: the paper's whole study (designs, nonlinear simulations,
-  figures, summary tables, Meshcat replays) into one folder.
+  figures, summary tables, Meshcat replays) into one folder;
+- ``sweep``: the trade-off curve, actuators against gamma0
+  (:mod:`drake_sparse.sweep`).
 
 Output paths are checked before any work. ``design -o FILE`` replaces an
 existing file only if it is a design file; ``study -o DIR`` writes a new or
@@ -271,12 +274,16 @@ def _study(args):
         if warning:
             _warn("study", warning)
     say = _Progress("[study]")
-    run_study(
-        config,
-        output_dir=args.output,
-        progress=lambda line: say(line.removeprefix("[study] ")),
-        overwrite=args.overwrite,
-    )
+    from drake_sparse.executor import make_executor
+
+    with make_executor(args.workers, args.scheduler) as executor:
+        run_study(
+            config,
+            output_dir=args.output,
+            progress=lambda line: say(line.removeprefix("[study] ")),
+            overwrite=args.overwrite,
+            executor=executor,
+        )
     return 0
 
 
@@ -301,7 +308,10 @@ def make_parser():
         dest="command", required=True, parser_class=_Parser
     )
 
-    d = sub.add_parser("design", help="one certified sparse wing design")
+    d = sub.add_parser(
+        "design",
+        help="one certified sparse design (the wing, or --model-file)",
+    )
     d.add_argument("--model", choices=["lti", "lpv"], default="lpv")
     d.add_argument(
         "--model-file",
@@ -347,7 +357,7 @@ def make_parser():
         "linear in p, sufficient only), or auto (vertices up to p = 6)",
     )
     d.add_argument("--num-bars", type=int, default=5)
-    d.add_argument("--max-iterations", type=int, default=10)
+    d.add_argument("--max-iterations", type=int, default=30)
     d.add_argument("--prune-threshold", type=float, default=1e-3)
     d.add_argument("--solver", default="clarabel")
     d.add_argument(
@@ -393,7 +403,14 @@ def make_parser():
         help="replace an earlier study output (recognised by its "
         ".drake_sparse_study.json marker; refused if it holds other files)",
     )
+    from drake_sparse.executor import add_executor_arguments
+
+    add_executor_arguments(s)
     s.set_defaults(func=_study)
+
+    from drake_sparse.sweep import add_sweep_parser
+
+    add_sweep_parser(sub)
     return parser
 
 
