@@ -27,6 +27,32 @@ class InfeasibleSpecificationError(ValueError):
         )
 
 
+class LooseSpecificationError(ValueError):
+    """``gamma0`` is so loose that the LMI margin, not ``gamma0``, sets
+    the design.
+
+    As ``gamma0`` grows the optimal ``gamma_i`` shrink (on an undamped
+    plant the infimum, no actuation, is not attained: ``X`` grows without
+    bound); once every ``gamma_i`` is within a small factor of the LMI
+    margin ``delta`` the solution says nothing about ``gamma0`` and the
+    numerics fail or mislead.
+
+    Attributes
+    ----------
+    requested : float
+        The requested ``gamma0``.
+    largest_gamma0 : float
+        The smallest ``gamma0`` reachable with every ``gamma_i`` below
+        ``1000 delta`` (the largest meaningful bound: designs there already
+        use next to no actuation).
+    """
+
+    def __init__(self, message, *, requested, largest_gamma0):
+        super().__init__(message)
+        self.requested = float(requested)
+        self.largest_gamma0 = float(largest_gamma0)
+
+
 class SolverFailureError(RuntimeError):
     """The solver failed numerically (after retries with problem scaling).
 

@@ -537,7 +537,11 @@ def solve_with_retries(build, name, options, on_failure=None):
 
     ``build(t, eps)`` returns the LmiProblem in the coordinates ``x = t x~``
     with the margin ``eps``. An infeasibility verdict is returned at once
-    (scaling does not change it; the caller finds out which bound fails).
+    (scaling does not change it; the caller finds out which bound fails),
+    unless it is Clarabel's ``AlmostPrimalInfeasible`` (an infeasibility
+    certificate met only to the reduced tolerances): that one gets a second
+    opinion, ``on_failure`` and then the next state scaling, and the
+    returned attempt's status says which opinion decided.
     ``on_failure`` is called once, after the first failed attempt, and may
     raise (an infeasible specification often ends in a numerical failure
     rather than a certificate of infeasibility); not after a converged point
@@ -548,13 +552,26 @@ def solve_with_retries(build, name, options, on_failure=None):
     spent = 0.0  # solver time of all attempts
     queue = [(t, 1.0) for t in _STATE_SCALINGS]
     grown = False
+    doubt = None  # an AlmostPrimalInfeasible verdict awaiting a second one
     while queue:
         t, growth = queue.pop(0)
         att = solve_once(build(t, eps * growth), name, options, scaling=t)
         spent += att.solver_time
         att.solver_time = spent
+        if doubt is not None:
+            att.status += f" (second opinion at t = {t:g} after {doubt})"
         if att.result in _INFEASIBLE:
-            return att
+            if not att.status.startswith("Almost") or doubt is not None:
+                return att
+            # Only almost infeasible: ask again (the minimum-gamma0 problem
+            # via on_failure, then other coordinates).
+            doubt = f"{att.status} at t = {t:g}"
+            queue = [q for q in queue if q[0] != t]
+            if on_failure is not None:
+                on_failure()
+                on_failure = None
+            last = att
+            continue
         last = att
         if att.ok:
             return att

@@ -54,6 +54,7 @@ from drake_sparse.lmi_args import (
 )
 from drake_sparse.lmi_errors import (
     InfeasibleSpecificationError,
+    LooseSpecificationError,
     SolverFailureError,
     SolverUnavailableError,
 )
@@ -76,6 +77,7 @@ from drake_sparse.multiplier_lmis import (
 __all__ = [
     "FORMULATIONS",
     "InfeasibleSpecificationError",
+    "LooseSpecificationError",
     "LmiProblem",
     "LmiSolution",
     "ParameterFactor",
@@ -392,6 +394,7 @@ def solve_sparse_lmi(model, *, norm, gamma0, gamma_ub, weights=None,
                              on_failure=diagnose)
     if att.v is None and att.result in _INFEASIBLE:
         g_min = _compare_with_minimum(model, **spec)
+        _refuse_loose(model, spec, alpha, att)
         raise SolverFailureError(
             f"solver {name!r} reported {att.status!r} for gamma0 = "
             f"{gamma0:g}, gamma_ub = {gamma_ub:g}, although the "
@@ -402,8 +405,11 @@ def solve_sparse_lmi(model, *, norm, gamma0, gamma_ub, weights=None,
     if not att.ok:
         if not diagnosed:
             diagnose()
+        _refuse_loose(model, spec, alpha, att)
         raise _failure(name, att, f"{norm} synthesis with gamma0 = "
                                   f"{gamma0:g}, gamma_ub = {gamma_ub:g}")
+    if _margin_dominated(att):
+        _refuse_loose(model, spec, alpha, att)
     X, W, gammas, Z = att.unpack()
     return LmiSolution(
         X=X,
@@ -429,6 +435,80 @@ def solve_sparse_lmi(model, *, norm, gamma0, gamma_ub, weights=None,
                      multiplier_data(att.problem, att.v, att.scaling,
                                      build.factors)),
     )
+
+
+# A solution whose every gamma_i is within _LOOSE times the LMI margin is
+# set by the margin, not by gamma0 (measured on the undamped LTI wing: at
+# gamma0 = 1e4 (H-infinity) and 1e3 (H2) every gamma_i sits at 1 to 6 times
+# delta = 2.5e-5). The largest meaningful gamma0 is the smallest one reached
+# with every gamma_i <= _MEANINGFUL delta.
+_LOOSE = 100.0
+_MEANINGFUL = 1000.0
+
+
+def _margin(problem):
+    return max((lmi.delta for lmi in problem.lmis if lmi.imposed),
+               default=0.0)
+
+
+def _margin_dominated(att):
+    """Whether the attempt's every gamma_i is within _LOOSE margins."""
+    lay = att.problem.layout
+    if att.v is None or not lay.ns or not att.ok:
+        return False  # (a failed attempt's point is no evidence)
+    return bool(np.max(att.v[lay.sgam]) <= _LOOSE * _margin(att.problem))
+
+
+def _refuse_loose(model, spec, alpha, att):
+    """Raises LooseSpecificationError when ``spec["gamma0"]`` is above the
+    largest meaningful gamma0 and the attempt shows it (its gamma_i at the
+    margin, or a margin inflated by gamma0); returns otherwise (also when
+    that value cannot be computed)."""
+    if not spec["actuators"]:
+        return
+    dominated = _margin_dominated(att)
+    # The margin of the same problem at gamma0 = 1 (gamma0 enters the
+    # H-infinity data, and with it the margin).
+    unit = make_builder(
+        model, formulation=spec["formulation"], factors=spec["factors"],
+        norm=spec["norm"], gamma0=1.0, gamma_ub=spec["gamma_ub"],
+        alpha=alpha, selected=spec["actuators"],
+        pw=_check_common(model, spec["norm"], spec["actuators"],
+                         spec["scheduled"])[1],
+        minimise_gamma0=False, reductions=spec["reductions"])
+    delta = _margin(unit(1.0, lmi_margin_eps(spec["solver"])))
+    if not (dominated or _margin(att.problem) > 10.0 * delta):
+        return
+    g_max = None
+    for k in range(3):
+        # The minimum-gamma0 solve with a tiny gamma_ub can itself fail
+        # numerically (H-infinity at 1000 delta on the wing): then a 10x
+        # larger cap, which gives a smaller, still meaningful, suggestion.
+        cap = _MEANINGFUL * 10.0**k * delta
+        if not cap < spec["gamma_ub"]:
+            return
+        try:
+            g_max = minimum_gamma0(
+                model, norm=spec["norm"], gamma_ub=cap,
+                actuators=spec["actuators"], scheduled=spec["scheduled"],
+                solver=spec["solver"], reductions=spec["reductions"],
+                formulation=spec["formulation"], factors=spec["factors"])
+            break
+        except (InfeasibleSpecificationError, SolverFailureError):
+            continue
+    gamma0 = spec["gamma0"]
+    if g_max is None or gamma0 <= g_max:
+        return
+    label = "H-infinity" if spec["norm"] == "hinf" else "H2"
+    raise LooseSpecificationError(
+        f"gamma0 = {gamma0:g} is too loose to bind: the optimal gamma_i "
+        f"fall to the LMI margin (relative to the LMI data, gamma0 "
+        f"included), which then decides the design or makes it fail "
+        f"(without damping the infimum, no actuation, is not attained); "
+        f"designs with every gamma_i <= {cap:.3g} already reach an {label} "
+        f"bound of {g_max:.4g}, so gamma0 up to about that value (or a few "
+        f"times it) is meaningful",
+        requested=gamma0, largest_gamma0=g_max)
 
 
 def _compare_with_minimum(model, *, norm, gamma0, gamma_ub, actuators,

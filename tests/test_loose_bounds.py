@@ -1,0 +1,77 @@
+"""Very loose gamma0 bounds (issue 7, item 3): refused with the reason, never
+an abort; Clarabel's AlmostPrimalInfeasible gets a second opinion."""
+
+import numpy as np
+import pytest
+from pydrake.solvers import SolutionResult
+
+from drake_sparse import lmi_solve
+from drake_sparse.synthesis import (
+    LooseSpecificationError,
+    SolverFailureError,
+    solve_sparse_lmi,
+)
+from drake_sparse.wing import OutputWeights, WingParams, wing_lti_model
+from tests.conftest import two_oscillators
+
+
+@pytest.fixture(scope="module")
+def wing():
+    # The undamped 5-bar wing, z = x: the CLI's `design --model lti`.
+    return wing_lti_model(WingParams(), weights=OutputWeights())
+
+
+@pytest.mark.parametrize("norm, gamma0", [
+    ("h2", 1e12),     # aborted the interpreter in Drake's Clarabel
+    ("hinf", 1e12),   # PrimalInfeasible (margin 1e5), then "numerical"
+    ("h2", 1e3),      # all pruned, then a certificate failure
+    ("hinf", 1e4),    # margin 1e-3 = prune threshold: all 5 kept
+])
+def test_loose_gamma0_is_refused_with_a_meaningful_value(wing, norm, gamma0):
+    with pytest.raises(LooseSpecificationError, match="too loose") as info:
+        solve_sparse_lmi(wing, norm=norm, gamma0=gamma0, gamma_ub=196.0)
+    g = info.value.largest_gamma0
+    assert info.value.requested == gamma0
+    assert np.isfinite(g) and 0 < g < gamma0
+    # The suggested value is accepted and the design uses real actuation.
+    sol = solve_sparse_lmi(wing, norm=norm, gamma0=g * 1.01, gamma_ub=196.0)
+    assert np.max(sol.gammas) > 1e-3
+
+
+def test_drake_clarabel_h2_1e12_is_an_exception_not_an_abort(wing):
+    # Before: exit 134 (a Rust panic in Drake's bundled Clarabel on the
+    # bound tr(Z) < 1e24); now the solve step refuses to hand it over.
+    with pytest.raises(SolverFailureError,
+                       match="not handed to Drake's Clarabel"):
+        solve_sparse_lmi(wing, norm="h2", gamma0=1e12, gamma_ub=196.0,
+                         solver="clarabel-drake")
+
+
+def test_a_binding_gamma0_is_not_refused(wing):
+    # gamma0 = 100: the issue's reference case (two actuators kept).
+    sol = solve_sparse_lmi(wing, norm="hinf", gamma0=100.0, gamma_ub=196.0)
+    assert sol.status == "Solved" and np.max(sol.gammas) > 1e-2
+
+
+def test_almost_primal_infeasible_gets_a_second_opinion(monkeypatch):
+    # The first solve reports Clarabel's AlmostPrimalInfeasible (faked
+    # here: the real one is rare); the feasible spec must not be called
+    # infeasible: the minimum-gamma0 solve and the solve in the next
+    # coordinates (t = 0.3) decide, and the status says so.
+    real = lmi_solve._solve_program
+    calls = []
+
+    def fake(name, prog, v, options):
+        calls.append(name)
+        if len(calls) == 1:
+            return (None, "AlmostPrimalInfeasible",
+                    SolutionResult.kInfeasibleConstraints, 0.0, 3)
+        return real(name, prog, v, options)
+
+    monkeypatch.setattr(lmi_solve, "_solve_program", fake)
+    sol = solve_sparse_lmi(two_oscillators(damping=0.1), norm="hinf",
+                           gamma0=2.0, gamma_ub=50.0)
+    assert len(calls) >= 3  # the fake, the minimum gamma0, t = 0.3
+    assert sol.scaling == 0.3
+    assert "second opinion at t = 0.3 after AlmostPrimalInfeasible at " \
+        "t = 1" in sol.status
