@@ -1,13 +1,27 @@
-"""Times the paper's H-infinity synthesis: drake_sparse against CVXPY.
+"""Times LMI synthesis solves: drake_sparse against CVXPY, same process.
 
-The problem is Theorem 1 on the 5-bar wing's quasi-LPV model (32 vertices,
-scheduled W(rho), 360 decision variables) with the paper's gamma0 = 0.15 and
-sqrt(gamma_UB) = 14 (gamma_UB = 196), regulated output
-z = [q; v; control_weight * u]. Both backends hand the problem to Clarabel in
-the same process, one after the other, ``--repeats`` times each:
+Cases (``--cases``, default all three):
+
+- ``paper``: Theorem 1 (H-infinity) on the 5-bar wing's quasi-LPV model (32
+  vertices, scheduled W(rho), 360 decision variables) with the paper's
+  gamma0 = 0.15 and sqrt(gamma_UB) = 14 (gamma_UB = 196), regulated output
+  z = [q; v; control_weight * u];
+- ``h2-u``: Theorem 2 (H2) on the 10-bar LTI wing (20 states, 10
+  actuators) with the control in z (control_weight 0.1), gamma0 = 1.5
+  (the minimum is 1.011), gamma_UB = 196;
+- ``large``: Theorem 1 on the same 10-bar LTI wing, gamma0 = 0.3.
+
+Every backend hands the problem to Clarabel, one after the other,
+``--repeats`` times each:
 
 - drake: ``drake_sparse.synthesis.solve_sparse_lmi`` (MathematicalProgram,
-  compact LMIs, the exact reductions described in that module);
+  compact LMIs, the exact reductions described in that module), solver
+  ``"clarabel"``: the pip Clarabel with faer via
+  ``drake_sparse.clarabel_direct``;
+- drake-qdldl: the same program through Drake's bundled ClarabelSolver
+  (``solver="clarabel-drake"``, qdldl);
+- cvxpy-h2 (``h2-u`` only): Theorem 2's LMIs written plainly in CVXPY
+  (``cvxpy_theorem2.py``) with the same margins;
 - cvxpy-paper: Theorem 1 as the paper writes it (He form), in CVXPY: the
   full bounded-real LMI, the Gramian bound, X > 0 and the per-actuator
   blocks, each at every vertex, with the same strictness margins;
@@ -20,7 +34,8 @@ the same process, one after the other, ``--repeats`` times each:
 
 Reported per backend: the median time inside Clarabel and in all (building
 the problem and, for drake_sparse, checking the answer included), the
-iteration count, Clarabel's status, and the ratio drake / cvxpy. With
+iteration count, Clarabel's status, and the ratios drake / each CVXPY form
+and drake / the best (fastest converged) CVXPY form. With
 ``--design`` it also times the whole reweighted design
 (``drake_sparse.reweighting.design_sparse_actuators``, certification
 included) against the same reweighting loop written with CVXPY (a DPP
@@ -29,7 +44,7 @@ times drake_sparse's formulation with its exact reductions switched on one
 at a time (what each step buys).
 
 The machine's load changes the absolute times; compare the medians of one
-run.
+run. ``--design`` and ``--ablation`` use the ``paper`` case.
 """
 
 import argparse
@@ -38,9 +53,15 @@ import time
 
 import cvxpy as cp
 import numpy as np
+from cvxpy_theorem2 import CvxpyTheorem2
 
 from drake_sparse import synthesis
-from drake_sparse.wing import OutputWeights, wing_lpv_model
+from drake_sparse.wing import (
+    OutputWeights,
+    WingParams,
+    wing_lpv_model,
+    wing_lti_model,
+)
 
 # Same relative strictness margin as drake_sparse (times the largest data
 # entry of the LMI).
@@ -156,10 +177,10 @@ class CvxpyTheorem1:
         return gam, self.problem.status, st.solve_time, st.num_iters
 
 
-def _time_drake(model, gamma0, gamma_ub):
+def _time_drake(model, gamma0, gamma_ub, norm="hinf", solver="clarabel"):
     t0 = time.perf_counter()
-    sol = synthesis.solve_sparse_lmi(model, norm="hinf", gamma0=gamma0,
-                                     gamma_ub=gamma_ub)
+    sol = synthesis.solve_sparse_lmi(model, norm=norm, gamma0=gamma0,
+                                     gamma_ub=gamma_ub, solver=solver)
     total = time.perf_counter() - t0
     return dict(total=total, solver=sol.solver_time, iters=sol.iterations,
                 status=sol.status, nvars=sol.num_variables,
@@ -184,6 +205,31 @@ def _time_cvxpy(model, gamma0, gamma_ub, reduced, qdldl=False,
         stats = prob.problem.solver_stats
         if stats is not None and stats.solve_time is not None:
             stime, iters = stats.solve_time, stats.num_iters
+    total = time.perf_counter() - t0
+    nvars = sum(v.size for v in prob.problem.variables())
+    return dict(total=total, solver=stime, iters=iters, status=status,
+                nvars=nvars, nlmi=len(prob.problem.constraints),
+                objective=float(np.nansum(gam)), gammas=gam, scaling=1.0)
+
+
+def _time_cvxpy_h2(model, gamma0, gamma_ub):
+    """Theorem 2 written plainly in CVXPY, drake_sparse's margin (the one of
+    the unreduced form, every LMI the same delta)."""
+    t0 = time.perf_counter()
+    plain = synthesis.Reductions(eliminate_w=False, drop_implied=False,
+                                 gram=False, h2_congruence=False)
+    problem = synthesis.build_lmi_problem(
+        model, norm="h2", gamma0=gamma0, gamma_ub=gamma_ub,
+        reductions=plain)
+    delta = max(lmi.delta for lmi in problem.lmis)
+    prob = CvxpyTheorem2(model, gamma0=gamma0, gamma_ub=gamma_ub,
+                         delta=delta)
+    try:
+        gam, status, stime, iters = prob.solve(
+            chordal_decomposition_compact=False)
+    except cp.error.SolverError as e:
+        gam, status, stime, iters = np.full(model.nu, np.nan), str(e), \
+            float("nan"), None
     total = time.perf_counter() - t0
     nvars = sum(v.size for v in prob.problem.variables())
     return dict(total=total, solver=stime, iters=iters, status=status,
@@ -302,6 +348,87 @@ def _median(rows, key):
     return statistics.median(vals) if vals else float("nan")
 
 
+# The benchmark cases: (norm, gamma0, model builder, backends).
+_CASES = {
+    "paper": ("hinf", 0.15, "lpv5",
+              ("drake", "drake-qdldl") + _CVXPY_BACKENDS),
+    "h2-u": ("h2", 1.5, "lti10", ("drake", "drake-qdldl", "cvxpy-h2")),
+    "large": ("hinf", 0.3, "lti10",
+              ("drake", "drake-qdldl", "cvxpy-reduced")),
+}
+
+
+def _model(kind, args):
+    weights = OutputWeights(control_weight=args.control_weight)
+    if kind == "lpv5":
+        return wing_lpv_model(max_angle=args.max_angle, weights=weights)
+    return wing_lti_model(WingParams(num_bars=10), weights=weights)
+
+
+def _run_backend(b, model, norm, gamma0, gamma_ub):
+    if b == "drake":
+        return _time_drake(model, gamma0, gamma_ub, norm)
+    if b == "drake-qdldl":
+        return _time_drake(model, gamma0, gamma_ub, norm, "clarabel-drake")
+    if b == "cvxpy-h2":
+        return _time_cvxpy_h2(model, gamma0, gamma_ub)
+    return _time_cvxpy(model, gamma0, gamma_ub,
+                       reduced=b.startswith("cvxpy-reduced"),
+                       qdldl=(b == "cvxpy-reduced-qdldl"),
+                       noncompact=(b == "cvxpy-paper-noncompact"))
+
+
+def _converged(rows):
+    return all(str(r["status"]).lower().startswith(("optimal", "solved"))
+               for r in rows)
+
+
+def _run_case(name, args, gamma0=None):
+    norm, g0, kind, backends = _CASES[name]
+    if gamma0 is not None:
+        g0 = gamma0
+    if args.backends:
+        backends = [b for b in backends if b in args.backends]
+    model = _model(kind, args)
+    print(f"\n=== case {name}: {model} ({len(model.vertices())} vertices), "
+          f"{norm}, gamma0 = {g0:g}, gamma_ub = {args.gamma_ub:g}",
+          flush=True)
+    runs = {b: [] for b in backends}
+    for k in range(args.repeats):
+        for b in backends:
+            r = _run_backend(b, model, norm, g0, args.gamma_ub)
+            runs[b].append(r)
+            print(f"  run {k}: {b:22s} total {r['total']:7.2f} s  in "
+                  f"Clarabel {r['solver']:7.2f} s  iterations {r['iters']}  "
+                  f"{r['status']}  objective {r['objective']:.6g}",
+                  flush=True)
+    print(f"medians over {args.repeats} runs ({name}):")
+    print(f"  {'backend':22s} {'total [s]':>10s} {'Clarabel [s]':>13s} "
+          f"{'iters':>6s} {'variables':>10s} {'constraints':>12s}")
+    for b, rows in runs.items():
+        print(f"  {b:22s} {_median(rows, 'total'):10.2f} "
+              f"{_median(rows, 'solver'):13.2f} {rows[0]['iters']!s:>6s} "
+              f"{rows[0]['nvars']:10d} {rows[0]['nlmi']:12d}")
+    if "drake" not in runs:
+        return model
+    d = runs["drake"]
+    cvx = [b for b in runs if b.startswith("cvxpy")]
+    for b in ["drake-qdldl"] + cvx:
+        if b in runs:
+            c = runs[b]
+            print(f"  ratio drake / {b}: total "
+                  f"{_median(d, 'total') / _median(c, 'total'):.2f}, in "
+                  f"Clarabel "
+                  f"{_median(d, 'solver') / _median(c, 'solver'):.2f}"
+                  + ("" if _converged(c) else "  (did not converge)"))
+    ok = [b for b in cvx if _converged(runs[b])]
+    if ok:
+        best = min(ok, key=lambda b: _median(runs[b], "total"))
+        print(f"  ratio drake / best CVXPY form ({best}): total "
+              f"{_median(d, 'total') / _median(runs[best], 'total'):.2f}")
+    return model
+
+
 def main():
     parser = argparse.ArgumentParser(
         description=__doc__,
@@ -309,18 +436,21 @@ def main():
     )
     parser.add_argument("--repeats", type=int, default=3,
                         help="solves per backend (default 3)")
-    parser.add_argument("--gamma0", type=float, default=0.15,
-                        help="H-infinity bound (default 0.15, the paper's)")
+    parser.add_argument("--cases", default=",".join(_CASES),
+                        help="comma-separated subset of "
+                        + ", ".join(_CASES))
+    parser.add_argument("--gamma0", type=float, default=None,
+                        help="override the paper case's bound (0.15)")
     parser.add_argument("--gamma-ub", type=float, default=196.0,
                         help="gamma_UB (default 196 = 14**2)")
     parser.add_argument("--control-weight", type=float, default=0.1,
                         help="weight of u in z (default 0.1)")
     parser.add_argument("--max-angle", type=float, default=0.5,
                         help="largest joint angle of the box [rad]")
-    parser.add_argument("--backends",
-                        default=",".join(("drake",) + _CVXPY_BACKENDS),
-                        help="comma-separated subset of drake, "
-                        + ", ".join(_CVXPY_BACKENDS))
+    parser.add_argument("--backends", default=None,
+                        help="comma-separated subset of drake, drake-qdldl, "
+                        "cvxpy-h2, " + ", ".join(_CVXPY_BACKENDS)
+                        + " (default: each case's)")
     parser.add_argument("--design", action="store_true",
                         help="also time the whole reweighted design")
     parser.add_argument("--ablation", action="store_true",
@@ -329,47 +459,20 @@ def main():
     args = parser.parse_args()
     if args.repeats < 1:
         parser.error("--repeats must be >= 1")
-    backends = [b.strip() for b in args.backends.split(",") if b.strip()]
-    model = wing_lpv_model(
-        max_angle=args.max_angle,
-        weights=OutputWeights(control_weight=args.control_weight),
-    )
-    print(f"model: {model} ({len(model.vertices())} vertices), hinf, "
-          f"gamma0 = {args.gamma0:g}, gamma_ub = {args.gamma_ub:g}, "
-          f"scheduled W")
-    runs = {b: [] for b in backends}
-    for k in range(args.repeats):
-        for b in backends:
-            if b == "drake":
-                r = _time_drake(model, args.gamma0, args.gamma_ub)
-            elif b in _CVXPY_BACKENDS:
-                r = _time_cvxpy(model, args.gamma0, args.gamma_ub,
-                                reduced=b.startswith("cvxpy-reduced"),
-                                qdldl=(b == "cvxpy-reduced-qdldl"),
-                                noncompact=(b == "cvxpy-paper-noncompact"))
-            else:
-                parser.error(f"unknown backend {b!r}")
-            runs[b].append(r)
-            print(f"  run {k}: {b:14s} total {r['total']:7.2f} s  in "
-                  f"Clarabel {r['solver']:7.2f} s  iterations {r['iters']}  "
-                  f"{r['status']}  objective {r['objective']:.6g}",
-                  flush=True)
-    print("\nmedians over", args.repeats, "runs:")
-    print(f"  {'backend':14s} {'total [s]':>10s} {'Clarabel [s]':>13s} "
-          f"{'iters':>6s} {'variables':>10s} {'constraints':>12s}")
-    for b, rows in runs.items():
-        print(f"  {b:14s} {_median(rows, 'total'):10.2f} "
-              f"{_median(rows, 'solver'):13.2f} {rows[0]['iters']!s:>6s} "
-              f"{rows[0]['nvars']:10d} {rows[0]['nlmi']:12d}")
-    if "drake" in runs:
-        d = runs["drake"]
-        for b in _CVXPY_BACKENDS:
-            if b in runs:
-                c = runs[b]
-                print(f"  ratio drake / {b}: total "
-                      f"{_median(d, 'total') / _median(c, 'total'):.2f}, in "
-                      f"Clarabel "
-                      f"{_median(d, 'solver') / _median(c, 'solver'):.2f}")
+    cases = [c.strip() for c in args.cases.split(",") if c.strip()]
+    bad = [c for c in cases if c not in _CASES]
+    if bad:
+        parser.error(f"unknown case(s) {bad}; choose from {list(_CASES)}")
+    if args.backends is not None:
+        args.backends = [b.strip() for b in args.backends.split(",")]
+    model = None
+    for c in cases:
+        m = _run_case(c, args, args.gamma0 if c == "paper" else None)
+        if c == "paper":
+            model = m
+    args.gamma0 = _CASES["paper"][1] if args.gamma0 is None else args.gamma0
+    if (args.ablation or args.design) and model is None:
+        model = _model("lpv5", args)
     if args.ablation:
         _ablation(model, args.gamma0, args.gamma_ub, args.repeats)
     if args.design:
