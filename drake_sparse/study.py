@@ -40,7 +40,6 @@ from drake_sparse.output import (
     publish_dir,
     write_marker,
 )
-from drake_sparse.reweighting import design_sparse_actuators
 from drake_sparse.run_metrics import metrics
 from drake_sparse.simulation import simulate
 from drake_sparse.wing import (
@@ -61,6 +60,9 @@ __all__ = [
 
 _NORMS = ("hinf", "h2")
 _MODELS = ("lti", "lpv")
+# Shortest simulated run [s]: 50 samples of the 0.02 s log and 10 periods
+# of the disturbance's held noise (0.1 s), so every metric has data.
+MIN_DURATION = 1.0
 
 
 @dataclass
@@ -69,8 +71,9 @@ class ReweightingConfig:
 
     # eps in alpha_i <- 1 / (eps + gamma_i) (Candes, Wakin, Boyd 2008).
     eps: float = 1e-3
-    # Iteration cap of the reweighting loop.
-    max_iterations: int = 10
+    # Iteration cap of the reweighting loop (a safety net: the loop stops
+    # by its own criteria, converged or settled, well before it).
+    max_iterations: int = 30
     # Convergence: relative change of Gamma below this (and the active set
     # unchanged) stops the loop.
     tol: float = 1e-3
@@ -128,6 +131,11 @@ class StudyConfig:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be finite and > 0, got {v}")
+        if self.duration < MIN_DURATION:
+            raise ValueError(
+                f"duration must be >= {MIN_DURATION:g} s (50 log samples, "
+                f"10 noise periods), got {self.duration:g}"
+            )
         if not self.sqrt_gamma_ub or any(
             not (math.isfinite(g) and g > 0) for g in self.sqrt_gamma_ub
         ):
@@ -147,11 +155,55 @@ class StudyConfig:
                 f"models must be a non-empty subset of {list(_MODELS)}, got "
                 f"{self.models}"
             )
+        # A repeated entry would run the same designs twice and duplicate
+        # summary rows and file names.
+        for name in ("sqrt_gamma_ub", "norms", "models"):
+            values = getattr(self, name)
+            labels = (
+                [_ub_label(v) for v in values]
+                if name == "sqrt_gamma_ub"
+                else values
+            )
+            if len(set(labels)) != len(labels):
+                raise ValueError(
+                    f"{name} lists an entry twice, got {values}"
+                )
         if self.certificate_samples < 0:
             raise ValueError(
                 "certificate_samples must be >= 0, got "
                 f"{self.certificate_samples}"
             )
+
+
+def _read_config_text(path):
+    """The text of a scenario file, or a one-line ValueError naming it."""
+    name = os.fspath(path)
+    if not os.path.exists(name):
+        raise ValueError(f"config file {name!r}: does not exist")
+    if os.path.isdir(name):
+        raise ValueError(f"config file {name!r}: is a folder, not a file")
+    try:
+        with open(name, "rb") as f:
+            raw = f.read()
+    except OSError as e:
+        raise ValueError(f"config file {name!r}: {e.strerror}") from None
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise ValueError(
+            f"config file {name!r}: not UTF-8 text (byte "
+            f"0x{raw[e.start]:02x} at offset {e.start})"
+        ) from None
+
+
+def _yaml_problem(e):
+    """A one-line description of a YAML syntax error."""
+    mark = getattr(e, "problem_mark", None)
+    where = ""
+    if mark is not None:
+        where = f" at line {mark.line + 1}, column {mark.column + 1}"
+    problem = getattr(e, "problem", None) or str(e)
+    return f"invalid YAML{where}: {' '.join(str(problem).split())}"
 
 
 def load_study_config(path=None, *, overrides=()):
@@ -169,12 +221,38 @@ def load_study_config(path=None, *, overrides=()):
     Returns
     -------
     StudyConfig
+
+    Raises
+    ------
+    ValueError
+        One line naming the file (missing, a folder, not UTF-8, invalid
+        YAML, a value that does not fit the schema) or the override's key.
+
+    Examples
+    --------
+    >>> load_study_config(overrides=["duration=abc"])
+    Traceback (most recent call last):
+    ...
+    ValueError: override 'duration=abc': key 'duration': could not convert \
+string to float: 'abc'
     """
+    import yaml
+
     config = StudyConfig()
     if path is not None:
-        config = yaml_load_typed(
-            schema=StudyConfig, filename=str(path), defaults=config
-        )
+        text = _read_config_text(path)
+        try:
+            config = yaml_load_typed(
+                schema=StudyConfig, data=text, defaults=config
+            )
+        except yaml.YAMLError as e:
+            raise ValueError(
+                f"config file {os.fspath(path)!r}: {_yaml_problem(e)}"
+            ) from None
+        except (RuntimeError, ValueError, TypeError) as e:
+            raise ValueError(
+                f"config file {os.fspath(path)!r}: {' '.join(str(e).split())}"
+            ) from None
     for item in overrides:
         key, sep, value = item.partition("=")
         key = key.strip()
@@ -190,8 +268,15 @@ def load_study_config(path=None, *, overrides=()):
             config = yaml_load_typed(
                 schema=StudyConfig, data=data, defaults=config
             )
-        except RuntimeError as e:
-            raise ValueError(f"override {item!r} does not fit: {e}") from None
+        except yaml.YAMLError:
+            raise ValueError(
+                f"override {item!r}: key {key!r}: {value.strip()!r} is not "
+                "a YAML value (e.g. 20, [14, 8], true)"
+            ) from None
+        except (RuntimeError, ValueError, TypeError) as e:
+            raise ValueError(
+                f"override {item!r}: key {key!r}: {' '.join(str(e).split())}"
+            ) from None
     config.validate()
     return config
 
@@ -211,29 +296,21 @@ def _write_text(path, text):
         f.write(text)
 
 
-def _design(config, norm, model_name, sqrt_ub, progress):
+def _build_model(config, model_name, say):
+    say(f"[study] building the {model_name.upper()} wing model")
+    t0 = time.time()
     if model_name == "lti":
         model = wing_lti_model(config.wing, weights=config.weights)
     else:
         model = wing_lpv_model(
             config.wing, max_angle=config.max_angle, weights=config.weights
         )
-    rw = config.reweighting
-    return design_sparse_actuators(
-        model,
-        norm=norm,
-        gamma0=config.gamma0,
-        gamma_ub=sqrt_ub**2,
-        scheduled=config.scheduled,
-        eps=rw.eps,
-        max_iterations=rw.max_iterations,
-        tol=rw.tol,
-        prune_threshold=rw.prune_threshold,
-        solver=config.solver,
-        progress=progress,
-        num_samples=config.certificate_samples,
-        seed=config.seed,
+    say(
+        f"[study] {model_name.upper()} model built in {time.time() - t0:.1f} "
+        f"s: nx={model.nx}, nu={model.nu}, {model.vertices().shape[0]} "
+        "vertices"
     )
+    return model
 
 
 def _simulate(config, design, out_dir, name, meshcat):
@@ -404,7 +481,8 @@ def _summary_markdown(config, rows, open_loop):
 
 
 def run_study(
-    config=None, *, output_dir="study_out", progress=print, overwrite=False
+    config=None, *, output_dir="study_out", progress=print, overwrite=False,
+    executor=None,
 ):
     """Runs the paper's study and writes every output into ``output_dir``.
 
@@ -427,6 +505,9 @@ def run_study(
     overwrite : bool
         Replace an earlier study output (a folder with the marker and
         only the files the marker lists); anything else is refused.
+    executor : Executor, optional
+        Runs the designs and the simulations
+        (:mod:`drake_sparse.study_tasks`); default serial.
 
     Returns
     -------
@@ -439,16 +520,29 @@ def run_study(
     out_dir = check_output_dir(output_dir, overwrite=overwrite)
     t_start = time.time()
     work = make_work_dir(out_dir)
-    try:
-        meshcat = None
-        if config.replays:
-            from pydrake.geometry import StartMeshcat
+    from drake_sparse.executor import make_executor
+    from drake_sparse.study_tasks import (
+        run_designs,
+        run_simulations,
+        sets_markdown,
+    )
 
-            meshcat = StartMeshcat()
-        say("[study] open loop: simulating")
-        ol_traj, ol_metrics = _simulate(
-            config, None, work, "open_loop", meshcat
-        )
+    ex = make_executor(workers=1) if executor is None else executor
+    try:
+        # Designs, then simulations, as independent executor tasks.
+        names = {
+            _run_name(n, m, u): (n, m, u)
+            for n in config.norms
+            for u in config.sqrt_gamma_ub
+            for m in config.models
+        }
+        # Each model built once here (with progress), sent to the tasks.
+        models = {m: _build_model(config, m, say) for m in config.models}
+        designs = run_designs(config, names, ex, say, models=models)
+        for name, (design, _, _) in designs.items():
+            design.save(os.path.join(work, f"design_{name}.json"))
+        sims = run_simulations(config, designs, work, ex, say)
+        ol_traj, ol_metrics = sims["open_loop"]
         rows = []
         for norm in config.norms:
             for sqrt_ub in config.sqrt_gamma_ub:
@@ -456,22 +550,8 @@ def run_study(
                 peaks = {}
                 for model_name in config.models:
                     name = _run_name(norm, model_name, sqrt_ub)
-                    say(f"[study] {name}: designing")
-                    t0 = time.time()
-                    design = _design(
-                        config,
-                        norm,
-                        model_name,
-                        sqrt_ub,
-                        lambda line, _n=name: say(f"[study] {_n}: {line}"),
-                    )
-                    t_design = time.time() - t0
-                    design.save(os.path.join(work, f"design_{name}.json"))
-                    say(
-                        f"[study] {name}: active "
-                        f"{[i + 1 for i in design.actuators]}, simulating"
-                    )
-                    traj, m = _simulate(config, design, work, name, meshcat)
+                    design, selection, t_design = designs[name]
+                    traj, m = sims[name]
                     label = _MODEL_LABEL[model_name]
                     trajs[label] = traj
                     peaks[label] = m["peak_u"]
@@ -485,6 +565,7 @@ def run_study(
                             gammas=list(design.gammas),
                             certified=bool(design.certificate.passed),
                             design_time=t_design,
+                            selection=selection,
                             metrics=m,
                         )
                     )
@@ -525,7 +606,9 @@ def run_study(
         )
         _write_text(
             os.path.join(work, "summary.md"),
-            _summary_markdown(config, rows, ol_metrics),
+            _summary_markdown(config, rows, ol_metrics)
+            + "\n"
+            + sets_markdown(rows),
         )
         write_marker(work, config=summary["config"])
         left = publish_dir(work, out_dir, overwrite=overwrite)
@@ -542,3 +625,6 @@ def run_study(
     except BaseException:
         discard_work_dir(work)
         raise
+    finally:
+        if executor is None:
+            ex.close()
