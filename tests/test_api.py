@@ -16,7 +16,7 @@ import drake_sparse
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "drake_sparse"
 # Applications on top of the core; everything else in the package is core.
-APPLICATIONS = {"study", "cli", "output"}
+APPLICATIONS = {"study", "study_tasks", "sweep", "cli", "output"}
 FORBIDDEN = ("drake_sparse.wing", "drake_sparse.study", "drake_sparse.cli")
 
 
