@@ -97,13 +97,28 @@ class Executor:
     def __enter__(self):
         return self
 
-    def __exit__(self, *exc):
-        self.close()
+    def __exit__(self, exc_type, *exc):
+        # After an error or an interrupt, do not wait for running tasks.
+        self.close(wait=exc_type is None)
 
-    def close(self):
-        """Stops the worker pool or disconnects from the cluster."""
+    def close(self, wait=True):
+        """Stops the worker pool or disconnects from the cluster.
+
+        Parameters
+        ----------
+        wait : bool, optional
+            Wait for running tasks; False ends the local workers at once
+            (after an error or Ctrl-C).
+        """
         if self._pool is not None:
-            self._pool.shutdown(wait=True, cancel_futures=True)
+            # The pool's worker processes (no public accessor): ended here
+            # rather than left to finish a long solve nobody waits for.
+            procs = list(getattr(self._pool, "_processes", {}).values())
+            self._pool.shutdown(wait=wait, cancel_futures=True)
+            if not wait:
+                for proc in procs:
+                    if proc.is_alive():
+                        proc.terminate()
             self._pool = None
         if self._client is not None:
             self._client.close()

@@ -100,3 +100,32 @@ def test_make_executor_arguments():
         make_executor(backend="dask")
     with pytest.raises(ValueError, match="backend must be one of"):
         make_executor(backend="threads")
+
+
+
+def _sleep_or_fail(x):
+    import time
+
+    if x == 2:
+        time.sleep(1.0)
+        raise ArithmeticError("task 2 fails")
+    time.sleep(x)
+    return x
+
+
+def test_an_error_ends_the_local_workers_without_waiting():
+    import time
+
+    ex = make_executor(workers=2)
+    ex.map(_square, [1, 2], progress=False)  # start the pool
+    procs = list(ex._pool._processes.values())
+    t0 = time.perf_counter()
+    with pytest.raises(ArithmeticError):
+        with ex:
+            # One worker sleeps 60 s while the other's task fails.
+            ex.map(_sleep_or_fail, [60, 2], progress=False)
+    # No 60 s wait: the running task's worker is ended, not waited for.
+    assert time.perf_counter() - t0 < 30
+    for p in procs:
+        p.join(timeout=10)
+        assert not p.is_alive()
