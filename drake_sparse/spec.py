@@ -15,6 +15,12 @@ Examples
 --------
 >>> validate_actuators([3, 1], nu=5)
 [1, 3]
+>>> validate_actuators([3, 1], nu=5, sort=False)
+[3, 1]
+>>> validate_actuators([1, 5], nu=5)
+Traceback (most recent call last):
+...
+ValueError: actuators must be 0-based indices below nu = 5, got [1, 5]
 >>> spec = DesignSpec(norm="h2", gamma0=0.5, gamma_ub=196.0)
 >>> spec.validate()
 >>> spec.reweighting_kwargs()["norm"]
@@ -60,7 +66,11 @@ def validate_norm(norm: Any, *, name: str = "norm") -> str:
 
 
 def validate_actuators(
-    actuators: Iterable[Any], nu: int | None, *, name: str = "actuators"
+    actuators: Iterable[Any],
+    nu: int | None,
+    *,
+    name: str = "actuators",
+    sort: bool = True,
 ) -> list[int]:
     """Checks a set of 0-based actuator indices and returns it sorted.
 
@@ -74,11 +84,14 @@ def validate_actuators(
         upper bound, e.g. before the model is known).
     name : str
         The argument's name in the error.
+    sort : bool
+        Return the indices sorted (a set), or in the given order (a
+        selection, e.g. columns to keep).
 
     Returns
     -------
     list of int
-        Sorted, distinct.
+        Distinct; sorted unless ``sort`` is false.
 
     Raises
     ------
@@ -108,7 +121,7 @@ def validate_actuators(
         )
     if len(set(out)) != len(out):
         raise ValueError(f"{name} has repeated entries: {out}")
-    return sorted(out)
+    return sorted(out) if sort else out
 
 
 def _positive(name, value, *, allow_inf=False):
