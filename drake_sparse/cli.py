@@ -3,9 +3,12 @@
 Sub-commands:
 
 - ``design``: one certified sparse design (reweighted l1 on Theorem 1 or 2)
-  for the wing, written as a JSON design file;
+  for the wing, or for your own plant with ``--model-file`` (an LPV model
+  file, see the README), written as a JSON design file;
 - ``study``: the paper's whole study (designs, nonlinear simulations,
-  figures, summary tables, Meshcat replays) into one folder.
+  figures, summary tables, Meshcat replays) into one folder;
+- ``sweep``: the trade-off curve, actuators against gamma0
+  (:mod:`drake_sparse.sweep`).
 
 Output paths are checked before any work. ``design -o FILE`` replaces an
 existing file only if it is a design file; ``study -o DIR`` writes a new or
@@ -75,6 +78,8 @@ def _next_step(line):
         ("[final]", "certifying the design"),
         ("[restore]", "certifying the design"),
         ("designing", "solving the first reweighting SDP"),
+        ("[exhaustive]", "running the exhaustive search"),
+        ("[greedy]", "running the greedy elimination"),
         ("simulating", "simulating"),
     ):
         if key in line:
@@ -138,14 +143,14 @@ def _design(args):
     from drake_sparse.output import check_output_file
 
     _check_design_args(args)
-    output = check_output_file(
-        args.output, "--output", may_replace=_is_design_file
-    )
     max_angle = 0.5 if args.max_angle is None else args.max_angle
     if args.model_file is None and args.model == "lpv":
         warning = box_warning(max_angle, "--max-angle")
         if warning:
             _warn("design", warning)
+    output = check_output_file(
+        args.output, "--output", may_replace=_is_design_file
+    )
     _quiet_drake()
     from drake_sparse.reweighting import design_sparse_actuators
     from drake_sparse.wing import (
@@ -267,12 +272,16 @@ def _study(args):
         if warning:
             _warn("study", warning)
     say = _Progress("[study]")
-    run_study(
-        config,
-        output_dir=args.output,
-        progress=lambda line: say(line.removeprefix("[study] ")),
-        overwrite=args.overwrite,
-    )
+    from drake_sparse.executor import make_executor
+
+    with make_executor(args.workers, args.scheduler) as executor:
+        run_study(
+            config,
+            output_dir=args.output,
+            progress=lambda line: say(line.removeprefix("[study] ")),
+            overwrite=args.overwrite,
+            executor=executor,
+        )
     return 0
 
 
@@ -297,7 +306,10 @@ def make_parser():
         dest="command", required=True, parser_class=_Parser
     )
 
-    d = sub.add_parser("design", help="one certified sparse wing design")
+    d = sub.add_parser(
+        "design",
+        help="one certified sparse design (the wing, or --model-file)",
+    )
     d.add_argument("--model", choices=["lti", "lpv"], default="lpv")
     d.add_argument(
         "--model-file",
@@ -343,7 +355,7 @@ def make_parser():
         "linear in p, sufficient only), or auto (vertices up to p = 6)",
     )
     d.add_argument("--num-bars", type=int, default=5)
-    d.add_argument("--max-iterations", type=int, default=10)
+    d.add_argument("--max-iterations", type=int, default=30)
     d.add_argument("--prune-threshold", type=float, default=1e-3)
     d.add_argument("--solver", default="clarabel")
     d.add_argument(
@@ -389,12 +401,22 @@ def make_parser():
         help="replace an earlier study output (recognised by its "
         ".drake_sparse_study.json marker; refused if it holds other files)",
     )
+    from drake_sparse.executor import add_executor_arguments
+
+    add_executor_arguments(s)
     s.set_defaults(func=_study)
+
+    from drake_sparse.sweep import add_sweep_parser
+
+    add_sweep_parser(sub)
     return parser
 
 
 def _ours(exc):
-    """True if ``exc`` was raised by drake_sparse code (a documented error)."""
+    """True for a documented error: a drake_sparse exception class, or one
+    raised by drake_sparse code itself (not deep inside a library)."""
+    if type(exc).__module__.split(".")[0] == "drake_sparse":
+        return True
     tb = exc.__traceback__
     if tb is None:
         return False
@@ -471,7 +493,6 @@ def main(argv=None):
         "sys.exit(_worker_main(sys.argv[1:]))"
     )
     return supervise(
-        args.command,
         [sys.executable, "-c", code, *sys.argv[1:]],
         message=_interrupt_message(args.command),
     )

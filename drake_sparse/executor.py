@@ -34,7 +34,12 @@ import os
 import sys
 from concurrent.futures import ProcessPoolExecutor, as_completed
 
-__all__ = ["Executor", "make_executor", "default_workers"]
+__all__ = [
+    "Executor",
+    "add_executor_arguments",
+    "default_workers",
+    "make_executor",
+]
 
 _BACKENDS = ("serial", "process", "dask")
 
@@ -123,7 +128,7 @@ class Executor:
             self.workers = max(1, threads)
         return self._client
 
-    def map(self, fn, items, *, desc=None, progress=True):
+    def map(self, fn, items, *, desc=None, progress=True, on_result=None):
         """``[fn(x) for x in items]``, run on this executor's back end.
 
         Parameters
@@ -137,6 +142,9 @@ class Executor:
             Label of the progress bar.
         progress : bool, optional
             Show the progress bar (on stderr).
+        on_result : callable, optional
+            ``on_result(index, result)``, called in this process as each
+            result arrives (in completion order), e.g. to save it at once.
 
         Returns
         -------
@@ -153,21 +161,25 @@ class Executor:
         results = [None] * len(items)
         if not items:
             return results
+
+        def got(k, r):
+            results[k] = r
+            if on_result is not None:
+                on_result(k, r)
+            bar.update(1)
         with _bar(len(items), desc, progress) as bar:
             if self.backend == "serial" or (
                 self.backend == "process" and self.workers == 1
             ):
                 for k, x in enumerate(items):
-                    results[k] = fn(x)
-                    bar.update(1)
+                    got(k, fn(x))
                 return results
             if self.backend == "process":
                 pool = self._process_pool()
                 futures = {pool.submit(fn, x): k for k, x in enumerate(items)}
                 try:
                     for fut in as_completed(futures):
-                        results[futures[fut]] = fut.result()
-                        bar.update(1)
+                        got(futures[fut], fut.result())
                 except BaseException:
                     for fut in futures:
                         fut.cancel()
@@ -179,9 +191,9 @@ class Executor:
             futures = client.map(fn, items, pure=False)
             index = {f.key: k for k, f in enumerate(futures)}
             try:
-                for fut in dask_completed(futures):
-                    results[index[fut.key]] = fut.result()
-                    bar.update(1)
+                with client.as_current():
+                    for fut in dask_completed(futures):
+                        got(index[fut.key], fut.result())
             except BaseException:
                 client.cancel(futures)
                 raise
@@ -236,3 +248,29 @@ def make_executor(workers=None, scheduler=None, *, backend=None):
     if backend == "serial":
         return Executor("serial", 1)
     return Executor("process", workers or default_workers())
+
+
+def _workers_arg(text):
+    import argparse
+
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise argparse.ArgumentTypeError(
+            f"must be an integer >= 1, got {text!r}")
+    return n
+
+
+def add_executor_arguments(parser):
+    """Adds ``--workers`` and ``--scheduler`` to an argparse parser; pass
+    ``args.workers`` and ``args.scheduler`` to :func:`make_executor`."""
+    parser.add_argument(
+        "--workers", type=_workers_arg, default=None,
+        help="local worker processes (default: the number of cores; 1: "
+        "serial, in this process)")
+    parser.add_argument(
+        "--scheduler", default=None,
+        help="address of a Dask scheduler, tcp://HOST:PORT: run the tasks "
+        "on that cluster (every worker needs drake_sparse installed)")
