@@ -71,8 +71,16 @@ _EXPORTS = {
     "design_sparse_actuators": "reweighting",
     "exhaustive_minimum_set": "reweighting",
     "greedy_elimination": "reweighting",
+    "polish_design": "reweighting",
+    # selection
+    "Selection": "selection",
+    "select_actuators": "selection",
+    # executor
+    "Executor": "executor",
+    "make_executor": "executor",
     # design
     "DesignFileError": "design",
+    "ModelMismatchError": "design",
     "SparseDesign": "design",
     # controller
     "GainScheduledController": "controller",
@@ -127,15 +135,18 @@ __all__ = [
     "DesignFileError",
     "DesignSpec",
     "DisturbanceConfig",
+    "Executor",
     "GainScheduledController",
     "InfeasibleSpecificationError",
     "Linearization",
     "LmiSolution",
     "LtiMatrices",
     "ModelFileError",
+    "ModelMismatchError",
     "NORMS",
     "PointForce",
     "PointForces",
+    "Selection",
     "SolverFailureError",
     "SolverUnavailableError",
     "SparseDesign",
@@ -164,11 +175,14 @@ __all__ = [
     "lti_from_drake_system",
     "lti_from_statespace",
     "make_disturbance",
+    "make_executor",
     "metrics",
     "minimum_gamma0",
     "model_statespace",
     "plant_linearization",
+    "polish_design",
     "save_lpv_model",
+    "select_actuators",
     "simulate",
     "solve_sparse_lmi",
     "validate_actuators",
@@ -189,12 +203,17 @@ if TYPE_CHECKING:
         linearize_closed_loop,
     )
     from drake_sparse.controller import GainScheduledController
-    from drake_sparse.design import DesignFileError, SparseDesign
+    from drake_sparse.design import (
+        DesignFileError,
+        ModelMismatchError,
+        SparseDesign,
+    )
     from drake_sparse.disturbance import (
         DisturbanceConfig,
         initial_condition,
         make_disturbance,
     )
+    from drake_sparse.executor import Executor, make_executor
     from drake_sparse.from_drake import (
         Linearization,
         linearize_ports,
@@ -234,8 +253,10 @@ if TYPE_CHECKING:
         design_sparse_actuators,
         exhaustive_minimum_set,
         greedy_elimination,
+        polish_design,
     )
     from drake_sparse.run_metrics import metrics
+    from drake_sparse.selection import Selection, select_actuators
     from drake_sparse.simulation import (
         Trajectory,
         default_simulator_config,

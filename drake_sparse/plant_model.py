@@ -44,7 +44,7 @@ disturbance force, as a Diagram with ports ``u``, ``w`` and ``state``:
 ...     plant, heavy, scheduling=lambda x: x[:0], **ports)
 Traceback (most recent call last):
 ...
-ValueError: the design's model does not match the plant: Bu of the ...
+drake_sparse.design_checks.ModelMismatchError: the design's model does not ...
 """
 
 from collections.abc import Callable
@@ -62,6 +62,7 @@ from pydrake.systems.framework import (
 )
 
 from drake_sparse.controller import clip_to_box
+from drake_sparse.design_checks import ModelMismatchError
 
 __all__ = [
     "MODEL_ATOL",
@@ -74,11 +75,15 @@ __all__ = [
     "set_plant_state",
 ]
 
-#: Tolerance of the plant/model check: every entry of ``A``, ``Bu`` and
-#: ``Bw`` of the plant's linearisation within ``MODEL_ATOL + MODEL_RTOL *
-#: max|M|`` of the model's matrix ``M``. The wing's models (derived from
-#: the plant by the same AutoDiffXd linearisation) match exactly (measured
-#: 0); a model of a 15 kg wing against the 1.5 kg plant is off by 90 %.
+#: Tolerance of the plant/model check, the defaults of
+#: :meth:`SparseDesign.check_model` (which compares two LPV models
+#: coefficient by coefficient; a System has no coefficients, so here the
+#: plant's linearisation is compared with the model at one point): every
+#: entry of ``A``, ``Bu`` and ``Bw`` of the plant's linearisation within
+#: ``MODEL_ATOL + MODEL_RTOL * max|M|`` of the model's matrix ``M``. The
+#: wing's models (derived from the plant by the same AutoDiffXd
+#: linearisation) match exactly (measured 0); a model of a 15 kg wing
+#: against the 1.5 kg plant is off by 90 %.
 MODEL_RTOL = 1e-6
 MODEL_ATOL = 1e-9
 
@@ -293,9 +298,9 @@ def check_plant_model(
 
     Raises
     ------
-    ValueError
-        Naming the first matrix whose shape or entries differ, with the
-        mismatch.
+    ModelMismatchError
+        (a ValueError, as :meth:`SparseDesign.check_model` raises) naming
+        the first matrix whose shape or entries differ, with the mismatch.
     """
     A, Bu, Bw = plant_linearization(
         plant,
@@ -308,14 +313,14 @@ def check_plant_model(
     for name, P in (("A", A), ("Bu", Bu), ("Bw", Bw)):
         M = np.asarray(getattr(frozen, name), dtype=float)
         if P.shape != M.shape:
-            raise ValueError(
+            raise ModelMismatchError(
                 f"the design's model does not fit the plant: {name} is "
                 f"{M.shape} in the model, {P.shape} in the plant"
             )
         err = float(np.max(np.abs(P - M))) if P.size else 0.0
         bound = atol + rtol * (float(np.max(np.abs(M))) if M.size else 0.0)
         if not err <= bound:
-            raise ValueError(
+            raise ModelMismatchError(
                 f"the design's model does not match the plant: {name} of "
                 f"the plant linearised at x = 0 differs from the model's by "
                 f"{err:.3g} (allowed {bound:.3g} = {atol:g} + {rtol:g} "

@@ -15,9 +15,16 @@ import drake_sparse
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "drake_sparse"
-# Applications on top of the core; everything else in the package is core.
-APPLICATIONS = {"study", "cli", "output"}
-FORBIDDEN = ("drake_sparse.wing", "drake_sparse.study", "drake_sparse.cli")
+# Applications on top of the core (the wing's study, its sweep, the
+# command line and their output handling); everything else in the package
+# is core, and imports neither the wing nor an application.
+APPLICATIONS = {
+    "study", "study_tasks", "sweep", "sweep_plots", "cli", "output",
+    "interrupt",
+}  # fmt: skip
+FORBIDDEN = ("drake_sparse.wing",) + tuple(
+    f"drake_sparse.{name}" for name in sorted(APPLICATIONS)
+)
 
 
 def _env():

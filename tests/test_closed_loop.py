@@ -24,7 +24,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
-from drake_sparse import check_plant_model
+from drake_sparse import ModelMismatchError, check_plant_model
 from drake_sparse.disturbance import (
     DisturbanceConfig,
     initial_condition,
@@ -412,7 +412,9 @@ def test_design_for_another_plant_is_refused(lqr_design):
         (WingParams(num_bars=2, mass=15.0), two_bar),
         (WingParams(mass=15.0), lqr_design),
     ):
-        with pytest.raises(ValueError, match="does not match the plant: A"):
+        with pytest.raises(
+            ModelMismatchError, match="does not match the plant: A"
+        ):
             build_wing_closed_loop(wing_params=params, design=design)
     # A damper the model does not have is refused too (A differs by the
     # damping term -c M^-1 in the rate block).
