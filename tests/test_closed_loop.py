@@ -24,7 +24,11 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
-from drake_sparse import ModelMismatchError, check_plant_model
+from drake_sparse import (
+    ModelMismatchError,
+    build_closed_loop,
+    check_plant_model,
+)
 from drake_sparse.disturbance import (
     DisturbanceConfig,
     initial_condition,
@@ -433,3 +437,71 @@ def test_design_for_another_plant_is_refused(lqr_design):
         )
         assert 0.0 <= worst < 1e-2
         build_wing_closed_loop(wing_params=params, design=design)
+
+
+def _mass_plant(time_step=0.0):
+    """A mass on a damped spring with ports u, w and state (no wing)."""
+    from pydrake.systems.primitives import LinearSystem, Multiplexer
+
+    builder = DiagramBuilder()
+    mux = builder.AddSystem(Multiplexer([1, 1]))
+    A = np.array([[0.0, 1.0], [-1.0, -0.1]])
+    B = np.array([[0.0, 0.0], [1.0, 1.0]])
+    if time_step:
+        A, B = np.eye(2) + time_step * A, time_step * B
+    mass = builder.AddSystem(
+        LinearSystem(A, B, np.eye(2), np.zeros((2, 2)), time_step)
+    )
+    builder.Connect(mux.get_output_port(), mass.get_input_port())
+    builder.ExportInput(mux.get_input_port(0), "u")
+    builder.ExportInput(mux.get_input_port(1), "w")
+    builder.ExportOutput(mass.get_output_port(), "state")
+    return builder.Build()
+
+
+def test_generic_plant_ports_by_name_index_or_object_and_bad_ports():
+    plant = _mass_plant()
+    loop = build_closed_loop(
+        plant,
+        actuation_input=0,
+        disturbance_input=plant.GetInputPort("w"),
+        state_output="state",
+        scheduling=lambda x: x[:0],
+        disturbance=QUIET,
+    )
+    tr = simulate(loop, duration=2.0, initial_state=[0.2, 0.0])
+    # Free decay of x'' = -x - 0.1 x' from 0.2 (derived: the damped
+    # oscillator's solution at the log times, to the integrator accuracy).
+    wd = np.sqrt(1.0 - 0.05**2)
+    ref = 0.2 * np.exp(-0.05 * tr.t) * (
+        np.cos(wd * tr.t) + 0.05 / wd * np.sin(wd * tr.t)
+    )
+    np.testing.assert_allclose(tr.q[:, 0], ref, rtol=0, atol=1e-5)
+    assert loop.rho_box[0].size == 0 and tr.rho.shape == (tr.t.size, 0)
+    for kwargs, match in (
+        (dict(actuation_input="force"), r"no input port 'force' .*'u', 'w'"),
+        (dict(actuation_input=5), "actuation_input must name one of"),
+        (dict(disturbance_input="u"), "are the same port 'u'"),
+        (dict(state_output="x"), "no output port 'x'"),
+    ):
+        ports = dict(
+            actuation_input="u", disturbance_input="w", state_output="state"
+        )
+        ports.update(kwargs)
+        with pytest.raises(ValueError, match=match):
+            build_closed_loop(
+                _mass_plant(), **ports, scheduling=lambda x: x[:0]
+            )
+    with pytest.raises(ValueError, match="must be a Drake System"):
+        build_closed_loop(
+            "plant", actuation_input="u", disturbance_input="w",
+            state_output="state", scheduling=lambda x: x[:0],
+        )  # fmt: skip
+    # A discrete-time plant has no continuous state to set.
+    discrete = build_closed_loop(
+        _mass_plant(time_step=0.01), actuation_input="u",
+        disturbance_input="w", state_output="state",
+        scheduling=lambda x: x[:0],
+    )  # fmt: skip
+    with pytest.raises(ValueError, match="continuous-time plant"):
+        simulate(discrete, duration=0.1)
