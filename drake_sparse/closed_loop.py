@@ -71,6 +71,7 @@ from drake_sparse.plant_model import (
     Box,
     PortName,
     Scheduling,
+    _check_continuous_state,
     _plant_ports,
     _port,
     check_plant_model,
@@ -338,6 +339,7 @@ def build_closed_loop(
     if not callable(scheduling):
         raise ValueError(f"scheduling must be callable, got {scheduling!r}")
     nx, nu, nw = x_out.size(), u_in.size(), w_in.size()
+    _check_continuous_state(plant, nx)
     if num_positions is None:
         num_positions = nx // 2
     if not 0 <= int(num_positions) <= nx:

@@ -164,15 +164,19 @@ def set_plant_state(plant: System, context: Context, x: np.ndarray) -> None:
         If the plant's continuous state does not have ``nx`` entries or it
         has discrete state: the generic loop cannot place ``x`` there.
     """
+    _check_continuous_state(plant, int(np.size(x)))
+    context.SetContinuousState(x)
+
+
+def _check_continuous_state(plant, nx):
     nc = plant.num_continuous_states()
-    if nc != np.size(x) or plant.num_discrete_state_groups():
+    if nc != nx or plant.num_discrete_state_groups():
         raise ValueError(
             f"the plant's state is {nc} continuous and "
             f"{plant.num_discrete_state_groups()} discrete groups; the "
-            f"closed loop needs exactly the {np.size(x)} continuous states "
-            "its state output reports (a continuous-time plant)"
+            f"closed loop needs exactly the {nx} continuous states its "
+            "state output reports (a continuous-time plant)"
         )
-    context.SetContinuousState(x)
 
 
 def plant_linearization(

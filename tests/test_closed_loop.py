@@ -497,11 +497,10 @@ def test_generic_plant_ports_by_name_index_or_object_and_bad_ports():
             "plant", actuation_input="u", disturbance_input="w",
             state_output="state", scheduling=lambda x: x[:0],
         )  # fmt: skip
-    # A discrete-time plant has no continuous state to set.
-    discrete = build_closed_loop(
-        _mass_plant(time_step=0.01), actuation_input="u",
-        disturbance_input="w", state_output="state",
-        scheduling=lambda x: x[:0],
-    )  # fmt: skip
+    # A discrete-time plant has no continuous state to set: refused.
     with pytest.raises(ValueError, match="continuous-time plant"):
-        simulate(discrete, duration=0.1)
+        build_closed_loop(
+            _mass_plant(time_step=0.01), actuation_input="u",
+            disturbance_input="w", state_output="state",
+            scheduling=lambda x: x[:0],
+        )  # fmt: skip
