@@ -14,6 +14,8 @@ The public API is this package's top level (``from drake_sparse import
 - ``from_drake``, ``point_forces``, ``interop``, ``model_file``: models
   from a Drake System, from python-control/scipy and from a file.
 - ``disturbance``: the paper's disturbance and initial condition.
+- ``plant_model``: a plant's ports and linearisation, the plant/model
+  check.
 - ``closed_loop``: any plant under the controller, as one Diagram.
 - ``simulation``: running it; ``run_metrics``: summary numbers of a run;
   ``replay``: Meshcat replays with actuator markers.
@@ -69,8 +71,16 @@ _EXPORTS = {
     "design_sparse_actuators": "reweighting",
     "exhaustive_minimum_set": "reweighting",
     "greedy_elimination": "reweighting",
+    "polish_design": "reweighting",
+    # selection
+    "Selection": "selection",
+    "select_actuators": "selection",
+    # executor
+    "Executor": "executor",
+    "make_executor": "executor",
     # design
     "DesignFileError": "design",
+    "ModelMismatchError": "design",
     "SparseDesign": "design",
     # controller
     "GainScheduledController": "controller",
@@ -81,9 +91,10 @@ _EXPORTS = {
     # closed_loop
     "ClosedLoop": "closed_loop",
     "build_closed_loop": "closed_loop",
-    "check_plant_model": "closed_loop",
     "linearize_closed_loop": "closed_loop",
-    "plant_linearization": "closed_loop",
+    # plant_model
+    "check_plant_model": "plant_model",
+    "plant_linearization": "plant_model",
     # simulation
     "Trajectory": "simulation",
     "default_simulator_config": "simulation",
@@ -124,15 +135,18 @@ __all__ = [
     "DesignFileError",
     "DesignSpec",
     "DisturbanceConfig",
+    "Executor",
     "GainScheduledController",
     "InfeasibleSpecificationError",
     "Linearization",
     "LmiSolution",
     "LtiMatrices",
     "ModelFileError",
+    "ModelMismatchError",
     "NORMS",
     "PointForce",
     "PointForces",
+    "Selection",
     "SolverFailureError",
     "SolverUnavailableError",
     "SparseDesign",
@@ -161,11 +175,14 @@ __all__ = [
     "lti_from_drake_system",
     "lti_from_statespace",
     "make_disturbance",
+    "make_executor",
     "metrics",
     "minimum_gamma0",
     "model_statespace",
     "plant_linearization",
+    "polish_design",
     "save_lpv_model",
+    "select_actuators",
     "simulate",
     "solve_sparse_lmi",
     "validate_actuators",
@@ -183,17 +200,20 @@ if TYPE_CHECKING:
     from drake_sparse.closed_loop import (
         ClosedLoop,
         build_closed_loop,
-        check_plant_model,
         linearize_closed_loop,
-        plant_linearization,
     )
     from drake_sparse.controller import GainScheduledController
-    from drake_sparse.design import DesignFileError, SparseDesign
+    from drake_sparse.design import (
+        DesignFileError,
+        ModelMismatchError,
+        SparseDesign,
+    )
     from drake_sparse.disturbance import (
         DisturbanceConfig,
         initial_condition,
         make_disturbance,
     )
+    from drake_sparse.executor import Executor, make_executor
     from drake_sparse.from_drake import (
         Linearization,
         linearize_ports,
@@ -212,6 +232,10 @@ if TYPE_CHECKING:
         load_lpv_model,
         save_lpv_model,
     )
+    from drake_sparse.plant_model import (
+        check_plant_model,
+        plant_linearization,
+    )
     from drake_sparse.point_forces import (
         PointForce,
         PointForces,
@@ -229,8 +253,10 @@ if TYPE_CHECKING:
         design_sparse_actuators,
         exhaustive_minimum_set,
         greedy_elimination,
+        polish_design,
     )
     from drake_sparse.run_metrics import metrics
+    from drake_sparse.selection import Selection, select_actuators
     from drake_sparse.simulation import (
         Trajectory,
         default_simulator_config,

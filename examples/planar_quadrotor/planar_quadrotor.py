@@ -8,7 +8,8 @@ lateral thruster at the centre). Steps:
 1. the plant as a Drake Diagram from a URDF string, with the candidates as
    point forces (``drake_sparse.point_forces``); its linearisation at hover
    (``drake_sparse.from_drake``) checked against the exact quasi-LPV model;
-2. a certified sparse H-infinity design (``design_sparse_actuators``) on
+2. a certified sparse H-infinity design (``design_sparse_actuators``, then
+   ``polish_design``) on
    the LPV model over ``|pitch| <= theta_max`` (a constant gain, robust
    over the box: the thrust direction turns with the body, so ``Bu``
    depends on rho and a scheduled ``W`` would not be sound) or on the LTI
@@ -22,20 +23,26 @@ lateral thruster at the centre). Steps:
 import argparse
 import json
 import os
+import shutil
 import sys
+import tempfile
 import time
 from dataclasses import dataclass
 
 import numpy as np
 from pydrake.geometry import Meshcat
 
-from drake_sparse.closed_loop import build_closed_loop
-from drake_sparse.disturbance import DisturbanceConfig
-from drake_sparse.from_drake import lti_from_drake_system
-from drake_sparse.replay import ActuatorMarker, body_markers
-from drake_sparse.reweighting import design_sparse_actuators
-from drake_sparse.run_metrics import metrics
-from drake_sparse.simulation import simulate
+from drake_sparse import (
+    ActuatorMarker,
+    DisturbanceConfig,
+    body_markers,
+    build_closed_loop,
+    design_sparse_actuators,
+    lti_from_drake_system,
+    metrics,
+    simulate,
+)
+from drake_sparse.reweighting import polish_design
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from quadrotor_model import (  # noqa: E402
@@ -110,6 +117,10 @@ def main(argv=None):
     parser.add_argument("--control-weight", type=float, default=0.2,
                         help="weight of u in z (per N)")
     parser.add_argument("--max-iterations", type=int, default=10)
+    parser.add_argument("--polish", action=argparse.BooleanOptionalAction,
+                        default=True,
+                        help="try to drop each remaining actuator after the "
+                        "reweighting (polish_design)")
     parser.add_argument("--duration", type=float, default=10.0, help="[s]")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--output-dir", "-o", default="quadrotor_out")
@@ -117,7 +128,25 @@ def main(argv=None):
     if os.path.exists(args.output_dir) and os.listdir(args.output_dir):
         parser.error(f"--output-dir {args.output_dir} exists and is not "
                      "empty (choose a new folder)")
-    os.makedirs(args.output_dir, exist_ok=True)
+    # Everything is written into a private folder beside the output and
+    # moved into place at the end: a failed run leaves nothing half-written.
+    out = os.path.abspath(args.output_dir)
+    os.makedirs(os.path.dirname(out), exist_ok=True)
+    work = tempfile.mkdtemp(prefix=".quadrotor-", dir=os.path.dirname(out))
+    try:
+        summary = _run(args, work)
+        os.chmod(work, 0o755)
+        if os.path.isdir(out):
+            os.rmdir(out)  # empty (checked above)
+        os.rename(work, out)
+    except BaseException:
+        shutil.rmtree(work, ignore_errors=True)
+        raise
+    print(f"[done] wrote {out}")
+    return summary
+
+
+def _run(args, output_dir):
 
     model = _models(args)
     print(f"[design] hinf on {model.name}: nx={model.nx}, nu={model.nu}, "
@@ -128,12 +157,18 @@ def main(argv=None):
         max_iterations=args.max_iterations,
         progress=lambda line: print(f"[design] {line}", flush=True),
     )
-    design_path = os.path.join(args.output_dir, f"design_{args.model}.json")
+    reweighted = list(design.actuators)
+    # The reweighting can stop with gamma_i still shrinking; polishing tries
+    # to drop each remaining actuator (one minimum-gamma0 solve each) and
+    # re-solves and certifies the smaller set.
+    if args.polish:
+        design, _ = polish_design(design, progress=print)
+    design_path = os.path.join(output_dir, f"design_{args.model}.json")
     design.save(design_path)
     print(design.summary())
     active = list(design.actuators)
     print(f"[design] active: {[LABELS[i] for i in active]}; wrote "
-          f"{design_path}")
+          f"{os.path.basename(design_path)}")
 
     vertical = [i for i in active if i < len(THRUSTER_X)]
     plant_diagram, plant = make_plant(trim_on=vertical)
@@ -150,7 +185,7 @@ def main(argv=None):
     )
     x0 = np.array([0.5, -0.2, 0.2, 0.0, 0.0, 0.0])
     t0 = time.time()
-    html = os.path.join(args.output_dir, "replay.html")
+    html = os.path.join(output_dir, "replay.html")
     traj = simulate(loop, duration=args.duration, initial_state=x0,
                     seed=args.seed, record=True, html_path=html)
     m = metrics(traj, design=design)
@@ -158,9 +193,10 @@ def main(argv=None):
         loop, loop.diagram.CreateDefaultContext()) if meshcat.HasPath(
         mk.marker_path)]
     print(f"[simulate] {args.duration:g} s in {time.time() - t0:.1f} s; "
-          f"wrote {html}")
+          f"recorded {os.path.basename(html)}")
     summary = {
         "model": model.name,
+        "reweighted": reweighted,
         "active": active,
         "active_labels": [LABELS[i] for i in active],
         "gammas": design.gammas.tolist(),
@@ -178,10 +214,10 @@ def main(argv=None):
         "rho_outside_fraction": m["rho_outside_fraction"],
         "replay_markers": len(set(drawn)),
     }
-    with open(os.path.join(args.output_dir, "summary.json"), "w",
+    with open(os.path.join(output_dir, "summary.json"), "w",
               encoding="utf-8") as f:
         json.dump(summary, f, indent=1)
-    _figure(traj, active, os.path.join(args.output_dir, "response.png"),
+    _figure(traj, active, os.path.join(output_dir, "response.png"),
             title=f"{model.name}: actuators {summary['active_labels']}")
     for k, v in summary.items():
         print(f"[summary] {k}: {v}")
