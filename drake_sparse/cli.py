@@ -83,6 +83,8 @@ def _next_step(line):
         ("[exhaustive]", "running the exhaustive search"),
         ("[greedy]", "running the greedy elimination"),
         ("simulating", "simulating"),
+        ("simulated", "simulating"),
+        ("reweighted", "designing"),
     ):
         if key in line:
             return doing

@@ -12,7 +12,8 @@ idle and always responsive:
 - on SIGINT or SIGTERM it passes the signal on; the worker raises
   :class:`Interrupted` at its next Python bytecode, so its ``except``
   blocks remove temporary output as for Ctrl-C; a worker still stuck in
-  C++ after :data:`GRACE` seconds is killed, and the supervisor removes
+  C++ after :data:`GRACE` seconds is killed with its process group (the
+  process pools of parallel runs too), and the supervisor removes
   the temporary folders the worker announced (``work``/``gone`` lines of
   the status pipe, written by :mod:`drake_sparse.output`);
 - it prints one line and exits with ``128 + signal`` (130, 143).
@@ -130,6 +131,11 @@ def _signal_name(signum):
         return f"signal {signum}"
 
 
+def _kill_group(pgid):
+    with contextlib.suppress(ProcessLookupError, PermissionError):
+        os.killpg(pgid, signal.SIGKILL)
+
+
 def supervise(worker_argv, *, message):
     """Runs ``worker_argv`` as a child process and watches it.
 
@@ -154,9 +160,12 @@ def supervise(worker_argv, *, message):
 
     old = {s: signal.signal(s, on_signal) for s in _SIGNALS}
     try:
+        # Its own process group: the worker and the process pools it
+        # starts are killed together, and a terminal's Ctrl-C reaches only
+        # this process, which passes it on to the worker alone.
         proc = subprocess.Popen(
             worker_argv, env=dict(os.environ, **{STATUS_ENV: str(w)}),
-            pass_fds=(w,),
+            pass_fds=(w,), process_group=0,
         )
     except BaseException:
         os.close(r)
@@ -179,7 +188,7 @@ def supervise(worker_argv, *, message):
                     proc.send_signal(forwarded)
                 kill_at = now + GRACE
             if kill_at is not None and now >= kill_at:
-                proc.kill()
+                _kill_group(proc.pid)
                 break
             ready, _, _ = select.select([r], [], [], 0.2)
             if ready:
@@ -210,6 +219,8 @@ def supervise(worker_argv, *, message):
                     flush=True,
                 )
         code = proc.wait()
+        if forwarded is not None:
+            _kill_group(proc.pid)  # pool processes still finishing a task
     finally:
         os.close(r)
         for s, h in old.items():

@@ -69,7 +69,9 @@ class Child:
             self.proc.kill()
             pytest.fail("did not end after the signal")
         for t in self._readers:
-            t.join()
+            # A process left behind would hold the pipes open.
+            t.join(timeout=_WAIT)
+            assert not t.is_alive(), "a child process still holds the pipes"
         return code
 
 
@@ -177,3 +179,53 @@ def test_deferred_signals_hold_the_interrupt(monkeypatch):
     finally:
         for s, h in old.items():
             signal.signal(s, h)
+
+
+def _descendants(pid):
+    """Live (non-zombie) processes below ``pid``, from /proc."""
+    parents = {}
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                with open(f"/proc/{entry}/stat") as f:
+                    stat = f.read().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if stat[0] != "Z":
+                parents[int(entry)] = int(stat[1])
+    found, todo = set(), [pid]
+    while todo:
+        p = todo.pop()
+        kids = [c for c, pp in parents.items() if pp == p]
+        found.update(kids)
+        todo += kids
+    return found
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc"), reason="needs /proc")
+def test_interrupted_parallel_study_leaves_no_process(tmp_path):
+    # Two designs and three simulations on a pool of two processes (the
+    # study's executor); the signal lands during the simulations. Before,
+    # the worker was killed while waiting for them and the pool's
+    # processes were left running after the command had exited.
+    args = ["study", "-o", "out", *TINY, "--set", "norms=[hinf,h2]",
+            "--set", "duration=5000", "--workers", "2"]
+    child = Child(args, cwd=tmp_path)
+    # Both designs done: the pool now runs the (long) simulations.
+    child.wait_for(
+        lambda: sum("reweighted" in line for line in child.out) == 2,
+        "both designs",
+    )
+    time.sleep(1.0)
+    procs = _descendants(child.proc.pid)
+    assert len(procs) >= 3  # the worker, the forkserver, the pool
+    child.proc.send_signal(signal.SIGTERM)
+    assert child.finish() == 143
+    deadline = time.monotonic() + 10
+    while procs & _descendants(1) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    alive = [p for p in procs if os.path.exists(f"/proc/{p}")
+             and open(f"/proc/{p}/stat").read().rsplit(")", 1)[1].split()[0]
+             != "Z"]
+    assert alive == []
+    assert os.listdir(tmp_path) == []
