@@ -84,6 +84,16 @@ def _say(prefix):
     return say
 
 
+def _rank(row):
+    """Skipped < cut short or failed < measured: which of two rows to keep."""
+    return 0 if "skipped" in row else 1 if "error" in row else 2
+
+
+def _done(on_row, rows):
+    if on_row is not None:
+        on_row(rows)
+
+
 def _form_kw(form):
     return {} if form == "vertices" and not _has_formulation() else {
         "formulation": form
@@ -93,7 +103,7 @@ def _form_kw(form):
 # --- build ----------------------------------------------------------------
 
 
-def run_build(bars):
+def run_build(bars, on_row=None):
     """Seconds of wing_sdf, MakeWingPlant and wing_lpv_model per N."""
     print("\n## Model building [s]", flush=True)
     print(f"{'N':>4s} {'sdf':>8s} {'plant':>8s} {'lpv model':>10s}")
@@ -104,6 +114,7 @@ def run_build(bars):
         _, t_plant = _timed(MakeWingPlant, params)
         _, t_lpv = _timed(wing_lpv_model, params)
         rows.append(dict(N=n, sdf=t_sdf, plant=t_plant, lpv=t_lpv))
+        _done(on_row, rows)
         print(f"{n:4d} {t_sdf:8.3f} {t_plant:8.3f} {t_lpv:10.3f}",
               flush=True)
     return rows
@@ -141,7 +152,8 @@ def _design(model, *, form, gamma0, gamma_ub, label):
 # --- conservatism ----------------------------------------------------------
 
 
-def run_conservatism(bars, *, max_vertex_bars, gamma0, gamma_ub, max_angle):
+def run_conservatism(bars, *, max_vertex_bars, gamma0, gamma_ub, max_angle,
+                     on_row=None):
     """Both formulations at the paper's specifications, small N."""
     forms = _FORMS if _has_formulation() else ("vertices",)
     print(f"\n## Conservatism: H-infinity, gamma0 = {gamma0:g}, sqrt(gamma_UB)"
@@ -160,6 +172,7 @@ def run_conservatism(bars, *, max_vertex_bars, gamma0, gamma_ub, max_angle):
                 row["skipped"] = f"N > --max-vertex-bars {max_vertex_bars}"
                 print(f"  N={n} {form}: skipped ({row['skipped']})",
                       flush=True)
+                _done(on_row, rows)
                 continue
             label = f"N={n} {form}"
             print(f"  {label}: minimum gamma0 ...", flush=True)
@@ -177,6 +190,7 @@ def run_conservatism(bars, *, max_vertex_bars, gamma0, gamma_ub, max_angle):
             d.pop("design", None)
             row.update(d)
             print(f"  {label}: {_design_summary(row)}", flush=True)
+            _done(on_row, rows)
     print(conservatism_table(rows), flush=True)
     return rows
 
@@ -214,7 +228,7 @@ def conservatism_table(rows):
         ratio = f"{g / gv:.3f}" if g and gv and r["form"] != "vertices" \
             else "-"
         if "error" in r:
-            design_cells = f"{r['design_time']:.1f} | - | {r['error']} | - | -"
+            design_cells = f"- | - | {r['error']} | - | -"
         else:
             vs = vertex_set.get(r["N"])
             same = "-" if r["form"] == "vertices" or vs is None else (
@@ -252,7 +266,8 @@ def _simulation(design, params, duration):
     )
 
 
-def run_scale(bars, *, gamma0, gamma_ub, max_angle, duration, form):
+def run_scale(bars, *, gamma0, gamma_ub, max_angle, duration, form,
+              on_row=None):
     """Certified designs and simulations for larger N."""
     print(f"\n## Scale: {form} formulation, H-infinity, gamma0 = {gamma0:g}, "
           f"sqrt(gamma_UB) = {math.sqrt(gamma_ub):g}, |q| <= {max_angle:g} "
@@ -274,10 +289,24 @@ def run_scale(bars, *, gamma0, gamma_ub, max_angle, duration, form):
         if design is not None:
             print(f"  {label}: simulating {duration:g} s ...", flush=True)
             row.update(_simulation(design, params, duration))
-            print(f"  {label}: simulated in {row['sim_time']:.1f} s, peak |q|"
-                  f" {row['peak_q_max']:.3f} rad", flush=True)
+            print(f"  {label}: simulated: " + ", ".join(
+                f"{key} {_cell(row, key, fmt)}" for key, fmt in _SIM_CELLS),
+                flush=True)
+        _done(on_row, rows)
     print(scale_table(rows), flush=True)
     return rows
+
+
+# The simulation columns of the scale table, in order.
+_SIM_CELLS = (
+    ("sim_time", "{:.1f}"),
+    ("peak_q_max", "{:.3f}"),
+    ("rms_q", "{:.4f}"),
+    ("rho_outside_fraction", "{:.3f}"),
+    ("envelope_settling_time", "{:.1f}"),
+    ("max_peak_u", "{:.2f}"),
+    ("pruned_peak_u", "{:.2g}"),
+)
 
 
 def scale_table(rows):
@@ -296,11 +325,7 @@ def scale_table(rows):
             lines.append(f"{head} {r['error']} | | | | | | | | | |")
             continue
         cert = f"{'yes' if r['certified'] else 'NO'} ({r['num_points']})"
-        sim = "-" if "sim_time" not in r else (
-            f"{r['sim_time']:.1f} | {r['peak_q_max']:.3f} | "
-            f"{r['rms_q']:.4f} | {r['rho_outside_fraction']:.3f} | "
-            f"{r['envelope_settling_time']:.1f} | {r['max_peak_u']:.2f} | "
-            f"{r['pruned_peak_u']:.2g}")
+        sim = " | ".join(_cell(r, key, fmt) for key, fmt in _SIM_CELLS)
         lines.append(
             f"{head} {r['num_solves']} ({r['median_solve']:.2f}) | {cert} | "
             f"{len(r['active'])}: {r['active']} | {sim} |")
@@ -375,36 +400,58 @@ def main(argv=None):
     print(f"python {sys.version.split()[0]}; formulation= available: "
           f"{_has_formulation()}", flush=True)
     out = {}
+
+    def saver(part):
+        # Every finished row is saved at once: a long run cut short keeps
+        # what it measured.
+        def save(rows):
+            out[part] = rows
+            if args.json:
+                Path(args.json).write_text(
+                    json.dumps(out, indent=1, default=str))
+
+        return save
+
     if "build" in args.parts:
-        out["build"] = run_build(args.build_bars)
+        run_build(args.build_bars, on_row=saver("build"))
     if "conservatism" in args.parts:
-        out["conservatism"] = run_conservatism(
+        run_conservatism(
             args.conservatism_bars, max_vertex_bars=args.max_vertex_bars,
-            gamma0=args.gamma0, gamma_ub=gamma_ub, max_angle=args.max_angle)
+            gamma0=args.gamma0, gamma_ub=gamma_ub, max_angle=args.max_angle,
+            on_row=saver("conservatism"))
     if "scale" in args.parts:
         if not _has_formulation():
             print("\n## Scale: skipped (no multiplier formulation in this "
                   "checkout)", flush=True)
         else:
-            out["scale"] = run_scale(
+            run_scale(
                 args.scale_bars, gamma0=args.scale_gamma0, gamma_ub=gamma_ub,
                 max_angle=args.max_angle, duration=args.duration,
-                form="multiplier")
+                form="multiplier", on_row=saver("scale"))
     if args.json:
-        Path(args.json).write_text(json.dumps(out, indent=1, default=str))
         print(f"wrote {args.json}", flush=True)
-    rows = out.get("conservatism", []) + out.get("scale", [])
-    for path in args.from_json:
-        old = json.loads(Path(path).read_text())
-        print(f"\nrows of {path}:", flush=True)
-        if old.get("conservatism"):
-            print(conservatism_table(old["conservatism"]), flush=True)
-        if old.get("scale"):
-            print(scale_table(old["scale"]), flush=True)
-        rows += old.get("conservatism", []) + old.get("scale", [])
+    if args.from_json:
+        # One table per part over this run's rows and those of the files
+        # (of two rows of the same N and formulation the more complete is
+        # kept, the later of two alike).
+        merged = {}
+        for part_rows in [out] + [json.loads(Path(path).read_text())
+                                  for path in args.from_json]:
+            for part in ("conservatism", "scale"):
+                for r in part_rows.get(part, []):
+                    key = (part, r["N"], r["form"])
+                    if key not in merged or _rank(r) >= _rank(merged[key]):
+                        merged[key] = r
+        for part, table in (("conservatism", conservatism_table),
+                            ("scale", scale_table)):
+            rows = sorted((r for (p, _, _), r in merged.items() if p == part),
+                          key=lambda r: (r["N"], _FORMS.index(r["form"])))
+            out[part] = rows
+            if rows:
+                print(f"\n## {part}, with {', '.join(args.from_json)}:")
+                print(table(rows), flush=True)
     if args.plot:
-        plot(rows, args.plot)
-
+        plot(out.get("conservatism", []) + out.get("scale", []), args.plot)
 
 if __name__ == "__main__":
     main()
