@@ -3,7 +3,8 @@
 Sub-commands:
 
 - ``design``: one certified sparse design (reweighted l1 on Theorem 1 or 2)
-  for the wing, written as a JSON design file;
+  for the wing, or for your own plant with ``--model-file`` (an LPV model
+  file, see the README), written as a JSON design file;
 - ``study``: the paper's whole study (designs, nonlinear simulations,
   figures, summary tables, Meshcat replays) into one folder;
 - ``sweep``: the trade-off curve, actuators against gamma0
@@ -77,6 +78,8 @@ def _next_step(line):
         ("[final]", "certifying the design"),
         ("[restore]", "certifying the design"),
         ("designing", "solving the first reweighting SDP"),
+        ("[exhaustive]", "running the exhaustive search"),
+        ("[greedy]", "running the greedy elimination"),
         ("simulating", "simulating"),
     ):
         if key in line:
@@ -140,14 +143,14 @@ def _design(args):
     from drake_sparse.output import check_output_file
 
     _check_design_args(args)
-    output = check_output_file(
-        args.output, "--output", may_replace=_is_design_file
-    )
     max_angle = 0.5 if args.max_angle is None else args.max_angle
     if args.model_file is None and args.model == "lpv":
         warning = box_warning(max_angle, "--max-angle")
         if warning:
             _warn("design", warning)
+    output = check_output_file(
+        args.output, "--output", may_replace=_is_design_file
+    )
     _quiet_drake()
     from drake_sparse.reweighting import design_sparse_actuators
     from drake_sparse.wing import (
@@ -303,7 +306,10 @@ def make_parser():
         dest="command", required=True, parser_class=_Parser
     )
 
-    d = sub.add_parser("design", help="one certified sparse wing design")
+    d = sub.add_parser(
+        "design",
+        help="one certified sparse design (the wing, or --model-file)",
+    )
     d.add_argument("--model", choices=["lti", "lpv"], default="lpv")
     d.add_argument(
         "--model-file",
@@ -407,7 +413,10 @@ def make_parser():
 
 
 def _ours(exc):
-    """True if ``exc`` was raised by drake_sparse code (a documented error)."""
+    """True for a documented error: a drake_sparse exception class, or one
+    raised by drake_sparse code itself (not deep inside a library)."""
+    if type(exc).__module__.split(".")[0] == "drake_sparse":
+        return True
     tb = exc.__traceback__
     if tb is None:
         return False
@@ -484,7 +493,6 @@ def main(argv=None):
         "sys.exit(_worker_main(sys.argv[1:]))"
     )
     return supervise(
-        args.command,
         [sys.executable, "-c", code, *sys.argv[1:]],
         message=_interrupt_message(args.command),
     )

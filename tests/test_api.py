@@ -16,7 +16,8 @@ import drake_sparse
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "drake_sparse"
 # Applications on top of the core; everything else in the package is core.
-APPLICATIONS = {"study", "study_tasks", "sweep", "cli", "output"}
+APPLICATIONS = {"study", "study_tasks", "sweep", "sweep_plots", "cli", "output",
+                "interrupt"}
 FORBIDDEN = ("drake_sparse.wing", "drake_sparse.study", "drake_sparse.cli")
 
 
@@ -81,7 +82,7 @@ def test_no_core_module_imports_the_wing_or_the_study():
     assert {p.stem for p in modules} >= {
         "lpv", "synthesis", "certify", "reweighting", "design",
         "controller", "closed_loop", "simulation", "replay",
-        "disturbance", "run_metrics", "spec", "__init__",
+        "disturbance", "run_metrics", "spec", "plant_model", "__init__",
     }  # fmt: skip
     offenders = [
         f"{p.name}: {name}"
@@ -150,8 +151,9 @@ def test_all_lists_exactly_the_lazy_exports():
 # mypy (with the configuration in pyproject.toml).
 TYPED = [
     "__init__.py", "spec.py", "disturbance.py", "closed_loop.py",
+    "plant_model.py",
     "simulation.py", "replay.py", "run_metrics.py", "resources.py",
-    "wing/closed_loop.py",
+    "wing/closed_loop.py", "wing/plant.py",
 ]  # fmt: skip
 
 USER_SCRIPT = '''
