@@ -322,9 +322,10 @@ def design_sparse_actuators(
         else:
             change = float(np.max(np.abs(g - gam_prev))) / max(
                 float(np.max(np.abs(gam_prev))), np.finfo(float).tiny)
+        eps_text = "-" if math.isinf(eps_solve) else f"{eps_solve:.3g}"
         say(
             f"[reweight {it:2d}] actuators {current} ({len(current)}/{nu})  "
-            f"Gamma {_fmt_vec(g)}  eps {eps_solve:.3g}  objective "
+            f"Gamma {_fmt_vec(g)}  eps {eps_text}  objective "
             f"{sol.objective:.6g}  change {change:.2e}  {dt:.2f} s  "
             f"{sol.status}" + (f"  removing {small}" if small else "")
         )
