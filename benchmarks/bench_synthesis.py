@@ -224,12 +224,24 @@ def _time_cvxpy_h2(model, gamma0, gamma_ub):
     delta = max(lmi.delta for lmi in problem.lmis)
     prob = CvxpyTheorem2(model, gamma0=gamma0, gamma_ub=gamma_ub,
                          delta=delta)
+    spent = 0.0
     try:
         gam, status, stime, iters = prob.solve(
             chordal_decomposition_compact=False)
-    except cp.error.SolverError as e:
-        gam, status, stime, iters = np.full(model.nu, np.nan), str(e), \
-            float("nan"), None
+    except cp.error.SolverError:
+        # faer fails on this program (as it does on drake_sparse's, which
+        # then re-solves with qdldl): the same fallback, times summed.
+        st = prob.problem.solver_stats
+        spent = st.solve_time if st and st.solve_time else 0.0
+        try:
+            gam, status, stime, iters = prob.solve(
+                chordal_decomposition_compact=False,
+                direct_solve_method="qdldl")
+            status = f"{status} (qdldl, after faer failed)"
+            stime += spent
+        except cp.error.SolverError as e:
+            gam, status, stime, iters = np.full(model.nu, np.nan), str(e), \
+                float("nan"), None
     total = time.perf_counter() - t0
     nvars = sum(v.size for v in prob.problem.variables())
     return dict(total=total, solver=stime, iters=iters, status=status,
