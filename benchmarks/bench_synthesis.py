@@ -159,7 +159,8 @@ class CvxpyTheorem1:
                 P = cp.bmat([[cp.reshape(-g[s], (1, 1), order="C"), row],
                              [row.T, -X]])
                 cons.append(_neg_def(
-                    P, delta[f"actuator {sel[s]} LMI" + tag]))
+                    P, delta.get(f"actuator {sel[s]} LMI" + tag,
+                                 delta.get(f"actuator {sel[s]} LMI"))))
         if not reduced:
             cons.append(_neg_def(-X, delta["X > 0"]))
         self.X, self.Wsel, self.g = X, Wsel, g
