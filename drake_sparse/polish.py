@@ -141,7 +141,8 @@ def polish_design(design, *, solver=None, solver_options=None,
         ``tried`` (``[set, g(set)]`` per try, g NaN for a numerical
         failure, inf for no design at any gamma0), ``actuators`` (the
         polished set), ``changed``, ``num_solves`` and ``error`` (why a
-        smaller feasible set was not used, or None).
+        smaller feasible set was not used, or None; then ``failed_set`` is
+        that set).
     """
     if not isinstance(design, SparseDesign):
         raise ValueError(
@@ -190,6 +191,7 @@ def polish_design(design, *, solver=None, solver_options=None,
             design = new
         except (*_FAILURES, CertificationError) as e:
             report["error"] = f"{type(e).__name__}: {e}"
+            report["failed_set"] = list(current)
             say(f"[polish] the re-solve on {current} failed ({e}); keeping "
                 f"{list(design.actuators)}")
     report["num_solves"] += int(report["changed"] or bool(report["error"]))

@@ -156,6 +156,10 @@ def select_actuators(model, *, norm, gamma0, gamma_ub, scheduled=True,
         card = exact["cardinality"]
         if card is not None and card < len(used.actuators):
             for s in sel.exact_sets:
+                if s == report.get("failed_set"):
+                    # The polish's re-solve on this very set just failed.
+                    sel.note = f"exact set {s}: its design failed (polish)"
+                    continue
                 sel.num_solves += 1
                 try:
                     sol = solve_sparse_lmi(model, actuators=s, **spec)

@@ -1,0 +1,41 @@
+"""select_actuators: the exact minimum is used when it is smaller.
+
+The two-oscillator model (tests/conftest.py): the unique minimum set at
+gamma0 = 2, gamma_ub = 1.5 is {0, 1} (derived in its docstring, and
+brute-forced in test_subset_search.py). One reweighting solve (and no
+polish) leaves the weak copy 2 in, so the exact minimum is smaller.
+"""
+
+from conftest import two_oscillators
+
+import drake_sparse.selection as selection
+from drake_sparse.selection import select_actuators
+from drake_sparse.synthesis import SolverFailureError
+
+SPEC = dict(norm="hinf", gamma0=2.0, gamma_ub=1.5, num_samples=4,
+            reweighting=dict(max_iterations=1), polish=False)
+
+
+def test_a_smaller_exact_minimum_is_designed_and_used():
+    sel = select_actuators(two_oscillators(), **SPEC)
+    assert sel.reweighted == [0, 1, 2] == sel.polished
+    assert (sel.exact_cardinality, sel.exact_sets) == (2, [[0, 1]])
+    assert sel.exact_conclusive
+    assert sel.used == "exact" and sel.note == ""
+    assert sel.design.actuators == [0, 1]
+    assert sel.design.certificate.passed
+
+
+def test_a_failed_exact_design_is_reported_not_used(monkeypatch):
+    real = selection.solve_sparse_lmi
+
+    def flaky(model, **kw):
+        if kw.get("actuators") == [0, 1]:
+            raise SolverFailureError("made to fail", status="NumericalError")
+        return real(model, **kw)
+
+    monkeypatch.setattr(selection, "solve_sparse_lmi", flaky)
+    sel = select_actuators(two_oscillators(), **SPEC)
+    assert sel.exact_sets == [[0, 1]]
+    assert sel.used == "reweighted" and sel.design.actuators == [0, 1, 2]
+    assert "exact set [0, 1]: its design failed" in sel.note
