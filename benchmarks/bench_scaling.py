@@ -37,6 +37,7 @@ import argparse
 import inspect
 import json
 import math
+import os
 import statistics
 import sys
 import time
@@ -77,11 +78,22 @@ def _timed(f, *args, **kwargs):
     return out, time.perf_counter() - t0
 
 
+def _cpu():
+    """CPU seconds of this process and its finished children."""
+    t = os.times()
+    return t.user + t.system + t.children_user + t.children_system
+
+
 def _say(prefix):
     def say(line):
         print(f"  [{prefix}] {line}", flush=True)
 
     return say
+
+
+def _rank(row):
+    """Skipped < cut short or failed < measured: which of two rows to keep."""
+    return 0 if "skipped" in row else 1 if "error" in row else 2
 
 
 def _done(on_row, rows):
@@ -120,7 +132,7 @@ def run_build(bars, on_row=None):
 
 def _design(model, *, form, gamma0, gamma_ub, label):
     """A certified reweighted design, or the reason there is none."""
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), _cpu()
     try:
         design = design_sparse_actuators(
             model, norm="hinf", gamma0=gamma0, gamma_ub=gamma_ub,
@@ -135,6 +147,9 @@ def _design(model, *, form, gamma0, gamma_ub, label):
     return dict(
         design=design,
         design_time=wall,
+        # CPU time (all threads, finished child processes): on a shared
+        # machine closer to what the design costs than the wall time.
+        design_cpu=_cpu() - cpu0,
         num_solves=len(solves),
         median_solve=statistics.median(solves) if solves else math.nan,
         active=[int(i) for i in design.actuators],
@@ -193,7 +208,9 @@ def run_conservatism(bars, *, max_vertex_bars, gamma0, gamma_ub, max_angle,
 def _design_summary(row):
     if "error" in row:
         return f"no design ({row['error']}) after {row['design_time']:.1f} s"
-    return (f"design {row['design_time']:.1f} s, {row['num_solves']} solves "
+    cpu = _cell(row, "design_cpu", "{:.1f}")
+    return (f"design {row['design_time']:.1f} s (CPU {cpu} s), "
+            f"{row['num_solves']} solves "
             f"(median {row['median_solve']:.2f} s), active {row['active']}, "
             f"certified {row['certified']}")
 
@@ -211,25 +228,27 @@ def conservatism_table(rows):
     lines = [
         "",
         "| N | formulation | min gamma0 | / vertex | solve [s] | design [s] "
-        "| solves (median [s]) | sparse set | same set | certified |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| design CPU [s] | solves (median [s]) | sparse set | same set | "
+        "certified |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         if "skipped" in r:
             lines.append(f"| {r['N']} | {r['form']} | skipped: {r['skipped']}"
-                         " | | | | | | | |")
+                         " | | | | | | | | |")
             continue
         g, gv = r.get("min_gamma0"), vertex_g0.get(r["N"])
         ratio = f"{g / gv:.3f}" if g and gv and r["form"] != "vertices" \
             else "-"
         if "error" in r:
-            design_cells = f"{r['design_time']:.1f} | - | {r['error']} | - | -"
+            design_cells = f"- | - | - | {r['error']} | - | -"
         else:
             vs = vertex_set.get(r["N"])
             same = "-" if r["form"] == "vertices" or vs is None else (
                 "yes" if vs == r["active"] else "no")
             design_cells = (
-                f"{r['design_time']:.1f} | {r['num_solves']} "
+                f"{r['design_time']:.1f} | "
+                f"{_cell(r, 'design_cpu', '{:.1f}')} | {r['num_solves']} "
                 f"({r['median_solve']:.2f}) | {r['active']} | {same} | "
                 f"{'yes' if r['certified'] else 'NO'}")
         lines.append(
@@ -284,34 +303,45 @@ def run_scale(bars, *, gamma0, gamma_ub, max_angle, duration, form,
         if design is not None:
             print(f"  {label}: simulating {duration:g} s ...", flush=True)
             row.update(_simulation(design, params, duration))
-            print(f"  {label}: simulated in {row['sim_time']:.1f} s, peak |q|"
-                  f" {row['peak_q_max']:.3f} rad", flush=True)
+            print(f"  {label}: simulated: " + ", ".join(
+                f"{key} {_cell(row, key, fmt)}" for key, fmt in _SIM_CELLS),
+                flush=True)
         _done(on_row, rows)
     print(scale_table(rows), flush=True)
     return rows
+
+
+# The simulation columns of the scale table, in order.
+_SIM_CELLS = (
+    ("sim_time", "{:.1f}"),
+    ("peak_q_max", "{:.3f}"),
+    ("rms_q", "{:.4f}"),
+    ("rho_outside_fraction", "{:.3f}"),
+    ("envelope_settling_time", "{:.1f}"),
+    ("max_peak_u", "{:.2f}"),
+    ("pruned_peak_u", "{:.2g}"),
+)
 
 
 def scale_table(rows):
     """Markdown table of :func:`run_scale`'s rows."""
     lines = [
         "",
-        "| N | vertices if enumerated | design [s] | solves (median [s]) | "
+        "| N | vertices if enumerated | design [s] | design CPU [s] | "
+        "solves (median [s]) | "
         "certified (points) | active | sim [s] | peak abs(q) [rad] | "
         "rms q [rad] | rho outside box | envelope settling [s] | "
         "max peak abs(u) [N] | pruned peak abs(u) [N] |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
-        head = f"| {r['N']} | {2 ** r['N']:,} | {r['design_time']:.1f} |"
+        head = (f"| {r['N']} | {2 ** r['N']:,} | {r['design_time']:.1f} | "
+                f"{_cell(r, 'design_cpu', '{:.1f}')} |")
         if "error" in r:
             lines.append(f"{head} {r['error']} | | | | | | | | | |")
             continue
         cert = f"{'yes' if r['certified'] else 'NO'} ({r['num_points']})"
-        sim = "-" if "sim_time" not in r else (
-            f"{r['sim_time']:.1f} | {r['peak_q_max']:.3f} | "
-            f"{r['rms_q']:.4f} | {r['rho_outside_fraction']:.3f} | "
-            f"{r['envelope_settling_time']:.1f} | {r['max_peak_u']:.2f} | "
-            f"{r['pruned_peak_u']:.2g}")
+        sim = " | ".join(_cell(r, key, fmt) for key, fmt in _SIM_CELLS)
         lines.append(
             f"{head} {r['num_solves']} ({r['median_solve']:.2f}) | {cert} | "
             f"{len(r['active'])}: {r['active']} | {sim} |")
@@ -321,27 +351,26 @@ def scale_table(rows):
 # --- plot ------------------------------------------------------------------
 
 
-def plot(rows, path):
-    """Design time against N, log scale, one line per formulation."""
+def plot(series, path):
+    """Design time against N, log scale, one line per labelled row list."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6.4, 4.0))
-    for form, marker in zip(_FORMS, ("o", "s"), strict=True):
+    for (label, rows), marker in zip(series, "os^v", strict=False):
         pts = sorted({r["N"]: r["design_time"] for r in rows
-                      if r["form"] == form and "design_time" in r
-                      and "error" not in r}.items())
+                      if "error" not in r and "skipped" not in r}.items())
         if pts:
-            ax.semilogy(*zip(*pts, strict=True), marker=marker,
-                        label=f"{form} formulation")
+            ax.semilogy(*zip(*pts, strict=True), marker=marker, label=label)
     ax.axhline(600.0, color="grey", linestyle=":", label="10 min")
     ax.set_xlabel("number of bars N (= scheduling parameters p)")
     ax.set_ylabel("certified reweighted design [s]")
-    ax.set_title("H-infinity sparse design of the N-bar LPV wing")
+    ax.set_title("H-infinity sparse design of the N-bar LPV wing "
+                 "(shared 2-core machine)", fontsize=10)
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend()
+    ax.legend(fontsize=8)
     fig.tight_layout()
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=120)
@@ -416,18 +445,34 @@ def main(argv=None):
                 form="multiplier", on_row=saver("scale"))
     if args.json:
         print(f"wrote {args.json}", flush=True)
-    rows = out.get("conservatism", []) + out.get("scale", [])
-    for path in args.from_json:
-        old = json.loads(Path(path).read_text())
-        print(f"\nrows of {path}:", flush=True)
-        if old.get("conservatism"):
-            print(conservatism_table(old["conservatism"]), flush=True)
-        if old.get("scale"):
-            print(scale_table(old["scale"]), flush=True)
-        rows += old.get("conservatism", []) + old.get("scale", [])
+    if args.from_json:
+        # One table per part over this run's rows and those of the files
+        # (of two rows of the same N and formulation the more complete is
+        # kept, the later of two alike).
+        merged = {}
+        for part_rows in [out] + [json.loads(Path(path).read_text())
+                                  for path in args.from_json]:
+            for part in ("conservatism", "scale"):
+                for r in part_rows.get(part, []):
+                    key = (part, r["N"], r["form"])
+                    if key not in merged or _rank(r) >= _rank(merged[key]):
+                        merged[key] = r
+        for part, table in (("conservatism", conservatism_table),
+                            ("scale", scale_table)):
+            rows = sorted((r for (p, _, _), r in merged.items() if p == part),
+                          key=lambda r: (r["N"], _FORMS.index(r["form"])))
+            out[part] = rows
+            if rows:
+                print(f"\n## {part}, with {', '.join(args.from_json)}:")
+                print(table(rows), flush=True)
     if args.plot:
-        plot(rows, args.plot)
-
+        series = [
+            (f"{form}, gamma0 = {args.gamma0:g}",
+             [r for r in out.get("conservatism", []) if r["form"] == form])
+            for form in _FORMS
+        ] + [(f"multiplier, gamma0 = {args.scale_gamma0:g}",
+              out.get("scale", []))]
+        plot(series, args.plot)
 
 if __name__ == "__main__":
     main()
