@@ -80,6 +80,7 @@ from drake_sparse.certify_box import (
 )
 from drake_sparse.lpv import AffineLpvModel
 from drake_sparse.norms import h2_norm, hinf_norm
+from drake_sparse.spec import validate_norm
 
 __all__ = [
     "Certificate",
@@ -93,7 +94,6 @@ __all__ = [
     "hinf_norm",
 ]
 
-NORMS = ("hinf", "h2")
 
 #: Default tolerances of :func:`certify_design` (see the module docstring).
 DEFAULT_TOLERANCES = {
@@ -228,8 +228,7 @@ def certify_design(
         raise ValueError(
             f"model must be an AffineLpvModel, got {type(model).__name__}"
         )
-    if norm not in NORMS:
-        raise ValueError(f"norm must be one of {NORMS}, got {norm!r}")
+    validate_norm(norm)
     gamma0 = float(gamma0)
     if not (math.isfinite(gamma0) and gamma0 > 0):
         raise ValueError(f"gamma0 must be positive and finite, got {gamma0}")

@@ -108,6 +108,7 @@ from drake_sparse.design_checks import (
 )
 from drake_sparse.design_checks import recertify as _recertify
 from drake_sparse.lpv import AffineLpvModel
+from drake_sparse.spec import NORMS, validate_norm
 
 __all__ = [
     "DESIGN_FORMAT",
@@ -123,7 +124,6 @@ DESIGN_FORMAT = "drake_sparse.SparseDesign"
 #: Value of the ``version`` key of a design file.
 DESIGN_VERSION = 1
 
-_NORMS = ("hinf", "h2")
 _STAGES = ("reweight", "final", "restore")
 
 
@@ -291,8 +291,7 @@ class SparseDesign:
                 "model must be an AffineLpvModel, got "
                 f"{type(self.model).__name__}"
             )
-        if self.norm not in _NORMS:
-            raise ValueError(f"norm must be one of {_NORMS}, got {self.norm!r}")
+        validate_norm(self.norm)
         self.gamma0 = float(self.gamma0)
         if not (math.isfinite(self.gamma0) and self.gamma0 > 0):
             raise ValueError(
@@ -489,9 +488,9 @@ class SparseDesign:
                 f"key 'version': this reader understands version "
                 f"{DESIGN_VERSION}, got {d['version']!r}"
             )
-        if d["norm"] not in _NORMS:
+        if d["norm"] not in NORMS:
             raise DesignFileError(
-                f"key 'norm': must be one of {_NORMS}, got {d['norm']!r}"
+                f"key 'norm': must be one of {NORMS}, got {d['norm']!r}"
             )
         for key in ("gamma0", "gamma_ub"):
             v = decode(d[key])

@@ -7,8 +7,7 @@ import numpy as np
 
 from drake_sparse.lmi_solve import Reductions
 from drake_sparse.lpv import AffineLpvModel
-
-_NORMS = ("hinf", "h2")
+from drake_sparse.spec import validate_norm
 
 
 def _check_positive(name, value, *, allow_inf=False):
@@ -30,8 +29,7 @@ def _check_common(model, norm, actuators, scheduled):
         raise ValueError(
             f"model must be an AffineLpvModel, got {type(model).__name__}"
         )
-    if norm not in _NORMS:
-        raise ValueError(f"norm must be one of {_NORMS}, got {norm!r}")
+    validate_norm(norm)
     if not isinstance(scheduled, bool | np.bool_):
         raise ValueError(f"scheduled must be True or False, got {scheduled!r}")
     if actuators is None:

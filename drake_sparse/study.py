@@ -42,6 +42,7 @@ from drake_sparse.output import (
 )
 from drake_sparse.run_metrics import metrics
 from drake_sparse.simulation import simulate
+from drake_sparse.spec import NORMS
 from drake_sparse.wing import (
     OutputWeights,
     WingParams,
@@ -58,7 +59,6 @@ __all__ = [
     "run_study",
 ]
 
-_NORMS = ("hinf", "h2")
 _MODELS = ("lti", "lpv")
 # Shortest simulated run [s]: 50 samples of the 0.02 s log and 10 periods
 # of the disturbance's held noise (0.1 s), so every metric has data.
@@ -143,10 +143,10 @@ class StudyConfig:
                 "sqrt_gamma_ub must be a non-empty list of positive numbers, "
                 f"got {self.sqrt_gamma_ub}"
             )
-        bad = [n for n in self.norms if n not in _NORMS]
+        bad = [n for n in self.norms if n not in NORMS]
         if not self.norms or bad:
             raise ValueError(
-                f"norms must be a non-empty subset of {list(_NORMS)}, got "
+                f"norms must be a non-empty subset of {list(NORMS)}, got "
                 f"{self.norms}"
             )
         bad = [m for m in self.models if m not in _MODELS]
