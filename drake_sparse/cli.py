@@ -289,6 +289,21 @@ def _study(args):
     return 0
 
 
+def _verify(args):
+    from drake_sparse.design import SparseDesign
+
+    if args.recertify:
+        _quiet_drake()
+    # load() checks every cheap invariant; --recertify re-runs the whole
+    # certificate on the file's own data (design_checks.recertify).
+    design = SparseDesign.load(args.file, recertify=args.recertify)
+    print(design.summary())
+    how = ("re-certified from the file's data" if args.recertify
+           else "invariants and certificate fingerprints checked")
+    print(f"[verify] {args.file}: OK ({how})")
+    return 0
+
+
 def _default_scenario():
     # Installed (drake_sparse/models) or in a checkout (models/).
     from drake_sparse.resources import model_path
@@ -409,6 +424,19 @@ def make_parser():
 
     add_executor_arguments(s)
     s.set_defaults(func=_study)
+
+    v = sub.add_parser(
+        "verify",
+        help="check a design file: its invariants, or the whole certificate",
+    )
+    v.add_argument("file", help="a design file written by 'design' or 'study'")
+    v.add_argument(
+        "--recertify",
+        action="store_true",
+        help="re-run the independent certificate on the file's own data "
+        "(norms, eigenvalues, LMIs), not only the stored one's fingerprints",
+    )
+    v.set_defaults(func=_verify)
 
     from drake_sparse.sweep import add_sweep_parser
 
