@@ -273,7 +273,17 @@ def minimum_gamma0(model, *, norm, gamma_ub, actuators=None, scheduled=True,
     # achievable. When the infimum is approached only as X turns singular
     # (the wing's H2 with z = x), the margin X >= delta I moves it (there
     # 0.0844 against 0.0808 with a 100x smaller margin).
-    return _gamma0_of(att, norm)
+    best = _gamma0_of(att, norm)
+    if name == "clarabel" and att.status.startswith("AlmostSolved"):
+        # An AlmostSolved minimum is feasible but may be far from optimal
+        # (the 5-bar LPV wing, H-infinity: faer stopped at 0.0763 where
+        # qdldl reaches 0.0665). Ask qdldl too and keep the smaller
+        # achievable value; the subset search reads feasibility off it.
+        again = solve_with_retries(
+            build, name, _options(name, {"direct_solve_method": "qdldl"}))
+        if again.ok:
+            best = min(best, _gamma0_of(again, norm))
+    return best
 
 
 def _gamma0_of(att, norm):

@@ -75,3 +75,32 @@ def test_almost_primal_infeasible_gets_a_second_opinion(monkeypatch):
     assert sol.scaling == 0.3
     assert "second opinion at t = 0.3 after AlmostPrimalInfeasible at " \
         "t = 1" in sol.status
+
+
+def test_an_almost_solved_minimum_is_improved_by_qdldl(monkeypatch):
+    # An AlmostSolved minimum-gamma0 point is feasible, not optimal (the
+    # 5-bar LPV wing: faer 0.0763 against qdldl 0.0665): minimum_gamma0
+    # asks qdldl too and keeps the smaller value. Simulated here: the
+    # first attempt is reported AlmostSolved at a gamma0 10 % too high.
+    from drake_sparse import synthesis
+
+    model = two_oscillators()
+    exact = synthesis.minimum_gamma0(model, norm="hinf", gamma_ub=np.inf)
+    real = synthesis.solve_with_retries
+    calls = []
+
+    def fake(build, name, options, on_failure=None):
+        att = real(build, name, options, on_failure)
+        settings = options.options.get("Clarabel", {})
+        calls.append(settings.get("direct_solve_method", "faer"))
+        if len(calls) == 1:
+            att.status = "AlmostSolved"
+            att.v = att.v.copy()
+            att.v[att.problem.layout.ig] *= 1.1
+        return att
+
+    monkeypatch.setattr(synthesis, "solve_with_retries", fake)
+    g = synthesis.minimum_gamma0(model, norm="hinf", gamma_ub=np.inf)
+    assert calls == ["faer", "qdldl"]
+    # Reference: the same minimum without the fake, solved above.
+    np.testing.assert_allclose(g, exact, rtol=1e-4)
