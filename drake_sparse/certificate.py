@@ -114,8 +114,19 @@ def check_record(name, value, relation, threshold, tolerance, *,
 
 
 def is_full_accuracy_status(status):
-    """True when ``status`` is in :data:`FULL_ACCURACY_STATUSES`."""
-    return status in FULL_ACCURACY_STATUSES
+    """True when ``status`` is in :data:`FULL_ACCURACY_STATUSES`, alone or
+    followed by a parenthesised note of how it was reached (e.g.
+    ``"Solved (qdldl, after faer's NumericalError)"``).
+
+    >>> is_full_accuracy_status("Solved (qdldl, after faer's NumericalError)")
+    True
+    >>> is_full_accuracy_status("AlmostSolved")
+    False
+    """
+    if status is None:
+        return False
+    head = str(status).split(" (", 1)[0]
+    return head in FULL_ACCURACY_STATUSES
 
 
 @dataclass
