@@ -108,7 +108,10 @@ def test_interrupted_study_leaves_earlier_output(
     )
     child.proc.send_signal(sig)
     assert child.finish() == code
-    assert child.err == [
+    # Beside the progress bar (tqdm's "study: designs:   0%|..." and the
+    # blank left by its carriage return), one line: the interruption.
+    lines = [e for e in child.err if e.strip() and "%|" not in e]
+    assert lines == [
         f"drake-sparse study: interrupted by {sig.name}; the unfinished "
         "output was removed, earlier outputs are untouched"
     ]
