@@ -63,6 +63,7 @@ from drake_sparse.polish import (
     certified_design,
     polish_design,
 )
+from drake_sparse.spec import validate_norm
 from drake_sparse.subset_search import MAX_EXHAUSTIVE_ACTUATORS
 from drake_sparse.synthesis import (
     InfeasibleSpecificationError,
@@ -82,7 +83,6 @@ __all__ = [
     "polish_design",
 ]
 
-_NORMS = ("hinf", "h2")
 _FAILURES = (InfeasibleSpecificationError, SolverFailureError)
 
 
@@ -91,8 +91,7 @@ def _check_common(model, norm, gamma0, gamma_ub, scheduled):
         raise ValueError(
             f"model must be an AffineLpvModel, got {type(model).__name__}"
         )
-    if norm not in _NORMS:
-        raise ValueError(f"norm must be one of {_NORMS}, got {norm!r}")
+    validate_norm(norm)
     try:
         gamma0 = float(gamma0)
         gamma_ub = float(gamma_ub)

@@ -40,11 +40,11 @@ import numpy as np
 
 from drake_sparse.codec import decode, encode
 from drake_sparse.disturbance import DisturbanceConfig
+from drake_sparse.spec import NORMS
 
 __all__ = ["SweepConfig", "add_sweep_parser", "parse_values", "run_sweep"]
 
 MARKER = ".drake_sparse_sweep.json"
-_NORMS = ("hinf", "h2")
 _MODELS = ("lti", "lpv")
 
 
@@ -80,7 +80,7 @@ class SweepConfig:
 
     def validate(self):
         """Raises ValueError naming the first field out of range."""
-        for name, allowed in (("models", _MODELS), ("norms", _NORMS)):
+        for name, allowed in (("models", _MODELS), ("norms", NORMS)):
             v = getattr(self, name)
             if not v or any(x not in allowed for x in v) or len(set(v)) < len(
                     v):
@@ -485,7 +485,7 @@ def add_sweep_parser(sub):
         description=__doc__.split("\n\n")[0])
     p.add_argument("--model", type=wrap(names(_MODELS, "--model")),
                    default=["lti"], help="lti,lpv (default lti)")
-    p.add_argument("--norm", type=wrap(names(_NORMS, "--norm")),
+    p.add_argument("--norm", type=wrap(names(NORMS, "--norm")),
                    default=["hinf", "h2"], help="hinf,h2 (default both)")
     p.add_argument("--gamma0", type=wrap(values("--gamma0")),
                    default=[0.07, 0.1, 0.15, 0.2, 0.3, 0.5],
