@@ -21,6 +21,7 @@ from drake_sparse.subset_search import FEASIBILITY_MARGIN, subset_min_gamma0
 from drake_sparse.synthesis import (
     InfeasibleSpecificationError,
     SolverFailureError,
+    minimum_gamma0_design,
     solve_sparse_lmi,
 )
 
@@ -169,11 +170,19 @@ def polish_design(design, *, solver=None, solver_options=None,
               "changed": False, "num_solves": len(tried), "error": None}
     if current != list(design.actuators):
         try:
-            sol = solve_sparse_lmi(
-                model, norm=design.norm, gamma0=design.gamma0,
-                gamma_ub=design.gamma_ub, actuators=current,
-                scheduled=design.scheduled, solver=solver,
-                solver_options=solver_options)
+            spec = dict(norm=design.norm, gamma0=design.gamma0,
+                        gamma_ub=design.gamma_ub, actuators=current,
+                        scheduled=design.scheduled, solver=solver)
+            try:
+                sol = solve_sparse_lmi(model, solver_options=solver_options,
+                                       **spec)
+            except SolverFailureError as e:
+                # Close to the set's smallest gamma0 the l1 problem can
+                # fail where the minimum-gamma0 one solves: its point is a
+                # design for gamma0 too (certified below like any other).
+                say(f"[polish] the l1 re-solve on {current} failed "
+                    f"({e.status}); using the minimum-gamma0 point")
+                sol = minimum_gamma0_design(model, **spec)
             entry = ReweightIteration(
                 iteration=len(design.history),
                 weights=[1.0 if j in current else 0.0

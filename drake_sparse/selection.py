@@ -24,6 +24,7 @@ from drake_sparse.subset_search import MAX_EXHAUSTIVE_ACTUATORS, search_subsets
 from drake_sparse.synthesis import (
     InfeasibleSpecificationError,
     SolverFailureError,
+    minimum_gamma0_design,
     solve_sparse_lmi,
 )
 
@@ -162,7 +163,13 @@ def select_actuators(model, *, norm, gamma0, gamma_ub, scheduled=True,
                     continue
                 sel.num_solves += 1
                 try:
-                    sol = solve_sparse_lmi(model, actuators=s, **spec)
+                    try:
+                        sol = solve_sparse_lmi(model, actuators=s, **spec)
+                    except SolverFailureError:
+                        # As the polish does: the minimum-gamma0 point is a
+                        # design for gamma0 too, certified like any other.
+                        sol = minimum_gamma0_design(model, actuators=s,
+                                                    **spec)
                     sel.design = certified_design(model, sol, **cert)
                 except (InfeasibleSpecificationError, SolverFailureError,
                         CertificationError) as e:

@@ -88,6 +88,7 @@ __all__ = [
     "build_lmi_problem",
     "lmi_margin_eps",
     "minimum_gamma0",
+    "minimum_gamma0_design",
     "parameter_factors",
     "solve_sparse_lmi",
 ]
@@ -247,6 +248,15 @@ def minimum_gamma0(model, *, norm, gamma_ub, actuators=None, scheduled=True,
     ValueError
         For invalid arguments.
     """
+    return _minimum_attempt(
+        model, norm=norm, gamma_ub=gamma_ub, actuators=actuators,
+        scheduled=scheduled, solver=solver, reductions=reductions,
+        formulation=formulation, factors=factors)[1]
+
+
+def _minimum_attempt(model, *, norm, gamma_ub, actuators, scheduled, solver,
+                     reductions, formulation, factors):
+    """The minimum-gamma0 solve: (attempt, gamma0, selected, build, name)."""
     selected, pw = _check_common(model, norm, actuators, scheduled)
     gamma_ub = _check_positive("gamma_ub", gamma_ub, allow_inf=True)
     reductions = _check_reductions(reductions)
@@ -281,9 +291,70 @@ def minimum_gamma0(model, *, norm, gamma_ub, actuators=None, scheduled=True,
         # achievable value; the subset search reads feasibility off it.
         again = solve_with_retries(
             build, name, _options(name, {"direct_solve_method": "qdldl"}))
-        if again.ok:
-            best = min(best, _gamma0_of(again, norm))
-    return best
+        if again.ok and _gamma0_of(again, norm) < best:
+            att, best = again, _gamma0_of(again, norm)
+    return att, best, selected, build, name
+
+
+def minimum_gamma0_design(model, *, norm, gamma0, gamma_ub, actuators=None,
+                          scheduled=True, solver="clarabel", reductions=None,
+                          formulation="vertices", factors=None):
+    """A point of the minimum-``gamma0`` problem, as a design for ``gamma0``.
+
+    The l1 problem of :func:`solve_sparse_lmi` can fail numerically close
+    to a set's smallest ``gamma0`` (the 5-bar LPV wing, H-infinity,
+    actuators {1, 3, 4}: minimum 0.1469, and every Clarabel solve at 0.15
+    ends in NumericalError) while the minimum-``gamma0`` problem solves.
+    Its point meets every LMI with ``gamma0_min < gamma0`` in place of
+    ``gamma0``, so the same ``X``, ``W``, ``Gamma`` (and ``Z``) meet them
+    with ``gamma0`` (the bounded-real LMI's ``-gamma I`` blocks and the H2
+    bound ``tr Z < gamma0**2`` only get looser): a design for the
+    specification, not l1-optimal in ``Gamma`` (each ``gamma_i <=
+    gamma_ub`` only). Certify it as any other
+    (:func:`drake_sparse.certify.certify_design`).
+
+    Parameters are those of :func:`minimum_gamma0`, plus ``gamma0``.
+
+    Returns
+    -------
+    LmiSolution
+        With ``gamma0`` the requested bound and ``status`` saying it is a
+        minimum-gamma0 point.
+
+    Raises
+    ------
+    InfeasibleSpecificationError
+        When the set's smallest ``gamma0`` is not below ``gamma0``.
+    SolverFailureError
+        When the minimum-gamma0 solve fails too.
+    """
+    t_start = time.perf_counter()
+    gamma0 = _check_positive("gamma0", gamma0)
+    att, g, selected, build, name = _minimum_attempt(
+        model, norm=norm, gamma_ub=gamma_ub, actuators=actuators,
+        scheduled=scheduled, solver=solver, reductions=reductions,
+        formulation=formulation, factors=factors)
+    if not g < gamma0:
+        raise InfeasibleSpecificationError(
+            f"gamma0 = {gamma0:g} is infeasible for actuators {selected}: "
+            f"the smallest achievable is {g:.6g}",
+            bound="gamma0", requested=gamma0, feasible_gamma0=g)
+    X, W, gammas, Z = att.unpack()
+    return LmiSolution(
+        X=X, W=W, gammas=gammas, Z=Z,
+        objective=float(np.sum(gammas[selected])), norm=norm,
+        gamma0=gamma0, gamma_ub=float(gamma_ub), actuators=selected,
+        scheduled=bool(scheduled), solver=name,
+        status=f"{att.status} (minimum-gamma0 point, gamma0 {g:.6g})",
+        solver_time=att.solver_time,
+        wall_time=time.perf_counter() - t_start,
+        num_variables=att.num_variables, num_lmi_constraints=att.num_lmis,
+        iterations=att.iterations, scaling=att.scaling,
+        formulation=att.problem.formulation,
+        multipliers=(None if att.problem.formulation != "multiplier" else
+                     multiplier_data(att.problem, att.v, att.scaling,
+                                     build.factors)),
+    )
 
 
 def _gamma0_of(att, norm):
