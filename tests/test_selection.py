@@ -35,6 +35,18 @@ def test_a_failed_exact_design_is_reported_not_used(monkeypatch):
         return real(model, **kw)
 
     monkeypatch.setattr(selection, "solve_sparse_lmi", flaky)
+    # The l1 solve fails, the minimum-gamma0 point stands in: certified.
+    sel = select_actuators(two_oscillators(), **SPEC)
+    assert sel.exact_sets == [[0, 1]]
+    assert sel.used == "exact" and sel.design.actuators == [0, 1]
+    assert sel.design.certificate.passed
+    assert "minimum-gamma0 point" in sel.design.solver_stats["status"]
+
+    # Both fail: the exact set is reported, the reweighted design used.
+    def failing(model, **kw):
+        raise SolverFailureError("made to fail", status="NumericalError")
+
+    monkeypatch.setattr(selection, "minimum_gamma0_design", failing)
     sel = select_actuators(two_oscillators(), **SPEC)
     assert sel.exact_sets == [[0, 1]]
     assert sel.used == "reweighted" and sel.design.actuators == [0, 1, 2]
