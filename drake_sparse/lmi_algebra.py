@@ -89,7 +89,30 @@ def _block(rows, n):
     return _Affine(const, coef)
 
 
-class _Layout:
+class _LayoutOps:
+    """What every decision-vector layout offers on top of its own slices
+    (it sets ``n``, the length of ``v``, and ``sz``, ``iuz`` for ``Z``);
+    shared by the vertex and the multiplier layouts."""
+
+    def scalar(self, index, coefficient=1.0):
+        """``coefficient * v[index]`` as a 1 x 1 _Affine."""
+        coef = np.zeros((self.n, 1, 1))
+        coef[index, 0, 0] = coefficient
+        return _Affine(np.zeros((1, 1)), coef)
+
+    def scaled_identity(self, index, size, coefficient):
+        """``coefficient * v[index] * I`` of the given size."""
+        coef = np.zeros((self.n, size, size))
+        coef[index] = coefficient * np.eye(size)
+        return _Affine(np.zeros((size, size)), coef)
+
+    def z_diagonal(self):
+        """Indices in v of the diagonal entries of Z."""
+        diag = self.iuz[0] == self.iuz[1]
+        return np.arange(self.sz.start, self.sz.stop)[diag]
+
+
+class _Layout(_LayoutOps):
     """Index layout of the decision vector ``v = [x; w; gamma; z; h; g]``.
 
     ``x`` holds the upper triangle of ``X`` (row-major), ``w`` the entries
@@ -167,22 +190,6 @@ class _Layout:
         start = self.sh.start + s * self.ng
         coef[start:start + self.ng] = self.EG
         return _Affine(np.zeros((m, m)), coef)
-
-    def scalar(self, index, coefficient=1.0):
-        coef = np.zeros((self.n, 1, 1))
-        coef[index, 0, 0] = coefficient
-        return _Affine(np.zeros((1, 1)), coef)
-
-    def scaled_identity(self, index, size, coefficient):
-        """``coefficient * v[index] * I`` of the given size."""
-        coef = np.zeros((self.n, size, size))
-        coef[index] = coefficient * np.eye(size)
-        return _Affine(np.zeros((size, size)), coef)
-
-    def z_diagonal(self):
-        """Indices in v of the diagonal entries of Z."""
-        diag = self.iuz[0] == self.iuz[1]
-        return np.arange(self.sz.start, self.sz.stop)[diag]
 
     def unpack(self, v):
         X = np.zeros((self.nx, self.nx))

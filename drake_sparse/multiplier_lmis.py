@@ -80,7 +80,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from drake_sparse.lmi_algebra import _Affine, _block, _sym_basis
+from drake_sparse.lmi_algebra import _Affine, _block, _LayoutOps, _sym_basis
 from drake_sparse.lmi_solve import LmiProblem, Reductions, _Lmi, _set_margins
 
 __all__ = ["ParameterFactor", "parameter_factors"]
@@ -205,7 +205,7 @@ def scaled_factors(factors, nx, t):
     return out
 
 
-class _MultiplierLayout:
+class _MultiplierLayout(_LayoutOps):
     """The decision vector ``v = [x; w_c; v_1..v_p; gamma; z; g; S...]``.
 
     ``x``: upper triangle of ``X``; ``w_c``: ``W_c`` of the selected rows;
@@ -283,20 +283,6 @@ class _MultiplierLayout:
 
     def V(self, j):
         return self._rows_affine(self.sv[j], self.ranks[j], self.selected)
-
-    def scalar(self, index):
-        coef = np.zeros((self.n, 1, 1))
-        coef[index, 0, 0] = 1.0
-        return _Affine(np.zeros((1, 1)), coef)
-
-    def scaled_identity(self, index, size, coefficient):
-        coef = np.zeros((self.n, size, size))
-        coef[index] = coefficient * np.eye(size)
-        return _Affine(np.zeros((size, size)), coef)
-
-    def z_diagonal(self):
-        diag = self.iuz[0] == self.iuz[1]
-        return np.arange(self.sz.start, self.sz.stop)[diag]
 
     def _sym(self, v, s, m):
         M = np.zeros((m, m))

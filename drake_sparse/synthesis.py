@@ -339,13 +339,22 @@ def minimum_gamma0_design(model, *, norm, gamma0, gamma_ub, actuators=None,
             f"gamma0 = {gamma0:g} is infeasible for actuators {selected}: "
             f"the smallest achievable is {g:.6g}",
             bound="gamma0", requested=gamma0, feasible_gamma0=g)
+    return _solution(
+        att, build, alpha=np.ones(len(selected)), norm=norm, gamma0=gamma0,
+        gamma_ub=float(gamma_ub), selected=selected, scheduled=scheduled,
+        name=name, t_start=t_start,
+        status=f"{att.status} (minimum-gamma0 point, gamma0 {g:.6g})")
+
+
+def _solution(att, build, *, alpha, norm, gamma0, gamma_ub, selected,
+              scheduled, name, t_start, status):
+    """The LmiSolution of a successful attempt."""
     X, W, gammas, Z = att.unpack()
     return LmiSolution(
         X=X, W=W, gammas=gammas, Z=Z,
-        objective=float(np.sum(gammas[selected])), norm=norm,
-        gamma0=gamma0, gamma_ub=float(gamma_ub), actuators=selected,
-        scheduled=bool(scheduled), solver=name,
-        status=f"{att.status} (minimum-gamma0 point, gamma0 {g:.6g})",
+        objective=float(alpha @ gammas[selected]), norm=norm,
+        gamma0=gamma0, gamma_ub=gamma_ub, actuators=selected,
+        scheduled=bool(scheduled), solver=name, status=status,
         solver_time=att.solver_time,
         wall_time=time.perf_counter() - t_start,
         num_variables=att.num_variables, num_lmi_constraints=att.num_lmis,
@@ -491,31 +500,10 @@ def solve_sparse_lmi(model, *, norm, gamma0, gamma_ub, weights=None,
                                   f"{gamma0:g}, gamma_ub = {gamma_ub:g}")
     if _margin_dominated(att):
         _refuse_loose(model, spec, alpha, att)
-    X, W, gammas, Z = att.unpack()
-    return LmiSolution(
-        X=X,
-        W=W,
-        gammas=gammas,
-        Z=Z,
-        objective=float(alpha @ gammas[selected]),
-        norm=norm,
-        gamma0=gamma0,
-        gamma_ub=gamma_ub,
-        actuators=selected,
-        scheduled=bool(scheduled),
-        solver=name,
-        status=att.status,
-        solver_time=att.solver_time,
-        wall_time=time.perf_counter() - t_start,
-        num_variables=att.num_variables,
-        num_lmi_constraints=att.num_lmis,
-        iterations=att.iterations,
-        scaling=att.scaling,
-        formulation=att.problem.formulation,
-        multipliers=(None if att.problem.formulation != "multiplier" else
-                     multiplier_data(att.problem, att.v, att.scaling,
-                                     build.factors)),
-    )
+    return _solution(
+        att, build, alpha=alpha, norm=norm, gamma0=gamma0, gamma_ub=gamma_ub,
+        selected=selected, scheduled=scheduled, name=name, t_start=t_start,
+        status=att.status)
 
 
 # A solution whose every gamma_i is within _LOOSE times the LMI margin is
