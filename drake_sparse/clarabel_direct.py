@@ -35,13 +35,12 @@ import clarabel
 import numpy as np
 import scipy.sparse as sp
 from pydrake.solvers import (
-    BoundingBoxConstraint,
     LinearConstraint,
-    LinearMatrixInequalityConstraint,
     MathematicalProgram,
-    PositiveSemidefiniteConstraint,
     SolutionResult,
 )
+
+from drake_sparse.conic_program import NonFiniteDataError, read_program
 
 __all__ = [
     "ClarabelError",
@@ -124,174 +123,35 @@ class ClarabelResult:
         return self.solution_result == SolutionResult.kSolutionFound
 
 
-def _svec_indices(m):
-    """(rows, cols, scale) of Clarabel's triangle: the upper triangle column
-    by column, off-diagonals times sqrt(2)."""
-    j, i = np.tril_indices(m)  # (j, i) row-major lower = (i, j) col-major
-    scale = np.where(i == j, 1.0, _SQRT2)
-    return i, j, scale
-
-
-class _Rows:
-    """Collects rows ``a x + s = b`` of one cone kind as COO triplets."""
-
-    def __init__(self):
-        self.r, self.c, self.v, self.b = [], [], [], []
-        self.n = 0
-
-    def add(self, A, b, cols):
-        """Appends dense rows ``A`` (k x len(cols)) acting on ``cols``."""
-        A = np.asarray(A, dtype=float)
-        rr, cc = np.nonzero(A)
-        self.r.append(rr + self.n)
-        self.c.append(np.asarray(cols)[cc])
-        self.v.append(A[rr, cc])
-        self.b.append(np.asarray(b, dtype=float).reshape(-1))
-        self.n += A.shape[0]
-
-
-def _check_finite(what, *arrays):
-    for a in arrays:
-        if not np.all(np.isfinite(a)):
-            raise ClarabelError(
-                f"{what} has a non-finite entry (NaN or inf): Clarabel "
-                "needs finite data"
-            )
-
-
-def _linear_rows(prog, zero, nonneg, binding, where):
-    ev = binding.evaluator()
-    cols = prog.FindDecisionVariableIndices(binding.variables())
-    if isinstance(ev, BoundingBoxConstraint):
-        A = np.eye(len(cols))
-    else:
-        A = ev.GetDenseA()
-    lb, ub = ev.lower_bound().copy(), ev.upper_bound().copy()
+def _assemble(prog):
+    """(q, const, A, b, cones) of Clarabel's conic form of ``prog``: the
+    rows of :func:`drake_sparse.conic_program.read_program`'s data, PSD
+    blocks as ``s = svec(F(x)) = b - A x`` (off-diagonals times sqrt 2)."""
+    try:
+        d = read_program(prog, "solve_with_clarabel",
+                         infinity=clarabel.get_infinity())
+    except NonFiniteDataError as e:
+        raise ClarabelError(f"{e}: Clarabel needs finite data") from None
     # Clarabel's presolve drops rows whose bound is beyond its "infinity"
     # (1e20) and then panics in its chordal decomposition (a dimension
     # mismatch; Drake's bundled Clarabel aborts the process on it): such
-    # a bound is no constraint, so it is left out here.
-    big = clarabel.get_infinity()
-    lb[lb <= -big] = -np.inf
-    ub[ub >= big] = np.inf
-    _check_finite(where, A)
-    if np.any(np.isnan(lb)) or np.any(np.isnan(ub)):
-        raise ClarabelError(f"{where} has a NaN bound")
-    eq = lb == ub
-    if np.any(eq & ~np.isfinite(lb)):
-        raise ClarabelError(f"{where} has an infinite equality bound")
-    if np.any(eq):
-        zero.add(A[eq], ub[eq], cols)  # a x + s = ub, s = 0
-    up = ~eq & np.isfinite(ub)
-    if np.any(up):
-        nonneg.add(A[up], ub[up], cols)  # a x + s = ub, s >= 0
-    lo = ~eq & np.isfinite(lb)
-    if np.any(lo):
-        nonneg.add(-A[lo], -lb[lo], cols)  # -a x + s = -lb, s >= 0
-
-
-def _psd_block(F0, Fk, cols):
-    """``F0 + sum_k x_k Fk[k] >= 0`` as (A, b, cols) of one PSD cone:
-    s = svec(F(x)) = b - A x."""
-    m = F0.shape[0]
-    i, j, scale = _svec_indices(m)
-    b = scale * 0.5 * (F0[i, j] + F0[j, i])
-    A = -(scale * 0.5 * (Fk[:, i, j] + Fk[:, j, i])).T  # (ntri, k)
-    return A, b, cols
-
-
-def _assemble(prog):
-    """(q, const, A, b, cones) of Clarabel's conic form of ``prog``."""
-    n = prog.num_vars()
-    supported = (LinearConstraint, LinearMatrixInequalityConstraint,
-                 PositiveSemidefiniteConstraint)
-    for binding in prog.GetAllConstraints():
-        ev = binding.evaluator()
-        if not isinstance(ev, supported):
-            raise NotImplementedError(
-                f"solve_with_clarabel does not support {type(ev).__name__} "
-                f"({binding}); supported: LinearConstraint, "
-                "BoundingBoxConstraint, LinearEqualityConstraint, "
-                "LinearMatrixInequalityConstraint, "
-                "PositiveSemidefiniteConstraint"
-            )
-    q = np.zeros(n)
-    const = 0.0
-    for binding in prog.GetAllCosts():
-        ev = binding.evaluator()
-        if type(ev).__name__ != "LinearCost":
-            raise NotImplementedError(
-                f"solve_with_clarabel does not support {type(ev).__name__} "
-                f"({binding}); supported costs: LinearCost"
-            )
-        a = np.asarray(ev.a(), dtype=float)
-        _check_finite(f"linear cost {binding}", a, [ev.b()])
-        cols = prog.FindDecisionVariableIndices(binding.variables())
-        np.add.at(q, cols, a)
-        const += float(ev.b())
-    zero, nonneg = _Rows(), _Rows()
-    for binding in prog.GetAllConstraints():
-        if isinstance(binding.evaluator(), LinearConstraint):
-            _linear_rows(prog, zero, nonneg, binding,
-                         f"linear constraint {binding}")
-    psd = _Rows()
-    sizes = []
-    for binding in prog.linear_matrix_inequality_constraints():
-        ev = binding.evaluator()
-        F = [np.asarray(f, dtype=float) for f in ev.F()]
-        F0, Fk = F[0], np.array(F[1:]).reshape(len(F) - 1, *F[0].shape)
-        _check_finite("a linear matrix inequality", F0, Fk)
-        cols = prog.FindDecisionVariableIndices(binding.variables())
-        if F0.shape[0] == 1:
-            # A 1 x 1 LMI is a linear inequality F0 + f^T x >= 0.
-            nonneg.add(-Fk[:, 0, 0].reshape(1, -1), F0[0, 0], cols)
-            continue
-        A, b, cols = _psd_block(F0, Fk, cols)
-        psd.add(A, b, cols)
-        sizes.append(F0.shape[0])
-    for binding in prog.positive_semidefinite_constraints():
-        m = binding.evaluator().matrix_rows()
-        cols = np.asarray(prog.FindDecisionVariableIndices(
-            binding.variables())).reshape(m, m, order="F")
-        i, j, scale = _svec_indices(m)
-        # s = svec(S) with S[i, j] = (x[cols[i, j]] + x[cols[j, i]]) / 2:
-        # A = -d s / d x.
-        k = len(i)
-        rows = np.concatenate([np.arange(k), np.arange(k)])
-        cc = np.concatenate([cols[i, j], cols[j, i]])
-        vals = -0.5 * np.concatenate([scale, scale])
-        A = np.zeros((k, n))
-        np.add.at(A, (rows, cc), vals)
-        used = np.flatnonzero(np.any(A != 0, axis=0))
-        psd.add(A[:, used], np.zeros(k), used)
-        sizes.append(m)
-    blocks = [zero, nonneg, psd]
-    rows, cols_, vals, b = [], [], [], []
-    off = 0
-    for blk in blocks:
-        for r, c, v in zip(blk.r, blk.c, blk.v, strict=True):
-            rows.append(r + off)
-            cols_.append(c)
-            vals.append(v)
-        b.extend(blk.b)
-        off += blk.n
-    def cat(xs, dt):
-        return (np.concatenate(xs).astype(dt) if xs
-               else np.zeros(0, dt))
-    A = sp.csc_matrix((cat(vals, float), (cat(rows, np.int64),
-                                          cat(cols_, np.int64))),
-                      shape=(off, n))
+    # a bound is no constraint, and read_program leaves it out.
+    rows = [d.A_eq, d.G_l]  # a x + s = b: s = 0, s >= 0
+    b = [d.b_eq, d.h_l]
+    for blk in d.blocks:
+        scale = np.where(blk.i == blk.j, 1.0, _SQRT2)
+        rows.append(-sp.diags(scale) @ blk.C)
+        b.append(scale * blk.f0)
+    A = sp.vstack(rows, format="csc") if rows else sp.csc_matrix((0, d.n))
     A.sum_duplicates()
     A.eliminate_zeros()
-    b = cat(b, float)
-    _check_finite("the constraint right-hand side", b)
     cones = []
-    if zero.n:
-        cones.append(clarabel.ZeroConeT(zero.n))
-    if nonneg.n:
-        cones.append(clarabel.NonnegativeConeT(nonneg.n))
-    cones.extend(clarabel.PSDTriangleConeT(m) for m in sizes)
-    return q, const, A, b, cones
+    if d.A_eq.shape[0]:
+        cones.append(clarabel.ZeroConeT(d.A_eq.shape[0]))
+    if d.G_l.shape[0]:
+        cones.append(clarabel.NonnegativeConeT(d.G_l.shape[0]))
+    cones.extend(clarabel.PSDTriangleConeT(blk.m) for blk in d.blocks)
+    return d.q, d.const, A, np.concatenate(b), cones
 
 
 def drake_abort_risk(prog):
