@@ -1,0 +1,262 @@
+"""A MathematicalProgram solved by CVXOPT's ``conelp`` with a sparse KKT
+solver.
+
+CVXOPT's homogeneous self-dual interior-point method (``conelp``; with
+infeasibility certificates) solves
+
+    minimise ``c^T x``  subject to  ``G x + s = h``, ``A x = b``,
+    ``s`` in the product of a nonnegative cone and PSD cones,
+
+a PSD cone's ``s`` stored as its full ``m x m`` matrix, column by column.
+The program is read by :func:`drake_sparse.conic_program.read_program`
+(the reading :mod:`drake_sparse.clarabel_direct` uses too) and each
+iteration's KKT systems are solved by
+:class:`drake_sparse.cvxopt_kkt.SparseLmiKkt`, which forms the Schur
+complement from the LMIs' sparse coefficients instead of CVXOPT's dense
+``n m^3`` scaling of every column (on the 16-bar wing's multiplier
+program: 0.3 s per iteration instead of 7.6 s with CVXOPT's own KKT
+solver, and Clarabel's 660 s per solve; ``benchmarks/bench_synthesis.py``).
+
+Variables that occur in no constraint are left out (0 when their cost is 0;
+a nonzero cost on one makes the program unbounded: ``DualInfeasible``).
+Non-finite data is refused with :class:`CvxoptError`, before CVXOPT sees
+it.
+"""
+
+import math
+import time
+
+import numpy as np
+import scipy.sparse as sp
+from pydrake.solvers import MathematicalProgram, SolutionResult
+from threadpoolctl import threadpool_limits
+
+from drake_sparse.clarabel_direct import STATUS_RESULTS, ClarabelResult
+from drake_sparse.conic_program import NonFiniteDataError, read_program
+from drake_sparse.cvxopt_kkt import SparseLmiKkt, full_vec
+
+__all__ = [
+    "CvxoptError",
+    "CvxoptResult",
+    "DEFAULT_SETTINGS",
+    "solve_with_cvxopt",
+]
+
+# CVXOPT's options unless the caller overrides them: CVXOPT's own
+# tolerances (the normal equations do not reach Clarabel's 1e-8 on these
+# programs, see drake_sparse.cvxopt_kkt).
+DEFAULT_SETTINGS = {
+    "show_progress": False,
+    "maxiters": 100,
+    "abstol": 1e-7,
+    "reltol": 1e-6,
+    "feastol": 1e-7,
+    "refinement": 1,
+    # See drake_sparse.cvxopt_kkt: the largest loss of a Cholesky pivot
+    # before the solve stops with its last iterate.
+    "max_pivot_loss": 1e9,
+    # ... or, when CVXOPT's QR solver's dense array (sum m^2 x n entries)
+    # has at most qr_max_entries entries, the remaining iterations with it
+    # from a pivot loss of switch_pivot_loss on.
+    "switch_pivot_loss": 1e8,
+    "qr_max_entries": 2e7,
+    # BLAS threads during the solve: the dense kernels are small (order
+    # 1000), and two OpenBLAS threads on the loaded 2-core machine made a
+    # Cholesky of order 424 16x slower (43 ms instead of 2.7 ms).
+    "blas_threads": 1,
+}
+
+# A stop with status 'unknown' (iteration limit, the pivot-loss stop) whose
+# last iterate meets these reduced tolerances counts as "AlmostSolved" (or
+# almost infeasible): Clarabel's reduced tolerances (reduced_tol_feas 1e-4,
+# reduced_tol_gap_rel 5e-5, reduced_tol_infeas_rel 5e-5).
+_ALMOST = {"feas": 1e-4, "relgap": 5e-5, "infeas": 5e-5}
+
+
+class CvxoptError(RuntimeError):
+    """CVXOPT could not be run on the program (bad data, rank defect)."""
+
+
+# The same fields as Clarabel's result (``status`` uses Clarabel's names,
+# mapped by clarabel_direct.STATUS_RESULTS), so lmi_solve uses either.
+CvxoptResult = ClarabelResult
+
+
+def _settings(overrides):
+    merged = dict(DEFAULT_SETTINGS)
+    for k, val in (overrides or {}).items():
+        if k == "verbose":
+            k, val = "show_progress", bool(val)
+        if k not in DEFAULT_SETTINGS:
+            raise ValueError(
+                f"unknown CVXOPT setting {k!r}; known: "
+                f"{sorted(DEFAULT_SETTINGS)} (and verbose)")
+        if k == "show_progress":
+            val = bool(val)
+        elif k in ("maxiters", "refinement", "blas_threads"):
+            if isinstance(val, bool) or int(val) != val or val < (
+                    0 if k == "refinement" else 1):
+                raise ValueError(f"CVXOPT setting {k!r} cannot be {val!r}")
+            val = int(val)
+        else:
+            if not (isinstance(val, (int, float)) and math.isfinite(val)
+                    and val > 0):
+                raise ValueError(f"CVXOPT setting {k!r} cannot be {val!r}")
+            val = float(val)
+        merged[k] = val
+    return merged
+
+
+def _spmatrix(M):
+    from cvxopt import spmatrix
+
+    M = sp.coo_matrix(M)
+    return spmatrix(M.data.tolist(), M.row.tolist(), M.col.tolist(),
+                    M.shape, "d")
+
+
+def _status(sol, maxiters):
+    """Clarabel's status name for CVXOPT's outcome."""
+    s = sol["status"]
+    if s == "optimal":
+        return "Solved"
+    if s == "primal infeasible":
+        return "PrimalInfeasible"
+    if s == "dual infeasible":
+        return "DualInfeasible"
+    pres, dres = sol["primal infeasibility"], sol["dual infeasibility"]
+    rel = sol["relative gap"]
+    if (pres is not None and dres is not None and rel is not None
+            and max(pres, dres) <= _ALMOST["feas"]
+            and rel <= _ALMOST["relgap"]):
+        return "AlmostSolved"
+    pinf = sol["residual as primal infeasibility certificate"]
+    if pinf is not None and pinf <= _ALMOST["infeas"]:
+        return "AlmostPrimalInfeasible"
+    dinf = sol["residual as dual infeasibility certificate"]
+    if dinf is not None and dinf <= _ALMOST["infeas"]:
+        return "AlmostDualInfeasible"
+    return "MaxIterations" if sol["iterations"] >= maxiters else (
+        "NumericalError")
+
+
+def _result(x, status, iters, elapsed, q, const, merged):
+    return CvxoptResult(
+        x=x, status=status,
+        solution_result=STATUS_RESULTS.get(
+            status, SolutionResult.kSolverSpecificError),
+        iterations=iters, solve_time=elapsed,
+        objective=float(q @ x + const) if np.all(np.isfinite(x))
+        else math.nan,
+        settings=merged)
+
+
+def solve_with_cvxopt(prog, settings=None):
+    """Solves ``prog`` with CVXOPT's ``conelp`` and the sparse KKT solver.
+
+    Parameters
+    ----------
+    prog : pydrake.solvers.MathematicalProgram
+        A program with linear costs and linear, LMI and PSD constraints.
+    settings : dict, optional
+        CVXOPT options overriding :data:`DEFAULT_SETTINGS`
+        (``abstol``, ``reltol``, ``feastol``, ``maxiters``, ``refinement``,
+        ``show_progress`` or ``verbose``).
+
+    Returns
+    -------
+    CvxoptResult
+        ``x`` in the order of ``prog.decision_variables()`` (NaN after an
+        infeasibility verdict); ``status`` in Clarabel's names.
+
+    Raises
+    ------
+    CvxoptError
+        Non-finite data, or CVXOPT refused the program (rank defect).
+    NotImplementedError
+        An unsupported cost or constraint (named).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from pydrake.solvers import MathematicalProgram
+    >>> prog = MathematicalProgram()
+    >>> x = prog.NewContinuousVariables(2)
+    >>> _ = prog.AddLinearCost(np.array([1.0, 0.0]), 0.0, x)
+    >>> # [[t, a], [a, t]] >= 0 with a = 1: the least t is 1.
+    >>> _ = prog.AddLinearMatrixInequalityConstraint(
+    ...     [np.zeros((2, 2)), np.eye(2), np.array([[0., 1], [1, 0]])], x)
+    >>> _ = prog.AddBoundingBoxConstraint(1.0, 1.0, x[1])
+    >>> r = solve_with_cvxopt(prog)
+    >>> r.status, round(r.objective, 6)
+    ('Solved', 1.0)
+    """
+    from cvxopt import matrix, solvers
+
+    if not isinstance(prog, MathematicalProgram):
+        raise ValueError(
+            f"prog must be a MathematicalProgram, got {type(prog).__name__}")
+    merged = _settings(settings)
+    try:
+        d = read_program(prog, "solve_with_cvxopt")
+    except NonFiniteDataError as e:
+        raise CvxoptError(f"{e}: CVXOPT needs finite data") from None
+    t0 = time.perf_counter()
+    used = np.zeros(d.n, bool)
+    for M in [d.A_eq, d.G_l] + [b.C for b in d.blocks]:
+        used[sp.csr_matrix(M).indices] = True
+    cols = np.flatnonzero(used)
+    x = np.zeros(d.n)
+    if np.any(d.q[~used] != 0):
+        # A free variable with a cost: unbounded below (when feasible).
+        x[:] = np.nan
+        return _result(x, "DualInfeasible", 0, 0.0, d.q, d.const, merged)
+    if cols.size == 0:
+        return _result(x, "Solved", 0, 0.0, d.q, d.const, merged)
+    G_l = d.G_l[:, cols]
+    blocks = [b for b in d.blocks if b.C[:, cols].nnz or np.any(b.f0)]
+    h_s = []
+    for b in blocks:
+        F0 = np.zeros((b.m, b.m))
+        F0[b.i, b.j] = b.f0
+        F0[b.j, b.i] = b.f0
+        h_s.append(F0.ravel(order="F"))
+    G = sp.vstack([G_l] + [full_vec(b, cols) for b in blocks], format="csr")
+    h = np.concatenate([d.h_l] + h_s)
+    if G.shape[0] == 0:
+        # conelp needs a cone: 0 <= 1.
+        G, h, G_l = sp.csr_matrix((1, cols.size)), np.ones(1), None
+    A = d.A_eq[:, cols]
+    Gc, Ac = _spmatrix(G), _spmatrix(A)
+    dims = {"l": G.shape[0] - sum(b.m ** 2 for b in blocks), "q": [],
+            "s": [b.m for b in blocks]}
+    accurate = None
+    if G.shape[0] * cols.size <= merged["qr_max_entries"]:
+        from cvxopt import misc
+
+        accurate = misc.kkt_qr(Gc, dims, Ac)
+    kkt = SparseLmiKkt(G_l if G_l is not None else G, blocks, A, cols,
+                       max_pivot_loss=merged["max_pivot_loss"],
+                       accurate=accurate,
+                       switch_pivot_loss=merged["switch_pivot_loss"])
+    opts = {k: v for k, v in merged.items()
+            if k not in ("blas_threads", "max_pivot_loss",
+                         "switch_pivot_loss", "qr_max_entries")}
+    try:
+        with threadpool_limits(limits=merged["blas_threads"],
+                               user_api="blas"):
+            sol = solvers.conelp(
+            matrix(d.q[cols]), Gc, matrix(h), dims,
+                Ac, matrix(d.b_eq.reshape(-1, 1)),
+                kktsolver=kkt, options=opts)
+    except (ValueError, ArithmeticError) as e:
+        raise CvxoptError(f"CVXOPT refused the program: {e}") from None
+    elapsed = time.perf_counter() - t0
+    status = _status(sol, merged["maxiters"])
+    if sol["x"] is not None and status not in ("PrimalInfeasible",
+                                               "DualInfeasible"):
+        x[cols] = np.array(sol["x"]).ravel()
+    else:
+        x[:] = np.nan
+    return _result(x, status, int(sol["iterations"]), elapsed, d.q,
+                   d.const, merged)

@@ -1,0 +1,341 @@
+"""A KKT solver for CVXOPT's ``conelp`` that exploits sparse LMI data.
+
+Each interior-point iteration of ``cvxopt.solvers.conelp`` solves KKT
+systems (CVXOPT's ``misc.kkt_chol``)
+
+    [ 0   A^T   G^T  ] [ux]   [bx]
+    [ A   0     0    ] [uy] = [by]
+    [ G   0   -W^T W ] [uz]   [bz]
+
+with the Nesterov-Todd scaling ``W``, returning ``ux``, ``uy`` and
+``W uz``. Eliminating ``uz`` leaves the Schur complement
+``H = G^T W^{-1} W^{-T} G``. CVXOPT's own solvers form it by scaling every
+column of ``G`` as a dense matrix: ``n m^3`` flops per PSD block of size
+``m`` (3e10 per iteration on the 16-bar wing's multiplier program). Here a
+block's scaling is ``W^{-T} Z = R^T Z R``, ``R = W['rti']``, so with
+``S = R R^T``
+
+    H_kl = tr(F_k S F_l S) = sum_{p, q} C[p, k] T[p, q] C[q, l],
+
+``C`` the block's sparse coefficients by upper-triangle entry ``p = (a, b)``
+(:class:`drake_sparse.conic_program.PsdBlock`) and
+``T[p, q] = 2 g_p g_q (S_ac S_bd + S_ad S_bc)`` for ``q = (c, d)``
+(``g = 1/2`` on the diagonal, else 1), over the entries that occur only:
+``C^T (T C)`` costs ``nnz(C) * (n_p + n_v)`` flops (1e8 on that program).
+The nonnegative part adds ``G_l^T diag(d)^-2 G_l``. ``H`` is factored by a
+dense Cholesky; equality constraints by CVXOPT's ``kkt_chol2`` approach
+(``K = A H^-1 A^T``, or ``H + A^T A`` when ``H`` is singular). A singular
+``H`` is retried with a small ridge; if that fails too,
+:class:`ArithmeticError` (CVXOPT then stops with status ``unknown``).
+
+The normal equations square the condition of ``W^{-T} G``: near the
+optimum the direction loses accuracy and CVXOPT's dual residual, after
+stalling near 1e-6, grows by orders of magnitude in one step (CVXOPT's own
+normal-equation solver ``kktsolver="chol"`` does the same on these
+programs; its QR solver does not, at 25x the cost per iteration). The
+pivots' loss ``max_i H_ii / L_ii^2`` measures it: the bad step came at
+1.1e9 on the 8-bar wing's multiplier program (the last good one at 4e7)
+and at 7e10 on the 5-bar wing's vertex program (good at 9e9). Beyond
+``switch_pivot_loss`` (1e8) the remaining iterations use CVXOPT's QR
+solver when the caller passes it (``accurate``; the adapter does when its
+dense ``sum m^2 x n`` array is affordable); otherwise beyond
+``max_pivot_loss`` (1e9) the factorisation stops CVXOPT with its last
+iterate, which :mod:`drake_sparse.cvxopt_direct` judges by its residuals
+(Clarabel's reduced tolerances).
+"""
+
+import numpy as np
+import scipy.linalg as sla
+import scipy.sparse as sp
+
+__all__ = ["SparseLmiKkt"]
+
+# Ridges tried, relative to the mean diagonal of H, when H is singular.
+_RIDGES = (1e-12, 1e-10, 1e-8)
+# Refinement of each solve on the exact operator: at most this many steps,
+# until the residual is below this fraction of the right-hand side.
+_REFINE_STEPS = 20
+_REFINE_TOL = 1e-13
+# A block's coefficients are kept dense above this density.
+_DENSE = 0.05
+
+
+class _Block:
+    """One PSD block's data for the Schur complement."""
+
+    def __init__(self, blk, cols):
+        C = blk.C[:, cols].tocsr()
+        rows = np.flatnonzero(np.diff(C.indptr))
+        Cr = C[rows].tocsc()
+        self.vars = np.flatnonzero(np.diff(Cr.indptr))
+        C = Cr[:, self.vars].tocsr()  # (n_p, n_v)
+        # Dense when that is cheaper (the vertex form's small blocks).
+        self.C = C.toarray() if C.nnz > _DENSE * C.shape[0] * C.shape[
+            1] else C
+        self.a, self.b = blk.i[rows], blk.j[rows]
+        self.g = np.where(self.a == self.b, 0.5, 1.0)
+        self.m = blk.m
+
+    def schur(self, R):
+        """``C^T T C`` for the scaling ``R`` (see the module docstring)."""
+        S = R @ R.T
+        a, b = self.a, self.b
+        T = S[np.ix_(a, a)] * S[np.ix_(b, b)]
+        T += S[np.ix_(a, b)] * S[np.ix_(b, a)]
+        g2 = 2.0 * self.g
+        T *= g2[:, None]
+        T *= self.g[None, :]
+        C = self.C
+        if isinstance(C, np.ndarray):
+            return C.T @ T @ C
+        TC = (C.T @ T).T  # (n_p, n_v): T symmetric
+        return np.asarray(C.T @ TC)
+
+
+class SparseLmiKkt:
+    """``kktsolver`` for ``conelp`` on data read by
+    :func:`drake_sparse.conic_program.read_program`.
+
+    Parameters
+    ----------
+    G_l : scipy.sparse matrix, shape (ml, n)
+        The rows of ``G_l x <= h_l`` (CVXOPT's 'l' cone).
+    blocks : list of PsdBlock
+        The PSD blocks (CVXOPT's 's' cones), in order.
+    A : scipy.sparse matrix, shape (p, n)
+        The equality constraints ``A x = b``.
+    cols : numpy.ndarray of int
+        The program's variables that CVXOPT sees (columns of the data).
+    max_pivot_loss : float, optional
+        Largest ``max_i H_ii / L_ii^2`` (``L`` the Cholesky factor of
+        ``H``) accepted; beyond it the factorisation raises
+        :class:`ArithmeticError` and CVXOPT returns its current iterate.
+    accurate : callable, optional
+        A ``kktsolver`` (CVXOPT's ``misc.kkt_qr``) used instead from the
+        first factorisation whose pivot loss exceeds ``switch_pivot_loss``
+        on (then ``max_pivot_loss`` does not apply).
+
+    Notes
+    -----
+    The instance is the ``kktsolver``: ``f = kkt(W)`` factors and returns
+    ``f(x, y, z)``, which overwrites ``x, y, z`` (CVXOPT matrices) with
+    ``ux, uy, W uz``. ``factorisations`` and ``ridged`` count the calls
+    and those that needed a ridge.
+    """
+
+    def __init__(self, G_l, blocks, A, cols, max_pivot_loss=1e9,
+                 accurate=None, switch_pivot_loss=1e8):
+        self.G_l = sp.csr_matrix(G_l)
+        self.A = sp.csr_matrix(A)
+        self.n = len(cols)
+        self.ml = self.G_l.shape[0]
+        self.blocks = [_Block(b, cols) for b in blocks]
+        self.sizes = [b.m for b in blocks]
+        # -F(x) of every block, vec'd column-major in full (CVXOPT's 's'
+        # storage): the blocks' rows of G.
+        self.G_S = sp.vstack([sp.csr_matrix((0, len(cols)))]
+                             + [full_vec(b, cols) for b in blocks],
+                             format="csr")
+        self.G_ST = self.G_S.T.tocsr()
+        self.G_lT = self.G_l.T.tocsr()
+        self.A_T = self.A.T.tocsr()
+        self.offsets = np.concatenate([[0], np.cumsum(
+            [b.m ** 2 for b in blocks])]).astype(int)
+        self.factorisations = 0
+        self.ridged = 0
+        self.refine_norm = 0.0  # the largest relative residual left
+        self.max_pivot_loss = max_pivot_loss
+        self.accurate = accurate
+        self.switch_pivot_loss = switch_pivot_loss
+        self.switched = False
+        self.pivot_loss = 0.0
+        self.stopped = False
+
+    def __call__(self, W):
+        self.factorisations += 1
+        di = np.asarray(W["di"]).ravel()
+        R = [np.array(r) for r in W["rti"]]
+        H = np.zeros((self.n, self.n))
+        if self.ml:
+            Gd = sp.diags(di) @ self.G_l
+            H += np.asarray((Gd.T @ Gd).todense())
+        for blk, r in zip(self.blocks, R, strict=True):
+            H[np.ix_(blk.vars, blk.vars)] += blk.schur(r)
+        L, K, plus_ata = self._factor(H)
+        # The pivots' loss to cancellation: H_ii / L_ii^2 (1 for a diagonal
+        # H; 1/eps when a pivot is rounding error).
+        d = np.diag(L[0])
+        self.pivot_loss = float(np.max(np.diag(H) / d ** 2))
+        if self.accurate is not None and (
+                self.switched or self.pivot_loss > self.switch_pivot_loss):
+            # From here on CVXOPT's QR solver (accurate, n m^3 per block).
+            self.switched = True
+            return self.accurate(W)
+        if self.pivot_loss > self.max_pivot_loss:
+            # The Newton direction from so ill-conditioned an H is wrong:
+            # CVXOPT stops with the current iterate (status "unknown").
+            self.stopped = True
+            raise ArithmeticError(
+                f"Schur complement pivot loss {self.pivot_loss:.1e} > "
+                f"{self.max_pivot_loss:.0e}")
+        return _Solve(self, di, R, L, K, plus_ata)
+
+    def _factor(self, H):
+        """Cholesky factors of ``H`` (or ``H + A^T A``) and of
+        ``K = A H^-1 A^T``; ``ArithmeticError`` when singular."""
+        p = self.A.shape[0]
+        tries = [(H, False)]
+        if p:
+            tries.append((H + np.asarray((self.A.T @ self.A).todense()),
+                          True))
+        scale = max(float(np.mean(np.diag(H))), 1e-300)
+        base, ata = tries[-1]
+        tries += [(base + r * scale * np.eye(self.n), ata) for r in _RIDGES]
+        for k, (M, ata) in enumerate(tries):
+            try:
+                L = sla.cho_factor(M, lower=True, check_finite=False)
+                if not np.all(np.isfinite(L[0])):
+                    continue
+                K = None
+                if p:
+                    At = np.asarray(self.A.T.todense())
+                    Y = sla.solve_triangular(L[0], At, lower=True,
+                                             check_finite=False)
+                    K = sla.cho_factor(Y.T @ Y, lower=True,
+                                       check_finite=False)
+                if k >= (2 if p else 1):
+                    self.ridged += 1
+                return L, K, ata
+            except (np.linalg.LinAlgError, ValueError):
+                continue
+        raise ArithmeticError("singular KKT system")
+
+
+def full_vec(blk, cols):
+    """``G`` rows of a PSD block: ``-vec(F_k)`` for every variable ``k`` in
+    ``cols``, both triangles, column-major (CVXOPT's 's' storage)."""
+    C = blk.C[:, cols].tocoo()
+    m = blk.m
+    a, b = blk.i[C.row], blk.j[C.row]
+    off = a != b
+    rows = np.concatenate([a + b * m, (b + a * m)[off]])
+    cc = np.concatenate([C.col, C.col[off]])
+    vals = -np.concatenate([C.data, C.data[off]])
+    return sp.csr_matrix((vals, (rows, cc)), shape=(m * m, len(cols)))
+
+
+class _Solve:
+    """``f(x, y, z)`` of one factorisation (see :class:`SparseLmiKkt`)."""
+
+    def __init__(self, kkt, di, R, L, K, plus_ata):
+        self.kkt, self.di, self.R = kkt, di, R
+        self.S = [r @ r.T for r in R]
+        self.L, self.K, self.plus_ata = L, K, plus_ata
+
+    def _blocks(self, v, f):
+        """``f(block index, m, V)`` over the 's' part ``v`` (length
+        sum m^2), the results vec'd into one vector."""
+        k = self.kkt
+        out = np.empty_like(v)
+        for t, m in enumerate(k.sizes):
+            lo, hi = k.offsets[t], k.offsets[t + 1]
+            out[lo:hi] = f(t, m, v[lo:hi].reshape(m, m, order="F")).ravel(
+                order="F")
+        return out
+
+    def __call__(self, x, y, z):
+        k = self.kkt
+        bx = np.array(x).ravel()
+        by = np.array(y).ravel()
+        bz = np.array(z).ravel()
+        ml = k.ml
+        R = self.R
+        # u = W^-T bz, v = W^-1 u; rhs = bx + G^T v.
+        u_l = self.di * bz[:ml]
+        U = self._blocks(bz[ml:], lambda t, m, Z: R[t].T @ (
+            np.tril(Z) + np.tril(Z, -1).T) @ R[t])
+        V = self._blocks(U, lambda t, m, Z: R[t] @ Z @ R[t].T)
+        rhs = bx + k.G_lT @ (self.di * u_l) + k.G_ST @ V
+        ux, uy = self._reduced(rhs, by)
+        if uy is not None:
+            y[:] = _cvx(uy)
+        # W uz = W^-T (G ux - bz) = W^-T G ux - u.
+        out = np.empty_like(bz)
+        out[:ml] = self.di * (k.G_l @ ux) - u_l
+        out[ml:] = self._blocks(k.G_S @ ux, lambda t, m, Z: R[t].T @ Z @ R[
+            t]) - U
+        x[:] = _cvx(ux)
+        z[:] = _cvx(out)
+
+    def _exact(self, u):
+        """``H u`` by the blocks' scalings, without the formed ``H``."""
+        k = self.kkt
+        S = self.S
+        out = k.G_lT @ (self.di ** 2 * (k.G_l @ u))
+        return out + k.G_ST @ self._blocks(
+            k.G_S @ u, lambda t, m, M: S[t] @ M @ S[t])
+
+    def _direct(self, r, by):
+        """The solution by the factors of the formed ``H``."""
+        k = self.kkt
+        if not k.A.shape[0]:
+            return sla.cho_solve(self.L, r, check_finite=False), None
+        if self.plus_ata:
+            r = r + k.A_T @ by
+        w = sla.cho_solve(self.L, r, check_finite=False)
+        uy = sla.cho_solve(self.K, k.A @ w - by, check_finite=False)
+        return sla.cho_solve(self.L, r - k.A_T @ uy, check_finite=False), uy
+
+    def _reduced(self, r, by):
+        """``H ux + A^T uy = r``, ``A ux = by``, refined on the exact ``H``.
+
+        ``H`` formed from ``S = R R^T`` loses accuracy as the scalings
+        grow ill-conditioned near the optimum (the residual of the
+        formed-``H`` solution reached 1e-5 of the right-hand side on the
+        8-bar wing's multiplier program and stalled CVXOPT's dual
+        residual at 5e-7): as in SDPT3, the solve is refined against the
+        exact operator: preconditioned conjugate gradients with the
+        Cholesky factor as the preconditioner (iterative refinement when
+        there are equality constraints).
+        """
+        k = self.kkt
+        ux, uy = self._direct(r, by)
+        rn = float(np.linalg.norm(r)) + float(np.linalg.norm(by))
+        if rn == 0.0:
+            return ux, uy
+        tol = _REFINE_TOL * rn
+        if uy is not None:
+            for _ in range(_REFINE_STEPS):
+                r1 = r - self._exact(ux) - k.A_T @ uy
+                r2 = by - k.A @ ux
+                if np.linalg.norm(r1) + np.linalg.norm(r2) <= tol:
+                    break
+                dx, dy = self._direct(r1, r2)
+                ux, uy = ux + dx, uy + dy
+            return ux, uy
+        res = r - self._exact(ux)
+        zr = self._direct(res, by)[0]
+        d = zr.copy()
+        rz = float(res @ zr)
+        for _ in range(_REFINE_STEPS):
+            if np.linalg.norm(res) <= tol or rz <= 0.0:
+                break
+            Hd = self._exact(d)
+            dHd = float(d @ Hd)
+            if not dHd > 0.0:
+                break
+            step = rz / dHd
+            ux = ux + step * d
+            res = res - step * Hd
+            zr = self._direct(res, by)[0]
+            rz, rz_old = float(res @ zr), rz
+            d = zr + (rz / rz_old) * d
+        self.kkt.refine_norm = max(self.kkt.refine_norm,
+                                   float(np.linalg.norm(res)) / rn)
+        return ux, None
+
+
+def _cvx(a):
+    from cvxopt import matrix
+
+    return matrix(np.ascontiguousarray(a, dtype=float).reshape(-1, 1))
