@@ -61,10 +61,11 @@ from pydrake.solvers import (
     MosekSolver,
     ScsSolver,
     SolutionResult,
+    SolverId,
     SolverOptions,
 )
 
-from drake_sparse import clarabel_direct
+from drake_sparse import clarabel_direct, cvxopt_direct
 from drake_sparse.lmi_algebra import _Affine
 from drake_sparse.lmi_errors import (
     SolverFailureError,
@@ -87,8 +88,25 @@ class _DirectClarabel:
         return ClarabelSolver.id()
 
 
+class _DirectCvxopt:
+    """CVXOPT's conelp with the sparse KKT solver, through
+    :mod:`drake_sparse.cvxopt_direct` (options under the id "CVXOPT")."""
+
+    _ID = SolverId("CVXOPT")
+
+    def available(self):
+        return True
+
+    def enabled(self):
+        return True
+
+    def solver_id(self):
+        return self._ID
+
+
 # Solver names accepted by `solver=`, in order of preference.
 _SOLVERS = {
+    "cvxopt": _DirectCvxopt,
     "clarabel": _DirectClarabel,
     "clarabel-drake": ClarabelSolver,
     "mosek": MosekSolver,
@@ -100,8 +118,8 @@ _SOLVERS = {
 # max(1, largest |entry| of the problem's LMI data). Solvers meet their
 # tolerances relative to the data, so the margin is relative too;
 # first-order SCS is less accurate than the interior-point solvers.
-_EPS = {"clarabel": 1e-7, "clarabel-drake": 1e-7, "mosek": 1e-7,
-        "csdp": 1e-7, "scs": 1e-5}
+_EPS = {"cvxopt": 1e-7, "clarabel": 1e-7, "clarabel-drake": 1e-7,
+        "mosek": 1e-7, "csdp": 1e-7, "scs": 1e-5}
 
 # Strictness of the numpy check, relative to the LMI's size at the point.
 _STRICT = 1e-12
@@ -119,9 +137,11 @@ def available_solvers():
     Returns
     -------
     list of str
-        A subset of ``["clarabel", "clarabel-drake", "mosek", "scs",
-        "csdp"]`` (``"clarabel"``: the pip Clarabel with faer;
-        ``"clarabel-drake"``: Drake's bundled ClarabelSolver).
+        A subset of ``["cvxopt", "clarabel", "clarabel-drake", "mosek",
+        "scs", "csdp"]`` (``"cvxopt"``: CVXOPT's conelp with the sparse
+        KKT solver of :mod:`drake_sparse.cvxopt_kkt`; ``"clarabel"``: the
+        pip Clarabel with faer; ``"clarabel-drake"``: Drake's bundled
+        ClarabelSolver).
     """
     return [n for n, cls in _SOLVERS.items() if _usable(cls())]
 
@@ -364,6 +384,8 @@ _DEFAULT_OPTIONS = {
     # The pip Clarabel: the same, and the faer factorisation
     # (clarabel_direct.DEFAULT_SETTINGS).
     "clarabel": dict(clarabel_direct.DEFAULT_SETTINGS),
+    # CVXOPT: cvxopt_direct.DEFAULT_SETTINGS, applied by the adapter.
+    "cvxopt": {},
     # SCS's default accuracy (1e-4) is far from the LMI margins.
     "scs": {"eps_abs": 1e-7, "eps_rel": 1e-7, "max_iters": 200000},
     "csdp": {},
@@ -471,6 +493,8 @@ def _solve_program(name, prog, v, options):
     solve of ``prog`` (``x`` of ``v``; None when nothing came back)."""
     if name == "clarabel":
         return _solve_direct(prog, v, options)
+    if name == "cvxopt":
+        return _solve_cvxopt(prog, v, options)
     if name == "clarabel-drake":
         # Drake's bundled Clarabel aborts the process on these inputs.
         why = clarabel_direct.drake_abort_risk(prog)
@@ -490,10 +514,12 @@ def _solve_program(name, prog, v, options):
 _FAER_FALLBACK = ("NumericalError", "InsufficientProgress")
 
 
-def _direct_settings(options):
-    """Clarabel settings from the SolverOptions (see :func:`_options`)."""
+def _direct_settings(options, sid=None):
+    """A direct adapter's settings (Clarabel's unless ``sid`` says) from
+    the SolverOptions (see :func:`_options`)."""
     entries = options.options
-    settings = dict(entries.get(ClarabelSolver.id().name(), {}))
+    sid = ClarabelSolver.id() if sid is None else sid
+    settings = dict(entries.get(sid.name(), {}))
     if entries.get("Drake", {}).get("kPrintToConsole"):
         settings["verbose"] = True
     return settings
@@ -523,6 +549,17 @@ def _solve_direct(prog, v, options):
         status = f"{r.status} (qdldl, after faer's {first.status})"
         stime = first.solve_time + r.solve_time
     return r.x[idx], status, r.solution_result, stime, r.iterations
+
+
+def _solve_cvxopt(prog, v, options):
+    settings = _direct_settings(options, _DirectCvxopt._ID)
+    idx = prog.FindDecisionVariableIndices(v)
+    try:
+        r = cvxopt_direct.solve_with_cvxopt(prog, settings)
+    except cvxopt_direct.CvxoptError as e:
+        return (None, str(e), SolutionResult.kSolverSpecificError, 0.0,
+                None)
+    return r.x[idx], r.status, r.solution_result, r.solve_time, r.iterations
 
 
 # Retries on numerical failure: state scalings x = t x~ tried in turn
