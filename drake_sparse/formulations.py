@@ -99,6 +99,44 @@ def make_builder(model, *, formulation, factors, norm, gamma0, gamma_ub,
     return build
 
 
+# solver="auto": per formulation, the solver that is faster on it
+# (benchmarks/bench_synthesis.py, README "Solvers"): CVXOPT with the sparse
+# KKT solver on the multiplier form's few large, sparse LMIs (16-bar wing:
+# about 40 s per solve against Clarabel's 660 s), Clarabel on the vertex
+# form's many small dense ones (5-bar wing: 3.6 s against about 8 s).
+AUTO_SOLVERS = {"multiplier": "cvxopt", "vertices": "clarabel"}
+
+
+def resolve_solver(solver, model, formulation):
+    """The solver name for ``solver`` (``"auto"`` resolved by formulation).
+
+    Parameters
+    ----------
+    solver : str
+        A solver name or ``"auto"``.
+    model : AffineLpvModel
+    formulation : {"vertices", "multiplier", "auto"}
+
+    Returns
+    -------
+    str
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from drake_sparse.lpv import AffineLpvModel
+    >>> m = AffineLpvModel(A=np.zeros((1, 1)), Bu=np.ones((1, 1)),
+    ...     Bw=np.ones((1, 1)), Cz=np.ones((1, 1)), Du=np.zeros((1, 1)),
+    ...     Dw=np.zeros((1, 1)))
+    >>> resolve_solver("auto", m, "multiplier"), resolve_solver("scs", m,
+    ...                                                          "vertices")
+    ('cvxopt', 'scs')
+    """
+    if isinstance(solver, str) and solver.lower() == "auto":
+        return AUTO_SOLVERS[resolve_formulation(model, formulation)]
+    return solver
+
+
 def lmi_margin_eps(solver="clarabel"):
     """The relative LMI margin ``eps`` used with ``solver``.
 
@@ -119,8 +157,12 @@ def lmi_margin_eps(solver="clarabel"):
     >>> lmi_margin_eps("clarabel")
     1e-07
     """
+    if solver == "auto":
+        # Every solver "auto" picks has the same margin (1e-7).
+        solver = AUTO_SOLVERS["vertices"]
     if solver not in _EPS:
-        raise ValueError(f"solver must be one of {list(_EPS)}, got {solver!r}")
+        raise ValueError(f"solver must be one of {list(_EPS)} or 'auto', "
+                         f"got {solver!r}")
     return _EPS[solver]
 
 

@@ -45,6 +45,7 @@ from drake_sparse.formulations import (
     build_lmi_problem,
     lmi_margin_eps,
     make_builder,
+    resolve_solver,
 )
 from drake_sparse.lmi_args import (
     _check_common,
@@ -200,7 +201,7 @@ class LmiSolution:
 
 
 def minimum_gamma0(model, *, norm, gamma_ub, actuators=None, scheduled=True,
-                   solver="clarabel", reductions=None, formulation="vertices",
+                   solver="auto", reductions=None, formulation="vertices",
                    factors=None):
     """The smallest ``gamma0`` achievable with every ``gamma_i <= gamma_ub``.
 
@@ -260,7 +261,7 @@ def _minimum_attempt(model, *, norm, gamma_ub, actuators, scheduled, solver,
     selected, pw = _check_common(model, norm, actuators, scheduled)
     gamma_ub = _check_positive("gamma_ub", gamma_ub, allow_inf=True)
     reductions = _check_reductions(reductions)
-    name, _ = _make_solver(solver)
+    name, _ = _make_solver(resolve_solver(solver, model, formulation))
     build = make_builder(
         model, formulation=formulation, factors=factors, norm=norm,
         gamma0=1.0, gamma_ub=gamma_ub, alpha=np.ones(len(selected)),
@@ -284,6 +285,9 @@ def _minimum_attempt(model, *, norm, gamma_ub, actuators, scheduled, solver,
     # (the wing's H2 with z = x), the margin X >= delta I moves it (there
     # 0.0844 against 0.0808 with a 100x smaller margin).
     best = _gamma0_of(att, norm)
+    # (CVXOPT's AlmostSolved is its pivot-loss stop, relative gap at most
+    # 5e-5: no second opinion, which would be a Clarabel solve, 16x slower
+    # on the programs that need CVXOPT.)
     if name == "clarabel" and att.status.startswith("AlmostSolved"):
         # An AlmostSolved minimum is feasible but may be far from optimal
         # (the 5-bar LPV wing, H-infinity: faer stopped at 0.0763 where
@@ -297,7 +301,7 @@ def _minimum_attempt(model, *, norm, gamma_ub, actuators, scheduled, solver,
 
 
 def minimum_gamma0_design(model, *, norm, gamma0, gamma_ub, actuators=None,
-                          scheduled=True, solver="clarabel", reductions=None,
+                          scheduled=True, solver="auto", reductions=None,
                           formulation="vertices", factors=None):
     """A point of the minimum-``gamma0`` problem, as a design for ``gamma0``.
 
@@ -375,7 +379,7 @@ def _gamma0_of(att, norm):
 
 
 def solve_sparse_lmi(model, *, norm, gamma0, gamma_ub, weights=None,
-                     actuators=None, scheduled=True, solver="clarabel",
+                     actuators=None, scheduled=True, solver="auto",
                      solver_options=None, reductions=None,
                      formulation="vertices", factors=None):
     """Solves Theorem 1 (H-infinity) or Theorem 2 (H2) for one weight vector.
@@ -403,8 +407,11 @@ def solve_sparse_lmi(model, *, norm, gamma0, gamma_ub, weights=None,
     scheduled : bool, optional
         ``W(rho) = W0 + sum_j rho_j W_j`` (default) or a constant ``W``.
     solver : str, optional
-        ``"clarabel"`` (default), ``"mosek"`` (when licensed), ``"scs"`` or
-        ``"csdp"``.
+        ``"auto"`` (default: ``"cvxopt"`` for the multiplier formulation,
+        ``"clarabel"`` for the vertex form; see
+        :data:`drake_sparse.formulations.AUTO_SOLVERS`), ``"cvxopt"``,
+        ``"clarabel"``, ``"clarabel-drake"``, ``"mosek"`` (when licensed),
+        ``"scs"`` or ``"csdp"``.
     solver_options : dict or pydrake.solvers.SolverOptions, optional
         Options for the solver (dict keys: the solver's option names, or
         ``CommonSolverOption`` values), applied over the defaults here.
@@ -458,7 +465,7 @@ def solve_sparse_lmi(model, *, norm, gamma0, gamma_ub, weights=None,
     gamma_ub = _check_positive("gamma_ub", gamma_ub, allow_inf=True)
     alpha = _check_weights(weights, model.nu, selected, actuators)
     reductions = _check_reductions(reductions)
-    name, _ = _make_solver(solver)
+    name, _ = _make_solver(resolve_solver(solver, model, formulation))
     opts = _options(name, solver_options)
     build = make_builder(
         model, formulation=formulation, factors=factors, norm=norm,

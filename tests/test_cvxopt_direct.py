@@ -244,3 +244,41 @@ def test_settings_and_almost_status():
     assert r.iterations == 3 and r.settings["maxiters"] == 3
     assert r.status in ("MaxIterations", "AlmostSolved", "NumericalError")
     assert set(cvxopt_direct.DEFAULT_SETTINGS) <= set(r.settings)
+
+
+def test_minimum_gamma0_and_infeasibility_agree_with_clarabel():
+    # The two-oscillator LPV model (multiplier form, so "auto" is CVXOPT):
+    # the minimum gamma0 agrees with Clarabel's to 1e-4 (both meet the LMIs
+    # with the margin; CVXOPT's relative gap tolerance is 1e-6, its
+    # pivot-loss stop's 5e-5), and below it CVXOPT reports infeasibility.
+    from drake_sparse.synthesis import (
+        InfeasibleSpecificationError,
+        minimum_gamma0,
+        solve_sparse_lmi,
+    )
+
+    m = two_oscillators(damping=0.1)
+    for norm in ("hinf", "h2"):
+        kw = dict(norm=norm, gamma_ub=50.0, formulation="multiplier")
+        g_cvx = minimum_gamma0(m, solver="cvxopt", **kw)
+        g_cla = minimum_gamma0(m, solver="clarabel", **kw)
+        assert g_cvx == pytest.approx(g_cla, rel=1e-4)
+        with pytest.raises(InfeasibleSpecificationError):
+            solve_sparse_lmi(m, gamma0=0.8 * g_cla, solver="cvxopt", **kw)
+        sol = solve_sparse_lmi(m, gamma0=1.2 * g_cla, **kw)
+        assert sol.solver == "cvxopt"
+        ref = solve_sparse_lmi(m, gamma0=1.2 * g_cla, solver="clarabel",
+                               **kw)
+        assert sol.objective == pytest.approx(ref.objective, rel=1e-4)
+
+
+def test_auto_solver_by_formulation():
+    from drake_sparse.formulations import AUTO_SOLVERS, lmi_margin_eps
+    from drake_sparse.synthesis import solve_sparse_lmi
+
+    assert AUTO_SOLVERS == {"multiplier": "cvxopt", "vertices": "clarabel"}
+    assert lmi_margin_eps("auto") == lmi_margin_eps("cvxopt") == (
+        lmi_margin_eps("clarabel"))
+    m = two_oscillators(damping=0.1)
+    sol = solve_sparse_lmi(m, norm="hinf", gamma0=2.0, gamma_ub=50.0)
+    assert sol.solver == "clarabel"
