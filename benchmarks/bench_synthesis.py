@@ -11,13 +11,18 @@ Cases (``--cases``, default all three):
   (the minimum is 1.011), gamma_UB = 196;
 - ``large``: Theorem 1 on the same 10-bar LTI wing, gamma0 = 0.3.
 
-Every backend hands the problem to Clarabel, one after the other,
-``--repeats`` times each:
+- ``multiplier8``: Theorem 1 on the 8-bar LPV wing in the multiplier
+  formulation (8 parameters: 256 vertices for the vertex form), gamma0 = 1.
+
+Every backend hands the problem to Clarabel (CVXOPT where named), one
+after the other, ``--repeats`` times each:
 
 - drake: ``drake_sparse.synthesis.solve_sparse_lmi`` (MathematicalProgram,
   compact LMIs, the exact reductions described in that module), solver
   ``"clarabel"``: the pip Clarabel with faer via
   ``drake_sparse.clarabel_direct``;
+- drake-cvxopt: the same, solver ``"cvxopt"``: CVXOPT's conelp with the
+  sparse Schur-complement KKT solver (``drake_sparse.cvxopt_direct``);
 - drake-qdldl: the same program through Drake's bundled ClarabelSolver
   (``solver="clarabel-drake"``, qdldl);
 - cvxpy-h2 (``h2-u`` only): Theorem 2's LMIs written plainly in CVXPY
@@ -30,7 +35,11 @@ Every backend hands the problem to Clarabel, one after the other,
   modelling layer costs);
 - cvxpy-reduced-qdldl: the same, with Clarabel's qdldl linear solver, the
   only one Drake 1.51's ClarabelSolver uses (CVXPY's Clarabel defaults to
-  the supernodal faer).
+  the supernodal faer);
+- cvxpy-same, cvxpy-same-cvxopt: drake_sparse's own program (any
+  formulation; ``cvxpy_same_lmis.py``) stated in CVXPY, solved by Clarabel
+  (drake_sparse's settings) or by CVXOPT (CVXPY's CVXOPT interface, its
+  default KKT solver).
 
 Reported per backend: the median time inside Clarabel and in all (building
 the problem and, for drake_sparse, checking the answer included), the
@@ -53,6 +62,7 @@ import time
 
 import cvxpy as cp
 import numpy as np
+from cvxpy_same_lmis import time_cvxpy_same
 from cvxpy_theorem2 import CvxpyTheorem2
 
 from drake_sparse import synthesis
@@ -178,10 +188,12 @@ class CvxpyTheorem1:
         return gam, self.problem.status, st.solve_time, st.num_iters
 
 
-def _time_drake(model, gamma0, gamma_ub, norm="hinf", solver="clarabel"):
+def _time_drake(model, gamma0, gamma_ub, norm="hinf", solver="clarabel",
+                formulation="vertices"):
     t0 = time.perf_counter()
     sol = synthesis.solve_sparse_lmi(model, norm=norm, gamma0=gamma0,
-                                     gamma_ub=gamma_ub, solver=solver)
+                                     gamma_ub=gamma_ub, solver=solver,
+                                     formulation=formulation)
     total = time.perf_counter() - t0
     return dict(total=total, solver=sol.solver_time, iters=sol.iterations,
                 status=sol.status, nvars=sol.num_variables,
@@ -364,25 +376,44 @@ def _median(rows, key):
 # The benchmark cases: (norm, gamma0, model builder, backends).
 _CASES = {
     "paper": ("hinf", 0.15, "lpv5",
-              ("drake", "drake-qdldl") + _CVXPY_BACKENDS),
-    "h2-u": ("h2", 1.5, "lti10", ("drake", "drake-qdldl", "cvxpy-h2")),
+              ("drake", "drake-cvxopt", "drake-qdldl") + _CVXPY_BACKENDS
+              + ("cvxpy-same", "cvxpy-same-cvxopt")),
+    "h2-u": ("h2", 1.5, "lti10", ("drake", "drake-cvxopt", "drake-qdldl",
+                                  "cvxpy-h2", "cvxpy-same",
+                                  "cvxpy-same-cvxopt")),
     "large": ("hinf", 0.3, "lti10",
-              ("drake", "drake-qdldl", "cvxpy-reduced")),
+              ("drake", "drake-cvxopt", "drake-qdldl", "cvxpy-reduced",
+               "cvxpy-same", "cvxpy-same-cvxopt")),
+    "multiplier8": ("hinf", 1.0, "lpv8",
+                    ("drake", "drake-cvxopt", "cvxpy-same",
+                     "cvxpy-same-cvxopt")),
 }
+
+# The formulation of each model kind's program (the vertex form else).
+_FORMULATION = {"lpv8": "multiplier"}
 
 
 def _model(kind, args):
     weights = OutputWeights(control_weight=args.control_weight)
     if kind == "lpv5":
         return wing_lpv_model(max_angle=args.max_angle, weights=weights)
+    if kind == "lpv8":
+        return wing_lpv_model(WingParams(num_bars=8),
+                              max_angle=args.max_angle, weights=weights)
     return wing_lti_model(WingParams(num_bars=10), weights=weights)
 
 
-def _run_backend(b, model, norm, gamma0, gamma_ub):
-    if b == "drake":
-        return _time_drake(model, gamma0, gamma_ub, norm)
-    if b == "drake-qdldl":
-        return _time_drake(model, gamma0, gamma_ub, norm, "clarabel-drake")
+def _run_backend(b, model, norm, gamma0, gamma_ub, formulation):
+    if b in ("drake", "drake-cvxopt", "drake-qdldl"):
+        solver = {"drake": "clarabel", "drake-cvxopt": "cvxopt",
+                  "drake-qdldl": "clarabel-drake"}[b]
+        return _time_drake(model, gamma0, gamma_ub, norm, solver,
+                           formulation)
+    if b in ("cvxpy-same", "cvxpy-same-cvxopt"):
+        return time_cvxpy_same(
+            model, norm=norm, gamma0=gamma0, gamma_ub=gamma_ub,
+            formulation=formulation,
+            solver="cvxopt" if b.endswith("cvxopt") else "clarabel")
     if b == "cvxpy-h2":
         return _time_cvxpy_h2(model, gamma0, gamma_ub)
     return _time_cvxpy(model, gamma0, gamma_ub,
@@ -409,37 +440,44 @@ def _run_case(name, args, gamma0=None):
     runs = {b: [] for b in backends}
     for k in range(args.repeats):
         for b in backends:
-            r = _run_backend(b, model, norm, g0, args.gamma_ub)
+            r = _run_backend(b, model, norm, g0, args.gamma_ub,
+                             _FORMULATION.get(kind, "vertices"))
             runs[b].append(r)
             print(f"  run {k}: {b:22s} total {r['total']:7.2f} s  in "
-                  f"Clarabel {r['solver']:7.2f} s  iterations {r['iters']}  "
+                  f"the solver {r['solver']:7.2f} s  iterations {r['iters']}  "
                   f"{r['status']}  objective {r['objective']:.6g}",
                   flush=True)
     print(f"medians over {args.repeats} runs ({name}):")
-    print(f"  {'backend':22s} {'total [s]':>10s} {'Clarabel [s]':>13s} "
+    print(f"  {'backend':22s} {'total [s]':>10s} {'solver [s]':>13s} "
           f"{'iters':>6s} {'variables':>10s} {'constraints':>12s}")
     for b, rows in runs.items():
         print(f"  {b:22s} {_median(rows, 'total'):10.2f} "
               f"{_median(rows, 'solver'):13.2f} {rows[0]['iters']!s:>6s} "
               f"{rows[0]['nvars']:10d} {rows[0]['nlmi']:12d}")
-    if "drake" not in runs:
-        return model
-    d = runs["drake"]
     cvx = [b for b in runs if b.startswith("cvxpy")]
-    for b in ["drake-qdldl"] + cvx:
+    for me in ("drake", "drake-cvxopt"):
+        if me in runs:
+            _print_ratios(me, runs, ["drake-qdldl"] + cvx)
+    return model
+
+
+def _print_ratios(me, runs, others):
+    """Ratios of backend ``me``'s medians to each other backend's."""
+    d = runs[me]
+    for b in others:
         if b in runs:
             c = runs[b]
-            print(f"  ratio drake / {b}: total "
+            print(f"  ratio {me} / {b}: total "
                   f"{_median(d, 'total') / _median(c, 'total'):.2f}, in "
-                  f"Clarabel "
+                  f"the solver "
                   f"{_median(d, 'solver') / _median(c, 'solver'):.2f}"
                   + ("" if _converged(c) else "  (did not converge)"))
-    ok = [b for b in cvx if _converged(runs[b])]
+    ok = [b for b in others if b.startswith("cvxpy") and b in runs
+          and _converged(runs[b])]
     if ok:
         best = min(ok, key=lambda b: _median(runs[b], "total"))
-        print(f"  ratio drake / best CVXPY form ({best}): total "
+        print(f"  ratio {me} / best CVXPY form ({best}): total "
               f"{_median(d, 'total') / _median(runs[best], 'total'):.2f}")
-    return model
 
 
 def main():
@@ -461,7 +499,8 @@ def main():
     parser.add_argument("--max-angle", type=float, default=0.5,
                         help="largest joint angle of the box [rad]")
     parser.add_argument("--backends", default=None,
-                        help="comma-separated subset of drake, drake-qdldl, "
+                        help="comma-separated subset of drake, drake-cvxopt, "
+                        "drake-qdldl, cvxpy-same, cvxpy-same-cvxopt, "
                         "cvxpy-h2, " + ", ".join(_CVXPY_BACKENDS)
                         + " (default: each case's)")
     parser.add_argument("--design", action="store_true",

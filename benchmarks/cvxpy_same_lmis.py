@@ -1,0 +1,81 @@
+"""drake_sparse's LMI program, any formulation, written in CVXPY.
+
+:class:`CvxpySameLmis` takes the :class:`drake_sparse.lmi_solve.LmiProblem`
+that drake_sparse builds (vertex or multiplier form) and states the same
+program in CVXPY: one vector variable, each imposed LMI
+``M(v) <= -delta I`` with the same margin, the same bounds
+``0 <= gamma_i <= gamma_ub``, linear inequalities and cost. CVXPY then hands
+it to Clarabel or CVXOPT (``benchmarks/bench_synthesis.py``: "cvxpy-same",
+"cvxpy-same-cvxopt"), so a comparison with drake_sparse's solvers measures
+the solver and its interface, not the formulation.
+"""
+
+import time
+
+import cvxpy as cp
+import numpy as np
+import scipy.sparse as sp
+
+from drake_sparse import synthesis
+
+
+class CvxpySameLmis:
+    """The LmiProblem ``problem`` as a CVXPY problem (see the module)."""
+
+    def __init__(self, problem):
+        lay = problem.layout
+        v = cp.Variable(lay.n)
+        cons = []
+        for lmi in problem.lmis:
+            if not lmi.imposed:
+                continue
+            coef, const = lmi.M.coef, lmi.M.const
+            m = const.shape[0]
+            used = np.flatnonzero(np.any(coef != 0, axis=(1, 2)))
+            A = sp.csr_matrix(coef[used].reshape(len(used), m * m).T)
+            M = cp.reshape(A @ v[used] + const.ravel(), (m, m), order="C")
+            cons.append(-(M + M.T) / 2 - lmi.delta * np.eye(m) >> 0)
+        if lay.ns:
+            cons += [v[lay.sgam] >= 0, v[lay.sgam] <= problem.gamma_ub]
+        for _, a, b, d in problem.linear:
+            cons.append(a @ v <= b - d)
+        self.v, self.layout = v, lay
+        self.problem = cp.Problem(cp.Minimize(problem.cost @ v), cons)
+
+    def solve(self, solver, **settings):
+        """``(gammas, status, solver time, iterations)``."""
+        self.problem.solve(solver=solver, **settings)
+        gam = (np.full(self.layout.ns, np.nan) if self.v.value is None
+               else np.asarray(self.v.value)[self.layout.sgam])
+        st = self.problem.solver_stats
+        return gam, self.problem.status, st.solve_time, st.num_iters
+
+
+def time_cvxpy_same(model, *, norm, gamma0, gamma_ub, formulation, solver):
+    """One timed solve of drake_sparse's program through CVXPY with
+    ``solver`` ("clarabel": Clarabel with drake_sparse's settings, faer and
+    the standard chordal decomposition; "cvxopt": CVXOPT's defaults)."""
+    t0 = time.perf_counter()
+    problem = synthesis.build_lmi_problem(
+        model, norm=norm, gamma0=gamma0, gamma_ub=gamma_ub,
+        formulation=formulation)
+    prob = CvxpySameLmis(problem)
+    if solver == "clarabel":
+        args = dict(solver=cp.CLARABEL, chordal_decomposition_compact=False)
+    else:
+        args = dict(solver=cp.CVXOPT)
+    t1 = time.perf_counter()
+    try:
+        gam, status, stime, iters = prob.solve(**args)
+    except cp.error.SolverError as e:
+        gam, status, stime, iters = np.full(model.nu, np.nan), str(e), \
+            None, None
+    total = time.perf_counter() - t0
+    if stime is None:
+        # CVXPY reports no solve time for CVXOPT: the solve call's time
+        # (CVXPY's compilation included).
+        stime = time.perf_counter() - t1
+    nvars = sum(x.size for x in prob.problem.variables())
+    return dict(total=total, solver=stime, iters=iters, status=status,
+                nvars=nvars, nlmi=len(prob.problem.constraints),
+                objective=float(np.nansum(gam)), gammas=gam, scaling=1.0)
