@@ -123,14 +123,9 @@ def resolve_solver(solver, model, formulation):
 
     Examples
     --------
-    >>> import numpy as np
-    >>> from drake_sparse.lpv import AffineLpvModel
-    >>> m = AffineLpvModel(A=np.zeros((1, 1)), Bu=np.ones((1, 1)),
-    ...     Bw=np.ones((1, 1)), Cz=np.ones((1, 1)), Du=np.zeros((1, 1)),
-    ...     Dw=np.zeros((1, 1)))
-    >>> resolve_solver("auto", m, "multiplier"), resolve_solver("scs", m,
-    ...                                                          "vertices")
-    ('cvxopt', 'scs')
+    >>> resolve_solver("auto", None, "vertices"), resolve_solver(
+    ...     "scs", None, "vertices")
+    ('clarabel', 'scs')
     """
     if isinstance(solver, str) and solver.lower() == "auto":
         return AUTO_SOLVERS[resolve_formulation(model, formulation)]
