@@ -26,6 +26,10 @@ or worse conditioned), and, when the solver converged but its point missed,
 once with a 100x margin; then :class:`SolverFailureError` carries the
 solver's status.
 
+Solver ``"cvxopt"`` is CVXOPT's ``conelp`` with the sparse Schur-complement
+KKT solver of :mod:`drake_sparse.cvxopt_kkt`, given the program by
+:mod:`drake_sparse.cvxopt_direct` (the default for the multiplier
+formulation: ``solver="auto"``, :data:`drake_sparse.formulations.AUTO_SOLVERS`).
 Solver ``"clarabel"`` is the pip Clarabel, given the program by
 :mod:`drake_sparse.clarabel_direct` and factoring with the supernodal faer;
 ``"clarabel-drake"`` is Drake's bundled ``ClarabelSolver``, which always
