@@ -21,7 +21,8 @@ wing (from two vertices on); the standard decomposition converges. faer
 ends some programs in ``NumericalError`` or ``InsufficientProgress`` where
 qdldl converges (the 10-bar wing's H2 problem with ``u`` in ``z``: the
 outcome depends on the order of the variables); such an attempt is
-repeated once with qdldl, in the same call, before the retries below.
+repeated once with qdldl, in the same call, before the retries of
+:func:`drake_sparse.lmi_solve.solve_with_retries`.
 
 Drake's bundled Clarabel aborts the interpreter (a Rust panic) on a bound
 beyond Clarabel's "infinity" 1e20 (its presolve drops the row, then the
