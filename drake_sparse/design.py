@@ -87,17 +87,14 @@ Theorem 1 or 2 with ``X``, ``W(rho)``, ``gammas`` (and ``Z``), or close the
 loop with ``K(rho)`` and compute the norms.
 """
 
-import json
 import math
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from drake_sparse.certify import Certificate, is_full_accuracy_status
-from drake_sparse.codec import decode, encode
+from drake_sparse.certificate import Certificate
+from drake_sparse.codec import encode
 from drake_sparse.design_checks import (
     DesignFileError,
     ModelMismatchError,
@@ -107,8 +104,17 @@ from drake_sparse.design_checks import (
     check_numbers,
 )
 from drake_sparse.design_checks import recertify as _recertify
+from drake_sparse.design_file import (
+    DESIGN_FORMAT,
+    DESIGN_VERSION,
+    design_kwargs,
+    read_design_file,
+    write_design_file,
+)
+from drake_sparse.design_report import design_summary
 from drake_sparse.lpv import AffineLpvModel
-from drake_sparse.spec import NORMS, validate_norm
+from drake_sparse.reweight_history import ReweightIteration
+from drake_sparse.spec import validate_norm
 
 __all__ = [
     "DESIGN_FORMAT",
@@ -118,108 +124,6 @@ __all__ = [
     "ReweightIteration",
     "SparseDesign",
 ]
-
-#: Value of the ``format`` key of a design file.
-DESIGN_FORMAT = "drake_sparse.SparseDesign"
-#: Value of the ``version`` key of a design file.
-DESIGN_VERSION = 1
-
-_STAGES = ("reweight", "final", "restore")
-
-
-def _umask():
-    """The process umask (read by setting and restoring it)."""
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask
-
-
-@dataclass
-class ReweightIteration:
-    """One LMI solve of the reweighted l1 loop.
-
-    Attributes
-    ----------
-    iteration : int
-        0-based count of the solve.
-    weights : list of float
-        The weights alpha used in this solve (length nu; 0 for actuators
-        not in the problem).
-    gammas : list of float
-        The resulting gamma_i (length nu).
-    objective : float
-        ``sum_i alpha_i gamma_i`` at the solution.
-    active_set : list of int
-        ``"reweight"`` stage: actuators with ``gamma_i > prune_threshold``
-        after this solve; ``"final"``/``"restore"``: the re-solve's
-        actuators; empty for a failed solve.
-    solve_time : float
-        Wall time of the solve [s].
-    status : str
-        The solver's status, or ``"failed: <exception name>"`` for a solve
-        that raised (its gammas and objective are NaN).
-    stage : str
-        ``"reweight"`` (reweighting loop), ``"final"`` (equal-weight
-        re-solve on the pruned set) or ``"restore"`` (re-solve after putting
-        back pruned actuators).
-    """
-
-    iteration: int
-    weights: list[float]
-    gammas: list[float]
-    objective: float
-    active_set: list[int]
-    solve_time: float
-    status: str
-    stage: str = "reweight"
-
-    def to_dict(self):
-        """A JSON-ready dict."""
-        return encode({
-            "iteration": self.iteration,
-            "stage": self.stage,
-            "weights": [float(a) for a in self.weights],
-            "gammas": [float(g) for g in self.gammas],
-            "objective": float(self.objective),
-            "active_set": [int(i) for i in self.active_set],
-            "solve_time": float(self.solve_time),
-            "status": str(self.status),
-        })
-
-    @classmethod
-    def from_dict(cls, d):
-        """Inverse of :meth:`to_dict`."""
-        if not isinstance(d, dict):
-            raise DesignFileError(
-                f"history entry must be an object, got {type(d).__name__}"
-            )
-        missing = [
-            k for k in ("iteration", "weights", "gammas", "objective",
-                        "active_set", "solve_time", "status")
-            if k not in d
-        ]
-        if missing:
-            raise DesignFileError(f"history entry is missing keys {missing}")
-        d = decode(d)
-        stage = d.get("stage", "reweight")
-        if stage not in _STAGES:
-            raise DesignFileError(
-                f"history entry 'stage' must be one of {_STAGES}, got "
-                f"{stage!r}"
-            )
-        try:
-            return cls(
-                iteration=int(d["iteration"]),
-                weights=[float(a) for a in d["weights"]],
-                gammas=[float(g) for g in d["gammas"]],
-                objective=float(d["objective"]),
-                active_set=[int(i) for i in d["active_set"]],
-                solve_time=float(d["solve_time"]),
-                status=str(d["status"]),
-                stage=stage,
-            )
-        except (TypeError, ValueError) as e:
-            raise DesignFileError(f"history entry is malformed: {e}") from None
 
 
 @dataclass
@@ -468,107 +372,8 @@ class SparseDesign:
             (a ValueError) naming the missing, malformed or inconsistent
             key.
         """
-        if not isinstance(d, dict):
-            raise DesignFileError(
-                f"a design must be a JSON object, got {type(d).__name__}"
-            )
-        required = ("format", "version", "norm", "gamma0", "gamma_ub",
-                    "scheduled", "actuators", "gammas", "X", "W", "Z",
-                    "gain_coefficients", "model")
-        missing = [k for k in required if k not in d]
-        if missing:
-            raise DesignFileError(f"missing keys {missing}")
-        if d["format"] != DESIGN_FORMAT:
-            raise DesignFileError(
-                f"key 'format': expected {DESIGN_FORMAT!r}, got "
-                f"{d['format']!r}"
-            )
-        if d["version"] != DESIGN_VERSION or isinstance(d["version"], bool):
-            raise DesignFileError(
-                f"key 'version': this reader understands version "
-                f"{DESIGN_VERSION}, got {d['version']!r}"
-            )
-        if d["norm"] not in NORMS:
-            raise DesignFileError(
-                f"key 'norm': must be one of {NORMS}, got {d['norm']!r}"
-            )
-        for key in ("gamma0", "gamma_ub"):
-            v = decode(d[key])
-            finite = key == "gamma0"
-            if isinstance(v, bool) or not isinstance(v, int | float) or not (
-                v > 0 and (math.isfinite(v) or not finite)
-            ):
-                what = "finite number" if finite else 'number or "inf"'
-                raise DesignFileError(
-                    f"key {key!r}: must be a positive {what}, got {d[key]!r}"
-                )
-        if not isinstance(d["scheduled"], bool):
-            raise DesignFileError(
-                f"key 'scheduled': must be true or false, got "
-                f"{d['scheduled']!r}"
-            )
-        act = d["actuators"]
-        if not isinstance(act, list) or not all(
-            isinstance(i, int) and not isinstance(i, bool) for i in act
-        ):
-            raise DesignFileError(
-                f"key 'actuators': must be a list of 0-based ints, got {act!r}"
-            )
-        if not isinstance(d["model"], dict):
-            raise DesignFileError("key 'model': must be an object")
         try:
-            model = AffineLpvModel.from_dict(d["model"])
-        except KeyError as e:
-            raise DesignFileError(f"key 'model': missing key {e}") from None
-        except (TypeError, ValueError) as e:
-            raise DesignFileError(f"key 'model': {e}") from None
-        nx, nu, nz = model.nx, model.nu, model.nz
-        X = as_array("X", d["X"], (nx, nx))
-        W = as_array("W", d["W"], ndim=3)
-        gammas = as_array("gammas", d["gammas"], (nu,))
-        Z = None if d["Z"] is None else as_array("Z", d["Z"], (nz, nz))
-        for i in range(nu):
-            if i not in act and W.ndim == 3 and W.shape[1] == nu and np.any(
-                W[:, i, :]
-            ):
-                raise DesignFileError(
-                    f"key 'W': actuator {i} is pruned (not in 'actuators') "
-                    "but its rows of W are not exactly zero"
-                )
-        history = d.get("history", [])
-        if not isinstance(history, list):
-            raise DesignFileError("key 'history': must be a list")
-        try:
-            history = [ReweightIteration.from_dict(h) for h in history]
-        except DesignFileError as e:
-            raise DesignFileError(f"key 'history': {e}") from None
-        stats = d.get("solver_stats", {})
-        if not isinstance(stats, dict):
-            raise DesignFileError("key 'solver_stats': must be an object")
-        cert = d.get("certificate")
-        if cert is not None:
-            try:
-                cert = Certificate.from_dict(cert)
-            except (TypeError, ValueError) as e:
-                raise DesignFileError(f"key 'certificate': {e}") from None
-        try:
-            design = cls(
-                norm=d["norm"],
-                gamma0=d["gamma0"],
-                gamma_ub=decode(d["gamma_ub"]),
-                actuators=act,
-                gammas=gammas,
-                X=X,
-                W=W,
-                Z=Z,
-                model=model,
-                scheduled=d["scheduled"],
-                history=history,
-                solver_stats=decode(stats),
-                certificate=cert,
-                formulation=d.get("formulation", "vertices"),
-                multipliers=decode(d.get("multipliers")),
-            )
+            design = cls(**design_kwargs(d))
         except DesignFileError:
             raise
         except ValueError as e:
@@ -599,25 +404,7 @@ class SparseDesign:
         pathlib.Path
             ``path``.
         """
-        path = Path(path)
-        text = json.dumps(self.to_dict(), indent=1, allow_nan=False)
-        fd, tmp = tempfile.mkstemp(
-            prefix=f".{path.name}.", suffix=".tmp", dir=path.parent
-        )
-        try:
-            with os.fdopen(fd, "w", encoding="utf-8") as f:
-                f.write(text)
-                f.write("\n")
-                f.flush()
-                os.fsync(f.fileno())
-            # mkstemp creates the file 0600; give it the usual mode.
-            os.chmod(tmp, 0o666 & ~_umask())
-            os.replace(tmp, path)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
-        return path
+        return write_design_file(path, self.to_dict())
 
     @classmethod
     def load(cls, path, *, recertify=False, allow_uncertified=False):
@@ -652,29 +439,7 @@ class SparseDesign:
             When ``path`` does not exist.
         """
         path = Path(path)
-        if path.is_dir():
-            raise DesignFileError(f"design file {path}: is a directory")
-        raw = path.read_bytes()
-        try:
-            text = raw.decode("utf-8")
-        except UnicodeDecodeError as e:
-            raise DesignFileError(
-                f"design file {path}: not UTF-8 text (byte "
-                f"0x{raw[e.start]:02x} at offset {e.start}); a design file "
-                "is JSON written by SparseDesign.save"
-            ) from None
-
-        def no_constants(name):
-            raise ValueError(f"{name} is not strict JSON")
-
-        try:
-            d = json.loads(text, parse_constant=no_constants)
-        except ValueError as e:
-            # json.JSONDecodeError's message has line and column.
-            msg = str(e).splitlines()[0] if str(e) else type(e).__name__
-            raise DesignFileError(
-                f"design file {path}: not valid JSON ({msg})"
-            ) from None
+        d = read_design_file(path)
         try:
             return cls.from_dict(d, recertify=recertify,
                                  allow_uncertified=allow_uncertified)
@@ -713,94 +478,4 @@ class SparseDesign:
         -------
         str
         """
-        m = self.model
-        label = {"hinf": "H-infinity", "h2": "H2"}[self.norm]
-        kind = "scheduled K(rho)" if self.W.shape[0] > 1 else "constant K"
-        lines = [
-            f"Sparse actuation design: {label}, {kind}, model "
-            f"{m.name or '(unnamed)'} (nx={m.nx}, nu={m.nu}, "
-            f"p={m.num_params})",
-            f"  gamma0           {self.gamma0:.6g}",
-            f"  gamma_ub         {self.gamma_ub:.6g}   "
-            f"(sqrt = {math.sqrt(self.gamma_ub):.6g})",
-            f"  active           {self.actuators} ({len(self.actuators)} of "
-            f"{m.nu})",
-        ]
-        cert = self.certificate
-        h2 = cert.margins.get("actuator_h2_norm") if cert else None
-        lines.append("")
-        lines.append(
-            f"  {'actuator':>8}  {'active':>6}  {'gamma_i':>12}  "
-            f"{'sqrt(gamma_i)':>13}  {'worst ||w->u_i||_H2':>19}"
-        )
-        for i in range(m.nu):
-            worst = "" if h2 is None else f"{h2[i]:.6g}"
-            lines.append(
-                f"  {i:>8}  {'yes' if i in self.actuators else 'no':>6}  "
-                f"{self.gammas[i]:>12.6g}  "
-                f"{math.sqrt(max(self.gammas[i], 0.0)):>13.6g}  {worst:>19}"
-            )
-        lines.append("")
-        if cert is None:
-            lines.append("Certificate: none (not certified)")
-        else:
-            mg = cert.margins
-            lines.append(
-                f"Certificate: {'PASSED' if cert.passed else 'FAILED'} "
-                f"({mg.get('num_points', 0)} frozen rho: "
-                f"{mg.get('num_vertices', 0)} vertices + "
-                f"{mg.get('num_samples', 0)} samples)"
-            )
-            if cert.checks:
-                failed = sum(1 for c in cert.checks if not c["passed"])
-                lines.append(
-                    f"  checks: {cert.num_strict} passed strictly, "
-                    f"{cert.num_within_tolerance} only within tolerance, "
-                    f"{failed} failed"
-                )
-                for c in cert.checks:
-                    if c["passed"] and not c["strict"]:
-                        lines.append(
-                            f"  WITHIN TOLERANCE: {c['name']} = "
-                            f"{c['value']:.9g}, required {c['relation']} "
-                            f"{c['threshold']:.9g} (tolerance "
-                            f"{c['tolerance']:.3e}; not strict at "
-                            f"{c['num_not_strict']} of {c['num_points']} "
-                            "points)"
-                        )
-            status = cert.solver_status
-            if status is None:
-                status = self.solver_stats.get("status")
-            if status is not None:
-                mark = (
-                    "" if is_full_accuracy_status(status)
-                    else "   [!] not a full-accuracy solve (the checks "
-                    "do not use the solver)"
-                )
-                lines.append(f"  solver status (final solve): {status}{mark}")
-            for fam, v in mg.get("lmi_max_eigenvalue", {}).items():
-                lines.append(f"  LMI {fam:<22} max eigenvalue {v:.3e}")
-            for key, text in (
-                ("min_eig_X", "min eig X"),
-                ("max_closed_loop_real_part", "max Re eig(A + Bu K)"),
-                ("performance_norm", f"worst {label} norm w->z"),
-                ("performance_ratio", "  / gamma0"),
-                ("max_gamma_over_ub", "max gamma_i / gamma_ub"),
-            ):
-                v = mg.get(key)
-                if v is not None:
-                    lines.append(f"  {text:<26} {v:.6g}")
-            for f in cert.failures:
-                lines.append(f"  FAILURE: {f}")
-        if self.history:
-            total = sum(h.solve_time for h in self.history)
-            lines.append(
-                f"Reweighting: {len(self.history)} LMI solves, total solve "
-                f"time {total:.3g} s"
-            )
-        for key in ("solver", "converged", "stop_reason", "wall_time"):
-            if key in self.solver_stats:
-                v = self.solver_stats[key]
-                text = f"{v:.3g} s" if key == "wall_time" else f"{v}"
-                lines.append(f"  {key:<26} {text}")
-        return "\n".join(lines)
+        return design_summary(self)

@@ -179,7 +179,7 @@ def test_save_is_atomic(design, tmp_path, monkeypatch):
     def broken_replace(src, dst):
         raise OSError("disk full (simulated)")
 
-    monkeypatch.setattr(design_module.os, "replace", broken_replace)
+    monkeypatch.setattr(os, "replace", broken_replace)
     with pytest.raises(OSError, match="simulated"):
         design.save(path)
     monkeypatch.undo()
