@@ -59,7 +59,8 @@ passed *within tolerance*, not as strictly feasible. The solver's status for
 the solve a design came from is recorded (``solver_status``), never used.
 
 Which LMIs are evaluated at each frozen rho is chosen in one place,
-``_POINT_LMIS`` (one function per formulation, see the end of the module).
+``_POINT_LMIS`` of :mod:`drake_sparse.certify_points` (one function per
+formulation).
 """
 
 import math
@@ -78,9 +79,10 @@ from drake_sparse.certify_box import (
     adversarial_vertices,
     box_lmi_eigenvalues,
 )
+from drake_sparse.certify_points import FrozenChecks
 from drake_sparse.lpv import AffineLpvModel
 from drake_sparse.norms import h2_norm, hinf_norm
-from drake_sparse.spec import validate_norm
+from drake_sparse.spec import validate_actuators, validate_norm
 
 __all__ = [
     "Certificate",
@@ -105,17 +107,6 @@ DEFAULT_TOLERANCES = {
 }
 
 
-def _max_eig(L):
-    """(largest eigenvalue, spectral norm) of a symmetric matrix."""
-    L = 0.5 * (L + L.T)
-    ev = np.linalg.eigvalsh(L)
-    return float(ev[-1]), float(max(abs(ev[0]), abs(ev[-1])))
-
-
-def _norm2(M):
-    return float(np.linalg.norm(M, 2)) if M.size else 0.0
-
-
 def _as_matrix(name, value, shape):
     arr = np.asarray(value, dtype=float)
     if arr.shape != shape:
@@ -123,29 +114,6 @@ def _as_matrix(name, value, shape):
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} has non-finite entries")
     return arr
-
-
-def _validate_actuators(actuators, nu):
-    try:
-        act = [int(i) for i in actuators]
-    except (TypeError, ValueError):
-        raise ValueError(
-            f"actuators must be a sequence of 0-based ints, got {actuators!r}"
-        ) from None
-    if any(i < 0 or i >= nu for i in act):
-        raise ValueError(
-            f"actuators must be 0-based indices below nu = {nu}, got {act}"
-        )
-    if len(set(act)) != len(act):
-        raise ValueError(f"actuators has repeated entries: {act}")
-    return sorted(act)
-
-
-def _w_at(W, rho):
-    """W(rho) = W0 + sum_j rho_j W_j (W constant when W.shape[0] == 1)."""
-    if W.shape[0] == 1:
-        return W[0]
-    return W[0] + np.tensordot(rho, W[1:], axes=1)
 
 
 def certify_design(
@@ -256,7 +224,7 @@ def certify_design(
         if Z is None:
             raise ValueError('Z is required for norm="h2" (Theorem 2)')
         Z = _as_matrix("Z", Z, (nz, nz))
-    act = _validate_actuators(actuators, nu)
+    act = validate_actuators(actuators, nu)
     pruned = [i for i in range(nu) if i not in act]
     num_samples = int(num_samples)
     if num_samples < 0:
@@ -375,97 +343,13 @@ def certify_design(
     points = np.vstack([vertices, samples])
     num_points = points.shape[0]
     num_vertices = vertices.shape[0]
-    X_inv = np.linalg.inv(X)
-    lmis_at = _POINT_LMIS[norm]
-    perf_family = _PERF_FAMILY[norm]
-    families = [perf_family, "gramian", "actuator"]
-    lmi_v = dict.fromkeys(families, -math.inf)
-    lmi_s = dict.fromkeys(families, -math.inf)
-    lmi_rel = dict.fromkeys(families, -math.inf)
-    lmi_act = [None] * nu
-    # Per check key ("gramian", "actuator 3", ...): the worst point
-    # (relative eigenvalue, eigenvalue, scale, point index) and how many
-    # points were not strictly negative.
-    lmi_worst, lmi_not_strict = {}, {}
-    max_re = -math.inf
-    stab_worst = (-math.inf, -math.inf, 0.0, None)  # (re/||Acl||, re, ..)
-    stab_not_strict = 0
-    perf_worst, perf_rho, perf_k = -math.inf, None, None
-    act_h2 = [0.0 if i in pruned else -math.inf for i in range(nu)]
-    act_k = {}
-    perf_not_strict, act_not_strict = 0, dict.fromkeys(act, 0)
-
-    def record(family, k, lam, scale, i=None):
-        bucket = lmi_v if k < num_vertices else lmi_s
-        bucket[family] = max(bucket[family], lam)
-        rel = lam / scale if scale > 0 else (math.inf if lam > 0 else lam)
-        lmi_rel[family] = max(lmi_rel[family], rel)
-        if i is not None:
-            lmi_act[i] = lam if lmi_act[i] is None else max(lmi_act[i], lam)
-        key = family if i is None else f"{family} {i}"
-        if key not in lmi_worst or rel > lmi_worst[key][0]:
-            lmi_worst[key] = (rel, lam, scale, k)
-        lmi_not_strict[key] = lmi_not_strict.get(key, 0) + (not lam < 0)
-
-    for k, rho in enumerate(points):
-        m = model.evaluate(rho)
-        Wr = _w_at(W, rho)
-        for family, i, lam, scale in lmis_at(
-            m, X=X, Wr=Wr, gamma0=gamma0, gammas=gammas, Z=Z, actuators=act
-        ):
-            record(family, k, lam, scale, i)
-
-        # Closed loop at the frozen rho.
-        K = Wr @ X_inv
-        K[pruned, :] = 0.0  # exact zeros; nonzero W rows are failed above
-        Acl, Bw, Ccl, Dw = m.closed_loop(K)
-        re = float(np.max(np.linalg.eigvals(Acl).real)) if nx else -math.inf
-        max_re = max(max_re, re)
-        # A marginal mode can come out at -1e-17: ask for a decay rate
-        # that rounding cannot produce.
-        acl_norm = _norm2(Acl)
-        stable = re < -tol["stability_rtol"] * acl_norm
-        stab_not_strict += not stable
-        rel_re = re / acl_norm if acl_norm > 0 else re
-        if rel_re > stab_worst[0]:
-            stab_worst = (rel_re, re, acl_norm, k)
-        if not stable:
-            perf = math.inf  # both norms need internal stability
-        elif norm == "hinf":
-            perf = hinf_norm(Acl, Bw, Ccl, Dw, rtol=tol["hinf_rtol"])
-        else:
-            perf = h2_norm(Acl, Bw, Ccl, Dw)
-        if perf > perf_worst:
-            perf_worst, perf_rho, perf_k = perf, rho, k
-        perf_not_strict += not perf < gamma0
-        for i in act:
-            v = h2_norm(Acl, Bw, K[i:i + 1, :]) if stable else math.inf
-            if v > act_h2[i]:
-                act_h2[i], act_k[i] = v, k
-            act_not_strict[i] += not v < math.sqrt(max(gammas[i], 0.0))
-
-    def where(k):
-        if k is None:
-            return None
-        kind = "vertex" if k < num_vertices else "sample"
-        return f"{kind} rho = {np.round(points[k], 6).tolist()}"
-
-    def at(k):
-        w = where(k)
-        return "" if w is None else f" at {w}"
-
-    lmi_failures = []
-    for key, (_, lam, scale, k) in lmi_worst.items():
-        checks.append(check_record(
-            f"LMI {key}: max eigenvalue", lam, "<", 0.0, rel_lmi * scale,
-            where=where(k), num_points=num_points,
-            num_not_strict=lmi_not_strict[key],
-        ))
-        if not checks[-1]["passed"]:
-            lmi_failures.append(
-                f"LMI '{key}' violated{at(k)}: largest eigenvalue "
-                f"{lam:.3e} > {rel_lmi:.0e} * {scale:.3e}"
-            )
+    sweep = FrozenChecks(
+        norm=norm, gamma0=gamma0, X=X, W=W, gammas=gammas, Z=Z,
+        actuators=act, nu=nu, tol=tol, points=points,
+        num_vertices=num_vertices,
+    ).run(model)
+    lmi_v, lmi_s, lmi_rel = sweep.lmi_v, sweep.lmi_s, sweep.lmi_rel
+    lmi_failures = sweep.lmi_checks(checks)
     if norm == "h2":
         # tr(Z) < gamma0^2 (Theorem 2); Z is constant, so one check.
         tr = float(np.trace(Z))
@@ -492,55 +376,23 @@ def certify_design(
     if multipliers is not None or p > MAX_VERTEX_PARAMS:
         _box_checks(model, norm, gamma0, X, W, gammas, Z, multipliers,
                     rel_lmi, checks, failures)
-
-    _, re, acl_norm, k = stab_worst
-    checks.append(check_record(
-        "closed loop Hurwitz: max Re eig(A + Bu K)", re, "<",
-        -tol["stability_rtol"] * acl_norm, 0.0, where=where(k),
-        num_points=num_points, num_not_strict=stab_not_strict,
-    ))
-    if not checks[-1]["passed"]:
-        failures.append(
-            f"closed loop not Hurwitz{at(k)}: max real part {re:.3e} "
-            f"(required < -{tol['stability_rtol']:.0e} ||Acl||)"
-        )
-    label = "H-infinity" if norm == "hinf" else "H2"
-    checks.append(check_record(
-        f"{label} norm w -> z < gamma0", perf_worst, "<", gamma0,
-        rel_norm * gamma0, where=where(perf_k), num_points=num_points,
-        num_not_strict=perf_not_strict,
-    ))
-    if not checks[-1]["passed"]:
-        failures.append(
-            f"closed-loop {label} norm of w -> z is {perf_worst:.6g} > "
-            f"gamma0 = {gamma0:.6g}{at(perf_k)}"
-        )
-    for i in act:
-        bound = math.sqrt(max(gammas[i], 0.0))
-        checks.append(check_record(
-            f"H2 norm w -> u_{i} < sqrt(gamma_{i})", act_h2[i], "<", bound,
-            rel_norm * bound, where=where(act_k.get(i)),
-            num_points=num_points, num_not_strict=act_not_strict[i],
-        ))
-        if not checks[-1]["passed"]:
-            failures.append(
-                f"H2 norm of w -> u_{i} is {act_h2[i]:.6g} > sqrt(gamma_{i})"
-                f" = {bound:.6g}{at(act_k.get(i))}"
-            )
+    sweep.closed_loop_checks(checks, failures)
 
     for bucket in (lmi_v, lmi_s, lmi_rel):
         if not act:
             bucket.pop("actuator", None)
     if samples.shape[0] == 0:
         lmi_s = {}
+    perf_worst, perf_rho = sweep.perf_worst, sweep.perf_rho
+    act_h2 = sweep.act_h2
     margins = {
         "lmi_max_eigenvalue": lmi_v,
         "lmi_max_eigenvalue_samples": lmi_s,
         "lmi_relative_max_eigenvalue": lmi_rel,
-        "lmi_actuator_max_eigenvalue": lmi_act,
+        "lmi_actuator_max_eigenvalue": sweep.lmi_act,
         "min_eig_X": min_eig_X,
         "max_eig_X": max_eig_X,
-        "max_closed_loop_real_part": max_re,
+        "max_closed_loop_real_part": sweep.max_re,
         "performance_norm": perf_worst,
         "performance_ratio": perf_worst / gamma0,
         "worst_performance_rho": (
@@ -561,59 +413,6 @@ def certify_design(
         "num_points": int(num_points),
     }
     return certificate(margins)
-
-
-# ------------------------------------------------ LMIs at one frozen rho --
-#
-# Which LMIs are checked at each point is chosen here, per norm: a new
-# formulation (e.g. a multiplier one) adds a function with the same
-# signature to _POINT_LMIS (and its performance family to _PERF_FAMILY).
-# Each yields (family, actuator index or None, largest eigenvalue, scale);
-# the LMI passes when eigenvalue <= lmi_rtol * scale.
-
-
-def _common_lmis(m, X, Wr, gammas, actuators, He):
-    """The Gramian bound and the per-actuator blocks (Theorems 1 and 2)."""
-    BBt = m.Bw @ m.Bw.T
-    lam, _ = _max_eig(He + BBt)
-    yield "gramian", None, lam, _norm2(He) + _norm2(BBt)
-    for i in actuators:
-        Li = np.block([
-            [np.array([[-gammas[i]]]), Wr[i:i + 1, :]],
-            [Wr[i:i + 1, :].T, -X],
-        ])
-        yield ("actuator", i, *_max_eig(Li))
-
-
-def _theorem1_lmis(m, *, X, Wr, gamma0, gammas, Z, actuators):
-    """Theorem 1 (H-infinity), full form, He(M) = M + M^T."""
-    M = m.A @ X + m.Bu @ Wr
-    He = M + M.T
-    CX = m.Cz @ X + m.Du @ Wr
-    nw, nz = m.Bw.shape[1], m.Cz.shape[0]
-    L = np.block([
-        [He, m.Bw, CX.T],
-        [m.Bw.T, -gamma0 * np.eye(nw), m.Dw.T],
-        [CX, m.Dw, -gamma0 * np.eye(nz)],
-    ])
-    # Scale: the size of the terms that cancel (the LMI can be tight).
-    lam, scale = _max_eig(L)
-    yield "bounded_real", None, lam, max(scale, _norm2(He))
-    yield from _common_lmis(m, X, Wr, gammas, actuators, He)
-
-
-def _theorem2_lmis(m, *, X, Wr, gamma0, gammas, Z, actuators):
-    """Theorem 2 (H2): [[-Z, Cz X + Du W], [*, -X]] < 0 and the rest."""
-    M = m.A @ X + m.Bu @ Wr
-    He = M + M.T
-    CX = m.Cz @ X + m.Du @ Wr
-    lam, scale = _max_eig(np.block([[-Z, CX], [CX.T, -X]]))
-    yield "h2_output", None, lam, max(scale, _norm2(He))
-    yield from _common_lmis(m, X, Wr, gammas, actuators, He)
-
-
-_POINT_LMIS = {"hinf": _theorem1_lmis, "h2": _theorem2_lmis}
-_PERF_FAMILY = {"hinf": "bounded_real", "h2": "h2_output"}
 
 
 def _box_checks(model, norm, gamma0, X, W, gammas, Z, multipliers, rel_lmi,
