@@ -25,6 +25,8 @@ import pydrake.math as drake_math
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
+from drake_sparse.spec import validate_actuators
+
 __all__ = [
     "GainScheduledController",
     "GainScheduledController_",
@@ -167,14 +169,7 @@ def _check_actuators(actuators, K):
     nu = K.shape[1]
     if actuators is None:
         return list(range(nu)), K
-    active = [int(i) for i in np.asarray(actuators, dtype=int).reshape(-1)]
-    if any(i < 0 or i >= nu for i in active):
-        raise ValueError(
-            f"actuators must be 0-based indices below nu = {nu}, got {active}"
-        )
-    if len(set(active)) != len(active):
-        raise ValueError(f"actuators has repeated entries: {active}")
-    active = sorted(active)
+    active = validate_actuators(actuators, nu)
     pruned = [i for i in range(nu) if i not in active]
     K = K.copy()
     if pruned:

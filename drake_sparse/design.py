@@ -114,7 +114,7 @@ from drake_sparse.design_file import (
 from drake_sparse.design_report import design_summary
 from drake_sparse.lpv import AffineLpvModel
 from drake_sparse.reweight_history import ReweightIteration
-from drake_sparse.spec import validate_norm
+from drake_sparse.spec import validate_actuators, validate_norm
 
 __all__ = [
     "DESIGN_FORMAT",
@@ -227,18 +227,7 @@ class SparseDesign:
             self.Z = as_array("Z", self.Z, (nz, nz))
         elif self.norm == "h2":
             raise ValueError('Z is required for norm="h2" (Theorem 2)')
-        try:
-            act = sorted(int(i) for i in self.actuators)
-        except (TypeError, ValueError):
-            raise ValueError(
-                f"actuators must be 0-based ints, got {self.actuators!r}"
-            ) from None
-        if any(i < 0 or i >= nu for i in act) or len(set(act)) != len(act):
-            raise ValueError(
-                f"actuators must be distinct 0-based indices below nu = {nu}, "
-                f"got {act}"
-            )
-        self.actuators = act
+        self.actuators = act = validate_actuators(self.actuators, nu)
         for i in range(nu):
             if i not in act and np.any(self.W[:, i, :]):
                 raise ValueError(

@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from drake_sparse.lpv import AffineLpvModel
+from drake_sparse.spec import validate_actuators
 
 __all__ = [
     "closed_loop_statespace",
@@ -75,9 +76,8 @@ def _indices(name, value, size, labels):
             out.append(int(v))
         else:
             raise ValueError(f"{name}: {v!r} is not an index or a label")
-    if len(set(out)) != len(out):
-        raise ValueError(f"{name} has repeated entries: {out}")
-    return out
+    # In range by now: this checks for repeated entries, in one wording.
+    return validate_actuators(out, size, name=name, sort=False)
 
 
 def lti_from_statespace(

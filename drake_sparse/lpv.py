@@ -24,6 +24,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from drake_sparse.spec import validate_actuators
+
 __all__ = ["AffineLpvModel", "LtiMatrices"]
 
 _MATRIX_NAMES = ("A", "Bu", "Bw", "Cz", "Du", "Dw")
@@ -389,14 +391,8 @@ class AffineLpvModel:
         -------
         AffineLpvModel
         """
-        idx = np.asarray(actuators, dtype=int).reshape(-1)
-        if idx.size and (idx.min() < 0 or idx.max() >= self.nu):
-            raise ValueError(
-                f"actuators must be 0-based indices below nu = {self.nu}, "
-                f"got {idx.tolist()}"
-            )
-        if len(set(idx.tolist())) != idx.size:
-            raise ValueError(f"actuators has repeated entries: {idx.tolist()}")
+        idx = np.asarray(validate_actuators(actuators, self.nu, sort=False),
+                         dtype=int)
         kw = {n: list(self._coeffs[n]) for n in _MATRIX_NAMES}
         kw["Bu"] = list(self.Bu[:, :, idx])
         kw["Du"] = list(self.Du[:, :, idx])
