@@ -36,6 +36,7 @@ from pydrake.systems.framework import (
 )
 
 from drake_sparse.lpv import AffineLpvModel
+from drake_sparse.ports import resolve_port
 
 __all__ = [
     "Linearization",
@@ -85,33 +86,11 @@ def _ports(system, ports, kind, arg):
     """Port objects (of ``system``) from ports, names or indices."""
     if ports is None:
         return []
-    if isinstance(ports, InputPort | OutputPort | str | int):
+    if isinstance(ports, InputPort | OutputPort | str | int | np.integer):
         ports = [ports]
-    get = system.GetInputPort if kind == "input" else system.GetOutputPort
-    get_i = (system.get_input_port if kind == "input"
-             else system.get_output_port)
-    n = (system.num_input_ports() if kind == "input"
-         else system.num_output_ports())
     out = []
     for p in ports:
-        if isinstance(p, str):
-            if not (system.HasInputPort(p) if kind == "input"
-                    else system.HasOutputPort(p)):
-                raise ValueError(
-                    f"{arg}: the system has no {kind} port named {p!r}"
-                )
-            p = get(p)
-        elif isinstance(p, int) and not isinstance(p, bool):
-            if not 0 <= p < n:
-                raise ValueError(f"{arg}: no {kind} port {p} (has {n})")
-            p = get_i(p)
-        elif not isinstance(p, InputPort | OutputPort) or (
-            p.get_system() is not system
-        ):
-            raise ValueError(
-                f"{arg}: {p!r} is not a {kind} port of this system (export "
-                "ports of subsystems from the Diagram)"
-            )
+        p = resolve_port(system, p, kind, arg)
         if p.get_data_type() != PortDataType.kVectorValued:
             raise ValueError(f"{arg}: port {p.get_name()!r} is not a vector")
         out.append(p)

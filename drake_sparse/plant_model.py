@@ -55,14 +55,14 @@ from numpy.typing import ArrayLike
 from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
 from pydrake.systems.framework import (
     Context,
-    InputPort,
-    OutputPort,
     PortDataType,
     System,
 )
 
 from drake_sparse.controller import clip_to_box
 from drake_sparse.design_checks import ModelMismatchError
+from drake_sparse.ports import PortName
+from drake_sparse.ports import resolve_port as _port
 
 __all__ = [
     "MODEL_ATOL",
@@ -87,46 +87,10 @@ __all__ = [
 MODEL_RTOL = 1e-6
 MODEL_ATOL = 1e-9
 
-#: A port of the plant: its name, its index, or the port itself.
-PortName: TypeAlias = str | int | InputPort | OutputPort
 #: The scheduling map ``x -> rho`` (numpy in, numpy out; any Drake scalar).
 Scheduling: TypeAlias = Callable[[np.ndarray], Any]
 #: A box ``(rho_lower, rho_upper)``.
 Box: TypeAlias = tuple[ArrayLike, ArrayLike]
-
-
-def _port(system: System, port: PortName, kind: str, what: str):
-    """Resolves a port given by name, index or object, or says which exist."""
-    if kind == "input":
-        count, get, cls = (
-            system.num_input_ports(),
-            system.get_input_port,
-            InputPort,
-        )
-    else:
-        count, get, cls = (
-            system.num_output_ports(),
-            system.get_output_port,
-            OutputPort,
-        )
-    names = [get(i).get_name() for i in range(count)]
-    if isinstance(port, cls):
-        if port.get_system() is not system:
-            raise ValueError(f"{what} is a port of another system")
-        return port
-    if isinstance(port, str):
-        if port not in names:
-            raise ValueError(
-                f"{what}: the plant has no {kind} port {port!r} (it has "
-                f"{names})"
-            )
-        return get(names.index(port))
-    if isinstance(port, int | np.integer) and 0 <= int(port) < count:
-        return get(int(port))
-    raise ValueError(
-        f"{what} must name one of the plant's {kind} ports {names} (a "
-        f"name, an index or the port), got {port!r}"
-    )
 
 
 def _plant_ports(plant, actuation_input, disturbance_input, state_output):

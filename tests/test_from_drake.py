@@ -108,7 +108,7 @@ def test_matches_drakes_linearize_away_from_rest():
         (lambda p, c: None, dict(actuation="actuation", disturbance=None),
          "not an equilibrium: |dx/dt[1]|"),
         (lambda p, c: None, dict(actuation="nope", disturbance=None),
-         "no input port named 'nope'"),
+         "no input port 'nope'"),
         (lambda p, c: None,
          dict(actuation="actuation", disturbance="actuation"),
          "distinct ports"),
