@@ -91,8 +91,9 @@ def _block(rows, n):
 
 class _LayoutOps:
     """What every decision-vector layout offers on top of its own slices
-    (it sets ``n``, the length of ``v``, and ``sz``, ``iuz`` for ``Z``);
-    shared by the vertex and the multiplier layouts."""
+    (it sets ``n``, the length of ``v``, ``sz``, ``iuz`` for ``Z``,
+    ``sgam`` for the gamma_i and ``ig`` for gamma0); shared by the vertex
+    and the multiplier layouts."""
 
     def scalar(self, index, coefficient=1.0):
         """``coefficient * v[index]`` as a 1 x 1 _Affine."""
@@ -110,6 +111,30 @@ class _LayoutOps:
         """Indices in v of the diagonal entries of Z."""
         diag = self.iuz[0] == self.iuz[1]
         return np.arange(self.sz.start, self.sz.stop)[diag]
+
+    def objective(self, *, norm, gamma0, alpha, selected, minimise_gamma0):
+        """The cost vector and the linear ``tr(Z) < gamma0^2`` (H2).
+
+        Returns ``(cost, linear)``: ``cost . v`` is ``sum_i alpha_i
+        gamma_i`` (weights normalised to max 1, an exact rescaling), or
+        ``gamma0`` (H-infinity) or ``tr(Z)`` (H2) when minimising gamma0;
+        ``linear`` is the list of ``(name, row, bound)`` to impose.
+        """
+        cost = np.zeros(self.n)
+        linear = []
+        if minimise_gamma0:
+            if norm == "hinf":
+                cost[self.ig] = 1.0
+            else:
+                cost[self.z_diagonal()] = 1.0  # tr(Z)
+        elif selected:
+            cost[self.sgam] = alpha / np.max(alpha)
+        if norm == "h2" and not minimise_gamma0:
+            # Theorem 2: tr(Z) < gamma0^2.
+            row = np.zeros(self.n)
+            row[self.z_diagonal()] = 1.0
+            linear.append(("tr(Z) < gamma0^2", row, gamma0**2))
+        return cost, linear
 
 
 class _Layout(_LayoutOps):

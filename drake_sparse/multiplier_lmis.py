@@ -218,19 +218,9 @@ def build_multiplier_problem(model, *, norm, gamma0, gamma_ub, alpha,
     if (not selected and norm == "hinf") or not red.drop_implied:
         # X > 0 is otherwise implied by the -X blocks.
         lmis.append(_Lmi("X > 0", -X, 0.0))
-    cost = np.zeros(n)
-    linear = []
-    if minimise_gamma0:
-        if norm == "hinf":
-            cost[lay.ig] = 1.0
-        else:
-            cost[lay.z_diagonal()] = 1.0
-    elif selected:
-        cost[lay.sgam] = alpha / np.max(alpha)
-    if norm == "h2" and not minimise_gamma0:
-        row = np.zeros(n)
-        row[lay.z_diagonal()] = 1.0
-        linear.append(("tr(Z) < gamma0^2", row, gamma0**2))
+    cost, linear = lay.objective(norm=norm, gamma0=gamma0, alpha=alpha,
+                                 selected=selected,
+                                 minimise_gamma0=minimise_gamma0)
     linear = _set_margins(lmis, linear, eps)
     extra = dict(structure=[
         dict(name=st["name"], rows=list(st["rows"]), actuator=st["actuator"],

@@ -192,19 +192,9 @@ def build_vertex_problem(model, *, norm, gamma0, gamma_ub, alpha, selected,
         # X > 0 is otherwise implied by the -X block of the per-actuator
         # (and H2 output) LMIs.
         lmis.append(_Lmi("X > 0", -X, 0.0))
-    cost = np.zeros(n)
-    if minimise_gamma0:
-        if norm == "hinf":
-            cost[lay.ig] = 1.0
-        else:
-            cost[lay.z_diagonal()] = 1.0  # tr(Z)
-    elif selected:
-        # Weights normalised to max 1: an exact rescaling of the objective.
-        cost[lay.sgam] = alpha / np.max(alpha)
-    if norm == "h2" and not minimise_gamma0:
-        row = np.zeros(n)
-        row[lay.z_diagonal()] = 1.0
-        linear.append(("tr(Z) < gamma0^2", row, gamma0**2))
-    linear = _set_margins(lmis, linear, eps)
+    cost, trace = lay.objective(norm=norm, gamma0=gamma0, alpha=alpha,
+                                selected=selected,
+                                minimise_gamma0=minimise_gamma0)
+    linear = _set_margins(lmis, linear + trace, eps)
     return LmiProblem(layout=lay, lmis=lmis, linear=linear, cost=cost,
                       gamma_ub=gamma_ub, formulation="vertices")
