@@ -35,7 +35,7 @@ from pydrake.systems.framework import (
     System,
 )
 
-from drake_sparse.lpv import AffineLpvModel
+from drake_sparse.lpv import AffineLpvModel, _with_control_weight
 from drake_sparse.ports import resolve_port
 
 __all__ = [
@@ -335,7 +335,7 @@ equilibrium_tolerance
 def _model_from(lin, state_weights, control_weight, performance, *, name,
                 rho_lower=(), rho_upper=(), parameter_names=None):
     Cz, Du, Dw = lin.C, lin.Du, lin.Dw
-    nx, nu, nw = lin.A.shape[0], lin.Bu.shape[1], lin.Bw.shape[1]
+    nx = lin.A.shape[0]
     if state_weights is not None:
         if performance is not None:
             raise ValueError(
@@ -347,15 +347,7 @@ def _model_from(lin, state_weights, control_weight, performance, *, name,
                 f"state_weights must have {nx} finite entries, got {q.size}"
             )
         Cz = np.diag(q) @ Cz
-    if control_weight is not None:
-        r = float(control_weight)
-        if not (np.isfinite(r) and r > 0):
-            raise ValueError(
-                f"control_weight must be positive and finite, got {r}"
-            )
-        Cz = np.vstack([Cz, np.zeros((nu, nx))])
-        Du = np.vstack([Du, r * np.eye(nu)])
-        Dw = np.vstack([Dw, np.zeros((nu, nw))])
+    Cz, Du, Dw = _with_control_weight(Cz, Du, Dw, control_weight)
     return AffineLpvModel(
         A=lin.A, Bu=lin.Bu, Bw=lin.Bw, Cz=Cz, Du=Du, Dw=Dw,
         rho_lower=rho_lower, rho_upper=rho_upper,

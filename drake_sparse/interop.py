@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from drake_sparse.lpv import AffineLpvModel
+from drake_sparse.lpv import AffineLpvModel, _with_control_weight
 from drake_sparse.spec import validate_actuators
 
 __all__ = [
@@ -145,16 +145,7 @@ def lti_from_statespace(
     iz = (list(range(C.shape[0])) if performance is None
           else _indices("performance", performance, C.shape[0], out_labels))
     Cz, Du, Dw = C[iz], D[iz][:, iu], D[iz][:, iw]
-    if control_weight is not None:
-        r = float(control_weight)
-        if not (np.isfinite(r) and r > 0):
-            raise ValueError(
-                f"control_weight must be positive and finite, got {r}"
-            )
-        nu = len(iu)
-        Cz = np.vstack([Cz, np.zeros((nu, A.shape[0]))])
-        Du = np.vstack([Du, r * np.eye(nu)])
-        Dw = np.vstack([Dw, np.zeros((nu, len(iw)))])
+    Cz, Du, Dw = _with_control_weight(Cz, Du, Dw, control_weight)
     if not name:
         name = str(getattr(sys, "name", "") or "")
     return AffineLpvModel(

@@ -76,6 +76,24 @@ class LtiMatrices:
         )
 
 
+def _with_control_weight(Cz, Du, Dw, control_weight):
+    """``(Cz, Du, Dw)`` with the rows ``r u`` appended to the performance
+    output, ``z = [Cz x + Du u + Dw w; r u]`` (``r = control_weight``);
+    unchanged for None."""
+    if control_weight is None:
+        return Cz, Du, Dw
+    r = float(control_weight)
+    if not (np.isfinite(r) and r > 0):
+        raise ValueError(
+            f"control_weight must be positive and finite, got {r}"
+        )
+    nx, nu, nw = Cz.shape[1], Du.shape[1], Dw.shape[1]
+    Cz = np.vstack([Cz, np.zeros((nu, nx))])
+    Du = np.vstack([Du, r * np.eye(nu)])
+    Dw = np.vstack([Dw, np.zeros((nu, nw))])
+    return Cz, Du, Dw
+
+
 def _as_coefficients(name, value, num_params):
     """Turns a matrix or a list of 1 + num_params matrices into a 3-D array."""
     if value is None:
