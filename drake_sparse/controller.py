@@ -21,10 +21,11 @@ port and the time instead of commanding a NaN force.
 """
 
 import numpy as np
-import pydrake.math as drake_math
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
+# clip_to_box and box_excess live in scheduling_box; imported from here too.
+from drake_sparse.scheduling_box import box_excess, clip_to_box
 from drake_sparse.spec import validate_actuators
 
 __all__ = [
@@ -64,63 +65,6 @@ def _check_certified(design, allow_uncertified):
             f"design's certificate failed ({failures[0]}); pass "
             "allow_uncertified=True to run it anyway"
         )
-
-
-def clip_to_box(rho, lower, upper):
-    """Clips a parameter to a box, per entry, for any Drake scalar type.
-
-    Parameters
-    ----------
-    rho : numpy.ndarray, shape (p,)
-        Parameter value; dtype float, or object holding AutoDiffXd or
-        Expression scalars.
-    lower, upper : numpy.ndarray of float, shape (p,)
-        The box.
-
-    Returns
-    -------
-    numpy.ndarray, shape (p,)
-        ``min(max(rho, lower), upper)`` entry by entry (same dtype as
-        ``rho``). ``pydrake.math.min``/``max`` keep AutoDiffXd derivatives
-        (zero outside the box) and build symbolic ``min``/``max`` for
-        Expression.
-    """
-    if rho.dtype != object:
-        return np.clip(rho, lower, upper)
-    return np.array(
-        [
-            drake_math.min(drake_math.max(r, lo), hi)
-            for r, lo, hi in zip(rho, lower, upper, strict=True)
-        ],
-        dtype=object,
-    )
-
-
-def box_excess(rho, lower, upper):
-    """How far a parameter lies outside a box, per entry.
-
-    Parameters
-    ----------
-    rho : numpy.ndarray, shape (p,)
-        Parameter value (float or object dtype, as in :func:`clip_to_box`).
-    lower, upper : numpy.ndarray of float, shape (p,)
-        The box.
-
-    Returns
-    -------
-    numpy.ndarray, shape (p,)
-        ``max(0, rho - upper, lower - rho)``: 0 inside the box, otherwise
-        the distance to the nearest face.
-    """
-    if rho.dtype != object:
-        return np.maximum(0.0, np.maximum(rho - upper, lower - rho))
-    return np.array(
-        [
-            drake_math.max(drake_math.max(r - hi, lo - r), 0.0)
-            for r, lo, hi in zip(rho, lower, upper, strict=True)
-        ],
-        dtype=object,
-    )
 
 
 def _check_gains(gains):

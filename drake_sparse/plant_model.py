@@ -59,10 +59,10 @@ from pydrake.systems.framework import (
     System,
 )
 
-from drake_sparse.controller import clip_to_box
 from drake_sparse.design_checks import ModelMismatchError
 from drake_sparse.ports import PortName
 from drake_sparse.ports import resolve_port as _port
+from drake_sparse.scheduling_box import clip_to_box
 
 __all__ = [
     "MODEL_ATOL",
