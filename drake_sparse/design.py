@@ -85,6 +85,10 @@ To verify a design without this package: rebuild the matrices of ``model``
 at each vertex of the box ``[rho_lower, rho_upper]``, evaluate the LMIs of
 Theorem 1 or 2 with ``X``, ``W(rho)``, ``gammas`` (and ``Z``), or close the
 loop with ``K(rho)`` and compute the norms.
+
+The file is read and written by :mod:`drake_sparse.design_file`, its
+numbers checked on load by :mod:`drake_sparse.design_checks`; the text
+report is :mod:`drake_sparse.design_report`.
 """
 
 import math
