@@ -50,6 +50,16 @@ def design_kwargs(d):
     Checks the keys, their types and the shapes of the matrices (see
     :meth:`SparseDesign.from_dict`), not how the numbers fit together.
 
+    Parameters
+    ----------
+    d : dict
+        A design as written by :meth:`SparseDesign.to_dict`.
+
+    Returns
+    -------
+    dict
+        ``norm``, ``gamma0``, ..., ``multipliers``: the dataclass's fields.
+
     Raises
     ------
     DesignFileError
@@ -165,6 +175,13 @@ def write_design_file(path, d):
     half-written file; ``d`` is serialised first, so one that cannot be
     never touches the file.
 
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file to write (parent folder must exist).
+    d : dict
+        JSON-ready (strict: no NaN or Infinity).
+
     Returns
     -------
     pathlib.Path
@@ -193,6 +210,16 @@ def write_design_file(path, d):
 
 def read_design_file(path):
     """The JSON object in ``path``, refusing what is not strict JSON.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The design file.
+
+    Returns
+    -------
+    object
+        The parsed JSON (a dict for a design file).
 
     Raises
     ------
