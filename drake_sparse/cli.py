@@ -2,9 +2,11 @@
 
 Sub-commands:
 
-- ``design``: one certified sparse design (reweighted l1 on Theorem 1 or 2)
-  for the wing, or for your own plant with ``--model-file`` (an LPV model
-  file, see the README), written as a JSON design file;
+- ``design``: one certified sparse design (reweighted l1 on Theorem 1 or 2,
+  then the polish, which drops every actuator the set can do without;
+  ``--no-polish`` skips it) for the wing, or for your own plant with
+  ``--model-file`` (an LPV model file, see the README), written as a JSON
+  design file;
 - ``study``: the paper's whole study (designs, nonlinear simulations,
   figures, summary tables, Meshcat replays) into one folder;
 - ``sweep``: the trade-off curve, actuators against gamma0
@@ -31,6 +33,31 @@ import time
 # mass matrix the model keeps from q = 0 are off by 100 %; its geometric
 # error grows like |q|^2 (README, "The quasi-LPV model").
 BOX_WARNING_ANGLE = math.pi / 2
+
+
+class _AvailableSolvers:
+    """``choices`` of ``--solver``: the names of
+    :func:`drake_sparse.lmi_solve.available_solvers`, looked up (importing
+    Drake) only when ``--solver`` is given or the help is shown."""
+
+    def __init__(self):
+        self._names = None
+
+    def _get(self):
+        if self._names is None:
+            from drake_sparse.lmi_solve import available_solvers
+
+            self._names = list(available_solvers())
+        return self._names
+
+    def __contains__(self, name):
+        return name in self._get()
+
+    def __iter__(self):
+        return iter(self._get())
+
+    def __len__(self):
+        return len(self._get())
 
 
 class _Parser(argparse.ArgumentParser):
@@ -77,6 +104,7 @@ def _next_step(line):
         ("[prune]", "solving the final SDP on the kept actuators"),
         ("[final]", "certifying the design"),
         ("[restore]", "certifying the design"),
+        ("[polish]", "polishing the set (minimum-gamma0 solves)"),
         ("designing", "solving the first reweighting SDP"),
         ("model built", "solving the first reweighting SDP"),
         ("building the", "building the model"),
@@ -208,14 +236,28 @@ def _design(args):
         formulation=args.formulation,
         progress=say,
     )
+    reweighted, reweighted_design = list(design.actuators), design
+    if args.polish:
+        from drake_sparse.reweighting import polish_design
+
+        say.step(f"polishing the reweighted set {reweighted}")
+        design, report = polish_design(design, progress=say)
+        polished = f"{report['actuators']}" + (
+            "" if report["changed"] else " (nothing could be dropped)")
+        if report["error"]:
+            polished += f"; the design on {report['failed_set']} failed"
+    else:
+        polished = "not run (--no-polish)"
     design.save(output)
     print(design.summary())
+    say(f"reweighted set {reweighted}; polished set {polished}")
     say(f"wrote {args.output} ({time.time() - t0:.1f} s)")
     if args.baselines:
         from drake_sparse.reweighting import compare_with_baselines
 
         say.step("running the exhaustive and greedy baselines")
-        report = compare_with_baselines(design, progress=say)
+        # The baselines judge the reweighting's own set.
+        report = compare_with_baselines(reweighted_design, progress=say)
         _print_baselines(report)
     return 0
 
@@ -376,7 +418,21 @@ def make_parser():
     d.add_argument("--num-bars", type=int, default=5)
     d.add_argument("--max-iterations", type=int, default=30)
     d.add_argument("--prune-threshold", type=float, default=1e-3)
-    d.add_argument("--solver", default="clarabel")
+    d.add_argument(
+        "--solver",
+        default="clarabel",
+        choices=_AvailableSolvers(),
+        help="SDP solver, one of those installed here "
+        "(drake_sparse.lmi_solve.available_solvers(); default clarabel)",
+    )
+    d.add_argument(
+        "--polish",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="after the reweighting, drop every actuator the set can do "
+        "without (one minimum-gamma0 solve per actuator; default on); the "
+        "design file records both sets (solver_stats.polish)",
+    )
     d.add_argument(
         "--baselines",
         action="store_true",

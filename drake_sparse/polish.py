@@ -6,10 +6,13 @@
 solver); a design whose certificate fails is never returned
 (:class:`CertificationError`). :func:`polish_design` tries to drop each
 actuator of a design, smallest ``gamma_i`` first, with one
-minimum-``gamma0`` solve per try (:mod:`drake_sparse.subset_search`), and
-returns a re-solved, certified design on the smaller set when one is
-feasible. One pass suffices: an actuator that cannot be dropped from a set
-cannot be dropped from any of its subsets either.
+minimum-``gamma0`` solve per try (the rule of
+:mod:`drake_sparse.subset_search`), and returns a re-solved, certified
+design on the smaller set when one is feasible. One pass suffices: an
+actuator that cannot be dropped from a set cannot be dropped from any of
+its subsets either. The tries and the re-solve use the design's own
+formulation (a multiplier design is polished with multipliers: its
+vertex LMIs would be ``2**p``, and its set is the multiplier form's).
 """
 
 import math
@@ -17,10 +20,11 @@ import time
 
 from drake_sparse.certify import certify_design
 from drake_sparse.design import ReweightIteration, SparseDesign
-from drake_sparse.subset_search import FEASIBILITY_MARGIN, subset_min_gamma0
+from drake_sparse.subset_search import FEASIBILITY_MARGIN
 from drake_sparse.synthesis import (
     InfeasibleSpecificationError,
     SolverFailureError,
+    minimum_gamma0,
     minimum_gamma0_design,
     solve_sparse_lmi,
 )
@@ -111,14 +115,27 @@ def certified_design(model, sol, *, history=(), stats=None, num_samples=64,
     return design
 
 
+def _set_min_gamma0(model, actuators, **spec):
+    """``g(S)``: the smallest gamma0 with only ``actuators`` (inf: none;
+    NaN: a numerical failure), as :func:`subset_search.subset_min_gamma0`
+    but in any formulation."""
+    try:
+        return float(minimum_gamma0(model, actuators=actuators, **spec))
+    except InfeasibleSpecificationError:
+        return math.inf
+    except SolverFailureError:
+        return math.nan
+
+
 def polish_design(design, *, solver=None, solver_options=None,
                   progress=print, num_samples=64, seed=0):
     """Tries to drop each actuator of a design, smallest gamma_i first.
 
     Each try is one minimum-``gamma0`` solve on the set without that
-    actuator (:func:`drake_sparse.subset_search.subset_min_gamma0`); the
-    actuator goes when the set stays feasible at the design's ``gamma0``.
-    A smaller set is re-solved with equal weights and certified.
+    actuator, in the design's formulation; the actuator goes when the set
+    stays feasible at the design's ``gamma0`` (with the margin
+    :data:`~drake_sparse.subset_search.FEASIBILITY_MARGIN`). A smaller set
+    is re-solved with equal weights and certified.
 
     Parameters
     ----------
@@ -140,10 +157,12 @@ def polish_design(design, *, solver=None, solver_options=None,
         dropped or the re-solve failed), certified.
     report : dict
         ``tried`` (``[set, g(set)]`` per try, g NaN for a numerical
-        failure, inf for no design at any gamma0), ``actuators`` (the
-        polished set), ``changed``, ``num_solves`` and ``error`` (why a
-        smaller feasible set was not used, or None; then ``failed_set`` is
-        that set).
+        failure, inf for no design at any gamma0), ``reweighted`` (the
+        given design's set), ``actuators`` (the polished set),
+        ``changed``, ``num_solves`` and ``error`` (why a smaller feasible
+        set was not used, or None; then ``failed_set`` is that set). The
+        report without ``tried`` is also stored in the returned design's
+        ``solver_stats["polish"]`` (so in its design file).
     """
     if not isinstance(design, SparseDesign):
         raise ValueError(
@@ -153,26 +172,29 @@ def polish_design(design, *, solver=None, solver_options=None,
     solver = solver or design.solver_stats.get("solver", "clarabel")
     model = design.model
     t0 = time.perf_counter()
-    base = dict(model=model, norm=design.norm, gamma_ub=design.gamma_ub,
-                scheduled=design.scheduled, solver=solver)
+    form = design.formulation
+    base = dict(norm=design.norm, gamma_ub=design.gamma_ub,
+                scheduled=design.scheduled, solver=solver, formulation=form)
     current = list(design.actuators)
     tried = []
     for i in sorted(current, key=lambda j: (design.gammas[j], j)):
         trial = [j for j in current if j != i]
-        r = subset_min_gamma0(dict(base, actuators=trial))
-        tried.append([trial, r["value"]])
-        ok = r["value"] * (1 + FEASIBILITY_MARGIN) < design.gamma0
+        value = _set_min_gamma0(model, trial, **base)
+        tried.append([trial, value])
+        ok = value * (1 + FEASIBILITY_MARGIN) < design.gamma0
         say(f"[polish] without actuator {i}: minimum gamma0 "
-            f"{r['value']:.6g} ({'feasible: dropped' if ok else 'needed'})")
+            f"{value:.6g} ({'feasible: dropped' if ok else 'needed'})")
         if ok:
             current = trial
-    report = {"tried": tried, "actuators": list(design.actuators),
-              "changed": False, "num_solves": len(tried), "error": None}
+    report = {"tried": tried, "reweighted": list(design.actuators),
+              "actuators": list(design.actuators), "changed": False,
+              "num_solves": len(tried), "error": None}
     if current != list(design.actuators):
         try:
             spec = dict(norm=design.norm, gamma0=design.gamma0,
                         gamma_ub=design.gamma_ub, actuators=current,
-                        scheduled=design.scheduled, solver=solver)
+                        scheduled=design.scheduled, solver=solver,
+                        formulation=form)
             try:
                 sol = solve_sparse_lmi(model, solver_options=solver_options,
                                        **spec)

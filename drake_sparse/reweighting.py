@@ -17,10 +17,22 @@ This is the "reweighting" stage of the pipeline (the paper's Section
 3. Stop when (a) the active set is unchanged and the relative change of
    Gamma, ``max_i |gamma_i - gamma_i^prev| / max_i gamma_i^prev``, is
    below ``tol`` ("converged"); or (b) the active set has been unchanged
-   for ``patience`` solves and no active ``gamma_i`` is falling fast enough
-   to reach ``prune_threshold`` within ``horizon`` more solves at its
-   current geometric rate ("settled": more solves would move Gamma but not
-   the set); or after ``max_iterations`` solves ("iteration cap").
+   for ``patience`` solves and no active ``gamma_i`` is still on its way
+   out ("settled": more solves would move Gamma but not the set); or
+   after ``max_iterations`` solves ("iteration cap"). A ``gamma_i`` is on
+   its way out (:func:`_falling`) if at its current geometric rate
+   ``r = gamma_i / gamma_i^prev`` it reaches ``prune_threshold`` within
+   ``horizon`` more solves, or if its decay is accelerating: it fell by
+   more than ``tol`` in each of the last two solves, and by more in the
+   last. Reweighting is a majorise-minimise scheme for the log penalty
+   ``sum_i log(eps + gamma_i)`` (Candes, Wakin and Boyd, 2008, Sec. 2.3):
+   as an entry falls its weight ``1 / (eps + gamma_i)`` grows, so an entry
+   being driven to zero falls faster and faster (ratios 0.92, 0.88, 0.82,
+   0.74, ..., 0.09 on the 5-bar LPV wing's actuator 1, multiplier form),
+   while one converging to a positive value falls ever slower (0.79,
+   0.83, 0.85, ... to 0.2118 on the LTI wing's actuator 4 at
+   sqrt(gamma_UB) = 8). The constant-rate projection alone misses the
+   first kind early on, when its rate is still slow.
 4. Re-solve on the remaining actuators with equal weights (the paper's
    final refinement). If that fails, the actuators removed in the last
    step come back one at a time, largest ``gamma_i`` first (stage
@@ -133,6 +145,60 @@ def _fmt_vec(v):
     return "[" + ", ".join(f"{x:.3g}" for x in v) + "]"
 
 
+def _falling(trail, candidates, *, prune_threshold, horizon, tol):
+    """The candidates whose ``gamma_i`` is still on its way out.
+
+    Parameters
+    ----------
+    trail : list of numpy.ndarray
+        Gamma of the last two or three solves, oldest first.
+    candidates : list of int
+        The active actuators that may still be removed.
+    prune_threshold : float
+        The removal threshold on ``gamma_i``.
+    horizon : int
+        Solves ahead of the constant-rate projection.
+    tol : float
+        A relative fall below ``tol`` per solve is not a fall.
+
+    Returns
+    -------
+    list of int
+        Those falling fast enough to reach ``prune_threshold`` within
+        ``horizon`` solves at their current rate, or falling at an
+        accelerating rate (see the module docstring).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> kw = dict(prune_threshold=1e-3, horizon=20, tol=1e-3)
+    >>> # Actuator 1 of the 5-bar LPV wing (multiplier form), solves 1-3:
+    >>> # 34.4, 30.24, 24.73 (ratios 0.88, 0.82): accelerating.
+    >>> _falling([np.array([34.4]), np.array([30.24]), np.array([24.73])],
+    ...          [0], **kw)
+    [0]
+    >>> # The LTI wing's actuator 4 at sqrt(gamma_UB) = 8, solves 4-6:
+    >>> # 0.8879, 0.7031, 0.5843 (ratios 0.79, 0.83): converging to 0.21.
+    >>> _falling([np.array([0.8879]), np.array([0.7031]),
+    ...           np.array([0.5843])], [0], **kw)
+    []
+    """
+    g, prev = trail[-1], trail[-2]
+    older = trail[-3] if len(trail) >= 3 else None
+    slow = math.log1p(-tol)
+    out = []
+    for i in candidates:
+        if not (0 < g[i] < prev[i]):
+            continue
+        step = math.log(g[i] / prev[i])  # < 0
+        if math.log(prune_threshold / g[i]) / step <= horizon:
+            out.append(i)  # reaches the threshold at its current rate
+        elif older is not None and older[i] > 0 and step < math.log(
+                prev[i] / older[i]) < slow:
+            out.append(i)  # fell in both solves, faster in the last
+    return out
+
+
 def design_sparse_actuators(
     model,
     *,
@@ -182,7 +248,8 @@ def design_sparse_actuators(
     prune_threshold : float, optional
         Actuators with ``gamma_i <= prune_threshold`` are removed.
     patience, horizon : int, optional
-        The "settled" stop (see the module docstring).
+        The "settled" stop (see the module docstring and
+        :func:`_falling`).
     solver : str, optional
         Drake SDP solver name (``"clarabel"``, ``"mosek"``, ``"scs"``,
         ``"csdp"``).
@@ -284,6 +351,7 @@ def design_sparse_actuators(
     removed = []                # removed before the coming solve
     sol = None
     gam_prev = None
+    trail = []                  # Gamma of the last three solves
     unchanged = 0
     eps_k = eps_start
     eps_solve = math.inf  # eps of the weights of the coming solve
@@ -314,6 +382,7 @@ def design_sparse_actuators(
             break
         sol, removed = new, []
         g = sol.gammas
+        trail = (trail + [g.copy()])[-3:]
         small = [i for i in current
                  if g[i] <= prune_threshold and i not in kept]
         if gam_prev is None:
@@ -339,20 +408,16 @@ def design_sparse_actuators(
                 stop_reason = f"converged (change {change:.2e} < tol {tol:g})"
                 break
             if unchanged >= patience and eps_solve <= eps:
-                falling = []
-                for i in current:
-                    if i in kept or not g[i] < gam_prev[i]:
-                        continue
-                    rate = g[i] / gam_prev[i]
-                    steps = math.log(prune_threshold / g[i]) / math.log(rate)
-                    if steps <= horizon:
-                        falling.append(i)
+                falling = _falling(
+                    trail, [i for i in current if i not in kept],
+                    prune_threshold=prune_threshold, horizon=horizon,
+                    tol=tol)
                 if not falling:
                     converged = True
                     stop_reason = (
                         f"settled (set unchanged for {unchanged} solves, no "
                         f"gamma_i reaching {prune_threshold:g} within "
-                        f"{horizon} more)")
+                        f"{horizon} more or falling ever faster)")
                     break
         gam_prev = g.copy()
         alpha = 1.0 / (eps_k + g)

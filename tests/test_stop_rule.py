@@ -1,0 +1,156 @@
+"""The reweighting's "settled" stop (drake_sparse.reweighting._falling).
+
+The scripted trajectories are Gamma of real runs of this project, measured
+with the stop disabled (``patience=1000``, ``tol=1e-12``, 30 solves; Drake
+SDP via the pip Clarabel), rounded to 4 digits:
+
+- ``MULTIPLIER_N5``: the 5-bar LPV wing, H-infinity, gamma0 = 0.15,
+  sqrt(gamma_UB) = 14, scheduled W, multiplier formulation. Actuator 1
+  falls ever faster (ratios 0.92, 0.88, 0.82, 0.74, ...) and is removed at
+  solve 10; under the old rule (constant-rate projection only) the loop
+  stopped as "settled" after solve 3 with all five actuators.
+- ``LTI_UB8``: the 5-bar LTI wing, H-infinity, gamma0 = 0.15,
+  sqrt(gamma_UB) = 8. Actuator 4 falls ever slower (ratios 0.79, 0.83,
+  ...) and converges to 0.2118: settled, correctly, after solve 5.
+
+The solver is replaced by the script (the stop rule is what is tested);
+the real N = 5 multiplier run is the last test.
+"""
+
+import math
+import types
+
+import numpy as np
+import pytest
+
+import drake_sparse.reweighting as rw
+from drake_sparse.reweighting import _falling, design_sparse_actuators
+
+MULTIPLIER_N5 = [
+    [56.33, 37.24, 40.37, 34.32, 17.1],
+    [70.27, 34.4, 43.53, 34.71, 8.667],
+    [80.11, 30.24, 47.99, 38.83, 5.381],
+    [87.3, 24.73, 53.34, 45.99, 3.761],
+    [93.88, 18.37, 60.47, 56.55, 2.696],
+    [101.6, 11.76, 71.51, 71.58, 1.849],
+    [112.1, 5.775, 89.75, 93.02, 1.131],
+    [126.6, 1.666, 118.6, 123.4, 0.5578],
+    [142.5, 0.1489, 155.9, 162.7, 0.1856],
+    [154.5, 0.001135, 190.2, 196.0, 0.03126],
+    [196.0, 2.6e-05, 196.0, 196.0, 0.003133],
+    [196.0, 0.0, 196.0, 196.0, 0.003139],
+]
+
+LTI_UB8 = [
+    [52.45, 34.49, 37.69, 32.03, 14.28],
+    [64.0, 32.17, 41.1, 33.59, 6.053],
+    [64.0, 30.02, 46.85, 41.27, 3.037],
+    [64.0, 25.52, 52.08, 54.93, 1.565],
+    [64.0, 22.01, 62.48, 64.0, 0.8879],
+    [64.0, 24.93, 64.0, 64.0, 0.7031],
+    [64.0, 28.45, 64.0, 64.0, 0.5843],
+]
+
+KW = dict(prune_threshold=1e-3, horizon=20, tol=1e-3)
+
+
+def _old_rule_falling(trail, candidates):
+    """The rule before: reaching the threshold at the current rate only."""
+    g, prev = trail[-1], trail[-2]
+    return [i for i in candidates if g[i] < prev[i] and math.log(
+        1e-3 / g[i]) / math.log(g[i] / prev[i]) <= 20]
+
+
+def test_accelerating_fall_is_not_settled():
+    trail = [np.array(g) for g in MULTIPLIER_N5[1:4]]
+    # The old rule saw nothing falling after solve 3 (actuator 4 at rate
+    # 0.70: 23 solves to 1e-3; actuator 1 at 0.82: 50) ...
+    assert _old_rule_falling(trail, range(5)) == []
+    # ... but actuator 1 fell by 12 % and then 18 %: on its way out.
+    assert _falling(trail, list(range(5)), **KW) == [1]
+
+
+def test_decelerating_fall_settles():
+    trail = [np.array(g) for g in LTI_UB8[4:7]]
+    assert _falling(trail, list(range(5)), **KW) == []
+
+
+def test_fast_constant_rate_is_falling():
+    # Halving per solve from 1.0: 10 more solves to 1e-3 (<= horizon 20).
+    trail = [np.array([2.0]), np.array([1.0])]
+    assert _falling(trail, [0], **KW) == [0]
+    assert _falling(trail, [0], **dict(KW, horizon=9)) == []
+
+
+def test_noise_is_not_a_fall():
+    # Falls of 0.05 % and then 0.08 % (below tol = 0.1 %): not falling.
+    trail = [np.array([53.51]), np.array([53.4833]), np.array([53.44])]
+    assert _falling(trail, [0], **KW) == []
+
+
+def _scripted(monkeypatch, script):
+    """Replaces the LMI solve by the rows of ``script`` (the last repeats)
+    and the certificate by a pass-through; returns the call log."""
+    calls = []
+
+    def solve(model, *, actuators, weights=None, **kw):
+        k = min(len(calls), len(script) - 1)
+        g = np.zeros(model.nu)
+        row = np.asarray(script[k], dtype=float)
+        g[actuators] = row[actuators]
+        calls.append((list(actuators), weights is None))
+        return types.SimpleNamespace(gammas=g, actuators=list(actuators),
+                                     objective=float(g.sum()),
+                                     status="scripted")
+
+    def certified(model, sol, *, history, stats, **kw):
+        cert = types.SimpleNamespace(
+            margins={"num_points": 0, "performance_norm": 0.0}, passed=True)
+        return types.SimpleNamespace(actuators=sol.actuators, history=history,
+                                     solver_stats=dict(stats),
+                                     certificate=cert)
+
+    monkeypatch.setattr(rw, "solve_sparse_lmi", solve)
+    monkeypatch.setattr(rw, "certified_design", certified)
+    return calls
+
+
+@pytest.fixture(scope="module")
+def wing5():
+    from drake_sparse.wing import WingParams, wing_lti_model
+
+    return wing_lti_model(WingParams(num_bars=5))
+
+
+def test_scripted_multiplier_run_prunes_actuator_1(monkeypatch, wing5):
+    calls = _scripted(monkeypatch, MULTIPLIER_N5)
+    d = design_sparse_actuators(wing5, norm="hinf", gamma0=0.15,
+                                gamma_ub=196.0, progress=None)
+    assert d.actuators == [0, 2, 3, 4]
+    # Solves 0-11, then the equal-weight re-solve: converged at solve 11
+    # (change 3e-5 relative < tol), not settled at solve 3 as before.
+    assert len(calls) == 13 and calls[-1] == ([0, 2, 3, 4], True)
+    assert d.solver_stats["stop_reason"].startswith("converged")
+
+
+def test_scripted_lti_run_settles_as_early_as_before(monkeypatch, wing5):
+    calls = _scripted(monkeypatch, LTI_UB8)
+    d = design_sparse_actuators(wing5, norm="hinf", gamma0=0.15,
+                                gamma_ub=64.0, progress=None)
+    # Solves 0-5 (the old rule's count too), then the re-solve.
+    assert d.actuators == [0, 1, 2, 3, 4] and len(calls) == 7
+    assert d.solver_stats["stop_reason"].startswith("settled")
+
+
+def test_multiplier_n5_wing_reweighting():
+    # The real run behind MULTIPLIER_N5 (about 12 solves of 0.3 s).
+    from drake_sparse.wing import WingParams, wing_lpv_model
+
+    model = wing_lpv_model(WingParams(num_bars=5), max_angle=0.5)
+    d = design_sparse_actuators(model, norm="hinf", gamma0=0.15,
+                                gamma_ub=196.0, formulation="multiplier",
+                                progress=None, num_samples=8)
+    assert d.actuators == [0, 2, 3, 4]
+    assert not d.solver_stats["stop_reason"].startswith("iteration cap")
+    assert d.solver_stats["num_solves"] <= 16
+    assert d.certificate.passed
