@@ -11,10 +11,12 @@ polynomially in N. Three parts, each printing its table as it goes:
   of that one solve, and a certified reweighted design
   (``drake_sparse.reweighting.design_sparse_actuators``) at the paper's
   specifications -- H-infinity, gamma0 = 0.15, sqrt(gamma_UB) = 14, LPV
-  with |q| <= 0.5 rad, scheduled W(rho) -- with its sparse set, the median
-  time of its solves and the whole design time (certificate included). The
-  vertex form is skipped above ``--max-vertex-bars`` (N = 7 is minutes a
-  solve), and the table says so.
+  with |q| <= 0.5 rad, scheduled W(rho) -- with its reweighted sparse set,
+  the median time of its solves and the whole design time (certificate
+  included), then its polish (``polish_design``, in the same formulation:
+  one minimum-gamma0 solve per actuator of the set) and the polished set.
+  The vertex form is skipped above ``--max-vertex-bars`` (N = 7 is
+  minutes a solve), and the table says so.
 - ``scale`` (N = 8, 10, 12, 16, 20 by default), the multiplier form only:
   a certified reweighted design at ``--scale-gamma0`` (default 1.0, the
   issue's done-when specification), and its nonlinear closed-loop
@@ -45,7 +47,7 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_sparse.reweighting import design_sparse_actuators
+from drake_sparse.reweighting import design_sparse_actuators, polish_design
 from drake_sparse.run_metrics import metrics
 from drake_sparse.simulation import simulate
 from drake_sparse.synthesis import (
@@ -130,13 +132,16 @@ def run_build(bars, on_row=None):
 # --- one design ------------------------------------------------------------
 
 
-def _design(model, *, form, gamma0, gamma_ub, label):
+def _design(model, *, form, gamma0, gamma_ub, label, polish=False,
+            solver=None):
     """A certified reweighted design, or the reason there is none."""
+    extra = {} if solver is None else {"solver": solver}
     t0, cpu0 = time.perf_counter(), _cpu()
     try:
         design = design_sparse_actuators(
             model, norm="hinf", gamma0=gamma0, gamma_ub=gamma_ub,
-            scheduled=True, progress=_say(label), **_form_kw(form))
+            scheduled=True, progress=_say(label), **_form_kw(form),
+            **extra)
     except (InfeasibleSpecificationError, SolverFailureError,
             RuntimeError) as e:
         return dict(error=f"{type(e).__name__}: {e}".splitlines()[0],
@@ -144,8 +149,23 @@ def _design(model, *, form, gamma0, gamma_ub, label):
     wall = time.perf_counter() - t0
     solves = [h.solve_time for h in design.history]
     cert = design.certificate
+    row = {}
+    if polish:
+        t1 = time.perf_counter()
+        try:
+            polished, rep = polish_design(design, progress=_say(label))
+            row.update(polished=[int(i) for i in polished.actuators],
+                       polish_solves=rep["num_solves"],
+                       polish_time=time.perf_counter() - t1,
+                       polish_error=rep["error"])
+        except (InfeasibleSpecificationError, SolverFailureError,
+                RuntimeError) as e:
+            row.update(polish_error=f"{type(e).__name__}: {e}".splitlines()[0],
+                       polish_time=time.perf_counter() - t1)
     return dict(
+        row,
         design=design,
+        stop_reason=design.solver_stats.get("stop_reason"),
         design_time=wall,
         # CPU time (all threads, finished child processes): on a shared
         # machine closer to what the design costs than the wall time.
@@ -163,7 +183,7 @@ def _design(model, *, form, gamma0, gamma_ub, label):
 
 
 def run_conservatism(bars, *, max_vertex_bars, gamma0, gamma_ub, max_angle,
-                     on_row=None):
+                     on_row=None, polish=True, solver=None):
     """Both formulations at the paper's specifications, small N."""
     forms = _FORMS if _has_formulation() else ("vertices",)
     print(f"\n## Conservatism: H-infinity, gamma0 = {gamma0:g}, sqrt(gamma_UB)"
@@ -188,7 +208,8 @@ def run_conservatism(bars, *, max_vertex_bars, gamma0, gamma_ub, max_angle,
             print(f"  {label}: minimum gamma0 ...", flush=True)
             try:
                 g, t = _timed(minimum_gamma0, model, norm="hinf",
-                              gamma_ub=gamma_ub, **_form_kw(form))
+                              gamma_ub=gamma_ub, **_form_kw(form),
+                              **({} if solver is None else {"solver": solver}))
                 row.update(min_gamma0=g, min_gamma0_time=t)
                 print(f"  {label}: minimum gamma0 {g:.5f} ({t:.2f} s)",
                       flush=True)
@@ -196,7 +217,7 @@ def run_conservatism(bars, *, max_vertex_bars, gamma0, gamma_ub, max_angle,
                 row["min_gamma0_error"] = type(e).__name__
                 print(f"  {label}: minimum gamma0 failed: {e}", flush=True)
             d = _design(model, form=form, gamma0=gamma0, gamma_ub=gamma_ub,
-                        label=label)
+                        label=label, polish=polish, solver=solver)
             d.pop("design", None)
             row.update(d)
             print(f"  {label}: {_design_summary(row)}", flush=True)
@@ -209,47 +230,71 @@ def _design_summary(row):
     if "error" in row:
         return f"no design ({row['error']}) after {row['design_time']:.1f} s"
     cpu = _cell(row, "design_cpu", "{:.1f}")
-    return (f"design {row['design_time']:.1f} s (CPU {cpu} s), "
-            f"{row['num_solves']} solves "
-            f"(median {row['median_solve']:.2f} s), active {row['active']}, "
-            f"certified {row['certified']}")
+    out = (f"design {row['design_time']:.1f} s (CPU {cpu} s), "
+           f"{row['num_solves']} solves "
+           f"(median {row['median_solve']:.2f} s), active {row['active']}, "
+           f"certified {row['certified']}, stop: {row.get('stop_reason')}")
+    if "polished" in row:
+        out += (f"; polished {row['polished']} ({row['polish_solves']} "
+                f"solves, {row['polish_time']:.1f} s)")
+    if row.get("polish_error"):
+        out += f"; polish: {row['polish_error']}"
+    return out
 
 
 def _cell(row, key, fmt):
     return fmt.format(row[key]) if key in row else "-"
 
 
+def _stop(row):
+    """The reweighting's stop reason, its first word."""
+    return (row.get("stop_reason") or "-").split(" ")[0]
+
+
+def _same(r, key, vertex_sets):
+    vs = vertex_sets.get(r["N"])
+    if r["form"] == "vertices" or vs is None or r.get(key) is None:
+        return "-"
+    return "yes" if vs == r[key] else "no"
+
+
 def conservatism_table(rows):
     """Markdown table of :func:`run_conservatism`'s rows."""
     vertex_g0 = {r["N"]: r.get("min_gamma0") for r in rows
                  if r["form"] == "vertices"}
-    vertex_set = {r["N"]: r.get("active") for r in rows
-                  if r["form"] == "vertices"}
+    vertex = {key: {r["N"]: r.get(key) for r in rows
+                    if r["form"] == "vertices"}
+              for key in ("active", "polished")}
     lines = [
         "",
         "| N | formulation | min gamma0 | / vertex | solve [s] | design [s] "
-        "| design CPU [s] | solves (median [s]) | sparse set | same set | "
-        "certified |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| design CPU [s] | solves (median [s]) | stop | reweighted set | "
+        "same | polished set (solves, [s]) | same | certified |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         if "skipped" in r:
             lines.append(f"| {r['N']} | {r['form']} | skipped: {r['skipped']}"
-                         " | | | | | | | | |")
+                         " | | | | | | | | | | | |")
             continue
         g, gv = r.get("min_gamma0"), vertex_g0.get(r["N"])
         ratio = f"{g / gv:.3f}" if g and gv and r["form"] != "vertices" \
             else "-"
         if "error" in r:
-            design_cells = f"- | - | - | {r['error']} | - | -"
+            design_cells = f"- | - | - | - | {r['error']} | - | - | - | -"
         else:
-            vs = vertex_set.get(r["N"])
-            same = "-" if r["form"] == "vertices" or vs is None else (
-                "yes" if vs == r["active"] else "no")
+            polished = "-"
+            if "polished" in r:
+                polished = (f"{r['polished']} ({r['polish_solves']}, "
+                            f"{r['polish_time']:.1f})")
+            elif r.get("polish_error"):
+                polished = f"failed: {r['polish_error']}"
             design_cells = (
                 f"{r['design_time']:.1f} | "
                 f"{_cell(r, 'design_cpu', '{:.1f}')} | {r['num_solves']} "
-                f"({r['median_solve']:.2f}) | {r['active']} | {same} | "
+                f"({r['median_solve']:.2f}) | {_stop(r)} | {r['active']} | "
+                f"{_same(r, 'active', vertex['active'])} | {polished} | "
+                f"{_same(r, 'polished', vertex['polished'])} | "
                 f"{'yes' if r['certified'] else 'NO'}")
         lines.append(
             f"| {r['N']} | {r['form']} | {_cell(r, 'min_gamma0', '{:.4f}')} "
@@ -281,7 +326,7 @@ def _simulation(design, params, duration):
 
 
 def run_scale(bars, *, gamma0, gamma_ub, max_angle, duration, form,
-              on_row=None):
+              on_row=None, solver=None):
     """Certified designs and simulations for larger N."""
     print(f"\n## Scale: {form} formulation, H-infinity, gamma0 = {gamma0:g}, "
           f"sqrt(gamma_UB) = {math.sqrt(gamma_ub):g}, |q| <= {max_angle:g} "
@@ -296,7 +341,7 @@ def run_scale(bars, *, gamma0, gamma_ub, max_angle, duration, form,
         row = dict(N=n, form=form, model_time=t_model)
         rows.append(row)
         d = _design(model, form=form, gamma0=gamma0, gamma_ub=gamma_ub,
-                    label=label)
+                    label=label, solver=solver)
         design = d.pop("design", None)
         row.update(d)
         print(f"  {label}: {_design_summary(row)}", flush=True)
@@ -400,6 +445,10 @@ def main(argv=None):
     parser.add_argument("--max-angle", type=float, default=0.5)
     parser.add_argument("--duration", type=float, default=20.0,
                         help="simulated time of each scale design [s]")
+    parser.add_argument("--solver", default=None,
+                        help="SDP solver (default: the library's)")
+    parser.add_argument("--no-polish", action="store_true",
+                        help="skip the polish of the conservatism designs")
     parser.add_argument("--plot", default=None,
                         help="write the design-time figure here")
     parser.add_argument("--json", default=None,
@@ -433,7 +482,8 @@ def main(argv=None):
         run_conservatism(
             args.conservatism_bars, max_vertex_bars=args.max_vertex_bars,
             gamma0=args.gamma0, gamma_ub=gamma_ub, max_angle=args.max_angle,
-            on_row=saver("conservatism"))
+            on_row=saver("conservatism"), polish=not args.no_polish,
+            solver=args.solver)
     if "scale" in args.parts:
         if not _has_formulation():
             print("\n## Scale: skipped (no multiplier formulation in this "
@@ -442,7 +492,7 @@ def main(argv=None):
             run_scale(
                 args.scale_bars, gamma0=args.scale_gamma0, gamma_ub=gamma_ub,
                 max_angle=args.max_angle, duration=args.duration,
-                form="multiplier", on_row=saver("scale"))
+                form="multiplier", on_row=saver("scale"), solver=args.solver)
     if args.json:
         print(f"wrote {args.json}", flush=True)
     if args.from_json:

@@ -1,0 +1,52 @@
+"""benchmarks/bench_scaling.py's conservatism part on the 2-bar wing.
+
+Its numbers are not checked here (they are the README's, measured); this
+checks that the rows hold both formulations' reweighted and polished sets
+and that the table shows them. Reference values: the exact minimum set by
+brute force (:func:`~drake_sparse.reweighting.exhaustive_minimum_set`), and
+the multiplier form's smallest gamma0 never below the vertex form's (it is
+a sufficient condition for the same LMIs; README "Formulations": 1.006 at
+N = 2).
+"""
+
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+_PATH = Path(__file__).resolve().parents[1] / "benchmarks" / "bench_scaling.py"
+
+
+@pytest.fixture(scope="module")
+def bench():
+    spec = importlib.util.spec_from_file_location("bench_scaling", _PATH)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_conservatism_rows_and_table(bench, capsys):
+    from drake_sparse.reweighting import exhaustive_minimum_set
+    from drake_sparse.wing import WingParams, wing_lpv_model
+
+    rows = bench.run_conservatism([2], max_vertex_bars=5, gamma0=0.15,
+                                  gamma_ub=196.0, max_angle=0.5)
+    table = capsys.readouterr().out
+    model = wing_lpv_model(WingParams(num_bars=2), max_angle=0.5)
+    exact = exhaustive_minimum_set(model, norm="hinf", gamma0=0.15,
+                                   gamma_ub=196.0, progress=None)
+    by_form = {r["form"]: r for r in rows}
+    assert set(by_form) == {"vertices", "multiplier"}
+    for r in rows:
+        assert r["certified"]
+        assert r["polished"] in exact.minimum_sets
+        assert not r["stop_reason"].startswith("iteration cap")
+    ratio = by_form["multiplier"]["min_gamma0"] / by_form["vertices"][
+        "min_gamma0"]
+    assert 1.0 - 1e-3 <= ratio <= 1.1
+    head = next(line for line in table.splitlines()
+                if line.startswith("| N |"))
+    assert "reweighted set" in head and "polished set" in head
+    mult = next(line for line in table.splitlines()
+                if line.startswith("| 2 | multiplier"))
+    assert f"{by_form['multiplier']['polished']} (" in mult
