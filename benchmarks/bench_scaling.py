@@ -182,8 +182,48 @@ def _design(model, *, form, gamma0, gamma_ub, label, polish=False,
 # --- conservatism ----------------------------------------------------------
 
 
+def exact_minimum(model, *, form, gamma0, gamma_ub, solver=None):
+    """The smallest actuator sets feasible at gamma0 in one formulation.
+
+    Downwards from the full set: a set is solved (``minimum_gamma0``) only
+    if every set one actuator larger is feasible (``g`` grows as actuators
+    are removed, so a set with an infeasible superset is infeasible). The
+    feasibility rule is the polish's: ``g(S) (1 + 1e-3) < gamma0``. Returns
+    ``(cardinality, sets, num_solves)``; a numerical failure counts as
+    infeasible and is reported in the sets' place as ``"failed: S"``.
+    """
+    import itertools
+
+    nu = model.nu
+    kw = dict(norm="hinf", gamma_ub=gamma_ub, **_form_kw(form),
+              **({} if solver is None else {"solver": solver}))
+    feasible = {tuple(range(nu))}
+    solves, failed = 0, []
+    for k in range(nu - 1, 0, -1):
+        level = set()
+        for S in itertools.combinations(range(nu), k):
+            ups = [tuple(sorted((*S, j))) for j in range(nu) if j not in S]
+            if not all(u in feasible for u in ups):
+                continue
+            solves += 1
+            try:
+                g = minimum_gamma0(model, actuators=list(S), **kw)
+            except InfeasibleSpecificationError:
+                continue
+            except SolverFailureError:
+                failed.append(list(S))
+                continue
+            if g * (1 + 1e-3) < gamma0:
+                level.add(S)
+        if not level:
+            sets = [list(S) for S in sorted(feasible)]
+            return k + 1, sets + [f"failed: {f}" for f in failed], solves
+        feasible = level
+    return 1, [list(S) for S in sorted(feasible)], solves
+
+
 def run_conservatism(bars, *, max_vertex_bars, gamma0, gamma_ub, max_angle,
-                     on_row=None, polish=True, solver=None):
+                     on_row=None, polish=True, solver=None, exact_forms=()):
     """Both formulations at the paper's specifications, small N."""
     forms = _FORMS if _has_formulation() else ("vertices",)
     print(f"\n## Conservatism: H-infinity, gamma0 = {gamma0:g}, sqrt(gamma_UB)"
@@ -221,6 +261,14 @@ def run_conservatism(bars, *, max_vertex_bars, gamma0, gamma_ub, max_angle,
             d.pop("design", None)
             row.update(d)
             print(f"  {label}: {_design_summary(row)}", flush=True)
+            if form in exact_forms:
+                (card, sets, k), t = _timed(
+                    exact_minimum, model, form=form, gamma0=gamma0,
+                    gamma_ub=gamma_ub, solver=solver)
+                row.update(exact_cardinality=card, exact_sets=sets,
+                           exact_solves=k, exact_time=t)
+                print(f"  {label}: exact minimum {card}: {sets} ({k} "
+                      f"solves, {t:.1f} s)", flush=True)
             _done(on_row, rows)
     print(conservatism_table(rows), flush=True)
     return rows
@@ -258,6 +306,13 @@ def _same(r, key, vertex_sets):
     return "yes" if vs == r[key] else "no"
 
 
+def _exact_cell(r):
+    if "exact_sets" not in r:
+        return "-"
+    sets = ", ".join(str(s) for s in r["exact_sets"])
+    return f"{r['exact_cardinality']}: {sets} ({r['exact_solves']} solves)"
+
+
 def conservatism_table(rows):
     """Markdown table of :func:`run_conservatism`'s rows."""
     vertex_g0 = {r["N"]: r.get("min_gamma0") for r in rows
@@ -269,19 +324,20 @@ def conservatism_table(rows):
         "",
         "| N | formulation | min gamma0 | / vertex | solve [s] | design [s] "
         "| design CPU [s] | solves (median [s]) | stop | reweighted set | "
-        "same | polished set (solves, [s]) | same | certified |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "same | polished set (solves, [s]) | same | exact minimum sets | "
+        "certified |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         if "skipped" in r:
             lines.append(f"| {r['N']} | {r['form']} | skipped: {r['skipped']}"
-                         " | | | | | | | | | | | |")
+                         " | | | | | | | | | | | | |")
             continue
         g, gv = r.get("min_gamma0"), vertex_g0.get(r["N"])
         ratio = f"{g / gv:.3f}" if g and gv and r["form"] != "vertices" \
             else "-"
         if "error" in r:
-            design_cells = f"- | - | - | - | {r['error']} | - | - | - | -"
+            design_cells = f"- | - | - | - | {r['error']} | - | - | - | - | -"
         else:
             polished = "-"
             if "polished" in r:
@@ -295,7 +351,7 @@ def conservatism_table(rows):
                 f"({r['median_solve']:.2f}) | {_stop(r)} | {r['active']} | "
                 f"{_same(r, 'active', vertex['active'])} | {polished} | "
                 f"{_same(r, 'polished', vertex['polished'])} | "
-                f"{'yes' if r['certified'] else 'NO'}")
+                f"{_exact_cell(r)} | {'yes' if r['certified'] else 'NO'}")
         lines.append(
             f"| {r['N']} | {r['form']} | {_cell(r, 'min_gamma0', '{:.4f}')} "
             f"| {ratio} | {_cell(r, 'min_gamma0_time', '{:.2f}')} | "
@@ -447,6 +503,12 @@ def main(argv=None):
                         help="simulated time of each scale design [s]")
     parser.add_argument("--solver", default=None,
                         help="SDP solver (default: the library's)")
+    parser.add_argument("--exact", nargs="*", choices=_FORMS,
+                        default=["multiplier"],
+                        help="formulations whose exact minimum sets the "
+                             "conservatism part searches (default "
+                             "multiplier; the vertex form's costs minutes "
+                             "at N = 5)")
     parser.add_argument("--no-polish", action="store_true",
                         help="skip the polish of the conservatism designs")
     parser.add_argument("--plot", default=None,
@@ -483,7 +545,7 @@ def main(argv=None):
             args.conservatism_bars, max_vertex_bars=args.max_vertex_bars,
             gamma0=args.gamma0, gamma_ub=gamma_ub, max_angle=args.max_angle,
             on_row=saver("conservatism"), polish=not args.no_polish,
-            solver=args.solver)
+            solver=args.solver, exact_forms=tuple(args.exact))
     if "scale" in args.parts:
         if not _has_formulation():
             print("\n## Scale: skipped (no multiplier formulation in this "

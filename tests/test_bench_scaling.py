@@ -30,7 +30,8 @@ def test_conservatism_rows_and_table(bench, capsys):
     from drake_sparse.wing import WingParams, wing_lpv_model
 
     rows = bench.run_conservatism([2], max_vertex_bars=5, gamma0=0.15,
-                                  gamma_ub=196.0, max_angle=0.5)
+                                  gamma_ub=196.0, max_angle=0.5,
+                                  exact_forms=("vertices", "multiplier"))
     table = capsys.readouterr().out
     model = wing_lpv_model(WingParams(num_bars=2), max_angle=0.5)
     exact = exhaustive_minimum_set(model, norm="hinf", gamma0=0.15,
@@ -40,6 +41,8 @@ def test_conservatism_rows_and_table(bench, capsys):
     for r in rows:
         assert r["certified"]
         assert r["polished"] in exact.minimum_sets
+        # The benchmark's own downward search agrees with the brute force.
+        assert r["exact_sets"] == exact.minimum_sets
         assert not r["stop_reason"].startswith("iteration cap")
     ratio = by_form["multiplier"]["min_gamma0"] / by_form["vertices"][
         "min_gamma0"]
