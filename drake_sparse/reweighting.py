@@ -76,10 +76,15 @@ from drake_sparse.polish import (
     polish_design,
 )
 from drake_sparse.spec import validate_norm
-from drake_sparse.subset_search import MAX_EXHAUSTIVE_ACTUATORS
+from drake_sparse.subset_search import (
+    FEASIBILITY_MARGIN,
+    MAX_EXHAUSTIVE_ACTUATORS,
+)
 from drake_sparse.synthesis import (
     InfeasibleSpecificationError,
     SolverFailureError,
+    minimum_gamma0,
+    minimum_gamma0_design,
     solve_sparse_lmi,
 )
 
@@ -345,6 +350,55 @@ def design_sparse_actuators(
         ))
         return sol, dt
 
+    def feasible_without(actuators, it):
+        """Whether ``actuators`` alone meet gamma0, by one minimum-gamma0
+        solve (the polish's rule), recorded in the history."""
+        t0 = time.perf_counter()
+        spec = {k: v for k, v in kw.items()
+                if k not in ("gamma0", "solver_options")}
+        try:
+            g0 = float(minimum_gamma0(model, actuators=actuators, **spec))
+        except InfeasibleSpecificationError:
+            g0 = math.inf
+        except SolverFailureError:
+            g0 = math.nan
+        ok = g0 * (1 + FEASIBILITY_MARGIN) < gamma0
+        history.append(ReweightIteration(
+            iteration=next(counter), weights=[0.0] * nu,
+            gammas=[math.nan] * nu, objective=math.nan,
+            active_set=list(actuators) if ok else [],
+            solve_time=time.perf_counter() - t0,
+            status=f"minimum gamma0 {g0:.6g} on {list(actuators)}",
+            stage="reweight"))
+        say(f"[reweight {it:2d}] the l1 solve on {list(actuators)} failed "
+            f"numerically; its minimum gamma0 is {g0:.6g} "
+            + ("< gamma0: the removal stands" if ok
+               else ">= gamma0 (or failed): undoing the removal"))
+        return ok
+
+    def minimum_point(actuators, stage):
+        """The minimum-gamma0 point on ``actuators`` as the design,
+        recorded in the history like a solve."""
+        t0 = time.perf_counter()
+        spec = {k: v for k, v in kw.items() if k != "solver_options"}
+        try:
+            sol = minimum_gamma0_design(model, actuators=actuators, **spec)
+        except _FAILURES as e:
+            history.append(ReweightIteration(
+                iteration=next(counter), weights=[0.0] * nu,
+                gammas=[math.nan] * nu, objective=math.nan, active_set=[],
+                solve_time=time.perf_counter() - t0,
+                status=f"failed: {type(e).__name__}", stage=stage))
+            raise
+        dt = time.perf_counter() - t0
+        history.append(ReweightIteration(
+            iteration=next(counter),
+            weights=[1.0 if j in actuators else 0.0 for j in range(nu)],
+            gammas=sol.gammas.tolist(), objective=float(sol.objective),
+            active_set=list(sol.actuators), solve_time=dt,
+            status=f"{sol.status} (minimum-gamma0 point)", stage=stage))
+        return sol, dt
+
     alpha = np.ones(nu)
     current = list(range(nu))   # the actuators with variables
     kept = set()                # put back after a failed early removal
@@ -363,6 +417,16 @@ def design_sparse_actuators(
         except _FAILURES as e:
             if sol is None:
                 raise
+            if removed and isinstance(e, SolverFailureError) and (
+                    feasible_without(current, it)):
+                # A numerical failure is no sign of infeasibility: the
+                # minimum-gamma0 problem says the smaller set is feasible,
+                # so the removal stands and the set is decided.
+                stop_reason = (f"removal of {removed} confirmed by the "
+                               "minimum gamma0 (the l1 solve failed "
+                               "numerically)")
+                converged = True
+                break
             if removed:
                 # The early removal was not negligible after all: put back
                 # the largest of the removed (kept to the end), retry.
@@ -433,7 +497,16 @@ def design_sparse_actuators(
     while final is None:
         stage = "final" if not restored else "restore"
         try:
-            final, dt = run(keep, None, stage)
+            try:
+                final, dt = run(keep, None, stage)
+            except SolverFailureError as e:
+                # As the polish does: close to the set's smallest gamma0 the
+                # l1 problem can fail where the minimum-gamma0 one solves,
+                # and that point is a design for gamma0 too (certified
+                # below like any other).
+                say(f"[{stage}] equal-weight re-solve on {keep} failed "
+                    f"({e.status}); using the minimum-gamma0 point")
+                final, dt = minimum_point(keep, stage)
         except _FAILURES as e:
             if not queue:
                 raise

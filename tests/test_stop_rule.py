@@ -154,3 +154,66 @@ def test_multiplier_n5_wing_reweighting():
     assert not d.solver_stats["stop_reason"].startswith("iteration cap")
     assert d.solver_stats["num_solves"] <= 16
     assert d.certificate.passed
+
+
+def _failing_without(monkeypatch, script, reduced, g_reduced):
+    """The script, but every l1 solve on ``reduced`` fails numerically;
+    the minimum gamma0 of ``reduced`` is ``g_reduced``."""
+    calls = _scripted(monkeypatch, script)
+    scripted = rw.solve_sparse_lmi
+    mins = []
+
+    def solve(model, *, actuators, weights=None, **kw):
+        if list(actuators) == reduced:
+            calls.append((list(actuators), weights is None))
+            raise rw.SolverFailureError("scripted", status="Insufficient")
+        return scripted(model, actuators=actuators, weights=weights, **kw)
+
+    def min_gamma0(model, *, actuators, **kw):
+        mins.append(list(actuators))
+        return g_reduced
+
+    def min_design(model, *, actuators, **kw):
+        mins.append(("design", list(actuators)))
+        g = np.zeros(model.nu)
+        g[actuators] = 100.0
+        return types.SimpleNamespace(gammas=g, actuators=list(actuators),
+                                     objective=float(g.sum()),
+                                     status="minimum")
+
+    monkeypatch.setattr(rw, "solve_sparse_lmi", solve)
+    monkeypatch.setattr(rw, "minimum_gamma0", min_gamma0)
+    monkeypatch.setattr(rw, "minimum_gamma0_design", min_design)
+    return calls, mins
+
+
+def test_numerically_failed_removal_confirmed_by_minimum_gamma0(
+        monkeypatch, wing5):
+    # Measured on the 4-bar LPV wing (vertex form): the solve without the
+    # tip actuator (gamma_3 = 5e-4) failed numerically although that set
+    # is feasible (its minimum gamma0 is below 0.15), and the actuator was
+    # kept. Here: actuator 4 reaches 5e-4 at solve 2.
+    script = [[50.0, 30.0, 40.0, 30.0, 1.0], [55.0, 31.0, 42.0, 33.0, 0.05],
+              [60.0, 32.0, 45.0, 36.0, 5e-4]]
+    calls, mins = _failing_without(monkeypatch, script, [0, 1, 2, 3], 0.14)
+    d = design_sparse_actuators(wing5, norm="hinf", gamma0=0.15,
+                                gamma_ub=196.0, progress=None)
+    assert d.actuators == [0, 1, 2, 3]
+    assert d.solver_stats["stop_reason"].startswith(
+        "removal of [4] confirmed by the minimum gamma0")
+    # The final l1 re-solve fails too: the minimum-gamma0 point is used.
+    assert mins == [[0, 1, 2, 3], ("design", [0, 1, 2, 3])]
+    assert [h.status for h in d.history][-2:] == [
+        "failed: SolverFailureError", "minimum (minimum-gamma0 point)"]
+
+
+def test_failed_removal_of_a_needed_actuator_is_undone(monkeypatch, wing5):
+    script = [[50.0, 30.0, 40.0, 30.0, 1.0], [55.0, 31.0, 42.0, 33.0, 0.05],
+              [60.0, 32.0, 45.0, 36.0, 5e-4]]
+    # Minimum gamma0 0.16 (1 + 1e-3) > 0.15: the set needs actuator 4.
+    calls, mins = _failing_without(monkeypatch, script, [0, 1, 2, 3], 0.16)
+    d = design_sparse_actuators(wing5, norm="hinf", gamma0=0.15,
+                                gamma_ub=196.0, progress=None)
+    assert d.actuators == [0, 1, 2, 3, 4]
+    assert d.solver_stats["restored_actuators"] == [4]
+    assert mins == [[0, 1, 2, 3]]
