@@ -34,7 +34,10 @@ def main():
     parser.add_argument("--gamma0", type=float, default=0.3,
                         help="H-infinity bound of the timed solve")
     parser.add_argument("--gamma-ub", type=float, default=196.0)
+    parser.add_argument("--solver", default=None,
+                        help="SDP solver (default: the library's)")
     args = parser.parse_args()
+    kw = {} if args.solver is None else {"solver": args.solver}
     print(f"{'N':>3s} {'norm':>4s} {'min gamma0 vert':>15s} "
           f"{'min gamma0 mult':>15s} {'ratio':>6s}")
     rows = []
@@ -42,14 +45,15 @@ def main():
         model = wing_lpv_model(WingParams(num_bars=n))
         for norm in args.norms.split(","):
             g = [minimum_gamma0(model, norm=norm, gamma_ub=args.gamma_ub,
-                                formulation=f) for f in _FORMS]
+                                formulation=f, **kw) for f in _FORMS]
             print(f"{n:3d} {norm:>4s} {g[0]:15.5f} {g[1]:15.5f} "
                   f"{g[1] / g[0]:6.3f}", flush=True)
         sols = []
         for f in _FORMS:
             t0 = time.perf_counter()
             sol = solve_sparse_lmi(model, norm="hinf", gamma0=args.gamma0,
-                                   gamma_ub=args.gamma_ub, formulation=f)
+                                   gamma_ub=args.gamma_ub, formulation=f,
+                                   **kw)
             sols.append((sol, time.perf_counter() - t0))
         rows.append((n, sols))
     print(f"\nH-infinity solve at gamma0 = {args.gamma0:g}, gamma_ub = "
