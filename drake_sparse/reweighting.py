@@ -12,17 +12,24 @@ This is the "reweighting" stage of the pipeline (the paper's Section
    large eps first avoids locking in the first solve's small entries).
 2. Early removal: an actuator whose ``gamma_i <= prune_threshold`` leaves
    the problem at once (its variables are dropped, so the later solves are
-   smaller). The next solve checks the removal: if it is infeasible or
-   fails, the removed actuators come back and are kept to the end.
+   smaller). The next solve checks the removal: if it is infeasible, the
+   removed actuators come back and are kept to the end. If it fails
+   numerically, one minimum-gamma0 solve on the smaller set decides (the
+   polish's rule, ``g (1 + 1e-3) < gamma0``): feasible, the removal stands
+   and the loop stops there (stop "removal confirmed"); else as
+   infeasible. (A numerical failure close to a set's smallest gamma0 is
+   no sign of infeasibility: the 5-bar LPV wing's {1, 3, 4}, 0-based
+   [0, 2, 3], has g = 0.1469 < 0.15, and its l1 solve fails.)
 3. Stop when (a) the active set is unchanged and the relative change of
    Gamma, ``max_i |gamma_i - gamma_i^prev| / max_i gamma_i^prev``, is
    below ``tol`` ("converged"); or (b) the active set has been unchanged
    for ``patience`` solves and no active ``gamma_i`` is still on its way
    out ("settled": more solves would move Gamma but not the set); or
    after ``max_iterations`` solves ("iteration cap"). A ``gamma_i`` is on
-   its way out (:func:`_falling`) if at its current geometric rate
-   ``r = gamma_i / gamma_i^prev`` it reaches ``prune_threshold`` within
-   ``horizon`` more solves, or if its decay is accelerating: it fell by
+   its way out (:func:`drake_sparse.reweight_stop.still_falling`) if at
+   its current geometric rate ``r = gamma_i / gamma_i^prev`` it reaches
+   ``prune_threshold`` within ``horizon`` more solves, or if its decay is
+   accelerating: it fell by
    more than ``tol`` in each of the last two solves, and by more in the
    last. Reweighting is a majorise-minimise scheme for the log penalty
    ``sum_i log(eps + gamma_i)`` (Candes, Wakin and Boyd, 2008, Sec. 2.3):
@@ -34,9 +41,10 @@ This is the "reweighting" stage of the pipeline (the paper's Section
    sqrt(gamma_UB) = 8). The constant-rate projection alone misses the
    first kind early on, when its rate is still slow.
 4. Re-solve on the remaining actuators with equal weights (the paper's
-   final refinement). If that fails, the actuators removed in the last
-   step come back one at a time, largest ``gamma_i`` first (stage
-   ``"restore"``). The design is never returned with a bound that does not
+   final refinement); if it fails numerically, the minimum-gamma0 point of
+   the set is the design, as in the polish. If that fails too, the
+   actuators removed in the last step come back one at a time, largest
+   ``gamma_i`` first (stage ``"restore"``). The design is never returned with a bound that does not
    hold.
 5. Certify with :func:`drake_sparse.certify.certify_design` (independent
    of the LMI solver). A design whose certificate fails is not returned:
@@ -75,6 +83,7 @@ from drake_sparse.polish import (
     certified_design,
     polish_design,
 )
+from drake_sparse.reweight_stop import still_falling
 from drake_sparse.spec import validate_norm
 from drake_sparse.subset_search import (
     FEASIBILITY_MARGIN,
@@ -150,60 +159,6 @@ def _fmt_vec(v):
     return "[" + ", ".join(f"{x:.3g}" for x in v) + "]"
 
 
-def _falling(trail, candidates, *, prune_threshold, horizon, tol):
-    """The candidates whose ``gamma_i`` is still on its way out.
-
-    Parameters
-    ----------
-    trail : list of numpy.ndarray
-        Gamma of the last two or three solves, oldest first.
-    candidates : list of int
-        The active actuators that may still be removed.
-    prune_threshold : float
-        The removal threshold on ``gamma_i``.
-    horizon : int
-        Solves ahead of the constant-rate projection.
-    tol : float
-        A relative fall below ``tol`` per solve is not a fall.
-
-    Returns
-    -------
-    list of int
-        Those falling fast enough to reach ``prune_threshold`` within
-        ``horizon`` solves at their current rate, or falling at an
-        accelerating rate (see the module docstring).
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> kw = dict(prune_threshold=1e-3, horizon=20, tol=1e-3)
-    >>> # Actuator 1 of the 5-bar LPV wing (multiplier form), solves 1-3:
-    >>> # 34.4, 30.24, 24.73 (ratios 0.88, 0.82): accelerating.
-    >>> _falling([np.array([34.4]), np.array([30.24]), np.array([24.73])],
-    ...          [0], **kw)
-    [0]
-    >>> # The LTI wing's actuator 4 at sqrt(gamma_UB) = 8, solves 4-6:
-    >>> # 0.8879, 0.7031, 0.5843 (ratios 0.79, 0.83): converging to 0.21.
-    >>> _falling([np.array([0.8879]), np.array([0.7031]),
-    ...           np.array([0.5843])], [0], **kw)
-    []
-    """
-    g, prev = trail[-1], trail[-2]
-    older = trail[-3] if len(trail) >= 3 else None
-    slow = math.log1p(-tol)
-    out = []
-    for i in candidates:
-        if not (0 < g[i] < prev[i]):
-            continue
-        step = math.log(g[i] / prev[i])  # < 0
-        if math.log(prune_threshold / g[i]) / step <= horizon:
-            out.append(i)  # reaches the threshold at its current rate
-        elif older is not None and older[i] > 0 and step < math.log(
-                prev[i] / older[i]) < slow:
-            out.append(i)  # fell in both solves, faster in the last
-    return out
-
-
 def design_sparse_actuators(
     model,
     *,
@@ -254,7 +209,7 @@ def design_sparse_actuators(
         Actuators with ``gamma_i <= prune_threshold`` are removed.
     patience, horizon : int, optional
         The "settled" stop (see the module docstring and
-        :func:`_falling`).
+        :func:`~drake_sparse.reweight_stop.still_falling`).
     solver : str, optional
         Drake SDP solver name (``"clarabel"``, ``"mosek"``, ``"scs"``,
         ``"csdp"``).
@@ -472,7 +427,7 @@ def design_sparse_actuators(
                 stop_reason = f"converged (change {change:.2e} < tol {tol:g})"
                 break
             if unchanged >= patience and eps_solve <= eps:
-                falling = _falling(
+                falling = still_falling(
                     trail, [i for i in current if i not in kept],
                     prune_threshold=prune_threshold, horizon=horizon,
                     tol=tol)

@@ -1,4 +1,4 @@
-"""The reweighting's "settled" stop (drake_sparse.reweighting._falling).
+"""The reweighting's "settled" stop (drake_sparse.reweighting.still_falling).
 
 The scripted trajectories are Gamma of real runs of this project, measured
 with the stop disabled (``patience=1000``, ``tol=1e-12``, 30 solves; Drake
@@ -24,7 +24,8 @@ import numpy as np
 import pytest
 
 import drake_sparse.reweighting as rw
-from drake_sparse.reweighting import _falling, design_sparse_actuators
+from drake_sparse.reweight_stop import still_falling
+from drake_sparse.reweighting import design_sparse_actuators
 
 MULTIPLIER_N5 = [
     [56.33, 37.24, 40.37, 34.32, 17.1],
@@ -54,7 +55,7 @@ LTI_UB8 = [
 KW = dict(prune_threshold=1e-3, horizon=20, tol=1e-3)
 
 
-def _old_rule_falling(trail, candidates):
+def _old_rulestill_falling(trail, candidates):
     """The rule before: reaching the threshold at the current rate only."""
     g, prev = trail[-1], trail[-2]
     return [i for i in candidates if g[i] < prev[i] and math.log(
@@ -65,27 +66,27 @@ def test_accelerating_fall_is_not_settled():
     trail = [np.array(g) for g in MULTIPLIER_N5[1:4]]
     # The old rule saw nothing falling after solve 3 (actuator 4 at rate
     # 0.70: 23 solves to 1e-3; actuator 1 at 0.82: 50) ...
-    assert _old_rule_falling(trail, range(5)) == []
+    assert _old_rulestill_falling(trail, range(5)) == []
     # ... but actuator 1 fell by 12 % and then 18 %: on its way out.
-    assert _falling(trail, list(range(5)), **KW) == [1]
+    assert still_falling(trail, list(range(5)), **KW) == [1]
 
 
 def test_decelerating_fall_settles():
     trail = [np.array(g) for g in LTI_UB8[4:7]]
-    assert _falling(trail, list(range(5)), **KW) == []
+    assert still_falling(trail, list(range(5)), **KW) == []
 
 
-def test_fast_constant_rate_is_falling():
+def test_fast_constant_rate_isstill_falling():
     # Halving per solve from 1.0: 10 more solves to 1e-3 (<= horizon 20).
     trail = [np.array([2.0]), np.array([1.0])]
-    assert _falling(trail, [0], **KW) == [0]
-    assert _falling(trail, [0], **dict(KW, horizon=9)) == []
+    assert still_falling(trail, [0], **KW) == [0]
+    assert still_falling(trail, [0], **dict(KW, horizon=9)) == []
 
 
 def test_noise_is_not_a_fall():
     # Falls of 0.05 % and then 0.08 % (below tol = 0.1 %): not falling.
     trail = [np.array([53.51]), np.array([53.4833]), np.array([53.44])]
-    assert _falling(trail, [0], **KW) == []
+    assert still_falling(trail, [0], **KW) == []
 
 
 def _scripted(monkeypatch, script):
