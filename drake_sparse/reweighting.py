@@ -44,8 +44,8 @@ This is the "reweighting" stage of the pipeline (the paper's Section
    final refinement); if it fails numerically, the minimum-gamma0 point of
    the set is the design, as in the polish. If that fails too, the
    actuators removed in the last step come back one at a time, largest
-   ``gamma_i`` first (stage ``"restore"``). The design is never returned with a bound that does not
-   hold.
+   ``gamma_i`` first (stage ``"restore"``). The design is never returned
+   with a bound that does not hold.
 5. Certify with :func:`drake_sparse.certify.certify_design` (independent
    of the LMI solver). A design whose certificate fails is not returned:
    :class:`CertificationError` is raised, carrying the certificate.
