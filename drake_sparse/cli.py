@@ -36,7 +36,7 @@ BOX_WARNING_ANGLE = math.pi / 2
 
 
 class _AvailableSolvers:
-    """``choices`` of ``--solver``: the names of
+    """``choices`` of ``--solver``: ``"auto"`` and the names of
     :func:`drake_sparse.lmi_solve.available_solvers`, looked up (importing
     Drake) only when ``--solver`` is given or the help is shown."""
 
@@ -47,7 +47,7 @@ class _AvailableSolvers:
         if self._names is None:
             from drake_sparse.lmi_solve import available_solvers
 
-            self._names = list(available_solvers())
+            self._names = ["auto", *available_solvers()]
         return self._names
 
     def __contains__(self, name):
@@ -420,10 +420,12 @@ def make_parser():
     d.add_argument("--prune-threshold", type=float, default=1e-3)
     d.add_argument(
         "--solver",
-        default="clarabel",
+        default="auto",
         choices=_AvailableSolvers(),
         help="SDP solver, one of those installed here "
-        "(drake_sparse.lmi_solve.available_solvers(); default clarabel)",
+        "(drake_sparse.lmi_solve.available_solvers()), or auto (default: "
+        "cvxopt for the multiplier formulation, clarabel for the vertex "
+        "form; drake_sparse.formulations.AUTO_SOLVERS)",
     )
     d.add_argument(
         "--polish",

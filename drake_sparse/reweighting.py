@@ -174,7 +174,7 @@ def design_sparse_actuators(
     prune_threshold=1e-3,
     patience=3,
     horizon=20,
-    solver="clarabel",
+    solver="auto",
     solver_options=None,
     progress=print,
     num_samples=64,
@@ -211,8 +211,10 @@ def design_sparse_actuators(
         The "settled" stop (see the module docstring and
         :func:`~drake_sparse.reweight_stop.still_falling`).
     solver : str, optional
-        Drake SDP solver name (``"clarabel"``, ``"mosek"``, ``"scs"``,
-        ``"csdp"``).
+        SDP solver name (one of
+        :func:`drake_sparse.lmi_solve.available_solvers`), or ``"auto"``
+        (default: by formulation, :func:`drake_sparse.formulations.
+        resolve_solver`).
     solver_options : dict or SolverOptions, optional
         Passed to :func:`~drake_sparse.synthesis.solve_sparse_lmi`.
     progress : callable or None, optional

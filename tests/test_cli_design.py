@@ -70,8 +70,9 @@ def test_solver_choices_are_the_available_solvers():
     names = available_solvers()
     action = next(a for a in make_parser()._subparsers._group_actions[0]
                   .choices["design"]._actions if a.dest == "solver")
-    assert list(action.choices) == names
-    for name in names:
+    assert list(action.choices) == ["auto", *names]
+    assert make_parser().parse_args(["design"]).solver == "auto"
+    for name in ["auto", *names]:
         assert make_parser().parse_args(
             ["design", "--solver", name]).solver == name
 
@@ -82,3 +83,18 @@ def test_unknown_solver_is_one_line_error(tmp_path):
     assert r.stderr.count("\n") == 1
     assert "argument --solver: invalid choice: 'no-such-solver'" in r.stderr
     assert not (tmp_path / "design.json").exists()
+
+
+@pytest.mark.skipif("cvxopt" not in available_solvers(),
+                    reason="CVXOPT is not installed")
+def test_design_with_cvxopt(tmp_path):
+    # The same design solved by CVXOPT: the same sets as with the default
+    # (Clarabel for the vertex form) in test_design_polishes_by_default.
+    out = tmp_path / "d.json"
+    r = run_cli([*ARGS, "--solver", "cvxopt", "-o", str(out)], tmp_path)
+    assert r.returncode == 0, r.stderr
+    data = json.loads(out.read_text())
+    assert data["solver_stats"]["solver"] == "cvxopt"
+    assert data["solver_stats"]["polish"]["reweighted"] == [0, 1, 2]
+    assert data["actuators"] == [0, 2]
+    assert data["certificate"]["passed"]
