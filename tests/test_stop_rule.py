@@ -218,3 +218,28 @@ def test_failed_removal_of_a_needed_actuator_is_undone(monkeypatch, wing5):
     assert d.actuators == [0, 1, 2, 3, 4]
     assert d.solver_stats["restored_actuators"] == [4]
     assert mins == [[0, 1, 2, 3]]
+
+
+def test_polish_keeps_the_multiplier_formulation():
+    # 3-bar LPV wing, multiplier form: the reweighting keeps [0, 1, 2] and
+    # the polish drops actuator 1 (bench_scaling's N = 3 row). Its tries
+    # are the multiplier form's minimum gamma0, recomputed here.
+    from drake_sparse.reweighting import polish_design
+    from drake_sparse.synthesis import minimum_gamma0
+    from drake_sparse.wing import WingParams, wing_lpv_model
+
+    model = wing_lpv_model(WingParams(num_bars=3), max_angle=0.5)
+    d = design_sparse_actuators(model, norm="hinf", gamma0=0.15,
+                                gamma_ub=196.0, formulation="multiplier",
+                                progress=None, num_samples=8)
+    polished, rep = polish_design(d, progress=None, num_samples=8)
+    assert rep["reweighted"] == d.actuators == [0, 1, 2]
+    assert polished.actuators == [0, 2]
+    assert polished.formulation == "multiplier"
+    assert polished.certificate.passed
+    for trial, g in rep["tried"]:
+        ref = minimum_gamma0(model, norm="hinf", gamma_ub=196.0,
+                             actuators=trial, formulation="multiplier",
+                             solver=d.solver_stats["solver"])
+        assert g == pytest.approx(ref, rel=1e-6) or (
+            math.isinf(g) and math.isinf(ref))
