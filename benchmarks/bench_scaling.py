@@ -11,10 +11,12 @@ polynomially in N. Three parts, each printing its table as it goes:
   of that one solve, and a certified reweighted design
   (``drake_sparse.reweighting.design_sparse_actuators``) at the paper's
   specifications -- H-infinity, gamma0 = 0.15, sqrt(gamma_UB) = 14, LPV
-  with |q| <= 0.5 rad, scheduled W(rho) -- with its sparse set, the median
-  time of its solves and the whole design time (certificate included). The
-  vertex form is skipped above ``--max-vertex-bars`` (N = 7 is minutes a
-  solve), and the table says so.
+  with |q| <= 0.5 rad, scheduled W(rho) -- with its reweighted sparse set,
+  the median time of its solves and the whole design time (certificate
+  included), then its polish (``polish_design``, in the same formulation:
+  one minimum-gamma0 solve per actuator of the set) and the polished set.
+  The vertex form is skipped above ``--max-vertex-bars`` (N = 7 is
+  minutes a solve), and the table says so.
 - ``scale`` (N = 8, 10, 12, 16, 20 by default), the multiplier form only:
   a certified reweighted design at ``--scale-gamma0`` (default 1.0, the
   issue's done-when specification), and its nonlinear closed-loop
@@ -45,7 +47,7 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_sparse.reweighting import design_sparse_actuators
+from drake_sparse.reweighting import design_sparse_actuators, polish_design
 from drake_sparse.run_metrics import metrics
 from drake_sparse.simulation import simulate
 from drake_sparse.synthesis import (
@@ -130,13 +132,16 @@ def run_build(bars, on_row=None):
 # --- one design ------------------------------------------------------------
 
 
-def _design(model, *, form, gamma0, gamma_ub, label):
+def _design(model, *, form, gamma0, gamma_ub, label, polish=False,
+            solver=None):
     """A certified reweighted design, or the reason there is none."""
+    extra = {} if solver is None else {"solver": solver}
     t0, cpu0 = time.perf_counter(), _cpu()
     try:
         design = design_sparse_actuators(
             model, norm="hinf", gamma0=gamma0, gamma_ub=gamma_ub,
-            scheduled=True, progress=_say(label), **_form_kw(form))
+            scheduled=True, progress=_say(label), **_form_kw(form),
+            **extra)
     except (InfeasibleSpecificationError, SolverFailureError,
             RuntimeError) as e:
         return dict(error=f"{type(e).__name__}: {e}".splitlines()[0],
@@ -144,8 +149,23 @@ def _design(model, *, form, gamma0, gamma_ub, label):
     wall = time.perf_counter() - t0
     solves = [h.solve_time for h in design.history]
     cert = design.certificate
+    row = {}
+    if polish:
+        t1 = time.perf_counter()
+        try:
+            polished, rep = polish_design(design, progress=_say(label))
+            row.update(polished=[int(i) for i in polished.actuators],
+                       polish_solves=rep["num_solves"],
+                       polish_time=time.perf_counter() - t1,
+                       polish_error=rep["error"])
+        except (InfeasibleSpecificationError, SolverFailureError,
+                RuntimeError) as e:
+            row.update(polish_error=f"{type(e).__name__}: {e}".splitlines()[0],
+                       polish_time=time.perf_counter() - t1)
     return dict(
+        row,
         design=design,
+        stop_reason=design.solver_stats.get("stop_reason"),
         design_time=wall,
         # CPU time (all threads, finished child processes): on a shared
         # machine closer to what the design costs than the wall time.
@@ -162,8 +182,48 @@ def _design(model, *, form, gamma0, gamma_ub, label):
 # --- conservatism ----------------------------------------------------------
 
 
+def exact_minimum(model, *, form, gamma0, gamma_ub, solver=None):
+    """The smallest actuator sets feasible at gamma0 in one formulation.
+
+    Downwards from the full set: a set is solved (``minimum_gamma0``) only
+    if every set one actuator larger is feasible (``g`` grows as actuators
+    are removed, so a set with an infeasible superset is infeasible). The
+    feasibility rule is the polish's: ``g(S) (1 + 1e-3) < gamma0``. Returns
+    ``(cardinality, sets, num_solves)``; a numerical failure counts as
+    infeasible and is reported in the sets' place as ``"failed: S"``.
+    """
+    import itertools
+
+    nu = model.nu
+    kw = dict(norm="hinf", gamma_ub=gamma_ub, **_form_kw(form),
+              **({} if solver is None else {"solver": solver}))
+    feasible = {tuple(range(nu))}
+    solves, failed = 0, []
+    for k in range(nu - 1, 0, -1):
+        level = set()
+        for S in itertools.combinations(range(nu), k):
+            ups = [tuple(sorted((*S, j))) for j in range(nu) if j not in S]
+            if not all(u in feasible for u in ups):
+                continue
+            solves += 1
+            try:
+                g = minimum_gamma0(model, actuators=list(S), **kw)
+            except InfeasibleSpecificationError:
+                continue
+            except SolverFailureError:
+                failed.append(list(S))
+                continue
+            if g * (1 + 1e-3) < gamma0:
+                level.add(S)
+        if not level:
+            sets = [list(S) for S in sorted(feasible)]
+            return k + 1, sets + [f"failed: {f}" for f in failed], solves
+        feasible = level
+    return 1, [list(S) for S in sorted(feasible)], solves
+
+
 def run_conservatism(bars, *, max_vertex_bars, gamma0, gamma_ub, max_angle,
-                     on_row=None):
+                     on_row=None, polish=True, solver=None, exact_forms=()):
     """Both formulations at the paper's specifications, small N."""
     forms = _FORMS if _has_formulation() else ("vertices",)
     print(f"\n## Conservatism: H-infinity, gamma0 = {gamma0:g}, sqrt(gamma_UB)"
@@ -188,7 +248,8 @@ def run_conservatism(bars, *, max_vertex_bars, gamma0, gamma_ub, max_angle,
             print(f"  {label}: minimum gamma0 ...", flush=True)
             try:
                 g, t = _timed(minimum_gamma0, model, norm="hinf",
-                              gamma_ub=gamma_ub, **_form_kw(form))
+                              gamma_ub=gamma_ub, **_form_kw(form),
+                              **({} if solver is None else {"solver": solver}))
                 row.update(min_gamma0=g, min_gamma0_time=t)
                 print(f"  {label}: minimum gamma0 {g:.5f} ({t:.2f} s)",
                       flush=True)
@@ -196,10 +257,18 @@ def run_conservatism(bars, *, max_vertex_bars, gamma0, gamma_ub, max_angle,
                 row["min_gamma0_error"] = type(e).__name__
                 print(f"  {label}: minimum gamma0 failed: {e}", flush=True)
             d = _design(model, form=form, gamma0=gamma0, gamma_ub=gamma_ub,
-                        label=label)
+                        label=label, polish=polish, solver=solver)
             d.pop("design", None)
             row.update(d)
             print(f"  {label}: {_design_summary(row)}", flush=True)
+            if form in exact_forms:
+                (card, sets, k), t = _timed(
+                    exact_minimum, model, form=form, gamma0=gamma0,
+                    gamma_ub=gamma_ub, solver=solver)
+                row.update(exact_cardinality=card, exact_sets=sets,
+                           exact_solves=k, exact_time=t)
+                print(f"  {label}: exact minimum {card}: {sets} ({k} "
+                      f"solves, {t:.1f} s)", flush=True)
             _done(on_row, rows)
     print(conservatism_table(rows), flush=True)
     return rows
@@ -209,48 +278,80 @@ def _design_summary(row):
     if "error" in row:
         return f"no design ({row['error']}) after {row['design_time']:.1f} s"
     cpu = _cell(row, "design_cpu", "{:.1f}")
-    return (f"design {row['design_time']:.1f} s (CPU {cpu} s), "
-            f"{row['num_solves']} solves "
-            f"(median {row['median_solve']:.2f} s), active {row['active']}, "
-            f"certified {row['certified']}")
+    out = (f"design {row['design_time']:.1f} s (CPU {cpu} s), "
+           f"{row['num_solves']} solves "
+           f"(median {row['median_solve']:.2f} s), active {row['active']}, "
+           f"certified {row['certified']}, stop: {row.get('stop_reason')}")
+    if "polished" in row:
+        out += (f"; polished {row['polished']} ({row['polish_solves']} "
+                f"solves, {row['polish_time']:.1f} s)")
+    if row.get("polish_error"):
+        out += f"; polish: {row['polish_error']}"
+    return out
 
 
 def _cell(row, key, fmt):
     return fmt.format(row[key]) if key in row else "-"
 
 
+def _stop(row):
+    """The reweighting's stop reason, its first word."""
+    return (row.get("stop_reason") or "-").split(" ")[0]
+
+
+def _same(r, key, vertex_sets):
+    vs = vertex_sets.get(r["N"])
+    if r["form"] == "vertices" or vs is None or r.get(key) is None:
+        return "-"
+    return "yes" if vs == r[key] else "no"
+
+
+def _exact_cell(r):
+    if "exact_sets" not in r:
+        return "-"
+    sets = ", ".join(str(s) for s in r["exact_sets"])
+    return f"{r['exact_cardinality']}: {sets} ({r['exact_solves']} solves)"
+
+
 def conservatism_table(rows):
     """Markdown table of :func:`run_conservatism`'s rows."""
     vertex_g0 = {r["N"]: r.get("min_gamma0") for r in rows
                  if r["form"] == "vertices"}
-    vertex_set = {r["N"]: r.get("active") for r in rows
-                  if r["form"] == "vertices"}
+    vertex = {key: {r["N"]: r.get(key) for r in rows
+                    if r["form"] == "vertices"}
+              for key in ("active", "polished")}
     lines = [
         "",
         "| N | formulation | min gamma0 | / vertex | solve [s] | design [s] "
-        "| design CPU [s] | solves (median [s]) | sparse set | same set | "
+        "| design CPU [s] | solves (median [s]) | stop | reweighted set | "
+        "same | polished set (solves, [s]) | same | exact minimum sets | "
         "certified |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         if "skipped" in r:
             lines.append(f"| {r['N']} | {r['form']} | skipped: {r['skipped']}"
-                         " | | | | | | | | |")
+                         " | | | | | | | | | | | | |")
             continue
         g, gv = r.get("min_gamma0"), vertex_g0.get(r["N"])
         ratio = f"{g / gv:.3f}" if g and gv and r["form"] != "vertices" \
             else "-"
         if "error" in r:
-            design_cells = f"- | - | - | {r['error']} | - | -"
+            design_cells = f"- | - | - | - | {r['error']} | - | - | - | - | -"
         else:
-            vs = vertex_set.get(r["N"])
-            same = "-" if r["form"] == "vertices" or vs is None else (
-                "yes" if vs == r["active"] else "no")
+            polished = "-"
+            if "polished" in r:
+                polished = (f"{r['polished']} ({r['polish_solves']}, "
+                            f"{r['polish_time']:.1f})")
+            elif r.get("polish_error"):
+                polished = f"failed: {r['polish_error']}"
             design_cells = (
                 f"{r['design_time']:.1f} | "
                 f"{_cell(r, 'design_cpu', '{:.1f}')} | {r['num_solves']} "
-                f"({r['median_solve']:.2f}) | {r['active']} | {same} | "
-                f"{'yes' if r['certified'] else 'NO'}")
+                f"({r['median_solve']:.2f}) | {_stop(r)} | {r['active']} | "
+                f"{_same(r, 'active', vertex['active'])} | {polished} | "
+                f"{_same(r, 'polished', vertex['polished'])} | "
+                f"{_exact_cell(r)} | {'yes' if r['certified'] else 'NO'}")
         lines.append(
             f"| {r['N']} | {r['form']} | {_cell(r, 'min_gamma0', '{:.4f}')} "
             f"| {ratio} | {_cell(r, 'min_gamma0_time', '{:.2f}')} | "
@@ -281,7 +382,7 @@ def _simulation(design, params, duration):
 
 
 def run_scale(bars, *, gamma0, gamma_ub, max_angle, duration, form,
-              on_row=None):
+              on_row=None, solver=None):
     """Certified designs and simulations for larger N."""
     print(f"\n## Scale: {form} formulation, H-infinity, gamma0 = {gamma0:g}, "
           f"sqrt(gamma_UB) = {math.sqrt(gamma_ub):g}, |q| <= {max_angle:g} "
@@ -296,7 +397,7 @@ def run_scale(bars, *, gamma0, gamma_ub, max_angle, duration, form,
         row = dict(N=n, form=form, model_time=t_model)
         rows.append(row)
         d = _design(model, form=form, gamma0=gamma0, gamma_ub=gamma_ub,
-                    label=label)
+                    label=label, solver=solver)
         design = d.pop("design", None)
         row.update(d)
         print(f"  {label}: {_design_summary(row)}", flush=True)
@@ -400,6 +501,16 @@ def main(argv=None):
     parser.add_argument("--max-angle", type=float, default=0.5)
     parser.add_argument("--duration", type=float, default=20.0,
                         help="simulated time of each scale design [s]")
+    parser.add_argument("--solver", default=None,
+                        help="SDP solver (default: the library's)")
+    parser.add_argument("--exact", nargs="*", choices=_FORMS,
+                        default=["multiplier"],
+                        help="formulations whose exact minimum sets the "
+                             "conservatism part searches (default "
+                             "multiplier; the vertex form's costs minutes "
+                             "at N = 5)")
+    parser.add_argument("--no-polish", action="store_true",
+                        help="skip the polish of the conservatism designs")
     parser.add_argument("--plot", default=None,
                         help="write the design-time figure here")
     parser.add_argument("--json", default=None,
@@ -433,7 +544,8 @@ def main(argv=None):
         run_conservatism(
             args.conservatism_bars, max_vertex_bars=args.max_vertex_bars,
             gamma0=args.gamma0, gamma_ub=gamma_ub, max_angle=args.max_angle,
-            on_row=saver("conservatism"))
+            on_row=saver("conservatism"), polish=not args.no_polish,
+            solver=args.solver, exact_forms=tuple(args.exact))
     if "scale" in args.parts:
         if not _has_formulation():
             print("\n## Scale: skipped (no multiplier formulation in this "
@@ -442,7 +554,7 @@ def main(argv=None):
             run_scale(
                 args.scale_bars, gamma0=args.scale_gamma0, gamma_ub=gamma_ub,
                 max_angle=args.max_angle, duration=args.duration,
-                form="multiplier", on_row=saver("scale"))
+                form="multiplier", on_row=saver("scale"), solver=args.solver)
     if args.json:
         print(f"wrote {args.json}", flush=True)
     if args.from_json:

@@ -12,20 +12,40 @@ This is the "reweighting" stage of the pipeline (the paper's Section
    large eps first avoids locking in the first solve's small entries).
 2. Early removal: an actuator whose ``gamma_i <= prune_threshold`` leaves
    the problem at once (its variables are dropped, so the later solves are
-   smaller). The next solve checks the removal: if it is infeasible or
-   fails, the removed actuators come back and are kept to the end.
+   smaller). The next solve checks the removal: if it is infeasible, the
+   removed actuators come back and are kept to the end. If it fails
+   numerically, one minimum-gamma0 solve on the smaller set decides (the
+   polish's rule, ``g (1 + 1e-3) < gamma0``): feasible, the removal stands
+   and the loop stops there (stop "removal confirmed"); else as
+   infeasible. (A numerical failure close to a set's smallest gamma0 is
+   no sign of infeasibility: the 5-bar LPV wing's {1, 3, 4}, 0-based
+   [0, 2, 3], has g = 0.1469 < 0.15, and its l1 solve fails.)
 3. Stop when (a) the active set is unchanged and the relative change of
    Gamma, ``max_i |gamma_i - gamma_i^prev| / max_i gamma_i^prev``, is
    below ``tol`` ("converged"); or (b) the active set has been unchanged
-   for ``patience`` solves and no active ``gamma_i`` is falling fast enough
-   to reach ``prune_threshold`` within ``horizon`` more solves at its
-   current geometric rate ("settled": more solves would move Gamma but not
-   the set); or after ``max_iterations`` solves ("iteration cap").
+   for ``patience`` solves and no active ``gamma_i`` is still on its way
+   out ("settled": more solves would move Gamma but not the set); or
+   after ``max_iterations`` solves ("iteration cap"). A ``gamma_i`` is on
+   its way out (:func:`drake_sparse.reweight_stop.still_falling`) if at
+   its current geometric rate ``r = gamma_i / gamma_i^prev`` it reaches
+   ``prune_threshold`` within ``horizon`` more solves, or if its decay is
+   accelerating: it fell by
+   more than ``tol`` in each of the last two solves, and by more in the
+   last. Reweighting is a majorise-minimise scheme for the log penalty
+   ``sum_i log(eps + gamma_i)`` (Candes, Wakin and Boyd, 2008, Sec. 2.3):
+   as an entry falls its weight ``1 / (eps + gamma_i)`` grows, so an entry
+   being driven to zero falls faster and faster (ratios 0.92, 0.88, 0.82,
+   0.74, ..., 0.09 on the 5-bar LPV wing's actuator 1, multiplier form),
+   while one converging to a positive value falls ever slower (0.79,
+   0.83, 0.85, ... to 0.2118 on the LTI wing's actuator 4 at
+   sqrt(gamma_UB) = 8). The constant-rate projection alone misses the
+   first kind early on, when its rate is still slow.
 4. Re-solve on the remaining actuators with equal weights (the paper's
-   final refinement). If that fails, the actuators removed in the last
-   step come back one at a time, largest ``gamma_i`` first (stage
-   ``"restore"``). The design is never returned with a bound that does not
-   hold.
+   final refinement); if it fails numerically, the minimum-gamma0 point of
+   the set is the design, as in the polish. If that fails too, the
+   actuators removed in the last step come back one at a time, largest
+   ``gamma_i`` first (stage ``"restore"``). The design is never returned
+   with a bound that does not hold.
 5. Certify with :func:`drake_sparse.certify.certify_design` (independent
    of the LMI solver). A design whose certificate fails is not returned:
    :class:`CertificationError` is raised, carrying the certificate.
@@ -63,11 +83,17 @@ from drake_sparse.polish import (
     certified_design,
     polish_design,
 )
+from drake_sparse.reweight_stop import still_falling
 from drake_sparse.spec import validate_norm
-from drake_sparse.subset_search import MAX_EXHAUSTIVE_ACTUATORS
+from drake_sparse.subset_search import (
+    FEASIBILITY_MARGIN,
+    MAX_EXHAUSTIVE_ACTUATORS,
+)
 from drake_sparse.synthesis import (
     InfeasibleSpecificationError,
     SolverFailureError,
+    minimum_gamma0,
+    minimum_gamma0_design,
     solve_sparse_lmi,
 )
 
@@ -148,7 +174,7 @@ def design_sparse_actuators(
     prune_threshold=1e-3,
     patience=3,
     horizon=20,
-    solver="clarabel",
+    solver="auto",
     solver_options=None,
     progress=print,
     num_samples=64,
@@ -182,10 +208,13 @@ def design_sparse_actuators(
     prune_threshold : float, optional
         Actuators with ``gamma_i <= prune_threshold`` are removed.
     patience, horizon : int, optional
-        The "settled" stop (see the module docstring).
+        The "settled" stop (see the module docstring and
+        :func:`~drake_sparse.reweight_stop.still_falling`).
     solver : str, optional
-        Drake SDP solver name (``"clarabel"``, ``"mosek"``, ``"scs"``,
-        ``"csdp"``).
+        SDP solver name (one of
+        :func:`drake_sparse.lmi_solve.available_solvers`), or ``"auto"``
+        (default: by formulation, :func:`drake_sparse.formulations.
+        resolve_solver`).
     solver_options : dict or SolverOptions, optional
         Passed to :func:`~drake_sparse.synthesis.solve_sparse_lmi`.
     progress : callable or None, optional
@@ -278,12 +307,62 @@ def design_sparse_actuators(
         ))
         return sol, dt
 
+    def feasible_without(actuators, it):
+        """Whether ``actuators`` alone meet gamma0, by one minimum-gamma0
+        solve (the polish's rule), recorded in the history."""
+        t0 = time.perf_counter()
+        spec = {k: v for k, v in kw.items()
+                if k not in ("gamma0", "solver_options")}
+        try:
+            g0 = float(minimum_gamma0(model, actuators=actuators, **spec))
+        except InfeasibleSpecificationError:
+            g0 = math.inf
+        except SolverFailureError:
+            g0 = math.nan
+        ok = g0 * (1 + FEASIBILITY_MARGIN) < gamma0
+        history.append(ReweightIteration(
+            iteration=next(counter), weights=[0.0] * nu,
+            gammas=[math.nan] * nu, objective=math.nan,
+            active_set=list(actuators) if ok else [],
+            solve_time=time.perf_counter() - t0,
+            status=f"minimum gamma0 {g0:.6g} on {list(actuators)}",
+            stage="reweight"))
+        say(f"[reweight {it:2d}] the l1 solve on {list(actuators)} failed "
+            f"numerically; its minimum gamma0 is {g0:.6g} "
+            + ("< gamma0: the removal stands" if ok
+               else ">= gamma0 (or failed): undoing the removal"))
+        return ok
+
+    def minimum_point(actuators, stage):
+        """The minimum-gamma0 point on ``actuators`` as the design,
+        recorded in the history like a solve."""
+        t0 = time.perf_counter()
+        spec = {k: v for k, v in kw.items() if k != "solver_options"}
+        try:
+            sol = minimum_gamma0_design(model, actuators=actuators, **spec)
+        except _FAILURES as e:
+            history.append(ReweightIteration(
+                iteration=next(counter), weights=[0.0] * nu,
+                gammas=[math.nan] * nu, objective=math.nan, active_set=[],
+                solve_time=time.perf_counter() - t0,
+                status=f"failed: {type(e).__name__}", stage=stage))
+            raise
+        dt = time.perf_counter() - t0
+        history.append(ReweightIteration(
+            iteration=next(counter),
+            weights=[1.0 if j in actuators else 0.0 for j in range(nu)],
+            gammas=sol.gammas.tolist(), objective=float(sol.objective),
+            active_set=list(sol.actuators), solve_time=dt,
+            status=f"{sol.status} (minimum-gamma0 point)", stage=stage))
+        return sol, dt
+
     alpha = np.ones(nu)
     current = list(range(nu))   # the actuators with variables
     kept = set()                # put back after a failed early removal
     removed = []                # removed before the coming solve
     sol = None
     gam_prev = None
+    trail = []                  # Gamma of the last three solves
     unchanged = 0
     eps_k = eps_start
     eps_solve = math.inf  # eps of the weights of the coming solve
@@ -295,6 +374,16 @@ def design_sparse_actuators(
         except _FAILURES as e:
             if sol is None:
                 raise
+            if removed and isinstance(e, SolverFailureError) and (
+                    feasible_without(current, it)):
+                # A numerical failure is no sign of infeasibility: the
+                # minimum-gamma0 problem says the smaller set is feasible,
+                # so the removal stands and the set is decided.
+                stop_reason = (f"removal of {removed} confirmed by the "
+                               "minimum gamma0 (the l1 solve failed "
+                               "numerically)")
+                converged = True
+                break
             if removed:
                 # The early removal was not negligible after all: put back
                 # the largest of the removed (kept to the end), retry.
@@ -314,6 +403,7 @@ def design_sparse_actuators(
             break
         sol, removed = new, []
         g = sol.gammas
+        trail = (trail + [g.copy()])[-3:]
         small = [i for i in current
                  if g[i] <= prune_threshold and i not in kept]
         if gam_prev is None:
@@ -339,20 +429,16 @@ def design_sparse_actuators(
                 stop_reason = f"converged (change {change:.2e} < tol {tol:g})"
                 break
             if unchanged >= patience and eps_solve <= eps:
-                falling = []
-                for i in current:
-                    if i in kept or not g[i] < gam_prev[i]:
-                        continue
-                    rate = g[i] / gam_prev[i]
-                    steps = math.log(prune_threshold / g[i]) / math.log(rate)
-                    if steps <= horizon:
-                        falling.append(i)
+                falling = still_falling(
+                    trail, [i for i in current if i not in kept],
+                    prune_threshold=prune_threshold, horizon=horizon,
+                    tol=tol)
                 if not falling:
                     converged = True
                     stop_reason = (
                         f"settled (set unchanged for {unchanged} solves, no "
                         f"gamma_i reaching {prune_threshold:g} within "
-                        f"{horizon} more)")
+                        f"{horizon} more or falling ever faster)")
                     break
         gam_prev = g.copy()
         alpha = 1.0 / (eps_k + g)
@@ -368,7 +454,16 @@ def design_sparse_actuators(
     while final is None:
         stage = "final" if not restored else "restore"
         try:
-            final, dt = run(keep, None, stage)
+            try:
+                final, dt = run(keep, None, stage)
+            except SolverFailureError as e:
+                # As the polish does: close to the set's smallest gamma0 the
+                # l1 problem can fail where the minimum-gamma0 one solves,
+                # and that point is a design for gamma0 too (certified
+                # below like any other).
+                say(f"[{stage}] equal-weight re-solve on {keep} failed "
+                    f"({e.status}); using the minimum-gamma0 point")
+                final, dt = minimum_point(keep, stage)
         except _FAILURES as e:
             if not queue:
                 raise
