@@ -32,7 +32,7 @@ Examples
 import multiprocessing
 import os
 import sys
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
 __all__ = [
     "Executor",
@@ -160,11 +160,16 @@ class Executor:
         on_result : callable, optional
             ``on_result(index, result)``, called in this process as each
             result arrives (in completion order), e.g. to save it at once.
+            It may return more items (an iterable, or None): they are run
+            too, as soon as a worker is free, with the next indices
+            (tasks that depend on an earlier result, e.g. a design's
+            simulation, start without waiting for the whole batch).
 
         Returns
         -------
         list
-            The results in the order of ``items``.
+            The results in the order of ``items`` (then of the items added
+            by ``on_result``, in the order they were added).
 
         Raises
         ------
@@ -176,25 +181,43 @@ class Executor:
         results = [None] * len(items)
         if not items:
             return results
+        bar = _bar(len(items), desc, progress)
 
         def got(k, r):
             results[k] = r
-            if on_result is not None:
-                on_result(k, r)
+            more = on_result(k, r) if on_result is not None else None
+            more = list(more or ())
+            if more:
+                results.extend([None] * len(more))
+                items.extend(more)
+                bar.total = len(items)
+                bar.refresh()
             bar.update(1)
-        with _bar(len(items), desc, progress) as bar:
+            return range(len(items) - len(more), len(items))
+
+        with bar:
             if self.backend == "serial" or (
                 self.backend == "process" and self.workers == 1
             ):
-                for k, x in enumerate(items):
-                    got(k, fn(x))
+                k = 0
+                while k < len(items):
+                    got(k, fn(items[k]))
+                    k += 1
                 return results
             if self.backend == "process":
                 pool = self._process_pool()
                 futures = {pool.submit(fn, x): k for k, x in enumerate(items)}
+                pending = set(futures)
                 try:
-                    for fut in as_completed(futures):
-                        got(futures[fut], fut.result())
+                    while pending:
+                        done, pending = wait(pending,
+                                             return_when=FIRST_COMPLETED)
+                        # In submission order among those done at once.
+                        for fut in sorted(done, key=futures.get):
+                            for j in got(futures[fut], fut.result()):
+                                new = pool.submit(fn, items[j])
+                                futures[new] = j
+                                pending.add(new)
                 except BaseException:
                     for fut in futures:
                         fut.cancel()
@@ -207,8 +230,13 @@ class Executor:
             index = {f.key: k for k, f in enumerate(futures)}
             try:
                 with client.as_current():
-                    for fut in dask_completed(futures):
-                        got(index[fut.key], fut.result())
+                    queue = dask_completed(futures)
+                    for fut in queue:
+                        for j in got(index[fut.key], fut.result()):
+                            new = client.submit(fn, items[j], pure=False)
+                            index[new.key] = j
+                            futures.append(new)
+                            queue.add(new)
             except BaseException:
                 client.cancel(futures)
                 raise

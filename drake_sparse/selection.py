@@ -58,6 +58,9 @@ class Selection:
         The reweighting's stop reason.
     times : dict
         Seconds spent in ``reweight``, ``polish`` and ``exact``.
+    table : SubsetTable or None
+        The exact search's table, when it ran here (a relaxation for the
+        search of a harder specification, e.g. the LPV model's).
     """
 
     design: object
@@ -71,6 +74,7 @@ class Selection:
     num_solves: int = 0
     reweight_stop: str = ""
     times: dict = field(default_factory=dict)
+    table: object = None
 
     def to_dict(self):
         """The report without the design (plain data)."""
@@ -83,7 +87,7 @@ class Selection:
 def select_actuators(model, *, norm, gamma0, gamma_ub, scheduled=True,
                      solver="clarabel", reweighting=None, exact=True,
                      polish=True, num_samples=64, seed=0, executor=None,
-                     progress=None):
+                     progress=None, relaxation=None):
     """The smallest certified actuator set for one specification.
 
     Parameters
@@ -109,6 +113,11 @@ def select_actuators(model, *, norm, gamma0, gamma_ub, scheduled=True,
         For the exact search's levels.
     progress : callable or None, optional
         One line per step.
+    relaxation : (AffineLpvModel, SubsetTable), optional
+        For the exact search
+        (:func:`~drake_sparse.subset_search.search_subsets`): e.g. the LTI
+        model and its selection's ``table``, whose infeasible sets are
+        infeasible for the LPV model too and are not solved again.
 
     Returns
     -------
@@ -145,9 +154,11 @@ def select_actuators(model, *, norm, gamma0, gamma_ub, scheduled=True,
             model, norm=norm, gamma_ub=gamma_ub, threshold=gamma0,
             scheduled=scheduled, solver=solver,
             known_feasible=[(used.actuators, gamma0)],
-            prior=report["tried"], executor=executor, progress=progress)
+            prior=report["tried"], relaxation=relaxation,
+            executor=executor, progress=progress)
         res = table.minimum(gamma0)
         sel.num_solves += table.num_solves
+        sel.table = table
         exact = {"cardinality": res.cardinality, "sets": res.sets,
                  "conclusive": res.conclusive}
     if isinstance(exact, dict):

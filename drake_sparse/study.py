@@ -20,19 +20,17 @@ Every field of :class:`StudyConfig` can be set in the YAML scenario
 (``models/study.yaml``) and overridden on the command line.
 """
 
-import dataclasses
 import json
 import math
 import os
 import time
 from dataclasses import dataclass, field
 
-import numpy as np
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 
 # One JSON encoding for the whole package (non-finite floats as strings).
 from drake_sparse.codec import encode
-from drake_sparse.disturbance import DisturbanceConfig, initial_condition
+from drake_sparse.disturbance import DisturbanceConfig
 from drake_sparse.output import (
     check_output_dir,
     discard_work_dir,
@@ -40,16 +38,12 @@ from drake_sparse.output import (
     publish_dir,
     write_marker,
 )
-from drake_sparse.run_metrics import metrics
-from drake_sparse.simulation import simulate
 from drake_sparse.spec import NORMS
 from drake_sparse.wing import (
     OutputWeights,
     WingParams,
-    build_wing_closed_loop,
     wing_lpv_model,
     wing_lti_model,
-    wing_scheduling,
 )
 
 __all__ = [
@@ -313,173 +307,6 @@ def _build_model(config, model_name, say):
     return model
 
 
-def _simulate(config, design, out_dir, name, meshcat):
-    """Two runs of one controller: the paper's disturbance and a free decay.
-
-    The disturbance run gives the trajectories, peak controls and the
-    replay; the free decay (same initial condition, no noise, no gust) gives
-    overshoot and settling time, which the persistent noise would otherwise
-    blur.
-    """
-    rho_box = None
-    if design is None:
-        n = config.wing.num_bars
-        rho_box = (np.zeros(n), np.full(n, config.max_angle**2))
-    x0 = initial_condition(config.disturbance, config.wing.num_bars)
-    quiet = dataclasses.replace(
-        config.disturbance, noise_amplitude=0.0, gust_amplitude=0.0
-    )
-    results = []
-    for disturbance, record in ((config.disturbance, True), (quiet, False)):
-        record = record and config.replays
-        loop = build_wing_closed_loop(
-            wing_params=config.wing,
-            design=design,
-            scheduling=wing_scheduling,
-            disturbance=disturbance,
-            meshcat=meshcat if record else None,
-            rho_box=rho_box,
-        )
-        traj = simulate(
-            loop,
-            duration=config.duration,
-            initial_state=x0,
-            seed=config.seed,
-            record=record,
-            html_path=(
-                os.path.join(out_dir, f"replay_{name}.html") if record else None
-            ),
-        )
-        results.append((traj, metrics(traj, design=design)))
-    (traj, m), (_, m_free) = results
-    m = dict(m)
-    m["free_decay"] = m_free
-    return traj, m
-
-
-def _plot_trajectories(path, title, runs, key, ylabel):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    n = next(iter(runs.values())).q.shape[1]
-    fig, axes = plt.subplots(n, 1, figsize=(8, 1.7 * n + 1), sharex=True)
-    styles = {
-        "open loop": dict(color="0.6", lw=1.0),
-        "LTI model": dict(color="tab:red", lw=1.2, ls="--"),
-        "LPV model": dict(color="tab:blue", lw=1.4),
-    }
-    for j, ax in enumerate(np.atleast_1d(axes)):
-        for label, traj in runs.items():
-            data = getattr(traj, key)[:, j]
-            ax.plot(traj.t, data, label=label, **styles[label])
-        ax.set_ylabel(f"{ylabel}{j + 1}")
-        ax.grid(alpha=0.3)
-    np.atleast_1d(axes)[0].legend(loc="upper right", ncol=3, fontsize=8)
-    np.atleast_1d(axes)[-1].set_xlabel("time [s]")
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-
-
-def _plot_peak_u(path, title, peaks, sqrt_ub):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    n = len(next(iter(peaks.values())))
-    x = np.arange(n)
-    fig, ax = plt.subplots(figsize=(7, 3.6))
-    width = 0.38
-    colors = {"LTI model": "tab:red", "LPV model": "tab:blue"}
-    for k, (label, values) in enumerate(peaks.items()):
-        ax.bar(
-            x + (k - 0.5) * width,
-            values,
-            width,
-            label=label,
-            color=colors.get(label),
-        )
-    ax.set_xticks(x, [f"{i + 1}" for i in x])
-    ax.set_xlabel("actuator (bar)")
-    ax.set_ylabel(r"$\|u_i\|_\infty$ [N]")
-    ax.set_title(f"{title}, $\\sqrt{{\\gamma_{{UB}}}}$ = {sqrt_ub:g}")
-    ax.grid(axis="y", alpha=0.3)
-    ax.legend()
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-
-
-_NORM_TITLE = {"hinf": "H-infinity", "h2": "H2"}
-_MODEL_LABEL = {"lti": "LTI model", "lpv": "LPV model"}
-
-
-def _fmt(v, digits=3):
-    if isinstance(v, (int, np.integer)):
-        return str(int(v))
-    v = float(v)
-    if not math.isfinite(v):
-        return str(v)
-    return f"{v:.{digits}g}"
-
-
-def _summary_markdown(config, rows, open_loop):
-    lines = [
-        "# drake_sparse study summary",
-        "",
-        f"gamma0 = {config.gamma0:g}; box |q_j| <= {config.max_angle:g} rad; "
-        f"duration {config.duration:g} s; seed {config.seed}; "
-        f"W {'scheduled' if config.scheduled else 'constant (robust)'}.",
-        "",
-        "| run | active | sqrt(gamma_i) | peak abs u_i [N] | RMS q [rad] "
-        "| RMS qdot [rad/s] | envelope settling [s] | free decay: "
-        "overshoot | free decay: settling [s] | rho outside box "
-        "| certified | design [s] |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
-    ]
-
-    def row(name, active, sqrt_g, peak_u, m, cert, t):
-        f = m["free_decay"]
-        return (
-            f"| {name} | {active} | {sqrt_g} | {peak_u} | {_fmt(m['rms_q'])} "
-            f"| {_fmt(m['rms_v'])} | {_fmt(m['envelope_settling_time'])} "
-            f"| {_fmt(f['overshoot_max'])} | {_fmt(f['settling_time'])} "
-            f"| {_fmt(m['rho_outside_fraction'])} | {cert} | {t} |"
-        )
-
-    for r in rows:
-        m = r["metrics"]
-        lines.append(
-            row(
-                r["name"],
-                ", ".join(str(i + 1) for i in r["active"]),
-                ", ".join(_fmt(math.sqrt(max(g, 0.0))) for g in r["gammas"]),
-                ", ".join(_fmt(u) for u in m["peak_u"]),
-                m,
-                "yes" if r["certified"] else "NO",
-                _fmt(r["design_time"]),
-            )
-        )
-    lines.append(row("open loop", "none", "-", "-", open_loop, "-", "-"))
-    lines += [
-        "",
-        "Actuators are numbered 1..N from the wall (the JSON files use "
-        "0-based indices). Peak |u_i| is the paper's ||u_i||_inf in the "
-        "nonlinear simulation under the paper's disturbance. Envelope "
-        "settling: the first time after which the 2 s RMS of the joint rates "
-        "stays below half its peak (inf: never). Free decay: the same "
-        "initial condition without noise or gust; overshoot is the swing "
-        "past zero relative to the initial deflection, settling the first "
-        "time after which every |q_j| stays within 5 % of it.",
-        "",
-    ]
-    return "\n".join(lines)
-
-
 def run_study(
     config=None, *, output_dir="study_out", progress=print, overwrite=False,
     executor=None,
@@ -521,15 +348,16 @@ def run_study(
     t_start = time.time()
     work = make_work_dir(out_dir)
     from drake_sparse.executor import make_executor
-    from drake_sparse.study_tasks import (
-        run_designs,
-        run_simulations,
+    from drake_sparse.study_report import (
+        MODEL_LABEL,
         sets_markdown,
+        summary_markdown,
+        write_figures,
     )
+    from drake_sparse.study_tasks import run_study_tasks
 
     ex = make_executor(workers=1) if executor is None else executor
     try:
-        # Designs, then simulations, as independent executor tasks.
         names = {
             _run_name(n, m, u): (n, m, u)
             for n in config.norms
@@ -538,10 +366,12 @@ def run_study(
         }
         # Each model built once here (with progress), sent to the tasks.
         models = {m: _build_model(config, m, say) for m in config.models}
-        designs = run_designs(config, names, ex, say, models=models)
+        # Designs and simulations as executor tasks, each simulation as
+        # soon as its design is done.
+        designs, sims = run_study_tasks(config, names, ex, say,
+                                        models=models, work=work)
         for name, (design, _, _) in designs.items():
             design.save(os.path.join(work, f"design_{name}.json"))
-        sims = run_simulations(config, designs, work, ex, say)
         ol_traj, ol_metrics = sims["open_loop"]
         rows = []
         for norm in config.norms:
@@ -552,48 +382,17 @@ def run_study(
                     name = _run_name(norm, model_name, sqrt_ub)
                     design, selection, t_design = designs[name]
                     traj, m = sims[name]
-                    label = _MODEL_LABEL[model_name]
+                    label = MODEL_LABEL[model_name]
                     trajs[label] = traj
                     peaks[label] = m["peak_u"]
-                    rows.append(
-                        dict(
-                            name=name,
-                            norm=norm,
-                            model=model_name,
-                            sqrt_gamma_ub=sqrt_ub,
-                            active=list(design.actuators),
-                            gammas=list(design.gammas),
-                            certified=bool(design.certificate.passed),
-                            design_time=t_design,
-                            selection=selection,
-                            metrics=m,
-                        )
-                    )
-                tag = f"{norm}_ub{_ub_label(sqrt_ub)}"
-                title = (
-                    f"{_NORM_TITLE[norm]}, gamma0 = {config.gamma0:g}, "
-                    f"sqrt(gamma_UB) = {sqrt_ub:g}"
-                )
-                _plot_trajectories(
-                    os.path.join(work, f"theta_{tag}.png"),
-                    f"Joint angles, {title}",
-                    trajs,
-                    "q",
-                    "q",
-                )
-                _plot_trajectories(
-                    os.path.join(work, f"theta_dot_{tag}.png"),
-                    f"Joint rates, {title}",
-                    trajs,
-                    "v",
-                    "qdot",
-                )
-                _plot_peak_u(
-                    os.path.join(work, f"peak_u_{tag}.png"),
-                    f"Peak control, {_NORM_TITLE[norm]}",
-                    peaks,
-                    sqrt_ub,
-                )
+                    rows.append(dict(
+                        name=name, norm=norm, model=model_name,
+                        sqrt_gamma_ub=sqrt_ub, active=list(design.actuators),
+                        gammas=list(design.gammas),
+                        certified=bool(design.certificate.passed),
+                        design_time=t_design, selection=selection,
+                        metrics=m))
+                write_figures(work, config, norm, sqrt_ub, trajs, peaks)
         summary = dict(
             config=yaml_dump_typed(config),
             open_loop=ol_metrics,
@@ -606,7 +405,7 @@ def run_study(
         )
         _write_text(
             os.path.join(work, "summary.md"),
-            _summary_markdown(config, rows, ol_metrics)
+            summary_markdown(config, rows, ol_metrics)
             + "\n"
             + sets_markdown(rows),
         )

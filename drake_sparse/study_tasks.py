@@ -1,24 +1,33 @@
 """The study's designs and simulations as executor tasks.
 
-:func:`run_designs` runs every design of a :class:`~drake_sparse.study.
+:func:`run_study_tasks` runs every design of a :class:`~drake_sparse.study.
 StudyConfig` (norm x limit x model) through
 :func:`~drake_sparse.selection.select_actuators` (reweighted, polished and
-exact minimum; the smallest certified set is used), and
-:func:`run_simulations` every nonlinear run (the open loop and each
-design, disturbed and free decay, with its Meshcat replay), each as one
-task of an :class:`~drake_sparse.executor.Executor`. A task gets plain
-data (the config as YAML text, a design as its dict) and rebuilds the
-models, the plant and its own Meshcat in the worker; a replay comes back
-as HTML text. :func:`sets_markdown` is the summary's table of the sets.
+exact minimum; the smallest certified set is used) and every nonlinear run
+(the open loop and each design, disturbed and free decay, with its Meshcat
+replay), each as one task of an :class:`~drake_sparse.executor.Executor`:
+a simulation starts as soon as its design is done, an LPV design as soon
+as the LTI design of its specification is done (whose exact search bounds
+the LPV one's from below). A task gets plain data (the config as YAML
+text, a design as its dict) and rebuilds the models, the plant and its own
+Meshcat in the worker; a replay comes back as HTML text.
+:func:`simulate_runs` is one controller's two nonlinear runs.
 """
 
+import dataclasses
 import os
 import tempfile
 import time
 
+import numpy as np
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 
-__all__ = ["run_designs", "run_simulations", "sets_markdown"]
+from drake_sparse.disturbance import initial_condition
+from drake_sparse.run_metrics import metrics
+from drake_sparse.simulation import simulate
+from drake_sparse.wing import build_wing_closed_loop, wing_scheduling
+
+__all__ = ["design_order", "run_study_tasks", "simulate_runs"]
 
 _meshcat = []  # one Meshcat per worker process, started on first use
 
@@ -55,16 +64,61 @@ def design_task(task):
         scheduled=config.scheduled, solver=config.solver,
         reweighting=dict(eps=rw.eps, max_iterations=rw.max_iterations,
                          tol=rw.tol, prune_threshold=rw.prune_threshold),
-        num_samples=config.certificate_samples, seed=config.seed)
+        num_samples=config.certificate_samples, seed=config.seed,
+        relaxation=task.get("relaxation"))
+    table = sel.table
     return {"design": sel.design.to_dict(), "report": sel.to_dict(),
-            "time": time.perf_counter() - t0}
+            "time": time.perf_counter() - t0,
+            "table": None if table is None else table.to_dict()}
+
+
+def simulate_runs(config, design, out_dir, name, meshcat):
+    """Two runs of one controller: the paper's disturbance and a free decay.
+
+    The disturbance run gives the trajectories, peak controls and the
+    replay; the free decay (same initial condition, no noise, no gust) gives
+    overshoot and settling time, which the persistent noise would otherwise
+    blur.
+    """
+    rho_box = None
+    if design is None:
+        n = config.wing.num_bars
+        rho_box = (np.zeros(n), np.full(n, config.max_angle**2))
+    x0 = initial_condition(config.disturbance, config.wing.num_bars)
+    quiet = dataclasses.replace(
+        config.disturbance, noise_amplitude=0.0, gust_amplitude=0.0
+    )
+    results = []
+    for disturbance, record in ((config.disturbance, True), (quiet, False)):
+        record = record and config.replays
+        loop = build_wing_closed_loop(
+            wing_params=config.wing,
+            design=design,
+            scheduling=wing_scheduling,
+            disturbance=disturbance,
+            meshcat=meshcat if record else None,
+            rho_box=rho_box,
+        )
+        traj = simulate(
+            loop,
+            duration=config.duration,
+            initial_state=x0,
+            seed=config.seed,
+            record=record,
+            html_path=(
+                os.path.join(out_dir, f"replay_{name}.html") if record else None
+            ),
+        )
+        results.append((traj, metrics(traj, design=design)))
+    (traj, m), (_, m_free) = results
+    m = dict(m)
+    m["free_decay"] = m_free
+    return traj, m
 
 
 def simulation_task(task):
     """One design's (or the open loop's) two runs (an executor task)."""
     from drake_sparse.design import SparseDesign
-    from drake_sparse.study import _simulate
-
     config = _config(task["config"])
     design = task["design"]
     if design is not None:
@@ -77,7 +131,8 @@ def simulation_task(task):
             _meshcat.append(StartMeshcat())
         meshcat = _meshcat[0]
     with tempfile.TemporaryDirectory() as tmp:
-        traj, m = _simulate(config, design, tmp, task["name"], meshcat)
+        traj, m = simulate_runs(config, design, tmp, task["name"],
+                                  meshcat)
         path = os.path.join(tmp, f"replay_{task['name']}.html")
         html = None
         if os.path.exists(path):
@@ -86,92 +141,101 @@ def simulation_task(task):
     return {"trajectory": traj, "metrics": m, "html": html}
 
 
-def run_designs(config, names, executor, say, models=None):
-    """Every design; returns ``{name: (design, report, seconds)}``.
+def study_task(task):
+    """A design or a simulation (the study's one executor function)."""
+    if task["kind"] == "design":
+        return design_task(task)
+    return simulation_task(task)
+
+
+def design_order(names):
+    """The order the designs start in: the LTI designs, whose exact
+    searches are the LPV searches' relaxations, first; H-infinity (the
+    long LPV designs) before H2; then as listed."""
+    rank = {"lti": 0, "lpv": 1}
+    norm = {"hinf": 0, "h2": 1}
+    keys = list(names)
+    return sorted(keys, key=lambda k: (rank.get(names[k][1], 2),
+                                       norm.get(names[k][0], 2),
+                                       keys.index(k)))
+
+
+def run_study_tasks(config, names, executor, say, *, models=None,
+                    work=None):
+    """Every design and simulation, each simulation as soon as its design
+    is done, each LPV design as soon as its LTI design is done (the LTI
+    exact search is the LPV one's relaxation: its infeasible sets are not
+    solved again, :func:`~drake_sparse.subset_search.is_relaxation`).
 
     ``names`` maps a run name to ``(norm, model, sqrt_ub)``; ``models``
     (optional) the model names to built models, sent to the tasks (else
-    each task builds its own).
+    each task builds its own); replays are written into ``work``.
+
+    Returns
+    -------
+    designs : dict
+        ``{name: (design, report, seconds)}``.
+    sims : dict
+        ``{name: (trajectory, metrics)}``, the open loop as
+        ``"open_loop"``.
     """
     from drake_sparse.design import SparseDesign
+    from drake_sparse.study_report import _one, _sets
+    from drake_sparse.subset_search import is_relaxation
 
     text = yaml_dump_typed(config)
-    # The LPV designs are the long tasks: start them first.
-    keys = sorted(names, key=lambda k: names[k][1] != "lpv")
-    data = {m: v.to_dict() for m, v in (models or {}).items()}
-    tasks = [dict(config=text, norm=names[k][0], model=names[k][1],
-                  sqrt_ub=names[k][2], model_data=data.get(names[k][1]))
-             for k in keys]
-    out = {}
+    models = models or {}
+    data = {m: v.to_dict() for m, v in models.items()}
+    relaxable = ("lti" in models and "lpv" in models
+                 and is_relaxation(models["lti"], models["lpv"]))
+    by_spec = {(v[0], v[1], v[2]): k for k, v in names.items()}
+
+    def design(k, relaxation=None):
+        norm, model, sqrt_ub = names[k]
+        return dict(kind="design", name=k, config=text, norm=norm,
+                    model=model, sqrt_ub=sqrt_ub,
+                    model_data=data.get(model), relaxation=relaxation)
+
+    def waits(k):
+        norm, model, sqrt_ub = names[k]
+        return (relaxable and model == "lpv"
+                and (norm, "lti", sqrt_ub) in by_spec)
+
+    items = [design(k) for k in design_order(names) if not waits(k)]
+    items.append(dict(kind="simulation", config=text, design=None,
+                      name="open_loop"))
+    designs, sims = {}, {}
+    tasks = list(items)  # the executor's list: what got() returns is added
 
     def got(k, r):
+        task = tasks[k]
+        name = task["name"]
+        if task["kind"] == "simulation":
+            if r["html"] is not None and work is not None:
+                path = os.path.join(work, f"replay_{name}.html")
+                with open(path, "w", encoding="utf-8") as f:
+                    f.write(r["html"])
+            sims[name] = (r["trajectory"], r["metrics"])
+            say(f"[study] {name}: simulated")
+            return ()
         rep = r["report"]
-        say(f"[study] {keys[k]}: reweighted {_one(rep['reweighted'])} "
+        say(f"[study] {name}: reweighted {_one(rep['reweighted'])} "
             f"({rep['reweight_stop']}), polished {_one(rep['polished'])}, "
             f"exact {_sets(rep['exact_sets'])}; using {rep['used']} "
-            f"({r['time']:.0f} s)")
-        out[keys[k]] = (SparseDesign.from_dict(r["design"]), rep, r["time"])
+            f"({r['time']:.0f} s, {rep['num_solves']} selection solves)")
+        designs[name] = (SparseDesign.from_dict(r["design"]), rep, r["time"])
+        more = []
+        norm, model, sqrt_ub = names[name]
+        lpv = by_spec.get((norm, "lpv", sqrt_ub))
+        if model == "lti" and lpv is not None and waits(lpv):
+            relaxation = (None if r["table"] is None
+                          else (data["lti"], r["table"]))
+            more.append(design(lpv, relaxation))
+        more.append(dict(kind="simulation", config=text, name=name,
+                         design=r["design"]))
+        tasks.extend(more)
+        return more
 
-    executor.map(design_task, tasks, desc="study: designs", on_result=got)
-    return out
-
-
-def run_simulations(config, designs, work, executor, say):
-    """The open loop and every design; returns ``{name: (traj, metrics)}``
-    (the open loop under ``"open_loop"``), replays written into ``work``.
-    """
-    text = yaml_dump_typed(config)
-    keys = ["open_loop", *designs]
-    tasks = [dict(config=text, design=None, name="open_loop")] + [
-        dict(config=text, design=d.to_dict(), name=name)
-        for name, (d, _, _) in designs.items()]
-    out = {}
-
-    def got(k, r):
-        if r["html"] is not None:
-            path = os.path.join(work, f"replay_{keys[k]}.html")
-            with open(path, "w", encoding="utf-8") as f:
-                f.write(r["html"])
-        out[keys[k]] = (r["trajectory"], r["metrics"])
-        say(f"[study] {keys[k]}: simulated")
-
-    executor.map(simulation_task, tasks, desc="study: simulations",
+    executor.map(study_task, items, desc="study: designs and simulations",
                  on_result=got)
-    return out
-
-
-def _one(s):
-    return "{" + ", ".join(str(i + 1) for i in s) + "}"
-
-
-def _sets(sets):
-    return " or ".join(_one(s) for s in sets) if sets else "-"
-
-
-def sets_markdown(rows):
-    """The summary's table: reweighted, polished, exact, used (1-based)."""
-    lines = [
-        "## Actuator sets",
-        "",
-        "| run | reweighted | reweighting stop | polished | exact minimum "
-        "| used | note |",
-        "|---|---|---|---|---|---|---|",
-    ]
-    for r in rows:
-        s = r["selection"]
-        exact = _sets(s["exact_sets"])
-        if s["exact_conclusive"] is False:
-            exact += " (inconclusive)"
-        lines.append(
-            f"| {r['name']} | {_one(s['reweighted'])} | "
-            f"{s['reweight_stop']} | {_one(s['polished'])} | {exact} | "
-            f"{s['used']} {_one(r['active'])} | {s['note'] or '-'} |")
-    lines += [
-        "",
-        "Exact minimum: every minimum-cardinality feasible set (pruned "
-        "search over all subsets, drake_sparse.subset_search); when it is "
-        "smaller than the polished set, the study designs and certifies it "
-        "and uses it.",
-        "",
-    ]
-    return "\n".join(lines)
+    return designs, sims

@@ -18,6 +18,13 @@ of ``W`` forced to zero) can only raise it. So
   supersets need no solve, and a set whose solve failed numerically is
   resolved from either side when it can be.
 
+A relaxation also bounds ``g`` from below: the model frozen at a point
+of its box (the LTI wing is the LPV wing at ``rho = 0``) has a subset of
+its LMIs, so ``g_relaxed(S) <= g(S)``, and so has a larger ``gamma_ub``.
+A set the relaxed problem's search finds infeasible at ``gamma0`` is
+infeasible here too (``relaxation=`` of :func:`search_subsets`), and its
+solve is skipped: the study's LPV searches start from the LTI ones.
+
 One search answers every ``gamma0`` up to its threshold
 (:meth:`SubsetTable.minimum`), which is what a sweep over ``gamma0``
 needs. A solve that fails numerically leaves its set unknown; a minimum
@@ -28,6 +35,8 @@ import itertools
 import math
 import time
 from dataclasses import dataclass, field
+
+import numpy as np
 
 from drake_sparse.lpv import AffineLpvModel
 from drake_sparse.synthesis import (
@@ -41,6 +50,7 @@ __all__ = [
     "MAX_EXHAUSTIVE_ACTUATORS",
     "MinimumResult",
     "SubsetTable",
+    "is_relaxation",
     "search_subsets",
 ]
 
@@ -120,6 +130,11 @@ class SubsetTable:
         subset decided them.
     wall_time : float
         Seconds.
+    spec : dict
+        ``norm``, ``gamma_ub``, ``scheduled`` and ``solver`` of the search.
+    relaxed : SubsetTable or None
+        The table of a relaxation (:func:`is_relaxation`), whose lower
+        bounds on ``g`` hold here too.
     """
 
     nu: int
@@ -129,6 +144,39 @@ class SubsetTable:
     num_solves: int = 0
     num_skipped: int = 0
     wall_time: float = 0.0
+    spec: dict = field(default_factory=dict)
+    relaxed: "SubsetTable | None" = None
+
+    def to_dict(self):
+        """Plain data (JSON, or an executor task); :meth:`from_dict`
+        inverts it."""
+        return {
+            "nu": self.nu, "threshold": self.threshold,
+            "values": [[list(s), float(v)] for s, v in self.values.items()],
+            "known_feasible": [[list(s), float(g)]
+                               for s, g in self.known_feasible],
+            "num_solves": self.num_solves, "num_skipped": self.num_skipped,
+            "wall_time": self.wall_time, "spec": dict(self.spec),
+            "relaxed": (None if self.relaxed is None
+                        else self.relaxed.to_dict()),
+        }
+
+    @classmethod
+    def from_dict(cls, d):
+        """The table of :meth:`to_dict`."""
+        return cls(
+            nu=int(d["nu"]), threshold=float(d["threshold"]),
+            values={tuple(int(i) for i in s): float(v)
+                    for s, v in d["values"]},
+            known_feasible=[(tuple(int(i) for i in s), float(g))
+                            for s, g in d.get("known_feasible", ())],
+            num_solves=int(d.get("num_solves", 0)),
+            num_skipped=int(d.get("num_skipped", 0)),
+            wall_time=float(d.get("wall_time", 0.0)),
+            spec=dict(d.get("spec", {})),
+            relaxed=(None if d.get("relaxed") is None
+                     else cls.from_dict(d["relaxed"])),
+        )
 
     def _masks(self):
         return {_mask(s): v for s, v in self.values.items()}
@@ -138,11 +186,14 @@ class SubsetTable:
 
         The lower bound is the largest ``g`` of a tested superset, the
         upper bound the smallest ``g`` of a tested subset (monotonicity);
-        ``(nan, nan)`` bounds become ``(0, inf)``.
+        ``(nan, nan)`` bounds become ``(0, inf)``. A :attr:`relaxed`
+        table's lower bound is one here too (its upper bound is not).
         """
         masks = self._masks() if _masks is None else _masks
         m = _mask(subset)
         lo, hi = 0.0, math.inf
+        if self.relaxed is not None:
+            lo = self.relaxed.bounds(subset)[0]
         for s, v in masks.items():
             if math.isnan(v):
                 continue
@@ -211,6 +262,83 @@ class SubsetTable:
         )
 
 
+def is_relaxation(relaxed, model, *, rtol=1e-12):
+    """Whether ``relaxed`` is ``model`` frozen at a vertex of its box.
+
+    Then every LMI of ``relaxed`` (its one vertex) is one of ``model``'s
+    (scheduled ``W(rho)`` or constant ``W`` alike: at one vertex both are
+    one matrix), so with the same norm (and a ``gamma_ub`` at least as
+    large) its smallest ``gamma0`` is at most ``model``'s for every
+    actuator set.
+    Checked on the matrices (to ``rtol`` of their largest entry), not
+    assumed.
+
+    Parameters
+    ----------
+    relaxed, model : AffineLpvModel
+
+    Returns
+    -------
+    bool
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from drake_sparse.lpv import AffineLpvModel
+    >>> one = dict(Bu=np.ones((1, 1)), Bw=np.ones((1, 1)),
+    ...            Cz=np.ones((1, 1)), Du=np.zeros((1, 1)),
+    ...            Dw=np.zeros((1, 1)))
+    >>> lpv = AffineLpvModel(A=[-np.ones((1, 1)), np.ones((1, 1))],
+    ...                      rho_lower=[0.0], rho_upper=[0.5], **one)
+    >>> is_relaxation(AffineLpvModel(A=-np.ones((1, 1)), **one), lpv)
+    True
+    >>> is_relaxation(AffineLpvModel(A=np.zeros((1, 1)), **one), lpv)
+    False
+    """
+    if not (isinstance(relaxed, AffineLpvModel)
+            and isinstance(model, AffineLpvModel)):
+        return False
+    if relaxed.num_params or (relaxed.nx, relaxed.nu, relaxed.nw,
+                              relaxed.nz) != (model.nx, model.nu, model.nw,
+                                              model.nz):
+        return False
+    frozen = relaxed.evaluate()
+    names = ("A", "Bu", "Bw", "Cz", "Du", "Dw")
+    for rho in model.vertices():
+        at = model.evaluate(rho)
+        if all(np.allclose(getattr(frozen, n), getattr(at, n), rtol=0.0,
+                           atol=rtol * max(1.0, float(np.max(np.abs(
+                               getattr(at, n)), initial=0.0))))
+               for n in names):
+            return True
+    return False
+
+
+def _check_relaxation(relaxation, model, norm, gamma_ub):
+    """The relaxed table of ``relaxation = (relaxed_model, table)``, or a
+    ValueError saying why it is not one."""
+    relaxed_model, table = relaxation
+    if not isinstance(table, SubsetTable):
+        table = SubsetTable.from_dict(table)
+    if not isinstance(relaxed_model, AffineLpvModel):
+        relaxed_model = AffineLpvModel.from_dict(relaxed_model)
+    spec = table.spec
+    why = None
+    if table.nu != model.nu:
+        why = f"it has {table.nu} actuators, the model {model.nu}"
+    elif spec.get("norm") != norm:
+        why = f"its norm is {spec.get('norm')!r}, not {norm!r}"
+    elif not float(spec.get("gamma_ub", -math.inf)) >= float(gamma_ub):
+        why = (f"its gamma_ub {float(spec.get('gamma_ub', math.nan)):g} is "
+               f"below {gamma_ub:g}")
+    if why is None and not is_relaxation(relaxed_model, model):
+        why = "its model is not this model frozen at a vertex of the box"
+    if why is not None:
+        raise ValueError(f"relaxation: not a relaxation of this search: "
+                         f"{why}")
+    return table
+
+
 def subset_min_gamma0(task):
     """``g(S)`` for one set: an executor task on plain data.
 
@@ -255,6 +383,7 @@ def search_subsets(
     solver="clarabel",
     known_feasible=(),
     prior=(),
+    relaxation=None,
     executor=None,
     progress=None,
 ):
@@ -288,6 +417,12 @@ def search_subsets(
     prior : sequence of (sequence of int, float), optional
         ``g(S)`` values already computed (e.g. by a polish); not solved
         again.
+    relaxation : (AffineLpvModel, SubsetTable), optional
+        A relaxed model (this one frozen at a vertex of its box,
+        :func:`is_relaxation`) and the table of its search with the same
+        norm and a ``gamma_ub`` at least as large: its lower bounds on
+        ``g`` hold here, so a set it finds infeasible is not solved
+        (ValueError when it is no relaxation).
     executor : Executor, optional
         Default: serial.
     progress : callable or None, optional
@@ -319,11 +454,15 @@ def search_subsets(
     if not (math.isfinite(threshold) and threshold > 0):
         raise ValueError(f"threshold must be positive, got {threshold}")
     say = progress if progress is not None else (lambda _line: None)
+    relaxed = (None if relaxation is None else _check_relaxation(
+        relaxation, model, norm, gamma_ub))
     known = [(tuple(sorted(int(i) for i in s)), float(g))
              for s, g in known_feasible]
     table = SubsetTable(nu=nu, threshold=threshold, values={
         tuple(sorted(int(i) for i in s)): float(v) for s, v in prior},
-        known_feasible=known)
+        known_feasible=known, relaxed=relaxed,
+        spec=dict(norm=norm, gamma_ub=float(gamma_ub),
+                  scheduled=bool(scheduled), solver=solver))
     num_prior = len(table.values)
     own = executor is None
     ex = make_executor(workers=1) if own else executor

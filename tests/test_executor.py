@@ -70,6 +70,10 @@ def test_dask_local_cluster_matches_serial(serial, tmp_path, monkeypatch):
             assert ex.backend == "dask"
             assert ex.map(_square, [1, 2, 3], progress=False) == [1, 4, 9]
             assert ex.workers == 2
+            # Tasks added by results (as in test_results_may_add_tasks).
+            out = ex.map(_square, [2, 3], progress=False,
+                         on_result=lambda k, r: [r] if r < 100 else None)
+            assert sorted(out) == [4, 9, 16, 81, 256, 6561]
             par = run_sweep(SweepConfig(**CONFIG),
                             output_dir=tmp_path / "out", executor=ex,
                             progress=None)
@@ -86,6 +90,26 @@ def test_map_keeps_order_reports_results_and_raises(workers):
         assert sorted(seen) == [(k, k * k) for k in range(5)]
         with pytest.raises(ArithmeticError, match="task 2 fails"):
             ex.map(_fails, range(4), progress=False)
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_results_may_add_tasks(workers):
+    # Each result below 100 is squared by one more task: 2 -> 4 -> 16 ->
+    # 256, 3 -> 9 -> 81 -> 6561 (derived by hand).
+    added = []
+
+    def more(k, r):
+        if r < 100:
+            added.append(r)
+            return [r]
+        return None
+
+    with make_executor(workers=workers) as ex:
+        out = ex.map(_square, [2, 3], progress=False, on_result=more)
+    assert out[:2] == [4, 9]
+    # The added tasks' results follow, in the order they were added.
+    assert out[2:] == [x * x for x in added]
+    assert sorted(out) == [4, 9, 16, 81, 256, 6561]
 
 
 def test_make_executor_arguments():

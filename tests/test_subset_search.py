@@ -106,3 +106,74 @@ def test_parallel_search_matches_serial(wing3):
     for s, v in serial.values.items():
         # Same problem, same solver: equal up to the solver's accuracy.
         assert par.values[s] == pytest.approx(v, rel=1e-6), s
+
+
+# The relaxation: the 3-bar LTI wing is the 3-bar LPV wing frozen at
+# rho = 0 (a vertex of its box; checked by is_relaxation on the matrices).
+@pytest.fixture(scope="module")
+def lpv3_tables():
+    from drake_sparse.wing import wing_lpv_model
+
+    lti = wing_lti_model(WingParams(num_bars=3))
+    lpv = wing_lpv_model(WingParams(num_bars=3), max_angle=0.5)
+    spec = dict(norm="hinf", gamma_ub=196.0, threshold=0.15)
+    lti_table = search_subsets(lti, **spec)
+    plain = search_subsets(lpv, **spec)
+    relaxed = search_subsets(lpv, relaxation=(lti, lti_table), **spec)
+    return lti, lpv, lti_table, plain, relaxed
+
+
+def test_the_lti_wing_is_a_relaxation_of_the_lpv_wing(lpv3_tables):
+    from drake_sparse.lpv import AffineLpvModel
+    from drake_sparse.subset_search import is_relaxation
+
+    lti, lpv, lti_table, plain, _ = lpv3_tables
+    assert is_relaxation(lti, lpv)
+    assert not is_relaxation(lpv, lpv)  # not frozen
+    m = lti.evaluate()
+    moved = AffineLpvModel(A=m.A + 1e-6, Bu=m.Bu, Bw=m.Bw, Cz=m.Cz,
+                           Du=m.Du, Dw=m.Dw)
+    assert not is_relaxation(moved, lpv)
+    # The premise, on the solves both searches made: g_LTI(S) <= g_LPV(S)
+    # (to the solver's accuracy, 1e-4 relative).
+    both = set(lti_table.values) & set(plain.values)
+    assert both
+    for s in both:
+        g_lti, g_lpv = lti_table.values[s], plain.values[s]
+        assert g_lti <= g_lpv * (1 + 1e-4) or g_lpv == float("inf"), s
+
+
+def test_a_relaxation_skips_solves_and_keeps_the_minimum(lpv3_tables):
+    _, _, _, plain, relaxed = lpv3_tables
+    # Reference: the search without the relaxation (checked against the
+    # brute force above).
+    a, b = plain.minimum(0.15), relaxed.minimum(0.15)
+    assert (b.cardinality, b.sets, b.conclusive) == (
+        a.cardinality, a.sets, a.conclusive)
+    assert relaxed.num_solves < plain.num_solves
+    # Every set the relaxation decided without a solve has the same status
+    # as in the plain search.
+    for k in range(4):
+        for s in itertools.combinations(range(3), k):
+            assert relaxed.status(s, 0.15) == plain.status(s, 0.15), s
+
+
+def test_a_table_round_trips_and_a_wrong_relaxation_is_refused(lpv3_tables):
+    from drake_sparse.subset_search import SubsetTable
+
+    lti, lpv, lti_table, _, relaxed = lpv3_tables
+    back = SubsetTable.from_dict(relaxed.to_dict())
+    assert back.values == relaxed.values
+    assert back.relaxed.values == lti_table.values
+    assert back.spec == relaxed.spec == dict(
+        norm="hinf", gamma_ub=196.0, scheduled=True, solver="clarabel")
+    assert back.minimum(0.15) == relaxed.minimum(0.15)
+    spec = dict(gamma_ub=196.0, threshold=0.15)
+    with pytest.raises(ValueError, match="relaxation: .*norm is 'hinf'"):
+        search_subsets(lpv, norm="h2", relaxation=(lti, lti_table), **spec)
+    with pytest.raises(ValueError, match="gamma_ub 196 is below 400"):
+        search_subsets(lpv, norm="hinf", gamma_ub=400.0, threshold=0.15,
+                       relaxation=(lti, lti_table))
+    with pytest.raises(ValueError, match="not this model frozen"):
+        search_subsets(lpv, norm="hinf", relaxation=(lpv, lti_table),
+                       **spec)

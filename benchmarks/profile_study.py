@@ -1,0 +1,182 @@
+"""Profile of the default study: time and LMI solves per design and stage.
+
+Runs :func:`drake_sparse.study.run_study` serially in this process
+(``--workers 1``: every task runs here, so the counters below see all of
+it) and attributes wall time and every call of the one place a solver is
+called (:func:`drake_sparse.lmi_solve.solve_once`) to the design and the
+stage it happened in:
+
+- ``reweight``: :func:`~drake_sparse.reweighting.design_sparse_actuators`
+  (its certificate counted under ``certificate``);
+- ``polish``: :func:`~drake_sparse.reweighting.polish_design`;
+- ``exact``: the exact-minimum search
+  (:func:`~drake_sparse.subset_search.search_subsets`);
+- ``exact design``: the design on an exact set smaller than the polished;
+- ``certificate``: :func:`~drake_sparse.certify.certify_design`;
+- ``simulation``: each run's two nonlinear simulations and its replay;
+- ``figures``: the study's plots.
+
+Usage (from the worktree root)::
+
+    PYTHONPATH=. python3 benchmarks/profile_study.py -o /tmp/prof_out \\
+        [--set norms=[hinf] ...] [--json profile.json]
+
+Prints one table (design x stage: seconds, solves, failed solves) and the
+study's reported sets, so two profiles can be compared set for set.
+"""
+
+import argparse
+import collections
+import contextlib
+import json
+import os
+import shutil
+import sys
+import time
+
+STACK = ["other"]
+DESIGN = ["-"]
+TIME = collections.defaultdict(float)       # (design, stage) -> s
+SOLVES = collections.Counter()              # (design, stage) -> solves
+FAILED = collections.Counter()              # (design, stage) -> not ok
+SOLVE_TIME = collections.defaultdict(float)  # (design, stage) -> s in solves
+
+
+@contextlib.contextmanager
+def stage(name):
+    """Attributes the wall time inside to ``name`` (nested stages: the
+    inner one gets its own time, the outer one the rest)."""
+    key0 = (DESIGN[0], STACK[-1])
+    t0 = time.perf_counter()
+    STACK.append(name)
+    inner0 = sum(v for k, v in TIME.items())
+    try:
+        yield
+    finally:
+        STACK.pop()
+        dt = time.perf_counter() - t0
+        inner = sum(v for k, v in TIME.items()) - inner0
+        TIME[(DESIGN[0], name)] += dt - inner
+        del key0
+
+
+def wrap(module, attr, name, design_of=None):
+    fn = getattr(module, attr)
+
+    def wrapped(*a, **k):
+        if design_of is not None:
+            DESIGN[0] = design_of(*a, **k)
+        with stage(name):
+            return fn(*a, **k)
+
+    wrapped.__wrapped__ = fn
+    setattr(module, attr, wrapped)
+
+
+def install():
+    import drake_sparse.lmi_solve as ls
+    import drake_sparse.polish as po
+    import drake_sparse.reweighting as rw
+    import drake_sparse.selection as se
+    import drake_sparse.study_report as st
+    import drake_sparse.study_tasks as tk
+
+    once = ls.solve_once
+
+    def counted(problem, name, options, *, scaling=1.0):
+        t0 = time.perf_counter()
+        att = once(problem, name, options, scaling=scaling)
+        key = (DESIGN[0], STACK[-1])
+        SOLVES[key] += 1
+        SOLVE_TIME[key] += time.perf_counter() - t0
+        if not att.ok:
+            FAILED[key] += 1
+        return att
+
+    ls.solve_once = counted
+
+    def design_name(task):
+        return f"{task['norm']}_{task['model']}_ub{task['sqrt_ub']:g}"
+
+    # (Before the study's split, the plots lived in drake_sparse.study.)
+    wrap(tk, "design_task", "other", design_of=design_name)
+    wrap(tk, "simulation_task", "simulation",
+         design_of=lambda task: task["name"])
+    wrap(se, "design_sparse_actuators", "reweight")
+    wrap(se, "polish_design", "polish")
+    wrap(se, "search_subsets", "exact")
+    for attr in ("solve_sparse_lmi", "minimum_gamma0_design"):
+        if hasattr(se, attr):
+            wrap(se, attr, "exact design")
+    for mod in (po, rw):
+        if hasattr(mod, "certify_design"):
+            wrap(mod, "certify_design", "certificate")
+    wrap(st, "_plot_trajectories", "figures")
+    wrap(st, "_plot_peak_u", "figures")
+    import drake_sparse.study as study
+
+    wrap(study, "_build_model", "model build")
+
+
+def table():
+    designs = sorted({k[0] for k in TIME} | {k[0] for k in SOLVES})
+    stages = ["model build", "reweight", "polish", "exact", "exact design",
+              "certificate", "simulation", "figures", "other"]
+    lines = ["| design | stage | wall [s] | solves | failed | in solves [s] |",
+             "|---|---|---|---|---|---|"]
+    for d in designs:
+        for s in stages:
+            key = (d, s)
+            if TIME.get(key, 0.0) < 0.05 and not SOLVES.get(key):
+                continue
+            lines.append(f"| {d} | {s} | {TIME.get(key, 0.0):.1f} | "
+                         f"{SOLVES.get(key, 0)} | {FAILED.get(key, 0)} | "
+                         f"{SOLVE_TIME.get(key, 0.0):.1f} |")
+    tot_s = sum(SOLVES.values())
+    tot_f = sum(FAILED.values())
+    lines.append(f"| all | all | {sum(TIME.values()):.1f} | {tot_s} | "
+                 f"{tot_f} | {sum(SOLVE_TIME.values()):.1f} |")
+    return "\n".join(lines)
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("-o", "--output", required=True,
+                   help="study output folder (replaced if it is one)")
+    p.add_argument("--set", action="append", default=[])
+    p.add_argument("--json", default=None, help="write the profile here")
+    args = p.parse_args(argv)
+    install()
+    from drake_sparse.study import load_study_config, run_study
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    config = load_study_config(os.path.join(root, "models", "study.yaml"),
+                               overrides=args.set)
+    if os.path.exists(os.path.join(args.output, ".drake_sparse_study.json")):
+        shutil.rmtree(args.output)
+    t0 = time.perf_counter()
+    summary = run_study(config, output_dir=args.output,
+                        progress=lambda line: print(
+                            f"{time.perf_counter() - t0:7.1f} {line}",
+                            flush=True))
+    wall = time.perf_counter() - t0
+    print(f"\nwall time {wall:.1f} s; load average {os.getloadavg()}")
+    print(table())
+    print()
+    for r in summary["runs"]:
+        s = r["selection"]
+        print(f"{r['name']}: reweighted {s['reweighted']} "
+              f"({s['reweight_stop'][:9]}), polished {s['polished']}, "
+              f"exact {s['exact_sets']}, used {s['used']} {r['active']}, "
+              f"certified {r['certified']}")
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump({"wall": wall, "table": table(), "runs": [
+                {k: r[k] for k in ("name", "active", "gammas", "certified",
+                                   "selection")} for r in summary["runs"]]},
+                      f, indent=1, default=str)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
