@@ -20,7 +20,11 @@ from drake_sparse.reweighting import (
     design_sparse_actuators,
     polish_design,
 )
-from drake_sparse.subset_search import MAX_EXHAUSTIVE_ACTUATORS, search_subsets
+from drake_sparse.subset_search import (
+    MAX_EXHAUSTIVE_ACTUATORS,
+    resolve_solver,
+    search_subsets,
+)
 from drake_sparse.synthesis import (
     InfeasibleSpecificationError,
     SolverFailureError,
@@ -85,7 +89,7 @@ class Selection:
 
 
 def select_actuators(model, *, norm, gamma0, gamma_ub, scheduled=True,
-                     solver="clarabel", reweighting=None, exact=True,
+                     solver=None, reweighting=None, exact=True,
                      polish=True, num_samples=64, seed=0, executor=None,
                      progress=None, relaxation=None):
     """The smallest certified actuator set for one specification.
@@ -95,7 +99,9 @@ def select_actuators(model, *, norm, gamma0, gamma_ub, scheduled=True,
     model : AffineLpvModel
         The plant with all candidate actuators.
     norm, gamma0, gamma_ub, scheduled, solver
-        As :func:`~drake_sparse.reweighting.design_sparse_actuators`.
+        As :func:`~drake_sparse.reweighting.design_sparse_actuators`
+        (``solver`` None or ``"default"``: the project's default,
+        :func:`~drake_sparse.subset_search.default_solver`).
     reweighting : dict, optional
         More keyword arguments of ``design_sparse_actuators`` (``eps``,
         ``max_iterations``, ``tol``, ``prune_threshold``, ...).
@@ -129,6 +135,7 @@ def select_actuators(model, *, norm, gamma0, gamma_ub, scheduled=True,
         From the reweighted design (nothing to select from).
     """
     say = progress if progress is not None else (lambda _line: None)
+    solver = resolve_solver(solver)
     spec = dict(norm=norm, gamma0=gamma0, gamma_ub=gamma_ub,
                 scheduled=scheduled, solver=solver)
     cert = dict(num_samples=num_samples, seed=seed)

@@ -103,8 +103,9 @@ class StudyConfig:
     scheduled: bool = True
     # The reweighted l1 loop.
     reweighting: ReweightingConfig = field(default_factory=ReweightingConfig)
-    # SDP solver by Drake name: clarabel, scs, csdp, mosek.
-    solver: str = "clarabel"
+    # SDP solver by name (clarabel, scs, csdp, mosek, ...); "default": the
+    # project's default (drake_sparse.subset_search.default_solver).
+    solver: str = "default"
     # Frozen-rho samples per certificate (besides the box vertices).
     certificate_samples: int = 64
     # Disturbance and initial condition of the nonlinear simulations.

@@ -50,7 +50,9 @@ __all__ = [
     "MAX_EXHAUSTIVE_ACTUATORS",
     "MinimumResult",
     "SubsetTable",
+    "default_solver",
     "is_relaxation",
+    "resolve_solver",
     "search_subsets",
 ]
 
@@ -60,6 +62,35 @@ FEASIBILITY_MARGIN = 1e-3
 #: Largest number of candidate actuators the exact search accepts
 #: (2**10 = 1024 sets at most).
 MAX_EXHAUSTIVE_ACTUATORS = 10
+
+
+def default_solver():
+    """The project's default SDP solver, decided in one place.
+
+    ``drake_sparse.synthesis.DEFAULT_SOLVER`` when the synthesis module
+    defines it, else the default of
+    :func:`~drake_sparse.synthesis.solve_sparse_lmi`'s ``solver``: a
+    configuration that says ``"default"`` (the study's, the sweep's)
+    follows it.
+
+    Returns
+    -------
+    str
+    """
+    import inspect
+
+    from drake_sparse import synthesis
+
+    name = getattr(synthesis, "DEFAULT_SOLVER", None)
+    if name:
+        return str(name)
+    sig = inspect.signature(synthesis.solve_sparse_lmi)
+    return str(sig.parameters["solver"].default)
+
+
+def resolve_solver(name):
+    """``name``, or :func:`default_solver` for None or ``"default"``."""
+    return default_solver() if name in (None, "default") else name
 
 
 def _members(mask):
@@ -380,7 +411,7 @@ def search_subsets(
     gamma_ub,
     threshold,
     scheduled=True,
-    solver="clarabel",
+    solver=None,
     known_feasible=(),
     prior=(),
     relaxation=None,
@@ -410,7 +441,7 @@ def search_subsets(
     scheduled : bool, optional
         Scheduled ``W(rho)`` or a constant ``W``.
     solver : str, optional
-        Drake SDP solver name.
+        Drake SDP solver name (default: :func:`default_solver`).
     known_feasible : sequence of (sequence of int, float), optional
         Sets known feasible at a ``gamma0`` (e.g. a certified design's set
         and its ``gamma0``).
@@ -454,6 +485,7 @@ def search_subsets(
     if not (math.isfinite(threshold) and threshold > 0):
         raise ValueError(f"threshold must be positive, got {threshold}")
     say = progress if progress is not None else (lambda _line: None)
+    solver = resolve_solver(solver)
     relaxed = (None if relaxation is None else _check_relaxation(
         relaxation, model, norm, gamma_ub))
     known = [(tuple(sorted(int(i) for i in s)), float(g))

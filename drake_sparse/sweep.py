@@ -69,8 +69,9 @@ class SweepConfig:
     scheduled: bool = True
     # Run the exact minimum search (nu <= 10).
     exact: bool = True
-    # SDP solver (Drake name).
-    solver: str = "clarabel"
+    # SDP solver by name; "default": the project's default
+    # (drake_sparse.subset_search.default_solver).
+    solver: str = "default"
     # Frozen-rho samples per certificate.
     certificate_samples: int = 16
     # Simulated time of the short nonlinear run for the peak control [s].
@@ -499,7 +500,8 @@ def add_sweep_parser(sub):
     p.add_argument("--duration", type=float, default=5.0,
                    help="nonlinear simulation per point [s] (peak control)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--solver", default="clarabel")
+    p.add_argument("--solver", default="default",
+                   help="SDP solver (default: the project's default)")
     p.add_argument("--no-exact", action="store_true",
                    help="skip the exact minimum search")
     add_executor_arguments(p)

@@ -34,7 +34,8 @@ reweighting:
   tol: 1.0e-3
   prune_threshold: 1.0e-3
 
-solver: clarabel
+# SDP solver; default: the project's default (drake_sparse.subset_search).
+solver: default
 certificate_samples: 64
 
 # d(t) = 0.3 wn(t) + sin(0.005 t) on every bar, wn ~ U[-1, 1] held 0.1 s,

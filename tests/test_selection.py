@@ -51,3 +51,24 @@ def test_a_failed_exact_design_is_reported_not_used(monkeypatch):
     assert sel.exact_sets == [[0, 1]]
     assert sel.used == "reweighted" and sel.design.actuators == [0, 1, 2]
     assert "exact set [0, 1]: its design failed" in sel.note
+
+
+def test_default_solver_follows_the_synthesis_default(monkeypatch):
+    import inspect
+
+    from drake_sparse import synthesis
+    from drake_sparse.study import StudyConfig
+    from drake_sparse.subset_search import default_solver, resolve_solver
+
+    # Reference: the default of solve_sparse_lmi's solver argument.
+    sig = inspect.signature(synthesis.solve_sparse_lmi)
+    assert default_solver() == sig.parameters["solver"].default
+    assert StudyConfig().solver == "default"
+    assert resolve_solver("default") == resolve_solver(None) == (
+        default_solver())
+    assert resolve_solver("scs") == "scs"
+    # A module constant, when the synthesis module has one, decides.
+    monkeypatch.setattr(synthesis, "DEFAULT_SOLVER", "csdp", raising=False)
+    assert resolve_solver("default") == "csdp"
+    sel = select_actuators(two_oscillators(), **SPEC, solver="default")
+    assert sel.design.solver_stats["solver"] == "csdp"
