@@ -29,6 +29,7 @@ Examples
 [1, 2, 3]
 """
 
+import collections
 import multiprocessing
 import os
 import sys
@@ -161,9 +162,10 @@ class Executor:
             ``on_result(index, result)``, called in this process as each
             result arrives (in completion order), e.g. to save it at once.
             It may return more items (an iterable, or None): they are run
-            too, as soon as a worker is free, with the next indices
+            too, with the next indices, before the items still waiting
             (tasks that depend on an earlier result, e.g. a design's
-            simulation, start without waiting for the whole batch).
+            simulation, start as soon as a worker is free, without waiting
+            for the whole batch).
 
         Returns
         -------
@@ -182,42 +184,47 @@ class Executor:
         if not items:
             return results
         bar = _bar(len(items), desc, progress)
+        # Indices still to start: the added ones go first (a task's
+        # follow-ups, e.g. a design's long LPV successor, are not queued
+        # behind every task of the batch).
+        queue = collections.deque(range(len(items)))
 
         def got(k, r):
             results[k] = r
             more = on_result(k, r) if on_result is not None else None
             more = list(more or ())
             if more:
+                first = len(items)
                 results.extend([None] * len(more))
                 items.extend(more)
+                queue.extendleft(reversed(range(first, len(items))))
                 bar.total = len(items)
                 bar.refresh()
             bar.update(1)
-            return range(len(items) - len(more), len(items))
+            return more
 
         with bar:
             if self.backend == "serial" or (
                 self.backend == "process" and self.workers == 1
             ):
-                k = 0
-                while k < len(items):
+                while queue:
+                    k = queue.popleft()
                     got(k, fn(items[k]))
-                    k += 1
                 return results
             if self.backend == "process":
                 pool = self._process_pool()
-                futures = {pool.submit(fn, x): k for k, x in enumerate(items)}
-                pending = set(futures)
+                futures = {}
+                # At most one task per worker is handed to the pool, so
+                # that the order above decides what starts next (the
+                # pool's own queue would run in submission order).
                 try:
-                    while pending:
-                        done, pending = wait(pending,
-                                             return_when=FIRST_COMPLETED)
-                        # In submission order among those done at once.
+                    while queue or futures:
+                        while queue and len(futures) < self.workers:
+                            k = queue.popleft()
+                            futures[pool.submit(fn, items[k])] = k
+                        done, _ = wait(futures, return_when=FIRST_COMPLETED)
                         for fut in sorted(done, key=futures.get):
-                            for j in got(futures[fut], fut.result()):
-                                new = pool.submit(fn, items[j])
-                                futures[new] = j
-                                pending.add(new)
+                            got(futures.pop(fut), fut.result())
                 except BaseException:
                     for fut in futures:
                         fut.cancel()
@@ -228,15 +235,18 @@ class Executor:
             client = self._dask_client()
             futures = client.map(fn, items, pure=False)
             index = {f.key: k for k, f in enumerate(futures)}
+            queue.clear()  # (the cluster's scheduler orders the tasks)
             try:
                 with client.as_current():
-                    queue = dask_completed(futures)
-                    for fut in queue:
-                        for j in got(index[fut.key], fut.result()):
+                    running = dask_completed(futures)
+                    for fut in running:
+                        got(index[fut.key], fut.result())
+                        for j in queue:
                             new = client.submit(fn, items[j], pure=False)
                             index[new.key] = j
                             futures.append(new)
-                            queue.add(new)
+                            running.add(new)
+                        queue.clear()
             except BaseException:
                 client.cancel(futures)
                 raise

@@ -110,6 +110,10 @@ def test_results_may_add_tasks(workers):
     # The added tasks' results follow, in the order they were added.
     assert out[2:] == [x * x for x in added]
     assert sorted(out) == [4, 9, 16, 81, 256, 6561]
+    if workers == 1:
+        # Added tasks run before those still waiting: 2's chain, then 3's.
+        assert out == [4, 9, 16, 256, 81, 6561]
+        assert added == [4, 16, 9, 81]
 
 
 def test_make_executor_arguments():
