@@ -139,13 +139,74 @@ def table():
     return "\n".join(lines)
 
 
+def idle_estimate(summary, workers):
+    """The study's wall time on an idle machine with ``workers`` workers,
+    from the CPU time of each task (``summary["cpu_time"]``: each task is
+    single-threaded, so its CPU time is its wall time on a free core),
+    scheduled as the executor does (:func:`drake_sparse.study_tasks.
+    run_study_tasks`: the LTI designs and the open loop first, an LPV
+    design as soon as its LTI design is done, each simulation as soon as
+    its design is done, added tasks before those still waiting). Model
+    builds, figures and writing the output (in the main process) are not
+    included.
+    """
+    import collections
+    import heapq
+
+    from drake_sparse.study_tasks import design_order
+
+    cpu = summary["cpu_time"]
+    names = {r["name"]: (r["norm"], r["model"], r["sqrt_gamma_ub"])
+             for r in summary["runs"]}
+    spec = {v: k for k, v in names.items()}
+
+    def waits(k):
+        n, m, u = names[k]
+        return m == "lpv" and (n, "lti", u) in spec
+
+    queue = collections.deque(
+        [("design", k) for k in design_order(names) if not waits(k)]
+        + [("simulation", "open_loop")])
+    running, now, free = [], 0.0, workers
+    while queue or running:
+        while queue and free:
+            kind, k = queue.popleft()
+            heapq.heappush(running, (now + cpu[k][kind], kind, k))
+            free -= 1
+        now, kind, k = heapq.heappop(running)
+        free += 1
+        if kind == "design":
+            more = []
+            n, m, u = names[k]
+            lpv = spec.get((n, "lpv", u))
+            if m == "lti" and lpv is not None:
+                more.append(("design", lpv))
+            more.append(("simulation", k))
+            queue.extendleft(reversed(more))
+    return now
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("-o", "--output", required=True,
+    p.add_argument("-o", "--output",
                    help="study output folder (replaced if it is one)")
     p.add_argument("--set", action="append", default=[])
     p.add_argument("--json", default=None, help="write the profile here")
+    p.add_argument("--estimate", default=None, metavar="SUMMARY_JSON",
+                   help="only print the idle-machine wall times (1 and 2 "
+                   "workers) from a study's summary.json, and exit")
     args = p.parse_args(argv)
+    if args.estimate:
+        with open(args.estimate) as f:
+            summary = json.load(f)
+        total = sum(sum(v.values()) for v in summary["cpu_time"].values())
+        print(f"CPU time of all tasks {total:.1f} s; idle-machine estimate "
+              f"(tasks only): 1 worker {idle_estimate(summary, 1):.1f} s, "
+              f"2 workers {idle_estimate(summary, 2):.1f} s; measured wall "
+              f"{summary['wall_time']:.1f} s")
+        return 0
+    if not args.output:
+        p.error("-o/--output is required (unless --estimate)")
     install()
     from drake_sparse.study import load_study_config, run_study
 

@@ -369,7 +369,7 @@ def run_study(
         models = {m: _build_model(config, m, say) for m in config.models}
         # Designs and simulations as executor tasks, each simulation as
         # soon as its design is done.
-        designs, sims = run_study_tasks(config, names, ex, say,
+        designs, sims, cpu = run_study_tasks(config, names, ex, say,
                                         models=models, work=work)
         for name, (design, _, _) in designs.items():
             design.save(os.path.join(work, f"design_{name}.json"))
@@ -399,6 +399,8 @@ def run_study(
             open_loop=ol_metrics,
             runs=rows,
             wall_time=time.time() - t_start,
+            # Per task: CPU seconds (the task's time on an idle core).
+            cpu_time=cpu,
         )
         _write_text(
             os.path.join(work, "summary.json"),

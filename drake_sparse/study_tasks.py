@@ -57,7 +57,7 @@ def design_task(task):
     model = (_model(config, task["model"]) if model is None
              else AffineLpvModel.from_dict(model))
     rw = config.reweighting
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     sel = select_actuators(
         model, norm=task["norm"],
         gamma0=config.gamma0, gamma_ub=task["sqrt_ub"] ** 2,
@@ -69,6 +69,9 @@ def design_task(task):
     table = sel.table
     return {"design": sel.design.to_dict(), "report": sel.to_dict(),
             "time": time.perf_counter() - t0,
+            # CPU seconds of this (single-threaded) task: its wall time on
+            # an idle core, whatever the machine's load.
+            "cpu": time.process_time() - c0,
             "table": None if table is None else table.to_dict()}
 
 
@@ -119,6 +122,7 @@ def simulate_runs(config, design, out_dir, name, meshcat):
 def simulation_task(task):
     """One design's (or the open loop's) two runs (an executor task)."""
     from drake_sparse.design import SparseDesign
+    c0 = time.process_time()
     config = _config(task["config"])
     design = task["design"]
     if design is not None:
@@ -138,7 +142,8 @@ def simulation_task(task):
         if os.path.exists(path):
             with open(path, encoding="utf-8") as f:
                 html = f.read()
-    return {"trajectory": traj, "metrics": m, "html": html}
+    return {"trajectory": traj, "metrics": m, "html": html,
+            "cpu": time.process_time() - c0}
 
 
 def study_task(task):
@@ -178,6 +183,8 @@ def run_study_tasks(config, names, executor, say, *, models=None,
     sims : dict
         ``{name: (trajectory, metrics)}``, the open loop as
         ``"open_loop"``.
+    cpu : dict
+        ``{name: {"design": s, "simulation": s}}``, each task's CPU time.
     """
     from drake_sparse.design import SparseDesign
     from drake_sparse.study_report import _one, _sets
@@ -204,12 +211,13 @@ def run_study_tasks(config, names, executor, say, *, models=None,
     items = [design(k) for k in design_order(names) if not waits(k)]
     items.append(dict(kind="simulation", config=text, design=None,
                       name="open_loop"))
-    designs, sims = {}, {}
+    designs, sims, cpu = {}, {}, {}
     tasks = list(items)  # the executor's list: what got() returns is added
 
     def got(k, r):
         task = tasks[k]
         name = task["name"]
+        cpu.setdefault(name, {})[task["kind"]] = r.get("cpu")
         if task["kind"] == "simulation":
             if r["html"] is not None and work is not None:
                 path = os.path.join(work, f"replay_{name}.html")
@@ -238,4 +246,4 @@ def run_study_tasks(config, names, executor, say, *, models=None,
 
     executor.map(study_task, items, desc="study: designs and simulations",
                  on_result=got)
-    return designs, sims
+    return designs, sims, cpu
