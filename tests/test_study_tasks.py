@@ -75,3 +75,41 @@ def test_process_pool_gives_the_serial_study(serial, config, tmp_path):
                                                    rel=1e-6)
     assert par["open_loop"]["rms_q"] == pytest.approx(
         summary["open_loop"]["rms_q"], rel=1e-9)
+
+
+def test_design_order_puts_the_lti_designs_and_hinf_first():
+    from drake_sparse.study_tasks import design_order
+
+    names = {f"{n}_{m}_{u}": (n, m, u) for n in ("h2", "hinf")
+             for u in (8, 14) for m in ("lpv", "lti")}
+    assert design_order(names) == [
+        "hinf_lti_8", "hinf_lti_14", "h2_lti_8", "h2_lti_14",
+        "hinf_lpv_8", "hinf_lpv_14", "h2_lpv_8", "h2_lpv_14"]
+
+
+def test_the_lpv_design_starts_from_the_lti_search(tmp_path):
+    # 3-bar wing, both models, H-infinity at 14. Reference: the LPV exact
+    # minimum from a search without the relaxation, in the test.
+    from drake_sparse.subset_search import search_subsets
+    from drake_sparse.wing import wing_lpv_model
+
+    config = load_study_config(overrides=[
+        "wing.num_bars=3", "models=[lti, lpv]", "norms=[hinf]",
+        "sqrt_gamma_ub=[14]", "duration=1", "replays=false",
+        "certificate_samples=4"])
+    summary = run_study(config, output_dir=tmp_path / "out", progress=None)
+    rows = {r["model"]: r for r in summary["runs"]}
+    lpv = wing_lpv_model(config.wing, max_angle=config.max_angle,
+                         weights=config.weights)
+    plain = search_subsets(lpv, norm="hinf", gamma_ub=196.0,
+                           threshold=config.gamma0).minimum(config.gamma0)
+    sel = rows["lpv"]["selection"]
+    assert sel["exact_sets"] == plain.sets
+    assert sel["exact_conclusive"] is plain.conclusive is True
+    assert rows["lpv"]["certified"] and rows["lti"]["certified"]
+    # Every task's CPU time is recorded (positive, below the wall time of
+    # the whole serial study).
+    for name in ("hinf_lti_ub14", "hinf_lpv_ub14"):
+        for kind in ("design", "simulation"):
+            assert 0 < summary["cpu_time"][name][kind] < summary["wall_time"]
+    assert 0 < summary["cpu_time"]["open_loop"]["simulation"]
