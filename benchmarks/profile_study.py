@@ -186,6 +186,45 @@ def idle_estimate(summary, workers):
     return now
 
 
+def compare(a, b, rtol=1e-6):
+    """Differences between two study outputs (folders): per design the
+    sets (reweighted, polished, exact, used), gamma_i and the certificate
+    (passed, and every margin to ``rtol``). Returns a list of lines, empty
+    when they agree."""
+    import math
+
+    out = []
+    sa = json.load(open(os.path.join(a, "summary.json")))
+    sb = json.load(open(os.path.join(b, "summary.json")))
+    rb = {r["name"]: r for r in sb["runs"]}
+    for r in sa["runs"]:
+        q = rb.get(r["name"])
+        if q is None:
+            out.append(f"{r['name']}: missing in {b}")
+            continue
+        for key in ("reweighted", "polished", "exact_sets", "used"):
+            if r["selection"][key] != q["selection"][key]:
+                out.append(f"{r['name']}: {key} {r['selection'][key]} vs "
+                           f"{q['selection'][key]}")
+        if r["active"] != q["active"]:
+            out.append(f"{r['name']}: active {r['active']} vs {q['active']}")
+        da = json.load(open(os.path.join(a, f"design_{r['name']}.json")))
+        db = json.load(open(os.path.join(b, f"design_{r['name']}.json")))
+        pairs = [("gamma", x, y)
+                 for x, y in zip(da["gammas"], db["gammas"], strict=True)]
+        ca, cb = da["certificate"], db["certificate"]
+        if ca["passed"] != cb["passed"]:
+            out.append(f"{r['name']}: certificate passed {ca['passed']} vs "
+                       f"{cb['passed']}")
+        pairs += [(k, v, cb["margins"].get(k)) for k, v in
+                  ca["margins"].items() if isinstance(v, (int, float))]
+        for k, x, y in pairs:
+            if not isinstance(y, (int, float)) or not math.isclose(
+                    x, y, rel_tol=rtol, abs_tol=1e-9):
+                out.append(f"{r['name']}: {k} {x!r} vs {y!r}")
+    return out
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("-o", "--output",
@@ -195,7 +234,15 @@ def main(argv=None):
     p.add_argument("--estimate", default=None, metavar="SUMMARY_JSON",
                    help="only print the idle-machine wall times (1 and 2 "
                    "workers) from a study's summary.json, and exit")
+    p.add_argument("--compare", nargs=2, default=None, metavar="DIR",
+                   help="only compare two study outputs (sets, gamma_i, "
+                   "certificates; rtol 1e-6), and exit")
     args = p.parse_args(argv)
+    if args.compare:
+        diff = compare(*args.compare)
+        print("\n".join(diff) if diff else
+              "same sets, gamma_i and certificates (rtol 1e-6)")
+        return 1 if diff else 0
     if args.estimate:
         with open(args.estimate) as f:
             summary = json.load(f)
