@@ -24,6 +24,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from drake_sparse.spec import validate_actuators
+
 __all__ = ["AffineLpvModel", "LtiMatrices"]
 
 _MATRIX_NAMES = ("A", "Bu", "Bw", "Cz", "Du", "Dw")
@@ -72,6 +74,24 @@ class LtiMatrices:
             self.Cz + self.Du @ K,
             self.Dw,
         )
+
+
+def _with_control_weight(Cz, Du, Dw, control_weight):
+    """``(Cz, Du, Dw)`` with the rows ``r u`` appended to the performance
+    output, ``z = [Cz x + Du u + Dw w; r u]`` (``r = control_weight``);
+    unchanged for None."""
+    if control_weight is None:
+        return Cz, Du, Dw
+    r = float(control_weight)
+    if not (np.isfinite(r) and r > 0):
+        raise ValueError(
+            f"control_weight must be positive and finite, got {r}"
+        )
+    nx, nu, nw = Cz.shape[1], Du.shape[1], Dw.shape[1]
+    Cz = np.vstack([Cz, np.zeros((nu, nx))])
+    Du = np.vstack([Du, r * np.eye(nu)])
+    Dw = np.vstack([Dw, np.zeros((nu, nw))])
+    return Cz, Du, Dw
 
 
 def _as_coefficients(name, value, num_params):
@@ -389,14 +409,8 @@ class AffineLpvModel:
         -------
         AffineLpvModel
         """
-        idx = np.asarray(actuators, dtype=int).reshape(-1)
-        if idx.size and (idx.min() < 0 or idx.max() >= self.nu):
-            raise ValueError(
-                f"actuators must be 0-based indices below nu = {self.nu}, "
-                f"got {idx.tolist()}"
-            )
-        if len(set(idx.tolist())) != idx.size:
-            raise ValueError(f"actuators has repeated entries: {idx.tolist()}")
+        idx = np.asarray(validate_actuators(actuators, self.nu, sort=False),
+                         dtype=int)
         kw = {n: list(self._coeffs[n]) for n in _MATRIX_NAMES}
         kw["Bu"] = list(self.Bu[:, :, idx])
         kw["Du"] = list(self.Du[:, :, idx])
