@@ -17,7 +17,10 @@ into one folder:
   ``replays: true``), active actuators green, pruned ones grey.
 
 Every field of :class:`StudyConfig` can be set in the YAML scenario
-(``models/study.yaml``) and overridden on the command line.
+(``models/study.yaml``) and overridden on the command line. The designs
+and simulations run as executor tasks (:mod:`drake_sparse.study_tasks`);
+the figures and the summary's tables are drawn by
+:mod:`drake_sparse.study_report`.
 """
 
 import json

@@ -69,8 +69,9 @@ def design_task(task):
     table = sel.table
     return {"design": sel.design.to_dict(), "report": sel.to_dict(),
             "time": time.perf_counter() - t0,
-            # CPU seconds of this (single-threaded) task: its wall time on
-            # an idle core, whatever the machine's load.
+            # CPU seconds of this task: its wall time on an idle core when
+            # single-threaded (as the Clarabel solves are), whatever the
+            # machine's load.
             "cpu": time.process_time() - c0,
             "table": None if table is None else table.to_dict()}
 

@@ -107,9 +107,9 @@ def test_the_lpv_design_starts_from_the_lti_search(tmp_path):
     assert sel["exact_sets"] == plain.sets
     assert sel["exact_conclusive"] is plain.conclusive is True
     assert rows["lpv"]["certified"] and rows["lti"]["certified"]
-    # Every task's CPU time is recorded (positive, below the wall time of
-    # the whole serial study).
+    # Every task's CPU time is recorded (positive and finite; a solver with
+    # threads may exceed the wall time, so no upper bound).
     for name in ("hinf_lti_ub14", "hinf_lpv_ub14"):
         for kind in ("design", "simulation"):
-            assert 0 < summary["cpu_time"][name][kind] < summary["wall_time"]
+            assert 0 < summary["cpu_time"][name][kind] < float("inf")
     assert 0 < summary["cpu_time"]["open_loop"]["simulation"]
