@@ -165,8 +165,10 @@ def test_a_table_round_trips_and_a_wrong_relaxation_is_refused(lpv3_tables):
     back = SubsetTable.from_dict(relaxed.to_dict())
     assert back.values == relaxed.values
     assert back.relaxed.values == lti_table.values
+    from drake_sparse.subset_search import default_solver
+
     assert back.spec == relaxed.spec == dict(
-        norm="hinf", gamma_ub=196.0, scheduled=True, solver="clarabel")
+        norm="hinf", gamma_ub=196.0, scheduled=True, solver=default_solver())
     assert back.minimum(0.15) == relaxed.minimum(0.15)
     spec = dict(gamma_ub=196.0, threshold=0.15)
     with pytest.raises(ValueError, match="relaxation: .*norm is 'hinf'"):
