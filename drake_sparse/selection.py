@@ -20,7 +20,11 @@ from drake_sparse.reweighting import (
     design_sparse_actuators,
     polish_design,
 )
-from drake_sparse.subset_search import MAX_EXHAUSTIVE_ACTUATORS, search_subsets
+from drake_sparse.subset_search import (
+    MAX_EXHAUSTIVE_ACTUATORS,
+    resolve_solver,
+    search_subsets,
+)
 from drake_sparse.synthesis import (
     InfeasibleSpecificationError,
     SolverFailureError,
@@ -58,6 +62,9 @@ class Selection:
         The reweighting's stop reason.
     times : dict
         Seconds spent in ``reweight``, ``polish`` and ``exact``.
+    table : SubsetTable or None
+        The exact search's table, when it ran here (a relaxation for the
+        search of a harder specification, e.g. the LPV model's).
     """
 
     design: object
@@ -71,6 +78,7 @@ class Selection:
     num_solves: int = 0
     reweight_stop: str = ""
     times: dict = field(default_factory=dict)
+    table: object = None
 
     def to_dict(self):
         """The report without the design (plain data)."""
@@ -81,9 +89,9 @@ class Selection:
 
 
 def select_actuators(model, *, norm, gamma0, gamma_ub, scheduled=True,
-                     solver="clarabel", reweighting=None, exact=True,
+                     solver=None, reweighting=None, exact=True,
                      polish=True, num_samples=64, seed=0, executor=None,
-                     progress=None):
+                     progress=None, relaxation=None):
     """The smallest certified actuator set for one specification.
 
     Parameters
@@ -91,7 +99,9 @@ def select_actuators(model, *, norm, gamma0, gamma_ub, scheduled=True,
     model : AffineLpvModel
         The plant with all candidate actuators.
     norm, gamma0, gamma_ub, scheduled, solver
-        As :func:`~drake_sparse.reweighting.design_sparse_actuators`.
+        As :func:`~drake_sparse.reweighting.design_sparse_actuators`
+        (``solver`` None or ``"default"``: the project's default,
+        :func:`~drake_sparse.subset_search.default_solver`).
     reweighting : dict, optional
         More keyword arguments of ``design_sparse_actuators`` (``eps``,
         ``max_iterations``, ``tol``, ``prune_threshold``, ...).
@@ -109,6 +119,11 @@ def select_actuators(model, *, norm, gamma0, gamma_ub, scheduled=True,
         For the exact search's levels.
     progress : callable or None, optional
         One line per step.
+    relaxation : (AffineLpvModel, SubsetTable), optional
+        For the exact search
+        (:func:`~drake_sparse.subset_search.search_subsets`): e.g. the LTI
+        model and its selection's ``table``, whose infeasible sets are
+        infeasible for the LPV model too and are not solved again.
 
     Returns
     -------
@@ -120,6 +135,7 @@ def select_actuators(model, *, norm, gamma0, gamma_ub, scheduled=True,
         From the reweighted design (nothing to select from).
     """
     say = progress if progress is not None else (lambda _line: None)
+    solver = resolve_solver(solver)
     spec = dict(norm=norm, gamma0=gamma0, gamma_ub=gamma_ub,
                 scheduled=scheduled, solver=solver)
     cert = dict(num_samples=num_samples, seed=seed)
@@ -145,9 +161,11 @@ def select_actuators(model, *, norm, gamma0, gamma_ub, scheduled=True,
             model, norm=norm, gamma_ub=gamma_ub, threshold=gamma0,
             scheduled=scheduled, solver=solver,
             known_feasible=[(used.actuators, gamma0)],
-            prior=report["tried"], executor=executor, progress=progress)
+            prior=report["tried"], relaxation=relaxation,
+            executor=executor, progress=progress)
         res = table.minimum(gamma0)
         sel.num_solves += table.num_solves
+        sel.table = table
         exact = {"cardinality": res.cardinality, "sets": res.sets,
                  "conclusive": res.conclusive}
     if isinstance(exact, dict):
