@@ -310,8 +310,11 @@ _STATE_SCALINGS = (1.0, 0.3, 3.0)
 _MARGIN_GROWTH = 100.0
 
 
-def solve_with_retries(build, name, options, on_failure=None):
+def solve_with_retries(build, name, options, on_failure=None, retries=True):
     """Solves with retries; returns the first good _Attempt, else the last.
+
+    With ``retries=False`` one attempt only (no other state scaling, no
+    larger margin): for callers with a cheaper fallback of their own.
 
     ``build(t, eps)`` returns the LmiProblem in the coordinates ``x = t x~``
     with the margin ``eps``. An infeasibility verdict is returned at once
@@ -328,8 +331,9 @@ def solve_with_retries(build, name, options, on_failure=None):
     eps = _EPS[name]
     last = None
     spent = 0.0  # solver time of all attempts
-    queue = [(t, 1.0) for t in _STATE_SCALINGS]
-    grown = False
+    queue = [(t, 1.0) for t in (_STATE_SCALINGS if retries
+                                else _STATE_SCALINGS[:1])]
+    grown = not retries
     doubt = None  # an AlmostPrimalInfeasible verdict awaiting a second one
     while queue:
         t, growth = queue.pop(0)

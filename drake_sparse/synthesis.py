@@ -381,7 +381,7 @@ def _gamma0_of(att, norm):
 def solve_sparse_lmi(model, *, norm, gamma0, gamma_ub, weights=None,
                      actuators=None, scheduled=True, solver="auto",
                      solver_options=None, reductions=None,
-                     formulation="vertices", factors=None):
+                     formulation="vertices", factors=None, retries=True):
     """Solves Theorem 1 (H-infinity) or Theorem 2 (H2) for one weight vector.
 
     Minimises ``alpha^T Gamma`` subject to the LMIs of the theorem at every
@@ -429,6 +429,14 @@ def solve_sparse_lmi(model, *, norm, gamma0, gamma_ub, weights=None,
     factors : list of ParameterFactor, optional
         The multiplier form's factors ``[[A_j, Bw_j], [Cz_j, Dw_j]] =
         L_j R_j^T`` (default: :func:`parameter_factors`).
+    retries : bool, optional
+        After a numerical failure, try again in other state coordinates
+        and with a larger margin (default). ``False``: one attempt, for a
+        caller with a cheaper fallback (the polish and the reweighting's
+        removals fall back to :func:`minimum_gamma0_design`; near the
+        smallest gamma0 the l1 problem is thin and its retries fail too,
+        at 4 solves each: the study's H-infinity LPV design at
+        sqrt(gamma_UB) = 14). Infeasibility is still diagnosed.
 
     Returns
     -------
@@ -488,7 +496,7 @@ def solve_sparse_lmi(model, *, norm, gamma0, gamma_ub, weights=None,
             pass
 
     att = solve_with_retries(build, name, opts,
-                             on_failure=diagnose)
+                             on_failure=diagnose, retries=bool(retries))
     if att.v is None and att.result in _INFEASIBLE:
         g_min = _compare_with_minimum(model, **spec)
         _refuse_loose(model, spec, alpha, att)
