@@ -6,9 +6,14 @@ The public API is this package's top level (``from drake_sparse import
 
 - ``spec``: the vocabulary (norm names, actuator sets, ``DesignSpec``).
 - ``lpv``: affine LPV models over a parameter box.
-- ``synthesis``: Theorems 1 and 2 as LMIs in MathematicalProgram.
+- ``synthesis``: Theorems 1 and 2 as LMIs in MathematicalProgram (the
+  formulations in ``vertex_lmis`` and ``multiplier_lmis``; solving in
+  ``lmi_solve``, through ``clarabel_direct`` or ``cvxopt_direct``, whose
+  KKT solver ``cvxopt_kkt`` exploits the LMIs' sparsity).
 - ``certify``: independent checks of a design (norms, eigenvalues, margins).
-- ``reweighting``: iterative reweighted l1, pruning, baselines.
+- ``reweighting``: iterative reweighted l1, pruning, baselines; ``polish``
+  and ``subset_search`` (exact minimum sets), ``selection`` (all three).
+- ``executor``: independent tasks serially, on a process pool or on Dask.
 - ``design``: the design result and its JSON file.
 - ``controller``: the gain-scheduled controller as a Drake System.
 - ``from_drake``, ``point_forces``, ``interop``, ``model_file``: models
@@ -24,7 +29,9 @@ Applications on top of the core (not imported by it):
 
 - ``wing``: the paper's flexible wing (MultibodyPlant from generated SDF),
   its LPV and LTI models and its closed loop.
-- ``study``: the paper's study, figures and Meshcat replays.
+- ``study`` (with ``study_tasks``, ``study_report``): the paper's study,
+  figures and Meshcat replays.
+- ``sweep``: the trade-off curve over gamma0; ``cli``: the commands.
 
 Names are imported on first use, so ``import drake_sparse`` stays cheap.
 
@@ -58,7 +65,11 @@ _EXPORTS = {
     "SolverUnavailableError": "synthesis",
     "available_solvers": "synthesis",
     "minimum_gamma0": "synthesis",
+    "minimum_gamma0_design": "synthesis",
     "solve_sparse_lmi": "synthesis",
+    # solver adapters (MathematicalProgram -> pip Clarabel / CVXOPT)
+    "solve_with_clarabel": "clarabel_direct",
+    "solve_with_cvxopt": "cvxopt_direct",
     # certify
     "Certificate": "certify",
     "certify_design": "certify",
@@ -178,6 +189,7 @@ __all__ = [
     "make_executor",
     "metrics",
     "minimum_gamma0",
+    "minimum_gamma0_design",
     "model_statespace",
     "plant_linearization",
     "polish_design",
@@ -185,6 +197,8 @@ __all__ = [
     "select_actuators",
     "simulate",
     "solve_sparse_lmi",
+    "solve_with_clarabel",
+    "solve_with_cvxopt",
     "validate_actuators",
     "validate_norm",
     "__version__",
@@ -275,8 +289,11 @@ if TYPE_CHECKING:
         SolverUnavailableError,
         available_solvers,
         minimum_gamma0,
+        minimum_gamma0_design,
         solve_sparse_lmi,
     )
+    from drake_sparse.clarabel_direct import solve_with_clarabel
+    from drake_sparse.cvxopt_direct import solve_with_cvxopt
 
 
 def __getattr__(name: str) -> Any:
