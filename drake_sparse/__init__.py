@@ -211,12 +211,14 @@ if TYPE_CHECKING:
         h2_norm,
         hinf_norm,
     )
+    from drake_sparse.clarabel_direct import solve_with_clarabel
     from drake_sparse.closed_loop import (
         ClosedLoop,
         build_closed_loop,
         linearize_closed_loop,
     )
     from drake_sparse.controller import GainScheduledController
+    from drake_sparse.cvxopt_direct import solve_with_cvxopt
     from drake_sparse.design import (
         DesignFileError,
         ModelMismatchError,
@@ -292,8 +294,6 @@ if TYPE_CHECKING:
         minimum_gamma0_design,
         solve_sparse_lmi,
     )
-    from drake_sparse.clarabel_direct import solve_with_clarabel
-    from drake_sparse.cvxopt_direct import solve_with_cvxopt
 
 
 def __getattr__(name: str) -> Any:
