@@ -48,6 +48,8 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 
+from drake_sparse.kkt_compress import parallel_columns
+
 __all__ = ["SparseLmiKkt"]
 
 # Ridges tried, relative to the mean diagonal of H, when H is singular.
@@ -61,14 +63,30 @@ _DENSE = 0.05
 
 
 class _Block:
-    """One PSD block's data for the Schur complement."""
+    """One PSD block's data for the Schur complement.
 
-    def __init__(self, blk, cols):
+    Columns of ``C`` parallel to an earlier one (``C[:, k] = s_k
+    C[:, base_k]``: in the vertex form the scheduled controller
+    ``W(rho) = W_0 + sum_j rho_j W_j`` gives vertex ``v``'s block the
+    columns of ``W_0`` times ``rho_vj``) are kept once:
+    ``H_kl = s_k s_l Q[base_k, base_l]`` with ``Q = Cb^T T Cb``
+    (:func:`drake_sparse.kkt_compress.parallel_columns`).
+    """
+
+    def __init__(self, blk, cols, compress=True):
         C = blk.C[:, cols].tocsr()
         rows = np.flatnonzero(np.diff(C.indptr))
         Cr = C[rows].tocsc()
         self.vars = np.flatnonzero(np.diff(Cr.indptr))
-        C = Cr[:, self.vars].tocsr()  # (n_p, n_v)
+        C = Cr[:, self.vars].tocsc()  # (n_p, n_v)
+        self.base, self.scale = None, None
+        if compress:
+            keep, base, scale = parallel_columns(C)
+            if keep.size < C.shape[1]:
+                C = C[:, keep]
+                self.base, self.scale = base, scale
+                self.outer = scale[:, None] * scale[None, :]
+        C = C.tocsr()
         # Dense when that is cheaper (the vertex form's small blocks).
         self.C = C.toarray() if C.nnz > _DENSE * C.shape[0] * C.shape[
             1] else C
@@ -87,9 +105,51 @@ class _Block:
         T *= self.g[None, :]
         C = self.C
         if isinstance(C, np.ndarray):
-            return C.T @ T @ C
-        TC = (C.T @ T).T  # (n_p, n_v): T symmetric
-        return np.asarray(C.T @ TC)
+            Q = C.T @ T @ C
+        else:
+            TC = (C.T @ T).T  # (n_p, n_v): T symmetric
+            Q = np.asarray(C.T @ TC)
+        if self.base is None:
+            return Q
+        return Q[np.ix_(self.base, self.base)] * self.outer
+
+    def scaled(self, R):
+        """``(Q, Y)``: ``Q Y`` the upper-triangle entries of ``R^T F_k R``
+        (off-diagonal ones times ``sqrt 2``; ``Y^T Y`` the block's ``H``,
+        without forming it), reduced by a QR factorisation to at most
+        ``n_v`` rows (``Q`` None when not reduced)."""
+        m = self.m
+        c, d = np.triu_indices(m)
+        a, b = self.a, self.b
+        # (R^T (E_ab + E_ba) R)[c, d] = R_ac R_bd + R_bc R_ad.
+        K = R[np.ix_(a, c)].T * R[np.ix_(b, d)].T
+        K += R[np.ix_(b, c)].T * R[np.ix_(a, d)].T
+        K *= self.g[None, :]
+        K[c != d] *= np.sqrt(2.0)
+        Y = np.asarray(K @ self.C) if isinstance(self.C, np.ndarray) \
+            else np.asarray((self.C.T @ K.T).T)
+        Q = None
+        if Y.shape[0] > Y.shape[1]:
+            Q, Y = sla.qr(Y, mode="economic", check_finite=False)
+        if self.base is not None:
+            Y = Y[:, self.base] * self.scale[None, :]
+        return Q, Y
+
+
+def _pack(Z):
+    """The upper triangle of a symmetric ``Z`` by rows, off-diagonal
+    entries times ``sqrt 2`` (the rows of :meth:`_Block.scaled`)."""
+    c, d = np.triu_indices(Z.shape[0])
+    return Z[c, d] * np.where(c == d, 1.0, np.sqrt(2.0))
+
+
+def _unpack(v, m):
+    c, d = np.triu_indices(m)
+    v = v * np.where(c == d, 1.0, np.sqrt(0.5))
+    Z = np.zeros((m, m))
+    Z[c, d] = v
+    Z[d, c] = v
+    return Z
 
 
 class SparseLmiKkt:
@@ -114,6 +174,9 @@ class SparseLmiKkt:
         A ``kktsolver`` (CVXOPT's ``misc.kkt_qr``) used instead from the
         first factorisation whose pivot loss exceeds ``switch_pivot_loss``
         on (then ``max_pivot_loss`` does not apply).
+    compress : bool, optional
+        Form each block's part of ``H`` from its distinct columns up to
+        scale (:class:`_Block`); ``False`` for the plain product.
 
     Notes
     -----
@@ -124,12 +187,13 @@ class SparseLmiKkt:
     """
 
     def __init__(self, G_l, blocks, A, cols, max_pivot_loss=1e9,
-                 accurate=None, switch_pivot_loss=1e8):
+                 accurate=None, switch_pivot_loss=1e8, compress=True,
+                 own_qr=True):
         self.G_l = sp.csr_matrix(G_l)
         self.A = sp.csr_matrix(A)
         self.n = len(cols)
         self.ml = self.G_l.shape[0]
-        self.blocks = [_Block(b, cols) for b in blocks]
+        self.blocks = [_Block(b, cols, compress) for b in blocks]
         self.sizes = [b.m for b in blocks]
         # -F(x) of every block, vec'd column-major in full (CVXOPT's 's'
         # storage): the blocks' rows of G.
@@ -148,13 +212,19 @@ class SparseLmiKkt:
         self.accurate = accurate
         self.switch_pivot_loss = switch_pivot_loss
         self.switched = False
+        self.own_qr = own_qr
         self.pivot_loss = 0.0
         self.stopped = False
 
     def __call__(self, W):
         self.factorisations += 1
+        if self.switched and not self.own_qr:
+            return self.accurate(W)
         di = np.asarray(W["di"]).ravel()
         R = [np.array(r) for r in W["rti"]]
+        if self.switched:
+            cls, args = self._factor_qr(di, R)
+            return cls(self, di, R, *args)
         H = np.zeros((self.n, self.n))
         if self.ml:
             Gd = sp.diags(di) @ self.G_l
@@ -166,11 +236,16 @@ class SparseLmiKkt:
         # H; 1/eps when a pivot is rounding error).
         d = np.diag(L[0])
         self.pivot_loss = float(np.max(np.diag(H) / d ** 2))
-        if self.accurate is not None and (
-                self.switched or self.pivot_loss > self.switch_pivot_loss):
-            # From here on CVXOPT's QR solver (accurate, n m^3 per block).
+        if (self.own_qr or self.accurate is not None) and (
+                self.pivot_loss > self.switch_pivot_loss):
+            # From here on H's factor by a QR factorisation of W^-T G
+            # (own_qr; its rows by blocks) or CVXOPT's QR solver
+            # (n m^3 per block).
             self.switched = True
-            return self.accurate(W)
+            if not self.own_qr:
+                return self.accurate(W)
+            cls, args = self._factor_qr(di, R)
+            return cls(self, di, R, *args)
         if self.pivot_loss > self.max_pivot_loss:
             # The Newton direction from so ill-conditioned an H is wrong:
             # CVXOPT stops with the current iterate (status "unknown").
@@ -179,6 +254,57 @@ class SparseLmiKkt:
                 f"Schur complement pivot loss {self.pivot_loss:.1e} > "
                 f"{self.max_pivot_loss:.0e}")
         return _Solve(self, di, R, L, K, plus_ata)
+
+    def _factor_qr(self, di, R):
+        """:class:`_QrSolve`'s arguments: ``Y = Q R_Y`` for ``Y`` the
+        scaled ``W^-T G`` by rows ('l' rows, then every block's
+        :meth:`_Block.scaled`); ``H = R_Y^T R_Y`` is never formed, so
+        the solution keeps the accuracy of ``Y``'s condition, not of its
+        square (as CVXOPT's QR solver). With a rank defect, the plain
+        :class:`_Solve` of ``H + A^T A`` (or a ridge) by ``R_Y``."""
+        n, p = self.n, self.A.shape[0]
+        parts = [np.asarray((sp.diags(di) @ self.G_l).todense())]
+        Qb = []
+        for blk, r in zip(self.blocks, R, strict=True):
+            q, Yb = blk.scaled(r)
+            Z = np.zeros((Yb.shape[0], n))
+            Z[:, blk.vars] = -Yb  # G's rows are -F_k (full_vec)
+            parts.append(Z)
+            Qb.append(q)
+        Y = np.vstack(parts)
+        tries = [(Y, False)]
+        if p:
+            tries.append((np.vstack([Y, self.A.toarray()]), True))
+        base, ata = tries[-1]
+        scale = max(float(np.mean(np.sum(Y * Y, axis=0))), 1e-300)
+        tries += [(np.vstack([base, np.sqrt(r * scale) * np.eye(n)]), ata)
+                  for r in _RIDGES]
+        for k, (M, ata) in enumerate(tries):
+            if k == 0:
+                Q, Rq = sla.qr(M, mode="economic", check_finite=False)
+            else:
+                Q, Rq = None, sla.qr(M, mode="r", check_finite=False)[0][:n]
+            d = np.abs(np.diag(Rq))
+            if not (np.all(np.isfinite(Rq)) and d.min() > 1e-15 * d.max()):
+                continue
+            L = (np.ascontiguousarray(Rq.T), True)
+            self.pivot_loss = float(np.max(np.sum(M * M, axis=0) / d ** 2))
+            try:
+                K = self._schur_eq(L) if p else None
+            except (np.linalg.LinAlgError, ValueError):
+                continue
+            if k >= (2 if p else 1):
+                self.ridged += 1
+            if k == 0:
+                return _QrSolve, (L, K, ata, Q, Qb)
+            return _Solve, (L, K, ata)
+        raise ArithmeticError("singular KKT system")
+
+    def _schur_eq(self, L):
+        """The Cholesky factor of ``K = A H^-1 A^T``, ``L`` ``H``'s."""
+        At = np.asarray(self.A.T.todense())
+        Y = sla.solve_triangular(L[0], At, lower=True, check_finite=False)
+        return sla.cho_factor(Y.T @ Y, lower=True, check_finite=False)
 
     def _factor(self, H):
         """Cholesky factors of ``H`` (or ``H + A^T A``) and of
@@ -196,13 +322,7 @@ class SparseLmiKkt:
                 L = sla.cho_factor(M, lower=True, check_finite=False)
                 if not np.all(np.isfinite(L[0])):
                     continue
-                K = None
-                if p:
-                    At = np.asarray(self.A.T.todense())
-                    Y = sla.solve_triangular(L[0], At, lower=True,
-                                             check_finite=False)
-                    K = sla.cho_factor(Y.T @ Y, lower=True,
-                                       check_finite=False)
+                K = self._schur_eq(L) if p else None
                 if k >= (2 if p else 1):
                     self.ridged += 1
                 return L, K, ata
@@ -333,6 +453,64 @@ class _Solve:
         self.kkt.refine_norm = max(self.kkt.refine_norm,
                                    float(np.linalg.norm(res)) / rn)
         return ux, None
+
+
+class _QrSolve(_Solve):
+    """``f(x, y, z)`` from ``W^-T G = Q R_Y`` (CVXOPT's ``kkt_qr``
+    approach): with ``u = W^-T bz``, ``ux = R_Y^-1 (R_Y^-T (bx - A^T uy)
+    + Q^T u)`` and ``W uz = Q (R_Y^-T (bx - A^T uy) + Q^T u) - u``, ``uy``
+    from ``K uy = A H^-1 (bx + R_Y^T Q^T u) - by``."""
+
+    def __init__(self, kkt, di, R, L, K, plus_ata, Q, Qb):
+        super().__init__(kkt, di, R, L, K, plus_ata)
+        self.Q, self.Qb = Q, Qb
+
+    def __call__(self, x, y, z):
+        k = self.kkt
+        bx = np.array(x).ravel()
+        by = np.array(y).ravel()
+        bz = np.array(z).ravel()
+        ml, R = k.ml, self.R
+        # u = W^-T bz in the rows of Y.
+        parts = [self.di * bz[:ml]]
+        for t, m in enumerate(k.sizes):
+            lo, hi = k.offsets[t], k.offsets[t + 1]
+            Z = bz[ml + lo:ml + hi].reshape(m, m, order="F")
+            u = _pack(R[t].T @ (np.tril(Z) + np.tril(Z, -1).T) @ R[t])
+            parts.append(u if self.Qb[t] is None else self.Qb[t].T @ u)
+        u = np.concatenate(parts)
+        Lf = self.L[0]
+        qu = self.Q.T @ u
+        # H = R_Y^T R_Y = Lf Lf^T.
+        v = sla.solve_triangular(Lf, bx, lower=True, check_finite=False)
+        if k.A.shape[0]:
+            w = sla.solve_triangular(Lf.T, v + qu, lower=False,
+                                     check_finite=False)
+            uy = sla.cho_solve(self.K, k.A @ w - by, check_finite=False)
+            v = sla.solve_triangular(Lf, bx - k.A_T @ uy, lower=True,
+                                     check_finite=False)
+            y[:] = _cvx(uy)
+        v += qu
+        ux = sla.solve_triangular(Lf.T, v, lower=False, check_finite=False)
+        wz = self.Q @ v - u
+        out = np.empty_like(bz)
+        out[:ml] = wz[:ml]
+        # The blocks' parts of Q v - u, back from Y's rows to full
+        # matrices: the per-block reduction keeps only Q_b's range, and
+        # (I - Q_b Q_b^T) u_b is the rest of -u_b.
+        off = ml
+        for t, m in enumerate(k.sizes):
+            lo, hi = k.offsets[t], k.offsets[t + 1]
+            Z = bz[ml + lo:ml + hi].reshape(m, m, order="F")
+            ub = _pack(R[t].T @ (np.tril(Z) + np.tril(Z, -1).T) @ R[t])
+            q = self.Qb[t]
+            r = ub.size if q is None else q.shape[1]
+            seg = wz[off:off + r]
+            off += r
+            full = seg if q is None else q @ (seg + q.T @ ub) - ub
+            out[ml + lo:ml + hi] = _unpack(full, m).ravel(order="F")
+        x[:] = _cvx(ux)
+        z[:] = _cvx(out)
 
 
 def _cvx(a):

@@ -1,0 +1,102 @@
+"""drake_sparse.kkt_compress and the compressed Schur complement of
+drake_sparse.cvxopt_kkt."""
+
+import copy
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from drake_sparse import cvxopt_kkt
+from drake_sparse.cvxopt_direct import solve_with_cvxopt
+from drake_sparse.kkt_compress import parallel_columns
+
+
+def test_parallel_columns_by_construction():
+    # Reference: C built as Cb D with known bases and scales; a column off
+    # a base by 1e-8 (relative) and one with another row pattern stay
+    # bases of their own.
+    rng = np.random.default_rng(3)
+    Cb = rng.normal(size=(12, 4))
+    Cb[rng.random(Cb.shape) < 0.3] = 0.0
+    Cb[0] = 1.0  # every column nonzero
+    bases = [0, 1, 2, 3, 0, 2, 0, 1]
+    scales = [1.0, 1.0, 1.0, 1.0, -2.5, 1e-3, 7.0, -1.0]
+    C = Cb[:, bases] * np.array(scales)
+    near = Cb[:, 1] * (1.0 + 1e-8 * rng.normal(size=12))
+    other = Cb[:, 2].copy()
+    other[np.flatnonzero(other == 0.0)[0]] = 1e-3
+    C = np.column_stack([C, near, other])
+    keep, base, scale = parallel_columns(sp.csr_matrix(C))
+    assert keep.tolist() == [0, 1, 2, 3, 8, 9]
+    assert base.tolist() == [0, 1, 2, 3, 0, 2, 0, 1, 4, 5]
+    np.testing.assert_allclose(scale, scales + [1.0, 1.0], rtol=1e-14)
+    np.testing.assert_allclose(C[:, keep][:, base] * scale, C,
+                               rtol=1e-14, atol=0)
+
+
+def test_parallel_columns_bad_input():
+    with pytest.raises(ValueError, match="zero column"):
+        parallel_columns(np.array([[1.0, 0.0], [2.0, 0.0]]))
+
+
+def _wing_vertex_program(num_bars):
+    from drake_sparse.formulations import build_lmi_problem
+    from drake_sparse.wing import WingParams, wing_lpv_model
+
+    model = wing_lpv_model(WingParams(num_bars=num_bars), max_angle=0.5)
+    p = build_lmi_problem(model, norm="hinf", gamma0=0.15, gamma_ub=196,
+                          formulation="vertices")
+    return p.to_program()[0]
+
+
+def _captured(prog, iterations):
+    """The KKT solver and a copy of W of its last factorisation."""
+    seen = []
+    orig = cvxopt_kkt.SparseLmiKkt.__call__
+
+    def spy(self, W):
+        seen.append((self, copy.deepcopy(W)))
+        return orig(self, W)
+
+    cvxopt_kkt.SparseLmiKkt.__call__ = spy
+    try:
+        solve_with_cvxopt(prog, {"maxiters": iterations})
+    finally:
+        cvxopt_kkt.SparseLmiKkt.__call__ = orig
+    return seen[-1]
+
+
+def test_compressed_schur_matches_plain_on_wing_vertex_form():
+    # The 3-bar wing's vertex program (8 vertex LMIs with the scheduled
+    # W(rho)) at the scaling of interior-point iteration 12: every block's
+    # H from its base columns against the plain C^T T C (relative 1e-12
+    # of the block's largest entry).
+    from drake_sparse.conic_program import read_program
+
+    prog = _wing_vertex_program(3)
+    kkt, W = _captured(prog, 12)
+    d = read_program(prog, "test")
+    used = np.zeros(d.n, bool)
+    for M in [d.A_eq, d.G_l] + [b.C for b in d.blocks]:
+        used[sp.csr_matrix(M).indices] = True
+    cols = np.flatnonzero(used)
+    blocks = [b for b in d.blocks if b.C[:, cols].nnz or np.any(b.f0)]
+    R = [np.array(r) for r in W["rti"]]
+    assert len(R) == len(blocks) == len(kkt.blocks)
+    kept = total = 0
+    ratios = []
+    for blk, r in zip(blocks, R, strict=True):
+        plain = cvxopt_kkt._Block(blk, cols, compress=False)
+        comp = cvxopt_kkt._Block(blk, cols, compress=True)
+        np.testing.assert_array_equal(plain.vars, comp.vars)
+        H0, H1 = plain.schur(r), comp.schur(r)
+        np.testing.assert_allclose(H1, H0, rtol=1e-12,
+                                   atol=1e-12 * np.abs(H0).max())
+        kept += comp.C.shape[1]
+        total += plain.C.shape[1]
+        ratios.append(comp.C.shape[1] / plain.C.shape[1])
+    # The scheduled W(rho): the vertex blocks' columns of W_j are
+    # multiples of W_0's: fewer base columns than variables (477 of 693
+    # when written; the other blocks have no parallel columns).
+    assert kept < 0.8 * total and min(ratios) < 0.6
