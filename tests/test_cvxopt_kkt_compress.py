@@ -100,3 +100,90 @@ def test_compressed_schur_matches_plain_on_wing_vertex_form():
     # multiples of W_0's: fewer base columns than variables (477 of 693
     # when written; the other blocks have no parallel columns).
     assert kept < 0.8 * total and min(ratios) < 0.6
+
+
+def test_qr_solve_matches_dense_numpy():
+    # The QR endgame's f(x, y, z) (W^-T G = Q R_Y by blocks) against the
+    # KKT system written densely (W^-T G by CVXOPT's own scale(), solved
+    # by numpy; as test_cvxopt_direct.test_kkt_solve_matches_dense_numpy)
+    # at iteration 6 of the two-oscillator H-inf LMIs.
+    from cvxopt import matrix
+    from test_cvxopt_direct import (
+        _captured_kkt,
+        _hinf_program,
+        _scaled,
+        _symmetrised,
+    )
+
+    kkt, W = _captured_kkt(_hinf_program(), 6)
+    G = sp.vstack([kkt.G_l, kkt.G_S]).tocsr()
+    n = G.shape[1]
+    B = _scaled(G.toarray(), W, kkt)
+    H = B.T @ B
+    rng = np.random.default_rng(0)
+    bx = rng.normal(size=n)
+    bz = rng.normal(size=G.shape[0])
+    off = kkt.ml
+    for m in kkt.sizes:
+        Z = bz[off:off + m * m].reshape(m, m)
+        bz[off:off + m * m] = (Z + Z.T).ravel()
+        off += m * m
+    bzs = _scaled(bz.reshape(-1, 1), W, kkt).ravel()
+    ux_ref = np.linalg.solve(H, bx + B.T @ bzs)
+    wuz_ref = B @ ux_ref - bzs
+    kkt.switched = True  # the QR endgame from here on
+    f = kkt(W)
+    assert isinstance(f, cvxopt_kkt._QrSolve)
+    # Some blocks are reduced by their own QR (more rows than columns).
+    assert any(q is not None for q in f.Qb)
+    x, y, z = matrix(bx.copy()), matrix(0.0, (0, 1)), matrix(bz.copy())
+    f(x, y, z)
+    np.testing.assert_allclose(np.array(x).ravel(), ux_ref, rtol=1e-8,
+                               atol=1e-10 * np.linalg.norm(ux_ref))
+    got = _symmetrised(np.array(z), kkt).ravel()
+    np.testing.assert_allclose(got, wuz_ref, rtol=1e-7,
+                               atol=1e-9 * np.linalg.norm(wuz_ref))
+
+
+def test_qr_solve_with_equalities():
+    # H ux + A^T uy = r, A ux = by by the QR endgame against the dense
+    # saddle-point system of the same H (numpy), on a random LMI program
+    # with two equality constraints at iteration 3.
+    from cvxopt import matrix
+    from pydrake.solvers import MathematicalProgram
+    from test_cvxopt_direct import _captured_kkt, _scaled
+
+    rng = np.random.default_rng(5)
+    prog = MathematicalProgram()
+    x = prog.NewContinuousVariables(5)
+    F = [np.eye(4) * 3.0]
+    for _ in range(5):
+        M = rng.normal(size=(4, 4))
+        F.append(M + M.T)
+    prog.AddLinearMatrixInequalityConstraint(F, x)
+    prog.AddLinearEqualityConstraint(rng.normal(size=(2, 5)),
+                                     rng.normal(size=2) * 0.1, x)
+    prog.AddLinearCost(rng.normal(size=5), 0.0, x)
+    prog.AddBoundingBoxConstraint(-5.0, 5.0, x)
+    kkt, W = _captured_kkt(prog, 3)
+    G = sp.vstack([kkt.G_l, kkt.G_S]).tocsr()
+    A = kkt.A.toarray()
+    n, p = G.shape[1], A.shape[0]
+    B = _scaled(G.toarray(), W, kkt)
+    bx, by = rng.normal(size=n), rng.normal(size=p)
+    bz = np.zeros(G.shape[0])
+    bz[:kkt.ml] = rng.normal(size=kkt.ml)
+    Zs = rng.normal(size=(4, 4))
+    bz[kkt.ml:] = (Zs + Zs.T).ravel()
+    bzs = _scaled(bz.reshape(-1, 1), W, kkt).ravel()
+    M = np.block([[B.T @ B, A.T], [A, np.zeros((p, p))]])
+    sol = np.linalg.solve(M, np.concatenate([bx + B.T @ bzs, by]))
+    kkt.switched = True
+    f = kkt(W)
+    assert isinstance(f, cvxopt_kkt._QrSolve)
+    xx, yy, zz = matrix(bx.copy()), matrix(by.copy()), matrix(bz.copy())
+    f(xx, yy, zz)
+    np.testing.assert_allclose(np.array(xx).ravel(), sol[:n], rtol=1e-8,
+                               atol=1e-10 * np.linalg.norm(sol))
+    np.testing.assert_allclose(np.array(yy).ravel(), sol[n:], rtol=1e-8,
+                               atol=1e-10 * np.linalg.norm(sol))
