@@ -22,6 +22,10 @@ block's scaling is ``W^{-T} Z = R^T Z R``, ``R = W['rti']``, so with
 ``T[p, q] = 2 g_p g_q (S_ac S_bd + S_ad S_bc)`` for ``q = (c, d)``
 (``g = 1/2`` on the diagonal, else 1), over the entries that occur only:
 ``C^T (T C)`` costs ``nnz(C) * (n_p + n_v)`` flops (1e8 on that program).
+Columns of ``C`` parallel to an earlier one are kept once
+(:func:`drake_sparse.kkt_compress.parallel_columns`; the vertex form's
+scheduled ``W(rho)``: 105 base columns of 155-355 in the 5-bar wing's
+vertex blocks).
 The nonnegative part adds ``G_l^T diag(d)^-2 G_l``. ``H`` is factored by a
 dense Cholesky; equality constraints by CVXOPT's ``kkt_chol2`` approach
 (``K = A H^-1 A^T``, or ``H + A^T A`` when ``H`` is singular). A singular
@@ -41,14 +45,25 @@ solver when the caller passes it (``accurate``; the adapter does when its
 dense ``sum m^2 x n`` array is affordable); otherwise beyond
 ``max_pivot_loss`` (1e9) the factorisation stops CVXOPT with its last
 iterate, which :mod:`drake_sparse.cvxopt_direct` judges by its residuals
-(Clarabel's reduced tolerances).
+(Clarabel's reduced tolerances). By default (``own_qr``) the QR
+endgame is this module's own (:class:`_QrSolve`): ``W^-T G = Q R_Y``
+with every block's rows first reduced by the block's own QR (at most
+``n_v`` rows, from the compressed columns), and ``kkt_qr``'s formulas,
+which never form ``H``: the same iterates as ``kkt_qr`` on the 5-bar
+wing's vertex program (34), whose solve took 3.7-4.0 s instead of
+7.2-10 s (loaded machine).
 """
 
 import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 
-from drake_sparse.kkt_compress import parallel_columns
+from drake_sparse.kkt_compress import (
+    congruence_rows,
+    pack_sym,
+    parallel_columns,
+    unpack_sym,
+)
 
 __all__ = ["SparseLmiKkt"]
 
@@ -118,14 +133,7 @@ class _Block:
         (off-diagonal ones times ``sqrt 2``; ``Y^T Y`` the block's ``H``,
         without forming it), reduced by a QR factorisation to at most
         ``n_v`` rows (``Q`` None when not reduced)."""
-        m = self.m
-        c, d = np.triu_indices(m)
-        a, b = self.a, self.b
-        # (R^T (E_ab + E_ba) R)[c, d] = R_ac R_bd + R_bc R_ad.
-        K = R[np.ix_(a, c)].T * R[np.ix_(b, d)].T
-        K += R[np.ix_(b, c)].T * R[np.ix_(a, d)].T
-        K *= self.g[None, :]
-        K[c != d] *= np.sqrt(2.0)
+        K = congruence_rows(R, self.a, self.b, self.g)
         Y = np.asarray(K @ self.C) if isinstance(self.C, np.ndarray) \
             else np.asarray((self.C.T @ K.T).T)
         Q = None
@@ -134,22 +142,6 @@ class _Block:
         if self.base is not None:
             Y = Y[:, self.base] * self.scale[None, :]
         return Q, Y
-
-
-def _pack(Z):
-    """The upper triangle of a symmetric ``Z`` by rows, off-diagonal
-    entries times ``sqrt 2`` (the rows of :meth:`_Block.scaled`)."""
-    c, d = np.triu_indices(Z.shape[0])
-    return Z[c, d] * np.where(c == d, 1.0, np.sqrt(2.0))
-
-
-def _unpack(v, m):
-    c, d = np.triu_indices(m)
-    v = v * np.where(c == d, 1.0, np.sqrt(0.5))
-    Z = np.zeros((m, m))
-    Z[c, d] = v
-    Z[d, c] = v
-    return Z
 
 
 class SparseLmiKkt:
@@ -476,7 +468,7 @@ class _QrSolve(_Solve):
         for t, m in enumerate(k.sizes):
             lo, hi = k.offsets[t], k.offsets[t + 1]
             Z = bz[ml + lo:ml + hi].reshape(m, m, order="F")
-            u = _pack(R[t].T @ (np.tril(Z) + np.tril(Z, -1).T) @ R[t])
+            u = pack_sym(R[t].T @ (np.tril(Z) + np.tril(Z, -1).T) @ R[t])
             parts.append(u if self.Qb[t] is None else self.Qb[t].T @ u)
         u = np.concatenate(parts)
         Lf = self.L[0]
@@ -502,13 +494,13 @@ class _QrSolve(_Solve):
         for t, m in enumerate(k.sizes):
             lo, hi = k.offsets[t], k.offsets[t + 1]
             Z = bz[ml + lo:ml + hi].reshape(m, m, order="F")
-            ub = _pack(R[t].T @ (np.tril(Z) + np.tril(Z, -1).T) @ R[t])
+            ub = pack_sym(R[t].T @ (np.tril(Z) + np.tril(Z, -1).T) @ R[t])
             q = self.Qb[t]
             r = ub.size if q is None else q.shape[1]
             seg = wz[off:off + r]
             off += r
             full = seg if q is None else q @ (seg + q.T @ ub) - ub
-            out[ml + lo:ml + hi] = _unpack(full, m).ravel(order="F")
+            out[ml + lo:ml + hi] = unpack_sym(full, m).ravel(order="F")
         x[:] = _cvx(ux)
         z[:] = _cvx(out)
 

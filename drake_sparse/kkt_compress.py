@@ -9,12 +9,16 @@ there are. In the vertex form of the scheduled design the controller
 ``W_0 + sum_j rho_vj W_j``: the columns of ``W_j`` are ``rho_vj`` times
 those of ``W_0`` (the detection below is generic: it knows no
 formulation).
+
+The QR endgame of :mod:`drake_sparse.cvxopt_kkt` needs the scaled
+coefficients themselves: :func:`congruence_rows` maps a block's entries
+to those of ``R^T F R`` in the packed storage of :func:`pack_sym`.
 """
 
 import numpy as np
 import scipy.sparse as sp
 
-__all__ = ["parallel_columns"]
+__all__ = ["congruence_rows", "pack_sym", "parallel_columns", "unpack_sym"]
 
 # Two normalised columns are the same when they differ by at most this,
 # relative to the larger entry of the base column.
@@ -70,3 +74,63 @@ def parallel_columns(C, rtol=_RTOL):
             base[k], scale[k] = len(keep), 1.0
             keep.append(k)
     return np.asarray(keep, int), base, scale
+
+
+def congruence_rows(R, a, b, g):
+    """The linear map from ``F``'s upper-triangle entries ``(a_p, b_p)``
+    to ``pack_sym(R^T F R)``.
+
+    Parameters
+    ----------
+    R : numpy.ndarray, shape (m, m)
+    a, b : numpy.ndarray of int
+        The entries ``F[a_p, b_p]``, ``a_p <= b_p``.
+    g : numpy.ndarray
+        ``1/2`` where ``a_p = b_p``, else 1.
+
+    Returns
+    -------
+    numpy.ndarray, shape (m (m + 1) / 2, len(a))
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> R = np.array([[1.0, 2.0], [0.0, 3.0]])
+    >>> F = np.array([[4.0, 1.0], [1.0, -2.0]])
+    >>> a, b = np.array([0, 0, 1]), np.array([0, 1, 1])
+    >>> K = congruence_rows(R, a, b, np.where(a == b, 0.5, 1.0))
+    >>> bool(np.allclose(K @ F[a, b], pack_sym(R.T @ F @ R)))
+    True
+    """
+    c, d = np.triu_indices(R.shape[0])
+    # (R^T (E_ab + E_ba) R)[c, d] = R_ac R_bd + R_bc R_ad.
+    K = R[np.ix_(a, c)].T * R[np.ix_(b, d)].T
+    K += R[np.ix_(b, c)].T * R[np.ix_(a, d)].T
+    K *= g[None, :]
+    K[c != d] *= np.sqrt(2.0)
+    return K
+
+
+def pack_sym(Z):
+    """The upper triangle of a symmetric ``Z`` by rows, off-diagonal
+    entries times ``sqrt 2`` (so that ``|pack_sym(Z)|^2 = tr(Z^2)``).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> Z = np.array([[1.0, 2.0], [2.0, 3.0]])
+    >>> bool(np.allclose(unpack_sym(pack_sym(Z), 2), Z))
+    True
+    """
+    c, d = np.triu_indices(Z.shape[0])
+    return Z[c, d] * np.where(c == d, 1.0, np.sqrt(2.0))
+
+
+def unpack_sym(v, m):
+    """The symmetric ``m x m`` matrix of :func:`pack_sym`'s ``v``."""
+    c, d = np.triu_indices(m)
+    v = v * np.where(c == d, 1.0, np.sqrt(0.5))
+    Z = np.zeros((m, m))
+    Z[c, d] = v
+    Z[d, c] = v
+    return Z
