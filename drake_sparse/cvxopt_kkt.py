@@ -100,7 +100,9 @@ class _Block:
             if keep.size < C.shape[1]:
                 C = C[:, keep]
                 self.base, self.scale = base, scale
-                self.outer = scale[:, None] * scale[None, :]
+                nb = keep.size
+                self.outer = (scale[:, None] * scale[None, :]).ravel()
+                self.bidx = (base[:, None] * nb + base[None, :]).ravel()
         C = C.tocsr()
         # Dense when that is cheaper (the vertex form's small blocks).
         self.C = C.toarray() if C.nnz > _DENSE * C.shape[0] * C.shape[
@@ -108,16 +110,22 @@ class _Block:
         self.a, self.b = blk.i[rows], blk.j[rows]
         self.g = np.where(self.a == self.b, 0.5, 1.0)
         self.m = blk.m
+        # T's entries S_ac S_bd + S_ad S_bc as flat indices into S (a
+        # flat take is 3x faster than np.ix_ per call).
+        a, b, m = self.a, self.b, self.m
+        self.tidx = [(x[:, None] * m + y[None, :]).ravel()
+                     for x, y in ((a, a), (b, b), (a, b), (b, a))]
+        self.gg = (2.0 * self.g[:, None] * self.g[None, :]).ravel()
 
     def schur(self, R):
         """``C^T T C`` for the scaling ``R`` (see the module docstring)."""
-        S = R @ R.T
-        a, b = self.a, self.b
-        T = S[np.ix_(a, a)] * S[np.ix_(b, b)]
-        T += S[np.ix_(a, b)] * S[np.ix_(b, a)]
-        g2 = 2.0 * self.g
-        T *= g2[:, None]
-        T *= self.g[None, :]
+        Sf = (R @ R.T).ravel()
+        iaa, ibb, iab, iba = self.tidx
+        T = Sf.take(iaa) * Sf.take(ibb)
+        T += Sf.take(iab) * Sf.take(iba)
+        T *= self.gg
+        n_p = self.a.size
+        T = T.reshape(n_p, n_p)
         C = self.C
         if isinstance(C, np.ndarray):
             Q = C.T @ T @ C
@@ -126,7 +134,8 @@ class _Block:
             Q = np.asarray(C.T @ TC)
         if self.base is None:
             return Q
-        return Q[np.ix_(self.base, self.base)] * self.outer
+        n_v = self.base.size
+        return (Q.ravel().take(self.bidx) * self.outer).reshape(n_v, n_v)
 
     def scaled(self, R):
         """``(Q, Y)``: ``Q Y`` the upper-triangle entries of ``R^T F_k R``
@@ -187,6 +196,9 @@ class SparseLmiKkt:
         self.ml = self.G_l.shape[0]
         self.blocks = [_Block(b, cols, compress) for b in blocks]
         self.sizes = [b.m for b in blocks]
+        # Each block's entries of H as flat indices (see _Block.tidx).
+        self.hidx = [(b.vars[:, None] * self.n + b.vars[None, :]).ravel()
+                     for b in self.blocks]
         # -F(x) of every block, vec'd column-major in full (CVXOPT's 's'
         # storage): the blocks' rows of G.
         self.G_S = sp.vstack([sp.csr_matrix((0, len(cols)))]
@@ -221,8 +233,9 @@ class SparseLmiKkt:
         if self.ml:
             Gd = sp.diags(di) @ self.G_l
             H += np.asarray((Gd.T @ Gd).todense())
-        for blk, r in zip(self.blocks, R, strict=True):
-            H[np.ix_(blk.vars, blk.vars)] += blk.schur(r)
+        Hf = H.ravel()
+        for blk, r, idx in zip(self.blocks, R, self.hidx, strict=True):
+            Hf[idx] += blk.schur(r).ravel()
         L, K, plus_ata = self._factor(H)
         # The pivots' loss to cancellation: H_ii / L_ii^2 (1 for a diagonal
         # H; 1/eps when a pivot is rounding error).
