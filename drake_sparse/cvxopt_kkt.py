@@ -56,6 +56,7 @@ wing's vertex program (34), whose solve took 3.7-4.0 s instead of
 
 import numpy as np
 import scipy.linalg as sla
+import scipy.linalg.lapack as lapack
 import scipy.sparse as sp
 
 from drake_sparse.kkt_compress import (
@@ -286,7 +287,12 @@ class SparseLmiKkt:
                   for r in _RIDGES]
         for k, (M, ata) in enumerate(tries):
             if k == 0:
-                Q, Rq = sla.qr(M, mode="economic", check_finite=False)
+                # Householder form (LAPACK geqrf): Q applied by ormqr,
+                # never formed (that would double the cost).
+                qr, tau, _, info = lapack.dgeqrf(M, lwork=64 * n)
+                if info != 0:
+                    continue
+                Q, Rq = (qr, tau), np.triu(qr[:n])
             else:
                 Q, Rq = None, sla.qr(M, mode="r", check_finite=False)[0][:n]
             d = np.abs(np.diag(Rq))
@@ -378,7 +384,7 @@ class _Solve:
         # u = W^-T bz, v = W^-1 u; rhs = bx + G^T v.
         u_l = self.di * bz[:ml]
         U = self._blocks(bz[ml:], lambda t, m, Z: R[t].T @ (
-            np.tril(Z) + np.tril(Z, -1).T) @ R[t])
+            _sym(Z)) @ R[t])
         V = self._blocks(U, lambda t, m, Z: R[t] @ Z @ R[t].T)
         rhs = bx + k.G_lT @ (self.di * u_l) + k.G_ST @ V
         ux, uy = self._reduced(rhs, by)
@@ -470,6 +476,22 @@ class _QrSolve(_Solve):
         super().__init__(kkt, di, R, L, K, plus_ata)
         self.Q, self.Qb = Q, Qb
 
+    def _apply(self, v, trans):
+        """``Q^T v`` (``trans``; the first ``n`` entries) or ``Q v``
+        (``v`` of length ``n``) by LAPACK ormqr."""
+        qr, tau = self.Q
+        c = np.zeros(qr.shape[0])
+        if trans:
+            c[:] = v
+        else:
+            c[:v.size] = v
+        cq, _, info = lapack.dormqr("L", "T" if trans else "N", qr, tau,
+                                    c[:, None], lwork=64)
+        if info != 0:
+            raise ArithmeticError(f"LAPACK dormqr failed ({info})")
+        cq = cq.ravel()
+        return cq[:qr.shape[1]] if trans else cq
+
     def __call__(self, x, y, z):
         k = self.kkt
         bx = np.array(x).ravel()
@@ -481,11 +503,11 @@ class _QrSolve(_Solve):
         for t, m in enumerate(k.sizes):
             lo, hi = k.offsets[t], k.offsets[t + 1]
             Z = bz[ml + lo:ml + hi].reshape(m, m, order="F")
-            u = pack_sym(R[t].T @ (np.tril(Z) + np.tril(Z, -1).T) @ R[t])
+            u = pack_sym(R[t].T @ (_sym(Z)) @ R[t])
             parts.append(u if self.Qb[t] is None else self.Qb[t].T @ u)
         u = np.concatenate(parts)
         Lf = self.L[0]
-        qu = self.Q.T @ u
+        qu = self._apply(u, True)
         # H = R_Y^T R_Y = Lf Lf^T.
         v = sla.solve_triangular(Lf, bx, lower=True, check_finite=False)
         if k.A.shape[0]:
@@ -497,7 +519,7 @@ class _QrSolve(_Solve):
             y[:] = _cvx(uy)
         v += qu
         ux = sla.solve_triangular(Lf.T, v, lower=False, check_finite=False)
-        wz = self.Q @ v - u
+        wz = self._apply(v, False) - u
         out = np.empty_like(bz)
         out[:ml] = wz[:ml]
         # The blocks' parts of Q v - u, back from Y's rows to full
@@ -507,7 +529,7 @@ class _QrSolve(_Solve):
         for t, m in enumerate(k.sizes):
             lo, hi = k.offsets[t], k.offsets[t + 1]
             Z = bz[ml + lo:ml + hi].reshape(m, m, order="F")
-            ub = pack_sym(R[t].T @ (np.tril(Z) + np.tril(Z, -1).T) @ R[t])
+            ub = pack_sym(R[t].T @ (_sym(Z)) @ R[t])
             q = self.Qb[t]
             r = ub.size if q is None else q.shape[1]
             seg = wz[off:off + r]
@@ -516,6 +538,19 @@ class _QrSolve(_Solve):
             out[ml + lo:ml + hi] = unpack_sym(full, m).ravel(order="F")
         x[:] = _cvx(ux)
         z[:] = _cvx(out)
+
+
+_TRI = {}
+
+
+def _sym(Z):
+    """The symmetric matrix of ``Z``'s lower triangle (CVXOPT's 's'
+    storage), by cached masks (``np.tril`` builds one per call)."""
+    m = Z.shape[0]
+    if m not in _TRI:
+        _TRI[m] = (np.tri(m), np.tri(m, k=-1))
+    low, strict = _TRI[m]
+    return Z * low + (Z * strict).T
 
 
 def _cvx(a):
