@@ -108,6 +108,7 @@ class _Block:
         # Dense when that is cheaper (the vertex form's small blocks).
         self.C = C.toarray() if C.nnz > _DENSE * C.shape[0] * C.shape[
             1] else C
+        self.CT = None if isinstance(self.C, np.ndarray) else C.T.tocsr()
         self.a, self.b = blk.i[rows], blk.j[rows]
         self.g = np.where(self.a == self.b, 0.5, 1.0)
         self.m = blk.m
@@ -131,8 +132,9 @@ class _Block:
         if isinstance(C, np.ndarray):
             Q = C.T @ T @ C
         else:
-            TC = (C.T @ T).T  # (n_p, n_v): T symmetric
-            Q = np.asarray(C.T @ TC)
+            CT = self.CT
+            TC = (CT @ T).T  # (n_p, n_v): T symmetric
+            Q = np.asarray(CT @ TC)
         if self.base is None:
             return Q
         n_v = self.base.size
@@ -145,7 +147,7 @@ class _Block:
         ``n_v`` rows (``Q`` None when not reduced)."""
         K = congruence_rows(R, self.a, self.b, self.g)
         Y = np.asarray(K @ self.C) if isinstance(self.C, np.ndarray) \
-            else np.asarray((self.C.T @ K.T).T)
+            else np.asarray((self.CT @ K.T).T)
         Q = None
         if Y.shape[0] > Y.shape[1]:
             Q, Y = sla.qr(Y, mode="economic", check_finite=False)
@@ -269,23 +271,28 @@ class SparseLmiKkt:
         square (as CVXOPT's QR solver). With a rank defect, the plain
         :class:`_Solve` of ``H + A^T A`` (or a ridge) by ``R_Y``."""
         n, p = self.n, self.A.shape[0]
-        parts = [np.asarray((sp.diags(di) @ self.G_l).todense())]
-        Qb = []
-        for blk, r in zip(self.blocks, R, strict=True):
-            q, Yb = blk.scaled(r)
-            Z = np.zeros((Yb.shape[0], n))
-            Z[:, blk.vars] = -Yb  # G's rows are -F_k (full_vec)
-            parts.append(Z)
-            Qb.append(q)
-        Y = np.vstack(parts)
-        tries = [(Y, False)]
-        if p:
-            tries.append((np.vstack([Y, self.A.toarray()]), True))
-        base, ata = tries[-1]
+        scaled = [blk.scaled(r) for blk, r in zip(self.blocks, R,
+                                                   strict=True)]
+        Qb = [q for q, _ in scaled]
+        rows = np.cumsum([self.ml] + [Yb.shape[0] for _, Yb in scaled])
+        Y = np.zeros((rows[-1], n))
+        Y[:self.ml] = (sp.diags(di) @ self.G_l).toarray()
+        for (_, Yb), blk, lo in zip(scaled, self.blocks, rows[:-1],
+                                    strict=True):
+            # G's rows are -F_k (full_vec).
+            Y[lo:lo + Yb.shape[0], blk.vars] = -Yb
         scale = max(float(np.mean(np.sum(Y * Y, axis=0))), 1e-300)
-        tries += [(np.vstack([base, np.sqrt(r * scale) * np.eye(n)]), ata)
-                  for r in _RIDGES]
-        for k, (M, ata) in enumerate(tries):
+
+        def tries():
+            yield Y, False
+            base, ata = Y, False
+            if p:
+                base, ata = np.vstack([Y, self.A.toarray()]), True
+                yield base, ata
+            for r in _RIDGES:
+                yield np.vstack([base, np.sqrt(r * scale) * np.eye(n)]), ata
+
+        for k, (M, ata) in enumerate(tries()):
             if k == 0:
                 # Householder form (LAPACK geqrf): Q applied by ormqr,
                 # never formed (that would double the cost).
