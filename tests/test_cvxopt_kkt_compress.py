@@ -187,3 +187,22 @@ def test_qr_solve_with_equalities():
                                atol=1e-10 * np.linalg.norm(sol))
     np.testing.assert_allclose(np.array(yy).ravel(), sol[n:], rtol=1e-8,
                                atol=1e-10 * np.linalg.norm(sol))
+
+
+def test_wing_vertex_design_certified_as_clarabel():
+    # End to end on the 3-bar wing's vertex form (whose solves reach the
+    # QR endgame): the reweighted design by CVXOPT with the compressed
+    # Schur complement passes drake_sparse's independent certificate, with
+    # Clarabel's actuators and Gamma (reference: Clarabel, relative 1e-3,
+    # both solvers stopping at about 1e-6 relative gap).
+    from drake_sparse.reweighting import design_sparse_actuators
+    from drake_sparse.wing import WingParams, wing_lpv_model
+
+    model = wing_lpv_model(WingParams(num_bars=3), max_angle=0.5)
+    kw = dict(norm="hinf", gamma0=0.15, gamma_ub=196,
+              formulation="vertices", progress=None)
+    d_cvx = design_sparse_actuators(model, solver="cvxopt", **kw)
+    d_cla = design_sparse_actuators(model, solver="clarabel", **kw)
+    assert d_cvx.certificate.passed
+    assert list(d_cvx.actuators) == list(d_cla.actuators)
+    np.testing.assert_allclose(d_cvx.gammas, d_cla.gammas, rtol=1e-3)
