@@ -23,6 +23,8 @@ __all__ = ["congruence_rows", "pack_sym", "parallel_columns", "unpack_sym"]
 # Two normalised columns are the same when they differ by at most this,
 # relative to the larger entry of the base column.
 _RTOL = 1e-12
+# Blocks with at most this many coefficients are compared densely.
+_DENSE_MAX = 4_000_000
 
 
 def parallel_columns(C, rtol=_RTOL):
@@ -58,6 +60,8 @@ def parallel_columns(C, rtol=_RTOL):
     n = C.shape[1]
     if np.any(np.diff(C.indptr) == 0):
         raise ValueError("C has a zero column")
+    if C.shape[0] * n <= _DENSE_MAX:
+        return _parallel_dense(C.toarray(), rtol)
     classes = {}  # row pattern -> [(base index, normalised values)]
     keep, base, scale = [], np.empty(n, int), np.empty(n)
     for k in range(n):
@@ -74,6 +78,26 @@ def parallel_columns(C, rtol=_RTOL):
             base[k], scale[k] = len(keep), 1.0
             keep.append(k)
     return np.asarray(keep, int), base, scale
+
+
+def _parallel_dense(Cd, rtol):
+    """:func:`parallel_columns` vectorised: candidates by equal rounded
+    normalised columns (``np.unique``), each checked against its class's
+    first column (a failed check only keeps the column as a base)."""
+    n = Cd.shape[1]
+    nz = Cd != 0
+    piv = Cd[nz.argmax(axis=0), np.arange(n)]
+    V = Cd / piv
+    _, first, inv = np.unique(np.round(V, 9), axis=1, return_index=True,
+                              return_inverse=True)
+    j = first[inv.ravel()]
+    Vj = V[:, j]
+    ok = (np.all(nz == nz[:, j], axis=0)
+          & (np.max(np.abs(V - Vj), axis=0)
+             <= rtol * np.max(np.abs(Vj), axis=0)))
+    j = np.where(ok, j, np.arange(n))
+    keep = np.unique(j)
+    return keep, np.searchsorted(keep, j), np.where(ok, piv / piv[j], 1.0)
 
 
 def congruence_rows(R, a, b, g):

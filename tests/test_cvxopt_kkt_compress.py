@@ -12,10 +12,14 @@ from drake_sparse.cvxopt_direct import solve_with_cvxopt
 from drake_sparse.kkt_compress import parallel_columns
 
 
-def test_parallel_columns_by_construction():
+@pytest.mark.parametrize("dense_max", [0, 10 ** 6])
+def test_parallel_columns_by_construction(monkeypatch, dense_max):
     # Reference: C built as Cb D with known bases and scales; a column off
     # a base by 1e-8 (relative) and one with another row pattern stay
-    # bases of their own.
+    # bases of their own. Both the column loop and the dense comparison.
+    from drake_sparse import kkt_compress
+
+    monkeypatch.setattr(kkt_compress, "_DENSE_MAX", dense_max)
     rng = np.random.default_rng(3)
     Cb = rng.normal(size=(12, 4))
     Cb[rng.random(Cb.shape) < 0.3] = 0.0
