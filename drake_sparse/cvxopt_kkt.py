@@ -49,9 +49,10 @@ iterate, which :mod:`drake_sparse.cvxopt_direct` judges by its residuals
 endgame is this module's own (:class:`_QrSolve`): ``W^-T G = Q R_Y``
 with every block's rows first reduced by the block's own QR (at most
 ``n_v`` rows, from the compressed columns), and ``kkt_qr``'s formulas,
-which never form ``H``: the same iterates as ``kkt_qr`` on the 5-bar
-wing's vertex program (34), whose solve took 3.7-4.0 s instead of
-7.2-10 s (loaded machine).
+which never form ``H``; ``Q`` stays in LAPACK's Householder form. On
+the 5-bar wing's vertex program: the same 34 iterates as ``kkt_qr``, the
+solve 0.77x Clarabel's time instead of 1.6x (loaded machine, medians of
+3 in one process; ``benchmarks/bench_synthesis.py`` case ``paper``).
 """
 
 import numpy as np
