@@ -182,6 +182,13 @@ class SparseLmiKkt:
     compress : bool, optional
         Form each block's part of ``H`` from its distinct columns up to
         scale (:class:`_Block`); ``False`` for the plain product.
+    own_qr : bool, optional
+        From a pivot loss beyond ``switch_pivot_loss`` on, this module's
+        QR factorisation of the scaled ``W^-T G`` (:class:`_QrSolve`;
+        preferred to ``accurate``) when its dense array (rows reduced by
+        blocks) has at most ``qr_max_entries`` entries.
+    qr_max_entries : float, optional
+        See ``own_qr`` (the adapter's ``qr_max_entries`` for ``kkt_qr``).
 
     Notes
     -----
@@ -193,7 +200,7 @@ class SparseLmiKkt:
 
     def __init__(self, G_l, blocks, A, cols, max_pivot_loss=1e9,
                  accurate=None, switch_pivot_loss=1e8, compress=True,
-                 own_qr=True):
+                 own_qr=True, qr_max_entries=2e7):
         self.G_l = sp.csr_matrix(G_l)
         self.A = sp.csr_matrix(A)
         self.n = len(cols)
@@ -220,7 +227,11 @@ class SparseLmiKkt:
         self.accurate = accurate
         self.switch_pivot_loss = switch_pivot_loss
         self.switched = False
-        self.own_qr = own_qr
+        # The QR endgame's rows: 'l' rows, then at most min(m (m + 1) / 2,
+        # base columns) rows per block (_Block.scaled).
+        qr_rows = self.ml + sum(
+            min(b.m * (b.m + 1) // 2, b.C.shape[1]) for b in self.blocks)
+        self.own_qr = bool(own_qr) and qr_rows * self.n <= qr_max_entries
         self.pivot_loss = 0.0
         self.stopped = False
 

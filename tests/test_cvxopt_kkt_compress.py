@@ -210,3 +210,27 @@ def test_wing_vertex_design_certified_as_clarabel():
     assert d_cvx.certificate.passed
     assert list(d_cvx.actuators) == list(d_cla.actuators)
     np.testing.assert_allclose(d_cvx.gammas, d_cla.gammas, rtol=1e-3)
+
+
+def test_own_qr_only_when_affordable():
+    # The QR endgame's dense array: 'l' rows plus min(m (m + 1) / 2, base
+    # columns) rows per block, times n (counted here from the blocks), on
+    # the 3-bar wing's vertex program: allowed at exactly that many
+    # entries, not at one fewer.
+    from drake_sparse.conic_program import read_program
+
+    d = read_program(_wing_vertex_program(3), "test")
+    cols = np.arange(d.n)
+    used = [b for b in d.blocks if b.C.nnz]
+    full = cvxopt_kkt.SparseLmiKkt(d.G_l, used, d.A_eq, cols)
+    assert full.own_qr
+    n_rows = full.ml + sum(min(b.m * (b.m + 1) // 2, b.C.shape[1])
+                           for b in full.blocks)
+    # The compression shrinks it: fewer rows than the packed blocks'.
+    assert n_rows < full.ml + sum(b.m * (b.m + 1) // 2 for b in used)
+    assert cvxopt_kkt.SparseLmiKkt(
+        d.G_l, used, d.A_eq, cols,
+        qr_max_entries=n_rows * d.n).own_qr
+    assert not cvxopt_kkt.SparseLmiKkt(
+        d.G_l, used, d.A_eq, cols,
+        qr_max_entries=n_rows * d.n - 1).own_qr
