@@ -22,6 +22,10 @@ block's scaling is ``W^{-T} Z = R^T Z R``, ``R = W['rti']``, so with
 ``T[p, q] = 2 g_p g_q (S_ac S_bd + S_ad S_bc)`` for ``q = (c, d)``
 (``g = 1/2`` on the diagonal, else 1), over the entries that occur only:
 ``C^T (T C)`` costs ``nnz(C) * (n_p + n_v)`` flops (1e8 on that program).
+Columns of ``C`` parallel to an earlier one are kept once
+(:func:`drake_sparse.kkt_compress.parallel_columns`; the vertex form's
+scheduled ``W(rho)``: 105 base columns of 155-355 in the 5-bar wing's
+vertex blocks).
 The nonnegative part adds ``G_l^T diag(d)^-2 G_l``. ``H`` is factored by a
 dense Cholesky; equality constraints by CVXOPT's ``kkt_chol2`` approach
 (``K = A H^-1 A^T``, or ``H + A^T A`` when ``H`` is singular). A singular
@@ -41,12 +45,27 @@ solver when the caller passes it (``accurate``; the adapter does when its
 dense ``sum m^2 x n`` array is affordable); otherwise beyond
 ``max_pivot_loss`` (1e9) the factorisation stops CVXOPT with its last
 iterate, which :mod:`drake_sparse.cvxopt_direct` judges by its residuals
-(Clarabel's reduced tolerances).
+(Clarabel's reduced tolerances). By default (``own_qr``) the QR
+endgame is this module's own (:class:`_QrSolve`): ``W^-T G = Q R_Y``
+with every block's rows first reduced by the block's own QR (at most
+``n_v`` rows, from the compressed columns), and ``kkt_qr``'s formulas,
+which never form ``H``; ``Q`` stays in LAPACK's Householder form. On
+the 5-bar wing's vertex program: the same 34 iterates as ``kkt_qr``, the
+solve 0.77x Clarabel's time instead of 1.6x (loaded machine, medians of
+3 in one process; ``benchmarks/bench_synthesis.py`` case ``paper``).
 """
 
 import numpy as np
 import scipy.linalg as sla
+import scipy.linalg.lapack as lapack
 import scipy.sparse as sp
+
+from drake_sparse.kkt_compress import (
+    congruence_rows,
+    pack_sym,
+    parallel_columns,
+    unpack_sym,
+)
 
 __all__ = ["SparseLmiKkt"]
 
@@ -61,35 +80,81 @@ _DENSE = 0.05
 
 
 class _Block:
-    """One PSD block's data for the Schur complement."""
+    """One PSD block's data for the Schur complement.
 
-    def __init__(self, blk, cols):
+    Columns of ``C`` parallel to an earlier one (``C[:, k] = s_k
+    C[:, base_k]``: in the vertex form the scheduled controller
+    ``W(rho) = W_0 + sum_j rho_j W_j`` gives vertex ``v``'s block the
+    columns of ``W_0`` times ``rho_vj``) are kept once:
+    ``H_kl = s_k s_l Q[base_k, base_l]`` with ``Q = Cb^T T Cb``
+    (:func:`drake_sparse.kkt_compress.parallel_columns`).
+    """
+
+    def __init__(self, blk, cols, compress=True):
         C = blk.C[:, cols].tocsr()
         rows = np.flatnonzero(np.diff(C.indptr))
         Cr = C[rows].tocsc()
         self.vars = np.flatnonzero(np.diff(Cr.indptr))
-        C = Cr[:, self.vars].tocsr()  # (n_p, n_v)
+        C = Cr[:, self.vars].tocsc()  # (n_p, n_v)
+        self.base, self.scale = None, None
+        if compress:
+            keep, base, scale = parallel_columns(C)
+            if keep.size < C.shape[1]:
+                C = C[:, keep]
+                self.base, self.scale = base, scale
+                nb = keep.size
+                self.outer = (scale[:, None] * scale[None, :]).ravel()
+                self.bidx = (base[:, None] * nb + base[None, :]).ravel()
+        C = C.tocsr()
         # Dense when that is cheaper (the vertex form's small blocks).
         self.C = C.toarray() if C.nnz > _DENSE * C.shape[0] * C.shape[
             1] else C
+        self.CT = None if isinstance(self.C, np.ndarray) else C.T.tocsr()
         self.a, self.b = blk.i[rows], blk.j[rows]
         self.g = np.where(self.a == self.b, 0.5, 1.0)
         self.m = blk.m
+        # T's entries S_ac S_bd + S_ad S_bc as flat indices into S (a
+        # flat take is 3x faster than np.ix_ per call).
+        a, b, m = self.a, self.b, self.m
+        self.tidx = [(x[:, None] * m + y[None, :]).ravel()
+                     for x, y in ((a, a), (b, b), (a, b), (b, a))]
+        self.gg = (2.0 * self.g[:, None] * self.g[None, :]).ravel()
 
     def schur(self, R):
         """``C^T T C`` for the scaling ``R`` (see the module docstring)."""
-        S = R @ R.T
-        a, b = self.a, self.b
-        T = S[np.ix_(a, a)] * S[np.ix_(b, b)]
-        T += S[np.ix_(a, b)] * S[np.ix_(b, a)]
-        g2 = 2.0 * self.g
-        T *= g2[:, None]
-        T *= self.g[None, :]
+        Sf = (R @ R.T).ravel()
+        iaa, ibb, iab, iba = self.tidx
+        T = Sf.take(iaa) * Sf.take(ibb)
+        T += Sf.take(iab) * Sf.take(iba)
+        T *= self.gg
+        n_p = self.a.size
+        T = T.reshape(n_p, n_p)
         C = self.C
         if isinstance(C, np.ndarray):
-            return C.T @ T @ C
-        TC = (C.T @ T).T  # (n_p, n_v): T symmetric
-        return np.asarray(C.T @ TC)
+            Q = C.T @ T @ C
+        else:
+            CT = self.CT
+            TC = (CT @ T).T  # (n_p, n_v): T symmetric
+            Q = np.asarray(CT @ TC)
+        if self.base is None:
+            return Q
+        n_v = self.base.size
+        return (Q.ravel().take(self.bidx) * self.outer).reshape(n_v, n_v)
+
+    def scaled(self, R):
+        """``(Q, Y)``: ``Q Y`` the upper-triangle entries of ``R^T F_k R``
+        (off-diagonal ones times ``sqrt 2``; ``Y^T Y`` the block's ``H``,
+        without forming it), reduced by a QR factorisation to at most
+        ``n_v`` rows (``Q`` None when not reduced)."""
+        K = congruence_rows(R, self.a, self.b, self.g)
+        Y = np.asarray(K @ self.C) if isinstance(self.C, np.ndarray) \
+            else np.asarray((self.CT @ K.T).T)
+        Q = None
+        if Y.shape[0] > Y.shape[1]:
+            Q, Y = sla.qr(Y, mode="economic", check_finite=False)
+        if self.base is not None:
+            Y = Y[:, self.base] * self.scale[None, :]
+        return Q, Y
 
 
 class SparseLmiKkt:
@@ -114,6 +179,16 @@ class SparseLmiKkt:
         A ``kktsolver`` (CVXOPT's ``misc.kkt_qr``) used instead from the
         first factorisation whose pivot loss exceeds ``switch_pivot_loss``
         on (then ``max_pivot_loss`` does not apply).
+    compress : bool, optional
+        Form each block's part of ``H`` from its distinct columns up to
+        scale (:class:`_Block`); ``False`` for the plain product.
+    own_qr : bool, optional
+        From a pivot loss beyond ``switch_pivot_loss`` on, this module's
+        QR factorisation of the scaled ``W^-T G`` (:class:`_QrSolve`;
+        preferred to ``accurate``) when its dense array (rows reduced by
+        blocks) has at most ``qr_max_entries`` entries.
+    qr_max_entries : float, optional
+        See ``own_qr`` (the adapter's ``qr_max_entries`` for ``kkt_qr``).
 
     Notes
     -----
@@ -124,13 +199,17 @@ class SparseLmiKkt:
     """
 
     def __init__(self, G_l, blocks, A, cols, max_pivot_loss=1e9,
-                 accurate=None, switch_pivot_loss=1e8):
+                 accurate=None, switch_pivot_loss=1e8, compress=True,
+                 own_qr=True, qr_max_entries=2e7):
         self.G_l = sp.csr_matrix(G_l)
         self.A = sp.csr_matrix(A)
         self.n = len(cols)
         self.ml = self.G_l.shape[0]
-        self.blocks = [_Block(b, cols) for b in blocks]
+        self.blocks = [_Block(b, cols, compress) for b in blocks]
         self.sizes = [b.m for b in blocks]
+        # Each block's entries of H as flat indices (see _Block.tidx).
+        self.hidx = [(b.vars[:, None] * self.n + b.vars[None, :]).ravel()
+                     for b in self.blocks]
         # -F(x) of every block, vec'd column-major in full (CVXOPT's 's'
         # storage): the blocks' rows of G.
         self.G_S = sp.vstack([sp.csr_matrix((0, len(cols)))]
@@ -148,29 +227,45 @@ class SparseLmiKkt:
         self.accurate = accurate
         self.switch_pivot_loss = switch_pivot_loss
         self.switched = False
+        # The QR endgame's rows: 'l' rows, then at most min(m (m + 1) / 2,
+        # base columns) rows per block (_Block.scaled).
+        qr_rows = self.ml + sum(
+            min(b.m * (b.m + 1) // 2, b.C.shape[1]) for b in self.blocks)
+        self.own_qr = bool(own_qr) and qr_rows * self.n <= qr_max_entries
         self.pivot_loss = 0.0
         self.stopped = False
 
     def __call__(self, W):
         self.factorisations += 1
+        if self.switched and not self.own_qr:
+            return self.accurate(W)
         di = np.asarray(W["di"]).ravel()
         R = [np.array(r) for r in W["rti"]]
+        if self.switched:
+            cls, args = self._factor_qr(di, R)
+            return cls(self, di, R, *args)
         H = np.zeros((self.n, self.n))
         if self.ml:
             Gd = sp.diags(di) @ self.G_l
             H += np.asarray((Gd.T @ Gd).todense())
-        for blk, r in zip(self.blocks, R, strict=True):
-            H[np.ix_(blk.vars, blk.vars)] += blk.schur(r)
+        Hf = H.ravel()
+        for blk, r, idx in zip(self.blocks, R, self.hidx, strict=True):
+            Hf[idx] += blk.schur(r).ravel()
         L, K, plus_ata = self._factor(H)
         # The pivots' loss to cancellation: H_ii / L_ii^2 (1 for a diagonal
         # H; 1/eps when a pivot is rounding error).
         d = np.diag(L[0])
         self.pivot_loss = float(np.max(np.diag(H) / d ** 2))
-        if self.accurate is not None and (
-                self.switched or self.pivot_loss > self.switch_pivot_loss):
-            # From here on CVXOPT's QR solver (accurate, n m^3 per block).
+        if (self.own_qr or self.accurate is not None) and (
+                self.pivot_loss > self.switch_pivot_loss):
+            # From here on H's factor by a QR factorisation of W^-T G
+            # (own_qr; its rows by blocks) or CVXOPT's QR solver
+            # (n m^3 per block).
             self.switched = True
-            return self.accurate(W)
+            if not self.own_qr:
+                return self.accurate(W)
+            cls, args = self._factor_qr(di, R)
+            return cls(self, di, R, *args)
         if self.pivot_loss > self.max_pivot_loss:
             # The Newton direction from so ill-conditioned an H is wrong:
             # CVXOPT stops with the current iterate (status "unknown").
@@ -179,6 +274,67 @@ class SparseLmiKkt:
                 f"Schur complement pivot loss {self.pivot_loss:.1e} > "
                 f"{self.max_pivot_loss:.0e}")
         return _Solve(self, di, R, L, K, plus_ata)
+
+    def _factor_qr(self, di, R):
+        """:class:`_QrSolve`'s arguments: ``Y = Q R_Y`` for ``Y`` the
+        scaled ``W^-T G`` by rows ('l' rows, then every block's
+        :meth:`_Block.scaled`); ``H = R_Y^T R_Y`` is never formed, so
+        the solution keeps the accuracy of ``Y``'s condition, not of its
+        square (as CVXOPT's QR solver). With a rank defect, the plain
+        :class:`_Solve` of ``H + A^T A`` (or a ridge) by ``R_Y``."""
+        n, p = self.n, self.A.shape[0]
+        scaled = [blk.scaled(r) for blk, r in zip(self.blocks, R,
+                                                   strict=True)]
+        Qb = [q for q, _ in scaled]
+        rows = np.cumsum([self.ml] + [Yb.shape[0] for _, Yb in scaled])
+        Y = np.zeros((rows[-1], n))
+        Y[:self.ml] = (sp.diags(di) @ self.G_l).toarray()
+        for (_, Yb), blk, lo in zip(scaled, self.blocks, rows[:-1],
+                                    strict=True):
+            # G's rows are -F_k (full_vec).
+            Y[lo:lo + Yb.shape[0], blk.vars] = -Yb
+        scale = max(float(np.mean(np.sum(Y * Y, axis=0))), 1e-300)
+
+        def tries():
+            yield Y, False
+            base, ata = Y, False
+            if p:
+                base, ata = np.vstack([Y, self.A.toarray()]), True
+                yield base, ata
+            for r in _RIDGES:
+                yield np.vstack([base, np.sqrt(r * scale) * np.eye(n)]), ata
+
+        for k, (M, ata) in enumerate(tries()):
+            if k == 0:
+                # Householder form (LAPACK geqrf): Q applied by ormqr,
+                # never formed (that would double the cost).
+                qr, tau, _, info = lapack.dgeqrf(M, lwork=64 * n)
+                if info != 0:
+                    continue
+                Q, Rq = (qr, tau), np.triu(qr[:n])
+            else:
+                Q, Rq = None, sla.qr(M, mode="r", check_finite=False)[0][:n]
+            d = np.abs(np.diag(Rq))
+            if not (np.all(np.isfinite(Rq)) and d.min() > 1e-15 * d.max()):
+                continue
+            L = (np.ascontiguousarray(Rq.T), True)
+            self.pivot_loss = float(np.max(np.sum(M * M, axis=0) / d ** 2))
+            try:
+                K = self._schur_eq(L) if p else None
+            except (np.linalg.LinAlgError, ValueError):
+                continue
+            if k >= (2 if p else 1):
+                self.ridged += 1
+            if k == 0:
+                return _QrSolve, (L, K, ata, Q, Qb)
+            return _Solve, (L, K, ata)
+        raise ArithmeticError("singular KKT system")
+
+    def _schur_eq(self, L):
+        """The Cholesky factor of ``K = A H^-1 A^T``, ``L`` ``H``'s."""
+        At = np.asarray(self.A.T.todense())
+        Y = sla.solve_triangular(L[0], At, lower=True, check_finite=False)
+        return sla.cho_factor(Y.T @ Y, lower=True, check_finite=False)
 
     def _factor(self, H):
         """Cholesky factors of ``H`` (or ``H + A^T A``) and of
@@ -196,13 +352,7 @@ class SparseLmiKkt:
                 L = sla.cho_factor(M, lower=True, check_finite=False)
                 if not np.all(np.isfinite(L[0])):
                     continue
-                K = None
-                if p:
-                    At = np.asarray(self.A.T.todense())
-                    Y = sla.solve_triangular(L[0], At, lower=True,
-                                             check_finite=False)
-                    K = sla.cho_factor(Y.T @ Y, lower=True,
-                                       check_finite=False)
+                K = self._schur_eq(L) if p else None
                 if k >= (2 if p else 1):
                     self.ridged += 1
                 return L, K, ata
@@ -253,7 +403,7 @@ class _Solve:
         # u = W^-T bz, v = W^-1 u; rhs = bx + G^T v.
         u_l = self.di * bz[:ml]
         U = self._blocks(bz[ml:], lambda t, m, Z: R[t].T @ (
-            np.tril(Z) + np.tril(Z, -1).T) @ R[t])
+            _sym(Z)) @ R[t])
         V = self._blocks(U, lambda t, m, Z: R[t] @ Z @ R[t].T)
         rhs = bx + k.G_lT @ (self.di * u_l) + k.G_ST @ V
         ux, uy = self._reduced(rhs, by)
@@ -333,6 +483,93 @@ class _Solve:
         self.kkt.refine_norm = max(self.kkt.refine_norm,
                                    float(np.linalg.norm(res)) / rn)
         return ux, None
+
+
+class _QrSolve(_Solve):
+    """``f(x, y, z)`` from ``W^-T G = Q R_Y`` (CVXOPT's ``kkt_qr``
+    approach): with ``u = W^-T bz``, ``ux = R_Y^-1 (R_Y^-T (bx - A^T uy)
+    + Q^T u)`` and ``W uz = Q (R_Y^-T (bx - A^T uy) + Q^T u) - u``, ``uy``
+    from ``K uy = A H^-1 (bx + R_Y^T Q^T u) - by``."""
+
+    def __init__(self, kkt, di, R, L, K, plus_ata, Q, Qb):
+        super().__init__(kkt, di, R, L, K, plus_ata)
+        self.Q, self.Qb = Q, Qb
+
+    def _apply(self, v, trans):
+        """``Q^T v`` (``trans``; the first ``n`` entries) or ``Q v``
+        (``v`` of length ``n``) by LAPACK ormqr."""
+        qr, tau = self.Q
+        c = np.zeros(qr.shape[0])
+        if trans:
+            c[:] = v
+        else:
+            c[:v.size] = v
+        cq, _, info = lapack.dormqr("L", "T" if trans else "N", qr, tau,
+                                    c[:, None], lwork=64)
+        if info != 0:
+            raise ArithmeticError(f"LAPACK dormqr failed ({info})")
+        cq = cq.ravel()
+        return cq[:qr.shape[1]] if trans else cq
+
+    def __call__(self, x, y, z):
+        k = self.kkt
+        bx = np.array(x).ravel()
+        by = np.array(y).ravel()
+        bz = np.array(z).ravel()
+        ml, R = k.ml, self.R
+        # u = W^-T bz in the rows of Y.
+        parts = [self.di * bz[:ml]]
+        for t, m in enumerate(k.sizes):
+            lo, hi = k.offsets[t], k.offsets[t + 1]
+            Z = bz[ml + lo:ml + hi].reshape(m, m, order="F")
+            u = pack_sym(R[t].T @ (_sym(Z)) @ R[t])
+            parts.append(u if self.Qb[t] is None else self.Qb[t].T @ u)
+        u = np.concatenate(parts)
+        Lf = self.L[0]
+        qu = self._apply(u, True)
+        # H = R_Y^T R_Y = Lf Lf^T.
+        v = sla.solve_triangular(Lf, bx, lower=True, check_finite=False)
+        if k.A.shape[0]:
+            w = sla.solve_triangular(Lf.T, v + qu, lower=False,
+                                     check_finite=False)
+            uy = sla.cho_solve(self.K, k.A @ w - by, check_finite=False)
+            v = sla.solve_triangular(Lf, bx - k.A_T @ uy, lower=True,
+                                     check_finite=False)
+            y[:] = _cvx(uy)
+        v += qu
+        ux = sla.solve_triangular(Lf.T, v, lower=False, check_finite=False)
+        wz = self._apply(v, False) - u
+        out = np.empty_like(bz)
+        out[:ml] = wz[:ml]
+        # The blocks' parts of Q v - u, back from Y's rows to full
+        # matrices: the per-block reduction keeps only Q_b's range, and
+        # (I - Q_b Q_b^T) u_b is the rest of -u_b.
+        off = ml
+        for t, m in enumerate(k.sizes):
+            lo, hi = k.offsets[t], k.offsets[t + 1]
+            Z = bz[ml + lo:ml + hi].reshape(m, m, order="F")
+            ub = pack_sym(R[t].T @ (_sym(Z)) @ R[t])
+            q = self.Qb[t]
+            r = ub.size if q is None else q.shape[1]
+            seg = wz[off:off + r]
+            off += r
+            full = seg if q is None else q @ (seg + q.T @ ub) - ub
+            out[ml + lo:ml + hi] = unpack_sym(full, m).ravel(order="F")
+        x[:] = _cvx(ux)
+        z[:] = _cvx(out)
+
+
+_TRI = {}
+
+
+def _sym(Z):
+    """The symmetric matrix of ``Z``'s lower triangle (CVXOPT's 's'
+    storage), by cached masks (``np.tril`` builds one per call)."""
+    m = Z.shape[0]
+    if m not in _TRI:
+        _TRI[m] = (np.tri(m), np.tri(m, k=-1))
+    low, strict = _TRI[m]
+    return Z * low + (Z * strict).T
 
 
 def _cvx(a):

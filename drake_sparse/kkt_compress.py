@@ -1,0 +1,160 @@
+"""Parallel columns of a PSD block's coefficients, for the Schur complement.
+
+A block's Schur complement contribution is ``C^T T C``
+(:mod:`drake_sparse.cvxopt_kkt`). When ``C[:, k] = s_k C[:, b_k]`` for a
+set of base columns ``b``, ``C = Cb D`` with ``D[b_k, k] = s_k`` and
+``C^T T C = D^T (Cb^T T Cb) D``: the product costs as many base columns as
+there are. In the vertex form of the scheduled design the controller
+``W(rho) = W_0 + sum_j rho_j W_j`` enters vertex ``v``'s LMI through
+``W_0 + sum_j rho_vj W_j``: the columns of ``W_j`` are ``rho_vj`` times
+those of ``W_0`` (the detection below is generic: it knows no
+formulation).
+
+The QR endgame of :mod:`drake_sparse.cvxopt_kkt` needs the scaled
+coefficients themselves: :func:`congruence_rows` maps a block's entries
+to those of ``R^T F R`` in the packed storage of :func:`pack_sym`.
+"""
+
+import numpy as np
+import scipy.sparse as sp
+
+__all__ = ["congruence_rows", "pack_sym", "parallel_columns", "unpack_sym"]
+
+# Two normalised columns are the same when they differ by at most this,
+# relative to the larger entry of the base column.
+_RTOL = 1e-12
+# Blocks with at most this many coefficients are compared densely.
+_DENSE_MAX = 4_000_000
+
+
+def parallel_columns(C, rtol=_RTOL):
+    """Base columns of ``C`` and every column as a multiple of one.
+
+    Parameters
+    ----------
+    C : scipy.sparse matrix or numpy.ndarray, shape (r, n)
+        The columns (every column nonzero).
+    rtol : float, optional
+        Column ``k`` is ``s C[:, j]`` when, both divided by their first
+        nonzero entry, they have the same rows and differ by at most
+        ``rtol`` times the largest entry of column ``j``'s.
+
+    Returns
+    -------
+    keep : numpy.ndarray of int
+        The base columns, increasing (the first of every parallel class).
+    base : numpy.ndarray of int, shape (n,)
+        Column ``k`` is ``scale[k] * C[:, keep[base[k]]]``.
+    scale : numpy.ndarray, shape (n,)
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> C = np.array([[1.0, 0.0, -2.0], [3.0, 1.0, -6.0]])
+    >>> keep, base, scale = parallel_columns(C)
+    >>> keep.tolist(), base.tolist(), scale.tolist()
+    ([0, 1], [0, 1, 0], [1.0, 1.0, -2.0])
+    """
+    C = sp.csc_matrix(C)
+    C.sort_indices()
+    n = C.shape[1]
+    if np.any(np.diff(C.indptr) == 0):
+        raise ValueError("C has a zero column")
+    if C.shape[0] * n <= _DENSE_MAX:
+        return _parallel_dense(C.toarray(), rtol)
+    classes = {}  # row pattern -> [(base index, normalised values)]
+    keep, base, scale = [], np.empty(n, int), np.empty(n)
+    for k in range(n):
+        lo, hi = C.indptr[k], C.indptr[k + 1]
+        data = C.data[lo:hi]
+        v = data / data[0]
+        cands = classes.setdefault(C.indices[lo:hi].tobytes(), [])
+        for j, vb, first in cands:
+            if np.max(np.abs(v - vb)) <= rtol * np.max(np.abs(vb)):
+                base[k], scale[k] = j, data[0] / first
+                break
+        else:
+            cands.append((len(keep), v, data[0]))
+            base[k], scale[k] = len(keep), 1.0
+            keep.append(k)
+    return np.asarray(keep, int), base, scale
+
+
+def _parallel_dense(Cd, rtol):
+    """:func:`parallel_columns` vectorised: candidates by equal rounded
+    normalised columns (``np.unique``), each checked against its class's
+    first column (a failed check only keeps the column as a base)."""
+    n = Cd.shape[1]
+    nz = Cd != 0
+    piv = Cd[nz.argmax(axis=0), np.arange(n)]
+    V = Cd / piv
+    _, first, inv = np.unique(np.round(V, 9), axis=1, return_index=True,
+                              return_inverse=True)
+    j = first[inv.ravel()]
+    Vj = V[:, j]
+    ok = (np.all(nz == nz[:, j], axis=0)
+          & (np.max(np.abs(V - Vj), axis=0)
+             <= rtol * np.max(np.abs(Vj), axis=0)))
+    j = np.where(ok, j, np.arange(n))
+    keep = np.unique(j)
+    return keep, np.searchsorted(keep, j), np.where(ok, piv / piv[j], 1.0)
+
+
+def congruence_rows(R, a, b, g):
+    """The linear map from ``F``'s upper-triangle entries ``(a_p, b_p)``
+    to ``pack_sym(R^T F R)``.
+
+    Parameters
+    ----------
+    R : numpy.ndarray, shape (m, m)
+    a, b : numpy.ndarray of int
+        The entries ``F[a_p, b_p]``, ``a_p <= b_p``.
+    g : numpy.ndarray
+        ``1/2`` where ``a_p = b_p``, else 1.
+
+    Returns
+    -------
+    numpy.ndarray, shape (m (m + 1) / 2, len(a))
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> R = np.array([[1.0, 2.0], [0.0, 3.0]])
+    >>> F = np.array([[4.0, 1.0], [1.0, -2.0]])
+    >>> a, b = np.array([0, 0, 1]), np.array([0, 1, 1])
+    >>> K = congruence_rows(R, a, b, np.where(a == b, 0.5, 1.0))
+    >>> bool(np.allclose(K @ F[a, b], pack_sym(R.T @ F @ R)))
+    True
+    """
+    c, d = np.triu_indices(R.shape[0])
+    # (R^T (E_ab + E_ba) R)[c, d] = R_ac R_bd + R_bc R_ad.
+    K = R[np.ix_(a, c)].T * R[np.ix_(b, d)].T
+    K += R[np.ix_(b, c)].T * R[np.ix_(a, d)].T
+    K *= g[None, :]
+    K[c != d] *= np.sqrt(2.0)
+    return K
+
+
+def pack_sym(Z):
+    """The upper triangle of a symmetric ``Z`` by rows, off-diagonal
+    entries times ``sqrt 2`` (so that ``|pack_sym(Z)|^2 = tr(Z^2)``).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> Z = np.array([[1.0, 2.0], [2.0, 3.0]])
+    >>> bool(np.allclose(unpack_sym(pack_sym(Z), 2), Z))
+    True
+    """
+    c, d = np.triu_indices(Z.shape[0])
+    return Z[c, d] * np.where(c == d, 1.0, np.sqrt(2.0))
+
+
+def unpack_sym(v, m):
+    """The symmetric ``m x m`` matrix of :func:`pack_sym`'s ``v``."""
+    c, d = np.triu_indices(m)
+    v = v * np.where(c == d, 1.0, np.sqrt(0.5))
+    Z = np.zeros((m, m))
+    Z[c, d] = v
+    Z[d, c] = v
+    return Z
