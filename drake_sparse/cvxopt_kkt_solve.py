@@ -1,0 +1,225 @@
+"""The solve step of one factorisation of ``cvxopt_kkt.SparseLmiKkt``.
+
+``SparseLmiKkt(W)`` factors the KKT system of one interior-point iteration
+and returns one of these: :class:`_Solve` by the Cholesky factor of the
+formed Schur complement, refined on the exact operator, or
+:class:`_QrSolve` by the QR factors of the scaled ``W^-T G`` (the
+endgame, where the normal equations have lost too many digits). Each is
+the ``f(x, y, z)`` CVXOPT's ``conelp`` calls: it overwrites ``x, y, z``
+with ``ux, uy, W uz``.
+"""
+
+import numpy as np
+import scipy.linalg as sla
+import scipy.linalg.lapack as lapack
+
+from drake_sparse.kkt_compress import pack_sym, unpack_sym
+
+# Refinement of each solve on the exact operator: at most this many steps,
+# until the residual is below this fraction of the right-hand side.
+_REFINE_STEPS = 20
+_REFINE_TOL = 1e-13
+
+
+class _Solve:
+    """``f(x, y, z)`` of one factorisation (see :class:`SparseLmiKkt`)."""
+
+    def __init__(self, kkt, di, R, L, K, plus_ata):
+        self.kkt, self.di, self.R = kkt, di, R
+        self.S = [r @ r.T for r in R]
+        self.L, self.K, self.plus_ata = L, K, plus_ata
+
+    def _blocks(self, v, f):
+        """``f(block index, m, V)`` over the 's' part ``v`` (length
+        sum m^2), the results vec'd into one vector."""
+        k = self.kkt
+        out = np.empty_like(v)
+        for t, m in enumerate(k.sizes):
+            lo, hi = k.offsets[t], k.offsets[t + 1]
+            out[lo:hi] = f(t, m, v[lo:hi].reshape(m, m, order="F")).ravel(
+                order="F")
+        return out
+
+    def __call__(self, x, y, z):
+        k = self.kkt
+        bx = np.array(x).ravel()
+        by = np.array(y).ravel()
+        bz = np.array(z).ravel()
+        ml = k.ml
+        R = self.R
+        # u = W^-T bz, v = W^-1 u; rhs = bx + G^T v.
+        u_l = self.di * bz[:ml]
+        U = self._blocks(bz[ml:], lambda t, m, Z: R[t].T @ (
+            _sym(Z)) @ R[t])
+        V = self._blocks(U, lambda t, m, Z: R[t] @ Z @ R[t].T)
+        rhs = bx + k.G_lT @ (self.di * u_l) + k.G_ST @ V
+        ux, uy = self._reduced(rhs, by)
+        if uy is not None:
+            y[:] = _cvx(uy)
+        # W uz = W^-T (G ux - bz) = W^-T G ux - u.
+        out = np.empty_like(bz)
+        out[:ml] = self.di * (k.G_l @ ux) - u_l
+        out[ml:] = self._blocks(k.G_S @ ux, lambda t, m, Z: R[t].T @ Z @ R[
+            t]) - U
+        x[:] = _cvx(ux)
+        z[:] = _cvx(out)
+
+    def _exact(self, u):
+        """``H u`` by the blocks' scalings, without the formed ``H``."""
+        k = self.kkt
+        S = self.S
+        out = k.G_lT @ (self.di ** 2 * (k.G_l @ u))
+        return out + k.G_ST @ self._blocks(
+            k.G_S @ u, lambda t, m, M: S[t] @ M @ S[t])
+
+    def _direct(self, r, by):
+        """The solution by the factors of the formed ``H``."""
+        k = self.kkt
+        if not k.A.shape[0]:
+            return sla.cho_solve(self.L, r, check_finite=False), None
+        if self.plus_ata:
+            r = r + k.A_T @ by
+        w = sla.cho_solve(self.L, r, check_finite=False)
+        uy = sla.cho_solve(self.K, k.A @ w - by, check_finite=False)
+        return sla.cho_solve(self.L, r - k.A_T @ uy, check_finite=False), uy
+
+    def _reduced(self, r, by):
+        """``H ux + A^T uy = r``, ``A ux = by``, refined on the exact ``H``.
+
+        ``H`` formed from ``S = R R^T`` loses accuracy as the scalings
+        grow ill-conditioned near the optimum (the residual of the
+        formed-``H`` solution reached 1e-5 of the right-hand side on the
+        8-bar wing's multiplier program and stalled CVXOPT's dual
+        residual at 5e-7): as in SDPT3, the solve is refined against the
+        exact operator: preconditioned conjugate gradients with the
+        Cholesky factor as the preconditioner (iterative refinement when
+        there are equality constraints).
+        """
+        k = self.kkt
+        ux, uy = self._direct(r, by)
+        rn = float(np.linalg.norm(r)) + float(np.linalg.norm(by))
+        if rn == 0.0:
+            return ux, uy
+        tol = _REFINE_TOL * rn
+        if uy is not None:
+            for _ in range(_REFINE_STEPS):
+                r1 = r - self._exact(ux) - k.A_T @ uy
+                r2 = by - k.A @ ux
+                if np.linalg.norm(r1) + np.linalg.norm(r2) <= tol:
+                    break
+                dx, dy = self._direct(r1, r2)
+                ux, uy = ux + dx, uy + dy
+            return ux, uy
+        res = r - self._exact(ux)
+        zr = self._direct(res, by)[0]
+        d = zr.copy()
+        rz = float(res @ zr)
+        for _ in range(_REFINE_STEPS):
+            if np.linalg.norm(res) <= tol or rz <= 0.0:
+                break
+            Hd = self._exact(d)
+            dHd = float(d @ Hd)
+            if not dHd > 0.0:
+                break
+            step = rz / dHd
+            ux = ux + step * d
+            res = res - step * Hd
+            zr = self._direct(res, by)[0]
+            rz, rz_old = float(res @ zr), rz
+            d = zr + (rz / rz_old) * d
+        self.kkt.refine_norm = max(self.kkt.refine_norm,
+                                   float(np.linalg.norm(res)) / rn)
+        return ux, None
+
+
+class _QrSolve(_Solve):
+    """``f(x, y, z)`` from ``W^-T G = Q R_Y`` (CVXOPT's ``kkt_qr``
+    approach): with ``u = W^-T bz``, ``ux = R_Y^-1 (R_Y^-T (bx - A^T uy)
+    + Q^T u)`` and ``W uz = Q (R_Y^-T (bx - A^T uy) + Q^T u) - u``, ``uy``
+    from ``K uy = A H^-1 (bx + R_Y^T Q^T u) - by``."""
+
+    def __init__(self, kkt, di, R, L, K, plus_ata, Q, Qb):
+        super().__init__(kkt, di, R, L, K, plus_ata)
+        self.Q, self.Qb = Q, Qb
+
+    def _apply(self, v, trans):
+        """``Q^T v`` (``trans``; the first ``n`` entries) or ``Q v``
+        (``v`` of length ``n``) by LAPACK ormqr."""
+        qr, tau = self.Q
+        c = np.zeros(qr.shape[0])
+        if trans:
+            c[:] = v
+        else:
+            c[:v.size] = v
+        cq, _, info = lapack.dormqr("L", "T" if trans else "N", qr, tau,
+                                    c[:, None], lwork=64)
+        if info != 0:
+            raise ArithmeticError(f"LAPACK dormqr failed ({info})")
+        cq = cq.ravel()
+        return cq[:qr.shape[1]] if trans else cq
+
+    def __call__(self, x, y, z):
+        k = self.kkt
+        bx = np.array(x).ravel()
+        by = np.array(y).ravel()
+        bz = np.array(z).ravel()
+        ml, R = k.ml, self.R
+        # u = W^-T bz in the rows of Y.
+        parts = [self.di * bz[:ml]]
+        for t, m in enumerate(k.sizes):
+            lo, hi = k.offsets[t], k.offsets[t + 1]
+            Z = bz[ml + lo:ml + hi].reshape(m, m, order="F")
+            u = pack_sym(R[t].T @ (_sym(Z)) @ R[t])
+            parts.append(u if self.Qb[t] is None else self.Qb[t].T @ u)
+        u = np.concatenate(parts)
+        Lf = self.L[0]
+        qu = self._apply(u, True)
+        # H = R_Y^T R_Y = Lf Lf^T.
+        v = sla.solve_triangular(Lf, bx, lower=True, check_finite=False)
+        if k.A.shape[0]:
+            w = sla.solve_triangular(Lf.T, v + qu, lower=False,
+                                     check_finite=False)
+            uy = sla.cho_solve(self.K, k.A @ w - by, check_finite=False)
+            v = sla.solve_triangular(Lf, bx - k.A_T @ uy, lower=True,
+                                     check_finite=False)
+            y[:] = _cvx(uy)
+        v += qu
+        ux = sla.solve_triangular(Lf.T, v, lower=False, check_finite=False)
+        wz = self._apply(v, False) - u
+        out = np.empty_like(bz)
+        out[:ml] = wz[:ml]
+        # The blocks' parts of Q v - u, back from Y's rows to full
+        # matrices: the per-block reduction keeps only Q_b's range, and
+        # (I - Q_b Q_b^T) u_b is the rest of -u_b.
+        off = ml
+        for t, m in enumerate(k.sizes):
+            lo, hi = k.offsets[t], k.offsets[t + 1]
+            Z = bz[ml + lo:ml + hi].reshape(m, m, order="F")
+            ub = pack_sym(R[t].T @ (_sym(Z)) @ R[t])
+            q = self.Qb[t]
+            r = ub.size if q is None else q.shape[1]
+            seg = wz[off:off + r]
+            off += r
+            full = seg if q is None else q @ (seg + q.T @ ub) - ub
+            out[ml + lo:ml + hi] = unpack_sym(full, m).ravel(order="F")
+        x[:] = _cvx(ux)
+        z[:] = _cvx(out)
+
+
+_TRI = {}
+
+
+def _sym(Z):
+    """The symmetric matrix of ``Z``'s lower triangle (CVXOPT's 's'
+    storage), by cached masks (``np.tril`` builds one per call)."""
+    m = Z.shape[0]
+    if m not in _TRI:
+        _TRI[m] = (np.tri(m), np.tri(m, k=-1))
+    low, strict = _TRI[m]
+    return Z * low + (Z * strict).T
+
+
+def _cvx(a):
+    from cvxopt import matrix
+
+    return matrix(np.ascontiguousarray(a, dtype=float).reshape(-1, 1))
