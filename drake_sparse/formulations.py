@@ -99,16 +99,25 @@ def make_builder(model, *, formulation, factors, norm, gamma0, gamma_ub,
     return build
 
 
-# solver="auto": per formulation, the solver that is faster on it
+# solver="auto": per formulation and norm, the solver that is faster on it
 # (benchmarks/bench_synthesis.py, README "Solvers"): CVXOPT with the sparse
 # KKT solver on the multiplier form's few large, sparse LMIs (16-bar wing:
-# about 40 s per solve against Clarabel's 660 s), Clarabel on the vertex
-# form's many small dense ones (5-bar wing: 3.6 s against about 8 s).
-AUTO_SOLVERS = {"multiplier": "cvxopt", "vertices": "clarabel"}
+# about 40 s per solve against Clarabel's 660 s) and on the vertex form's
+# H-infinity LMIs (5-bar wing, medians of 3: 0.77-0.96 of Clarabel's time,
+# Solved where Clarabel stops at AlmostSolved, and the study's l1 solves
+# near the smallest gamma0 succeed where Clarabel's fail numerically);
+# Clarabel on the vertex form's H2 LMIs (CVXOPT 1.6-1.9 times slower there).
+AUTO_SOLVERS = {
+    ("multiplier", "hinf"): "cvxopt",
+    ("multiplier", "h2"): "cvxopt",
+    ("vertices", "hinf"): "cvxopt",
+    ("vertices", "h2"): "clarabel",
+}
 
 
-def resolve_solver(solver, model, formulation):
-    """The solver name for ``solver`` (``"auto"`` resolved by formulation).
+def resolve_solver(solver, model, formulation, norm="hinf"):
+    """The solver name for ``solver`` (``"auto"`` resolved by formulation
+    and norm, :data:`AUTO_SOLVERS`).
 
     Parameters
     ----------
@@ -116,6 +125,7 @@ def resolve_solver(solver, model, formulation):
         A solver name or ``"auto"``.
     model : AffineLpvModel
     formulation : {"vertices", "multiplier", "auto"}
+    norm : {"hinf", "h2"}, optional
 
     Returns
     -------
@@ -123,12 +133,12 @@ def resolve_solver(solver, model, formulation):
 
     Examples
     --------
-    >>> resolve_solver("auto", None, "vertices"), resolve_solver(
+    >>> resolve_solver("auto", None, "vertices", "h2"), resolve_solver(
     ...     "scs", None, "vertices")
     ('clarabel', 'scs')
     """
     if isinstance(solver, str) and solver.lower() == "auto":
-        return AUTO_SOLVERS[resolve_formulation(model, formulation)]
+        return AUTO_SOLVERS[resolve_formulation(model, formulation), norm]
     return solver
 
 
@@ -154,7 +164,7 @@ def lmi_margin_eps(solver="clarabel"):
     """
     if solver == "auto":
         # Every solver "auto" picks has the same margin (1e-7).
-        solver = AUTO_SOLVERS["vertices"]
+        solver = AUTO_SOLVERS["vertices", "h2"]
     if solver not in _EPS:
         raise ValueError(f"solver must be one of {list(_EPS)} or 'auto', "
                          f"got {solver!r}")

@@ -261,7 +261,7 @@ def _minimum_attempt(model, *, norm, gamma_ub, actuators, scheduled, solver,
     selected, pw = _check_common(model, norm, actuators, scheduled)
     gamma_ub = _check_positive("gamma_ub", gamma_ub, allow_inf=True)
     reductions = _check_reductions(reductions)
-    name, _ = _make_solver(resolve_solver(solver, model, formulation))
+    name, _ = _make_solver(resolve_solver(solver, model, formulation, norm))
     build = make_builder(
         model, formulation=formulation, factors=factors, norm=norm,
         gamma0=1.0, gamma_ub=gamma_ub, alpha=np.ones(len(selected)),
@@ -473,7 +473,7 @@ def solve_sparse_lmi(model, *, norm, gamma0, gamma_ub, weights=None,
     gamma_ub = _check_positive("gamma_ub", gamma_ub, allow_inf=True)
     alpha = _check_weights(weights, model.nu, selected, actuators)
     reductions = _check_reductions(reductions)
-    name, _ = _make_solver(resolve_solver(solver, model, formulation))
+    name, _ = _make_solver(resolve_solver(solver, model, formulation, norm))
     opts = _options(name, solver_options)
     build = make_builder(
         model, formulation=formulation, factors=factors, norm=norm,

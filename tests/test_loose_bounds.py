@@ -85,7 +85,8 @@ def test_an_almost_solved_minimum_is_improved_by_qdldl(monkeypatch):
     from drake_sparse import synthesis
 
     model = two_oscillators()
-    exact = synthesis.minimum_gamma0(model, norm="hinf", gamma_ub=np.inf)
+    exact = synthesis.minimum_gamma0(model, norm="hinf", gamma_ub=np.inf,
+                                   solver="clarabel")
     real = synthesis.solve_with_retries
     calls = []
 
@@ -100,7 +101,8 @@ def test_an_almost_solved_minimum_is_improved_by_qdldl(monkeypatch):
         return att
 
     monkeypatch.setattr(synthesis, "solve_with_retries", fake)
-    g = synthesis.minimum_gamma0(model, norm="hinf", gamma_ub=np.inf)
+    g = synthesis.minimum_gamma0(model, norm="hinf", gamma_ub=np.inf,
+                                 solver="clarabel")
     assert calls == ["faer", "qdldl"]
     # Reference: the same minimum without the fake, solved above.
     np.testing.assert_allclose(g, exact, rtol=1e-4)
