@@ -197,7 +197,7 @@ def polish_design(design, *, solver=None, solver_options=None,
                         formulation=form)
             try:
                 sol = solve_sparse_lmi(model, solver_options=solver_options,
-                                       **spec)
+                                       retries=False, **spec)
             except SolverFailureError as e:
                 # Close to the set's smallest gamma0 the l1 problem can
                 # fail where the minimum-gamma0 one solves: its point is a

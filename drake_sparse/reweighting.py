@@ -276,9 +276,11 @@ def design_sparse_actuators(
     history = []
     counter = itertools.count()
 
-    def run(actuators, alpha, stage):
+    def run(actuators, alpha, stage, retries=True):
         """One solve on `actuators`, recorded in the history (failures
-        too). Returns the LmiSolution and the solve time."""
+        too). Returns the LmiSolution and the solve time. ``retries=False``
+        where a minimum-gamma0 solve is the cheaper fallback (a removal's
+        check, the final re-solve)."""
         k = next(counter)
         weights = np.zeros(nu)
         weights[actuators] = 1.0 if alpha is None else alpha[actuators]
@@ -286,7 +288,8 @@ def design_sparse_actuators(
         try:
             sol = solve_sparse_lmi(
                 model, actuators=actuators,
-                weights=None if alpha is None else alpha[actuators], **kw)
+                weights=None if alpha is None else alpha[actuators],
+                retries=retries, **kw)
         except _FAILURES as e:
             history.append(ReweightIteration(
                 iteration=k, weights=weights.tolist(),
@@ -370,7 +373,7 @@ def design_sparse_actuators(
     stop_reason = f"iteration cap ({max_iterations})"
     for it in range(max_iterations):
         try:
-            new, dt = run(current, alpha, "reweight")
+            new, dt = run(current, alpha, "reweight", retries=not removed)
         except _FAILURES as e:
             if sol is None:
                 raise
@@ -455,7 +458,7 @@ def design_sparse_actuators(
         stage = "final" if not restored else "restore"
         try:
             try:
-                final, dt = run(keep, None, stage)
+                final, dt = run(keep, None, stage, retries=False)
             except SolverFailureError as e:
                 # As the polish does: close to the set's smallest gamma0 the
                 # l1 problem can fail where the minimum-gamma0 one solves,
