@@ -424,8 +424,8 @@ def make_parser():
         choices=_AvailableSolvers(),
         help="SDP solver, one of those installed here "
         "(drake_sparse.lmi_solve.available_solvers()), or auto (default: "
-        "cvxopt for the multiplier formulation, clarabel for the vertex "
-        "form; drake_sparse.formulations.AUTO_SOLVERS)",
+        "cvxopt, except clarabel for the vertex form's H2 LMIs; "
+        "drake_sparse.formulations.AUTO_SOLVERS)",
     )
     d.add_argument(
         "--polish",

@@ -303,7 +303,8 @@ def test_selected_actuators_only():
 
 def test_lti_model_gives_one_gain_and_counts():
     m = lti_model()
-    sol = solve_sparse_lmi(m, norm="hinf", gamma0=3.0, gamma_ub=1e3)
+    sol = solve_sparse_lmi(m, norm="hinf", gamma0=3.0, gamma_ub=1e3,
+                           solver="clarabel")
     assert sol.W.shape == (1, m.nu, m.nx)
     # X (10), W (8), gamma (2).
     assert sol.num_variables == 10 + 8 + 2
@@ -434,7 +435,7 @@ def test_solver_failure_is_reported_with_status():
     # Two Clarabel iterations cannot converge: retried, then reported.
     with pytest.raises(SolverFailureError, match="MaxIterations") as info:
         solve_sparse_lmi(m, norm="hinf", gamma0=3.0, gamma_ub=1e3,
-                         solver_options={"max_iter": 2})
+                         solver="clarabel", solver_options={"max_iter": 2})
     assert info.value.status == "MaxIterations"
     # The same through a pydrake SolverOptions (options for other solvers
     # are ignored).
@@ -443,7 +444,7 @@ def test_solver_failure_is_reported_with_status():
     opts.SetOption(ScsSolver().solver_id(), "max_iters", 1)
     with pytest.raises(SolverFailureError, match="MaxIterations"):
         solve_sparse_lmi(m, norm="hinf", gamma0=3.0, gamma_ub=1e3,
-                         solver_options=opts)
+                         solver="clarabel", solver_options=opts)
 
 
 def test_solver_success_with_violated_lmis_is_a_failure():
