@@ -1,14 +1,12 @@
 """drake_sparse.kkt_compress and the compressed Schur complement of
 drake_sparse.cvxopt_kkt."""
 
-import copy
 
 import numpy as np
 import pytest
 import scipy.sparse as sp
 
 from drake_sparse import cvxopt_kkt
-from drake_sparse.cvxopt_direct import solve_with_cvxopt
 from drake_sparse.kkt_compress import parallel_columns
 
 
@@ -54,23 +52,6 @@ def _wing_vertex_program(num_bars):
     return p.to_program()[0]
 
 
-def _captured(prog, iterations):
-    """The KKT solver and a copy of W of its last factorisation."""
-    seen = []
-    orig = cvxopt_kkt.SparseLmiKkt.__call__
-
-    def spy(self, W):
-        seen.append((self, copy.deepcopy(W)))
-        return orig(self, W)
-
-    cvxopt_kkt.SparseLmiKkt.__call__ = spy
-    try:
-        solve_with_cvxopt(prog, {"maxiters": iterations})
-    finally:
-        cvxopt_kkt.SparseLmiKkt.__call__ = orig
-    return seen[-1]
-
-
 def test_compressed_schur_matches_plain_on_wing_vertex_form():
     # The 3-bar wing's vertex program (8 vertex LMIs with the scheduled
     # W(rho)) at the scaling of interior-point iteration 12: every block's
@@ -79,7 +60,9 @@ def test_compressed_schur_matches_plain_on_wing_vertex_form():
     from drake_sparse.conic_program import read_program
 
     prog = _wing_vertex_program(3)
-    kkt, W = _captured(prog, 12)
+    from test_cvxopt_direct import _captured_kkt
+
+    kkt, W = _captured_kkt(prog, 12)
     d = read_program(prog, "test")
     used = np.zeros(d.n, bool)
     for M in [d.A_eq, d.G_l] + [b.C for b in d.blocks]:
