@@ -169,21 +169,10 @@ def _captured_kkt(prog, iterations):
     return seen[-1]
 
 
-def _hinf_program():
-    from drake_sparse.synthesis import build_lmi_problem
-
-    p = build_lmi_problem(two_oscillators(damping=0.1), norm="hinf",
-                          gamma0=2.0, gamma_ub=50.0, formulation="vertices")
-    return p.to_program()[0]
-
-
-def test_kkt_solve_matches_dense_numpy():
-    # A real scaling W from iteration 6 of the two-oscillator H-inf LMIs
-    # (two vertices, blocks of sizes 6 and 4 and linear rows). Reference:
-    # the KKT system written densely, W^-T G column by column with
-    # CVXOPT's own scale() (the 's' blocks as symmetric matrices), solved
-    # by numpy.
-    kkt, W = _captured_kkt(_hinf_program(), 6)
+def _dense_reference(kkt, W):
+    """A random right-hand side ``(bx, bz)`` (``bz`` symmetric in the 's'
+    blocks) and the KKT solution ``(ux, W uz)`` by a dense numpy solve of
+    the normal equations ``H = B^T B``, ``B = W^-T G``."""
     G = sp.vstack([kkt.G_l, kkt.G_S]).tocsr()
     n = G.shape[1]
     B = _scaled(G.toarray(), W, kkt)  # W^-T G, 's' blocks symmetric
@@ -200,7 +189,25 @@ def test_kkt_solve_matches_dense_numpy():
         off += m * m
     bzs = _scaled(bz.reshape(-1, 1), W, kkt).ravel()
     ux_ref = np.linalg.solve(H, bx + B.T @ bzs)
-    wuz_ref = B @ ux_ref - bzs
+    return bx, bz, ux_ref, B @ ux_ref - bzs
+
+
+def _hinf_program():
+    from drake_sparse.synthesis import build_lmi_problem
+
+    p = build_lmi_problem(two_oscillators(damping=0.1), norm="hinf",
+                          gamma0=2.0, gamma_ub=50.0, formulation="vertices")
+    return p.to_program()[0]
+
+
+def test_kkt_solve_matches_dense_numpy():
+    # A real scaling W from iteration 6 of the two-oscillator H-inf LMIs
+    # (two vertices, blocks of sizes 6 and 4 and linear rows). Reference:
+    # the KKT system written densely, W^-T G column by column with
+    # CVXOPT's own scale() (the 's' blocks as symmetric matrices), solved
+    # by numpy.
+    kkt, W = _captured_kkt(_hinf_program(), 6)
+    bx, bz, ux_ref, wuz_ref = _dense_reference(kkt, W)
     x, y, z = matrix(bx.copy()), matrix(0.0, (0, 1)), matrix(bz.copy())
     kkt(W)(x, y, z)
     np.testing.assert_allclose(np.array(x).ravel(), ux_ref, rtol=1e-8,

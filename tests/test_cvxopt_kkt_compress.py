@@ -97,27 +97,13 @@ def test_qr_solve_matches_dense_numpy():
     from cvxopt import matrix
     from test_cvxopt_direct import (
         _captured_kkt,
+        _dense_reference,
         _hinf_program,
-        _scaled,
         _symmetrised,
     )
 
     kkt, W = _captured_kkt(_hinf_program(), 6)
-    G = sp.vstack([kkt.G_l, kkt.G_S]).tocsr()
-    n = G.shape[1]
-    B = _scaled(G.toarray(), W, kkt)
-    H = B.T @ B
-    rng = np.random.default_rng(0)
-    bx = rng.normal(size=n)
-    bz = rng.normal(size=G.shape[0])
-    off = kkt.ml
-    for m in kkt.sizes:
-        Z = bz[off:off + m * m].reshape(m, m)
-        bz[off:off + m * m] = (Z + Z.T).ravel()
-        off += m * m
-    bzs = _scaled(bz.reshape(-1, 1), W, kkt).ravel()
-    ux_ref = np.linalg.solve(H, bx + B.T @ bzs)
-    wuz_ref = B @ ux_ref - bzs
+    bx, bz, ux_ref, wuz_ref = _dense_reference(kkt, W)
     kkt.switched = True  # the QR endgame from here on
     f = kkt(W)
     assert isinstance(f, cvxopt_kkt._QrSolve)
