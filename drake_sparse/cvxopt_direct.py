@@ -234,7 +234,8 @@ def solve_with_cvxopt(prog, settings=None):
     if G.shape[0] * cols.size <= merged["qr_max_entries"]:
         from cvxopt import misc
 
-        accurate = misc.kkt_qr(Gc, dims, Ac)
+        def accurate():
+            return misc.kkt_qr(Gc, dims, Ac)
     kkt = SparseLmiKkt(G_l if G_l is not None else G, blocks, A, cols,
                        max_pivot_loss=merged["max_pivot_loss"],
                        accurate=accurate,
@@ -246,7 +247,7 @@ def solve_with_cvxopt(prog, settings=None):
         with threadpool_limits(limits=merged["blas_threads"],
                                user_api="blas"):
             sol = solvers.conelp(
-            matrix(d.q[cols]), Gc, matrix(h), dims,
+                matrix(d.q[cols]), Gc, matrix(h), dims,
                 Ac, matrix(d.b_eq.reshape(-1, 1)),
                 kktsolver=kkt, options=opts)
     except (ValueError, ArithmeticError) as e:

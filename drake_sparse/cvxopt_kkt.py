@@ -171,9 +171,12 @@ class SparseLmiKkt:
         ``H``) accepted; beyond it the factorisation raises
         :class:`ArithmeticError` and CVXOPT returns its current iterate.
     accurate : callable, optional
-        A ``kktsolver`` (CVXOPT's ``misc.kkt_qr``) used instead from the
-        first factorisation whose pivot loss exceeds ``switch_pivot_loss``
-        on (then ``max_pivot_loss`` does not apply).
+        A function of no arguments returning a ``kktsolver`` (CVXOPT's
+        ``misc.kkt_qr``), used instead from the first factorisation whose
+        pivot loss exceeds ``switch_pivot_loss`` on when ``own_qr`` does
+        not apply (then ``max_pivot_loss`` does not apply). Called only
+        then: ``kkt_qr`` allocates its dense ``sum m^2 x n`` array when
+        made, and the own QR usually takes its place.
     compress : bool, optional
         Form each block's part of ``H`` from its distinct columns up to
         scale (:class:`_Block`); ``False`` for the plain product.
@@ -258,6 +261,7 @@ class SparseLmiKkt:
             # (n m^3 per block).
             self.switched = True
             if not self.own_qr:
+                self.accurate = self.accurate()
                 return self.accurate(W)
             cls, args = self._factor_qr(di, R)
             return cls(self, di, R, *args)

@@ -203,3 +203,38 @@ def test_own_qr_only_when_affordable():
     assert not cvxopt_kkt.SparseLmiKkt(
         d.G_l, used, d.A_eq, cols,
         qr_max_entries=n_rows * d.n - 1).own_qr
+
+
+def test_cvxopt_qr_made_only_at_the_switch(monkeypatch):
+    # Without the own QR, CVXOPT's kkt_qr takes over at the switch; the
+    # adapter hands over a factory, called once there (kkt_qr allocates
+    # its dense array when made). Reference: the default solve (own QR),
+    # objective within 1e-6 relative.
+    from drake_sparse.cvxopt_direct import solve_with_cvxopt
+    from drake_sparse.formulations import build_lmi_problem
+    from drake_sparse.wing import WingParams, wing_lpv_model
+
+    model = wing_lpv_model(WingParams(num_bars=3), max_angle=0.5)
+    prog = build_lmi_problem(model, norm="hinf", gamma0=0.15,
+                             gamma_ub=196.0,
+                             formulation="vertices").to_program()[0]
+    ref = solve_with_cvxopt(prog)
+    made, seen = [], []
+    orig = cvxopt_kkt.SparseLmiKkt.__init__
+
+    def init(self, *args, **kwargs):
+        factory = kwargs["accurate"]
+
+        def counted():
+            made.append(True)
+            return factory()
+
+        kwargs.update(own_qr=False, accurate=counted)
+        orig(self, *args, **kwargs)
+        seen.append(self)
+
+    monkeypatch.setattr(cvxopt_kkt.SparseLmiKkt, "__init__", init)
+    r = solve_with_cvxopt(prog)
+    assert seen[0].switched and made == [True]
+    assert r.status == ref.status == "Solved"
+    assert r.objective == pytest.approx(ref.objective, rel=1e-6)
