@@ -132,6 +132,56 @@ class _Solve:
         return ux, None
 
 
+class Reflectors:
+    """``Q`` of a tall ``Y = Q R`` (``r x n``, ``r > n``) in LAPACK's
+    Householder form (``dgeqrf``), applied by ``dormqr`` without forming
+    it (``dorgqr`` would cost as much as the factorisation again).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> Y = np.array([[3.0, 1.0], [4.0, 2.0], [0.0, 2.0]])
+    >>> q = Reflectors.factor(Y)
+    >>> R = np.triu(q.qr[:2])
+    >>> bool(np.allclose(q.apply(R @ np.array([1.0, -1.0])),
+    ...                  Y @ np.array([1.0, -1.0])))
+    True
+    >>> bool(np.allclose(q.t_apply(Y[:, 1]), R[:, 1]))
+    True
+    """
+
+    def __init__(self, qr, tau):
+        self.qr, self.tau = qr, tau
+        self.ncols = qr.shape[1]
+
+    @classmethod
+    def factor(cls, Y):
+        """The reflectors of ``Y`` (copied; ``ArithmeticError`` when
+        LAPACK fails)."""
+        qr, tau, _, info = lapack.dgeqrf(np.asfortranarray(Y),
+                                         lwork=64 * Y.shape[1])
+        if info != 0:
+            raise ArithmeticError(f"LAPACK dgeqrf failed ({info})")
+        return cls(qr, tau)
+
+    def _ormqr(self, c, trans):
+        cq, _, info = lapack.dormqr("L", "T" if trans else "N", self.qr,
+                                    self.tau, c[:, None], lwork=64)
+        if info != 0:
+            raise ArithmeticError(f"LAPACK dormqr failed ({info})")
+        return cq.ravel()
+
+    def t_apply(self, u):
+        """``Q^T u`` (the first ``n`` entries: thin ``Q``)."""
+        return self._ormqr(np.array(u, dtype=float), True)[:self.ncols]
+
+    def apply(self, v):
+        """``Q v`` (thin ``Q``: ``v`` of length ``n``)."""
+        c = np.zeros(self.qr.shape[0])
+        c[:self.ncols] = v
+        return self._ormqr(c, False)
+
+
 class _QrSolve(_Solve):
     """``f(x, y, z)`` from ``W^-T G = Q R_Y`` (CVXOPT's ``kkt_qr``
     approach): with ``u = W^-T bz``, ``ux = R_Y^-1 (R_Y^-T (bx - A^T uy)
@@ -170,7 +220,8 @@ class _QrSolve(_Solve):
             lo, hi = k.offsets[t], k.offsets[t + 1]
             Z = bz[ml + lo:ml + hi].reshape(m, m, order="F")
             u = pack_sym(R[t].T @ (_sym(Z)) @ R[t])
-            parts.append(u if self.Qb[t] is None else self.Qb[t].T @ u)
+            parts.append(u if self.Qb[t] is None else self.Qb[t].t_apply(
+                u))
         u = np.concatenate(parts)
         Lf = self.L[0]
         qu = self._apply(u, True)
@@ -197,10 +248,10 @@ class _QrSolve(_Solve):
             Z = bz[ml + lo:ml + hi].reshape(m, m, order="F")
             ub = pack_sym(R[t].T @ (_sym(Z)) @ R[t])
             q = self.Qb[t]
-            r = ub.size if q is None else q.shape[1]
+            r = ub.size if q is None else q.ncols
             seg = wz[off:off + r]
             off += r
-            full = seg if q is None else q @ (seg + q.T @ ub) - ub
+            full = seg if q is None else q.apply(seg + q.t_apply(ub)) - ub
             out[ml + lo:ml + hi] = unpack_sym(full, m).ravel(order="F")
         x[:] = _cvx(ux)
         z[:] = _cvx(out)

@@ -20,6 +20,7 @@ import time
 
 from drake_sparse.certify import certify_design
 from drake_sparse.design import ReweightIteration, SparseDesign
+from drake_sparse.formulations import resolve_solver
 from drake_sparse.subset_search import FEASIBILITY_MARGIN
 from drake_sparse.synthesis import (
     InfeasibleSpecificationError,
@@ -32,6 +33,39 @@ from drake_sparse.synthesis import (
 __all__ = ["CertificationError", "certified_design", "polish_design"]
 
 _FAILURES = (InfeasibleSpecificationError, SolverFailureError)
+
+# CVXOPT's iteration cap for the equal-weight re-solves that have the
+# minimum-gamma0 point as their fallback (the reweighting's final and
+# restore solves, the polish's re-solve), when the caller sets none:
+# converged solves of the wing took 24-36 iterations (N = 8-16), while the
+# 16-bar wing's final re-solve on [0, 5, 12, 14] stalled from iteration 36
+# on (dual residual 3e-7, then 1e2 and rising) and ran to CVXOPT's 100
+# (about 100 s) before the fallback.
+FALLBACK_MAXITERS = 50
+
+
+def fallback_options(solver_options, solver, model, formulation, norm):
+    """``solver_options`` with :data:`FALLBACK_MAXITERS` as CVXOPT's
+    ``maxiters`` when the solve is CVXOPT's and the caller gave a dict
+    without one (or None); otherwise ``solver_options`` unchanged.
+
+    Examples
+    --------
+    >>> fallback_options(None, "cvxopt", None, "multiplier", "hinf")
+    {'maxiters': 50}
+    >>> fallback_options({"maxiters": 80}, "cvxopt", None, "vertices", "h2")
+    {'maxiters': 80}
+    >>> fallback_options(None, "clarabel", None, "vertices", "hinf") is None
+    True
+    """
+    if resolve_solver(solver, model, formulation, norm) != "cvxopt":
+        return solver_options
+    if solver_options is None:
+        return {"maxiters": FALLBACK_MAXITERS}
+    if isinstance(solver_options, dict) and "maxiters" not in (
+            solver_options):
+        return {**solver_options, "maxiters": FALLBACK_MAXITERS}
+    return solver_options
 
 
 class CertificationError(RuntimeError):
@@ -196,8 +230,10 @@ def polish_design(design, *, solver=None, solver_options=None,
                         scheduled=design.scheduled, solver=solver,
                         formulation=form)
             try:
-                sol = solve_sparse_lmi(model, solver_options=solver_options,
-                                       retries=False, **spec)
+                sol = solve_sparse_lmi(
+                    model, retries=False, **spec,
+                    solver_options=fallback_options(
+                        solver_options, solver, model, form, design.norm))
             except SolverFailureError as e:
                 # Close to the set's smallest gamma0 the l1 problem can
                 # fail where the minimum-gamma0 one solves: its point is a

@@ -81,6 +81,7 @@ from drake_sparse.lpv import AffineLpvModel
 from drake_sparse.polish import (
     CertificationError,
     certified_design,
+    fallback_options,
     polish_design,
 )
 from drake_sparse.reweight_stop import still_falling
@@ -285,11 +286,16 @@ def design_sparse_actuators(
         weights = np.zeros(nu)
         weights[actuators] = 1.0 if alpha is None else alpha[actuators]
         t0 = time.perf_counter()
+        args = dict(kw)
+        if stage in ("final", "restore"):
+            # The minimum-gamma0 point is the fallback: no long stall.
+            args["solver_options"] = fallback_options(
+                solver_options, solver, model, formulation, norm)
         try:
             sol = solve_sparse_lmi(
                 model, actuators=actuators,
                 weights=None if alpha is None else alpha[actuators],
-                retries=retries, **kw)
+                retries=retries, **args)
         except _FAILURES as e:
             history.append(ReweightIteration(
                 iteration=k, weights=weights.tolist(),
