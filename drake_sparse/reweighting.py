@@ -40,9 +40,24 @@ This is the "reweighting" stage of the pipeline (the paper's Section
    0.83, 0.85, ... to 0.2118 on the LTI wing's actuator 4 at
    sqrt(gamma_UB) = 8). The constant-rate projection alone misses the
    first kind early on, when its rate is still slow.
+   (c) When the set has been unchanged for ``patience`` solves and only
+   falling ``gamma_i``, each at most ``confirm_falling * prune_threshold``
+   (0.1 by default), keep it from "settled", one minimum-gamma0 solve on
+   the set without them decides (the polish's rule): feasible, they are
+   removed and the loop stops ("settled but for ..."); else the loop goes
+   on (that falling set is not tried again). A ``gamma_i`` converging to a
+   positive value above that bound is never tried (the LTI wing's
+   actuator 4 above, 0.2118). The 16-bar wing
+   (multiplier form, gamma0 = 1): actuator 8 fell 0.118, 0.095, 0.071,
+   0.049, 0.029, 0.013, 0.003, 0 in solves 13-20 on [0, 5, 8, 12, 14],
+   and three more solves on [0, 5, 12, 14] confirmed "settled"; the same
+   set comes from solve 16 and one minimum-gamma0 solve.
 4. Re-solve on the remaining actuators with equal weights (the paper's
    final refinement); if it fails numerically, the minimum-gamma0 point of
-   the set is the design, as in the polish. If that fails too, the
+   the set is the design, as in the polish (with CVXOPT this re-solve
+   stops after :data:`~drake_sparse.polish.FALLBACK_MAXITERS` iterations
+   unless ``solver_options`` sets ``maxiters``: the 16-bar wing's final
+   re-solve stalled and ran to CVXOPT's 100 before the fallback). If that fails too, the
    actuators removed in the last step come back one at a time, largest
    ``gamma_i`` first (stage ``"restore"``). The design is never returned
    with a bound that does not hold.
@@ -175,6 +190,7 @@ def design_sparse_actuators(
     prune_threshold=1e-3,
     patience=3,
     horizon=20,
+    confirm_falling=100.0,
     solver="auto",
     solver_options=None,
     progress=print,
@@ -211,6 +227,11 @@ def design_sparse_actuators(
     patience, horizon : int, optional
         The "settled" stop (see the module docstring and
         :func:`~drake_sparse.reweight_stop.still_falling`).
+    confirm_falling : float, optional
+        Step 3c of the module docstring: when only falling ``gamma_i``, all
+        at most ``confirm_falling * prune_threshold``, keep the set from
+        "settled", one minimum-gamma0 solve decides whether they can go at
+        once (0: never).
     solver : str, optional
         SDP solver name (one of
         :func:`drake_sparse.lmi_solve.available_solvers`), or ``"auto"``
@@ -263,6 +284,7 @@ def design_sparse_actuators(
     _check_number("prune_threshold", prune_threshold, strict=False)
     _check_int("patience", patience, 1)
     _check_int("horizon", horizon, 1)
+    _check_number("confirm_falling", confirm_falling, strict=False)
     if progress is not None and not callable(progress):
         raise ValueError(
             f"progress must be callable or None, got {type(progress).__name__}"
@@ -316,9 +338,10 @@ def design_sparse_actuators(
         ))
         return sol, dt
 
-    def feasible_without(actuators, it):
+    def feasible_without(actuators, it, why=None):
         """Whether ``actuators`` alone meet gamma0, by one minimum-gamma0
-        solve (the polish's rule), recorded in the history."""
+        solve (the polish's rule), recorded in the history; ``why`` the
+        progress line's reason (default: the l1 solve failed)."""
         t0 = time.perf_counter()
         spec = {k: v for k, v in kw.items()
                 if k not in ("gamma0", "solver_options")}
@@ -336,10 +359,16 @@ def design_sparse_actuators(
             solve_time=time.perf_counter() - t0,
             status=f"minimum gamma0 {g0:.6g} on {list(actuators)}",
             stage="reweight"))
-        say(f"[reweight {it:2d}] the l1 solve on {list(actuators)} failed "
-            f"numerically; its minimum gamma0 is {g0:.6g} "
-            + ("< gamma0: the removal stands" if ok
-               else ">= gamma0 (or failed): undoing the removal"))
+        if why is None:
+            say(f"[reweight {it:2d}] the l1 solve on {list(actuators)} "
+                f"failed numerically; its minimum gamma0 is {g0:.6g} "
+                + ("< gamma0: the removal stands" if ok
+                   else ">= gamma0 (or failed): undoing the removal"))
+        else:
+            say(f"[reweight {it:2d}] {why}: the minimum gamma0 on "
+                f"{list(actuators)} is {g0:.6g} "
+                + ("< gamma0: removing them" if ok
+                   else ">= gamma0 (or failed): reweighting on"))
         return ok
 
     def minimum_point(actuators, stage):
@@ -377,6 +406,7 @@ def design_sparse_actuators(
     eps_solve = math.inf  # eps of the weights of the coming solve
     converged = False
     stop_reason = f"iteration cap ({max_iterations})"
+    tested = set()  # falling sets whose removal was tried (step 3c)
     for it in range(max_iterations):
         try:
             new, dt = run(current, alpha, "reweight", retries=not removed)
@@ -449,6 +479,21 @@ def design_sparse_actuators(
                         f"gamma_i reaching {prune_threshold:g} within "
                         f"{horizon} more or falling ever faster)")
                     break
+                rest = [i for i in current if i not in falling]
+                small_fall = all(
+                    g[i] <= confirm_falling * prune_threshold
+                    for i in falling)
+                if small_fall and rest and tuple(falling) not in tested:
+                    tested.add(tuple(falling))
+                    if feasible_without(rest, it, why=(
+                            f"only {falling} still falling")):
+                        removed, current = list(falling), rest
+                        converged = True
+                        stop_reason = (
+                            f"settled but for {falling}, still falling, "
+                            "whose removal the minimum gamma0 confirms (set "
+                            f"unchanged for {unchanged} solves)")
+                        break
         gam_prev = g.copy()
         alpha = 1.0 / (eps_k + g)
         eps_solve, eps_k = eps_k, max(eps, eps_decay * eps_k)

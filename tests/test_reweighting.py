@@ -340,3 +340,43 @@ def test_argument_validation(model, kw, match):
     args = {"norm": "hinf", "gamma0": GAMMA0, "gamma_ub": GAMMA_UB, **kw}
     with pytest.raises(ValueError, match=match):
         design_sparse_actuators(model, **args)
+
+
+def _recording(module, monkeypatch):
+    """Records (actuators, weights given, solver_options) of every
+    solve_sparse_lmi call made through ``module``."""
+    calls = []
+    real = module.solve_sparse_lmi
+
+    def spy(model, **kw):
+        calls.append((list(kw["actuators"]), kw.get("weights") is not None,
+                      kw.get("solver_options")))
+        return real(model, **kw)
+
+    monkeypatch.setattr(module, "solve_sparse_lmi", spy)
+    return calls
+
+
+@pytest.mark.parametrize("solver, given, final", [
+    ("cvxopt", None, {"maxiters": polish.FALLBACK_MAXITERS}),
+    ("cvxopt", {"reltol": 1e-6}, {"reltol": 1e-6,
+                                  "maxiters": polish.FALLBACK_MAXITERS}),
+    ("cvxopt", {"maxiters": 80}, {"maxiters": 80}),
+    ("clarabel", None, None),
+])
+def test_final_resolve_iteration_cap(model, monkeypatch, solver, given,
+                                     final):
+    # The equal-weight re-solve (minimum-gamma0 fallback) gets CVXOPT's
+    # cap unless the caller set maxiters; the weighted solves get the
+    # caller's options as given. Also the polish's re-solve.
+    calls = _recording(rw, monkeypatch)
+    design = design_sparse_actuators(
+        model, norm="hinf", gamma0=GAMMA0, gamma_ub=GAMMA_UB,
+        max_iterations=1, progress=None, num_samples=4, solver=solver,
+        solver_options=given)
+    assert [c[1] for c in calls] == [True, False]
+    assert calls[0][2] == given and calls[1][2] == final
+    pcalls = _recording(polish, monkeypatch)
+    polished, report = polish_design(design, progress=None, num_samples=4,
+                                     solver_options=given)
+    assert report["changed"] and pcalls == [([0, 1], False, final)]

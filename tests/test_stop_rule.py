@@ -95,7 +95,8 @@ def _scripted(monkeypatch, script):
     calls = []
 
     def solve(model, *, actuators, weights=None, **kw):
-        k = min(len(calls), len(script) - 1)
+        k = min(sum(c[0] != "minimum gamma0" for c in calls),
+                len(script) - 1)
         g = np.zeros(model.nu)
         row = np.asarray(script[k], dtype=float)
         g[actuators] = row[actuators]
@@ -111,7 +112,15 @@ def _scripted(monkeypatch, script):
                                      solver_stats=dict(stats),
                                      certificate=cert)
 
+    def min_gamma0(model, *, actuators, **kw):
+        # The falling-removal check (step 3c): only the set the multiplier
+        # run tries, at its measured value (README "Conservatism": the
+        # multiplier form's smallest gamma0 of [0, 2, 3] at N = 5).
+        calls.append(("minimum gamma0", list(actuators)))
+        return {(0, 2, 3): 0.1514}[tuple(actuators)]
+
     monkeypatch.setattr(rw, "solve_sparse_lmi", solve)
+    monkeypatch.setattr(rw, "minimum_gamma0", min_gamma0)
     monkeypatch.setattr(rw, "certified_design", certified)
     return calls
 
@@ -129,7 +138,10 @@ def test_scripted_multiplier_run_prunes_actuator_1(monkeypatch, wing5):
                                 gamma_ub=196.0, progress=None)
     assert d.actuators == [0, 2, 3, 4]
     # Solves 0-11, then the equal-weight re-solve: converged at solve 11
-    # (change 3e-5 relative < tol), not settled at solve 3 as before.
+    # (change 3e-5 relative < tol), not settled at solve 3 as before. At
+    # solve 9 only actuators 1 and 4 (both below 0.1) are still falling:
+    # one minimum-gamma0 solve says [0, 2, 3] cannot do without them.
+    assert calls.pop(10) == ("minimum gamma0", [0, 2, 3])
     assert len(calls) == 13 and calls[-1] == ([0, 2, 3, 4], True)
     assert d.solver_stats["stop_reason"].startswith("converged")
 
@@ -138,7 +150,8 @@ def test_scripted_lti_run_settles_as_early_as_before(monkeypatch, wing5):
     calls = _scripted(monkeypatch, LTI_UB8)
     d = design_sparse_actuators(wing5, norm="hinf", gamma0=0.15,
                                 gamma_ub=64.0, progress=None)
-    # Solves 0-5 (the old rule's count too), then the re-solve.
+    # Solves 0-5 (the old rule's count too), then the re-solve; actuator 4
+    # (converging to 0.2118 > 0.1) is never tried by a minimum gamma0.
     assert d.actuators == [0, 1, 2, 3, 4] and len(calls) == 7
     assert d.solver_stats["stop_reason"].startswith("settled")
 
@@ -243,3 +256,73 @@ def test_polish_keeps_the_multiplier_formulation():
                              solver=d.solver_stats["solver"])
         assert g == pytest.approx(ref, rel=1e-6) or (
             math.isinf(g) and math.isinf(ref))
+
+
+# The 16-bar LPV wing, multiplier form, H-infinity, gamma0 = 1,
+# sqrt(gamma_UB) = 14 (the done-when run on main at fa4bc57, its design
+# file's history): Gamma of solves 14-23 (4 digits), after solve 13 left
+# [0, 5, 8, 12, 13, 14]. Actuator 13 goes at solve 14; actuator 8 falls
+# ever faster and goes at solve 20; solves 21-23 on [0, 5, 12, 14]
+# confirmed "settled".
+_N16 = [
+    {5: 2.0012, 8: 0.0949, 12: 84.1721, 13: 0.0},
+    {5: 2.309, 8: 0.071, 12: 88.9073},
+    {5: 2.7446, 8: 0.0488, 12: 94.5134},
+    {5: 3.3985, 8: 0.0287, 12: 101.2009},
+    {5: 4.4179, 8: 0.0127, 12: 108.6869},
+    {5: 5.9262, 8: 0.0031, 12: 114.8002},
+    {5: 7.5902, 8: 0.0003, 12: 113.9118},
+    {5: 8.8945, 12: 105.9733},
+    {5: 9.6658, 12: 95.6624},
+    {5: 10.358, 12: 88.1473},
+]
+N16_TAIL = []
+for _row in _N16:
+    _g = [0.0] * 16
+    _g[0] = _g[14] = 196.0
+    for _i, _v in _row.items():
+        _g[_i] = _v
+    N16_TAIL.append(_g)
+
+
+@pytest.mark.parametrize("g_without, solves, stop", [
+    (0.877, 4, "settled but for [8]"),   # feasible: removed at solve 17
+    (1.2, 10, "settled (set"),           # infeasible: the old path
+])
+def test_falling_removal_confirmed_by_minimum_gamma0(
+        monkeypatch, g_without, solves, stop):
+    # The tail of the 16-bar run, scripted from its solve 14 on (the rows
+    # above). Reference: the measured minimum gamma0 of [0, 5, 12, 14],
+    # 0.877 (the run's final fallback point): at the real solve 17 the set
+    # [0, 5, 8, 12, 14] is unchanged for 3 solves and only actuator 8
+    # (0.0287 <= 0.1) is falling; one minimum-gamma0 solve removes it and
+    # the loop stops, six l1 solves earlier, with the same set. With a
+    # minimum gamma0 above gamma0 the loop goes on as before (the check
+    # is not repeated for the same falling set).
+    from drake_sparse.wing import WingParams, wing_lti_model
+
+    model = wing_lti_model(WingParams(num_bars=16))
+    calls = _scripted(monkeypatch, N16_TAIL)
+    mins = []
+
+    def min_gamma0(model, *, actuators, **kw):
+        mins.append(list(actuators))
+        return g_without
+
+    monkeypatch.setattr(rw, "minimum_gamma0", min_gamma0)
+    start = [0, 5, 8, 12, 13, 14]
+    real = rw.solve_sparse_lmi
+
+    def on_start(model, *, actuators, **kw):
+        # The script starts at the run's solve 14: its set, not all 16.
+        acts = start if len(actuators) == model.nu else actuators
+        return real(model, actuators=acts, **kw)
+
+    monkeypatch.setattr(rw, "solve_sparse_lmi", on_start)
+    d = design_sparse_actuators(model, norm="hinf", gamma0=1.0,
+                                gamma_ub=196.0, progress=None)
+    assert d.actuators == [0, 5, 12, 14]
+    assert d.solver_stats["stop_reason"].startswith(stop)
+    assert mins == [[0, 5, 12, 14]]
+    weighted = [c for c in calls if c[1] is False]
+    assert len(weighted) == solves and calls[-1] == ([0, 5, 12, 14], True)
