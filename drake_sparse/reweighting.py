@@ -57,10 +57,10 @@ This is the "reweighting" stage of the pipeline (the paper's Section
    the set is the design, as in the polish (with CVXOPT this re-solve
    stops after :data:`~drake_sparse.polish.FALLBACK_MAXITERS` iterations
    unless ``solver_options`` sets ``maxiters``: the 16-bar wing's final
-   re-solve stalled and ran to CVXOPT's 100 before the fallback). If that fails too, the
-   actuators removed in the last step come back one at a time, largest
-   ``gamma_i`` first (stage ``"restore"``). The design is never returned
-   with a bound that does not hold.
+   re-solve stalled and ran to CVXOPT's 100 before the fallback). If that
+   fails too, the actuators removed in the last step come back one at a
+   time, largest ``gamma_i`` first (stage ``"restore"``). The design is
+   never returned with a bound that does not hold.
 5. Certify with :func:`drake_sparse.certify.certify_design` (independent
    of the LMI solver). A design whose certificate fails is not returned:
    :class:`CertificationError` is raised, carrying the certificate.
@@ -92,15 +92,19 @@ from drake_sparse.baselines import (
     greedy_elimination,
 )
 from drake_sparse.design import ReweightIteration
-from drake_sparse.lpv import AffineLpvModel
 from drake_sparse.polish import (
     CertificationError,
     certified_design,
     fallback_options,
     polish_design,
 )
+from drake_sparse.reweight_args import (
+    _check_common,
+    _check_int,
+    _check_number,
+    _fmt_vec,
+)
 from drake_sparse.reweight_stop import still_falling
-from drake_sparse.spec import validate_norm
 from drake_sparse.subset_search import (
     FEASIBILITY_MARGIN,
     MAX_EXHAUSTIVE_ACTUATORS,
@@ -126,53 +130,6 @@ __all__ = [
 ]
 
 _FAILURES = (InfeasibleSpecificationError, SolverFailureError)
-
-
-def _check_common(model, norm, gamma0, gamma_ub, scheduled):
-    if not isinstance(model, AffineLpvModel):
-        raise ValueError(
-            f"model must be an AffineLpvModel, got {type(model).__name__}"
-        )
-    validate_norm(norm)
-    try:
-        gamma0 = float(gamma0)
-        gamma_ub = float(gamma_ub)
-    except (TypeError, ValueError):
-        raise ValueError(
-            f"gamma0 and gamma_ub must be numbers, got {gamma0!r}, "
-            f"{gamma_ub!r}"
-        ) from None
-    if not (math.isfinite(gamma0) and gamma0 > 0):
-        raise ValueError(f"gamma0 must be positive and finite, got {gamma0}")
-    if not gamma_ub > 0:
-        raise ValueError(f"gamma_ub must be positive, got {gamma_ub}")
-    if not isinstance(scheduled, bool | np.bool_):
-        raise ValueError(f"scheduled must be True or False, got {scheduled!r}")
-    return gamma0, gamma_ub, bool(scheduled)
-
-
-def _check_number(name, value, *, minimum=0.0, strict=True):
-    ok = isinstance(value, int | float | np.floating | np.integer) and (
-        not isinstance(value, bool)) and math.isfinite(value) and (
-        value > minimum if strict else value >= minimum)
-    if not ok:
-        rel = ">" if strict else ">="
-        raise ValueError(
-            f"{name} must be finite and {rel} {minimum:g}, got {value!r}"
-        )
-
-
-def _check_int(name, value, minimum):
-    if isinstance(value, bool) or not isinstance(
-        value, int | np.integer
-    ) or value < minimum:
-        raise ValueError(
-            f"{name} must be an integer >= {minimum}, got {value!r}"
-        )
-
-
-def _fmt_vec(v):
-    return "[" + ", ".join(f"{x:.3g}" for x in v) + "]"
 
 
 def design_sparse_actuators(
