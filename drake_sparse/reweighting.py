@@ -455,9 +455,10 @@ def design_sparse_actuators(
         alpha = 1.0 / (eps_k + g)
         eps_solve, eps_k = eps_k, max(eps, eps_decay * eps_k)
 
+    why = ("still falling" if stop_reason.startswith("settled but")
+           else f"gamma_i <= {prune_threshold:g}")
     say(f"[prune] {stop_reason}; keeping {current}" + (
-        f", pruning {removed} (gamma_i <= {prune_threshold:g})"
-        if removed else ""))
+        f", pruning {removed} ({why})" if removed else ""))
     # Equal-weight re-solve; put back the last removals (largest gamma_i
     # first) if it fails.
     queue = sorted(removed, key=lambda i: -sol.gammas[i])

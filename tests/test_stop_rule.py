@@ -319,10 +319,14 @@ def test_falling_removal_confirmed_by_minimum_gamma0(
         return real(model, actuators=acts, **kw)
 
     monkeypatch.setattr(rw, "solve_sparse_lmi", on_start)
+    lines = []
     d = design_sparse_actuators(model, norm="hinf", gamma0=1.0,
-                                gamma_ub=196.0, progress=None)
+                                gamma_ub=196.0, progress=lines.append)
     assert d.actuators == [0, 5, 12, 14]
     assert d.solver_stats["stop_reason"].startswith(stop)
+    prune = [s for s in lines if s.startswith("[prune]")]
+    assert prune[0].endswith("pruning [8] (still falling)" if g_without < 1
+                             else "[0, 5, 12, 14]")
     assert mins == [[0, 5, 12, 14]]
     weighted = [c for c in calls if c[1] is False]
     assert len(weighted) == solves and calls[-1] == ([0, 5, 12, 14], True)
