@@ -36,7 +36,7 @@ from drake_sparse.kkt_compress import congruence_rows
 def _captured(num_bars, iteration):
     """The KKT solver of the program and a copy of its W at
     ``iteration``."""
-    from drake_sparse.synthesis import solve_sparse_lmi
+    from drake_sparse.synthesis import SolverFailureError, solve_sparse_lmi
     from drake_sparse.wing import WingParams, wing_lpv_model
 
     model = wing_lpv_model(WingParams(num_bars=num_bars), max_angle=0.5)
@@ -50,9 +50,12 @@ def _captured(num_bars, iteration):
 
     cvxopt_kkt.SparseLmiKkt.__call__ = spy
     try:
+        # Stopped at the iteration cap on purpose (SolverFailureError).
         solve_sparse_lmi(model, norm="hinf", gamma0=1.0, gamma_ub=196.0,
                          formulation="multiplier", retries=False,
                          solver_options={"maxiters": iteration})
+    except SolverFailureError:
+        pass
     finally:
         cvxopt_kkt.SparseLmiKkt.__call__ = orig
     return seen[0]
