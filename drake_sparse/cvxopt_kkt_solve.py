@@ -158,6 +158,9 @@ class Reflectors:
     def factor(cls, Y):
         """The reflectors of ``Y`` (copied; ``ArithmeticError`` when
         LAPACK fails)."""
+        if Y.shape[1] == 0:
+            # No columns (a block without variables): Q^T u is empty.
+            return cls(np.zeros(Y.shape), np.zeros(0))
         qr, tau, _, info = lapack.dgeqrf(np.asfortranarray(Y),
                                          lwork=64 * Y.shape[1])
         if info != 0:
@@ -165,6 +168,8 @@ class Reflectors:
         return cls(qr, tau)
 
     def _ormqr(self, c, trans):
+        if self.ncols == 0:
+            return np.zeros(c.size)
         cq, _, info = lapack.dormqr("L", "T" if trans else "N", self.qr,
                                     self.tau, c[:, None], lwork=64)
         if info != 0:

@@ -161,3 +161,35 @@ def test_scaled_rows_match_congruence_rows(monkeypatch, m, n, density,
         qd = np.linalg.qr(Y)[0]  # numpy's thin Q: the same up to signs
         np.testing.assert_allclose(np.abs(qtu), np.abs(qd.T @ u),
                                    rtol=1e-10, atol=1e-12)
+
+
+def test_block_without_variables():
+    # A constant LMI block (F_0 = I, no variable): before, _Block failed
+    # in the parallel-column search (ValueError on an empty array). Its
+    # part of H is empty, its QR-endgame rows too (Q^T u empty, Q v = 0).
+    from pydrake.solvers import MathematicalProgram
+
+    from drake_sparse.cvxopt_direct import solve_with_cvxopt
+
+    i, j = np.triu_indices(3)
+    blk = PsdBlock(m=3, i=i, j=j, f0=np.ones(i.size),
+                   C=sp.csr_matrix((i.size, 4)))
+    b = cvxopt_kkt._Block(blk, np.arange(4))
+    assert b.vars.size == 0 and b.schur(np.eye(3)).shape == (0, 0)
+    q, y = b.scaled(2.0 * np.eye(3))
+    assert y.shape == (0, 0) and q.ncols == 0
+    assert q.t_apply(np.ones(6)).shape == (0,)
+    np.testing.assert_array_equal(q.apply(np.zeros(0)), np.zeros(6))
+    # The doctest program of solve_with_cvxopt (least t = 1) plus the
+    # constant block: the same optimum.
+    prog = MathematicalProgram()
+    x = prog.NewContinuousVariables(2)
+    prog.AddLinearCost(np.array([1.0, 0.0]), 0.0, x)
+    prog.AddLinearMatrixInequalityConstraint(
+        [np.zeros((2, 2)), np.eye(2), np.array([[0.0, 1], [1, 0]])], x)
+    prog.AddBoundingBoxConstraint(1.0, 1.0, x[1])
+    prog.AddLinearMatrixInequalityConstraint(
+        [np.eye(3), np.zeros((3, 3)), np.zeros((3, 3))], x)
+    r = solve_with_cvxopt(prog)
+    assert r.status == "Solved"
+    assert r.objective == pytest.approx(1.0, abs=1e-6)
