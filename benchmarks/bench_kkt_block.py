@@ -15,6 +15,11 @@ iterations), side by side in one process with one BLAS thread (as
   (:func:`drake_sparse.kkt_compress.congruence_rows` times ``C``, then
   scipy's economic QR, which forms ``Q``).
 
+- ``stacked QR``: the endgame's QR of all blocks' reduced rows (as
+  ``SparseLmiKkt._factor_qr`` stacks them), LAPACK's ``dgeqrf`` on the
+  dense stack against :class:`drake_sparse.kkt_stack_qr.StackedQr`
+  (the group blocks' own and shared columns first; not wired in yet).
+
 Both are checked to agree (relative 1e-12 of the largest entry; the
 reduced ``Y`` through ``Y^T Y``) before timing. Usage::
 
@@ -31,6 +36,7 @@ from threadpoolctl import threadpool_limits
 
 from drake_sparse import cvxopt_kkt
 from drake_sparse.kkt_compress import congruence_rows
+from drake_sparse.kkt_stack_qr import StackedQr
 
 
 def _captured(num_bars, iteration):
@@ -135,6 +141,23 @@ def main():
             "scaled, GEMM + reflectors (after)": lambda: [
                 b.scaled(r) for b, r in zip(blocks, R, strict=True)],
         }
+        # The endgame's stack, as SparseLmiKkt._factor_qr builds it.
+        di = np.asarray(W["di"]).ravel()
+        scaled = [b.scaled(r)[1] for b, r in zip(blocks, R, strict=True)]
+        at = np.cumsum([kkt.ml] + [y.shape[0] for y in scaled])
+        Y = np.zeros((at[-1], kkt.n))
+        Y[:kkt.ml] = (kkt.G_l.multiply(di[:, None])).toarray()
+        stack = [(0, kkt.ml, np.flatnonzero(np.any(Y[:kkt.ml], axis=0)))]
+        for y, b, lo in zip(scaled, blocks, at[:-1], strict=True):
+            Y[lo:lo + y.shape[0], b.vars] = -y
+            stack.append((lo, lo + y.shape[0], b.vars))
+        Rd = np.triu(sla.lapack.dgeqrf(Y, lwork=64 * kkt.n)[0][:kkt.n])
+        Rs = StackedQr.factor(Y, stack).R
+        sign = np.sign(np.diag(Rd)) * np.sign(np.diag(Rs))
+        err = np.abs(sign[:, None] * Rs - Rd).max() / np.abs(Rd).max()
+        rows["stacked QR, dgeqrf (now)"] = lambda: sla.lapack.dgeqrf(
+            Y, lwork=64 * kkt.n)
+        rows["stacked QR, StackedQr"] = lambda: StackedQr.factor(Y, stack)
         times = {k: _median_time(f, args.repeats) for k, f in rows.items()}
     n_p = [b.a.size for b in blocks]
     print(f"{args.num_bars}-bar wing, multiplier program: n = {kkt.n}, "
@@ -146,6 +169,9 @@ def main():
     keys = list(times)
     print(f"  schur after / before:  {times[keys[1]] / times[keys[0]]:.2f}")
     print(f"  scaled after / before: {times[keys[3]] / times[keys[2]]:.2f}")
+    print(f"  stacked QR ({Y.shape[0]} x {Y.shape[1]}) StackedQr / "
+          f"dgeqrf: {times[keys[5]] / times[keys[4]]:.2f} (R agrees to "
+          f"{err:.1e} relative, up to row signs)")
     idx_bytes = sum(sum(a.nbytes for a in ix) for ix in idx)
     print(f"  flat indices and 2 g g^T of the previous schur: "
           f"{idx_bytes / 1e9:.2f} GB")

@@ -199,7 +199,11 @@ class _QrSolve(_Solve):
 
     def _apply(self, v, trans):
         """``Q^T v`` (``trans``; the first ``n`` entries) or ``Q v``
-        (``v`` of length ``n``) by LAPACK ormqr."""
+        (``v`` of length ``n``) by LAPACK ormqr. ``Q`` is ``(qr, tau)`` of
+        ``dgeqrf`` or an object with ``t_apply`` and ``apply``
+        (:class:`drake_sparse.kkt_stack_qr.StackedQr`)."""
+        if not isinstance(self.Q, tuple):
+            return self.Q.t_apply(v) if trans else self.Q.apply(v)
         qr, tau = self.Q
         c = np.zeros(qr.shape[0])
         if trans:
