@@ -51,7 +51,7 @@ This is the "reweighting" stage of the pipeline (the paper's Section
    (multiplier form, gamma0 = 1): actuator 8 fell 0.118, 0.095, 0.071,
    0.049, 0.029, 0.013, 0.003, 0 in solves 13-20 on [0, 5, 8, 12, 14],
    and three more solves on [0, 5, 12, 14] confirmed "settled"; the same
-   set comes from solve 16 and one minimum-gamma0 solve.
+   set comes from solve 17 and one minimum-gamma0 solve.
 4. Re-solve on the remaining actuators with equal weights (the paper's
    final refinement); if it fails numerically, the minimum-gamma0 point of
    the set is the design, as in the polish (with CVXOPT this re-solve

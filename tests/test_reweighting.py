@@ -328,6 +328,7 @@ def test_constant_gain_design(model):
         ({"eps": 0.0}, "eps must be finite and > 0"),
         ({"eps_decay": 2.0}, "eps_decay must be in"),
         ({"patience": 0}, "patience must be an integer"),
+        ({"confirm_falling": -1.0}, "confirm_falling must be finite"),
         ({"max_iterations": 0}, "max_iterations must be an integer"),
         ({"tol": -1.0}, "tol must be finite and > 0"),
         ({"prune_threshold": -1e-3}, "prune_threshold must be finite and >= 0"),
