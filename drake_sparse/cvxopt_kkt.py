@@ -136,6 +136,7 @@ class _Block:
         # T' (see schur), kept between calls: a fresh n_p^2 array every
         # iteration is page faults (the 16-bar wing's 96-block: 2368^2).
         self._T = None
+        self._parts = None  # scaled_rows' chunks, made at first use
 
     def _t_columns(self, S):
         """``T'[p, q] = 2 g_q (S_ac S_bd + S_ad S_bc)`` (``p = (a, b)``,
@@ -207,7 +208,7 @@ class _Block:
         (:func:`~drake_sparse.kkt_compress.congruence_rows`) and a sparse
         product with it (0.2-1.2 s a factorisation for the 16-bar wing's
         96-block, 4656 x 2368)."""
-        if getattr(self, "_parts", None) is None:
+        if self._parts is None:
             self._parts = self._congruence_parts()
         parts, c, d, w = self._parts
         m = self.m
