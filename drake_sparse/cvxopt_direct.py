@@ -24,7 +24,10 @@ it.
 """
 
 import math
+import re
+import sys
 import time
+from contextlib import redirect_stdout
 
 import numpy as np
 import scipy.sparse as sp
@@ -37,6 +40,7 @@ from drake_sparse.cvxopt_kkt import SparseLmiKkt, full_vec
 
 __all__ = [
     "CvxoptError",
+    "ProgressWatch",
     "CvxoptResult",
     "DEFAULT_SETTINGS",
     "solve_with_cvxopt",
@@ -71,6 +75,78 @@ DEFAULT_SETTINGS = {
 # almost infeasible): Clarabel's reduced tolerances (reduced_tol_feas 1e-4,
 # reduced_tol_gap_rel 5e-5, reduced_tol_infeas_rel 5e-5).
 _ALMOST = {"feas": 1e-4, "relgap": 5e-5, "infeas": 5e-5}
+
+
+class ProgressWatch:
+    """Reads CVXOPT's progress lines (``show_progress``) as they are
+    printed and tells when the iterates diverge after nearly converging.
+
+    Near the optimum the normal equations (and at times the QR endgame)
+    lose the accuracy the last steps need: the residuals, after reaching
+    about 1e-7, grow by orders of magnitude in a step and CVXOPT carries on
+    to its iteration cap (78 wasted iterations on the 10-bar wing's H2
+    program). ``diverged()`` is true once an iterate that met the
+    reduced tolerances (:data:`_ALMOST`) was followed by one whose largest
+    residual is ``growth`` times the best; the KKT solver then stops
+    CVXOPT (``ArithmeticError``) with that iterate, judged like any other
+    stop by its residuals. The lines are echoed to ``echo`` when given.
+    """
+
+    _LINE = re.compile(
+        r"^\s*(\d+):\s+(\S+)\s+(\S+)\s+(\S+)\s+(\S+)\s+(\S+)\s+\S+\s*$")
+
+    # CVXOPT's own lines other than the progress lines (not echoed unless
+    # asked; anything else printed meanwhile goes to ``passthrough``).
+    _OWN = re.compile(r"^\s*(pcost\b|Optimal solution found|Terminated|"
+                      r"Certificate of|Primal infeasib|Dual infeasib)")
+
+    def __init__(self, echo=None, growth=5.0, passthrough=None):
+        self.echo = echo
+        self.passthrough = passthrough
+        self.growth = growth
+        self.best = math.inf  # the smallest max(pres, dres) of an iterate
+        self.near = False     # some iterate met the reduced tolerances
+        self.last = math.inf
+        self.lines = 0
+        self._buf = ""
+
+    def write(self, text):
+        self._buf += text
+        *done, self._buf = self._buf.split("\n")
+        for line in done:
+            own = self._parse(line) or bool(self._OWN.match(line))
+            out = self.echo if own else self.passthrough
+            if out is not None:
+                out.write(line + "\n")
+        return len(text)
+
+    def flush(self):
+        for out in (self.echo, self.passthrough):
+            if out is not None:
+                out.flush()
+
+    def _parse(self, line):
+        """Records a progress line; whether ``line`` was one."""
+        m = self._LINE.match(line)
+        if not m:
+            return False
+        try:
+            pcost, dcost, gap, pres, dres = (float(v) for v in m.groups()[1:])
+        except ValueError:
+            return False
+        self.lines += 1
+        res = max(pres, dres)
+        rel = gap / max(abs(pcost), abs(dcost), 1e-300)
+        self.last = res
+        if res <= _ALMOST["feas"] and rel <= _ALMOST["relgap"]:
+            self.near = True
+        self.best = min(self.best, res)
+        return True
+
+    def diverged(self):
+        """Whether the latest iterate diverges from a nearly converged
+        one (see the class docstring)."""
+        return self.near and self.last > self.growth * self.best
 
 
 class CvxoptError(RuntimeError):
@@ -236,16 +312,20 @@ def solve_with_cvxopt(prog, settings=None):
 
         def accurate():
             return misc.kkt_qr(Gc, dims, Ac)
+    watch = ProgressWatch(sys.stdout if merged["show_progress"] else None,
+                          passthrough=sys.stdout)
     kkt = SparseLmiKkt(G_l if G_l is not None else G, blocks, A, cols,
                        max_pivot_loss=merged["max_pivot_loss"],
                        accurate=accurate,
-                       switch_pivot_loss=merged["switch_pivot_loss"])
+                       switch_pivot_loss=merged["switch_pivot_loss"],
+                       diverged=watch.diverged)
     opts = {k: v for k, v in merged.items()
             if k not in ("blas_threads", "max_pivot_loss",
                          "switch_pivot_loss", "qr_max_entries")}
+    opts["show_progress"] = True  # read by the watch
     try:
         with threadpool_limits(limits=merged["blas_threads"],
-                               user_api="blas"):
+                               user_api="blas"), redirect_stdout(watch):
             sol = solvers.conelp(
                 matrix(d.q[cols]), Gc, matrix(h), dims,
                 Ac, matrix(d.b_eq.reshape(-1, 1)),

@@ -62,6 +62,7 @@ import scipy.sparse as sp
 
 from drake_sparse.cvxopt_kkt_solve import _QrSolve, _Solve
 from drake_sparse.kkt_compress import (
+    KronGroup,
     congruence_rows,
     parallel_columns,
 )
@@ -72,6 +73,12 @@ __all__ = ["SparseLmiKkt"]
 _RIDGES = (1e-12, 1e-10, 1e-8)
 # A block's coefficients are kept dense above this density.
 _DENSE = 0.05
+# Blocks of at most this size and base matrices of at most this many
+# entries in all get the QR endgame's rows by matrix products
+# (_Block._packed); on the 5-bar wing's 25 x 25 vertex blocks the T path
+# stays faster for H itself (0.34 against 0.51 ms a block).
+_PACKED_MAX_M = 48
+_PACKED_MAX_ENTRIES = 4e6
 
 
 class _Block:
@@ -114,9 +121,44 @@ class _Block:
         self.tidx = [(x[:, None] * m + y[None, :]).ravel()
                      for x, y in ((a, a), (b, b), (a, b), (b, a))]
         self.gg = (2.0 * self.g[:, None] * self.g[None, :]).ravel()
+        self.Fcat = None
+        nb = self.C.shape[1]
+        if m <= _PACKED_MAX_M and nb * m * m <= _PACKED_MAX_ENTRIES:
+            # Small blocks: the base matrices F_k side by side (m x nb m),
+            # for the QR endgame's R^T F_k R by two products (_packed).
+            Ct = self.C.T if isinstance(self.C, np.ndarray) \
+                else self.C.T.toarray()
+            F = np.zeros((nb, m, m))
+            F[:, a, b] = Ct
+            F[:, b, a] = Ct
+            self.Fcat = np.ascontiguousarray(
+                F.transpose(1, 0, 2).reshape(m, nb * m))
+            c, d = np.triu_indices(m)
+            self.pack = (c, d, np.where(c == d, 1.0, np.sqrt(2.0)))
 
     def schur(self, R):
         """``C^T T C`` for the scaling ``R`` (see the module docstring)."""
+        Q = self.base_schur(R)
+        if self.base is None:
+            return Q
+        n_v = self.base.size
+        return (Q.ravel().take(self.bidx) * self.outer).reshape(n_v, n_v)
+
+    def _packed(self, R):
+        """``pack_sym(R^T F_k R)`` of every base column ``k`` (rows), by
+        two matrix products (``2 m^3 nb`` flops; on the 5-bar wing's
+        vertex blocks 3.7x faster than :func:`congruence_rows` and the
+        sparse product)."""
+        m = self.m
+        nb = self.C.shape[1]
+        A = (R.T @ self.Fcat).reshape(m, nb, m).transpose(1, 0, 2)
+        Z = (A.reshape(nb * m, m) @ R).reshape(nb, m, m)
+        c, d, w = self.pack
+        return Z[:, c, d] * w
+
+    def base_schur(self, R):
+        """``Cb^T T Cb`` over the base columns (all columns when not
+        compressed)."""
         Sf = (R @ R.T).ravel()
         iaa, ibb, iab, iba = self.tidx
         T = Sf.take(iaa) * Sf.take(ibb)
@@ -131,19 +173,19 @@ class _Block:
             CT = self.CT
             TC = (CT @ T).T  # (n_p, n_v): T symmetric
             Q = np.asarray(CT @ TC)
-        if self.base is None:
-            return Q
-        n_v = self.base.size
-        return (Q.ravel().take(self.bidx) * self.outer).reshape(n_v, n_v)
+        return Q
 
     def scaled(self, R):
         """``(Q, Y)``: ``Q Y`` the upper-triangle entries of ``R^T F_k R``
         (off-diagonal ones times ``sqrt 2``; ``Y^T Y`` the block's ``H``,
         without forming it), reduced by a QR factorisation to at most
         ``n_v`` rows (``Q`` None when not reduced)."""
-        K = congruence_rows(R, self.a, self.b, self.g)
-        Y = np.asarray(K @ self.C) if isinstance(self.C, np.ndarray) \
-            else np.asarray((self.CT @ K.T).T)
+        if self.Fcat is not None:
+            Y = self._packed(R).T
+        else:
+            K = congruence_rows(R, self.a, self.b, self.g)
+            Y = K @ self.C if isinstance(self.C, np.ndarray) \
+                else np.asarray((self.CT @ K.T).T)
         Q = None
         if Y.shape[0] > Y.shape[1]:
             Q, Y = sla.qr(Y, mode="economic", check_finite=False)
@@ -187,6 +229,10 @@ class SparseLmiKkt:
         blocks) has at most ``qr_max_entries`` entries.
     qr_max_entries : float, optional
         See ``own_qr`` (the adapter's ``qr_max_entries`` for ``kkt_qr``).
+    diverged : callable, optional
+        Of no arguments; when it returns true at a factorisation, that
+        raises :class:`ArithmeticError` (CVXOPT stops with its current
+        iterate; :class:`drake_sparse.cvxopt_direct.ProgressWatch`).
 
     Notes
     -----
@@ -198,16 +244,14 @@ class SparseLmiKkt:
 
     def __init__(self, G_l, blocks, A, cols, max_pivot_loss=1e9,
                  accurate=None, switch_pivot_loss=1e8, compress=True,
-                 own_qr=True, qr_max_entries=2e7):
+                 own_qr=True, qr_max_entries=2e7, diverged=None):
         self.G_l = sp.csr_matrix(G_l)
         self.A = sp.csr_matrix(A)
         self.n = len(cols)
         self.ml = self.G_l.shape[0]
         self.blocks = [_Block(b, cols, compress) for b in blocks]
         self.sizes = [b.m for b in blocks]
-        # Each block's entries of H as flat indices (see _Block.tidx).
-        self.hidx = [(b.vars[:, None] * self.n + b.vars[None, :]).ravel()
-                     for b in self.blocks]
+        self.groups = _groups(self.blocks, self.n)
         # -F(x) of every block, vec'd column-major in full (CVXOPT's 's'
         # storage): the blocks' rows of G.
         self.G_S = sp.vstack([sp.csr_matrix((0, len(cols)))]
@@ -232,9 +276,15 @@ class SparseLmiKkt:
         self.own_qr = bool(own_qr) and qr_rows * self.n <= qr_max_entries
         self.pivot_loss = 0.0
         self.stopped = False
+        self.diverged = diverged
 
     def __call__(self, W):
         self.factorisations += 1
+        if self.diverged is not None and self.diverged():
+            # The iterates left a nearly converged point: CVXOPT stops
+            # with the current iterate (cvxopt_direct.ProgressWatch).
+            self.stopped = True
+            raise ArithmeticError("the residuals diverged near the optimum")
         if self.switched and not self.own_qr:
             return self.accurate(W)
         di = np.asarray(W["di"]).ravel()
@@ -247,8 +297,13 @@ class SparseLmiKkt:
             Gd = sp.diags(di) @ self.G_l
             H += np.asarray((Gd.T @ Gd).todense())
         Hf = H.ravel()
-        for blk, r, idx in zip(self.blocks, R, self.hidx, strict=True):
-            Hf[idx] += blk.schur(r).ravel()
+        for members, idx, kron in self.groups:
+            if kron is None:
+                Hg = self.blocks[members[0]].schur(R[members[0]])
+            else:
+                Hg = kron.sum([self.blocks[k].base_schur(R[k])
+                               for k in members])
+            Hf[idx] += Hg.ravel()
         L, K, plus_ata = self._factor(H)
         # The pivots' loss to cancellation: H_ii / L_ii^2 (1 for a diagonal
         # H; 1/eps when a pivot is rounding error).
@@ -358,6 +413,61 @@ class SparseLmiKkt:
             except (np.linalg.LinAlgError, ValueError):
                 continue
         raise ArithmeticError("singular KKT system")
+
+
+def _groups(blocks, n):
+    """Blocks summed before the scatter into ``H`` (one scatter a group,
+    not a block): ``(members, flat indices into H, KronGroup or None)``.
+
+    Blocks with the same base variables whose other variables map to the
+    same bases (the vertex form's blocks of one LMI: a vertex with
+    ``rho_j = 0`` lacks ``W_j``'s variables, scale 0 here) are summed in
+    compressed form over the union of their variables
+    (:class:`drake_sparse.kkt_compress.KronGroup`); blocks that are not
+    are their own group.
+    """
+    def bases(b):
+        if b.base is None:
+            return b.vars, np.arange(b.vars.size), np.ones(b.vars.size)
+        first = np.unique(b.base, return_index=True)[1]
+        return b.vars[first], b.base, b.scale
+
+    by_keep = {}
+    for k, b in enumerate(blocks):
+        by_keep.setdefault(bases(b)[0].tobytes(), []).append(k)
+    groups = []
+
+    def single(k):
+        v = blocks[k].vars
+        groups.append(([k], (v[:, None] * n + v[None, :]).ravel(), None))
+
+    for ks in by_keep.values():
+        if len(ks) == 1:
+            single(ks[0])
+            continue
+        union = np.unique(np.concatenate([blocks[k].vars for k in ks]))
+        base_u = np.full(union.size, -1)
+        S = np.zeros((len(ks), union.size))
+        ok = True
+        for r, k in enumerate(ks):
+            _, base, scale = bases(blocks[k])
+            pos = np.searchsorted(union, blocks[k].vars)
+            ok &= bool(np.all((base_u[pos] == -1) | (base_u[pos] == base)))
+            base_u[pos] = base
+            S[r, pos] = scale
+        kron = None
+        if ok:
+            try:
+                kron = KronGroup(base_u, S)
+            except ValueError:
+                pass
+        if kron is None:
+            for k in ks:
+                single(k)
+        else:
+            groups.append((ks, (union[:, None] * n
+                                + union[None, :]).ravel(), kron))
+    return groups
 
 
 def full_vec(blk, cols):

@@ -18,7 +18,13 @@ to those of ``R^T F R`` in the packed storage of :func:`pack_sym`.
 import numpy as np
 import scipy.sparse as sp
 
-__all__ = ["congruence_rows", "pack_sym", "parallel_columns", "unpack_sym"]
+__all__ = [
+    "KronGroup",
+    "congruence_rows",
+    "pack_sym",
+    "parallel_columns",
+    "unpack_sym",
+]
 
 # Two normalised columns are the same when they differ by at most this,
 # relative to the larger entry of the base column.
@@ -98,6 +104,99 @@ def _parallel_dense(Cd, rtol):
     j = np.where(ok, j, np.arange(n))
     keep = np.unique(j)
     return keep, np.searchsorted(keep, j), np.where(ok, piv / piv[j], 1.0)
+
+
+class KronGroup:
+    """The summed Schur complement of blocks that share their variables and
+    base columns and differ in scales only.
+
+    The vertex form's blocks ``v = 1..V`` of one LMI have the same
+    variables and, up to scale, the same columns: column ``k`` of block
+    ``v`` is ``S[v, k]`` times base column ``base[k]``, so with
+    ``Q_v = Cb_v^T T_v Cb_v`` their sum is
+
+        ``H[k, l] = sum_v S[v, k] S[v, l] Q_v[base_k, base_l]``.
+
+    The variables of a base ``i`` (``K_i``, in order) carry a scale
+    pattern ``S[:, K_i]`` (``V x |K_i|``); bases with equal patterns form a
+    class (the scheduled ``W(rho)``: one class for the columns of ``X``,
+    pattern ``1``, and one for ``W``'s, pattern ``(1, rho_v1, ..,
+    rho_vp)``). For two classes ``c, d`` the sum is a Kronecker contraction,
+
+        ``H[K_i(a), K_j(b)] = sum_v Q_v[i, j] P_c[v, a] P_d[v, b]``,
+
+    one matrix product of ``(n_c n_d) x V`` by ``V x (a_c a_d)``, instead
+    of expanding and adding ``V`` matrices of ``n_v^2`` entries.
+
+    Parameters
+    ----------
+    base : numpy.ndarray of int, shape (n_v,)
+        The base column of every variable (shared by the blocks).
+    scales : numpy.ndarray, shape (V, n_v)
+        Every block's scales.
+    max_classes : int, optional
+        More classes than this raise ``ValueError`` (the contraction's
+        Python loop is over class pairs).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> base = np.array([0, 1, 1])           # x, then w0 and w1 of a base
+    >>> S = np.array([[1.0, 1.0, 2.0], [1.0, 1.0, -1.0]])
+    >>> Q = [np.array([[2.0, 1.0], [1.0, 3.0]]), np.eye(2)]
+    >>> g = KronGroup(base, S)
+    >>> H = g.sum(Q)
+    >>> ref = sum(np.outer(s, s) * q[np.ix_(base, base)]
+    ...           for s, q in zip(S, Q))
+    >>> bool(np.allclose(H, ref))
+    True
+    """
+
+    def __init__(self, base, scales, max_classes=4, rtol=_RTOL):
+        base = np.asarray(base)
+        S = np.atleast_2d(np.asarray(scales, dtype=float))
+        n_v = base.size
+        nb = int(base.max()) + 1
+        members = [np.flatnonzero(base == i) for i in range(nb)]
+        classes = {}  # (size, rounded pattern) -> [base indices]
+        for i, K in enumerate(members):
+            P = S[:, K]
+            key = (K.size, np.round(P, 9).tobytes())
+            classes.setdefault(key, []).append(i)
+        if len(classes) > max_classes:
+            raise ValueError(f"{len(classes)} scale classes")
+        self.classes = []  # (bases I_c, variable positions (n_c, a_c), P_c)
+        for bases in classes.values():
+            idx = np.asarray(bases)
+            pos = np.stack([members[i] for i in idx])
+            P = S[:, pos[0]]
+            for row in pos[1:]:
+                if np.max(np.abs(S[:, row] - P)) > rtol * max(
+                        np.max(np.abs(P)), 1.0):
+                    raise ValueError("scale patterns differ in a class")
+            self.classes.append((idx, pos, P))
+        self.pairs = []
+        for Ic, pc, Pc in self.classes:
+            for Id, pd, Pd in self.classes:
+                prod = (Pc[:, :, None] * Pd[:, None, :]).reshape(
+                    S.shape[0], -1)
+                self.pairs.append((np.ix_(Ic, Id), prod,
+                                   np.ix_(pc.ravel(), pd.ravel()),
+                                   (Ic.size, Id.size, pc.shape[1],
+                                    pd.shape[1])))
+        self.n_v = n_v
+
+    def sum(self, Q):
+        """``sum_v D_v^T Q_v D_v`` (``n_v x n_v``) of the blocks'
+        compressed Schur complements ``Q`` (a sequence of ``nb x nb``)."""
+        Qs = np.asarray(Q)
+        V = Qs.shape[0]
+        H = np.empty((self.n_v, self.n_v))
+        for ij, prod, where, (nc, nd, ac, ad) in self.pairs:
+            M = Qs[:, ij[0], ij[1]].reshape(V, nc * nd).T @ prod
+            H[where] = M.reshape(nc, nd, ac, ad).transpose(
+                0, 2, 1, 3).reshape(nc * ac, nd * ad)
+        return H
 
 
 def congruence_rows(R, a, b, g):
