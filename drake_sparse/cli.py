@@ -20,51 +20,36 @@ or SIGTERM removes the unfinished output and exits with 130 or 143. Errors
 are one line on stderr, exit code 2.
 """
 
+# (The docstring is the --help text.) The commands and the entry point are
+# here; the options of each command are in drake_sparse.cli_args, the
+# checks made before any work in drake_sparse.cli_inputs.
+
 import argparse
-import json
 import logging
-import math
 import os
 import sys
 import time
 
-# Beyond this box the quasi-LPV wing model means little: at |q| = pi/2 a
-# bar stands perpendicular to its neighbour, so the force directions and
-# mass matrix the model keeps from q = 0 are off by 100 %; its geometric
-# error grows like |q|^2 (README, "The quasi-LPV model").
-BOX_WARNING_ANGLE = math.pi / 2
+from drake_sparse.cli_args import (
+    OneLineParser,
+    add_design_arguments,
+    add_study_arguments,
+    add_verify_arguments,
+    design_defaults,
+)
+from drake_sparse.cli_args import (
+    # The study's default scenario, under the name it had here before.
+    default_scenario as _default_scenario,  # noqa: F401
+)
+from drake_sparse.cli_inputs import (
+    BOX_WARNING_ANGLE,
+    box_warning,
+    check_design_args,
+    is_design_file,
+    model_from_file,
+)
 
-
-class _AvailableSolvers:
-    """``choices`` of ``--solver``: ``"auto"`` and the names of
-    :func:`drake_sparse.lmi_solve.available_solvers`, looked up (importing
-    Drake) only when ``--solver`` is given or the help is shown."""
-
-    def __init__(self):
-        self._names = None
-
-    def _get(self):
-        if self._names is None:
-            from drake_sparse.lmi_solve import available_solvers
-
-            self._names = ["auto", *available_solvers()]
-        return self._names
-
-    def __contains__(self, name):
-        return name in self._get()
-
-    def __iter__(self):
-        return iter(self._get())
-
-    def __len__(self):
-        return len(self._get())
-
-
-class _Parser(argparse.ArgumentParser):
-    """argparse with one-line errors (exit code 2, no usage block)."""
-
-    def error(self, message):
-        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
+__all__ = ["BOX_WARNING_ANGLE", "box_warning", "main", "make_parser"]
 
 
 class _Progress:
@@ -133,55 +118,17 @@ def _warn(command, message):
     print(f"drake-sparse {command}: warning: {message}", file=sys.stderr)
 
 
-def box_warning(max_angle, arg_name):
-    """The warning for a box too large for the model, or None."""
-    if max_angle <= BOX_WARNING_ANGLE:
-        return None
-    return (
-        f"{arg_name} {max_angle:g} rad exceeds pi/2: the quasi-LPV model "
-        "keeps the mass matrix and force directions at q = 0 (its error "
-        "grows like |q|^2; README 'The quasi-LPV model'), so a certificate "
-        "on this box says little about the wing there"
-    )
-
-
-def _is_design_file(path):
-    """True if ``path`` holds a JSON design file (``format`` matches)."""
-    from drake_sparse.design import DESIGN_FORMAT
-
-    try:
-        with open(path, encoding="utf-8") as f:
-            data = json.load(f)
-    except (OSError, ValueError):
-        return False
-    return isinstance(data, dict) and data.get("format") == DESIGN_FORMAT
-
-
-def _check_design_args(args):
-    """Input checks that need no model (before any work)."""
-    for name in ("gamma_ub", "sqrt_gamma_ub", "gamma0"):
-        v = getattr(args, name)
-        if v is not None and not (math.isfinite(v) and v > 0):
-            flag = "--" + name.replace("_", "-")
-            raise ValueError(f"{flag} must be a finite number > 0, got {v:g}")
-    if args.model == "lti" and args.max_angle is not None:
-        raise ValueError(
-            "--max-angle has no effect with --model lti (the LTI model has "
-            "no parameter box); drop it or use --model lpv"
-        )
-
-
 def _design(args):
     from drake_sparse.output import check_output_file
 
-    _check_design_args(args)
+    check_design_args(args)
     max_angle = 0.5 if args.max_angle is None else args.max_angle
     if args.model_file is None and args.model == "lpv":
         warning = box_warning(max_angle, "--max-angle")
         if warning:
             _warn("design", warning)
     output = check_output_file(
-        args.output, "--output", may_replace=_is_design_file
+        args.output, "--output", may_replace=is_design_file
     )
     _quiet_drake()
     from drake_sparse.reweighting import design_sparse_actuators
@@ -196,7 +143,7 @@ def _design(args):
     say = _Progress("[design]")
     if args.model_file is not None:
         say.step(f"reading the model file {args.model_file}")
-        model = _model_from_file(args)
+        model = model_from_file(args, design_defaults())
         label = f"model file {args.model_file} ({model.name or 'unnamed'})"
     else:
         params = WingParams(num_bars=args.num_bars)
@@ -275,36 +222,6 @@ def _print_baselines(report):
             )
 
 
-_WING_FLAGS = {"model": "--model", "max_angle": "--max-angle",
-               "num_bars": "--num-bars"}
-
-
-def _model_from_file(args):
-    """The plant of ``--model-file``; the wing's own flags do not apply."""
-    from drake_sparse.model_file import load_lpv_model
-
-    defaults = make_parser().parse_args(["design"])
-    changed = [flag for key, flag in _WING_FLAGS.items()
-               if getattr(args, key) != getattr(defaults, key)]
-    if changed:
-        raise ValueError(
-            f"{changed[0]} describes the wing model and cannot be combined "
-            "with --model-file (the file is the model)"
-        )
-    try:
-        model = load_lpv_model(args.model_file)
-    except FileNotFoundError as e:
-        raise ValueError(f"--model-file: {e}") from None
-    varying = [n for n in ("Bu", "Du") if model.depends_on_parameter(n)]
-    if varying and args.scheduling == "scheduled":
-        raise ValueError(
-            f"{varying[0]} of {args.model_file} depends on rho, so a scheduled "
-            "gain would make Bu(rho) W(rho) quadratic in rho: pass "
-            "--scheduling robust (one constant gain over the box)"
-        )
-    return model
-
-
 def _study(args):
     from drake_sparse.output import check_output_dir
 
@@ -346,154 +263,33 @@ def _verify(args):
     return 0
 
 
-def _default_scenario():
-    # Installed (drake_sparse/models) or in a checkout (models/).
-    from drake_sparse.resources import model_path
-
-    try:
-        return str(model_path("study.yaml"))
-    except FileNotFoundError:
-        return None
-
-
 def make_parser():
     """The argument parser of the ``drake-sparse`` command."""
-    parser = _Parser(
+    parser = OneLineParser(
         prog="drake-sparse",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     sub = parser.add_subparsers(
-        dest="command", required=True, parser_class=_Parser
+        dest="command", required=True, parser_class=OneLineParser
     )
 
     d = sub.add_parser(
         "design",
         help="one certified sparse design (the wing, or --model-file)",
     )
-    d.add_argument("--model", choices=["lti", "lpv"], default="lpv")
-    d.add_argument(
-        "--model-file",
-        default=None,
-        metavar="FILE",
-        help="design for your own plant: an LPV model file (.json or .npz; "
-        "see the README's 'LPV model file') instead of the wing; "
-        "--model, --max-angle and --num-bars do not apply",
-    )
-    d.add_argument("--norm", choices=["hinf", "h2"], default="hinf")
-    d.add_argument("--gamma0", type=float, default=0.15, help="bound on w -> z")
-    ub = d.add_mutually_exclusive_group()
-    ub.add_argument(
-        "--gamma-ub",
-        type=float,
-        default=196.0,
-        help="bound on every gamma_i, > 0 (default 196 = 14^2)",
-    )
-    ub.add_argument(
-        "--sqrt-gamma-ub",
-        type=float,
-        default=None,
-        help="the same bound given as sqrt(gamma_UB) > 0, as in the paper",
-    )
-    d.add_argument(
-        "--max-angle",
-        type=float,
-        default=None,
-        help="largest joint angle of the LPV box [rad] (default 0.5; "
-        "--model lpv only; above pi/2 a warning)",
-    )
-    d.add_argument(
-        "--scheduling",
-        choices=["scheduled", "robust"],
-        default="scheduled",
-        help="W(rho) affine in rho, or one constant W",
-    )
-    d.add_argument(
-        "--formulation",
-        choices=["vertices", "multiplier", "auto"],
-        default="vertices",
-        help="LMIs at the 2**p vertices (exact), with multipliers (size "
-        "linear in p, sufficient only), or auto (vertices up to p = 6)",
-    )
-    d.add_argument("--num-bars", type=int, default=5)
-    d.add_argument("--max-iterations", type=int, default=30)
-    d.add_argument("--prune-threshold", type=float, default=1e-3)
-    d.add_argument(
-        "--solver",
-        default="auto",
-        choices=_AvailableSolvers(),
-        help="SDP solver, one of those installed here "
-        "(drake_sparse.lmi_solve.available_solvers()), or auto (default: "
-        "cvxopt, except clarabel for the vertex form's H2 LMIs; "
-        "drake_sparse.formulations.AUTO_SOLVERS)",
-    )
-    d.add_argument(
-        "--polish",
-        action=argparse.BooleanOptionalAction,
-        default=True,
-        help="after the reweighting, drop every actuator the set can do "
-        "without (one minimum-gamma0 solve per actuator; default on); the "
-        "design file records both sets (solver_stats.polish)",
-    )
-    d.add_argument(
-        "--baselines",
-        action="store_true",
-        help="also run the exhaustive (nu <= 10) and greedy actuator "
-        "searches at the same gamma0, gamma_UB and report the verdict",
-    )
-    d.add_argument(
-        "--output",
-        "-o",
-        default="design.json",
-        help="design file (its folder must exist; a trailing '/' is "
-        "refused; an existing file is replaced only if it is a design "
-        "file; a symbolic link is written through)",
-    )
+    add_design_arguments(d)
     d.set_defaults(func=_design)
 
     s = sub.add_parser("study", help="the paper's study, into one folder")
-    s.add_argument(
-        "--config",
-        default=_default_scenario(),
-        help="YAML scenario (default models/study.yaml)",
-    )
-    s.add_argument(
-        "--set",
-        action="append",
-        metavar="KEY=VALUE",
-        help="override a scenario field, e.g. --set duration=20 "
-        "--set sqrt_gamma_ub=[14]",
-    )
-    s.add_argument(
-        "--output",
-        "-o",
-        default="study_out",
-        help="output folder: new or empty (its parent must exist), or an "
-        "earlier study output with --overwrite; never the current folder, "
-        "one of its parents or the home folder; a symbolic link is followed",
-    )
-    s.add_argument(
-        "--overwrite",
-        action="store_true",
-        help="replace an earlier study output (recognised by its "
-        ".drake_sparse_study.json marker; refused if it holds other files)",
-    )
-    from drake_sparse.executor import add_executor_arguments
-
-    add_executor_arguments(s)
+    add_study_arguments(s)
     s.set_defaults(func=_study)
 
     v = sub.add_parser(
         "verify",
         help="check a design file: its invariants, or the whole certificate",
     )
-    v.add_argument("file", help="a design file written by 'design' or 'study'")
-    v.add_argument(
-        "--recertify",
-        action="store_true",
-        help="re-run the independent certificate on the file's own data "
-        "(norms, eigenvalues, LMIs), not only the stored one's fingerprints",
-    )
+    add_verify_arguments(v)
     v.set_defaults(func=_verify)
 
     from drake_sparse.sweep import add_sweep_parser

@@ -15,7 +15,7 @@ import os
 import pytest
 from test_cli_output import TINY, run_cli
 
-from drake_sparse import cli
+from drake_sparse import cli, cli_inputs
 from drake_sparse.cli import box_warning, main
 
 
@@ -62,11 +62,11 @@ def test_design_replaces_only_a_design_file(files):
 
     design = files / "d.json"
     design.write_text('{"format": "drake_sparse.SparseDesign"}')
-    assert cli._is_design_file(str(design))
-    check_output_file(design, may_replace=cli._is_design_file)
+    assert cli_inputs.is_design_file(str(design))
+    check_output_file(design, may_replace=cli_inputs.is_design_file)
     other = files / "o.json"
     other.write_text('{"format": "something else"}')
-    assert not cli._is_design_file(str(other))
+    assert not cli_inputs.is_design_file(str(other))
 
 
 def test_study_output_and_config_errors(capsys, files):
