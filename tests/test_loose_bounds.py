@@ -82,7 +82,7 @@ def test_an_almost_solved_minimum_is_improved_by_qdldl(monkeypatch):
     # 5-bar LPV wing: faer 0.0763 against qdldl 0.0665): minimum_gamma0
     # asks qdldl too and keeps the smaller value. Simulated here: the
     # first attempt is reported AlmostSolved at a gamma0 10 % too high.
-    from drake_sparse import synthesis
+    from drake_sparse import gamma0_minimum, synthesis
 
     model = two_oscillators()
     exact = synthesis.minimum_gamma0(model, norm="hinf", gamma_ub=np.inf,
@@ -100,7 +100,8 @@ def test_an_almost_solved_minimum_is_improved_by_qdldl(monkeypatch):
             att.v[att.problem.layout.ig] *= 1.1
         return att
 
-    monkeypatch.setattr(synthesis, "solve_with_retries", fake)
+    # (minimum_gamma0's own module calls it.)
+    monkeypatch.setattr(gamma0_minimum, "solve_with_retries", fake)
     g = synthesis.minimum_gamma0(model, norm="hinf", gamma_ub=np.inf,
                                  solver="clarabel")
     assert calls == ["faer", "qdldl"]
