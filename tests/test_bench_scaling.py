@@ -10,6 +10,7 @@ N = 2).
 """
 
 import importlib.util
+import sys
 from pathlib import Path
 
 import pytest
@@ -19,9 +20,15 @@ _PATH = Path(__file__).resolve().parents[1] / "benchmarks" / "bench_scaling.py"
 
 @pytest.fixture(scope="module")
 def bench():
-    spec = importlib.util.spec_from_file_location("bench_scaling", _PATH)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    # The benchmark imports its helper module (scaling_report.py) from its
+    # own folder, as when run as a script.
+    sys.path.insert(0, str(_PATH.parent))
+    try:
+        spec = importlib.util.spec_from_file_location("bench_scaling", _PATH)
+        mod = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(mod)
+    finally:
+        sys.path.remove(str(_PATH.parent))
     return mod
 
 
