@@ -7,7 +7,7 @@ import numpy as np
 
 from drake_sparse.lmi_solve import Reductions
 from drake_sparse.lpv import AffineLpvModel
-from drake_sparse.spec import validate_norm
+from drake_sparse.spec import validate_actuators, validate_norm
 
 
 def _check_positive(name, value, *, allow_inf=False):
@@ -32,27 +32,10 @@ def _check_common(model, norm, actuators, scheduled):
     validate_norm(norm)
     if not isinstance(scheduled, bool | np.bool_):
         raise ValueError(f"scheduled must be True or False, got {scheduled!r}")
-    if actuators is None:
-        selected = list(range(model.nu))
-    else:
-        try:
-            selected = [int(a) for a in actuators]
-        except (TypeError, ValueError):
-            raise ValueError(
-                f"actuators must be a sequence of 0-based ints, got "
-                f"{actuators!r}"
-            ) from None
-        if any(a != b for a, b in zip(selected, actuators, strict=True)):
-            raise ValueError(f"actuators must be integers, got {actuators!r}")
-        bad = [a for a in selected if a < 0 or a >= model.nu]
-        if bad:
-            raise ValueError(
-                f"actuators must be 0-based indices below nu = {model.nu}, "
-                f"got {bad}"
-            )
-        if len(set(selected)) != len(selected):
-            raise ValueError(f"actuators has repeated entries: {selected}")
-        selected = sorted(selected)
+    # The one check of an actuator set (also the design file's, the
+    # controller's and the certificate's).
+    selected = (list(range(model.nu)) if actuators is None
+                else validate_actuators(actuators, model.nu))
     if norm == "h2" and np.any(model.Dw != 0):
         raise ValueError(
             "norm='h2' needs Dw = 0 (a nonzero feedthrough from w to z makes "

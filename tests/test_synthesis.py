@@ -372,6 +372,9 @@ def test_infeasible_gamma_ub():
         ({"actuators": [0, 2]}, "actuators"),
         ({"actuators": [1, 1]}, "actuators"),
         ({"actuators": [0.5]}, "actuators"),
+        # (A bool was accepted before lmi_args used spec.validate_actuators.)
+        ({"actuators": [True]}, "actuators"),
+        ({"actuators": ["1"]}, "actuators"),
         ({"scheduled": "yes"}, "scheduled"),
         ({"solver_options": 3}, "solver_options"),
     ],
