@@ -131,6 +131,11 @@ def resolve_solver(solver, model, formulation, norm="hinf"):
     -------
     str
 
+    See Also
+    --------
+    drake_sparse.subset_search.configured_solver : a configuration's
+        ``"default"`` (the study's, the sweep's), resolved before this.
+
     Examples
     --------
     >>> resolve_solver("auto", None, "vertices", "h2"), resolve_solver(

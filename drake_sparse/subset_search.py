@@ -49,9 +49,9 @@ __all__ = [
     "MAX_EXHAUSTIVE_ACTUATORS",
     "MinimumResult",
     "SubsetTable",
+    "configured_solver",
     "default_solver",
     "is_relaxation",
-    "resolve_solver",
     "search_subsets",
 ]
 
@@ -87,9 +87,27 @@ def default_solver():
     return str(sig.parameters["solver"].default)
 
 
-def resolve_solver(name):
-    """``name``, or :func:`default_solver` for None or ``"default"``."""
+def configured_solver(name):
+    """The solver a configuration names: ``name``, or
+    :func:`default_solver` for None or ``"default"``.
+
+    Not :func:`drake_sparse.formulations.resolve_solver`, which turns
+    ``"auto"`` (the default of the synthesis functions) into the solver for
+    a formulation and norm; this one maps a configuration's ``"default"``
+    to what the synthesis functions take.
+
+    Examples
+    --------
+    >>> configured_solver("scs"), configured_solver("default") == (
+    ...     default_solver())
+    ('scs', True)
+    """
     return default_solver() if name in (None, "default") else name
+
+
+# The old name of configured_solver, still imported by selection.py; not
+# in __all__ (formulations.resolve_solver is the other job of that name).
+resolve_solver = configured_solver
 
 
 def _members(mask):
@@ -432,7 +450,7 @@ def search_subsets(
     if not (math.isfinite(threshold) and threshold > 0):
         raise ValueError(f"threshold must be positive, got {threshold}")
     say = progress if progress is not None else (lambda _line: None)
-    solver = resolve_solver(solver)
+    solver = configured_solver(solver)
     relaxed = (None if relaxation is None else _check_relaxation(
         relaxation, model, norm, gamma_ub))
     known = [(tuple(sorted(int(i) for i in s)), float(g))

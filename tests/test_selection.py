@@ -58,17 +58,17 @@ def test_default_solver_follows_the_synthesis_default(monkeypatch):
 
     from drake_sparse import synthesis
     from drake_sparse.study import StudyConfig
-    from drake_sparse.subset_search import default_solver, resolve_solver
+    from drake_sparse.subset_search import configured_solver, default_solver
 
     # Reference: the default of solve_sparse_lmi's solver argument.
     sig = inspect.signature(synthesis.solve_sparse_lmi)
     assert default_solver() == sig.parameters["solver"].default
     assert StudyConfig().solver == "default"
-    assert resolve_solver("default") == resolve_solver(None) == (
+    assert configured_solver("default") == configured_solver(None) == (
         default_solver())
-    assert resolve_solver("scs") == "scs"
+    assert configured_solver("scs") == "scs"
     # A module constant, when the synthesis module has one, decides.
     monkeypatch.setattr(synthesis, "DEFAULT_SOLVER", "csdp", raising=False)
-    assert resolve_solver("default") == "csdp"
+    assert configured_solver("default") == "csdp"
     sel = select_actuators(two_oscillators(), **SPEC, solver="default")
     assert sel.design.solver_stats["solver"] == "csdp"
