@@ -84,6 +84,9 @@ class _Progress:
 
 def _next_step(line):
     """What runs after a progress line of the reweighting loop or study."""
+    if "; now " in line:
+        # The line says it (the study: drake_sparse.study_tasks.study_stage).
+        return line.rsplit("; now ", 1)[1]
     for key, doing in (
         ("[reweight", "solving the next reweighting SDP"),
         ("[prune]", "solving the final SDP on the kept actuators"),
@@ -96,7 +99,6 @@ def _next_step(line):
         ("[exhaustive]", "running the exhaustive search"),
         ("[greedy]", "running the greedy elimination"),
         ("simulating", "simulating"),
-        ("simulated", "simulating"),
         ("reweighted", "designing"),
     ):
         if key in line:

@@ -27,7 +27,7 @@ from drake_sparse.run_metrics import metrics
 from drake_sparse.simulation import simulate
 from drake_sparse.wing import build_wing_closed_loop, wing_scheduling
 
-__all__ = ["design_order", "run_study_tasks", "simulate_runs"]
+__all__ = ["design_order", "run_study_tasks", "simulate_runs", "study_stage"]
 
 _meshcat = []  # one Meshcat per worker process, started on first use
 
@@ -166,6 +166,25 @@ def design_order(names):
                                        keys.index(k)))
 
 
+def study_stage(designs_done, num_designs, sims_done, num_sims):
+    """What the study is doing, for its progress lines and the heartbeat.
+
+    Designing while any design is unfinished (simulations run in between,
+    each as soon as its design is done), then simulating.
+
+    Examples
+    --------
+    >>> study_stage(1, 4, 1, 5)
+    'designing 2 of 4 (1 of 5 simulations done)'
+    >>> study_stage(4, 4, 2, 5)
+    'simulating 3 of 5'
+    """
+    if designs_done < num_designs:
+        return (f"designing {designs_done + 1} of {num_designs} "
+                f"({sims_done} of {num_sims} simulations done)")
+    return f"simulating {min(sims_done + 1, num_sims)} of {num_sims}"
+
+
 def run_study_tasks(config, names, executor, say, *, models=None,
                     work=None):
     """Every design and simulation, each simulation as soon as its design
@@ -209,11 +228,19 @@ def run_study_tasks(config, names, executor, say, *, models=None,
         return (relaxable and model == "lpv"
                 and (norm, "lti", sqrt_ub) in by_spec)
 
+    def now():
+        # The stage after each line ("; now ..."): what the CLI's
+        # heartbeat says while the next result is awaited.
+        return "; now " + study_stage(len(designs), len(names), len(sims),
+                                      len(names) + 1)
+
     items = [design(k) for k in design_order(names) if not waits(k)]
     items.append(dict(kind="simulation", config=text, design=None,
                       name="open_loop"))
     designs, sims, cpu = {}, {}, {}
     tasks = list(items)  # the executor's list: what got() returns is added
+    say(f"[study] {len(names)} designs and {len(names) + 1} simulations"
+        f"{now()}")
 
     def got(k, r):
         task = tasks[k]
@@ -225,14 +252,15 @@ def run_study_tasks(config, names, executor, say, *, models=None,
                 with open(path, "w", encoding="utf-8") as f:
                     f.write(r["html"])
             sims[name] = (r["trajectory"], r["metrics"])
-            say(f"[study] {name}: simulated")
+            say(f"[study] {name}: simulated{now()}")
             return ()
         rep = r["report"]
+        designs[name] = (SparseDesign.from_dict(r["design"]), rep, r["time"])
         say(f"[study] {name}: reweighted {_one(rep['reweighted'])} "
             f"({rep['reweight_stop']}), polished {_one(rep['polished'])}, "
             f"exact {_sets(rep['exact_sets'])}; using {rep['used']} "
-            f"({r['time']:.0f} s, {rep['num_solves']} selection solves)")
-        designs[name] = (SparseDesign.from_dict(r["design"]), rep, r["time"])
+            f"({r['time']:.0f} s, {rep['num_solves']} selection solves)"
+            f"{now()}")
         more = []
         norm, model, sqrt_ub = names[name]
         lpv = by_spec.get((norm, "lpv", sqrt_ub))

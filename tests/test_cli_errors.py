@@ -201,6 +201,9 @@ def test_heartbeat_names_the_step_after_each_progress_line():
                                            "kept actuators"),
         ("x: [final] actuators [0, 2]", "certifying the design"),
         ("open loop: simulating", "simulating"),
+        # A study line names the stage itself (study_tasks.study_stage).
+        ("h2_lti_ub14: simulated; now designing 2 of 4 (1 of 5 "
+         "simulations done)", "designing 2 of 4 (1 of 5 simulations done)"),
         ("[greedy] dropped 3", "running the greedy elimination"),
         ("something else", "working"),
     ]:

@@ -113,3 +113,47 @@ def test_the_lpv_design_starts_from_the_lti_search(tmp_path):
         for kind in ("design", "simulation"):
             assert 0 < summary["cpu_time"][name][kind] < float("inf")
     assert 0 < summary["cpu_time"]["open_loop"]["simulation"]
+
+
+def test_heartbeat_says_designing_while_a_design_runs(tmp_path,
+                                                      monkeypatch):
+    # Two designs (H-infinity and H2 on the 2-bar LTI wing), serial: the
+    # first design's simulation runs before the second design, and the
+    # old heartbeat then said "simulating" for the whole second design.
+    # Reference: the task the executor actually starts, recorded here,
+    # against what the CLI's heartbeat says at that moment.
+    from drake_sparse import cli, study_tasks
+
+    lines, started = [], []
+    real = study_tasks.study_task
+
+    def recording(task):
+        started.append((task["kind"], task["name"], cli._next_step(lines[-1])))
+        return real(task)
+
+    monkeypatch.setattr(study_tasks, "study_task", recording)
+    config = load_study_config(overrides=[
+        "wing.num_bars=2", "models=[lti]", "norms=[hinf, h2]",
+        "sqrt_gamma_ub=[14]", "reweighting.max_iterations=2",
+        "certificate_samples=0", "duration=1", "replays=false"])
+    run_study(config, output_dir=tmp_path / "out", progress=lines.append)
+    kinds = [kind for kind, _, _ in started]
+    # (The order that makes the old wording wrong: a simulation between
+    # the two designs.)
+    assert kinds == ["design", "simulation", "design", "simulation",
+                     "simulation"]
+    # The second design starts after the first one's simulation: the old
+    # heartbeat said "simulating" here.
+    second = [doing for kind, _, doing in started if kind == "design"][1]
+    assert second == "designing 2 of 2 (1 of 3 simulations done)"
+    designs_done = 0
+    for kind, name, doing in started:
+        if kind == "design":
+            assert doing.startswith(f"designing {designs_done + 1} of 2 ("),\
+                (name, doing)
+            designs_done += 1
+        elif designs_done < 2:
+            assert doing.startswith("designing "), (name, doing)
+        else:
+            assert doing.startswith("simulating "), (name, doing)
+    assert started[-1][2] == "simulating 3 of 3"
