@@ -5,9 +5,11 @@ sqrt(gamma_UB) x gamma0`` on the wing, the reweighted design
 (:func:`~drake_sparse.reweighting.design_sparse_actuators`), its polish
 (:func:`~drake_sparse.reweighting.polish_design`) and, where ``nu <= 10``,
 the exact minimum (:mod:`drake_sparse.subset_search`: one pruned search per
-``model x norm x sqrt(gamma_UB)`` answers every ``gamma0`` of the grid),
-uses the smallest certified set, and simulates it briefly on the nonlinear
-wing for its peak control. It writes into one folder:
+``model x norm x sqrt(gamma_UB)`` answers every ``gamma0`` of the grid;
+with both models, an LPV search starts from the LTI one of its norm and
+limit, its relaxation, as the study's do), uses the smallest certified
+set, and simulates it briefly on the nonlinear wing for its peak control.
+It writes into one folder:
 
 - ``design_<model>_<norm>_ub<..>_g<gamma0>.json``: the certified design
   used at each feasible point;
@@ -24,152 +26,34 @@ output folder resumes: the finished points (and exact searches) in
 earlier sweep output (recognised by its marker file); nothing the sweep
 did not write is ever removed or overwritten.
 
-Points and searches are independent tasks for an
+The grid and its keys are in :mod:`drake_sparse.sweep_config`. Points
+and searches are independent tasks for an
 :class:`~drake_sparse.executor.Executor` (serial, local processes or a Dask
 cluster); the tasks carry plain data and rebuild the models in the worker.
 """
 
 import dataclasses
 import json
-import math
 import os
 import time
-from dataclasses import dataclass, field
 
 import numpy as np
 
 from drake_sparse.codec import decode, encode
 from drake_sparse.disturbance import DisturbanceConfig
 from drake_sparse.spec import NORMS
+from drake_sparse.sweep_config import (
+    _MODELS,
+    SweepConfig,
+    _fingerprint,
+    _group_key,
+    _point_key,
+    parse_values,
+)
 
 __all__ = ["SweepConfig", "add_sweep_parser", "parse_values", "run_sweep"]
 
 MARKER = ".drake_sparse_sweep.json"
-_MODELS = ("lti", "lpv")
-
-
-@dataclass
-class SweepConfig:
-    """A sweep's grid and settings (the command line's arguments)."""
-
-    # Design models: "lti" (k2 = 0) and/or "lpv" (rho_j = q_j^2).
-    models: list[str] = field(default_factory=lambda: ["lti"])
-    # Norms: "hinf" (Theorem 1) and/or "h2" (Theorem 2).
-    norms: list[str] = field(default_factory=lambda: ["hinf", "h2"])
-    # Performance bounds gamma0 on w -> z.
-    gamma0: list[float] = field(
-        default_factory=lambda: [0.07, 0.1, 0.15, 0.2, 0.3, 0.5])
-    # Actuator limits sqrt(gamma_UB).
-    sqrt_gamma_ub: list[float] = field(default_factory=lambda: [8.0, 14.0])
-    # Number of bars (candidate actuators) of the wing.
-    num_bars: int = 5
-    # Largest joint angle of the LPV box [rad].
-    max_angle: float = 0.5
-    # Scheduled W(rho) (True) or one constant W.
-    scheduled: bool = True
-    # Run the exact minimum search (nu <= 10).
-    exact: bool = True
-    # SDP solver by name; "default": the project's default
-    # (drake_sparse.subset_search.default_solver).
-    solver: str = "default"
-    # Frozen-rho samples per certificate.
-    certificate_samples: int = 16
-    # Simulated time of the short nonlinear run for the peak control [s].
-    duration: float = 5.0
-    # Noise seed of that run.
-    seed: int = 0
-
-    def validate(self):
-        """Raises ValueError naming the first field out of range."""
-        for name, allowed in (("models", _MODELS), ("norms", NORMS)):
-            v = getattr(self, name)
-            if not v or any(x not in allowed for x in v) or len(set(v)) < len(
-                    v):
-                raise ValueError(
-                    f"{name} must be distinct values among {list(allowed)}, "
-                    f"got {v}")
-        for name in ("gamma0", "sqrt_gamma_ub"):
-            v = getattr(self, name)
-            if not v or any(not (math.isfinite(x) and x > 0) for x in v):
-                raise ValueError(
-                    f"{name} must be positive finite numbers, got {v}")
-            if len(set(v)) < len(v):
-                raise ValueError(f"{name} has repeated values: {v}")
-        if not (isinstance(self.num_bars, int) and self.num_bars >= 1):
-            raise ValueError(f"num_bars must be >= 1, got {self.num_bars}")
-        for name in ("max_angle", "duration"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0):
-                raise ValueError(f"{name} must be positive, got {v}")
-
-
-def parse_values(text, name):
-    """A list of positive numbers from ``a,b,c`` or ``start:stop:count``.
-
-    Parameters
-    ----------
-    text : str
-        E.g. ``"0.07,0.1,0.15"`` or ``"0.07:0.5:12"`` (12 values from 0.07
-        to 0.5, evenly spaced, both ends included).
-    name : str
-        The argument's name, for the error message.
-
-    Returns
-    -------
-    list of float
-
-    Raises
-    ------
-    ValueError
-        Naming ``name``.
-
-    Examples
-    --------
-    >>> parse_values("0.1:0.3:3", "--gamma0")
-    [0.1, 0.2, 0.3]
-    """
-    text = str(text).strip()
-    try:
-        if ":" in text:
-            parts = text.split(":")
-            if len(parts) != 3:
-                raise ValueError
-            a, b, n = float(parts[0]), float(parts[1]), int(parts[2])
-            if n < 1 or (n == 1 and a != b) or not a <= b:
-                raise ValueError
-            values = [float(round(x, 12)) for x in np.linspace(a, b, n)]
-        else:
-            values = [float(x) for x in text.split(",")]
-    except ValueError:
-        raise ValueError(
-            f"{name} must be a comma list (0.1,0.2) or start:stop:count "
-            f"(0.07:0.5:12, start <= stop, count >= 1), got {text!r}"
-        ) from None
-    if not values or any(not (math.isfinite(v) and v > 0) for v in values):
-        raise ValueError(f"{name} values must be positive, got {text!r}")
-    if len(set(values)) < len(values):
-        raise ValueError(f"{name} has repeated values: {text!r}")
-    return values
-
-
-def _label(x):
-    return f"{x:g}".replace(".", "p")
-
-
-def _group_key(model, norm, sqrt_ub):
-    return f"{model}_{norm}_ub{_label(sqrt_ub)}"
-
-
-def _point_key(model, norm, sqrt_ub, gamma0):
-    return f"{_group_key(model, norm, sqrt_ub)}_g{_label(gamma0)}"
-
-
-def _fingerprint(config):
-    """The settings that change a point's result (not the grid)."""
-    d = dataclasses.asdict(config)
-    for k in ("models", "norms", "gamma0", "sqrt_gamma_ub"):
-        d.pop(k)
-    return d
 
 
 def _model(config, name):
@@ -182,7 +66,12 @@ def _model(config, name):
 
 
 def _search_task(task):
-    """The exact search of one model x norm x limit (an executor task)."""
+    """The exact search of one model x norm x limit (an executor task).
+
+    ``task["relaxation"]``, when given, is ``(model, table)`` of the same
+    norm and limit on the LTI model, a relaxation of this LPV one
+    (:func:`~drake_sparse.subset_search.search_subsets`).
+    """
     from drake_sparse.subset_search import search_subsets
 
     c = task["config"]
@@ -190,9 +79,10 @@ def _search_task(task):
     table = search_subsets(
         model, norm=task["norm"], gamma_ub=task["sqrt_ub"] ** 2,
         threshold=task["threshold"], scheduled=c["scheduled"],
-        solver=c["solver"])
-    return {"values": [[list(s), v] for s, v in table.values.items()],
-            "num_solves": table.num_solves,
+        solver=c["solver"], relaxation=task.get("relaxation"))
+    # The whole table (its relaxed one included: the sets it decided have
+    # no value of their own).
+    return {"table": table.to_dict(), "num_solves": table.num_solves,
             "num_skipped": table.num_skipped,
             "threshold": table.threshold, "wall_time": table.wall_time}
 
@@ -200,10 +90,25 @@ def _search_task(task):
 def _table(nu, data):
     from drake_sparse.subset_search import SubsetTable
 
+    if "table" in data:
+        return SubsetTable.from_dict(data["table"])
+    # (sweep.json of an earlier version: the values only.)
     return SubsetTable(
         nu=nu, threshold=data["threshold"],
         values={tuple(s): float(v) for s, v in data["values"]},
         num_solves=data["num_solves"], num_skipped=data["num_skipped"])
+
+
+def _relaxed_models(config):
+    """``(lti, lpv)`` when the sweep has both models and the LTI one is a
+    relaxation of the LPV one (the LPV searches then start from the LTI
+    ones, as the study's do), else None."""
+    from drake_sparse.subset_search import is_relaxation
+
+    if not {"lti", "lpv"} <= set(config["models"]):
+        return None
+    lti, lpv = _model(config, "lti"), _model(config, "lpv")
+    return (lti, lpv) if is_relaxation(lti, lpv) else None
 
 
 def _peak_control(config, design):
@@ -268,6 +173,48 @@ def _point_task(task):
                    exact_sets=sel.exact_sets,
                    exact_conclusive=sel.exact_conclusive)
     return {"row": row, "design": used.to_dict()}
+
+
+def _run_searches(cfg, groups, threshold, state, ex, save, say, bar):
+    """The exact searches still to do (saved as each finishes); returns
+    how many ran. An LPV search waits for the LTI search of its norm and
+    limit when that one is a relaxation (:func:`_relaxed_models`): the
+    sets the LTI search finds infeasible are not solved again."""
+    todo = [g for g in groups if _group_key(*g) not in state["searches"]
+            or state["searches"][_group_key(*g)]["threshold"] < threshold]
+    relaxed = _relaxed_models(cfg)
+    lti_data = None if relaxed is None else relaxed[0].to_dict()
+
+    def task(m, n, u):
+        t = dict(config=cfg, model=m, norm=n, sqrt_ub=u, threshold=threshold)
+        lti = state["searches"].get(_group_key("lti", n, u))
+        if m == "lpv" and lti_data is not None and lti is not None and (
+                "table" in lti):
+            t["relaxation"] = (lti_data, lti["table"])
+        return t
+
+    def waits(m, n, u):
+        return (m == "lpv" and relaxed is not None
+                and ("lti", n, u) in todo)
+
+    started = [g for g in todo if not waits(*g)]
+    tasks = [task(*g) for g in started]
+
+    def got_search(k, r):
+        m, n, u = started[k]
+        state["searches"][_group_key(m, n, u)] = r
+        save()
+        say(f"[sweep] exact search {_group_key(m, n, u)}: "
+            f"{r['num_solves']} solves, {r['num_skipped']} sets "
+            f"skipped, {r['wall_time']:.1f} s")
+        if m == "lti" and ("lpv", n, u) in todo and waits("lpv", n, u):
+            started.append(("lpv", n, u))
+            return [task("lpv", n, u)]
+        return ()
+
+    ex.map(_search_task, tasks, desc="sweep: exact searches",
+           on_result=got_search, progress=bar)
+    return len(started)
 
 
 def _check_folder(path):
@@ -365,22 +312,8 @@ def run_sweep(config=None, *, output_dir="sweep_out", executor=None,
     ran_searches = 0
     try:
         if config.exact and nu <= MAX_EXHAUSTIVE_ACTUATORS:
-            todo = [g for g in groups if _group_key(*g) not in
-                    state["searches"] or state["searches"][_group_key(*g)][
-                        "threshold"] < threshold]
-            tasks = [dict(config=cfg, model=m, norm=n, sqrt_ub=u,
-                          threshold=threshold) for m, n, u in todo]
-
-            def got_search(k, r):
-                state["searches"][_group_key(*todo[k])] = r
-                save()
-                say(f"[sweep] exact search {_group_key(*todo[k])}: "
-                    f"{r['num_solves']} solves, {r['num_skipped']} sets "
-                    f"skipped, {r['wall_time']:.1f} s")
-
-            ex.map(_search_task, tasks, desc="sweep: exact searches",
-                   on_result=got_search, progress=progress is not None)
-            ran_searches = len(tasks)
+            ran_searches = _run_searches(cfg, groups, threshold, state, ex,
+                                         save, say, progress is not None)
         points = [(m, n, u, g) for m, n, u in groups for g in config.gamma0]
         todo = [p for p in points if _point_key(*p) not in state["points"]]
         tasks = []

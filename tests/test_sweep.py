@@ -163,3 +163,35 @@ def test_cli_sweep(tmp_path):
     assert r.returncode == 2 and "--gamma0" in r.stderr
     assert "Traceback" not in r.stderr
     assert not (tmp_path / "out2").exists()
+
+
+def test_lpv_searches_start_from_the_lti_ones(tmp_path):
+    # Both models, 3 bars, H-infinity at 14: the LPV exact search gets the
+    # LTI search as its relaxation (the LTI wing is the LPV wing at rho =
+    # 0). Reference: the plain LPV search (no relaxation), in the test;
+    # the same minimum sets at every gamma0 of the grid, with fewer solves.
+    from drake_sparse.wing import wing_lpv_model
+
+    config = small(models=["lti", "lpv"], gamma0=[0.15, 0.5])
+    lines = []
+    result = run_sweep(config, output_dir=tmp_path / "out",
+                       progress=lines.append)
+    assert result["searches"] == 2
+    saved = json.loads((tmp_path / "out" / "sweep.json").read_text())
+    search = saved["searches"]["lpv_hinf_ub14"]
+    assert search["table"]["relaxed"] is not None  # the LTI table
+    lpv = wing_lpv_model(WingParams(num_bars=3), max_angle=0.5)
+    plain = search_subsets(lpv, norm="hinf", gamma_ub=196.0, threshold=0.5)
+    assert search["num_solves"] < plain.num_solves
+    rows = [r for r in result["points"] if r["model"] == "lpv"]
+    assert [r["gamma0"] for r in rows] == [0.15, 0.5]
+    for row in rows:
+        expected = plain.minimum(row["gamma0"])
+        assert expected.conclusive and row["exact_conclusive"]
+        assert row["exact_cardinality"] == expected.cardinality
+        assert sorted(row["exact_sets"]) == sorted(expected.sets)
+    # The LTI search ran first: its line comes before the LPV one's.
+    order = [line.split(":")[0] for line in lines
+             if line.startswith("[sweep] exact search ")]
+    assert order == ["[sweep] exact search lti_hinf_ub14",
+                     "[sweep] exact search lpv_hinf_ub14"]
