@@ -89,12 +89,9 @@ def default_solver():
 
 def configured_solver(name):
     """The solver a configuration names: ``name``, or
-    :func:`default_solver` for None or ``"default"``.
-
-    Not :func:`drake_sparse.formulations.resolve_solver`, which turns
-    ``"auto"`` (the default of the synthesis functions) into the solver for
-    a formulation and norm; this one maps a configuration's ``"default"``
-    to what the synthesis functions take.
+    :func:`default_solver` for None or ``"default"`` (what the synthesis
+    functions take; :func:`drake_sparse.formulations.resolve_solver` then
+    turns their ``"auto"`` into a formulation's and norm's solver).
 
     Examples
     --------
@@ -105,8 +102,7 @@ def configured_solver(name):
     return default_solver() if name in (None, "default") else name
 
 
-# The old name of configured_solver, still imported by selection.py; not
-# in __all__ (formulations.resolve_solver is the other job of that name).
+# Old name, for selection.py only (formulations.resolve_solver is another).
 resolve_solver = configured_solver
 
 
