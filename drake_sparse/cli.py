@@ -27,6 +27,7 @@ are one line on stderr, exit code 2.
 import argparse
 import logging
 import os
+import re
 import sys
 import time
 
@@ -84,9 +85,10 @@ class _Progress:
 
 def _next_step(line):
     """What runs after a progress line of the reweighting loop or study."""
-    if "; now " in line:
+    stage = re.search(r"; now ((?:designing|simulating) .*)$", line)
+    if stage:
         # The line says it (the study: drake_sparse.study_tasks.study_stage).
-        return line.rsplit("; now ", 1)[1]
+        return stage.group(1)
     for key, doing in (
         ("[reweight", "solving the next reweighting SDP"),
         ("[prune]", "solving the final SDP on the kept actuators"),

@@ -205,6 +205,8 @@ def test_heartbeat_names_the_step_after_each_progress_line():
         ("h2_lti_ub14: simulated; now designing 2 of 4 (1 of 5 "
          "simulations done)", "designing 2 of 4 (1 of 5 simulations done)"),
         ("[greedy] dropped 3", "running the greedy elimination"),
+        ("[greedy] dropped 3 (gamma_3 = 0.1); now [0, 1]",
+         "running the greedy elimination"),
         ("something else", "working"),
     ]:
         assert cli._next_step(line) == doing, line
