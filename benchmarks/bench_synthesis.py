@@ -18,11 +18,13 @@ Every backend hands the problem to Clarabel (CVXOPT where named), one
 after the other, ``--repeats`` times each:
 
 - drake: ``drake_sparse.synthesis.solve_sparse_lmi`` (MathematicalProgram,
-  compact LMIs, the exact reductions described in that module), solver
-  ``"clarabel"``: the pip Clarabel with faer via
-  ``drake_sparse.clarabel_direct``;
-- drake-cvxopt: the same, solver ``"cvxopt"``: CVXOPT's conelp with the
-  sparse Schur-complement KKT solver (``drake_sparse.cvxopt_direct``);
+  compact LMIs, the exact reductions described in that module) as a user
+  calls it: solver ``"auto"`` (``drake_sparse.formulations.AUTO_SOLVERS``;
+  now CVXOPT's conelp with the sparse Schur-complement KKT solver,
+  ``drake_sparse.cvxopt_direct``); the ratios are this backend's;
+- drake-clarabel: the same, solver ``"clarabel"``: the pip Clarabel with
+  faer via ``drake_sparse.clarabel_direct``;
+- drake-cvxopt (on request, ``--backends``): solver ``"cvxopt"`` named;
 - drake-qdldl: the same program through Drake's bundled ClarabelSolver
   (``solver="clarabel-drake"``, qdldl);
 - cvxpy-h2 (``h2-u`` only): Theorem 2's LMIs written plainly in CVXPY
@@ -63,6 +65,7 @@ import time
 import cvxpy as cp
 import numpy as np
 from cvxpy_same_lmis import time_cvxpy_same
+from cvxpy_theorem1 import CvxpyTheorem1, cvxpy_design
 from cvxpy_theorem2 import CvxpyTheorem2
 
 from drake_sparse import synthesis
@@ -73,119 +76,8 @@ from drake_sparse.wing import (
     wing_lti_model,
 )
 
-# Same relative strictness margin as drake_sparse (times the largest data
-# entry of the LMI).
-_EPS = synthesis.lmi_margin_eps("clarabel")
-
 _CVXPY_BACKENDS = ("cvxpy-paper", "cvxpy-paper-noncompact", "cvxpy-reduced",
                    "cvxpy-reduced-qdldl")
-
-
-def _margins(model, gamma0, gamma_ub, reduced, actuators):
-    """drake_sparse's LMI margins (by LMI name) for the same problem, so
-    that both backends solve exactly the same LMIs."""
-    reductions = synthesis.Reductions() if reduced else synthesis.Reductions(
-        eliminate_w=False, drop_implied=False, gram=False)
-    problem = synthesis.build_lmi_problem(
-        model, norm="hinf", gamma0=gamma0, gamma_ub=gamma_ub,
-        actuators=actuators, reductions=reductions)
-    return {lmi.name: lmi.delta for lmi in problem.lmis}
-
-
-def _neg_def(expr, delta):
-    """``expr <= -delta I`` as a CVXPY PSD constraint."""
-    return -expr - delta * np.eye(expr.shape[0]) >> 0
-
-
-class CvxpyTheorem1:
-    """Theorem 1 (H-infinity) in CVXPY, solved by Clarabel.
-
-    Parameters
-    ----------
-    model : AffineLpvModel
-    gamma0, gamma_ub : float
-    reduced : bool
-        False: the paper's LMIs verbatim. True: the reductions of
-        drake_sparse.synthesis (Schur-eliminated w block, Gramian bound
-        dropped for gamma0 <= 1, no explicit X > 0).
-    actuators : list of int, optional
-        Selected actuators (default all).
-    """
-
-    def __init__(self, model, *, gamma0, gamma_ub, reduced,
-                 actuators=None):
-        self.model = model
-        nx, nu, nz, nw = model.nx, model.nu, model.nz, model.nw
-        sel = list(range(nu)) if actuators is None else list(actuators)
-        self.sel = sel
-        p = model.num_params
-        X = cp.Variable((nx, nx), symmetric=True)
-        Wsel = [cp.Variable((len(sel), nx)) for _ in range(1 + p)]
-        g = cp.Variable(len(sel))
-        self.alpha = cp.Parameter(len(sel), nonneg=True,
-                                  value=np.ones(len(sel)))
-        # Rows of unselected actuators are zero: W = E Wsel.
-        E = np.zeros((nu, len(sel)))
-        E[sel, range(len(sel))] = 1.0
-        delta = _margins(model, gamma0, gamma_ub, reduced, sel)
-        cons = [g >= 0, g <= gamma_ub]
-        if reduced and p:
-            # [[-G_s, What_s], [*, -X]] < 0, What_s = row s of W_0..W_p.
-            G = [cp.Variable((1 + p, 1 + p), symmetric=True)
-                 for _ in sel]
-            for s in range(len(sel)):
-                What = cp.vstack([Wsel[j][s:s + 1, :] for j in range(1 + p)])
-                P = cp.bmat([[-G[s], What], [What.T, -X]])
-                cons.append(_neg_def(P, delta[f"actuator {sel[s]} Gram LMI"]))
-        for k, r in enumerate(model.vertices()):
-            tag = f" at vertex {k}"
-            m = model.evaluate(r)
-            Ws = Wsel[0] + sum(r[j] * Wsel[1 + j] for j in range(p))
-            W = E @ Ws
-            AX = m.A @ X + m.Bu @ W
-            He = AX + AX.T
-            F = m.Cz @ X + m.Du @ W
-            if reduced:
-                BB = m.Bw @ m.Bw.T / gamma0
-                L = cp.bmat([[He + BB, F.T], [F, -gamma0 * np.eye(nz)]])
-                cons.append(_neg_def(L, delta["bounded-real LMI" + tag]))
-            else:
-                L = cp.bmat([
-                    [He, m.Bw, F.T],
-                    [m.Bw.T, -gamma0 * np.eye(nw), m.Dw.T],
-                    [F, m.Dw, -gamma0 * np.eye(nz)],
-                ])
-                cons.append(_neg_def(L, delta["bounded-real LMI" + tag]))
-            if not (reduced and gamma0 <= 1.0):
-                BB1 = m.Bw @ m.Bw.T
-                cons.append(_neg_def(He + BB1, delta["Gramian bound" + tag]))
-            for s in range(len(sel)):
-                row = Ws[s:s + 1, :]
-                if reduced and p:
-                    # drake_sparse's Gram form: r^T G_s r < gamma_s.
-                    rr = np.concatenate([[1.0], r])
-                    cons.append(rr @ G[s] @ rr <= g[s] - _EPS)
-                    continue
-                P = cp.bmat([[cp.reshape(-g[s], (1, 1), order="C"), row],
-                             [row.T, -X]])
-                cons.append(_neg_def(
-                    P, delta.get(f"actuator {sel[s]} LMI" + tag,
-                                 delta.get(f"actuator {sel[s]} LMI"))))
-        if not reduced:
-            cons.append(_neg_def(-X, delta["X > 0"]))
-        self.X, self.Wsel, self.g = X, Wsel, g
-        self.problem = cp.Problem(cp.Minimize(self.alpha @ g), cons)
-
-    def solve(self, alpha=None, **settings):
-        """Solves; returns (gammas (nu,), status, solver time, iterations)."""
-        if alpha is not None:
-            self.alpha.value = np.asarray(alpha, dtype=float)
-        self.problem.solve(solver=cp.CLARABEL, **settings)
-        gam = np.zeros(self.model.nu)
-        if self.g.value is not None:
-            gam[self.sel] = self.g.value
-        st = self.problem.solver_stats
-        return gam, self.problem.status, st.solve_time, st.num_iters
 
 
 def _time_drake(model, gamma0, gamma_ub, norm="hinf", solver="clarabel",
@@ -262,57 +154,6 @@ def _time_cvxpy_h2(model, gamma0, gamma_ub):
                 objective=float(np.nansum(gam)), gammas=gam, scaling=1.0)
 
 
-def _cvxpy_design(model, gamma0, gamma_ub, *, eps=1e-3, max_iterations=10,
-                  tol=1e-3, prune_threshold=1e-3):
-    """The reweighting loop of drake_sparse.reweighting, in CVXPY (the
-    paper's LMIs, Clarabel with the standard chordal decomposition).
-
-    Same stopping rule (active set unchanged and relative change of Gamma
-    below tol, or the cap), then one equal-weight re-solve on the kept
-    actuators. Returns (number of solves, total solver time, kept).
-    """
-    prob = CvxpyTheorem1(model, gamma0=gamma0, gamma_ub=gamma_ub,
-                         reduced=False)
-    # Clarabel's default (compact) decomposition fails on this problem.
-    settings = {"chordal_decomposition_compact": False}
-    nu = model.nu
-    alpha = np.ones(nu)
-    prev = prev_active = None
-    solves, stime = 0, 0.0
-    g = None
-    for _ in range(max_iterations):
-        try:
-            g, _, t, _ = prob.solve(alpha, **settings)
-        except cp.error.SolverError:
-            # Clarabel failed numerically; keep the last good iterate.
-            solves += 1
-            st = prob.problem.solver_stats
-            stime += st.solve_time if st and st.solve_time else 0.0
-            if g is None:
-                raise
-            break
-        solves += 1
-        stime += t
-        active = [i for i in range(nu) if g[i] > prune_threshold]
-        if prev is not None:
-            change = np.max(np.abs(g - prev)) / max(np.max(np.abs(prev)),
-                                                    1e-300)
-            if active == prev_active and change < tol:
-                break
-        prev, prev_active = g.copy(), active
-        alpha = 1.0 / (eps + g)
-    keep = [i for i in range(nu) if g[i] > prune_threshold]
-    final = CvxpyTheorem1(model, gamma0=gamma0, gamma_ub=gamma_ub,
-                          reduced=False, actuators=keep)
-    try:
-        _, _, t, _ = final.solve(**settings)
-        stime += t
-    except cp.error.SolverError:
-        pass
-    solves += 1
-    return solves, stime, keep
-
-
 # Ablation: drake_sparse's formulation with its exact reductions switched on
 # one at a time (synthesis.Reductions), one Clarabel solve each, no retry.
 _ABLATION = [
@@ -376,16 +217,16 @@ def _median(rows, key):
 # The benchmark cases: (norm, gamma0, model builder, backends).
 _CASES = {
     "paper": ("hinf", 0.15, "lpv5",
-              ("drake", "drake-cvxopt", "drake-qdldl") + _CVXPY_BACKENDS
+              ("drake", "drake-clarabel", "drake-qdldl") + _CVXPY_BACKENDS
               + ("cvxpy-same", "cvxpy-same-cvxopt")),
-    "h2-u": ("h2", 1.5, "lti10", ("drake", "drake-cvxopt", "drake-qdldl",
+    "h2-u": ("h2", 1.5, "lti10", ("drake", "drake-clarabel", "drake-qdldl",
                                   "cvxpy-h2", "cvxpy-same",
                                   "cvxpy-same-cvxopt")),
     "large": ("hinf", 0.3, "lti10",
-              ("drake", "drake-cvxopt", "drake-qdldl", "cvxpy-reduced",
+              ("drake", "drake-clarabel", "drake-qdldl", "cvxpy-reduced",
                "cvxpy-same", "cvxpy-same-cvxopt")),
     "multiplier8": ("hinf", 1.0, "lpv8",
-                    ("drake", "drake-cvxopt", "cvxpy-same",
+                    ("drake", "drake-clarabel", "cvxpy-same",
                      "cvxpy-same-cvxopt")),
 }
 
@@ -404,8 +245,9 @@ def _model(kind, args):
 
 
 def _run_backend(b, model, norm, gamma0, gamma_ub, formulation):
-    if b in ("drake", "drake-cvxopt", "drake-qdldl"):
-        solver = {"drake": "clarabel", "drake-cvxopt": "cvxopt",
+    if b in ("drake", "drake-clarabel", "drake-cvxopt", "drake-qdldl"):
+        solver = {"drake": "auto", "drake-clarabel": "clarabel",
+                  "drake-cvxopt": "cvxopt",
                   "drake-qdldl": "clarabel-drake"}[b]
         return _time_drake(model, gamma0, gamma_ub, norm, solver,
                            formulation)
@@ -432,7 +274,9 @@ def _run_case(name, args, gamma0=None):
     if gamma0 is not None:
         g0 = gamma0
     if args.backends:
-        backends = [b for b in backends if b in args.backends]
+        # The case's backends asked for, and any drake_sparse solver.
+        backends = [b for b in args.backends
+                    if b in backends or b.startswith("drake")]
     model = _model(kind, args)
     print(f"\n=== case {name}: {model} ({len(model.vertices())} vertices), "
           f"{norm}, gamma0 = {g0:g}, gamma_ub = {args.gamma_ub:g}",
@@ -455,7 +299,7 @@ def _run_case(name, args, gamma0=None):
               f"{_median(rows, 'solver'):13.2f} {rows[0]['iters']!s:>6s} "
               f"{rows[0]['nvars']:10d} {rows[0]['nlmi']:12d}")
     cvx = [b for b in runs if b.startswith("cvxpy")]
-    for me in ("drake", "drake-cvxopt"):
+    for me in ("drake",):
         if me in runs:
             _print_ratios(me, runs, ["drake-qdldl"] + cvx)
     return model
@@ -499,7 +343,8 @@ def main():
     parser.add_argument("--max-angle", type=float, default=0.5,
                         help="largest joint angle of the box [rad]")
     parser.add_argument("--backends", default=None,
-                        help="comma-separated subset of drake, drake-cvxopt, "
+                        help="comma-separated subset of drake, drake-clarabel, "
+                        "drake-cvxopt, "
                         "drake-qdldl, cvxpy-same, cvxpy-same-cvxopt, "
                         "cvxpy-h2, " + ", ".join(_CVXPY_BACKENDS)
                         + " (default: each case's)")
@@ -542,7 +387,7 @@ def main():
               f"(solves {s['total_solve_time']:.1f} s), actuators "
               f"{design.actuators}")
         t0 = time.perf_counter()
-        n, stime, keep = _cvxpy_design(model, args.gamma0, args.gamma_ub)
+        n, stime, keep = cvxpy_design(model, args.gamma0, args.gamma_ub)
         t_cvx = time.perf_counter() - t0
         print(f"  cvxpy-paper-noncompact: {n} solves, {t_cvx:.1f} s in all "
               f"(Clarabel {stime:.1f} s), actuators {keep}")

@@ -109,7 +109,7 @@ def add_design_arguments(parser):
         choices=_AvailableSolvers(),
         help="SDP solver, one of those installed here "
         "(drake_sparse.lmi_solve.available_solvers()), or auto (default: "
-        "cvxopt, except clarabel for the vertex form's H2 LMIs; "
+        "the faster one per formulation and norm, now cvxopt for all; "
         "drake_sparse.formulations.AUTO_SOLVERS)",
     )
     parser.add_argument(

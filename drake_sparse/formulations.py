@@ -101,17 +101,20 @@ def make_builder(model, *, formulation, factors, norm, gamma0, gamma_ub,
 
 # solver="auto": per formulation and norm, the solver that is faster on it
 # (benchmarks/bench_synthesis.py, README "Solvers"): CVXOPT with the sparse
-# KKT solver on the multiplier form's few large, sparse LMIs (16-bar wing:
-# about 40 s per solve against Clarabel's 660 s) and on the vertex form's
-# H-infinity LMIs (5-bar wing, medians of 3: 0.77-0.96 of Clarabel's time,
-# Solved where Clarabel stops at AlmostSolved, and the study's l1 solves
-# near the smallest gamma0 succeed where Clarabel's fail numerically);
-# Clarabel on the vertex form's H2 LMIs (CVXOPT 1.6-1.9 times slower there).
+# KKT solver everywhere. On the multiplier form's few large, sparse LMIs
+# (16-bar wing: about 30 s per solve against Clarabel's 660 s); on the
+# vertex form's H-infinity LMIs (5-bar wing: Solved where Clarabel stops at
+# AlmostSolved, and the study's l1 solves near the smallest gamma0 succeed
+# where Clarabel's fail numerically); on its H2 LMIs since the KKT solver
+# sums a LMI's vertex blocks in compressed form and stops a diverging
+# endgame (CPU time, 14 Dec: 10-bar LTI wing with u in z 2.1-2.6 s against
+# Clarabel's 5.7-6.1 s; 5-bar LPV wing 1.5 against 2.4 s; an infeasible
+# 5-bar H2 specification refused in 4.7 s against 112 s).
 AUTO_SOLVERS = {
     ("multiplier", "hinf"): "cvxopt",
     ("multiplier", "h2"): "cvxopt",
     ("vertices", "hinf"): "cvxopt",
-    ("vertices", "h2"): "clarabel",
+    ("vertices", "h2"): "cvxopt",
 }
 
 
@@ -140,7 +143,7 @@ def resolve_solver(solver, model, formulation, norm="hinf"):
     --------
     >>> resolve_solver("auto", None, "vertices", "h2"), resolve_solver(
     ...     "scs", None, "vertices")
-    ('clarabel', 'scs')
+    ('cvxopt', 'scs')
     """
     if isinstance(solver, str) and solver.lower() == "auto":
         return AUTO_SOLVERS[resolve_formulation(model, formulation), norm]

@@ -22,7 +22,7 @@ from drake_sparse.reweighting import (
 )
 from drake_sparse.subset_search import (
     MAX_EXHAUSTIVE_ACTUATORS,
-    resolve_solver,
+    configured_solver,
     search_subsets,
 )
 from drake_sparse.synthesis import (
@@ -135,7 +135,7 @@ def select_actuators(model, *, norm, gamma0, gamma_ub, scheduled=True,
         From the reweighted design (nothing to select from).
     """
     say = progress if progress is not None else (lambda _line: None)
-    solver = resolve_solver(solver)
+    solver = configured_solver(solver)
     spec = dict(norm=norm, gamma0=gamma0, gamma_ub=gamma_ub,
                 scheduled=scheduled, solver=solver)
     cert = dict(num_samples=num_samples, seed=seed)

@@ -102,8 +102,6 @@ def configured_solver(name):
     return default_solver() if name in (None, "default") else name
 
 
-# Old name, for selection.py only (formulations.resolve_solver is another).
-resolve_solver = configured_solver
 
 
 def _members(mask):

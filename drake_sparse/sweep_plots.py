@@ -148,8 +148,8 @@ def write_plots(out_dir, rows, nu):
             if r["status"] == "done":
                 grid[:, j] = 0.0
                 grid[r["actuators"], j] = 1.0
-        cmap = matplotlib.colormaps["Greens"].copy()
-        cmap.set_bad("0.8")  # infeasible points
+        # Infeasible points grey (with_extremes: set_bad is deprecated).
+        cmap = matplotlib.colormaps["Greens"].with_extremes(bad="0.8")
         ax.imshow(np.ma.masked_invalid(grid), aspect="auto", cmap=cmap,
                   vmin=0, vmax=1.2, origin="lower")
         ax.set_xticks(range(len(rs)),

@@ -128,8 +128,8 @@ def solve_sparse_lmi(model, *, norm, gamma0, gamma_ub, weights=None,
     scheduled : bool, optional
         ``W(rho) = W0 + sum_j rho_j W_j`` (default) or a constant ``W``.
     solver : str, optional
-        ``"auto"`` (default: ``"cvxopt"`` for the multiplier formulation,
-        ``"clarabel"`` for the vertex form; see
+        ``"auto"`` (default: the faster per formulation and norm, now
+        ``"cvxopt"`` for all; see
         :data:`drake_sparse.formulations.AUTO_SOLVERS`), ``"cvxopt"``,
         ``"clarabel"``, ``"clarabel-drake"``, ``"mosek"`` (when licensed),
         ``"scs"`` or ``"csdp"``.

@@ -19,8 +19,8 @@ PACKAGE = ROOT / "drake_sparse"
 # command line and their output handling); everything else in the package
 # is core, and imports neither the wing nor an application.
 APPLICATIONS = {
-    "study", "study_tasks", "study_report", "sweep", "sweep_plots", "cli",
-    "output", "interrupt",
+    "study", "study_tasks", "study_report", "sweep", "sweep_config",
+    "sweep_plots", "cli", "cli_args", "cli_inputs", "output", "interrupt",
 }  # fmt: skip
 FORBIDDEN = ("drake_sparse.wing",) + tuple(
     f"drake_sparse.{name}" for name in sorted(APPLICATIONS)

@@ -88,8 +88,8 @@ def test_unknown_solver_is_one_line_error(tmp_path):
 @pytest.mark.skipif("cvxopt" not in available_solvers(),
                     reason="CVXOPT is not installed")
 def test_design_with_cvxopt(tmp_path):
-    # The same design solved by CVXOPT: the same sets as with the default
-    # (Clarabel for the vertex form) in test_design_polishes_by_default.
+    # The same design solved by CVXOPT explicitly: the same sets as with
+    # the default ("auto") in test_design_polishes_by_default.
     out = tmp_path / "d.json"
     r = run_cli([*ARGS, "--solver", "cvxopt", "-o", str(out)], tmp_path)
     assert r.returncode == 0, r.stderr

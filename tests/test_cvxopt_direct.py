@@ -283,14 +283,17 @@ def test_auto_solver_by_formulation():
     from drake_sparse.formulations import AUTO_SOLVERS, lmi_margin_eps
     from drake_sparse.synthesis import solve_sparse_lmi
 
-    # CVXOPT except on the vertex form's H2 LMIs (README "Solvers").
+    # CVXOPT for every formulation and norm (README "Solvers").
     assert AUTO_SOLVERS == {
         ("multiplier", "hinf"): "cvxopt", ("multiplier", "h2"): "cvxopt",
-        ("vertices", "hinf"): "cvxopt", ("vertices", "h2"): "clarabel"}
+        ("vertices", "hinf"): "cvxopt", ("vertices", "h2"): "cvxopt"}
     assert lmi_margin_eps("auto") == lmi_margin_eps("cvxopt") == (
         lmi_margin_eps("clarabel"))
     m = two_oscillators(damping=0.1)
     sol = solve_sparse_lmi(m, norm="hinf", gamma0=2.0, gamma_ub=50.0)
     assert sol.solver == "cvxopt"
     sol = solve_sparse_lmi(m, norm="h2", gamma0=2.0, gamma_ub=50.0)
+    assert sol.solver == "cvxopt"
+    sol = solve_sparse_lmi(m, norm="h2", gamma0=2.0, gamma_ub=50.0,
+                           solver="clarabel")
     assert sol.solver == "clarabel"
