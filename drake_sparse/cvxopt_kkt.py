@@ -65,6 +65,7 @@ from drake_sparse.kkt_compress import (
     KronGroup,
     congruence_rows,
     parallel_columns,
+    sym_packing,
 )
 
 __all__ = ["SparseLmiKkt"]
@@ -133,8 +134,7 @@ class _Block:
             F[:, b, a] = Ct
             self.Fcat = np.ascontiguousarray(
                 F.transpose(1, 0, 2).reshape(m, nb * m))
-            c, d = np.triu_indices(m)
-            self.pack = (c, d, np.where(c == d, 1.0, np.sqrt(2.0)))
+            self.pack = sym_packing(m)
 
     def schur(self, R):
         """``C^T T C`` for the scaling ``R`` (see the module docstring)."""
@@ -432,9 +432,10 @@ def _groups(blocks, n):
         first = np.unique(b.base, return_index=True)[1]
         return b.vars[first], b.base, b.scale
 
+    made = [bases(b) for b in blocks]
     by_keep = {}
-    for k, b in enumerate(blocks):
-        by_keep.setdefault(bases(b)[0].tobytes(), []).append(k)
+    for k, mk in enumerate(made):
+        by_keep.setdefault(mk[0].tobytes(), []).append(k)
     groups = []
 
     def single(k):
@@ -450,7 +451,7 @@ def _groups(blocks, n):
         S = np.zeros((len(ks), union.size))
         ok = True
         for r, k in enumerate(ks):
-            _, base, scale = bases(blocks[k])
+            _, base, scale = made[k]
             pos = np.searchsorted(union, blocks[k].vars)
             ok &= bool(np.all((base_u[pos] == -1) | (base_u[pos] == base)))
             base_u[pos] = base
