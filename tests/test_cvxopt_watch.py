@@ -1,17 +1,16 @@
 """drake_sparse.cvxopt_direct.ProgressWatch and the grouped Schur
 complement of drake_sparse.cvxopt_kkt (vertex blocks summed in compressed
-form, the QR endgame's rows by matrix products)."""
+form)."""
 
 import io
 
 import numpy as np
 import pytest
-import scipy.sparse as sp
 from test_cvxopt_direct import _captured_kkt, _hinf_program
 
 from drake_sparse import cvxopt_kkt
 from drake_sparse.cvxopt_direct import ProgressWatch, solve_with_cvxopt
-from drake_sparse.kkt_compress import KronGroup, congruence_rows
+from drake_sparse.kkt_compress import KronGroup
 
 # CVXOPT's progress lines, iterations 19-24 of the 10-bar wing's H2
 # program (control in z, gamma0 = 1.5; printed by CVXOPT 1.3 on main,
@@ -108,27 +107,6 @@ def test_grouped_schur_matches_block_by_block_on_wing_vertex_form():
         H_grp.ravel()[idx] += Hg.ravel()
     np.testing.assert_allclose(H_grp, H_ref, rtol=0,
                                atol=1e-12 * np.abs(H_ref).max())
-
-
-def test_packed_rows_match_congruence_rows():
-    # The QR endgame's rows pack_sym(R^T F_k R) by two matrix products
-    # against congruence_rows times the coefficients (relative 1e-13), on
-    # the 3-bar wing's blocks with a random R.
-    kkt, _ = _wing_vertex_kkt(3, 2)
-    rng = np.random.default_rng(5)
-    checked = 0
-    for blk in kkt.blocks:
-        if blk.Fcat is None:
-            continue
-        R = rng.normal(size=(blk.m, blk.m))
-        K = congruence_rows(R, blk.a, blk.b, blk.g)
-        C = blk.C.toarray() if sp.issparse(blk.C) else blk.C
-        ref = K @ C
-        got = blk._packed(R).T
-        np.testing.assert_allclose(got, ref, rtol=0,
-                                   atol=1e-13 * np.abs(ref).max())
-        checked += 1
-    assert checked == len(kkt.blocks)
 
 
 def test_kron_group_refuses_many_classes():
