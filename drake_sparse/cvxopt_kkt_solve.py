@@ -26,18 +26,44 @@ class _Solve:
 
     def __init__(self, kkt, di, R, L, K, plus_ata):
         self.kkt, self.di, self.R = kkt, di, R
-        self.S = [r @ r.T for r in R]
         self.L, self.K, self.plus_ata = L, K, plus_ata
+        # Runs of consecutive blocks of one size (the vertex form's blocks
+        # of one LMI), their scalings stacked: one batched product a run
+        # instead of one a block (37 blocks on the 5-bar wing).
+        self.runs = []
+        sizes, off = kkt.sizes, kkt.offsets
+        t0 = 0
+        while t0 < len(sizes):
+            t1 = t0
+            while t1 < len(sizes) and sizes[t1] == sizes[t0]:
+                t1 += 1
+            Rs = np.stack(R[t0:t1])
+            self.runs.append((sizes[t0], off[t0], off[t1], Rs,
+                              Rs.transpose(0, 2, 1), Rs @ Rs.transpose(
+                                  0, 2, 1)))
+            t0 = t1
 
-    def _blocks(self, v, f):
-        """``f(block index, m, V)`` over the 's' part ``v`` (length
-        sum m^2), the results vec'd into one vector."""
-        k = self.kkt
+    def _blocks(self, v, kind):
+        """Every block's ``Z`` of the 's' part ``v`` (length sum m^2,
+        column-major blocks) mapped to ``R^T sym(Z) R`` (``kind`` "wt":
+        ``W^-T``; ``sym`` of CVXOPT's lower-triangle storage), ``R^T Z R``
+        ("rt"), ``R Z R^T`` ("r") or ``S Z S`` ("s", ``S = R R^T``), the
+        results vec'd into one vector."""
         out = np.empty_like(v)
-        for t, m in enumerate(k.sizes):
-            lo, hi = k.offsets[t], k.offsets[t + 1]
-            out[lo:hi] = f(t, m, v[lo:hi].reshape(m, m, order="F")).ravel(
-                order="F")
+        for m, lo, hi, Rs, RTs, Ss in self.runs:
+            # Column-major m x m blocks: the C-order reshape is Z^T.
+            Z = v[lo:hi].reshape(-1, m, m).transpose(0, 2, 1)
+            if kind == "wt":
+                low, strict = _masks(m)
+                Z = Z * low + (Z * strict).transpose(0, 2, 1)
+                M = RTs @ Z @ Rs
+            elif kind == "rt":
+                M = RTs @ Z @ Rs
+            elif kind == "r":
+                M = Rs @ Z @ RTs
+            else:
+                M = Ss @ Z @ Ss
+            out[lo:hi] = M.transpose(0, 2, 1).reshape(-1)
         return out
 
     def __call__(self, x, y, z):
@@ -46,12 +72,10 @@ class _Solve:
         by = np.array(y).ravel()
         bz = np.array(z).ravel()
         ml = k.ml
-        R = self.R
         # u = W^-T bz, v = W^-1 u; rhs = bx + G^T v.
         u_l = self.di * bz[:ml]
-        U = self._blocks(bz[ml:], lambda t, m, Z: R[t].T @ (
-            _sym(Z)) @ R[t])
-        V = self._blocks(U, lambda t, m, Z: R[t] @ Z @ R[t].T)
+        U = self._blocks(bz[ml:], "wt")
+        V = self._blocks(U, "r")
         rhs = bx + k.G_lT @ (self.di * u_l) + k.G_ST @ V
         ux, uy = self._reduced(rhs, by)
         if uy is not None:
@@ -59,18 +83,15 @@ class _Solve:
         # W uz = W^-T (G ux - bz) = W^-T G ux - u.
         out = np.empty_like(bz)
         out[:ml] = self.di * (k.G_l @ ux) - u_l
-        out[ml:] = self._blocks(k.G_S @ ux, lambda t, m, Z: R[t].T @ Z @ R[
-            t]) - U
+        out[ml:] = self._blocks(k.G_S @ ux, "rt") - U
         x[:] = _cvx(ux)
         z[:] = _cvx(out)
 
     def _exact(self, u):
         """``H u`` by the blocks' scalings, without the formed ``H``."""
         k = self.kkt
-        S = self.S
         out = k.G_lT @ (self.di ** 2 * (k.G_l @ u))
-        return out + k.G_ST @ self._blocks(
-            k.G_S @ u, lambda t, m, M: S[t] @ M @ S[t])
+        return out + k.G_ST @ self._blocks(k.G_S @ u, "s")
 
     def _direct(self, r, by):
         """The solution by the factors of the formed ``H``."""
@@ -213,13 +234,14 @@ class _QrSolve(_Solve):
         bx = np.array(x).ravel()
         by = np.array(y).ravel()
         bz = np.array(z).ravel()
-        ml, R = k.ml, self.R
-        # u = W^-T bz in the rows of Y.
+        ml = k.ml
+        # u = W^-T bz in the rows of Y (ubs: each block's, packed).
+        Wz = self._blocks(bz[ml:], "wt")
+        ubs = [pack_sym(Wz[lo:hi].reshape(m, m, order="F"))
+               for m, lo, hi in zip(k.sizes, k.offsets[:-1], k.offsets[1:],
+                                    strict=True)]
         parts = [self.di * bz[:ml]]
-        for t, m in enumerate(k.sizes):
-            lo, hi = k.offsets[t], k.offsets[t + 1]
-            Z = bz[ml + lo:ml + hi].reshape(m, m, order="F")
-            u = pack_sym(R[t].T @ (_sym(Z)) @ R[t])
+        for t, u in enumerate(ubs):
             parts.append(u if self.Qb[t] is None else self.Qb[t].t_apply(
                 u))
         u = np.concatenate(parts)
@@ -245,8 +267,7 @@ class _QrSolve(_Solve):
         off = ml
         for t, m in enumerate(k.sizes):
             lo, hi = k.offsets[t], k.offsets[t + 1]
-            Z = bz[ml + lo:ml + hi].reshape(m, m, order="F")
-            ub = pack_sym(R[t].T @ (_sym(Z)) @ R[t])
+            ub = ubs[t]
             q = self.Qb[t]
             r = ub.size if q is None else q.ncols
             seg = wz[off:off + r]
@@ -260,14 +281,11 @@ class _QrSolve(_Solve):
 _TRI = {}
 
 
-def _sym(Z):
-    """The symmetric matrix of ``Z``'s lower triangle (CVXOPT's 's'
-    storage), by cached masks (``np.tril`` builds one per call)."""
-    m = Z.shape[0]
+def _masks(m):
+    """``np.tri(m)`` and its strict part, made once a size."""
     if m not in _TRI:
         _TRI[m] = (np.tri(m), np.tri(m, k=-1))
-    low, strict = _TRI[m]
-    return Z * low + (Z * strict).T
+    return _TRI[m]
 
 
 def _cvx(a):
