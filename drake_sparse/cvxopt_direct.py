@@ -184,11 +184,13 @@ def _settings(overrides):
 
 
 def _spmatrix(M):
-    from cvxopt import spmatrix
+    from cvxopt import matrix, spmatrix
 
+    # From numpy through the buffer protocol (5x faster than lists).
     M = sp.coo_matrix(M)
-    return spmatrix(M.data.tolist(), M.row.tolist(), M.col.tolist(),
-                    M.shape, "d")
+    return spmatrix(matrix(M.data.astype(float)),
+                    matrix(M.row.astype(np.int64)),
+                    matrix(M.col.astype(np.int64)), M.shape, "d")
 
 
 def _status(sol, maxiters):

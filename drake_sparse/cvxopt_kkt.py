@@ -116,9 +116,6 @@ class _Block:
             if keep.size < C.shape[1]:
                 C = C[:, keep]
                 self.base, self.scale = base, scale
-                nb = keep.size
-                self.outer = (scale[:, None] * scale[None, :]).ravel()
-                self.bidx = (base[:, None] * nb + base[None, :]).ravel()
         C = C.tocsr()
         self.a, self.b = blk.i[rows], blk.j[rows]
         self.g = np.where(self.a == self.b, 0.5, 1.0)
@@ -136,6 +133,9 @@ class _Block:
         # T' (see schur), kept between calls: a fresh n_p^2 array every
         # iteration is page faults (the 16-bar wing's 96-block: 2368^2).
         self._T = None
+        # schur()'s expansion indices, n_v^2 each: made on first use (a
+        # block summed in a KronGroup never needs them).
+        self._expand = None
 
     def _t_columns(self, S):
         """``T'[p, q] = 2 g_q (S_ac S_bd + S_ad S_bc)`` (``p = (a, b)``,
@@ -164,8 +164,13 @@ class _Block:
         Q = self.base_schur(R)
         if self.base is None:
             return Q
-        n_v = self.base.size
-        return (Q.ravel().take(self.bidx) * self.outer).reshape(n_v, n_v)
+        base, scale, n_v = self.base, self.scale, self.base.size
+        if self._expand is None:
+            self._expand = ((base[:, None] * Q.shape[0]
+                             + base[None, :]).ravel(),
+                            (scale[:, None] * scale[None, :]).ravel())
+        bidx, outer = self._expand
+        return (Q.ravel().take(bidx) * outer).reshape(n_v, n_v)
 
     def base_schur(self, R):
         """``Cb^T T Cb`` over the base columns (all columns when not
