@@ -61,7 +61,7 @@ import scipy.linalg.lapack as lapack
 import scipy.sparse as sp
 
 from drake_sparse.cvxopt_kkt_solve import Reflectors, _QrSolve, _Solve
-from drake_sparse.kkt_compress import parallel_columns
+from drake_sparse.kkt_compress import KronGroup, parallel_columns
 
 __all__ = ["SparseLmiKkt"]
 
@@ -116,9 +116,6 @@ class _Block:
             if keep.size < C.shape[1]:
                 C = C[:, keep]
                 self.base, self.scale = base, scale
-                nb = keep.size
-                self.outer = (scale[:, None] * scale[None, :]).ravel()
-                self.bidx = (base[:, None] * nb + base[None, :]).ravel()
         C = C.tocsr()
         self.a, self.b = blk.i[rows], blk.j[rows]
         self.g = np.where(self.a == self.b, 0.5, 1.0)
@@ -137,6 +134,9 @@ class _Block:
         # iteration is page faults (the 16-bar wing's 96-block: 2368^2).
         self._T = None
         self._parts = None  # scaled_rows' chunks, made at first use
+        # schur()'s expansion indices, n_v^2 each: made on first use (a
+        # block summed in a KronGroup never needs them).
+        self._expand = None
 
     def _t_columns(self, S):
         """``T'[p, q] = 2 g_q (S_ac S_bd + S_ad S_bc)`` (``p = (a, b)``,
@@ -161,19 +161,28 @@ class _Block:
         return T
 
     def schur(self, R):
-        """``C^T T C`` for the scaling ``R`` (see the module docstring):
-        ``(diag(g) C)^T T' C`` with ``T'`` of :meth:`_t_columns`."""
+        """``C^T T C`` for the scaling ``R`` (see the module docstring)."""
+        Q = self.base_schur(R)
+        if self.base is None:
+            return Q
+        base, scale, n_v = self.base, self.scale, self.base.size
+        if self._expand is None:
+            self._expand = ((base[:, None] * Q.shape[0]
+                             + base[None, :]).ravel(),
+                            (scale[:, None] * scale[None, :]).ravel())
+        bidx, outer = self._expand
+        return (Q.ravel().take(bidx) * outer).reshape(n_v, n_v)
+
+    def base_schur(self, R):
+        """``Cb^T T Cb`` over the base columns (all columns when not
+        compressed): ``(diag(g) Cb)^T T' Cb`` with ``T'`` of
+        :meth:`_t_columns`."""
         Tp = self._t_columns(R @ R.T)
         C = self.C
         if isinstance(C, np.ndarray):
-            Q = self.CgT @ Tp @ C
-        else:
-            Wt = self.CgT @ Tp            # (n_v, n_p): C^T T
-            Q = np.asarray(self.CT @ Wt.T)  # C^T (C^T T)^T = C^T T C
-        if self.base is None:
-            return Q
-        n_v = self.base.size
-        return (Q.ravel().take(self.bidx) * self.outer).reshape(n_v, n_v)
+            return self.CgT @ Tp @ C
+        Wt = self.CgT @ Tp            # (n_v, n_p): C^T T
+        return np.asarray(self.CT @ Wt.T)  # C^T (C^T T)^T = C^T T C
 
     def _congruence_parts(self):
         """For :meth:`scaled`: the base columns in chunks of ``nk``
@@ -276,6 +285,10 @@ class SparseLmiKkt:
         blocks) has at most ``qr_max_entries`` entries.
     qr_max_entries : float, optional
         See ``own_qr`` (the adapter's ``qr_max_entries`` for ``kkt_qr``).
+    diverged : callable, optional
+        Of no arguments; when it returns true at a factorisation, that
+        raises :class:`ArithmeticError` (CVXOPT stops with its current
+        iterate; :class:`drake_sparse.cvxopt_direct.ProgressWatch`).
 
     Notes
     -----
@@ -287,7 +300,7 @@ class SparseLmiKkt:
 
     def __init__(self, G_l, blocks, A, cols, max_pivot_loss=1e9,
                  accurate=None, switch_pivot_loss=1e8, compress=True,
-                 own_qr=True, qr_max_entries=2e7):
+                 own_qr=True, qr_max_entries=2e7, diverged=None):
         self.G_l = sp.csr_matrix(G_l)
         self.A = sp.csr_matrix(A)
         self.n = len(cols)
@@ -295,8 +308,7 @@ class SparseLmiKkt:
         self.blocks = [_Block(b, cols, compress) for b in blocks]
         self.sizes = [b.m for b in blocks]
         # Each block's entries of H as flat indices (see _Block.tidx).
-        self.hidx = [(b.vars[:, None] * self.n + b.vars[None, :]).ravel()
-                     for b in self.blocks]
+        self.groups = _groups(self.blocks, self.n)
         # -F(x) of every block, vec'd column-major in full (CVXOPT's 's'
         # storage): the blocks' rows of G.
         self.G_S = sp.vstack([sp.csr_matrix((0, len(cols)))]
@@ -321,9 +333,15 @@ class SparseLmiKkt:
         self.own_qr = bool(own_qr) and qr_rows * self.n <= qr_max_entries
         self.pivot_loss = 0.0
         self.stopped = False
+        self.diverged = diverged
 
     def __call__(self, W):
         self.factorisations += 1
+        if self.diverged is not None and self.diverged():
+            # The iterates left a nearly converged point: CVXOPT stops
+            # with the current iterate (cvxopt_direct.ProgressWatch).
+            self.stopped = True
+            raise ArithmeticError("the residuals diverged near the optimum")
         if self.switched and not self.own_qr:
             return self.accurate(W)
         di = np.asarray(W["di"]).ravel()
@@ -336,8 +354,13 @@ class SparseLmiKkt:
             Gd = sp.diags(di) @ self.G_l
             H += np.asarray((Gd.T @ Gd).todense())
         Hf = H.ravel()
-        for blk, r, idx in zip(self.blocks, R, self.hidx, strict=True):
-            Hf[idx] += blk.schur(r).ravel()
+        for members, idx, kron in self.groups:
+            if kron is None:
+                Hg = self.blocks[members[0]].schur(R[members[0]])
+            else:
+                Hg = kron.sum([self.blocks[k].base_schur(R[k])
+                               for k in members])
+            Hf[idx] += Hg.ravel()
         L, K, plus_ata = self._factor(H)
         # The pivots' loss to cancellation: H_ii / L_ii^2 (1 for a diagonal
         # H; 1/eps when a pivot is rounding error).
@@ -447,6 +470,62 @@ class SparseLmiKkt:
             except (np.linalg.LinAlgError, ValueError):
                 continue
         raise ArithmeticError("singular KKT system")
+
+
+def _groups(blocks, n):
+    """Blocks summed before the scatter into ``H`` (one scatter a group,
+    not a block): ``(members, flat indices into H, KronGroup or None)``.
+
+    Blocks with the same base variables whose other variables map to the
+    same bases (the vertex form's blocks of one LMI: a vertex with
+    ``rho_j = 0`` lacks ``W_j``'s variables, scale 0 here) are summed in
+    compressed form over the union of their variables
+    (:class:`drake_sparse.kkt_compress.KronGroup`); blocks that are not
+    are their own group.
+    """
+    def bases(b):
+        if b.base is None:
+            return b.vars, np.arange(b.vars.size), np.ones(b.vars.size)
+        first = np.unique(b.base, return_index=True)[1]
+        return b.vars[first], b.base, b.scale
+
+    made = [bases(b) for b in blocks]
+    by_keep = {}
+    for k, mk in enumerate(made):
+        by_keep.setdefault(mk[0].tobytes(), []).append(k)
+    groups = []
+
+    def single(k):
+        v = blocks[k].vars
+        groups.append(([k], (v[:, None] * n + v[None, :]).ravel(), None))
+
+    for ks in by_keep.values():
+        if len(ks) == 1:
+            single(ks[0])
+            continue
+        union = np.unique(np.concatenate([blocks[k].vars for k in ks]))
+        base_u = np.full(union.size, -1)
+        S = np.zeros((len(ks), union.size))
+        ok = True
+        for r, k in enumerate(ks):
+            _, base, scale = made[k]
+            pos = np.searchsorted(union, blocks[k].vars)
+            ok &= bool(np.all((base_u[pos] == -1) | (base_u[pos] == base)))
+            base_u[pos] = base
+            S[r, pos] = scale
+        kron = None
+        if ok:
+            try:
+                kron = KronGroup(base_u, S)
+            except ValueError:
+                pass
+        if kron is None:
+            for k in ks:
+                single(k)
+        else:
+            groups.append((ks, (union[:, None] * n
+                                + union[None, :]).ravel(), kron))
+    return groups
 
 
 def full_vec(blk, cols):

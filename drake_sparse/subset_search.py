@@ -49,9 +49,9 @@ __all__ = [
     "MAX_EXHAUSTIVE_ACTUATORS",
     "MinimumResult",
     "SubsetTable",
+    "configured_solver",
     "default_solver",
     "is_relaxation",
-    "resolve_solver",
     "search_subsets",
 ]
 
@@ -87,9 +87,21 @@ def default_solver():
     return str(sig.parameters["solver"].default)
 
 
-def resolve_solver(name):
-    """``name``, or :func:`default_solver` for None or ``"default"``."""
+def configured_solver(name):
+    """The solver a configuration names: ``name``, or
+    :func:`default_solver` for None or ``"default"`` (what the synthesis
+    functions take; :func:`drake_sparse.formulations.resolve_solver` then
+    turns their ``"auto"`` into a formulation's and norm's solver).
+
+    Examples
+    --------
+    >>> configured_solver("scs"), configured_solver("default") == (
+    ...     default_solver())
+    ('scs', True)
+    """
     return default_solver() if name in (None, "default") else name
+
+
 
 
 def _members(mask):
@@ -432,7 +444,7 @@ def search_subsets(
     if not (math.isfinite(threshold) and threshold > 0):
         raise ValueError(f"threshold must be positive, got {threshold}")
     say = progress if progress is not None else (lambda _line: None)
-    solver = resolve_solver(solver)
+    solver = configured_solver(solver)
     relaxed = (None if relaxation is None else _check_relaxation(
         relaxation, model, norm, gamma_ub))
     known = [(tuple(sorted(int(i) for i in s)), float(g))
