@@ -179,6 +179,9 @@ class Reflectors:
     def factor(cls, Y):
         """The reflectors of ``Y`` (copied; ``ArithmeticError`` when
         LAPACK fails)."""
+        if Y.shape[1] == 0:
+            # No columns (a block without variables): Q^T u is empty.
+            return cls(np.zeros(Y.shape), np.zeros(0))
         qr, tau, _, info = lapack.dgeqrf(np.asfortranarray(Y),
                                          lwork=64 * Y.shape[1])
         if info != 0:
@@ -186,6 +189,8 @@ class Reflectors:
         return cls(qr, tau)
 
     def _ormqr(self, c, trans):
+        if self.ncols == 0:
+            return np.zeros(c.size)
         cq, _, info = lapack.dormqr("L", "T" if trans else "N", self.qr,
                                     self.tau, c[:, None], lwork=64)
         if info != 0:
@@ -215,7 +220,11 @@ class _QrSolve(_Solve):
 
     def _apply(self, v, trans):
         """``Q^T v`` (``trans``; the first ``n`` entries) or ``Q v``
-        (``v`` of length ``n``) by LAPACK ormqr."""
+        (``v`` of length ``n``) by LAPACK ormqr. ``Q`` is ``(qr, tau)`` of
+        ``dgeqrf`` or an object with ``t_apply`` and ``apply``
+        (:class:`drake_sparse.kkt_stack_qr.StackedQr`)."""
+        if not isinstance(self.Q, tuple):
+            return self.Q.t_apply(v) if trans else self.Q.apply(v)
         qr, tau = self.Q
         c = np.zeros(qr.shape[0])
         if trans:
