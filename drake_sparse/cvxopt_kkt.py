@@ -57,16 +57,19 @@ solve 0.77x Clarabel's time instead of 1.6x (loaded machine, medians of
 
 import numpy as np
 import scipy.linalg as sla
-import scipy.linalg.lapack as lapack
 import scipy.sparse as sp
 
 from drake_sparse.cvxopt_kkt_solve import Reflectors, _QrSolve, _Solve
 from drake_sparse.kkt_compress import KronGroup, parallel_columns
+from drake_sparse.kkt_stack_qr import StackedQr
 
 __all__ = ["SparseLmiKkt"]
 
 # Ridges tried, relative to the mean diagonal of H, when H is singular.
 _RIDGES = (1e-12, 1e-10, 1e-8)
+# The QR endgame by blocks (StackedQr) when at least this fraction of the
+# columns belongs to one row block only (see SparseLmiKkt.__init__).
+_STACKED_OWN = 0.4
 # A block's coefficients are kept dense above this density.
 _DENSE = 0.05
 # Rows of T' gathered at a time (_Block._t_columns): two temporaries of
@@ -316,6 +319,21 @@ class SparseLmiKkt:
                              format="csr")
         self.G_ST = self.G_S.T.tocsr()
         self.G_lT = self.G_l.T.tocsr()
+        # The columns the 'l' rows occupy (StackedQr's first row block),
+        # and whether StackedQr pays: when many columns belong to one
+        # block only (the 16-bar wing's multiplier program: 1040 of 1616,
+        # 0.45x dgeqrf's time), not when most are shared (the 5-bar
+        # wing's vertex program: 1.1x).
+        self.l_cols = np.flatnonzero(np.diff(self.G_l.tocsc().indptr))
+        # Own columns as StackedQr counts them: in one block of the group
+        # (every row block but the widest).
+        cols_of = [self.l_cols] + [b.vars for b in self.blocks]
+        wide = int(np.argmax([c.size for c in cols_of]))
+        count = np.zeros(self.n, int)
+        for i, c in enumerate(cols_of):
+            if i != wide:
+                count[c] += 1
+        self.stacked_qr = bool(np.sum(count == 1) >= _STACKED_OWN * self.n)
         self.A_T = self.A.T.tocsr()
         self.offsets = np.concatenate([[0], np.cumsum(
             [b.m ** 2 for b in blocks])]).astype(int)
@@ -415,14 +433,22 @@ class SparseLmiKkt:
             for r in _RIDGES:
                 yield np.vstack([base, np.sqrt(r * scale) * np.eye(n)]), ata
 
+        # Row blocks of Y and the columns they occupy, for StackedQr.
+        stack = [(0, self.ml, self.l_cols)] + [
+            (int(lo), int(lo + Yb.shape[0]), blk.vars)
+            for (_, Yb), blk, lo in zip(scaled, self.blocks, rows[:-1],
+                                        strict=True)]
         for k, (M, ata) in enumerate(tries()):
             if k == 0:
-                # Householder form (LAPACK geqrf): Q applied by ormqr,
-                # never formed (that would double the cost).
-                qr, tau, _, info = lapack.dgeqrf(M, lwork=64 * n)
-                if info != 0:
+                # By blocks (StackedQr: each block's own columns first),
+                # Q as Householder reflectors applied by ormqr, never
+                # formed (that would double the cost).
+                try:
+                    Q = StackedQr.factor(M, stack if self.stacked_qr else [
+                        (0, M.shape[0], np.arange(n))])
+                except ArithmeticError:
                     continue
-                Q, Rq = (qr, tau), np.triu(qr[:n])
+                Rq = Q.R
             else:
                 Q, Rq = None, sla.qr(M, mode="r", check_finite=False)[0][:n]
             d = np.abs(np.diag(Rq))

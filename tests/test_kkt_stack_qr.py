@@ -88,7 +88,8 @@ def test_qr_solve_with_stacked_q_matches_dense_numpy():
     bx, bz, ux_ref, wuz_ref = _dense_reference(kkt, W)
     kkt.switched = True
     f = kkt(W)
-    assert isinstance(f, cvxopt_kkt._QrSolve) and isinstance(f.Q, tuple)
+    # The endgame itself factors by StackedQr (SparseLmiKkt._factor_qr).
+    assert isinstance(f, cvxopt_kkt._QrSolve) and isinstance(f.Q, StackedQr)
     di = np.asarray(W["di"]).ravel()
     R = [np.array(r) for r in W["rti"]]
     scaled = [b.scaled(r)[1] for b, r in zip(kkt.blocks, R, strict=True)]
