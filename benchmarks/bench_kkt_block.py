@@ -18,7 +18,8 @@ iterations), side by side in one process with one BLAS thread (as
 - ``stacked QR``: the endgame's QR of all blocks' reduced rows (as
   ``SparseLmiKkt._factor_qr`` stacks them), LAPACK's ``dgeqrf`` on the
   dense stack against :class:`drake_sparse.kkt_stack_qr.StackedQr`
-  (the group blocks' own and shared columns first; not wired in yet).
+  (the group blocks' own and shared columns first; the endgame's
+  choice when it pays).
 
 Both are checked to agree (relative 1e-12 of the largest entry; the
 reduced ``Y`` through ``Y^T Y``) before timing. Usage::
