@@ -156,9 +156,10 @@ def main():
         Rs = StackedQr.factor(Y, stack).R
         sign = np.sign(np.diag(Rd)) * np.sign(np.diag(Rs))
         err = np.abs(sign[:, None] * Rs - Rd).max() / np.abs(Rd).max()
-        rows["stacked QR, dgeqrf (now)"] = lambda: sla.lapack.dgeqrf(
+        rows["stacked QR, dgeqrf (before)"] = lambda: sla.lapack.dgeqrf(
             Y, lwork=64 * kkt.n)
-        rows["stacked QR, StackedQr"] = lambda: StackedQr.factor(Y, stack)
+        rows["stacked QR, StackedQr (after)"] = lambda: StackedQr.factor(
+            Y, stack)
         times = {k: _median_time(f, args.repeats) for k, f in rows.items()}
     n_p = [b.a.size for b in blocks]
     print(f"{args.num_bars}-bar wing, multiplier program: n = {kkt.n}, "
