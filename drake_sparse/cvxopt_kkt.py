@@ -310,7 +310,6 @@ class SparseLmiKkt:
         self.ml = self.G_l.shape[0]
         self.blocks = [_Block(b, cols, compress) for b in blocks]
         self.sizes = [b.m for b in blocks]
-        # Each block's entries of H as flat indices (see _Block.tidx).
         self.groups = _groups(self.blocks, self.n)
         # -F(x) of every block, vec'd column-major in full (CVXOPT's 's'
         # storage): the blocks' rows of G.
@@ -455,7 +454,8 @@ class SparseLmiKkt:
             if not (np.all(np.isfinite(Rq)) and d.min() > 1e-15 * d.max()):
                 continue
             L = (np.ascontiguousarray(Rq.T), True)
-            self.pivot_loss = float(np.max(np.sum(M * M, axis=0) / d ** 2))
+            self.pivot_loss = float(np.max(
+                np.einsum("ij,ij->j", M, M) / d ** 2))  # no M * M copy
             try:
                 K = self._schur_eq(L) if p else None
             except (np.linalg.LinAlgError, ValueError):
@@ -477,14 +477,20 @@ class SparseLmiKkt:
         """Cholesky factors of ``H`` (or ``H + A^T A``) and of
         ``K = A H^-1 A^T``; ``ArithmeticError`` when singular."""
         p = self.A.shape[0]
-        tries = [(H, False)]
-        if p:
-            tries.append((H + np.asarray((self.A.T @ self.A).todense()),
-                          True))
-        scale = max(float(np.mean(np.diag(H))), 1e-300)
-        base, ata = tries[-1]
-        tries += [(base + r * scale * np.eye(self.n), ata) for r in _RIDGES]
-        for k, (M, ata) in enumerate(tries):
+
+        def tries():
+            # Made one at a time: the ridged copies (n^2 each) only when
+            # the plain H fails.
+            yield H, False
+            base, ata = H, False
+            if p:
+                base, ata = H + np.asarray((self.A.T @ self.A).todense()), True
+                yield base, ata
+            scale = max(float(np.mean(np.diag(H))), 1e-300)
+            for r in _RIDGES:
+                yield base + r * scale * np.eye(self.n), ata
+
+        for k, (M, ata) in enumerate(tries()):
             try:
                 L = sla.cho_factor(M, lower=True, check_finite=False)
                 if not np.all(np.isfinite(L[0])):
