@@ -11,6 +11,7 @@ weights, so CVXPY compiles once).
 
 import cvxpy as cp
 import numpy as np
+from cvxpy_theorem2 import neg_def
 
 from drake_sparse import synthesis
 
@@ -28,11 +29,6 @@ def _margins(model, gamma0, gamma_ub, reduced, actuators):
         model, norm="hinf", gamma0=gamma0, gamma_ub=gamma_ub,
         actuators=actuators, reductions=reductions)
     return {lmi.name: lmi.delta for lmi in problem.lmis}
-
-
-def _neg_def(expr, delta):
-    """``expr <= -delta I`` as a CVXPY PSD constraint."""
-    return -expr - delta * np.eye(expr.shape[0]) >> 0
 
 
 class CvxpyTheorem1:
@@ -74,7 +70,7 @@ class CvxpyTheorem1:
             for s in range(len(sel)):
                 What = cp.vstack([Wsel[j][s:s + 1, :] for j in range(1 + p)])
                 P = cp.bmat([[-G[s], What], [What.T, -X]])
-                cons.append(_neg_def(P, delta[f"actuator {sel[s]} Gram LMI"]))
+                cons.append(neg_def(P, delta[f"actuator {sel[s]} Gram LMI"]))
         for k, r in enumerate(model.vertices()):
             tag = f" at vertex {k}"
             m = model.evaluate(r)
@@ -86,17 +82,17 @@ class CvxpyTheorem1:
             if reduced:
                 BB = m.Bw @ m.Bw.T / gamma0
                 L = cp.bmat([[He + BB, F.T], [F, -gamma0 * np.eye(nz)]])
-                cons.append(_neg_def(L, delta["bounded-real LMI" + tag]))
+                cons.append(neg_def(L, delta["bounded-real LMI" + tag]))
             else:
                 L = cp.bmat([
                     [He, m.Bw, F.T],
                     [m.Bw.T, -gamma0 * np.eye(nw), m.Dw.T],
                     [F, m.Dw, -gamma0 * np.eye(nz)],
                 ])
-                cons.append(_neg_def(L, delta["bounded-real LMI" + tag]))
+                cons.append(neg_def(L, delta["bounded-real LMI" + tag]))
             if not (reduced and gamma0 <= 1.0):
                 BB1 = m.Bw @ m.Bw.T
-                cons.append(_neg_def(He + BB1, delta["Gramian bound" + tag]))
+                cons.append(neg_def(He + BB1, delta["Gramian bound" + tag]))
             for s in range(len(sel)):
                 row = Ws[s:s + 1, :]
                 if reduced and p:
@@ -106,11 +102,11 @@ class CvxpyTheorem1:
                     continue
                 P = cp.bmat([[cp.reshape(-g[s], (1, 1), order="C"), row],
                              [row.T, -X]])
-                cons.append(_neg_def(
+                cons.append(neg_def(
                     P, delta.get(f"actuator {sel[s]} LMI" + tag,
                                  delta.get(f"actuator {sel[s]} LMI"))))
         if not reduced:
-            cons.append(_neg_def(-X, delta["X > 0"]))
+            cons.append(neg_def(-X, delta["X > 0"]))
         self.X, self.Wsel, self.g = X, Wsel, g
         self.problem = cp.Problem(cp.Minimize(self.alpha @ g), cons)
 

@@ -13,7 +13,7 @@ import cvxpy as cp
 import numpy as np
 
 
-def _neg_def(expr, delta):
+def neg_def(expr, delta):
     """``expr <= -delta I`` as a CVXPY PSD constraint."""
     return -expr - delta * np.eye(expr.shape[0]) >> 0
 
@@ -37,7 +37,7 @@ class CvxpyTheorem2:
         Z = cp.Variable((nz, nz), symmetric=True)
         Ws = [cp.Variable((nu, nx)) for _ in range(1 + p)]
         g = cp.Variable(nu)
-        cons = [g >= 0, g <= gamma_ub, _neg_def(-X, delta),
+        cons = [g >= 0, g <= gamma_ub, neg_def(-X, delta),
                 cp.trace(Z) <= gamma0**2 - delta]
         verts = (model.rho_lower.reshape(1, -1) if model.is_lti
                  else model.vertices())
@@ -45,12 +45,12 @@ class CvxpyTheorem2:
             m = model.evaluate(r)
             W = Ws[0] + sum(r[j] * Ws[1 + j] for j in range(p))
             F = m.Cz @ X + m.Du @ W
-            cons.append(_neg_def(cp.bmat([[-Z, F], [F.T, -X]]), delta))
+            cons.append(neg_def(cp.bmat([[-Z, F], [F.T, -X]]), delta))
             AX = m.A @ X + m.Bu @ W
-            cons.append(_neg_def(AX + AX.T + m.Bw @ m.Bw.T, delta))
+            cons.append(neg_def(AX + AX.T + m.Bw @ m.Bw.T, delta))
             for i in range(nu):
                 row = W[i:i + 1, :]
-                cons.append(_neg_def(cp.bmat([
+                cons.append(neg_def(cp.bmat([
                     [cp.reshape(-g[i], (1, 1), order="C"), row],
                     [row.T, -X]]), delta))
         self.g = g

@@ -169,6 +169,16 @@ def _captured_kkt(prog, iterations):
     return seen[-1]
 
 
+def _qr_endgame():
+    """The two-oscillator H-inf LMIs' KKT solver at iteration 6 switched
+    to its QR endgame: ``(kkt, W, f, bx, bz, ux_ref, wuz_ref)`` with
+    ``f = kkt(W)`` and the dense reference of :func:`_dense_reference`."""
+    kkt, W = _captured_kkt(_hinf_program(), 6)
+    bx, bz, ux_ref, wuz_ref = _dense_reference(kkt, W)
+    kkt.switched = True  # the QR endgame from here on
+    return kkt, W, kkt(W), bx, bz, ux_ref, wuz_ref
+
+
 def _dense_reference(kkt, W):
     """A random right-hand side ``(bx, bz)`` (``bz`` symmetric in the 's'
     blocks) and the KKT solution ``(ux, W uz)`` by a dense numpy solve of

@@ -95,17 +95,9 @@ def test_qr_solve_matches_dense_numpy():
     # by numpy; as test_cvxopt_direct.test_kkt_solve_matches_dense_numpy)
     # at iteration 6 of the two-oscillator H-inf LMIs.
     from cvxopt import matrix
-    from test_cvxopt_direct import (
-        _captured_kkt,
-        _dense_reference,
-        _hinf_program,
-        _symmetrised,
-    )
+    from test_cvxopt_direct import _qr_endgame, _symmetrised
 
-    kkt, W = _captured_kkt(_hinf_program(), 6)
-    bx, bz, ux_ref, wuz_ref = _dense_reference(kkt, W)
-    kkt.switched = True  # the QR endgame from here on
-    f = kkt(W)
+    kkt, W, f, bx, bz, ux_ref, wuz_ref = _qr_endgame()
     assert isinstance(f, cvxopt_kkt._QrSolve)
     # Some blocks are reduced by their own QR (more rows than columns).
     assert any(q is not None for q in f.Qb)

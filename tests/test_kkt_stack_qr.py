@@ -75,19 +75,11 @@ def test_qr_solve_with_stacked_q_matches_dense_numpy():
     # test_cvxopt_kkt_compress.test_qr_solve_matches_dense_numpy).
     import scipy.sparse as sp
     from cvxopt import matrix
-    from test_cvxopt_direct import (
-        _captured_kkt,
-        _dense_reference,
-        _hinf_program,
-        _symmetrised,
-    )
+    from test_cvxopt_direct import _qr_endgame, _symmetrised
 
     from drake_sparse import cvxopt_kkt
 
-    kkt, W = _captured_kkt(_hinf_program(), 6)
-    bx, bz, ux_ref, wuz_ref = _dense_reference(kkt, W)
-    kkt.switched = True
-    f = kkt(W)
+    kkt, W, f, bx, bz, ux_ref, wuz_ref = _qr_endgame()
     # The endgame itself factors by StackedQr (SparseLmiKkt._factor_qr).
     assert isinstance(f, cvxopt_kkt._QrSolve) and isinstance(f.Q, StackedQr)
     di = np.asarray(W["di"]).ravel()
