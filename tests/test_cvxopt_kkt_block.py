@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from drake_sparse import cvxopt_kkt, kkt_compress
+from drake_sparse import cvxopt_kkt, kkt_block, kkt_compress
 from drake_sparse.conic_program import PsdBlock
 
 
@@ -71,8 +71,8 @@ def test_schur_matches_dense_and_flat_index(monkeypatch, m, n, density,
                                             parallel, rows, dense):
     # Reference: tr(F_k S F_l S) with dense F_k (numpy einsum) and the
     # previous flat-index formula; relative 1e-12 of the largest entry.
-    monkeypatch.setattr(cvxopt_kkt, "_T_ROWS", rows)
-    monkeypatch.setattr(cvxopt_kkt, "_DENSE", 0.0 if dense else 1.1)
+    monkeypatch.setattr(kkt_block, "_T_ROWS", rows)
+    monkeypatch.setattr(kkt_block, "_DENSE", 0.0 if dense else 1.1)
     rng = np.random.default_rng(m * 100 + n)
     blk = _random_block(rng, m, n, density, parallel=parallel)
     cols = np.arange(n)
@@ -104,7 +104,7 @@ def test_parallel_search_skipped_only_without_shared_patterns(monkeypatch):
         calls.append(C.shape)
         return real(C)
 
-    monkeypatch.setattr(cvxopt_kkt, "parallel_columns", spy)
+    monkeypatch.setattr(kkt_block, "parallel_columns", spy)
     C = sp.csr_matrix(np.array([[1.0, 0.0, 2.0],
                                 [0.0, 1.0, 3.0],
                                 [1.0, 1.0, 0.0]]))
@@ -134,8 +134,8 @@ def test_scaled_rows_match_congruence_rows(monkeypatch, m, n, density,
     # entries, doctested against R^T F R) times the base columns of C,
     # relative 1e-12 of the largest entry; and the block's reduced rows:
     # Y^T Y is its Schur complement block (C^T T C), Q Y the full rows.
-    monkeypatch.setattr(cvxopt_kkt, "_GEMM_ENTRIES", entries)
-    monkeypatch.setattr(cvxopt_kkt, "_DENSE", 0.0 if dense else 1.1)
+    monkeypatch.setattr(kkt_block, "_GEMM_ENTRIES", entries)
+    monkeypatch.setattr(kkt_block, "_DENSE", 0.0 if dense else 1.1)
     rng = np.random.default_rng(7 * m + n)
     blk = _random_block(rng, m, n, density, parallel=parallel)
     b = cvxopt_kkt._Block(blk, np.arange(n))
