@@ -320,6 +320,7 @@ def solve_with_cvxopt(prog, settings=None):
                        max_pivot_loss=merged["max_pivot_loss"],
                        accurate=accurate,
                        switch_pivot_loss=merged["switch_pivot_loss"],
+                       qr_max_entries=merged["qr_max_entries"],
                        diverged=watch.diverged)
     opts = {k: v for k, v in merged.items()
             if k not in ("blas_threads", "max_pivot_loss",

@@ -127,3 +127,21 @@ def test_kkt_block_count_unchanged_by_groups():
     members = sorted(k for g in kkt.groups for k in g[0])
     assert members == list(range(len(kkt.blocks)))
     assert isinstance(kkt, cvxopt_kkt.SparseLmiKkt)
+
+
+def test_qr_max_entries_reaches_the_kkt_solver(monkeypatch):
+    # The adapter's qr_max_entries bounds the own QR endgame too (before
+    # 14 Dec only CVXOPT's kkt_qr factory saw it): with 1 the endgame is
+    # off (1 entry), with the default it is on for the two-oscillator
+    # program.
+    seen = []
+    orig = cvxopt_kkt.SparseLmiKkt.__init__
+
+    def init(self, *args, **kw):
+        orig(self, *args, **kw)
+        seen.append(self.own_qr)
+
+    monkeypatch.setattr(cvxopt_kkt.SparseLmiKkt, "__init__", init)
+    solve_with_cvxopt(_hinf_program(), {"qr_max_entries": 1.0})
+    solve_with_cvxopt(_hinf_program())
+    assert seen == [False, True]
