@@ -299,9 +299,8 @@ def _run_case(name, args, gamma0=None):
               f"{_median(rows, 'solver'):13.2f} {rows[0]['iters']!s:>6s} "
               f"{rows[0]['nvars']:10d} {rows[0]['nlmi']:12d}")
     cvx = [b for b in runs if b.startswith("cvxpy")]
-    for me in ("drake",):
-        if me in runs:
-            _print_ratios(me, runs, ["drake-qdldl"] + cvx)
+    if "drake" in runs:
+        _print_ratios("drake", runs, ["drake-qdldl"] + cvx)
     return model
 
 

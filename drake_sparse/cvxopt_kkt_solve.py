@@ -220,23 +220,10 @@ class _QrSolve(_Solve):
 
     def _apply(self, v, trans):
         """``Q^T v`` (``trans``; the first ``n`` entries) or ``Q v``
-        (``v`` of length ``n``) by LAPACK ormqr. ``Q`` is ``(qr, tau)`` of
-        ``dgeqrf`` or an object with ``t_apply`` and ``apply``
-        (:class:`drake_sparse.kkt_stack_qr.StackedQr`)."""
-        if not isinstance(self.Q, tuple):
-            return self.Q.t_apply(v) if trans else self.Q.apply(v)
-        qr, tau = self.Q
-        c = np.zeros(qr.shape[0])
-        if trans:
-            c[:] = v
-        else:
-            c[:v.size] = v
-        cq, _, info = lapack.dormqr("L", "T" if trans else "N", qr, tau,
-                                    c[:, None], lwork=64)
-        if info != 0:
-            raise ArithmeticError(f"LAPACK dormqr failed ({info})")
-        cq = cq.ravel()
-        return cq[:qr.shape[1]] if trans else cq
+        (``v`` of length ``n``); ``Q`` has ``t_apply`` and ``apply``
+        (:class:`drake_sparse.kkt_stack_qr.StackedQr`, which
+        ``SparseLmiKkt._factor_qr`` makes)."""
+        return self.Q.t_apply(v) if trans else self.Q.apply(v)
 
     def __call__(self, x, y, z):
         k = self.kkt

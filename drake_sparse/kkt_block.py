@@ -16,7 +16,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from drake_sparse.cvxopt_kkt_solve import Reflectors
-from drake_sparse.kkt_compress import KronGroup, parallel_columns
+from drake_sparse.kkt_compress import KronGroup, parallel_columns, sym_packing
 
 # A block's coefficients are kept dense above this density.
 _DENSE = 0.05
@@ -154,8 +154,7 @@ class _Block:
             parts.append((k0, k1, sp.csr_matrix(
                 (vals[sel], (rows, self.b[C.row[sel]])),
                 shape=(m * (k1 - k0), m))))
-        c, d = np.triu_indices(m)
-        w = np.where(c == d, 1.0, np.sqrt(2.0))
+        c, d, w = sym_packing(m)
         return parts, c, d, w
 
     def scaled_rows(self, R):
