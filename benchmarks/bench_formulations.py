@@ -17,8 +17,10 @@ The machine's load changes the absolute times; compare the ratios.
 import argparse
 import time
 
-from drake_sparse.synthesis import minimum_gamma0, solve_sparse_lmi
-from drake_sparse.wing import WingParams, wing_lpv_model
+from drake_sparse.lmi.gamma0 import minimum_gamma0
+from drake_sparse.lmi.synthesis import solve_sparse_lmi
+from drake_sparse.wing.lpv import wing_lpv_model
+from drake_sparse.wing.plant import WingParams
 
 _FORMS = ("vertices", "multiplier")
 

@@ -6,18 +6,18 @@ at a real scaling ``W`` (CVXOPT's iterate after ``--iteration``
 iterations), side by side in one process with one BLAS thread (as
 ``cvxopt_direct`` runs them), medians of ``--repeats``:
 
-- ``schur``: every block's ``C^T T C`` (:meth:`drake_sparse.cvxopt_kkt.
+- ``schur``: every block's ``C^T T C`` (:meth:`drake_sparse.solvers.kkt.sparse_lmi_kkt.
   _Block.schur`, ``T'`` by row gathers of ``S``) against the previous
   formula (``T`` by four ``n_p^2`` flat-index takes of ``S``);
 - ``scaled``: every block's reduced rows of the QR endgame
-  (:meth:`~drake_sparse.cvxopt_kkt._Block.scaled`: ``R^T (U_k R)`` by
+  (:meth:`~drake_sparse.solvers.kkt.sparse_lmi_kkt._Block.scaled`: ``R^T (U_k R)`` by
   GEMMs, block reflectors in Householder form) against the previous
-  (:func:`drake_sparse.kkt_compress.congruence_rows` times ``C``, then
+  (:func:`drake_sparse.solvers.kkt.compress.congruence_rows` times ``C``, then
   scipy's economic QR, which forms ``Q``).
 
 - ``stacked QR``: the endgame's QR of all blocks' reduced rows (as
   ``SparseLmiKkt._factor_qr`` stacks them), LAPACK's ``dgeqrf`` on the
-  dense stack against :class:`drake_sparse.kkt_stack_qr.StackedQr`
+  dense stack against :class:`drake_sparse.solvers.kkt.stacked_qr.StackedQr`
   (the group blocks' own and shared columns first; the endgame's
   choice when it pays).
 
@@ -35,16 +35,18 @@ import numpy as np
 import scipy.linalg as sla
 from threadpoolctl import threadpool_limits
 
-from drake_sparse import cvxopt_kkt
-from drake_sparse.kkt_compress import congruence_rows
-from drake_sparse.kkt_stack_qr import StackedQr
+from drake_sparse.solvers.kkt import sparse_lmi_kkt as cvxopt_kkt
+from drake_sparse.solvers.kkt.compress import congruence_rows
+from drake_sparse.solvers.kkt.stacked_qr import StackedQr
 
 
 def _captured(num_bars, iteration):
     """The KKT solver of the program and a copy of its W at
     ``iteration``."""
-    from drake_sparse.synthesis import SolverFailureError, solve_sparse_lmi
-    from drake_sparse.wing import WingParams, wing_lpv_model
+    from drake_sparse.common.errors import SolverFailureError
+    from drake_sparse.lmi.synthesis import solve_sparse_lmi
+    from drake_sparse.wing.lpv import wing_lpv_model
+    from drake_sparse.wing.plant import WingParams
 
     model = wing_lpv_model(WingParams(num_bars=num_bars), max_angle=0.5)
     seen = []

@@ -7,9 +7,9 @@ polynomially in N. Three parts, each printing its table as it goes:
 - ``build``: seconds to generate the SDF, build the Drake plant
   (``MakeWingPlant``) and derive the quasi-LPV model (``wing_lpv_model``).
 - ``conservatism`` (N = 2..7 by default), both formulations: the smallest
-  feasible gamma0 (``drake_sparse.synthesis.minimum_gamma0``) and the time
+  feasible gamma0 (``drake_sparse.lmi.synthesis.minimum_gamma0``) and the time
   of that one solve, and a certified reweighted design
-  (``drake_sparse.reweighting.design_sparse_actuators``) at the paper's
+  (``drake_sparse.sparsity.reweighting.design_sparse_actuators``) at the paper's
   specifications -- H-infinity, gamma0 = 0.15, sqrt(gamma_UB) = 14, LPV
   with |q| <= 0.5 rad, scheduled W(rho) -- with its reweighted sparse set,
   the median time of its solves and the whole design time (certificate
@@ -56,21 +56,18 @@ from scaling_report import (
     scale_table,
 )
 
-from drake_sparse.reweighting import design_sparse_actuators, polish_design
-from drake_sparse.run_metrics import metrics
-from drake_sparse.simulation import simulate
-from drake_sparse.synthesis import (
+from drake_sparse.common.errors import (
     InfeasibleSpecificationError,
     SolverFailureError,
-    minimum_gamma0,
 )
-from drake_sparse.wing import (
-    MakeWingPlant,
-    WingParams,
-    build_wing_closed_loop,
-    wing_lpv_model,
-    wing_sdf,
-)
+from drake_sparse.lmi.gamma0 import minimum_gamma0
+from drake_sparse.sparsity.polish import polish_design
+from drake_sparse.sparsity.reweighting import design_sparse_actuators
+from drake_sparse.systems.run_metrics import metrics
+from drake_sparse.systems.simulation import simulate
+from drake_sparse.wing.closed_loop import build_wing_closed_loop
+from drake_sparse.wing.lpv import wing_lpv_model
+from drake_sparse.wing.plant import MakeWingPlant, WingParams, wing_sdf
 
 _FORMS = ("vertices", "multiplier")
 _PARTS = ("build", "conservatism", "scale")

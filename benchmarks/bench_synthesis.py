@@ -17,13 +17,13 @@ Cases (``--cases``, default all three):
 Every backend hands the problem to Clarabel (CVXOPT where named), one
 after the other, ``--repeats`` times each:
 
-- drake: ``drake_sparse.synthesis.solve_sparse_lmi`` (MathematicalProgram,
+- drake: ``drake_sparse.lmi.synthesis.solve_sparse_lmi`` (MathematicalProgram,
   compact LMIs, the exact reductions described in that module) as a user
-  calls it: solver ``"auto"`` (``drake_sparse.formulations.AUTO_SOLVERS``;
+  calls it: solver ``"auto"`` (``drake_sparse.lmi.formulations.AUTO_SOLVERS``;
   now CVXOPT's conelp with the sparse Schur-complement KKT solver,
-  ``drake_sparse.cvxopt_direct``); the ratios are this backend's;
+  ``drake_sparse.solvers.cvxopt_solver``); the ratios are this backend's;
 - drake-clarabel: the same, solver ``"clarabel"``: the pip Clarabel with
-  faer via ``drake_sparse.clarabel_direct``;
+  faer via ``drake_sparse.solvers.clarabel_solver``;
 - drake-cvxopt (on request, ``--backends``): solver ``"cvxopt"`` named;
 - drake-qdldl: the same program through Drake's bundled ClarabelSolver
   (``solver="clarabel-drake"``, qdldl);
@@ -48,7 +48,7 @@ the problem and, for drake_sparse, checking the answer included), the
 iteration count, Clarabel's status, and the ratios drake / each CVXPY form
 and drake / the best (fastest converged) CVXPY form. With
 ``--design`` it also times the whole reweighted design
-(``drake_sparse.reweighting.design_sparse_actuators``, certification
+(``drake_sparse.sparsity.reweighting.design_sparse_actuators``, certification
 included) against the same reweighting loop written with CVXPY (a DPP
 parameter for the weights, so CVXPY compiles once). With ``--ablation`` it
 times drake_sparse's formulation with its exact reductions switched on one
@@ -68,13 +68,9 @@ from cvxpy_same_lmis import time_cvxpy_same
 from cvxpy_theorem1 import CvxpyTheorem1, cvxpy_design
 from cvxpy_theorem2 import CvxpyTheorem2
 
-from drake_sparse import synthesis
-from drake_sparse.wing import (
-    OutputWeights,
-    WingParams,
-    wing_lpv_model,
-    wing_lti_model,
-)
+from drake_sparse.lmi import synthesis
+from drake_sparse.wing.lpv import OutputWeights, wing_lpv_model, wing_lti_model
+from drake_sparse.wing.plant import WingParams
 
 _CVXPY_BACKENDS = ("cvxpy-paper", "cvxpy-paper-noncompact", "cvxpy-reduced",
                    "cvxpy-reduced-qdldl")
@@ -372,7 +368,7 @@ def main():
     if args.ablation:
         _ablation(model, args.gamma0, args.gamma_ub, args.repeats)
     if args.design:
-        from drake_sparse.reweighting import design_sparse_actuators
+        from drake_sparse.sparsity.reweighting import design_sparse_actuators
 
         print("\nreweighted design (eps 1e-3, max 10 iterations):")
         t0 = time.perf_counter()

@@ -1,6 +1,6 @@
 """drake_sparse's LMI program, any formulation, written in CVXPY.
 
-:class:`CvxpySameLmis` takes the :class:`drake_sparse.lmi_solve.LmiProblem`
+:class:`CvxpySameLmis` takes the :class:`drake_sparse.lmi.solve.LmiProblem`
 that drake_sparse builds (vertex or multiplier form) and states the same
 program in CVXPY: one vector variable, each imposed LMI
 ``M(v) <= -delta I`` with the same margin, the same bounds
@@ -16,7 +16,7 @@ import cvxpy as cp
 import numpy as np
 import scipy.sparse as sp
 
-from drake_sparse import synthesis
+from drake_sparse.lmi import synthesis
 
 
 class CvxpySameLmis:

@@ -1,11 +1,11 @@
 """Theorem 1 (H-infinity) written in CVXPY, for bench_synthesis.py.
 
 The paper's LMIs at every vertex of the box (He form; ``reduced=True``:
-the reductions of ``drake_sparse.synthesis``: the Schur-eliminated w
+the reductions of ``drake_sparse.lmi.synthesis``: the Schur-eliminated w
 block, the implied Gramian bound and X > 0 dropped, the Gram form of the
 actuator blocks), each strict inequality with the margin drake_sparse
 gives the same LMI, solved by Clarabel; and the reweighting loop of
-``drake_sparse.reweighting`` written with it (a DPP parameter for the
+``drake_sparse.sparsity.reweighting`` written with it (a DPP parameter for the
 weights, so CVXPY compiles once).
 """
 
@@ -13,7 +13,7 @@ import cvxpy as cp
 import numpy as np
 from cvxpy_theorem2 import neg_def
 
-from drake_sparse import synthesis
+from drake_sparse.lmi import synthesis
 
 # Same relative strictness margin as drake_sparse (times the largest data
 # entry of the LMI).
@@ -40,7 +40,7 @@ class CvxpyTheorem1:
     gamma0, gamma_ub : float
     reduced : bool
         False: the paper's LMIs verbatim. True: the reductions of
-        drake_sparse.synthesis (Schur-eliminated w block, Gramian bound
+        drake_sparse.lmi.synthesis (Schur-eliminated w block, Gramian bound
         dropped for gamma0 <= 1, no explicit X > 0).
     actuators : list of int, optional
         Selected actuators (default all).
@@ -124,7 +124,7 @@ class CvxpyTheorem1:
 
 def cvxpy_design(model, gamma0, gamma_ub, *, eps=1e-3, max_iterations=10,
                   tol=1e-3, prune_threshold=1e-3):
-    """The reweighting loop of drake_sparse.reweighting, in CVXPY (the
+    """The reweighting loop of drake_sparse.sparsity.reweighting, in CVXPY (the
     paper's LMIs, Clarabel with the standard chordal decomposition).
 
     Same stopping rule (active set unchanged and relative change of Gamma

@@ -1,7 +1,7 @@
 """Theorem 2 (H2) written plainly in CVXPY, for bench_synthesis.py.
 
 The LMIs as the paper states them (He form, the corrections of
-``drake_sparse.synthesis``): at every vertex of the box the output LMI
+``drake_sparse.lmi.synthesis``): at every vertex of the box the output LMI
 ``[[-Z, Cz X + Du W], [*, -X]] < 0``, the Gramian bound
 ``He(A X + Bu W) + Bw Bw^T < 0`` and the per-actuator blocks
 ``[[-gamma_i, row_i(W)], [*, -X]] < 0``; ``tr(Z) < gamma0^2``, ``X > 0``,

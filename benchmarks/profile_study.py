@@ -1,18 +1,18 @@
 """Profile of the default study: time and LMI solves per design and stage.
 
-Runs :func:`drake_sparse.study.run_study` serially in this process
+Runs :func:`drake_sparse.workflows.study.run_study` serially in this process
 (``--workers 1``: every task runs here, so the counters below see all of
 it) and attributes wall time and every call of the one place a solver is
-called (:func:`drake_sparse.lmi_solve.solve_once`) to the design and the
+called (:func:`drake_sparse.lmi.solve.solve_once`) to the design and the
 stage it happened in:
 
-- ``reweight``: :func:`~drake_sparse.reweighting.design_sparse_actuators`
+- ``reweight``: :func:`~drake_sparse.sparsity.reweighting.design_sparse_actuators`
   (its certificate counted under ``certificate``);
-- ``polish``: :func:`~drake_sparse.reweighting.polish_design`;
+- ``polish``: :func:`~drake_sparse.sparsity.reweighting.polish_design`;
 - ``exact``: the exact-minimum search
-  (:func:`~drake_sparse.subset_search.search_subsets`);
+  (:func:`~drake_sparse.sparsity.subset_search.search_subsets`);
 - ``exact design``: the design on an exact set smaller than the polished;
-- ``certificate``: :func:`~drake_sparse.certify.certify_design`;
+- ``certificate``: :func:`~drake_sparse.certify.certify.certify_design`;
 - ``simulation``: each run's two nonlinear simulations and its replay;
 - ``figures``: the study's plots.
 
@@ -74,12 +74,12 @@ def wrap(module, attr, name, design_of=None):
 
 
 def install():
-    import drake_sparse.lmi_solve as ls
-    import drake_sparse.polish as po
-    import drake_sparse.reweighting as rw
-    import drake_sparse.selection as se
-    import drake_sparse.study_report as st
-    import drake_sparse.study_tasks as tk
+    import drake_sparse.lmi.solve as ls
+    import drake_sparse.sparsity.polish as po
+    import drake_sparse.sparsity.reweighting as rw
+    import drake_sparse.sparsity.selection as se
+    import drake_sparse.workflows.study_report as st
+    import drake_sparse.workflows.study_tasks as tk
 
     once = ls.solve_once
 
@@ -98,7 +98,7 @@ def install():
     def design_name(task):
         return f"{task['norm']}_{task['model']}_ub{task['sqrt_ub']:g}"
 
-    # (Before the study's split, the plots lived in drake_sparse.study.)
+    # (Before the study's split, the plots lived in drake_sparse.workflows.study.)
     wrap(tk, "design_task", "other", design_of=design_name)
     wrap(tk, "simulation_task", "simulation",
          design_of=lambda task: task["name"])
@@ -113,7 +113,7 @@ def install():
             wrap(mod, "certify_design", "certificate")
     wrap(st, "_plot_trajectories", "figures")
     wrap(st, "_plot_peak_u", "figures")
-    import drake_sparse.study as study
+    import drake_sparse.workflows.study as study
 
     wrap(study, "_build_model", "model build")
 
@@ -143,7 +143,7 @@ def idle_estimate(summary, workers):
     """The study's wall time on an idle machine with ``workers`` workers,
     from the CPU time of each task (``summary["cpu_time"]``: each task is
     single-threaded, so its CPU time is its wall time on a free core),
-    scheduled as the executor does (:func:`drake_sparse.study_tasks.
+    scheduled as the executor does (:func:`drake_sparse.workflows.study_tasks.
     run_study_tasks`: the LTI designs and the open loop first, an LPV
     design as soon as its LTI design is done, each simulation as soon as
     its design is done, added tasks before those still waiting). Model
@@ -153,7 +153,7 @@ def idle_estimate(summary, workers):
     import collections
     import heapq
 
-    from drake_sparse.study_tasks import design_order
+    from drake_sparse.workflows.study_tasks import design_order
 
     cpu = summary["cpu_time"]
     names = {r["name"]: (r["norm"], r["model"], r["sqrt_gamma_ub"])
@@ -255,7 +255,7 @@ def main(argv=None):
     if not args.output:
         p.error("-o/--output is required (unless --estimate)")
     install()
-    from drake_sparse.study import load_study_config, run_study
+    from drake_sparse.workflows.study import load_study_config, run_study
 
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     config = load_study_config(os.path.join(root, "models", "study.yaml"),

@@ -51,89 +51,89 @@ __version__ = "0.1.0"
 # Public name -> the module that defines it.
 _EXPORTS = {
     # spec
-    "NORMS": "spec",
-    "DesignSpec": "spec",
-    "validate_actuators": "spec",
-    "validate_norm": "spec",
+    "NORMS": "common.spec",
+    "DesignSpec": "common.spec",
+    "validate_actuators": "common.spec",
+    "validate_norm": "common.spec",
     # lpv
-    "AffineLpvModel": "lpv",
-    "LtiMatrices": "lpv",
+    "AffineLpvModel": "model.lpv",
+    "LtiMatrices": "model.lpv",
     # synthesis
-    "InfeasibleSpecificationError": "synthesis",
-    "LmiSolution": "synthesis",
-    "SolverFailureError": "synthesis",
-    "SolverUnavailableError": "synthesis",
-    "available_solvers": "synthesis",
-    "minimum_gamma0": "synthesis",
-    "minimum_gamma0_design": "synthesis",
-    "solve_sparse_lmi": "synthesis",
+    "InfeasibleSpecificationError": "common.errors",
+    "LmiSolution": "lmi.solution",
+    "SolverFailureError": "common.errors",
+    "SolverUnavailableError": "common.errors",
+    "available_solvers": "solvers.registry",
+    "minimum_gamma0": "lmi.gamma0",
+    "minimum_gamma0_design": "lmi.gamma0",
+    "solve_sparse_lmi": "lmi.synthesis",
     # solver adapters (MathematicalProgram -> pip Clarabel / CVXOPT)
-    "solve_with_clarabel": "clarabel_direct",
-    "solve_with_cvxopt": "cvxopt_direct",
+    "solve_with_clarabel": "solvers.clarabel_solver",
+    "solve_with_cvxopt": "solvers.cvxopt_solver",
     # certify
-    "Certificate": "certify",
-    "certify_design": "certify",
-    "h2_norm": "certify",
-    "hinf_norm": "certify",
+    "Certificate": "certify.certificate",
+    "certify_design": "certify.certify",
+    "h2_norm": "certify.norms",
+    "hinf_norm": "certify.norms",
     # reweighting
-    "BaselineResult": "reweighting",
-    "CertificationError": "reweighting",
-    "compare_with_baselines": "reweighting",
-    "design_sparse_actuators": "reweighting",
-    "exhaustive_minimum_set": "reweighting",
-    "greedy_elimination": "reweighting",
-    "polish_design": "reweighting",
+    "BaselineResult": "sparsity.baselines",
+    "CertificationError": "sparsity.polish",
+    "compare_with_baselines": "sparsity.baselines",
+    "design_sparse_actuators": "sparsity.reweighting",
+    "exhaustive_minimum_set": "sparsity.baselines",
+    "greedy_elimination": "sparsity.baselines",
+    "polish_design": "sparsity.polish",
     # selection
-    "Selection": "selection",
-    "select_actuators": "selection",
+    "Selection": "sparsity.selection",
+    "select_actuators": "sparsity.selection",
     # executor
-    "Executor": "executor",
-    "make_executor": "executor",
+    "Executor": "common.executor",
+    "make_executor": "common.executor",
     # design
-    "DesignFileError": "design",
-    "ModelMismatchError": "design",
-    "SparseDesign": "design",
+    "DesignFileError": "design.checks",
+    "ModelMismatchError": "design.checks",
+    "SparseDesign": "design.sparse_design",
     # controller
-    "GainScheduledController": "controller",
+    "GainScheduledController": "systems.controller",
     # disturbance
-    "DisturbanceConfig": "disturbance",
-    "initial_condition": "disturbance",
-    "make_disturbance": "disturbance",
+    "DisturbanceConfig": "systems.disturbance",
+    "initial_condition": "systems.disturbance",
+    "make_disturbance": "systems.disturbance",
     # closed_loop
-    "ClosedLoop": "closed_loop",
-    "build_closed_loop": "closed_loop",
-    "linearize_closed_loop": "closed_loop",
+    "ClosedLoop": "systems.closed_loop",
+    "build_closed_loop": "systems.closed_loop",
+    "linearize_closed_loop": "systems.closed_loop",
     # plant_model
-    "check_plant_model": "plant_model",
-    "plant_linearization": "plant_model",
+    "check_plant_model": "systems.plant_model",
+    "plant_linearization": "systems.plant_model",
     # simulation
-    "Trajectory": "simulation",
-    "default_simulator_config": "simulation",
-    "simulate": "simulation",
+    "Trajectory": "systems.simulation",
+    "default_simulator_config": "systems.simulation",
+    "simulate": "systems.simulation",
     # metrics
-    "metrics": "run_metrics",
+    "metrics": "systems.run_metrics",
     # from_drake
-    "Linearization": "from_drake",
-    "linearize_ports": "from_drake",
-    "lpv_from_drake_system": "from_drake",
-    "lpv_from_samples": "from_drake",
-    "lti_from_drake_system": "from_drake",
+    "Linearization": "systems.from_drake",
+    "linearize_ports": "systems.from_drake",
+    "lpv_from_drake_system": "systems.from_drake",
+    "lpv_from_samples": "model.fit",
+    "lti_from_drake_system": "systems.from_drake",
     # interop
-    "closed_loop_statespace": "interop",
-    "lti_from_statespace": "interop",
-    "model_statespace": "interop",
+    "closed_loop_statespace": "model.interop",
+    "lti_from_statespace": "model.interop",
+    "model_statespace": "model.interop",
     # model_file
-    "ModelFileError": "model_file",
-    "load_lpv_model": "model_file",
-    "save_lpv_model": "model_file",
+    "ModelFileError": "model.model_file",
+    "load_lpv_model": "model.model_file",
+    "save_lpv_model": "model.model_file",
     # point_forces
-    "PointForce": "point_forces",
-    "PointForces": "point_forces",
-    "add_point_forces": "point_forces",
+    "PointForce": "systems.point_forces",
+    "PointForces": "systems.point_forces",
+    "add_point_forces": "systems.point_forces",
     # replay
-    "ActuatorMarker": "replay",
-    "add_actuator_markers": "replay",
-    "body_markers": "replay",
+    "ActuatorMarker": "systems.replay",
+    "add_actuator_markers": "systems.replay",
+    "body_markers": "systems.replay",
 }
 
 __all__ = [
@@ -205,94 +205,86 @@ __all__ = [
 ]
 
 if TYPE_CHECKING:
-    from drake_sparse.certify import (
-        Certificate,
-        certify_design,
-        h2_norm,
-        hinf_norm,
+    from drake_sparse.certify.certificate import Certificate
+    from drake_sparse.certify.certify import certify_design
+    from drake_sparse.certify.norms import h2_norm, hinf_norm
+    from drake_sparse.common.errors import (
+        InfeasibleSpecificationError,
+        SolverFailureError,
+        SolverUnavailableError,
     )
-    from drake_sparse.clarabel_direct import solve_with_clarabel
-    from drake_sparse.closed_loop import (
-        ClosedLoop,
-        build_closed_loop,
-        linearize_closed_loop,
-    )
-    from drake_sparse.controller import GainScheduledController
-    from drake_sparse.cvxopt_direct import solve_with_cvxopt
-    from drake_sparse.design import (
-        DesignFileError,
-        ModelMismatchError,
-        SparseDesign,
-    )
-    from drake_sparse.disturbance import (
-        DisturbanceConfig,
-        initial_condition,
-        make_disturbance,
-    )
-    from drake_sparse.executor import Executor, make_executor
-    from drake_sparse.from_drake import (
-        Linearization,
-        linearize_ports,
-        lpv_from_drake_system,
-        lpv_from_samples,
-        lti_from_drake_system,
-    )
-    from drake_sparse.interop import (
-        closed_loop_statespace,
-        lti_from_statespace,
-        model_statespace,
-    )
-    from drake_sparse.lpv import AffineLpvModel, LtiMatrices
-    from drake_sparse.model_file import (
-        ModelFileError,
-        load_lpv_model,
-        save_lpv_model,
-    )
-    from drake_sparse.plant_model import (
-        check_plant_model,
-        plant_linearization,
-    )
-    from drake_sparse.point_forces import (
-        PointForce,
-        PointForces,
-        add_point_forces,
-    )
-    from drake_sparse.replay import (
-        ActuatorMarker,
-        add_actuator_markers,
-        body_markers,
-    )
-    from drake_sparse.reweighting import (
-        BaselineResult,
-        CertificationError,
-        compare_with_baselines,
-        design_sparse_actuators,
-        exhaustive_minimum_set,
-        greedy_elimination,
-        polish_design,
-    )
-    from drake_sparse.run_metrics import metrics
-    from drake_sparse.selection import Selection, select_actuators
-    from drake_sparse.simulation import (
-        Trajectory,
-        default_simulator_config,
-        simulate,
-    )
-    from drake_sparse.spec import (
+    from drake_sparse.common.executor import Executor, make_executor
+    from drake_sparse.common.spec import (
         NORMS,
         DesignSpec,
         validate_actuators,
         validate_norm,
     )
-    from drake_sparse.synthesis import (
-        InfeasibleSpecificationError,
-        LmiSolution,
-        SolverFailureError,
-        SolverUnavailableError,
-        available_solvers,
-        minimum_gamma0,
-        minimum_gamma0_design,
-        solve_sparse_lmi,
+    from drake_sparse.design.checks import DesignFileError, ModelMismatchError
+    from drake_sparse.design.sparse_design import SparseDesign
+    from drake_sparse.lmi.gamma0 import minimum_gamma0, minimum_gamma0_design
+    from drake_sparse.lmi.solution import LmiSolution
+    from drake_sparse.lmi.synthesis import solve_sparse_lmi
+    from drake_sparse.model.fit import lpv_from_samples
+    from drake_sparse.model.interop import (
+        closed_loop_statespace,
+        lti_from_statespace,
+        model_statespace,
+    )
+    from drake_sparse.model.lpv import AffineLpvModel, LtiMatrices
+    from drake_sparse.model.model_file import (
+        ModelFileError,
+        load_lpv_model,
+        save_lpv_model,
+    )
+    from drake_sparse.solvers.clarabel_solver import solve_with_clarabel
+    from drake_sparse.solvers.cvxopt_solver import solve_with_cvxopt
+    from drake_sparse.solvers.registry import available_solvers
+    from drake_sparse.sparsity.baselines import (
+        BaselineResult,
+        compare_with_baselines,
+        exhaustive_minimum_set,
+        greedy_elimination,
+    )
+    from drake_sparse.sparsity.polish import CertificationError, polish_design
+    from drake_sparse.sparsity.reweighting import design_sparse_actuators
+    from drake_sparse.sparsity.selection import Selection, select_actuators
+    from drake_sparse.systems.closed_loop import (
+        ClosedLoop,
+        build_closed_loop,
+        linearize_closed_loop,
+    )
+    from drake_sparse.systems.controller import GainScheduledController
+    from drake_sparse.systems.disturbance import (
+        DisturbanceConfig,
+        initial_condition,
+        make_disturbance,
+    )
+    from drake_sparse.systems.from_drake import (
+        Linearization,
+        linearize_ports,
+        lpv_from_drake_system,
+        lti_from_drake_system,
+    )
+    from drake_sparse.systems.plant_model import (
+        check_plant_model,
+        plant_linearization,
+    )
+    from drake_sparse.systems.point_forces import (
+        PointForce,
+        PointForces,
+        add_point_forces,
+    )
+    from drake_sparse.systems.replay import (
+        ActuatorMarker,
+        add_actuator_markers,
+        body_markers,
+    )
+    from drake_sparse.systems.run_metrics import metrics
+    from drake_sparse.systems.simulation import (
+        Trajectory,
+        default_simulator_config,
+        simulate,
     )
 
 

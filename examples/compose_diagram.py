@@ -15,12 +15,8 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
 from drake_sparse import GainScheduledController, design_sparse_actuators
-from drake_sparse.wing import (
-    MakeWingPlant,
-    WingParams,
-    wing_lti_model,
-    wing_scheduling,
-)
+from drake_sparse.wing.lpv import wing_lti_model, wing_scheduling
+from drake_sparse.wing.plant import MakeWingPlant, WingParams
 
 
 def main():

@@ -1,5 +1,5 @@
 # The paper's study (Kumar and Bhattacharya, ACC 2025, Section "Results"),
-# read by `drake-sparse study`. Schema: drake_sparse.study.StudyConfig;
+# read by `drake-sparse study`. Schema: drake_sparse.workflows.study.StudyConfig;
 # every field can be overridden with --set key=value (e.g. --set duration=20).
 
 # The wing: the paper's Table I (no gravity, undamped).
@@ -34,7 +34,7 @@ reweighting:
   tol: 1.0e-3
   prune_threshold: 1.0e-3
 
-# SDP solver; default: the project's default (drake_sparse.subset_search).
+# SDP solver; default: the project's default (drake_sparse.sparsity.subset_search).
 solver: default
 certificate_samples: 64
 

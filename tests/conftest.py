@@ -45,7 +45,7 @@ def two_oscillators(weak=0.3, damping=0.0, nu_extra=0):
     Actuators: 0 on mass 0, 1 on mass 1, 2 a ``weak`` copy of 0, 3 (and
     ``nu_extra`` more) with no effect. z = [x; 0.1 u], Dw = 0.
     """
-    from drake_sparse.lpv import AffineLpvModel
+    from drake_sparse.model.lpv import AffineLpvModel
 
     A0 = np.block([
         [np.zeros((2, 2)), np.eye(2)],

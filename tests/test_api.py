@@ -72,9 +72,9 @@ def test_the_import_scanner_sees_function_level_and_relative_imports():
         "    from drake_sparse.wing import MakeWingPlant\n"
         "    from . import study\n"
         "    if True:\n"
-        "        import drake_sparse.cli as c\n"
+        "        import drake_sparse.cli.main as c\n"
     )
-    assert {"drake_sparse.wing", "drake_sparse.study", "drake_sparse.cli"} <= (
+    assert {"drake_sparse.wing", "drake_sparse.workflows.study", "drake_sparse.cli.main"} <= (
         set(found)
     )
     assert _imports("from ..wing import x", ("drake_sparse", "sub")) == [

@@ -3,7 +3,7 @@
 Its numbers are not checked here (they are the README's, measured); this
 checks that the rows hold both formulations' reweighted and polished sets
 and that the table shows them. Reference values: the exact minimum set by
-brute force (:func:`~drake_sparse.reweighting.exhaustive_minimum_set`), and
+brute force (:func:`~drake_sparse.sparsity.reweighting.exhaustive_minimum_set`), and
 the multiplier form's smallest gamma0 never below the vertex form's (it is
 a sufficient condition for the same LMIs; README "Formulations": 1.006 at
 N = 2).
@@ -33,8 +33,9 @@ def bench():
 
 
 def test_conservatism_rows_and_table(bench, capsys):
-    from drake_sparse.reweighting import exhaustive_minimum_set
-    from drake_sparse.wing import WingParams, wing_lpv_model
+    from drake_sparse.sparsity.baselines import exhaustive_minimum_set
+    from drake_sparse.wing.lpv import wing_lpv_model
+    from drake_sparse.wing.plant import WingParams
 
     rows = bench.run_conservatism([2], max_vertex_bars=5, gamma0=0.15,
                                   gamma_ub=196.0, max_angle=0.5,

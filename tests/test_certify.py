@@ -1,4 +1,4 @@
-"""Tests of drake_sparse.certify: norms against references computed here,
+"""Tests of drake_sparse.certify.certify: norms against references computed here,
 and certificates that pass on LMI designs and fail on broken ones."""
 
 import json
@@ -11,15 +11,14 @@ import scipy.linalg
 import scipy.optimize
 from conftest import two_oscillators
 
-from drake_sparse.certify import (
+from drake_sparse.certify.certificate import (
     Certificate,
-    certify_design,
     check_record,
     design_fingerprints,
-    h2_norm,
-    hinf_norm,
 )
-from drake_sparse.lpv import AffineLpvModel
+from drake_sparse.certify.certify import certify_design
+from drake_sparse.certify.norms import h2_norm, hinf_norm
+from drake_sparse.model.lpv import AffineLpvModel
 
 # ------------------------------------------------------------- helpers --
 
@@ -248,7 +247,7 @@ def test_certificate_passes_on_lmi_design(model, lmi_design):
 
 
 def test_certificate_passes_on_synthesis_design(model):
-    from drake_sparse import synthesis
+    from drake_sparse.lmi import synthesis
     sol = synthesis.solve_sparse_lmi(model, norm="hinf", gamma0=2.0,
                                      gamma_ub=5.0, actuators=[0, 1])
     cert = certify_design(model, norm="hinf", gamma0=2.0, X=sol.X, W=sol.W,
@@ -396,7 +395,7 @@ def test_margin_design_passes_every_check_strictly(model):
     # solve_sparse_lmi imposes M <= -delta I with delta = 1e-7 max(1,
     # |data|), so every LMI eigenvalue is below zero, not only within the
     # tolerance; the norms then sit strictly below their bounds.
-    from drake_sparse import synthesis
+    from drake_sparse.lmi import synthesis
     sol = synthesis.solve_sparse_lmi(model, norm="hinf", gamma0=2.0,
                                      gamma_ub=5.0, actuators=[0, 1])
     cert = certify_design(model, norm="hinf", gamma0=2.0, X=sol.X, W=sol.W,
@@ -428,7 +427,7 @@ def test_check_passed_only_within_tolerance_is_reported(model):
     # Theorem 2's tr(Z) < gamma0^2 made to fail strictly by 5e-8 relative
     # (< lmi_rtol = 1e-7): the certificate passes, and says that this one
     # check held only within its tolerance.
-    from drake_sparse import synthesis
+    from drake_sparse.lmi import synthesis
     sol = synthesis.solve_sparse_lmi(model, norm="h2", gamma0=2.0,
                                      gamma_ub=5.0, actuators=[0, 1])
     tr = float(np.trace(sol.Z))

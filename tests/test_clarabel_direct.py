@@ -12,8 +12,8 @@ from pydrake.solvers import (
     SolverOptions,
 )
 
-from drake_sparse import clarabel_direct
-from drake_sparse.clarabel_direct import (
+from drake_sparse.solvers import clarabel_solver as clarabel_direct
+from drake_sparse.solvers.clarabel_solver import (
     ClarabelError,
     solve_with_clarabel,
 )
@@ -162,13 +162,13 @@ def test_huge_bound_neither_panics_nor_aborts():
 def test_panic_is_an_exception():
     # The same data handed to Clarabel as it is: the panic (pyo3's
     # PanicException, a BaseException) becomes a ClarabelError.
-    q, const, A, b, cones = clarabel_direct._assemble(
+    q, const, A, b, cones = clarabel_direct.assemble(
         _tridiagonal_program(1.0))
     b = b.copy()
     b[0] = 1e24  # the linear row comes first (nonnegative cone)
-    s, _ = clarabel_direct._settings(None)
+    s, _ = clarabel_direct.clarabel_settings(None)
     with pytest.raises(ClarabelError, match="PanicException"):
-        clarabel_direct._run(sp.csc_matrix((4, 4)), q, A, b, cones, s)
+        clarabel_direct.run_clarabel(sp.csc_matrix((4, 4)), q, A, b, cones, s)
 
 
 def test_unsupported_constraint_is_named():
@@ -208,7 +208,8 @@ def test_synthesis_default_is_the_adapter_and_agrees_with_drake():
     # The two-oscillator LPV model through the public entry point: the
     # default "clarabel" (this adapter, faer) and Drake's ClarabelSolver
     # ("clarabel-drake") solve the same LMIs to the same optimum.
-    from drake_sparse.synthesis import available_solvers, solve_sparse_lmi
+    from drake_sparse.lmi.synthesis import solve_sparse_lmi
+    from drake_sparse.solvers.registry import available_solvers
 
     assert {"clarabel", "clarabel-drake"} <= set(available_solvers())
     model = two_oscillators(damping=0.1)
@@ -225,15 +226,15 @@ def test_synthesis_default_is_the_adapter_and_agrees_with_drake():
 def test_drake_clarabel_guard_refuses_abort_inputs():
     # Handed to Drake's bundled Clarabel this program aborts the
     # interpreter; the solve step refuses it instead.
-    from drake_sparse import lmi_solve
+    from drake_sparse.lmi import solve as lmi_solve
 
     prog = _tridiagonal_program(1e24)
     assert "beyond Clarabel's infinity" in clarabel_direct.drake_abort_risk(
         prog)
     assert clarabel_direct.drake_abort_risk(_tridiagonal_program(1.0)) is None
     v = prog.decision_variables()
-    x, status, res, _, _ = lmi_solve._solve_program(
-        "clarabel-drake", prog, v, lmi_solve._options("clarabel-drake",
+    x, status, res, _, _ = lmi_solve.solve_program(
+        "clarabel-drake", prog, v, lmi_solve.merged_options("clarabel-drake",
                                                       None))
     assert x is None and res == SolutionResult.kInvalidInput
     assert "not handed to Drake's Clarabel" in status

@@ -3,7 +3,7 @@
 Real subprocess runs on the 3-bar LTI wing (H-infinity, gamma0 = 0.15,
 gamma_UB = 196; seconds each). The reference set is the exact minimum,
 found here by brute force over every subset
-(:func:`drake_sparse.reweighting.exhaustive_minimum_set`).
+(:func:`drake_sparse.sparsity.reweighting.exhaustive_minimum_set`).
 """
 
 import json
@@ -14,8 +14,8 @@ from pathlib import Path
 
 import pytest
 
-from drake_sparse.cli import make_parser
-from drake_sparse.lmi_solve import available_solvers
+from drake_sparse.cli.main import make_parser
+from drake_sparse.solvers.registry import available_solvers
 
 _ROOT = str(Path(__file__).resolve().parents[1])
 ARGS = ["design", "--model", "lti", "--num-bars", "3"]
@@ -30,8 +30,9 @@ def run_cli(args, cwd):
 
 @pytest.fixture(scope="module")
 def exact_minimum():
-    from drake_sparse.reweighting import exhaustive_minimum_set
-    from drake_sparse.wing import WingParams, wing_lti_model
+    from drake_sparse.sparsity.baselines import exhaustive_minimum_set
+    from drake_sparse.wing.lpv import wing_lti_model
+    from drake_sparse.wing.plant import WingParams
 
     model = wing_lti_model(WingParams(num_bars=3))
     res = exhaustive_minimum_set(model, norm="hinf", gamma0=0.15,

@@ -15,8 +15,10 @@ import os
 import pytest
 from test_cli_output import TINY, run_cli
 
-from drake_sparse import cli, cli_inputs
-from drake_sparse.cli import box_warning, main
+from drake_sparse.cli import arguments as cli_inputs
+from drake_sparse.cli import main as cli
+from drake_sparse.cli.arguments import box_warning
+from drake_sparse.cli.main import main
 
 
 def one_line_error(capsys, argv, *needles):
@@ -58,7 +60,7 @@ def test_design_output_paths(capsys, files):
 def test_design_replaces_only_a_design_file(files):
     # An earlier design file may be replaced (it is ours): the check says
     # yes to it and no to any other JSON.
-    from drake_sparse.output import check_output_file
+    from drake_sparse.workflows.output import check_output_file
 
     design = files / "d.json"
     design.write_text('{"format": "drake_sparse.SparseDesign"}')
@@ -175,14 +177,14 @@ def test_unexpected_errors_keep_their_traceback(capsys):
         raise RuntimeError("a bug")
 
     with pytest.raises(RuntimeError, match="a bug"):
-        cli._run(argparse.Namespace(func=bug, command="design"))
+        cli.run_command(argparse.Namespace(func=bug, command="design"))
     # drake_sparse's own error classes are documented: one line.
-    from drake_sparse.lmi_errors import SolverFailureError
+    from drake_sparse.common.errors import SolverFailureError
 
     def failure(args):
         raise SolverFailureError("clarabel: NumericalError", status="x")
 
-    code = cli._run(argparse.Namespace(func=failure, command="design"))
+    code = cli.run_command(argparse.Namespace(func=failure, command="design"))
     assert code == 2
     assert capsys.readouterr().err == (
         "drake-sparse design: error: clarabel: NumericalError\n"
@@ -209,4 +211,4 @@ def test_heartbeat_names_the_step_after_each_progress_line():
          "running the greedy elimination"),
         ("something else", "working"),
     ]:
-        assert cli._next_step(line) == doing, line
+        assert cli.next_step(line) == doing, line

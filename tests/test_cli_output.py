@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from drake_sparse.output import (
+from drake_sparse.workflows.output import (
     MARKER,
     OutputPathError,
     check_output_dir,
@@ -102,7 +102,7 @@ def test_previous_output_needs_overwrite(tmp_path):
     assert proc.returncode == 0, proc.stderr
     out = tmp_path / "out"
     marker = json.loads((out / MARKER).read_text())
-    assert marker["format"] == "drake_sparse.study-output"
+    assert marker["format"] == "drake_sparse.workflows.study-output"
     assert set(marker["files"]) | {MARKER} == set(os.listdir(out))
     assert "summary.json" in marker["files"]
     first = (out / "summary.json").read_text()
@@ -192,7 +192,7 @@ def test_output_file_paths(tmp_path):
 def test_link_and_empty_folder_outputs(tmp_path, capsys):
     # In-process (no supervisor). A link to a new folder is written through
     # (the link stays); an empty folder is replaced by the output.
-    from drake_sparse.cli import main
+    from drake_sparse.cli.main import main
 
     (tmp_path / "link").symlink_to(tmp_path / "target")
     (tmp_path / "empty").mkdir()

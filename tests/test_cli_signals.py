@@ -19,7 +19,7 @@ import time
 import pytest
 from test_cli_output import _ROOT, TINY, run_cli
 
-from drake_sparse import interrupt
+from drake_sparse.workflows import interrupt
 
 # The wait for a state of the child (a temporary folder, a line) [s].
 _WAIT = 90

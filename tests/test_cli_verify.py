@@ -2,7 +2,7 @@
 
 import json
 
-from drake_sparse.cli import main
+from drake_sparse.cli.main import main
 
 
 def _design_file(tmp_path):

@@ -1,11 +1,11 @@
 """System tests of the closed-loop simulation on the wing (the generic
-drake_sparse.closed_loop through drake_sparse.wing.build_wing_closed_loop).
+drake_sparse.systems.closed_loop through drake_sparse.wing.build_wing_closed_loop).
 
 Each test builds the whole Diagram (nonlinear wing, controller, disturbance,
 loggers) and simulates a short horizon. The controller under test is a
 genuine stabilizing gain: continuous-time LQR (scipy Riccati solution) for
 the wing's linearization at rest with actuators 1, 3, 4 only, not the
-sparse-design path; a real sparse design from drake_sparse.reweighting is
+sparse-design path; a real sparse design from drake_sparse.sparsity.reweighting is
 exercised in test_real_sparse_design_on_lti_model, and the plant/model
 check in test_design_for_another_plant_is_refused.
 """
@@ -29,24 +29,25 @@ from drake_sparse import (
     build_closed_loop,
     check_plant_model,
 )
-from drake_sparse.disturbance import (
+from drake_sparse.sparsity.reweighting import design_sparse_actuators
+from drake_sparse.systems.disturbance import (
     DisturbanceConfig,
     initial_condition,
     make_disturbance,
 )
-from drake_sparse.reweighting import design_sparse_actuators
-from drake_sparse.run_metrics import metrics
-from drake_sparse.simulation import Trajectory, simulate
-from drake_sparse.wing import (
+from drake_sparse.systems.run_metrics import metrics
+from drake_sparse.systems.simulation import Trajectory, simulate
+from drake_sparse.wing.closed_loop import (
     WING_PORTS,
-    MakeWingPlant,
-    WingParams,
     build_wing_closed_loop,
     linearize_wing_closed_loop,
+)
+from drake_sparse.wing.lpv import (
     wing_lpv_model,
     wing_lti_model,
     wing_scheduling,
 )
+from drake_sparse.wing.plant import MakeWingPlant, WingParams
 
 N = 5
 NX = 2 * N

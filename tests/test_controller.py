@@ -1,4 +1,4 @@
-"""Tests of the gain-scheduled controller System (drake_sparse.controller).
+"""Tests of the gain-scheduled controller System (drake_sparse.systems.controller).
 
 Reference values are computed here with numpy from the definition
 u = K(clip(rho(x))) x, K(rho) = K0 + sum_j rho_j K_j (the paper's u = K x
@@ -22,13 +22,13 @@ from pydrake.systems.framework import (
 )
 from pydrake.systems.primitives import Linearize
 
-from drake_sparse.controller import (
+from drake_sparse.systems.controller import (
     GainScheduledController,
     GainScheduledController_,
-    box_excess,
-    clip_to_box,
 )
-from drake_sparse.wing import MakeWingPlant, wing_lpv_model, wing_scheduling
+from drake_sparse.systems.scheduling_box import box_excess, clip_to_box
+from drake_sparse.wing.lpv import wing_lpv_model, wing_scheduling
+from drake_sparse.wing.plant import MakeWingPlant
 
 N = 5
 NX = 2 * N
@@ -288,9 +288,9 @@ def oscillator_design():
     """A certified SparseDesign of conftest's two_oscillators (p = 1)."""
     from conftest import two_oscillators
 
-    from drake_sparse.certify import certify_design
-    from drake_sparse.design import SparseDesign
-    from drake_sparse.synthesis import solve_sparse_lmi
+    from drake_sparse.certify.certify import certify_design
+    from drake_sparse.design.sparse_design import SparseDesign
+    from drake_sparse.lmi.synthesis import solve_sparse_lmi
 
     model = two_oscillators(damping=0.1)
     sol = solve_sparse_lmi(model, norm="hinf", gamma0=2.0, gamma_ub=5.0,
@@ -315,7 +315,7 @@ def _osc_scheduling(x):
 def test_add_to_builder_refuses_an_uncertified_design(oscillator_design):
     import dataclasses
 
-    from drake_sparse.controller import UncertifiedDesignError
+    from drake_sparse.systems.controller import UncertifiedDesignError
 
     d = oscillator_design
     GainScheduledController.AddToBuilder(

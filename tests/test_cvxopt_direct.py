@@ -1,4 +1,4 @@
-"""drake_sparse.cvxopt_direct and cvxopt_kkt: CVXOPT's conelp with the sparse
+"""drake_sparse.solvers.cvxopt_solver and cvxopt_kkt: CVXOPT's conelp with the sparse
 Schur-complement KKT solver."""
 
 import copy
@@ -11,9 +11,10 @@ from conftest import two_oscillators
 from cvxopt import matrix, misc
 from pydrake.solvers import MathematicalProgram, SolutionResult
 
-from drake_sparse import cvxopt_direct, cvxopt_kkt
-from drake_sparse.clarabel_direct import solve_with_clarabel
-from drake_sparse.cvxopt_direct import CvxoptError, solve_with_cvxopt
+from drake_sparse.solvers import cvxopt_solver as cvxopt_direct
+from drake_sparse.solvers.clarabel_solver import solve_with_clarabel
+from drake_sparse.solvers.cvxopt_solver import CvxoptError, solve_with_cvxopt
+from drake_sparse.solvers.kkt import sparse_lmi_kkt as cvxopt_kkt
 
 
 def _t_program(a):
@@ -203,7 +204,7 @@ def _dense_reference(kkt, W):
 
 
 def _hinf_program():
-    from drake_sparse.synthesis import build_lmi_problem
+    from drake_sparse.lmi.formulations import build_lmi_problem
 
     p = build_lmi_problem(two_oscillators(damping=0.1), norm="hinf",
                           gamma0=2.0, gamma_ub=50.0, formulation="vertices")
@@ -242,7 +243,7 @@ def test_schur_complement_matches_formed():
 def test_agrees_with_clarabel_on_lmis():
     # The two-oscillator H-inf and H2 programs: both solvers' optima agree
     # to CVXOPT's relative gap tolerance (1e-6) with room.
-    from drake_sparse.synthesis import build_lmi_problem
+    from drake_sparse.lmi.formulations import build_lmi_problem
 
     m = two_oscillators(damping=0.1)
     for norm, g0 in (("hinf", 2.0), ("h2", 3.0)):
@@ -268,11 +269,9 @@ def test_minimum_gamma0_and_infeasibility_agree_with_clarabel():
     # the minimum gamma0 agrees with Clarabel's to 1e-4 (both meet the LMIs
     # with the margin; CVXOPT's relative gap tolerance is 1e-6, its
     # pivot-loss stop's 5e-5), and below it CVXOPT reports infeasibility.
-    from drake_sparse.synthesis import (
-        InfeasibleSpecificationError,
-        minimum_gamma0,
-        solve_sparse_lmi,
-    )
+    from drake_sparse.common.errors import InfeasibleSpecificationError
+    from drake_sparse.lmi.gamma0 import minimum_gamma0
+    from drake_sparse.lmi.synthesis import solve_sparse_lmi
 
     m = two_oscillators(damping=0.1)
     for norm in ("hinf", "h2"):
@@ -290,8 +289,8 @@ def test_minimum_gamma0_and_infeasibility_agree_with_clarabel():
 
 
 def test_auto_solver_by_formulation():
-    from drake_sparse.formulations import AUTO_SOLVERS, lmi_margin_eps
-    from drake_sparse.synthesis import solve_sparse_lmi
+    from drake_sparse.lmi.formulations import AUTO_SOLVERS, lmi_margin_eps
+    from drake_sparse.lmi.synthesis import solve_sparse_lmi
 
     # CVXOPT for every formulation and norm (README "Solvers").
     assert AUTO_SOLVERS == {

@@ -1,4 +1,4 @@
-"""drake_sparse.cvxopt_kkt._Block: the Schur complement block by row
+"""drake_sparse.solvers.kkt.blocks.Block: the Schur complement block by row
 gathers of S (no n_p^2 index arrays), and the skip of the parallel-column
 search when no two columns share a row pattern."""
 
@@ -6,8 +6,10 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from drake_sparse import cvxopt_kkt, kkt_block, kkt_compress
-from drake_sparse.conic_program import PsdBlock
+from drake_sparse.solvers.conic_program import PsdBlock
+from drake_sparse.solvers.kkt import blocks as kkt_block
+from drake_sparse.solvers.kkt import compress as kkt_compress
+from drake_sparse.solvers.kkt.blocks import Block
 
 
 def _random_block(rng, m, n, density, missing=0.3, parallel=False):
@@ -77,7 +79,7 @@ def test_schur_matches_dense_and_flat_index(monkeypatch, m, n, density,
     blk = _random_block(rng, m, n, density, parallel=parallel)
     cols = np.arange(n)
     R = rng.standard_normal((m, m)) + 3 * np.eye(m)
-    b = cvxopt_kkt._Block(blk, cols)
+    b = Block(blk, cols)
     assert isinstance(b.C, np.ndarray) == dense
     if parallel:
         assert b.base is not None and b.C.shape[1] < b.vars.size
@@ -110,13 +112,13 @@ def test_parallel_search_skipped_only_without_shared_patterns(monkeypatch):
                                 [1.0, 1.0, 0.0]]))
     blk = PsdBlock(m=2, i=np.array([0, 0, 1]), j=np.array([0, 1, 1]),
                    f0=np.zeros(3), C=C)
-    b = cvxopt_kkt._Block(blk, np.arange(3))
+    b = Block(blk, np.arange(3))
     assert calls == [] and b.base is None
     C2 = C.toarray()
     C2[:, 2] = -4.0 * C2[:, 0]  # the pattern of column 0, parallel
     blk2 = PsdBlock(m=2, i=blk.i, j=blk.j, f0=blk.f0,
                     C=sp.csr_matrix(C2))
-    b2 = cvxopt_kkt._Block(blk2, np.arange(3))
+    b2 = Block(blk2, np.arange(3))
     assert calls == [(3, 3)]
     assert b2.base.tolist() == [0, 1, 0]
     np.testing.assert_allclose(b2.scale, [1.0, 1.0, -4.0], rtol=1e-15)
@@ -138,7 +140,7 @@ def test_scaled_rows_match_congruence_rows(monkeypatch, m, n, density,
     monkeypatch.setattr(kkt_block, "_DENSE", 0.0 if dense else 1.1)
     rng = np.random.default_rng(7 * m + n)
     blk = _random_block(rng, m, n, density, parallel=parallel)
-    b = cvxopt_kkt._Block(blk, np.arange(n))
+    b = Block(blk, np.arange(n))
     R = rng.standard_normal((m, m)) + 3 * np.eye(m)
     C = b.C if dense else b.C.toarray()
     ref = kkt_compress.congruence_rows(R, b.a, b.b, b.g) @ C
@@ -169,12 +171,12 @@ def test_block_without_variables():
     # part of H is empty, its QR-endgame rows too (Q^T u empty, Q v = 0).
     from pydrake.solvers import MathematicalProgram
 
-    from drake_sparse.cvxopt_direct import solve_with_cvxopt
+    from drake_sparse.solvers.cvxopt_solver import solve_with_cvxopt
 
     i, j = np.triu_indices(3)
     blk = PsdBlock(m=3, i=i, j=j, f0=np.ones(i.size),
                    C=sp.csr_matrix((i.size, 4)))
-    b = cvxopt_kkt._Block(blk, np.arange(4))
+    b = Block(blk, np.arange(4))
     assert b.vars.size == 0 and b.schur(np.eye(3)).shape == (0, 0)
     q, y = b.scaled(2.0 * np.eye(3))
     assert y.shape == (0, 0) and q.ncols == 0

@@ -1,13 +1,15 @@
-"""drake_sparse.kkt_compress and the compressed Schur complement of
-drake_sparse.cvxopt_kkt."""
+"""drake_sparse.solvers.kkt.compress and the compressed Schur complement of
+drake_sparse.solvers.kkt.sparse_lmi_kkt."""
 
 
 import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from drake_sparse import cvxopt_kkt
-from drake_sparse.kkt_compress import parallel_columns
+from drake_sparse.solvers.kkt import sparse_lmi_kkt as cvxopt_kkt
+from drake_sparse.solvers.kkt.blocks import Block
+from drake_sparse.solvers.kkt.compress import parallel_columns
+from drake_sparse.solvers.kkt.factor_solve import QrSolve
 
 
 @pytest.mark.parametrize("dense_max", [0, 10 ** 6])
@@ -15,7 +17,7 @@ def test_parallel_columns_by_construction(monkeypatch, dense_max):
     # Reference: C built as Cb D with known bases and scales; a column off
     # a base by 1e-8 (relative) and one with another row pattern stay
     # bases of their own. Both the column loop and the dense comparison.
-    from drake_sparse import kkt_compress
+    from drake_sparse.solvers.kkt import compress as kkt_compress
 
     monkeypatch.setattr(kkt_compress, "_DENSE_MAX", dense_max)
     rng = np.random.default_rng(3)
@@ -43,8 +45,9 @@ def test_parallel_columns_bad_input():
 
 
 def _wing_vertex_program(num_bars):
-    from drake_sparse.formulations import build_lmi_problem
-    from drake_sparse.wing import WingParams, wing_lpv_model
+    from drake_sparse.lmi.formulations import build_lmi_problem
+    from drake_sparse.wing.lpv import wing_lpv_model
+    from drake_sparse.wing.plant import WingParams
 
     model = wing_lpv_model(WingParams(num_bars=num_bars), max_angle=0.5)
     p = build_lmi_problem(model, norm="hinf", gamma0=0.15, gamma_ub=196,
@@ -57,7 +60,7 @@ def test_compressed_schur_matches_plain_on_wing_vertex_form():
     # W(rho)) at the scaling of interior-point iteration 12: every block's
     # H from its base columns against the plain C^T T C (relative 1e-12
     # of the block's largest entry).
-    from drake_sparse.conic_program import read_program
+    from drake_sparse.solvers.conic_program import read_program
 
     prog = _wing_vertex_program(3)
     from test_cvxopt_direct import _captured_kkt
@@ -74,8 +77,8 @@ def test_compressed_schur_matches_plain_on_wing_vertex_form():
     kept = total = 0
     ratios = []
     for blk, r in zip(blocks, R, strict=True):
-        plain = cvxopt_kkt._Block(blk, cols, compress=False)
-        comp = cvxopt_kkt._Block(blk, cols, compress=True)
+        plain = Block(blk, cols, compress=False)
+        comp = Block(blk, cols, compress=True)
         np.testing.assert_array_equal(plain.vars, comp.vars)
         H0, H1 = plain.schur(r), comp.schur(r)
         np.testing.assert_allclose(H1, H0, rtol=1e-12,
@@ -98,7 +101,7 @@ def test_qr_solve_matches_dense_numpy():
     from test_cvxopt_direct import _qr_endgame, _symmetrised
 
     kkt, W, f, bx, bz, ux_ref, wuz_ref = _qr_endgame()
-    assert isinstance(f, cvxopt_kkt._QrSolve)
+    assert isinstance(f, QrSolve)
     # Some blocks are reduced by their own QR (more rows than columns).
     assert any(q is not None for q in f.Qb)
     x, y, z = matrix(bx.copy()), matrix(0.0, (0, 1)), matrix(bz.copy())
@@ -145,7 +148,7 @@ def test_qr_solve_with_equalities():
     sol = np.linalg.solve(M, np.concatenate([bx + B.T @ bzs, by]))
     kkt.switched = True
     f = kkt(W)
-    assert isinstance(f, cvxopt_kkt._QrSolve)
+    assert isinstance(f, QrSolve)
     xx, yy, zz = matrix(bx.copy()), matrix(by.copy()), matrix(bz.copy())
     f(xx, yy, zz)
     np.testing.assert_allclose(np.array(xx).ravel(), sol[:n], rtol=1e-8,
@@ -160,8 +163,9 @@ def test_wing_vertex_design_certified_as_clarabel():
     # Schur complement passes drake_sparse's independent certificate, with
     # Clarabel's actuators and Gamma (reference: Clarabel, relative 1e-3,
     # both solvers stopping at about 1e-6 relative gap).
-    from drake_sparse.reweighting import design_sparse_actuators
-    from drake_sparse.wing import WingParams, wing_lpv_model
+    from drake_sparse.sparsity.reweighting import design_sparse_actuators
+    from drake_sparse.wing.lpv import wing_lpv_model
+    from drake_sparse.wing.plant import WingParams
 
     model = wing_lpv_model(WingParams(num_bars=3), max_angle=0.5)
     kw = dict(norm="hinf", gamma0=0.15, gamma_ub=196,
@@ -178,7 +182,7 @@ def test_own_qr_only_when_affordable():
     # columns) rows per block, times n (counted here from the blocks), on
     # the 3-bar wing's vertex program: allowed at exactly that many
     # entries, not at one fewer.
-    from drake_sparse.conic_program import read_program
+    from drake_sparse.solvers.conic_program import read_program
 
     d = read_program(_wing_vertex_program(3), "test")
     cols = np.arange(d.n)
@@ -202,9 +206,10 @@ def test_cvxopt_qr_made_only_at_the_switch(monkeypatch):
     # adapter hands over a factory, called once there (kkt_qr allocates
     # its dense array when made). Reference: the default solve (own QR),
     # objective within 1e-6 relative.
-    from drake_sparse.cvxopt_direct import solve_with_cvxopt
-    from drake_sparse.formulations import build_lmi_problem
-    from drake_sparse.wing import WingParams, wing_lpv_model
+    from drake_sparse.lmi.formulations import build_lmi_problem
+    from drake_sparse.solvers.cvxopt_solver import solve_with_cvxopt
+    from drake_sparse.wing.lpv import wing_lpv_model
+    from drake_sparse.wing.plant import WingParams
 
     model = wing_lpv_model(WingParams(num_bars=3), max_angle=0.5)
     prog = build_lmi_problem(model, norm="hinf", gamma0=0.15,

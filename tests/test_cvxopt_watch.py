@@ -1,5 +1,5 @@
-"""drake_sparse.cvxopt_direct.ProgressWatch and the grouped Schur
-complement of drake_sparse.cvxopt_kkt (vertex blocks summed in compressed
+"""drake_sparse.solvers.cvxopt_solver.ProgressWatch and the grouped Schur
+complement of drake_sparse.solvers.kkt.sparse_lmi_kkt (vertex blocks summed in compressed
 form)."""
 
 import io
@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from test_cvxopt_direct import _captured_kkt, _hinf_program
 
-from drake_sparse import cvxopt_kkt
-from drake_sparse.cvxopt_direct import ProgressWatch, solve_with_cvxopt
-from drake_sparse.kkt_compress import KronGroup
+from drake_sparse.solvers.cvxopt_solver import ProgressWatch, solve_with_cvxopt
+from drake_sparse.solvers.kkt import sparse_lmi_kkt as cvxopt_kkt
+from drake_sparse.solvers.kkt.compress import KronGroup
 
 # CVXOPT's progress lines, iterations 19-24 of the 10-bar wing's H2
 # program (control in z, gamma0 = 1.5; printed by CVXOPT 1.3 on main,
@@ -56,7 +56,7 @@ def test_watch_never_stops_a_converging_run_and_passes_other_text():
 def test_diverged_stops_conelp_with_its_iterate():
     # The KKT solver's hook: stop at the 6th factorisation. CVXOPT returns
     # iterate 5 (status judged by its residuals), having run 5 iterations.
-    import drake_sparse.cvxopt_direct as cd
+    import drake_sparse.solvers.cvxopt_solver as cd
 
     calls = []
 
@@ -76,8 +76,9 @@ def test_diverged_stops_conelp_with_its_iterate():
 
 
 def _wing_vertex_kkt(num_bars, iterations):
-    from drake_sparse.formulations import build_lmi_problem
-    from drake_sparse.wing import WingParams, wing_lpv_model
+    from drake_sparse.lmi.formulations import build_lmi_problem
+    from drake_sparse.wing.lpv import wing_lpv_model
+    from drake_sparse.wing.plant import WingParams
 
     model = wing_lpv_model(WingParams(num_bars=num_bars), max_angle=0.5)
     p = build_lmi_problem(model, norm="hinf", gamma0=0.15, gamma_ub=196,

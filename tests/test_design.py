@@ -1,4 +1,4 @@
-"""Tests of drake_sparse.design: gains, the JSON file, validation, summary."""
+"""Tests of drake_sparse.design.sparse_design: gains, the JSON file, validation, summary."""
 
 import dataclasses
 import json
@@ -10,17 +10,15 @@ import numpy as np
 import pytest
 from conftest import two_oscillators
 
-import drake_sparse.design as design_module
-from drake_sparse.certify import certify_design, design_fingerprints
-from drake_sparse.design import (
-    DESIGN_FORMAT,
-    DesignFileError,
-    ModelMismatchError,
-    ReweightIteration,
-    SparseDesign,
-)
-from drake_sparse.lpv import AffineLpvModel
-from drake_sparse.synthesis import solve_sparse_lmi
+import drake_sparse.design.sparse_design as design_module
+from drake_sparse.certify.certificate import design_fingerprints
+from drake_sparse.certify.certify import certify_design
+from drake_sparse.design.checks import DesignFileError, ModelMismatchError
+from drake_sparse.design.design_file import DESIGN_FORMAT
+from drake_sparse.design.history import ReweightIteration
+from drake_sparse.design.sparse_design import SparseDesign
+from drake_sparse.lmi.synthesis import solve_sparse_lmi
+from drake_sparse.model.lpv import AffineLpvModel
 
 
 def make_design(norm="h2", scheduled=True, actuators=(0, 1)):
@@ -222,7 +220,7 @@ def test_summary_reports_design_and_certificate(design):
 
 
 def test_codec_round_trip_and_strict_json():
-    from drake_sparse.codec import decode, encode
+    from drake_sparse.common.codec import decode, encode
 
     value = {"a": np.array([[1.5, np.inf], [-np.inf, np.nan]]),
              "b": (np.int64(3), np.float32(0.25), np.bool_(True)),
@@ -465,7 +463,8 @@ def test_check_model_refuses_another_wing():
     # The issue's case: a design for one wing run on another. Only the
     # model matters to check_model, so the design's numbers are a
     # placeholder (X = I, no active actuator).
-    from drake_sparse.wing import WingParams, wing_lpv_model
+    from drake_sparse.wing.lpv import wing_lpv_model
+    from drake_sparse.wing.plant import WingParams
 
     params = WingParams()
     model = wing_lpv_model(params)
@@ -489,7 +488,7 @@ def test_check_model_refuses_another_wing():
 def test_summary_lists_checks_passed_only_within_tolerance(design):
     # A certificate whose trace check held within tolerance only (as
     # tests/test_certify.py produces with gamma0^2 = tr(Z) (1 - 5e-8)).
-    from drake_sparse.certify import check_record
+    from drake_sparse.certify.certificate import check_record
 
     tr = float(np.trace(design.Z))
     rec = check_record("trace(Z) < gamma0^2", tr, "<", tr * (1 - 5e-8),

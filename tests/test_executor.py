@@ -12,8 +12,9 @@ from pathlib import Path
 
 import pytest
 
-from drake_sparse.executor import default_workers, make_executor
-from drake_sparse.sweep import SweepConfig, run_sweep
+from drake_sparse.common.executor import default_workers, make_executor
+from drake_sparse.workflows.sweep import run_sweep
+from drake_sparse.workflows.sweep_config import SweepConfig
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -15,17 +15,17 @@ from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Linearize
 
-from drake_sparse import certify
-from drake_sparse.from_drake import (
+from drake_sparse.certify import certify
+from drake_sparse.model.fit import lpv_from_samples
+from drake_sparse.model.lpv import LtiMatrices
+from drake_sparse.sparsity.reweighting import design_sparse_actuators
+from drake_sparse.systems.from_drake import (
     linearize_ports,
     lpv_from_drake_system,
-    lpv_from_samples,
     lti_from_drake_system,
     trim_actuation,
 )
-from drake_sparse.lpv import LtiMatrices
-from drake_sparse.point_forces import PointForce, add_point_forces
-from drake_sparse.reweighting import design_sparse_actuators
+from drake_sparse.systems.point_forces import PointForce, add_point_forces
 
 G = 9.81  # MultibodyPlant's default gravity [m/s^2]
 

@@ -16,7 +16,10 @@ import numpy as np
 import pytest
 
 from drake_sparse import DisturbanceConfig, SparseDesign, metrics, simulate
-from drake_sparse.wing import build_wing_closed_loop, linearize_wing_closed_loop
+from drake_sparse.wing.closed_loop import (
+    build_wing_closed_loop,
+    linearize_wing_closed_loop,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 

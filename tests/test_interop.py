@@ -3,7 +3,7 @@
 Reference values: closed forms of first-order systems written out in the
 tests (``c / (s + a)``: H-infinity ``c / a``, H2 ``c / sqrt(2 a)``), and
 python-control 0.10's own ``control.norm`` (its scipy-based methods; no
-slycot here) against drake_sparse.certify's Hamiltonian bisection and
+slycot here) against drake_sparse.certify.certify's Hamiltonian bisection and
 Lyapunov H2 on a certified design.
 """
 
@@ -15,14 +15,14 @@ import pytest
 import scipy.signal
 from conftest import GainDesign, two_oscillators
 
-from drake_sparse.certify import h2_norm, hinf_norm
-from drake_sparse.interop import (
+from drake_sparse.certify.norms import h2_norm, hinf_norm
+from drake_sparse.model.interop import (
     closed_loop_statespace,
     lti_from_statespace,
     model_statespace,
 )
-from drake_sparse.lpv import AffineLpvModel
-from drake_sparse.reweighting import design_sparse_actuators
+from drake_sparse.model.lpv import AffineLpvModel
+from drake_sparse.sparsity.reweighting import design_sparse_actuators
 
 
 def _control_hinf(sys, tol):

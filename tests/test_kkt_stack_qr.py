@@ -1,9 +1,9 @@
-"""drake_sparse.kkt_stack_qr.StackedQr against numpy's dense QR."""
+"""drake_sparse.solvers.kkt.stacked_qr.StackedQr against numpy's dense QR."""
 
 import numpy as np
 import pytest
 
-from drake_sparse.kkt_stack_qr import StackedQr
+from drake_sparse.solvers.kkt.stacked_qr import StackedQr
 
 
 def _stack(rng, n_shared, own, rows, wide_cols, l_rows=3):
@@ -77,11 +77,11 @@ def test_qr_solve_with_stacked_q_matches_dense_numpy():
     from cvxopt import matrix
     from test_cvxopt_direct import _qr_endgame, _symmetrised
 
-    from drake_sparse import cvxopt_kkt
+    from drake_sparse.solvers.kkt.factor_solve import QrSolve
 
     kkt, W, f, bx, bz, ux_ref, wuz_ref = _qr_endgame()
     # The endgame itself factors by StackedQr (SparseLmiKkt._factor_qr).
-    assert isinstance(f, cvxopt_kkt._QrSolve) and isinstance(f.Q, StackedQr)
+    assert isinstance(f, QrSolve) and isinstance(f.Q, StackedQr)
     di = np.asarray(W["di"]).ravel()
     R = [np.array(r) for r in W["rti"]]
     scaled = [b.scaled(r)[1] for b, r in zip(kkt.blocks, R, strict=True)]
@@ -95,7 +95,7 @@ def test_qr_solve_with_stacked_q_matches_dense_numpy():
     st = StackedQr.factor(Y, stack)
     assert st.local  # some blocks take part in the grouped steps
     L = (np.ascontiguousarray(st.R.T), True)
-    g = cvxopt_kkt._QrSolve(kkt, di, R, L, None, False, st, f.Qb)
+    g = QrSolve(kkt, di, R, L, None, False, st, f.Qb)
     x, y, z = matrix(bx.copy()), matrix(0.0, (0, 1)), matrix(bz.copy())
     g(x, y, z)
     np.testing.assert_allclose(np.array(x).ravel(), ux_ref, rtol=1e-8,

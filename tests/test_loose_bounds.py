@@ -5,13 +5,14 @@ import numpy as np
 import pytest
 from pydrake.solvers import SolutionResult
 
-from drake_sparse import lmi_solve
-from drake_sparse.synthesis import (
+from drake_sparse.common.errors import (
     LooseSpecificationError,
     SolverFailureError,
-    solve_sparse_lmi,
 )
-from drake_sparse.wing import OutputWeights, WingParams, wing_lti_model
+from drake_sparse.lmi import solve as lmi_solve
+from drake_sparse.lmi.synthesis import solve_sparse_lmi
+from drake_sparse.wing.lpv import OutputWeights, wing_lti_model
+from drake_sparse.wing.plant import WingParams
 from tests.conftest import two_oscillators
 
 
@@ -58,7 +59,7 @@ def test_almost_primal_infeasible_gets_a_second_opinion(monkeypatch):
     # here: the real one is rare); the feasible spec must not be called
     # infeasible: the minimum-gamma0 solve and the solve in the next
     # coordinates (t = 0.3) decide, and the status says so.
-    real = lmi_solve._solve_program
+    real = lmi_solve.solve_program
     calls = []
 
     def fake(name, prog, v, options):
@@ -68,7 +69,7 @@ def test_almost_primal_infeasible_gets_a_second_opinion(monkeypatch):
                     SolutionResult.kInfeasibleConstraints, 0.0, 3)
         return real(name, prog, v, options)
 
-    monkeypatch.setattr(lmi_solve, "_solve_program", fake)
+    monkeypatch.setattr(lmi_solve, "solve_program", fake)
     sol = solve_sparse_lmi(two_oscillators(damping=0.1), norm="hinf",
                            gamma0=2.0, gamma_ub=50.0)
     assert len(calls) >= 3  # the fake, the minimum gamma0, t = 0.3

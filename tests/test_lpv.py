@@ -9,7 +9,7 @@ import json
 import numpy as np
 import pytest
 
-from drake_sparse.lpv import AffineLpvModel, LtiMatrices
+from drake_sparse.model.lpv import AffineLpvModel, LtiMatrices
 
 # A 2-state, 3-input, 2-parameter model with integer entries, so every
 # expected value below is exact.

@@ -4,14 +4,14 @@ exact-set design when the l1 solve fails numerically near a set's minimum)."""
 import numpy as np
 import pytest
 
-import drake_sparse.polish as polish_module
-from drake_sparse.reweighting import certified_design, design_sparse_actuators
-from drake_sparse.synthesis import (
+import drake_sparse.sparsity.polish as polish_module
+from drake_sparse.common.errors import (
     InfeasibleSpecificationError,
     SolverFailureError,
-    minimum_gamma0,
-    minimum_gamma0_design,
 )
+from drake_sparse.lmi.gamma0 import minimum_gamma0, minimum_gamma0_design
+from drake_sparse.sparsity.polish import certified_design
+from drake_sparse.sparsity.reweighting import design_sparse_actuators
 from tests.conftest import two_oscillators
 
 

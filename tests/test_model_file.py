@@ -17,15 +17,15 @@ import numpy as np
 import pytest
 from conftest import two_oscillators
 
-from drake_sparse.design import SparseDesign
-from drake_sparse.lpv import AffineLpvModel
-from drake_sparse.model_file import (
+from drake_sparse.design.sparse_design import SparseDesign
+from drake_sparse.model.lpv import AffineLpvModel
+from drake_sparse.model.model_file import (
     ModelFileError,
     load_lpv_model,
     lpv_model_from_dict,
     save_lpv_model,
 )
-from drake_sparse.reweighting import design_sparse_actuators
+from drake_sparse.sparsity.reweighting import design_sparse_actuators
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "model_files" / "mass_spring.json"

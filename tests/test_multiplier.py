@@ -1,9 +1,9 @@
-"""Tests of the multiplier formulation (drake_sparse.multiplier_lmis).
+"""Tests of the multiplier formulation (drake_sparse.lmi.multiplier).
 
 References are derived here by other means: the vertex formulation (exact
 for its controller class, so its optimum is a lower bound of the
 multiplier form's, which restricts the controller and bounds the box),
-the solver-independent certificate drake_sparse.certify.certify_design
+the solver-independent certificate drake_sparse.certify.certify.certify_design
 (vertex enumeration and closed-loop norms), and frozen-rho closed-loop
 norms computed with scipy in certify.hinf_norm / h2_norm.
 """
@@ -11,20 +11,22 @@ norms computed with scipy in certify.hinf_norm / h2_norm.
 import numpy as np
 import pytest
 
-from drake_sparse.certify import certify_design, h2_norm, hinf_norm
-from drake_sparse.formulations import (
+from drake_sparse.certify.certify import certify_design
+from drake_sparse.certify.norms import h2_norm, hinf_norm
+from drake_sparse.lmi.formulations import (
     AUTO_MAX_VERTEX_PARAMS,
+    build_lmi_problem,
     resolve_formulation,
 )
-from drake_sparse.lpv import AffineLpvModel
-from drake_sparse.synthesis import (
+from drake_sparse.lmi.gamma0 import minimum_gamma0
+from drake_sparse.lmi.synthesis import solve_sparse_lmi
+from drake_sparse.model.lpv import AffineLpvModel
+from drake_sparse.model.parameter_factors import (
     ParameterFactor,
-    build_lmi_problem,
-    minimum_gamma0,
     parameter_factors,
-    solve_sparse_lmi,
 )
-from drake_sparse.wing import WingParams, wing_lpv_model
+from drake_sparse.wing.lpv import wing_lpv_model
+from drake_sparse.wing.plant import WingParams
 
 # Measured (README "Formulations"): the multiplier form's smallest gamma0
 # is 0.6 % (N = 2, H-infinity) to 6.4 % (N = 5, H2) above the vertex
@@ -206,7 +208,7 @@ def test_auto_and_bad_arguments(wings):
 
 
 def test_infeasible_gamma0_says_what_is_feasible(wings):
-    from drake_sparse.synthesis import InfeasibleSpecificationError
+    from drake_sparse.common.errors import InfeasibleSpecificationError
 
     m = wings[2]
     g_min = minimum_gamma0(m, norm="hinf", gamma_ub=196.0,

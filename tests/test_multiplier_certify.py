@@ -1,22 +1,25 @@
-"""Tests of the scalable certificate (drake_sparse.certify_box) and of its
+"""Tests of the scalable certificate (drake_sparse.certify.box) and of its
 use by certify_design, the design file and the reweighted design.
 
 References: brute-force vertex enumeration (the worst frozen closed loop
 over all 2**p corners), tampered designs that must fail, and the vertex
-certificate of drake_sparse.certify.
+certificate of drake_sparse.certify.certify.
 """
 
 import numpy as np
 import pytest
 
-from drake_sparse import certify
-from drake_sparse.certify import certify_design
-from drake_sparse.certify_box import adversarial_vertices, box_lmi_eigenvalues
-from drake_sparse.design import SparseDesign
-from drake_sparse.norms import hinf_norm
-from drake_sparse.reweighting import certified_design, design_sparse_actuators
-from drake_sparse.synthesis import minimum_gamma0, solve_sparse_lmi
-from drake_sparse.wing import WingParams, wing_lpv_model
+from drake_sparse.certify import certify
+from drake_sparse.certify.box import adversarial_vertices, box_lmi_eigenvalues
+from drake_sparse.certify.certify import certify_design
+from drake_sparse.certify.norms import hinf_norm
+from drake_sparse.design.sparse_design import SparseDesign
+from drake_sparse.lmi.gamma0 import minimum_gamma0
+from drake_sparse.lmi.synthesis import solve_sparse_lmi
+from drake_sparse.sparsity.polish import certified_design
+from drake_sparse.sparsity.reweighting import design_sparse_actuators
+from drake_sparse.wing.lpv import wing_lpv_model
+from drake_sparse.wing.plant import WingParams
 
 LMI_RTOL = 1e-7  # certify.DEFAULT_TOLERANCES["lmi_rtol"]
 

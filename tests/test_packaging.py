@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from drake_sparse.resources import model_path, models_dir
+from drake_sparse.common.resources import model_path, models_dir
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -66,8 +66,8 @@ def test_non_editable_install_finds_the_default_scenario(tmp_path):
     assert (target / "drake_sparse" / "models" / "study.yaml").is_file()
     assert (target / "drake_sparse" / "py.typed").is_file()
     code = (
-        "import drake_sparse, drake_sparse.cli as cli\n"
-        "from drake_sparse.study import StudyConfig, load_study_config\n"
+        "import drake_sparse, drake_sparse.cli.main as cli\n"
+        "from drake_sparse.workflows.study import StudyConfig, load_study_config\n"
         "path = cli._default_scenario()\n"
         "assert load_study_config(path) == StudyConfig()\n"
         "print(drake_sparse.__file__); print(path)\n"

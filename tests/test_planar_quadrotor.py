@@ -17,8 +17,8 @@ import numpy as np
 import pytest
 from pydrake.autodiffutils import AutoDiffXd
 
-from drake_sparse.design import SparseDesign
-from drake_sparse.from_drake import lti_from_drake_system
+from drake_sparse.design.sparse_design import SparseDesign
+from drake_sparse.systems.from_drake import lti_from_drake_system
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "planar_quadrotor"
 sys.path.insert(0, str(EXAMPLE))

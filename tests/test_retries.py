@@ -2,7 +2,7 @@
 
 A numerical failure is simulated by turning every attempt's status into
 Clarabel's ``NumericalError`` (``solve_once`` wrapped): the retry ladder
-(``lmi_solve._STATE_SCALINGS``, then a larger margin) is then counted.
+(``lmi_solve.STATE_SCALINGS``, then a larger margin) is then counted.
 """
 
 import dataclasses
@@ -11,9 +11,10 @@ import numpy as np
 import pytest
 from pydrake.solvers import SolutionResult
 
-from drake_sparse import lmi_solve
-from drake_sparse.lpv import AffineLpvModel
-from drake_sparse.synthesis import SolverFailureError, solve_sparse_lmi
+from drake_sparse.common.errors import SolverFailureError
+from drake_sparse.lmi import solve as lmi_solve
+from drake_sparse.lmi.synthesis import solve_sparse_lmi
+from drake_sparse.model.lpv import AffineLpvModel
 
 
 def _model():
@@ -51,7 +52,7 @@ def test_one_attempt_without_retries(failing):
                          solver="clarabel", retries=False)
     # One l1 attempt, at the first state scaling; the other solves are the
     # infeasibility diagnosis (minimum-gamma0 problems, not faked).
-    assert [s for l1, s in failing if l1] == [lmi_solve._STATE_SCALINGS[0]]
+    assert [s for l1, s in failing if l1] == [lmi_solve.STATE_SCALINGS[0]]
     assert any(not l1 for l1, _ in failing)
 
 
@@ -61,8 +62,8 @@ def test_full_ladder_with_retries(failing):
                          solver="clarabel")
     # Every state scaling of the ladder was tried on the l1 problem.
     l1 = [s for is_l1, s in failing if is_l1]
-    assert set(l1) == set(lmi_solve._STATE_SCALINGS)
-    assert len(l1) >= len(lmi_solve._STATE_SCALINGS)
+    assert set(l1) == set(lmi_solve.STATE_SCALINGS)
+    assert len(l1) >= len(lmi_solve.STATE_SCALINGS)
 
 
 def test_retries_false_same_solution_when_it_works():

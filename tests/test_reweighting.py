@@ -1,4 +1,4 @@
-"""Tests of drake_sparse.reweighting on a small model with a known answer.
+"""Tests of drake_sparse.sparsity.reweighting on a small model with a known answer.
 
 The model: two decoupled, undamped unit masses (stiffness 1 + rho and 2,
 rho in [0, 1]), disturbed by a force on each. Candidate actuators:
@@ -18,23 +18,22 @@ import numpy as np
 import pytest
 from conftest import two_oscillators
 
-import drake_sparse.baselines as baselines
-import drake_sparse.polish as polish
-import drake_sparse.reweighting as rw
-import drake_sparse.subset_search as subset_search
-from drake_sparse.design import SparseDesign
-from drake_sparse.reweighting import (
-    CertificationError,
-    compare_with_baselines,
-    design_sparse_actuators,
-    exhaustive_minimum_set,
-    greedy_elimination,
-    polish_design,
-)
-from drake_sparse.synthesis import (
+import drake_sparse.sparsity.baselines as baselines
+import drake_sparse.sparsity.polish as polish
+import drake_sparse.sparsity.reweighting as rw
+import drake_sparse.sparsity.subset_search as subset_search
+from drake_sparse.common.errors import (
     InfeasibleSpecificationError,
     SolverFailureError,
 )
+from drake_sparse.design.sparse_design import SparseDesign
+from drake_sparse.sparsity.baselines import (
+    compare_with_baselines,
+    exhaustive_minimum_set,
+    greedy_elimination,
+)
+from drake_sparse.sparsity.polish import CertificationError, polish_design
+from drake_sparse.sparsity.reweighting import design_sparse_actuators
 
 GAMMA0 = 2.0
 GAMMA_UB = 1.5
@@ -159,13 +158,13 @@ def test_exhaustive_and_greedy_directly(model):
 def test_verdicts():
     ex = rw.BaselineResult("exhaustive", [0, 1], 2, [[0, 1], [1, 2]], 0,
                            0.0)
-    assert baselines._verdict([1, 2], ex) == "same set"
-    assert baselines._verdict([0, 3], ex) == "same cardinality"
-    assert baselines._verdict([0, 1, 2], ex) == "worse"
+    assert baselines.verdict_of([1, 2], ex) == "same set"
+    assert baselines.verdict_of([0, 3], ex) == "same cardinality"
+    assert baselines.verdict_of([0, 1, 2], ex) == "worse"
     gr = rw.BaselineResult("greedy", [0, 1, 2], 3, [[0, 1, 2]], 0, 0.0)
-    assert baselines._verdict([0, 1], gr) == "better"
+    assert baselines.verdict_of([0, 1], gr) == "better"
     ex.conclusive = False
-    assert baselines._verdict([0, 1], ex) == "inconclusive"
+    assert baselines.verdict_of([0, 1], ex) == "inconclusive"
 
 
 def _fail_on(module, monkeypatch, name, bad):
@@ -212,7 +211,7 @@ def test_greedy_is_inconclusive_when_a_removal_fails(model, monkeypatch):
                             gamma_ub=GAMMA_UB)
     assert [0, 1, 2] in gr.solver_failures
     assert not gr.conclusive
-    assert baselines._verdict([0, 1], gr) == "inconclusive"
+    assert baselines.verdict_of([0, 1], gr) == "inconclusive"
 
 
 def test_polish_drops_what_a_short_reweighting_kept(model):

@@ -8,9 +8,9 @@ polish) leaves the weak copy 2 in, so the exact minimum is smaller.
 
 from conftest import two_oscillators
 
-import drake_sparse.selection as selection
-from drake_sparse.selection import select_actuators
-from drake_sparse.synthesis import SolverFailureError
+import drake_sparse.sparsity.selection as selection
+from drake_sparse.common.errors import SolverFailureError
+from drake_sparse.sparsity.selection import select_actuators
 
 SPEC = dict(norm="hinf", gamma0=2.0, gamma_ub=1.5, num_samples=4,
             reweighting=dict(max_iterations=1), polish=False)
@@ -56,9 +56,12 @@ def test_a_failed_exact_design_is_reported_not_used(monkeypatch):
 def test_default_solver_follows_the_synthesis_default(monkeypatch):
     import inspect
 
-    from drake_sparse import synthesis
-    from drake_sparse.study import StudyConfig
-    from drake_sparse.subset_search import configured_solver, default_solver
+    from drake_sparse.lmi import synthesis
+    from drake_sparse.sparsity.subset_search import (
+        configured_solver,
+        default_solver,
+    )
+    from drake_sparse.workflows.study import StudyConfig
 
     # Reference: the default of solve_sparse_lmi's solver argument.
     sig = inspect.signature(synthesis.solve_sparse_lmi)

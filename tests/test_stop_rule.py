@@ -1,4 +1,4 @@
-"""The reweighting's "settled" stop (drake_sparse.reweighting.still_falling).
+"""The reweighting's "settled" stop (drake_sparse.sparsity.reweighting.still_falling).
 
 The scripted trajectories are Gamma of real runs of this project, measured
 with the stop disabled (``patience=1000``, ``tol=1e-12``, 30 solves; Drake
@@ -23,9 +23,9 @@ import types
 import numpy as np
 import pytest
 
-import drake_sparse.reweighting as rw
-from drake_sparse.reweight_stop import still_falling
-from drake_sparse.reweighting import design_sparse_actuators
+import drake_sparse.sparsity.reweighting as rw
+from drake_sparse.sparsity.reweighting import design_sparse_actuators
+from drake_sparse.sparsity.stop_rule import still_falling
 
 MULTIPLIER_N5 = [
     [56.33, 37.24, 40.37, 34.32, 17.1],
@@ -127,7 +127,8 @@ def _scripted(monkeypatch, script):
 
 @pytest.fixture(scope="module")
 def wing5():
-    from drake_sparse.wing import WingParams, wing_lti_model
+    from drake_sparse.wing.lpv import wing_lti_model
+    from drake_sparse.wing.plant import WingParams
 
     return wing_lti_model(WingParams(num_bars=5))
 
@@ -158,7 +159,8 @@ def test_scripted_lti_run_settles_as_early_as_before(monkeypatch, wing5):
 
 def test_multiplier_n5_wing_reweighting():
     # The real run behind MULTIPLIER_N5 (about 12 solves of 0.3 s).
-    from drake_sparse.wing import WingParams, wing_lpv_model
+    from drake_sparse.wing.lpv import wing_lpv_model
+    from drake_sparse.wing.plant import WingParams
 
     model = wing_lpv_model(WingParams(num_bars=5), max_angle=0.5)
     d = design_sparse_actuators(model, norm="hinf", gamma0=0.15,
@@ -237,9 +239,10 @@ def test_polish_keeps_the_multiplier_formulation():
     # 3-bar LPV wing, multiplier form: the reweighting keeps [0, 1, 2] and
     # the polish drops actuator 1 (bench_scaling's N = 3 row). Its tries
     # are the multiplier form's minimum gamma0, recomputed here.
-    from drake_sparse.reweighting import polish_design
-    from drake_sparse.synthesis import minimum_gamma0
-    from drake_sparse.wing import WingParams, wing_lpv_model
+    from drake_sparse.lmi.gamma0 import minimum_gamma0
+    from drake_sparse.sparsity.polish import polish_design
+    from drake_sparse.wing.lpv import wing_lpv_model
+    from drake_sparse.wing.plant import WingParams
 
     model = wing_lpv_model(WingParams(num_bars=3), max_angle=0.5)
     d = design_sparse_actuators(model, norm="hinf", gamma0=0.15,
@@ -299,7 +302,8 @@ def test_falling_removal_confirmed_by_minimum_gamma0(
     # the loop stops, six l1 solves earlier, with the same set. With a
     # minimum gamma0 above gamma0 the loop goes on as before (the check
     # is not repeated for the same falling set).
-    from drake_sparse.wing import WingParams, wing_lti_model
+    from drake_sparse.wing.lpv import wing_lti_model
+    from drake_sparse.wing.plant import WingParams
 
     model = wing_lti_model(WingParams(num_bars=16))
     calls = _scripted(monkeypatch, N16_TAIL)

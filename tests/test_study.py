@@ -6,10 +6,14 @@ import os
 import numpy as np
 import pytest
 
-from drake_sparse.cli import main
-from drake_sparse.design import SparseDesign
-from drake_sparse.output import MARKER
-from drake_sparse.study import StudyConfig, load_study_config, run_study
+from drake_sparse.cli.main import main
+from drake_sparse.design.sparse_design import SparseDesign
+from drake_sparse.workflows.output import MARKER
+from drake_sparse.workflows.study import (
+    StudyConfig,
+    load_study_config,
+    run_study,
+)
 
 _SCENARIO = os.path.join(
     os.path.dirname(__file__), "..", "models", "study.yaml"

@@ -9,13 +9,11 @@ import itertools
 
 import pytest
 
-from drake_sparse.executor import make_executor
-from drake_sparse.study import load_study_config, run_study
-from drake_sparse.synthesis import (
-    InfeasibleSpecificationError,
-    solve_sparse_lmi,
-)
-from drake_sparse.wing import wing_lti_model
+from drake_sparse.common.errors import InfeasibleSpecificationError
+from drake_sparse.common.executor import make_executor
+from drake_sparse.lmi.synthesis import solve_sparse_lmi
+from drake_sparse.wing.lpv import wing_lti_model
+from drake_sparse.workflows.study import load_study_config, run_study
 
 OVERRIDES = ["wing.num_bars=3", "models=[lti]", "norms=[hinf]",
              "sqrt_gamma_ub=[14]", "duration=2", "replays=false",
@@ -78,7 +76,7 @@ def test_process_pool_gives_the_serial_study(serial, config, tmp_path):
 
 
 def test_design_order_puts_the_lti_designs_and_hinf_first():
-    from drake_sparse.study_tasks import design_order
+    from drake_sparse.workflows.study_tasks import design_order
 
     names = {f"{n}_{m}_{u}": (n, m, u) for n in ("h2", "hinf")
              for u in (8, 14) for m in ("lpv", "lti")}
@@ -90,8 +88,8 @@ def test_design_order_puts_the_lti_designs_and_hinf_first():
 def test_the_lpv_design_starts_from_the_lti_search(tmp_path):
     # 3-bar wing, both models, H-infinity at 14. Reference: the LPV exact
     # minimum from a search without the relaxation, in the test.
-    from drake_sparse.subset_search import search_subsets
-    from drake_sparse.wing import wing_lpv_model
+    from drake_sparse.sparsity.subset_search import search_subsets
+    from drake_sparse.wing.lpv import wing_lpv_model
 
     config = load_study_config(overrides=[
         "wing.num_bars=3", "models=[lti, lpv]", "norms=[hinf]",
@@ -122,13 +120,14 @@ def test_heartbeat_says_designing_while_a_design_runs(tmp_path,
     # old heartbeat then said "simulating" for the whole second design.
     # Reference: the task the executor actually starts, recorded here,
     # against what the CLI's heartbeat says at that moment.
-    from drake_sparse import cli, study_tasks
+    from drake_sparse.cli import main as cli
+    from drake_sparse.workflows import study_tasks
 
     lines, started = [], []
     real = study_tasks.study_task
 
     def recording(task):
-        started.append((task["kind"], task["name"], cli._next_step(lines[-1])))
+        started.append((task["kind"], task["name"], cli.next_step(lines[-1])))
         return real(task)
 
     monkeypatch.setattr(study_tasks, "study_task", recording)

@@ -1,7 +1,7 @@
 """The exact minimum actuator set against a brute force over all subsets.
 
 Reference: every subset solved with
-:func:`drake_sparse.synthesis.solve_sparse_lmi` at the given ``gamma0``
+:func:`drake_sparse.lmi.synthesis.solve_sparse_lmi` at the given ``gamma0``
 (feasible when it returns a solution), computed in the test; the search
 under test decides feasibility from minimum-gamma0 solves and skips sets
 by monotonicity.
@@ -12,14 +12,13 @@ import itertools
 import pytest
 from conftest import two_oscillators
 
-from drake_sparse.executor import make_executor
-from drake_sparse.reweighting import exhaustive_minimum_set
-from drake_sparse.subset_search import search_subsets
-from drake_sparse.synthesis import (
-    InfeasibleSpecificationError,
-    solve_sparse_lmi,
-)
-from drake_sparse.wing import WingParams, wing_lti_model
+from drake_sparse.common.errors import InfeasibleSpecificationError
+from drake_sparse.common.executor import make_executor
+from drake_sparse.lmi.synthesis import solve_sparse_lmi
+from drake_sparse.sparsity.baselines import exhaustive_minimum_set
+from drake_sparse.sparsity.subset_search import search_subsets
+from drake_sparse.wing.lpv import wing_lti_model
+from drake_sparse.wing.plant import WingParams
 
 
 def brute_force(model, *, norm, gamma0, gamma_ub):
@@ -112,7 +111,7 @@ def test_parallel_search_matches_serial(wing3):
 # rho = 0 (a vertex of its box; checked by is_relaxation on the matrices).
 @pytest.fixture(scope="module")
 def lpv3_tables():
-    from drake_sparse.wing import wing_lpv_model
+    from drake_sparse.wing.lpv import wing_lpv_model
 
     lti = wing_lti_model(WingParams(num_bars=3))
     lpv = wing_lpv_model(WingParams(num_bars=3), max_angle=0.5)
@@ -124,8 +123,8 @@ def lpv3_tables():
 
 
 def test_the_lti_wing_is_a_relaxation_of_the_lpv_wing(lpv3_tables):
-    from drake_sparse.lpv import AffineLpvModel
-    from drake_sparse.subset_search import is_relaxation
+    from drake_sparse.model.lpv import AffineLpvModel
+    from drake_sparse.model.relaxation import is_relaxation
 
     lti, lpv, lti_table, plain, _ = lpv3_tables
     assert is_relaxation(lti, lpv)
@@ -159,13 +158,13 @@ def test_a_relaxation_skips_solves_and_keeps_the_minimum(lpv3_tables):
 
 
 def test_a_table_round_trips_and_a_wrong_relaxation_is_refused(lpv3_tables):
-    from drake_sparse.subset_search import SubsetTable
+    from drake_sparse.sparsity.subset_search import SubsetTable
 
     lti, lpv, lti_table, _, relaxed = lpv3_tables
     back = SubsetTable.from_dict(relaxed.to_dict())
     assert back.values == relaxed.values
     assert back.relaxed.values == lti_table.values
-    from drake_sparse.subset_search import default_solver
+    from drake_sparse.sparsity.subset_search import default_solver
 
     assert back.spec == relaxed.spec == dict(
         norm="hinf", gamma_ub=196.0, scheduled=True, solver=default_solver())

@@ -2,7 +2,7 @@
 
 Small grids on the 3-bar LTI wing (solves of a few ms to 0.1 s). The
 reference minimum gamma0 of the full set is computed in the test with
-:func:`drake_sparse.synthesis.minimum_gamma0`.
+:func:`drake_sparse.lmi.synthesis.minimum_gamma0`.
 """
 
 import csv
@@ -14,12 +14,14 @@ from pathlib import Path
 
 import pytest
 
-import drake_sparse.sweep as sweep
-from drake_sparse.design import SparseDesign
-from drake_sparse.subset_search import search_subsets
-from drake_sparse.sweep import SweepConfig, parse_values, run_sweep
-from drake_sparse.synthesis import minimum_gamma0
-from drake_sparse.wing import WingParams, wing_lti_model
+import drake_sparse.workflows.sweep as sweep
+from drake_sparse.design.sparse_design import SparseDesign
+from drake_sparse.lmi.gamma0 import minimum_gamma0
+from drake_sparse.sparsity.subset_search import search_subsets
+from drake_sparse.wing.lpv import wing_lti_model
+from drake_sparse.wing.plant import WingParams
+from drake_sparse.workflows.sweep import run_sweep
+from drake_sparse.workflows.sweep_config import SweepConfig, parse_values
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -98,13 +100,13 @@ def test_feasible_points_are_certified_and_exact(done):
 def test_interrupted_sweep_resumes_without_redoing_points(tmp_path,
                                                           monkeypatch):
     calls = []
-    real = sweep._point_task
+    real = sweep.point_task
 
     def counting(task):
         calls.append(task["gamma0"])
         return real(task)
 
-    monkeypatch.setattr(sweep, "_point_task", counting)
+    monkeypatch.setattr(sweep, "point_task", counting)
     out = tmp_path / "out"
 
     def stop_after_two(line):
@@ -170,7 +172,7 @@ def test_lpv_searches_start_from_the_lti_ones(tmp_path):
     # LTI search as its relaxation (the LTI wing is the LPV wing at rho =
     # 0). Reference: the plain LPV search (no relaxation), in the test;
     # the same minimum sets at every gamma0 of the grid, with fewer solves.
-    from drake_sparse.wing import wing_lpv_model
+    from drake_sparse.wing.lpv import wing_lpv_model
 
     config = small(models=["lti", "lpv"], gamma0=[0.15, 0.5])
     lines = []

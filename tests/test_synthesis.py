@@ -1,4 +1,4 @@
-"""Tests of drake_sparse.synthesis (Theorems 1 and 2 as LMIs).
+"""Tests of drake_sparse.lmi.synthesis (Theorems 1 and 2 as LMIs).
 
 Every reference is computed here by other means: the LQR Riccati equation
 (H2 optimum), a bisection on the state-feedback H-infinity Riccati equation
@@ -13,16 +13,16 @@ import pytest
 import scipy.linalg
 from pydrake.solvers import ClarabelSolver, ScsSolver, SolverOptions
 
-from drake_sparse.lpv import AffineLpvModel
-from drake_sparse.synthesis import (
+from drake_sparse.common.errors import (
     InfeasibleSpecificationError,
-    LmiSolution,
     SolverFailureError,
     SolverUnavailableError,
-    available_solvers,
-    minimum_gamma0,
-    solve_sparse_lmi,
 )
+from drake_sparse.lmi.gamma0 import minimum_gamma0
+from drake_sparse.lmi.solution import LmiSolution
+from drake_sparse.lmi.synthesis import solve_sparse_lmi
+from drake_sparse.model.lpv import AffineLpvModel
+from drake_sparse.solvers.registry import available_solvers
 
 # Relative tolerance of the LMI optima against the Riccati references: the
 # LMI margins (1e-6 relative) and Clarabel's 1e-8 tolerances are far below.

@@ -18,16 +18,18 @@ from pydrake.multibody.plant import MultibodyPlant_
 from pydrake.symbolic import Expression, Variable
 from pydrake.systems.primitives import Linearize
 
-from drake_sparse.wing import (
-    MakeWingPlant,
+from drake_sparse.wing.lpv import (
     OutputWeights,
+    wing_lpv_model,
+    wing_lti_model,
+    wing_scheduling,
+)
+from drake_sparse.wing.plant import (
+    MakeWingPlant,
     WingForce,
     WingForce_,
     WingParams,
-    wing_lpv_model,
-    wing_lti_model,
     wing_plant,
-    wing_scheduling,
     wing_sdf,
 )
 

@@ -13,12 +13,12 @@ import numpy as np
 import pytest
 from pydrake.symbolic import Expression
 
-from drake_sparse.wing import (
+from drake_sparse.wing.lpv import wing_lpv_model
+from drake_sparse.wing.plant import (
     MakeWingPlant,
     WingForce,
     WingForce_,
     WingParams,
-    wing_lpv_model,
 )
 
 

@@ -1,12 +1,15 @@
-"""The paper's flexible wing: one application of the drake_sparse core.
+"""Layer 9, the paper's flexible wing: an application of the drake_sparse
+core.
 
 A chain of bars joined by nonlinear torsional springs, as a Drake
 ``MultibodyPlant`` from generated SDF (``plant``), its quasi-LPV and LTI
 models derived from that plant (``lpv``), and the wing in the core's closed
 loop (``closed_loop``: ports, box, markers, camera). The core
-(``drake_sparse.lpv``, ``synthesis``, ``certify``, ``reweighting``,
-``design``, ``controller``, ``closed_loop``, ``simulation``, ...) never
-imports this package.
+(every layer from :mod:`drake_sparse.common` to
+:mod:`drake_sparse.systems`) never imports this package; this package
+may import every one of them, and :mod:`drake_sparse.workflows` and
+:mod:`drake_sparse.cli` import it. Its public names are re-exported
+here: ``drake_sparse.wing`` is the application's face.
 """
 
 from drake_sparse.wing.closed_loop import (

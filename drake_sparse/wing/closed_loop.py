@@ -1,6 +1,6 @@
 """The wing in the core's closed loop: plant, ports, box, markers, camera.
 
-The generic :func:`drake_sparse.closed_loop.build_closed_loop` takes any
+The generic :func:`drake_sparse.systems.closed_loop.build_closed_loop` takes any
 plant; this module fills it in for the wing (:func:`MakeWingPlant`, ports
 ``u``, ``w``, ``state`` and ``query_object``, the scheduling map ``q**2``,
 the quasi-LPV model's box for monitoring, a marker per bar and a side
@@ -22,14 +22,19 @@ from pydrake.geometry import Meshcat
 from pydrake.systems.framework import Context
 from pydrake.systems.primitives import LinearSystem
 
-from drake_sparse.closed_loop import (
+from drake_sparse.systems.closed_loop import (
     ClosedLoop,
     build_closed_loop,
     linearize_closed_loop,
 )
-from drake_sparse.disturbance import DisturbanceConfig
-from drake_sparse.plant_model import MODEL_ATOL, MODEL_RTOL, Box, Scheduling
-from drake_sparse.replay import ActuatorMarker, body_markers
+from drake_sparse.systems.disturbance import DisturbanceConfig
+from drake_sparse.systems.plant_model import (
+    MODEL_ATOL,
+    MODEL_RTOL,
+    Box,
+    Scheduling,
+)
+from drake_sparse.systems.replay import ActuatorMarker, body_markers
 from drake_sparse.wing.lpv import wing_lpv_model, wing_scheduling
 from drake_sparse.wing.plant import MakeWingPlant, WingParams, wing_plant
 
@@ -101,7 +106,7 @@ def build_wing_closed_loop(
     model_rtol: float = MODEL_RTOL,
     model_atol: float = MODEL_ATOL,
 ) -> ClosedLoop:
-    """:func:`~drake_sparse.closed_loop.build_closed_loop` on the wing.
+    """:func:`~drake_sparse.systems.closed_loop.build_closed_loop` on the wing.
 
     Parameters
     ----------
@@ -117,7 +122,7 @@ def build_wing_closed_loop(
         (``wing_lpv_model(wing_params)``).
     disturbance, meshcat, log_period, visualizer_period, model_rtol,
     model_atol
-        As for :func:`~drake_sparse.closed_loop.build_closed_loop`.
+        As for :func:`~drake_sparse.systems.closed_loop.build_closed_loop`.
 
     Returns
     -------
@@ -158,7 +163,7 @@ def linearize_wing_closed_loop(
     scheduling: Scheduling | None = None,
     state: np.ndarray | None = None,
 ) -> LinearSystem:
-    """:func:`~drake_sparse.closed_loop.linearize_closed_loop` on the wing.
+    """:func:`~drake_sparse.systems.closed_loop.linearize_closed_loop` on the wing.
 
     At ``x = 0`` the result's ``A`` is ``A0 + Bu K0`` of the design.
     """

@@ -39,8 +39,8 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.primitives import Linearize
 
-from drake_sparse.lpv import AffineLpvModel
-from drake_sparse.wing.plant import MakeWingPlant, _validated, wing_plant
+from drake_sparse.model.lpv import AffineLpvModel
+from drake_sparse.wing.plant import MakeWingPlant, validated_params, wing_plant
 
 __all__ = [
     "OutputWeights",
@@ -210,7 +210,7 @@ def wing_lpv_model(params=None, *, max_angle=0.5, weights=None):
     >>> model.parameter_names
     ('rho_0 = q_0^2', 'rho_1 = q_1^2')
     """
-    p = _validated(params)
+    p = validated_params(params)
     max_angle = _check_max_angle(max_angle)
     w = _weights(weights)
     n = p.num_bars
@@ -258,7 +258,7 @@ def wing_lti_model(params=None, *, weights=None):
     ValueError
         If ``params`` or ``weights`` is invalid.
     """
-    p = dataclasses.replace(_validated(params), k2=0.0)
+    p = dataclasses.replace(validated_params(params), k2=0.0)
     w = _weights(weights)
     n = p.num_bars
     A0, B, _ = _linear_part(p)

@@ -139,7 +139,7 @@ def _check_real(name, value, *, positive):
         )
 
 
-def _validated(params):
+def validated_params(params):
     """Default parameters when None; validated (a checked copy) otherwise."""
     if params is None:
         return WingParams()
@@ -192,7 +192,7 @@ def wing_sdf(params: WingParams | None = None) -> str:
     ValueError
         If ``params`` is invalid (see :meth:`WingParams.validate`).
     """
-    p = _validated(params)
+    p = validated_params(params)
     m, ell, c, t = p.mass, p.length, p.chord, p.thickness
     # Thin bar about y (exact analytic model); box moments about x and z.
     ixx = m * (c**2 + t**2) / 12.0
@@ -326,7 +326,7 @@ def WingForce_(T: Any) -> type:
 
         def _construct(self, *, params=None, converter=None):
             LeafSystem_[T].__init__(self, converter)
-            self._params = _validated(params)
+            self._params = validated_params(params)
             n = self._params.num_bars
             self._plant = _kinematic_plant(self._params, T)
             # Scratch context for kinematics; Calc overwrites its positions.
@@ -465,7 +465,7 @@ def MakeWingPlant(params: WingParams | None = None) -> Diagram:
     >>> wing.EvalTimeDerivatives(context).CopyToVector().shape
     (6,)
     """
-    p = _validated(params)
+    p = validated_params(params)
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=0.0)
     plant.set_name("plant")

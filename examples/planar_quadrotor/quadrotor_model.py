@@ -37,7 +37,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Adder, ConstantVectorSource
 
 from drake_sparse import AffineLpvModel, PointForce, add_point_forces
-from drake_sparse.from_drake import trim_actuation
+from drake_sparse.systems.from_drake import trim_actuation
 
 URDF = """<?xml version="1.0"?>
 <!-- Inertial data and box: Drake's examples/quadrotor/quadrotor.urdf

@@ -1,0 +1,351 @@
+"""The record of an independent certificate: :class:`Certificate`.
+
+A certificate says exactly what was checked: for every check the measured
+value (worst over the frozen rho), the relation and threshold of the theory,
+the tolerance allowed, and whether the relation held strictly or only within
+tolerance (:func:`check_record`); the status the solver reported for the
+solve the design came from (recorded, never trusted); and fingerprints of
+the data checked (:func:`design_fingerprints`), so that a design file edited
+after certification is recognised on load.
+"""
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from drake_sparse.common.codec import decode, encode, fingerprint
+
+__all__ = [
+    "Certificate",
+    "FULL_ACCURACY_STATUSES",
+    "check_record",
+    "design_fingerprints",
+    "is_full_accuracy_status",
+]
+
+
+#: Solver statuses that mean "solved to the solver's full accuracy" (as
+#: drake_sparse.lmi.synthesis reports them). Any other status of the solve a
+#: design came from (Clarabel's ``AlmostSolved``, SCS's 2 = inaccurate, ...)
+#: is marked in the certificate; the checks themselves never read it.
+FULL_ACCURACY_STATUSES = (
+    "Solved",  # Clarabel
+    "scs_status 1",  # SCS: solved
+    "rescode 0, solution_status 1",  # MOSEK: ok, optimal
+    "return_code 0",  # CSDP and others: success
+)
+
+_RELATIONS = ("<", "<=", ">", "==")
+
+
+def check_record(name, value, relation, threshold, tolerance, *,
+                 where=None, num_points=1, num_not_strict=None):
+    """One check of a certificate: what was compared with what.
+
+    Parameters
+    ----------
+    name : str
+        What is checked (e.g. ``"LMI gramian"``).
+    value : float
+        The measured value (the worst one over the points checked).
+    relation : {"<", "<=", ">", "=="}
+        The inequality of the theory, ``value <relation> threshold``.
+    threshold : float
+        Its right-hand side.
+    tolerance : float
+        How far past ``threshold`` (in ``value``'s units, >= 0) the check
+        still passes; 0 when the relation is imposed exactly.
+    where : str, optional
+        Where the worst value was found (e.g. ``"vertex rho = [0.0]"``).
+    num_points : int
+        How many points (frozen rho) the check was made at.
+    num_not_strict : int, optional
+        At how many of them the relation did not hold strictly (only
+        within tolerance or not at all); derived from ``value`` when
+        ``num_points`` is 1.
+
+    Returns
+    -------
+    dict
+        The arguments plus ``strict`` (the relation holds exactly at every
+        point) and ``passed`` (it holds up to ``tolerance`` at every point).
+
+    Examples
+    --------
+    >>> r = check_record("norm", 1.0000005, "<", 1.0, 1e-6)
+    >>> r["passed"], r["strict"]
+    (True, False)
+    """
+    if relation not in _RELATIONS:
+        raise ValueError(f"relation must be one of {_RELATIONS}")
+    value, threshold = float(value), float(threshold)
+    tolerance = float(tolerance)
+    strict = {
+        "<": value < threshold,
+        "<=": value <= threshold,
+        ">": value > threshold,
+        "==": value == threshold,
+    }[relation]
+    if strict:
+        passed = True
+    elif not tolerance > 0:
+        passed = False
+    elif relation in ("<", "<="):
+        passed = value <= threshold + tolerance
+    elif relation == ">":
+        passed = value >= threshold - tolerance
+    else:
+        passed = abs(value - threshold) <= tolerance
+    if num_not_strict is None:
+        num_not_strict = 0 if strict else int(num_points)
+    return {
+        "name": str(name),
+        "value": value,
+        "relation": relation,
+        "threshold": threshold,
+        "tolerance": tolerance,
+        "passed": bool(passed),
+        "strict": bool(strict),
+        "where": where,
+        "num_points": int(num_points),
+        "num_not_strict": int(num_not_strict),
+    }
+
+
+def is_full_accuracy_status(status):
+    """True when ``status`` is in :data:`FULL_ACCURACY_STATUSES`, alone or
+    followed by a parenthesised note of how it was reached (e.g.
+    ``"Solved (qdldl, after faer's NumericalError)"``).
+
+    >>> is_full_accuracy_status("Solved (qdldl, after faer's NumericalError)")
+    True
+    >>> is_full_accuracy_status("AlmostSolved")
+    False
+    """
+    if status is None:
+        return False
+    head = str(status).split(" (", 1)[0]
+    return head in FULL_ACCURACY_STATUSES
+
+
+@dataclass
+class Certificate:
+    """The outcome of :func:`certify_design`.
+
+    Attributes
+    ----------
+    passed : bool
+        True when every check passed (strictly or within its tolerance).
+    failures : list of str
+        One human-readable line per failed check (empty when passed).
+    margins : dict
+        Measured margins (JSON-ready except for non-finite floats):
+
+        - ``lmi_max_eigenvalue``: ``{family: float}``, the largest
+          eigenvalue of each LMI family, worst over the vertices. Families:
+          ``bounded_real`` (Theorem 1's first LMI) or ``h2_output``
+          (Theorem 2's ``[[-Z, Cz X + Du W], [*, -X]]``), ``gramian``
+          (``He(A X + Bu W) + Bw Bw^T``), ``actuator`` (the blocks
+          ``[[-gamma_i, row_i(W)], [*, -X]]`` of the active actuators) and,
+          for H2, ``trace`` (``tr(Z) - gamma0^2``).
+        - ``lmi_max_eigenvalue_samples``: the same at the interior samples.
+        - ``lmi_relative_max_eigenvalue``: ``{family: float}``, the worst
+          ``lambda_max(L) / scale`` over all points (what ``lmi_rtol`` is
+          applied to; the scales are in the module docstring).
+        - ``lmi_actuator_max_eigenvalue``: list (nu), per actuator, worst
+          over all points (None for pruned actuators).
+        - ``min_eig_X``, ``max_eig_X``.
+        - ``max_closed_loop_real_part``: over all points.
+        - ``performance_norm``: the worst closed-loop norm of ``w -> z``
+          (H-infinity or H2, as the design), ``performance_ratio`` = that /
+          gamma0, ``worst_performance_rho``: where.
+        - ``actuator_h2_norm``: list (nu), worst ``||G_{w->u_i}||_H2``;
+          ``actuator_h2_ratio``: that / ``sqrt(gamma_i)`` (None for pruned).
+        - ``max_gamma_over_ub``: ``max(gamma_i) / gamma_ub`` (None when no
+          gamma_ub was given).
+        - ``num_vertices``, ``num_samples``, ``num_points``.
+    norm : str
+        ``"hinf"`` or ``"h2"``.
+    gamma0 : float
+        The performance bound checked.
+    actuators : list of int
+        The active (0-based) actuators checked.
+    tolerances : dict
+        The tolerances used (see the module docstring).
+    notes : list of str
+        Remarks that are not failures (e.g. LMIs not affine in rho, a
+        solve that did not reach full accuracy).
+    checks : list of dict
+        One :func:`check_record` per check, in the order made: its value
+        (worst over the points), relation, threshold, tolerance, where the
+        worst value is, and whether it held ``strict`` (exactly as the
+        theorem states it, at every point) or only ``passed`` within the
+        tolerance. Empty in certificates written before these were kept.
+    solver_status : str or None
+        The status the solver reported for the solve the design came from
+        (recorded, never trusted: see :data:`FULL_ACCURACY_STATUSES`).
+    fingerprints : dict
+        ``{key: sha256}`` of the data checked (:func:`design_fingerprints`):
+        a file edited after certification no longer matches. Empty in
+        certificates written before these were kept.
+    seed : int
+        Seed of the random interior points (``margins["num_samples"]`` of
+        them), so that the same check can be re-run.
+    gamma_ub : float or None
+        The bound on every gamma_i that was checked (None: not checked).
+    """
+
+    passed: bool
+    failures: list[str]
+    margins: dict
+    norm: str = ""
+    gamma0: float = math.nan
+    actuators: list[int] = field(default_factory=list)
+    tolerances: dict = field(default_factory=dict)
+    notes: list[str] = field(default_factory=list)
+    checks: list[dict] = field(default_factory=list)
+    solver_status: str | None = None
+    fingerprints: dict = field(default_factory=dict)
+    seed: int = 0
+    gamma_ub: float | None = None
+
+    @property
+    def num_strict(self):
+        """How many checks held strictly (as the theorems state them)."""
+        return sum(1 for c in self.checks if c["strict"])
+
+    @property
+    def num_within_tolerance(self):
+        """How many checks passed only thanks to their tolerance."""
+        return sum(1 for c in self.checks if c["passed"] and not c["strict"])
+
+    @property
+    def full_accuracy_solve(self):
+        """False when the design's solve reported less than full accuracy
+        (None when no status was recorded)."""
+        if self.solver_status is None:
+            return None
+        return is_full_accuracy_status(self.solver_status)
+
+    def to_dict(self):
+        """A JSON-ready dict (non-finite floats written as strings)."""
+        return encode({
+            "passed": self.passed,
+            "failures": list(self.failures),
+            "margins": self.margins,
+            "norm": self.norm,
+            "gamma0": self.gamma0,
+            "actuators": list(self.actuators),
+            "tolerances": self.tolerances,
+            "notes": list(self.notes),
+            "checks": [dict(c) for c in self.checks],
+            "solver_status": self.solver_status,
+            "fingerprints": dict(self.fingerprints),
+            "seed": int(self.seed),
+            "gamma_ub": self.gamma_ub,
+        })
+
+    @classmethod
+    def from_dict(cls, d):
+        """Inverse of :meth:`to_dict` (also reads certificates written
+        before ``checks``, ``solver_status``, ``fingerprints``, ``seed`` and
+        ``gamma_ub`` were kept).
+
+        Raises
+        ------
+        ValueError
+            Naming the missing or malformed key.
+        """
+        if not isinstance(d, dict):
+            raise ValueError(
+                f"certificate must be a dict, got {type(d).__name__}"
+            )
+        for key in ("passed", "failures", "margins"):
+            if key not in d:
+                raise ValueError(f"certificate is missing the key {key!r}")
+        if not isinstance(d["passed"], bool):
+            raise ValueError("certificate key 'passed' must be a bool")
+        if not isinstance(d["failures"], list) or not all(
+            isinstance(s, str) for s in d["failures"]
+        ):
+            raise ValueError(
+                "certificate key 'failures' must be a list of strings"
+            )
+        if not isinstance(d["margins"], dict):
+            raise ValueError("certificate key 'margins' must be a dict")
+        checks = d.get("checks", [])
+        keys = ("name", "value", "relation", "threshold", "tolerance",
+                "passed", "strict")
+        if not isinstance(checks, list) or not all(
+            isinstance(c, dict) and all(k in c for k in keys)
+            for c in checks
+        ):
+            raise ValueError(
+                f"certificate key 'checks' must be a list of objects with "
+                f"keys {list(keys)}"
+            )
+        status = d.get("solver_status")
+        if status is not None and not isinstance(status, str):
+            raise ValueError("certificate key 'solver_status' must be a string")
+        prints = d.get("fingerprints", {})
+        if not isinstance(prints, dict) or not all(
+            isinstance(v, str) for v in prints.values()
+        ):
+            raise ValueError(
+                "certificate key 'fingerprints' must map keys to strings"
+            )
+        d = decode(d)
+        try:
+            gamma0 = float(d.get("gamma0", math.nan))
+            seed = int(d.get("seed", 0))
+            gamma_ub = d.get("gamma_ub")
+            gamma_ub = None if gamma_ub is None else float(gamma_ub)
+        except (TypeError, ValueError) as e:
+            raise ValueError(f"certificate has a malformed number: {e}") \
+                from None
+        return cls(
+            passed=d["passed"],
+            failures=list(d["failures"]),
+            margins=dict(d["margins"]),
+            norm=str(d.get("norm", "")),
+            gamma0=gamma0,
+            actuators=[int(i) for i in d.get("actuators", [])],
+            tolerances=dict(d.get("tolerances", {})),
+            notes=list(d.get("notes", [])),
+            checks=[dict(c) for c in d["checks"]] if "checks" in d else [],
+            solver_status=status,
+            fingerprints=dict(prints),
+            seed=seed,
+            gamma_ub=gamma_ub,
+        )
+
+
+_MODEL_KEYS = ("A", "Bu", "Bw", "Cz", "Du", "Dw", "rho_lower", "rho_upper")
+
+
+def design_fingerprints(model, *, X, W, gammas, Z=None):
+    """SHA-256 fingerprints of the data a certificate checks.
+
+    Parameters
+    ----------
+    model : AffineLpvModel
+    X, W, gammas, Z : array_like
+        As in :func:`certify_design` (Z may be None).
+
+    Returns
+    -------
+    dict
+        ``{"model.A": ..., ..., "model.rho_upper": ..., "X": ..., "W": ...,
+        "gammas": ..., "Z": ...}`` (:func:`drake_sparse.common.codec.fingerprint`
+        of each array; ``"Z"`` only when given). The design file stores
+        floats bit for bit, so a file that was not edited gives the same
+        fingerprints when loaded.
+    """
+    out = {f"model.{k}": fingerprint(getattr(model, k)) for k in _MODEL_KEYS}
+    out["X"] = fingerprint(X)
+    out["W"] = fingerprint(W)
+    out["gammas"] = fingerprint(np.reshape(gammas, -1))
+    if Z is not None:
+        out["Z"] = fingerprint(Z)
+    return out

@@ -1,0 +1,277 @@
+"""The arguments of the ``drake-sparse`` sub-commands (:mod:`drake_sparse.cli.main`).
+
+Each ``add_*_arguments`` function adds one sub-command's options to its
+parser; :func:`drake_sparse.cli.main.make_parser` binds them to the commands.
+Kept apart from the commands so that the defaults can be read
+(:func:`design_defaults`) without the parser of the whole program.
+"""
+
+import argparse
+import json
+import math
+
+__all__: list[str] = []
+
+
+# Beyond this box the quasi-LPV wing model means little: at |q| = pi/2 a
+# bar stands perpendicular to its neighbour, so the force directions and
+# mass matrix the model keeps from q = 0 are off by 100 %; its geometric
+# error grows like |q|^2 (README, "The quasi-LPV model").
+BOX_WARNING_ANGLE = math.pi / 2
+
+# The design options that describe the wing (not a --model-file plant).
+_WING_FLAGS = {"model": "--model", "max_angle": "--max-angle",
+               "num_bars": "--num-bars"}
+
+
+def box_warning(max_angle, arg_name):
+    """The warning for a box too large for the model, or None."""
+    if max_angle <= BOX_WARNING_ANGLE:
+        return None
+    return (
+        f"{arg_name} {max_angle:g} rad exceeds pi/2: the quasi-LPV model "
+        "keeps the mass matrix and force directions at q = 0 (its error "
+        "grows like |q|^2; README 'The quasi-LPV model'), so a certificate "
+        "on this box says little about the wing there"
+    )
+
+
+def is_design_file(path):
+    """True if ``path`` holds a JSON design file (``format`` matches)."""
+    from drake_sparse.design.design_file import DESIGN_FORMAT
+
+    try:
+        with open(path, encoding="utf-8") as f:
+            data = json.load(f)
+    except (OSError, ValueError):
+        return False
+    return isinstance(data, dict) and data.get("format") == DESIGN_FORMAT
+
+
+def check_design_args(args):
+    """Input checks of ``design`` that need no model (before any work)."""
+    for name in ("gamma_ub", "sqrt_gamma_ub", "gamma0"):
+        v = getattr(args, name)
+        if v is not None and not (math.isfinite(v) and v > 0):
+            flag = "--" + name.replace("_", "-")
+            raise ValueError(f"{flag} must be a finite number > 0, got {v:g}")
+    if args.model == "lti" and args.max_angle is not None:
+        raise ValueError(
+            "--max-angle has no effect with --model lti (the LTI model has "
+            "no parameter box); drop it or use --model lpv"
+        )
+
+
+def model_from_file(args, defaults):
+    """The plant of ``--model-file``; the wing's own flags do not apply.
+
+    ``defaults`` are the ``design`` options of an empty command line
+    (:func:`drake_sparse.cli.arguments.design_defaults`): a wing flag that
+    differs from its default was given.
+    """
+    from drake_sparse.model.model_file import load_lpv_model
+
+    changed = [flag for key, flag in _WING_FLAGS.items()
+               if getattr(args, key) != getattr(defaults, key)]
+    if changed:
+        raise ValueError(
+            f"{changed[0]} describes the wing model and cannot be combined "
+            "with --model-file (the file is the model)"
+        )
+    try:
+        model = load_lpv_model(args.model_file)
+    except FileNotFoundError as e:
+        raise ValueError(f"--model-file: {e}") from None
+    varying = [n for n in ("Bu", "Du") if model.depends_on_parameter(n)]
+    if varying and args.scheduling == "scheduled":
+        raise ValueError(
+            f"{varying[0]} of {args.model_file} depends on rho, so a scheduled "
+            "gain would make Bu(rho) W(rho) quadratic in rho: pass "
+            "--scheduling robust (one constant gain over the box)"
+        )
+    return model
+
+
+class _AvailableSolvers:
+    """``choices`` of ``--solver``: ``"auto"`` and the names of
+    :func:`drake_sparse.lmi.solve.available_solvers`, looked up (importing
+    Drake) only when ``--solver`` is given or the help is shown."""
+
+    def __init__(self):
+        self._names = None
+
+    def _get(self):
+        if self._names is None:
+            from drake_sparse.solvers.registry import available_solvers
+
+            self._names = ["auto", *available_solvers()]
+        return self._names
+
+    def __contains__(self, name):
+        return name in self._get()
+
+    def __iter__(self):
+        return iter(self._get())
+
+    def __len__(self):
+        return len(self._get())
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """argparse with one-line errors (exit code 2, no usage block)."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
+
+
+def default_scenario():
+    """The default ``--config`` of ``study``: ``study.yaml``, installed
+    (drake_sparse/models) or in a checkout (models/); None if absent."""
+    from drake_sparse.common.resources import model_path
+
+    try:
+        return str(model_path("study.yaml"))
+    except FileNotFoundError:
+        return None
+
+
+def add_design_arguments(parser):
+    """Adds the options of ``drake-sparse design`` to ``parser``."""
+    parser.add_argument("--model", choices=["lti", "lpv"], default="lpv")
+    parser.add_argument(
+        "--model-file",
+        default=None,
+        metavar="FILE",
+        help="design for your own plant: an LPV model file (.json or .npz; "
+        "see the README's 'LPV model file') instead of the wing; "
+        "--model, --max-angle and --num-bars do not apply",
+    )
+    parser.add_argument("--norm", choices=["hinf", "h2"], default="hinf")
+    parser.add_argument(
+        "--gamma0", type=float, default=0.15, help="bound on w -> z"
+    )
+    ub = parser.add_mutually_exclusive_group()
+    ub.add_argument(
+        "--gamma-ub",
+        type=float,
+        default=196.0,
+        help="bound on every gamma_i, > 0 (default 196 = 14^2)",
+    )
+    ub.add_argument(
+        "--sqrt-gamma-ub",
+        type=float,
+        default=None,
+        help="the same bound given as sqrt(gamma_UB) > 0, as in the paper",
+    )
+    parser.add_argument(
+        "--max-angle",
+        type=float,
+        default=None,
+        help="largest joint angle of the LPV box [rad] (default 0.5; "
+        "--model lpv only; above pi/2 a warning)",
+    )
+    parser.add_argument(
+        "--scheduling",
+        choices=["scheduled", "robust"],
+        default="scheduled",
+        help="W(rho) affine in rho, or one constant W",
+    )
+    parser.add_argument(
+        "--formulation",
+        choices=["vertices", "multiplier", "auto"],
+        default="vertices",
+        help="LMIs at the 2**p vertices (exact), with multipliers (size "
+        "linear in p, sufficient only), or auto (vertices up to p = 6)",
+    )
+    parser.add_argument("--num-bars", type=int, default=5)
+    parser.add_argument("--max-iterations", type=int, default=30)
+    parser.add_argument("--prune-threshold", type=float, default=1e-3)
+    parser.add_argument(
+        "--solver",
+        default="auto",
+        choices=_AvailableSolvers(),
+        help="SDP solver, one of those installed here "
+        "(drake_sparse.lmi.solve.available_solvers()), or auto (default: "
+        "the faster one per formulation and norm, now cvxopt for all; "
+        "drake_sparse.lmi.formulations.AUTO_SOLVERS)",
+    )
+    parser.add_argument(
+        "--polish",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="after the reweighting, drop every actuator the set can do "
+        "without (one minimum-gamma0 solve per actuator; default on); the "
+        "design file records both sets (solver_stats.polish)",
+    )
+    parser.add_argument(
+        "--baselines",
+        action="store_true",
+        help="also run the exhaustive (nu <= 10) and greedy actuator "
+        "searches at the same gamma0, gamma_UB and report the verdict",
+    )
+    parser.add_argument(
+        "--output",
+        "-o",
+        default="design.json",
+        help="design file (its folder must exist; a trailing '/' is "
+        "refused; an existing file is replaced only if it is a design "
+        "file; a symbolic link is written through)",
+    )
+
+
+def add_study_arguments(parser):
+    """Adds the options of ``drake-sparse study`` to ``parser``."""
+    parser.add_argument(
+        "--config",
+        default=default_scenario(),
+        help="YAML scenario (default models/study.yaml)",
+    )
+    parser.add_argument(
+        "--set",
+        action="append",
+        metavar="KEY=VALUE",
+        help="override a scenario field, e.g. --set duration=20 "
+        "--set sqrt_gamma_ub=[14]",
+    )
+    parser.add_argument(
+        "--output",
+        "-o",
+        default="study_out",
+        help="output folder: new or empty (its parent must exist), or an "
+        "earlier study output with --overwrite; never the current folder, "
+        "one of its parents or the home folder; a symbolic link is followed",
+    )
+    parser.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace an earlier study output (recognised by its "
+        ".drake_sparse_study.json marker; refused if it holds other files)",
+    )
+    from drake_sparse.common.executor import add_executor_arguments
+
+    add_executor_arguments(parser)
+
+
+def add_verify_arguments(parser):
+    """Adds the options of ``drake-sparse verify`` to ``parser``."""
+    parser.add_argument(
+        "file", help="a design file written by 'design' or 'study'"
+    )
+    parser.add_argument(
+        "--recertify",
+        action="store_true",
+        help="re-run the independent certificate on the file's own data "
+        "(norms, eigenvalues, LMIs), not only the stored one's fingerprints",
+    )
+
+
+def design_defaults():
+    """The ``design`` options as parsed from an empty command line.
+
+    Returns
+    -------
+    argparse.Namespace
+    """
+    parser = OneLineParser(prog="drake-sparse design")
+    add_design_arguments(parser)
+    return parser.parse_args([])

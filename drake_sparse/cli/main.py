@@ -1,0 +1,395 @@
+"""drake-sparse: sparse actuator co-design for the flexible wing.
+
+Sub-commands:
+
+- ``design``: one certified sparse design (reweighted l1 on Theorem 1 or 2,
+  then the polish, which drops every actuator the set can do without;
+  ``--no-polish`` skips it) for the wing, or for your own plant with
+  ``--model-file`` (an LPV model file, see the README), written as a JSON
+  design file;
+- ``study``: the paper's whole study (designs, nonlinear simulations,
+  figures, summary tables, Meshcat replays) into one folder;
+- ``sweep``: the trade-off curve, actuators against gamma0
+  (:mod:`drake_sparse.workflows.sweep`).
+
+Output paths are checked before any work. ``design -o FILE`` replaces an
+existing file only if it is a design file; ``study -o DIR`` writes a new or
+empty folder, or replaces an earlier study output with ``--overwrite``.
+Symbolic links are followed (the link is kept, its target written). Ctrl-C
+or SIGTERM removes the unfinished output and exits with 130 or 143. Errors
+are one line on stderr, exit code 2.
+"""
+
+# (The docstring is the --help text.) The commands and the entry point are
+# here; the options of each command are in drake_sparse.cli.arguments, the
+# checks made before any work in drake_sparse.cli.arguments.
+
+import argparse
+import logging
+import os
+import re
+import sys
+import time
+
+from drake_sparse.cli.arguments import (
+    OneLineParser,
+    add_design_arguments,
+    add_study_arguments,
+    add_verify_arguments,
+    design_defaults,
+)
+from drake_sparse.cli.arguments import (
+    # The study's default scenario, under the name it had here before.
+    default_scenario as _default_scenario,  # noqa: F401
+)
+from drake_sparse.cli.arguments import (
+    BOX_WARNING_ANGLE,
+    box_warning,
+    check_design_args,
+    is_design_file,
+    model_from_file,
+)
+
+__all__ = ["BOX_WARNING_ANGLE", "box_warning", "main", "make_parser"]
+
+
+class _Progress:
+    """Progress lines on stdout; tells the supervisor what runs next.
+
+    Call it with each progress line; :meth:`step` announces a step. The
+    supervising process (:func:`drake_sparse.workflows.interrupt.supervise`) prints
+    ``<prefix> still <doing> (<t> s)`` on stderr while a step is silent
+    for longer than the heartbeat period, so a long solve is never silent.
+    """
+
+    def __init__(self, prefix):
+        self.prefix = prefix
+        self.doing = "working"
+
+    def __call__(self, line):
+        print(f"{self.prefix} {line}", flush=True)
+        self.set_doing(next_step(line))
+
+    def step(self, doing):
+        """Announces a step (``building the model``) and tracks it."""
+        print(f"{self.prefix} {doing} ...", flush=True)
+        self.set_doing(doing)
+
+    def set_doing(self, doing):
+        """What the heartbeat says runs now."""
+        from drake_sparse.workflows.interrupt import notify
+
+        self.doing = doing
+        notify("step", f"{self.prefix} still {doing}")
+
+
+def next_step(line):
+    """What runs after a progress line of the reweighting loop or study."""
+    stage = re.search(r"; now ((?:designing|simulating) .*)$", line)
+    if stage:
+        # The line says it (the study: drake_sparse.workflows.study_tasks.study_stage).
+        return stage.group(1)
+    for key, doing in (
+        ("[reweight", "solving the next reweighting SDP"),
+        ("[prune]", "solving the final SDP on the kept actuators"),
+        ("[final]", "certifying the design"),
+        ("[restore]", "certifying the design"),
+        ("[polish]", "polishing the set (minimum-gamma0 solves)"),
+        ("designing", "solving the first reweighting SDP"),
+        ("model built", "solving the first reweighting SDP"),
+        ("building the", "building the model"),
+        ("[exhaustive]", "running the exhaustive search"),
+        ("[greedy]", "running the greedy elimination"),
+        ("simulating", "simulating"),
+        ("reweighted", "designing"),
+    ):
+        if key in line:
+            return doing
+    return "working"
+
+
+def _quiet_drake():
+    # Drake logs every failed Clarabel attempt at INFO (through Python's
+    # "drake" logger); our own progress lines already say when a solve
+    # failed and what was done about it. Import pydrake first: it sets the
+    # logger's level when it loads.
+    import pydrake.all  # noqa: F401
+
+    logging.getLogger("drake").setLevel(logging.WARNING)
+
+
+def _warn(command, message):
+    print(f"drake-sparse {command}: warning: {message}", file=sys.stderr)
+
+
+def _design(args):
+    from drake_sparse.workflows.output import check_output_file
+
+    check_design_args(args)
+    max_angle = 0.5 if args.max_angle is None else args.max_angle
+    if args.model_file is None and args.model == "lpv":
+        warning = box_warning(max_angle, "--max-angle")
+        if warning:
+            _warn("design", warning)
+    output = check_output_file(
+        args.output, "--output", may_replace=is_design_file
+    )
+    _quiet_drake()
+    from drake_sparse.sparsity.reweighting import design_sparse_actuators
+    from drake_sparse.wing.lpv import (
+        OutputWeights,
+        wing_lpv_model,
+        wing_lti_model,
+    )
+    from drake_sparse.wing.plant import WingParams
+
+    t0 = time.time()
+    say = _Progress("[design]")
+    if args.model_file is not None:
+        say.step(f"reading the model file {args.model_file}")
+        model = model_from_file(args, design_defaults())
+        label = f"model file {args.model_file} ({model.name or 'unnamed'})"
+    else:
+        params = WingParams(num_bars=args.num_bars)
+        params.validate()
+        say.step(
+            f"building the {args.model.upper()} wing model "
+            f"({args.num_bars} bars)"
+        )
+        weights = OutputWeights()
+        if args.model == "lti":
+            model = wing_lti_model(params, weights=weights)
+        else:
+            model = wing_lpv_model(
+                params, max_angle=max_angle, weights=weights
+            )
+        label = f"{args.model.upper()} wing model"
+    gamma_ub = args.gamma_ub
+    if args.sqrt_gamma_ub is not None:
+        gamma_ub = args.sqrt_gamma_ub**2
+    say(
+        f"model built in {time.time() - t0:.1f} s: {args.norm} on the "
+        f"{label}, "
+        f"nx={model.nx}, nu={model.nu}, {model.vertices().shape[0]} "
+        f"vertices, gamma0={args.gamma0:g}, gamma_ub={gamma_ub:g}, "
+        f"W {'scheduled' if args.scheduling == 'scheduled' else 'constant'}"
+    )
+    say.set_doing("solving the first reweighting SDP")
+    design = design_sparse_actuators(
+        model,
+        norm=args.norm,
+        gamma0=args.gamma0,
+        gamma_ub=gamma_ub,
+        scheduled=args.scheduling == "scheduled",
+        max_iterations=args.max_iterations,
+        prune_threshold=args.prune_threshold,
+        solver=args.solver,
+        formulation=args.formulation,
+        progress=say,
+    )
+    reweighted, reweighted_design = list(design.actuators), design
+    if args.polish:
+        from drake_sparse.sparsity.polish import polish_design
+
+        say.step(f"polishing the reweighted set {reweighted}")
+        design, report = polish_design(design, progress=say)
+        polished = f"{report['actuators']}" + (
+            "" if report["changed"] else " (nothing could be dropped)")
+        if report["error"]:
+            polished += f"; the design on {report['failed_set']} failed"
+    else:
+        polished = "not run (--no-polish)"
+    design.save(output)
+    print(design.summary())
+    say(f"reweighted set {reweighted}; polished set {polished}")
+    say(f"wrote {args.output} ({time.time() - t0:.1f} s)")
+    if args.baselines:
+        from drake_sparse.sparsity.baselines import compare_with_baselines
+
+        say.step("running the exhaustive and greedy baselines")
+        # The baselines judge the reweighting's own set.
+        report = compare_with_baselines(reweighted_design, progress=say)
+        _print_baselines(report)
+    return 0
+
+
+def _print_baselines(report):
+    print(f"[baselines] reweighted: {report['reweighted']}")
+    for name in ("exhaustive", "greedy"):
+        if name in report:
+            r = report[name]
+            print(
+                f"[baselines] {name}: {r['actuators']} "
+                f"(cardinality {r['cardinality']}, {r['num_solves']} "
+                f"solves, {r['wall_time']:.1f} s): reweighted is "
+                f"{r['verdict']}"
+            )
+
+
+def _study(args):
+    from drake_sparse.workflows.output import check_output_dir
+
+    check_output_dir(args.output, "--output", overwrite=args.overwrite)
+    _quiet_drake()
+    from drake_sparse.workflows.study import load_study_config, run_study
+
+    config = load_study_config(args.config, overrides=args.set or ())
+    if "lpv" in config.models:
+        warning = box_warning(config.max_angle, "max_angle")
+        if warning:
+            _warn("study", warning)
+    say = _Progress("[study]")
+    from drake_sparse.common.executor import make_executor
+
+    with make_executor(args.workers, args.scheduler) as executor:
+        run_study(
+            config,
+            output_dir=args.output,
+            progress=lambda line: say(line.removeprefix("[study] ")),
+            overwrite=args.overwrite,
+            executor=executor,
+        )
+    return 0
+
+
+def _verify(args):
+    from drake_sparse.design.sparse_design import SparseDesign
+
+    if args.recertify:
+        _quiet_drake()
+    # load() checks every cheap invariant; --recertify re-runs the whole
+    # certificate on the file's own data (design_checks.recertify).
+    design = SparseDesign.load(args.file, recertify=args.recertify)
+    print(design.summary())
+    how = ("re-certified from the file's data" if args.recertify
+           else "invariants and certificate fingerprints checked")
+    print(f"[verify] {args.file}: OK ({how})")
+    return 0
+
+
+def make_parser():
+    """The argument parser of the ``drake-sparse`` command."""
+    parser = OneLineParser(
+        prog="drake-sparse",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    sub = parser.add_subparsers(
+        dest="command", required=True, parser_class=OneLineParser
+    )
+
+    d = sub.add_parser(
+        "design",
+        help="one certified sparse design (the wing, or --model-file)",
+    )
+    add_design_arguments(d)
+    d.set_defaults(func=_design)
+
+    s = sub.add_parser("study", help="the paper's study, into one folder")
+    add_study_arguments(s)
+    s.set_defaults(func=_study)
+
+    v = sub.add_parser(
+        "verify",
+        help="check a design file: its invariants, or the whole certificate",
+    )
+    add_verify_arguments(v)
+    v.set_defaults(func=_verify)
+
+    from drake_sparse.workflows.sweep import add_sweep_parser
+
+    add_sweep_parser(sub)
+    return parser
+
+
+def _ours(exc):
+    """True for a documented error: a drake_sparse exception class, or one
+    raised by drake_sparse code itself (not deep inside a library)."""
+    if type(exc).__module__.split(".")[0] == "drake_sparse":
+        return True
+    tb = exc.__traceback__
+    if tb is None:
+        return False
+    while tb.tb_next is not None:
+        tb = tb.tb_next
+    here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    return os.path.abspath(tb.tb_frame.f_code.co_filename).startswith(
+        here + os.sep
+    )
+
+
+def _interrupt_message(command):
+    return lambda name: (
+        f"drake-sparse {command}: interrupted by {name}; the unfinished "
+        "output was removed, earlier outputs are untouched"
+    )
+
+
+def run_command(args):
+    """Runs a parsed command; documented errors become one line (2)."""
+    try:
+        return args.func(args)
+    except (ValueError, OSError, RuntimeError) as e:
+        if isinstance(e, RuntimeError) and not _ours(e):
+            raise
+        message = " ".join(str(e).split())  # one line
+        print(
+            f"drake-sparse {args.command}: error: {message}", file=sys.stderr
+        )
+        return 2
+
+
+def _worker_main(argv):
+    """The supervised child process of :func:`main` (see interrupt.py)."""
+    from drake_sparse.workflows import interrupt
+
+    interrupt.install_worker_handlers()
+    args = make_parser().parse_args(argv)
+    try:
+        return run_command(args)
+    except interrupt.Interrupted as e:
+        return e.exit_code  # the supervisor prints the line
+
+
+def main(argv=None):
+    """Entry point of ``drake-sparse``.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        None (the real command line, ``sys.argv``): the work runs in a
+        supervised child process (:func:`drake_sparse.workflows.interrupt.supervise`:
+        heartbeat during long solves, SIGINT/SIGTERM remove the unfinished
+        output and exit with 130/143). A list: runs in this process, no
+        signal handling (for tests and scripts).
+
+    Returns
+    -------
+    int
+        The exit code: 0, 2 for an error (one line on stderr), 130 or 143
+        after SIGINT or SIGTERM. Unexpected exceptions (bugs) propagate
+        with their traceback.
+    """
+    args = make_parser().parse_args(argv)
+    if argv is not None:
+        return run_command(args)
+    from drake_sparse.workflows.interrupt import supervise
+
+    # The child imports this very checkout, whatever the current folder
+    # (this file is <root>/drake_sparse/cli/main.py).
+    root = os.path.dirname(
+        os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    )
+    code = (
+        f"import sys; sys.path.insert(0, {root!r}); "
+        "from drake_sparse.cli.main import _worker_main; "
+        "sys.exit(_worker_main(sys.argv[1:]))"
+    )
+    return supervise(
+        [sys.executable, "-c", code, *sys.argv[1:]],
+        message=_interrupt_message(args.command),
+    )
+
+
+if __name__ == "__main__":
+    sys.exit(main())

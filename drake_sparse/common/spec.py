@@ -1,0 +1,232 @@
+"""The package's vocabulary, defined once: norms, actuator sets, a spec.
+
+- :data:`NORMS`: the performance norms, ``"hinf"`` (Theorem 1, the
+  H-infinity norm of ``w -> z``) and ``"h2"`` (Theorem 2, the H2 norm).
+- :func:`validate_norm` and :func:`validate_actuators`: the one check of a
+  norm name and of a set of 0-based actuator indices, with one wording of
+  the error.
+- :class:`DesignSpec`: what a sparse design is asked to achieve (norm,
+  ``gamma0``, ``gamma_ub``, scheduled or constant gain, candidate
+  actuators) and the reweighting knobs, validated in one place and passed
+  whole instead of ``**kw`` dicts. A commented dataclass, so a YAML file
+  loads into it with ``pydrake.common.yaml.yaml_load_typed``.
+
+Examples
+--------
+>>> validate_actuators([3, 1], nu=5)
+[1, 3]
+>>> validate_actuators([3, 1], nu=5, sort=False)
+[3, 1]
+>>> validate_actuators([1, 5], nu=5)
+Traceback (most recent call last):
+...
+ValueError: actuators must be 0-based indices below nu = 5, got [1, 5]
+>>> spec = DesignSpec(norm="h2", gamma0=0.5, gamma_ub=196.0)
+>>> spec.validate()
+>>> spec.reweighting_kwargs()["norm"]
+'h2'
+>>> DesignSpec(norm="hinfinity").validate()
+Traceback (most recent call last):
+...
+ValueError: DesignSpec.norm must be one of ('hinf', 'h2'), got 'hinfinity'
+"""
+
+import math
+import numbers
+from collections.abc import Iterable
+from dataclasses import dataclass
+from typing import Any, Literal
+
+__all__ = [
+    "NORMS",
+    "DesignSpec",
+    "Norm",
+    "validate_actuators",
+    "validate_norm",
+]
+
+#: The performance norms: Theorem 1 (H-infinity) and Theorem 2 (H2).
+NORMS: tuple[str, ...] = ("hinf", "h2")
+
+#: A norm name, for type checkers.
+Norm = Literal["hinf", "h2"]
+
+
+def validate_norm(norm: Any, *, name: str = "norm") -> str:
+    """Returns ``norm`` if it is one of :data:`NORMS`.
+
+    Raises
+    ------
+    ValueError
+        ``"<name> must be one of ('hinf', 'h2'), got ..."``.
+    """
+    if not isinstance(norm, str) or norm not in NORMS:
+        raise ValueError(f"{name} must be one of {NORMS}, got {norm!r}")
+    return norm
+
+
+def validate_actuators(
+    actuators: Iterable[Any],
+    nu: int | None,
+    *,
+    name: str = "actuators",
+    sort: bool = True,
+) -> list[int]:
+    """Checks a set of 0-based actuator indices and returns it sorted.
+
+    Parameters
+    ----------
+    actuators : iterable of int
+        Integers (numpy integers and integral floats such as ``2.0`` from a
+        JSON file are accepted; booleans, fractions and strings are not).
+    nu : int or None
+        Number of actuators; every index must be in ``[0, nu)`` (None: no
+        upper bound, e.g. before the model is known).
+    name : str
+        The argument's name in the error.
+    sort : bool
+        Return the indices sorted (a set), or in the given order (a
+        selection, e.g. columns to keep).
+
+    Returns
+    -------
+    list of int
+        Distinct; sorted unless ``sort`` is false.
+
+    Raises
+    ------
+    ValueError
+        Naming ``name``: not a sequence of integers, an index out of range
+        (a 1-based index shows up here), or a repeated index.
+    """
+    try:
+        items = list(actuators)
+    except TypeError:
+        raise ValueError(
+            f"{name} must be a sequence of 0-based ints, got {actuators!r}"
+        ) from None
+    out = []
+    for i in items:
+        integral = isinstance(i, numbers.Integral) or (
+            isinstance(i, numbers.Real) and float(i).is_integer()
+        )
+        if isinstance(i, bool) or not integral:
+            raise ValueError(
+                f"{name} must be a sequence of 0-based ints, got {items!r}"
+            )
+        out.append(int(i))
+    if any(i < 0 or (nu is not None and i >= nu) for i in out):
+        raise ValueError(
+            f"{name} must be 0-based indices below nu = {nu}, got {out}"
+        )
+    if len(set(out)) != len(out):
+        raise ValueError(f"{name} has repeated entries: {out}")
+    return sorted(out) if sort else out
+
+
+def _positive(name, value, *, allow_inf=False):
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ValueError(f"DesignSpec.{name} must be a number, got {value!r}")
+    v = float(value)
+    if not (v > 0.0 and (allow_inf or math.isfinite(v))):
+        bound = "> 0 (inf allowed)" if allow_inf else "finite and > 0"
+        raise ValueError(f"DesignSpec.{name} must be {bound}, got {value!r}")
+
+
+@dataclass
+class DesignSpec:
+    """What a sparse design must achieve, and how the search runs.
+
+    Field names are the keyword arguments of
+    :func:`drake_sparse.sparsity.reweighting.design_sparse_actuators` and
+    :func:`drake_sparse.lmi.synthesis.solve_sparse_lmi`.
+    """
+
+    # Performance norm: "hinf" (Theorem 1) or "h2" (Theorem 2).
+    norm: str = "hinf"
+    # Performance bound ||G_{w->z}|| < gamma0 (the paper's 0.15 for
+    # H-infinity on the wing) [-].
+    gamma0: float = 0.15
+    # Upper bound on every actuator's gamma_i (the paper's 14**2); inf for
+    # no bound.
+    gamma_ub: float = math.inf
+    # Scheduled gain K(rho) (true) or one constant gain (false).
+    scheduled: bool = True
+    # Candidate actuators (0-based); None for all of the model's.
+    actuators: list[int] | None = None
+    # Reweighting: alpha_i = 1 / (eps + gamma_i) (Candes, Wakin, Boyd 2008).
+    eps: float = 1e-3
+    # Reweighting: cap on the number of solves, the first included.
+    max_iterations: int = 10
+    # Reweighting: tolerance on the relative change of Gamma.
+    tol: float = 1e-3
+    # Actuators with gamma_i <= prune_threshold are removed.
+    prune_threshold: float = 1e-3
+    # Conic solver by name ("clarabel", "mosek", "scs", ...).
+    solver: str = "clarabel"
+
+    def validate(self, nu: int | None = None) -> None:
+        """Checks every field (and the actuators against ``nu`` if given).
+
+        Raises
+        ------
+        ValueError
+            Naming the first field that is out of range.
+        """
+        validate_norm(self.norm, name="DesignSpec.norm")
+        _positive("gamma0", self.gamma0)
+        _positive("gamma_ub", self.gamma_ub, allow_inf=True)
+        if not isinstance(self.scheduled, bool):
+            raise ValueError(
+                f"DesignSpec.scheduled must be true or false, got "
+                f"{self.scheduled!r}"
+            )
+        if self.actuators is not None:
+            validate_actuators(
+                self.actuators, nu, name="DesignSpec.actuators"
+            )
+        _positive("eps", self.eps)
+        _positive("tol", self.tol)
+        _positive("prune_threshold", self.prune_threshold)
+        m = self.max_iterations
+        if isinstance(m, bool) or not isinstance(m, numbers.Integral) or m < 1:
+            raise ValueError(
+                f"DesignSpec.max_iterations must be an integer >= 1, got {m!r}"
+            )
+        if not isinstance(self.solver, str) or not self.solver:
+            raise ValueError(
+                f"DesignSpec.solver must be a solver name, got {self.solver!r}"
+            )
+
+    def reweighting_kwargs(self) -> dict[str, Any]:
+        """Keyword arguments of ``design_sparse_actuators`` (validated)."""
+        self.validate()
+        if self.actuators is not None:
+            raise ValueError(
+                "DesignSpec.actuators: design_sparse_actuators starts from "
+                "every actuator of the model; select candidates with "
+                "model.select_actuators(...)"
+            )
+        return dict(
+            norm=self.norm,
+            gamma0=float(self.gamma0),
+            gamma_ub=float(self.gamma_ub),
+            scheduled=self.scheduled,
+            eps=float(self.eps),
+            max_iterations=int(self.max_iterations),
+            tol=float(self.tol),
+            prune_threshold=float(self.prune_threshold),
+            solver=self.solver,
+        )
+
+    def lmi_kwargs(self) -> dict[str, Any]:
+        """Keyword arguments of ``solve_sparse_lmi`` (validated)."""
+        self.validate()
+        return dict(
+            norm=self.norm,
+            gamma0=float(self.gamma0),
+            gamma_ub=float(self.gamma_ub),
+            actuators=self.actuators,
+            scheduled=self.scheduled,
+            solver=self.solver,
+        )

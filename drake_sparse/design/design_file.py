@@ -1,0 +1,256 @@
+"""Reading and writing the design file (format: :mod:`drake_sparse.design.sparse_design`).
+
+:func:`write_design_file` writes one strict-JSON object atomically,
+:func:`read_design_file` reads it back refusing anything that is not UTF-8
+strict JSON, and :func:`design_kwargs` checks every key's type and shape
+and returns the arguments of :class:`~drake_sparse.design.sparse_design.SparseDesign`.
+The checks of the numbers against each other and against the certificate
+are in :mod:`drake_sparse.design.checks`.
+"""
+
+import json
+import math
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from drake_sparse.certify.certificate import Certificate
+from drake_sparse.common.codec import decode
+from drake_sparse.common.spec import NORMS
+from drake_sparse.design.checks import DesignFileError, as_array
+from drake_sparse.design.history import ReweightIteration
+from drake_sparse.model.lpv import AffineLpvModel
+
+__all__ = [
+    "DESIGN_FORMAT",
+    "DESIGN_VERSION",
+    "design_kwargs",
+    "read_design_file",
+    "write_design_file",
+]
+
+#: Value of the ``format`` key of a design file.
+DESIGN_FORMAT = "drake_sparse.SparseDesign"
+#: Value of the ``version`` key of a design file.
+DESIGN_VERSION = 1
+
+
+def _umask():
+    """The process umask (read by setting and restoring it)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def design_kwargs(d):
+    """The keyword arguments of ``SparseDesign`` from a design dict.
+
+    Checks the keys, their types and the shapes of the matrices (see
+    :meth:`SparseDesign.from_dict`), not how the numbers fit together.
+
+    Parameters
+    ----------
+    d : dict
+        A design as written by :meth:`SparseDesign.to_dict`.
+
+    Returns
+    -------
+    dict
+        ``norm``, ``gamma0``, ..., ``multipliers``: the dataclass's fields.
+
+    Raises
+    ------
+    DesignFileError
+        Naming the missing or malformed key.
+    """
+    if not isinstance(d, dict):
+        raise DesignFileError(
+            f"a design must be a JSON object, got {type(d).__name__}"
+        )
+    required = ("format", "version", "norm", "gamma0", "gamma_ub",
+                "scheduled", "actuators", "gammas", "X", "W", "Z",
+                "gain_coefficients", "model")
+    missing = [k for k in required if k not in d]
+    if missing:
+        raise DesignFileError(f"missing keys {missing}")
+    if d["format"] != DESIGN_FORMAT:
+        raise DesignFileError(
+            f"key 'format': expected {DESIGN_FORMAT!r}, got "
+            f"{d['format']!r}"
+        )
+    if d["version"] != DESIGN_VERSION or isinstance(d["version"], bool):
+        raise DesignFileError(
+            f"key 'version': this reader understands version "
+            f"{DESIGN_VERSION}, got {d['version']!r}"
+        )
+    if d["norm"] not in NORMS:
+        raise DesignFileError(
+            f"key 'norm': must be one of {NORMS}, got {d['norm']!r}"
+        )
+    for key in ("gamma0", "gamma_ub"):
+        v = decode(d[key])
+        finite = key == "gamma0"
+        if isinstance(v, bool) or not isinstance(v, int | float) or not (
+            v > 0 and (math.isfinite(v) or not finite)
+        ):
+            what = "finite number" if finite else 'number or "inf"'
+            raise DesignFileError(
+                f"key {key!r}: must be a positive {what}, got {d[key]!r}"
+            )
+    if not isinstance(d["scheduled"], bool):
+        raise DesignFileError(
+            f"key 'scheduled': must be true or false, got "
+            f"{d['scheduled']!r}"
+        )
+    act = d["actuators"]
+    if not isinstance(act, list) or not all(
+        isinstance(i, int) and not isinstance(i, bool) for i in act
+    ):
+        raise DesignFileError(
+            f"key 'actuators': must be a list of 0-based ints, got {act!r}"
+        )
+    if not isinstance(d["model"], dict):
+        raise DesignFileError("key 'model': must be an object")
+    try:
+        model = AffineLpvModel.from_dict(d["model"])
+    except KeyError as e:
+        raise DesignFileError(f"key 'model': missing key {e}") from None
+    except (TypeError, ValueError) as e:
+        raise DesignFileError(f"key 'model': {e}") from None
+    nx, nu, nz = model.nx, model.nu, model.nz
+    X = as_array("X", d["X"], (nx, nx))
+    W = as_array("W", d["W"], ndim=3)
+    gammas = as_array("gammas", d["gammas"], (nu,))
+    Z = None if d["Z"] is None else as_array("Z", d["Z"], (nz, nz))
+    for i in range(nu):
+        if i not in act and W.ndim == 3 and W.shape[1] == nu and np.any(
+            W[:, i, :]
+        ):
+            raise DesignFileError(
+                f"key 'W': actuator {i} is pruned (not in 'actuators') "
+                "but its rows of W are not exactly zero"
+            )
+    history = d.get("history", [])
+    if not isinstance(history, list):
+        raise DesignFileError("key 'history': must be a list")
+    try:
+        history = [ReweightIteration.from_dict(h) for h in history]
+    except DesignFileError as e:
+        raise DesignFileError(f"key 'history': {e}") from None
+    stats = d.get("solver_stats", {})
+    if not isinstance(stats, dict):
+        raise DesignFileError("key 'solver_stats': must be an object")
+    cert = d.get("certificate")
+    if cert is not None:
+        try:
+            cert = Certificate.from_dict(cert)
+        except (TypeError, ValueError) as e:
+            raise DesignFileError(f"key 'certificate': {e}") from None
+    return dict(
+        norm=d["norm"],
+        gamma0=d["gamma0"],
+        gamma_ub=decode(d["gamma_ub"]),
+        actuators=act,
+        gammas=gammas,
+        X=X,
+        W=W,
+        Z=Z,
+        model=model,
+        scheduled=d["scheduled"],
+        history=history,
+        solver_stats=decode(stats),
+        certificate=cert,
+        formulation=d.get("formulation", "vertices"),
+        multipliers=decode(d.get("multipliers")),
+    )
+
+
+def write_design_file(path, d):
+    """Writes the JSON object ``d`` to ``path`` atomically.
+
+    The JSON is written to a temporary file in the same folder and moved
+    over ``path`` with ``os.replace``, so ``path`` never holds a
+    half-written file; ``d`` is serialised first, so one that cannot be
+    never touches the file.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file to write (parent folder must exist).
+    d : dict
+        JSON-ready (strict: no NaN or Infinity).
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+    """
+    path = Path(path)
+    text = json.dumps(d, indent=1, allow_nan=False)
+    fd, tmp = tempfile.mkstemp(
+        prefix=f".{path.name}.", suffix=".tmp", dir=path.parent
+    )
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(text)
+            f.write("\n")
+            f.flush()
+            os.fsync(f.fileno())
+        # mkstemp creates the file 0600; give it the usual mode.
+        os.chmod(tmp, 0o666 & ~_umask())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def read_design_file(path):
+    """The JSON object in ``path``, refusing what is not strict JSON.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The design file.
+
+    Returns
+    -------
+    object
+        The parsed JSON (a dict for a design file).
+
+    Raises
+    ------
+    DesignFileError
+        For a directory, a file that is not UTF-8 text or not strict JSON;
+        one line naming the file.
+    FileNotFoundError
+        When ``path`` does not exist.
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise DesignFileError(f"design file {path}: is a directory")
+    raw = path.read_bytes()
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise DesignFileError(
+            f"design file {path}: not UTF-8 text (byte "
+            f"0x{raw[e.start]:02x} at offset {e.start}); a design file "
+            "is JSON written by SparseDesign.save"
+        ) from None
+
+    def no_constants(name):
+        raise ValueError(f"{name} is not strict JSON")
+
+    try:
+        d = json.loads(text, parse_constant=no_constants)
+    except ValueError as e:
+        # json.JSONDecodeError's message has line and column.
+        msg = str(e).splitlines()[0] if str(e) else type(e).__name__
+        raise DesignFileError(
+            f"design file {path}: not valid JSON ({msg})"
+        ) from None
+    return d

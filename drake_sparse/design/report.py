@@ -1,0 +1,117 @@
+"""The plain-text report of a design and its certificate.
+
+:meth:`drake_sparse.design.sparse_design.SparseDesign.summary` (and ``drake-sparse
+show``): the active set with each ``gamma_i`` and the worst frozen
+``||w -> u_i||_H2``, the certificate's checks (those that held only
+within tolerance named), its margins and the reweighting's solves.
+"""
+
+import math
+
+from drake_sparse.certify.certificate import is_full_accuracy_status
+
+__all__ = ["design_summary"]
+
+
+def design_summary(design):
+    """A plain-text table of ``design`` and its certificate.
+
+    Parameters
+    ----------
+    design : SparseDesign
+
+    Returns
+    -------
+    str
+    """
+    m = design.model
+    label = {"hinf": "H-infinity", "h2": "H2"}[design.norm]
+    kind = "scheduled K(rho)" if design.W.shape[0] > 1 else "constant K"
+    lines = [
+        f"Sparse actuation design: {label}, {kind}, model "
+        f"{m.name or '(unnamed)'} (nx={m.nx}, nu={m.nu}, "
+        f"p={m.num_params})",
+        f"  gamma0           {design.gamma0:.6g}",
+        f"  gamma_ub         {design.gamma_ub:.6g}   "
+        f"(sqrt = {math.sqrt(design.gamma_ub):.6g})",
+        f"  active           {design.actuators} ({len(design.actuators)} of "
+        f"{m.nu})",
+    ]
+    cert = design.certificate
+    h2 = cert.margins.get("actuator_h2_norm") if cert else None
+    lines.append("")
+    lines.append(
+        f"  {'actuator':>8}  {'active':>6}  {'gamma_i':>12}  "
+        f"{'sqrt(gamma_i)':>13}  {'worst ||w->u_i||_H2':>19}"
+    )
+    for i in range(m.nu):
+        worst = "" if h2 is None else f"{h2[i]:.6g}"
+        lines.append(
+            f"  {i:>8}  {'yes' if i in design.actuators else 'no':>6}  "
+            f"{design.gammas[i]:>12.6g}  "
+            f"{math.sqrt(max(design.gammas[i], 0.0)):>13.6g}  {worst:>19}"
+        )
+    lines.append("")
+    if cert is None:
+        lines.append("Certificate: none (not certified)")
+    else:
+        mg = cert.margins
+        lines.append(
+            f"Certificate: {'PASSED' if cert.passed else 'FAILED'} "
+            f"({mg.get('num_points', 0)} frozen rho: "
+            f"{mg.get('num_vertices', 0)} vertices + "
+            f"{mg.get('num_samples', 0)} samples)"
+        )
+        if cert.checks:
+            failed = sum(1 for c in cert.checks if not c["passed"])
+            lines.append(
+                f"  checks: {cert.num_strict} passed strictly, "
+                f"{cert.num_within_tolerance} only within tolerance, "
+                f"{failed} failed"
+            )
+            for c in cert.checks:
+                if c["passed"] and not c["strict"]:
+                    lines.append(
+                        f"  WITHIN TOLERANCE: {c['name']} = "
+                        f"{c['value']:.9g}, required {c['relation']} "
+                        f"{c['threshold']:.9g} (tolerance "
+                        f"{c['tolerance']:.3e}; not strict at "
+                        f"{c['num_not_strict']} of {c['num_points']} "
+                        "points)"
+                    )
+        status = cert.solver_status
+        if status is None:
+            status = design.solver_stats.get("status")
+        if status is not None:
+            mark = (
+                "" if is_full_accuracy_status(status)
+                else "   [!] not a full-accuracy solve (the checks "
+                "do not use the solver)"
+            )
+            lines.append(f"  solver status (final solve): {status}{mark}")
+        for fam, v in mg.get("lmi_max_eigenvalue", {}).items():
+            lines.append(f"  LMI {fam:<22} max eigenvalue {v:.3e}")
+        for key, text in (
+            ("min_eig_X", "min eig X"),
+            ("max_closed_loop_real_part", "max Re eig(A + Bu K)"),
+            ("performance_norm", f"worst {label} norm w->z"),
+            ("performance_ratio", "  / gamma0"),
+            ("max_gamma_over_ub", "max gamma_i / gamma_ub"),
+        ):
+            v = mg.get(key)
+            if v is not None:
+                lines.append(f"  {text:<26} {v:.6g}")
+        for f in cert.failures:
+            lines.append(f"  FAILURE: {f}")
+    if design.history:
+        total = sum(h.solve_time for h in design.history)
+        lines.append(
+            f"Reweighting: {len(design.history)} LMI solves, total solve "
+            f"time {total:.3g} s"
+        )
+    for key in ("solver", "converged", "stop_reason", "wall_time"):
+        if key in design.solver_stats:
+            v = design.solver_stats[key]
+            text = f"{v:.3g} s" if key == "wall_time" else f"{v}"
+            lines.append(f"  {key:<26} {text}")
+    return "\n".join(lines)

@@ -1,0 +1,474 @@
+"""The result of a sparse-actuation design and its JSON file.
+
+A :class:`SparseDesign` holds everything needed to use and to re-check a
+design: the plant (:class:`~drake_sparse.model.lpv.AffineLpvModel`), the LMI
+variables ``X``, ``W``, ``Gamma`` (and ``Z`` for H2), the active actuators,
+the reweighting history and the certificate of
+:func:`drake_sparse.certify.certify.certify_design`. The gain is
+``K(rho) = W(rho) X^-1`` with ``W(rho) = W_0 + sum_j rho_j W_j``.
+
+Design file (one JSON object, written by :meth:`SparseDesign.save`)
+-------------------------------------------------------------------
+All matrices are nested lists (row-major), all actuator and parameter
+indices are 0-based, and floats are written with Python's shortest
+round-trip repr, so loading gives back the saved arrays bit for bit. The
+file is strict JSON (no NaN or Infinity; non-finite numbers in the solver
+statistics and certificate are written as the strings ``"inf"``, ``"-inf"``,
+``"nan"``). Keys:
+
+``format``
+    ``"drake_sparse.SparseDesign"``.
+``version``
+    ``1`` (an integer; incremented on incompatible changes).
+``norm``
+    ``"hinf"`` (Theorem 1) or ``"h2"`` (Theorem 2).
+``gamma0``
+    The performance bound: ``||G_{w->z}||_{Hinf or H2} < gamma0``.
+``gamma_ub``
+    The upper bound imposed on every ``gamma_i`` (hardware limit); the
+    string ``"inf"`` when there is none.
+``scheduled``
+    true when ``W`` (so ``K``) depends on rho; false for a constant gain.
+``actuators``
+    The active actuators, sorted, 0-based.
+``gammas``
+    ``[gamma_0, ..., gamma_{nu-1}]``: ``||G_{w->u_i}||_H2^2 < gamma_i``;
+    0 for pruned actuators.
+``X``
+    ``nx x nx``, the constant Lyapunov matrix (symmetric, positive definite).
+``W``
+    ``(1 + p) x nu x nx`` when scheduled (``W[0]`` = ``W_0``, ``W[j]`` the
+    coefficient of ``rho_{j-1}``), ``1 x nu x nx`` otherwise; rows of pruned
+    actuators are exactly 0.
+``Z``
+    ``nz x nz`` (H2) or null (H-infinity).
+``gain_coefficients``
+    ``K_j = W_j X^-1``, same shape as ``W``, so that
+    ``K(rho) = K_0 + sum_j rho_j K_j``. Derived (checked against ``W`` and
+    ``X`` on load); kept so that the gain can be used without inverting X.
+``model``
+    The LPV plant, :meth:`AffineLpvModel.to_dict`: ``A``, ``Bu``, ``Bw``,
+    ``Cz``, ``Du``, ``Dw`` each ``(1 + p) x rows x cols`` (coefficient 0
+    first, then one per parameter), ``rho_lower``, ``rho_upper`` (the box),
+    ``parameter_names``, ``name``.
+``history``
+    One object per LMI solve of the reweighting: ``iteration``, ``stage``
+    (``"reweight"``, ``"final"`` or ``"restore"``), ``weights`` (alpha),
+    ``gammas``, ``objective``, ``active_set``, ``solve_time`` [s],
+    ``status``.
+``solver_stats``
+    Solver name, times and sizes (free-form, JSON-ready).
+``certificate``
+    :meth:`Certificate.to_dict`: ``passed``, ``failures``,
+    ``margins`` (LMI eigenvalues, ``min_eig_X``,
+    ``max_closed_loop_real_part``, ``performance_norm`` and ratio,
+    ``actuator_h2_norm`` and ratio, point counts), ``norm``, ``gamma0``,
+    ``actuators``, ``gamma_ub`` and ``seed`` checked, ``tolerances``,
+    ``notes``, ``checks`` (per check its value, relation, threshold,
+    tolerance and whether it held ``strict`` or only within tolerance),
+    ``solver_status`` (of the final solve), ``fingerprints`` (SHA-256 of
+    the model's matrices and box, ``X``, ``W``, ``gammas``, ``Z``).
+    :meth:`SparseDesign.load` refuses a file whose certificate is null or
+    failed (unless ``allow_uncertified=True``) or does not fit the file's
+    data; certificates written before ``checks`` and ``fingerprints`` were
+    kept are still read (and re-run on load).
+``formulation``
+    ``"vertices"`` or ``"multiplier"``: the LMI formulation of the solve
+    (absent in older files: ``"vertices"``).
+``multipliers``
+    null, or for ``"multiplier"`` what its box certificate re-evaluates
+    (:func:`drake_sparse.certify.box.box_lmi_eigenvalues`): ``center``,
+    ``half_width``, the factors ``L``, ``R``, ``V``, ``W_c``,
+    ``eliminated`` and ``lmis`` (each with its multipliers ``S``).
+
+To verify a design without this package: rebuild the matrices of ``model``
+at each vertex of the box ``[rho_lower, rho_upper]``, evaluate the LMIs of
+Theorem 1 or 2 with ``X``, ``W(rho)``, ``gammas`` (and ``Z``), or close the
+loop with ``K(rho)`` and compute the norms.
+
+The file is read and written by :mod:`drake_sparse.design.design_file`, its
+numbers checked on load by :mod:`drake_sparse.design.checks`; the text
+report is :mod:`drake_sparse.design.report`.
+"""
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from drake_sparse.certify.certificate import Certificate
+from drake_sparse.common.codec import encode
+from drake_sparse.common.spec import validate_actuators, validate_norm
+from drake_sparse.design.checks import (
+    DesignFileError,
+    ModelMismatchError,
+    as_array,
+    check_certificate,
+    check_model_matches,
+    check_numbers,
+)
+from drake_sparse.design.checks import recertify as _recertify
+from drake_sparse.design.design_file import (
+    DESIGN_FORMAT,
+    DESIGN_VERSION,
+    design_kwargs,
+    read_design_file,
+    write_design_file,
+)
+from drake_sparse.design.history import ReweightIteration
+from drake_sparse.design.report import design_summary
+from drake_sparse.model.lpv import AffineLpvModel
+
+__all__ = [
+    "DESIGN_FORMAT",
+    "DESIGN_VERSION",
+    "DesignFileError",
+    "ModelMismatchError",
+    "ReweightIteration",
+    "SparseDesign",
+]
+
+
+@dataclass
+class SparseDesign:
+    """A sparse-actuation state-feedback design (Theorem 1 or 2).
+
+    Attributes
+    ----------
+    norm : str
+        ``"hinf"`` or ``"h2"``.
+    gamma0 : float
+        The performance bound.
+    gamma_ub : float
+        The upper bound imposed on every gamma_i.
+    actuators : list of int
+        The active actuators (sorted, 0-based).
+    gammas : numpy.ndarray, shape (nu,)
+        The per-actuator bounds ``||G_{w->u_i}||_H2^2 < gamma_i``.
+    X : numpy.ndarray, shape (nx, nx)
+        Constant Lyapunov matrix.
+    W : numpy.ndarray, shape (1 + p, nu, nx) or (1, nu, nx)
+        ``W(rho) = W_0 + sum_j rho_j W_j``; one slice for a constant gain;
+        rows of pruned actuators exactly zero.
+    Z : numpy.ndarray, shape (nz, nz), or None
+        Theorem 2's slack (H2 only).
+    model : AffineLpvModel
+        The plant, with all nu candidate actuators.
+    scheduled : bool
+        Whether ``W`` depends on rho.
+    history : list of ReweightIteration
+        The LMI solves that led to this design.
+    solver_stats : dict
+        Solver name, times and sizes (JSON-ready values).
+    certificate : Certificate or None
+        The result of :func:`drake_sparse.certify.certify.certify_design`.
+    formulation : str
+        The LMI formulation the design came from, ``"vertices"`` or
+        ``"multiplier"`` (:mod:`drake_sparse.lmi.formulations`).
+    multipliers : dict or None
+        For ``"multiplier"``: the multipliers and factors its box
+        certificate re-evaluates (``LmiSolution.multipliers``).
+
+    Raises
+    ------
+    ValueError
+        On construction, for inconsistent shapes, an unknown norm, or
+        nonzero ``W`` rows of a pruned actuator.
+    """
+
+    norm: str
+    gamma0: float
+    gamma_ub: float
+    actuators: list[int]
+    gammas: np.ndarray
+    X: np.ndarray
+    W: np.ndarray
+    Z: np.ndarray | None
+    model: AffineLpvModel
+    scheduled: bool
+    history: list[ReweightIteration] = field(default_factory=list)
+    solver_stats: dict = field(default_factory=dict)
+    certificate: Certificate | None = None
+    formulation: str = "vertices"
+    multipliers: dict | None = None
+
+    def __post_init__(self):
+        if not isinstance(self.model, AffineLpvModel):
+            raise ValueError(
+                "model must be an AffineLpvModel, got "
+                f"{type(self.model).__name__}"
+            )
+        validate_norm(self.norm)
+        self.gamma0 = float(self.gamma0)
+        if not (math.isfinite(self.gamma0) and self.gamma0 > 0):
+            raise ValueError(
+                f"gamma0 must be positive and finite, got {self.gamma0}"
+            )
+        # gamma_ub = inf means "no bound" (written "inf" in the file).
+        self.gamma_ub = float(self.gamma_ub)
+        if not self.gamma_ub > 0:
+            raise ValueError(f"gamma_ub must be positive, got {self.gamma_ub}")
+        m = self.model
+        nx, nu, nz, p = m.nx, m.nu, m.nz, m.num_params
+        self.scheduled = bool(self.scheduled)
+        self.X = as_array("X", self.X, (nx, nx))
+        self.W = as_array("W", self.W, ndim=3)
+        # A scheduled design on a model whose matrices do not depend on rho
+        # may carry one slice (the synthesis drops the unused W_j).
+        if not self.scheduled or p == 0:
+            allowed = (1,)
+        else:
+            allowed = (1, 1 + p) if m.is_lti else (1 + p,)
+        if self.W.shape[1:] != (nu, nx) or self.W.shape[0] not in allowed:
+            raise ValueError(
+                f"W must have shape ({' or '.join(map(str, allowed))}, {nu}, "
+                f"{nx}) for a {'scheduled' if self.scheduled else 'constant'}"
+                f" gain on a model with {p} parameters, got {self.W.shape}"
+            )
+        self.gammas = as_array("gammas", self.gammas, (nu,))
+        if self.Z is not None:
+            self.Z = as_array("Z", self.Z, (nz, nz))
+        elif self.norm == "h2":
+            raise ValueError('Z is required for norm="h2" (Theorem 2)')
+        self.actuators = act = validate_actuators(self.actuators, nu)
+        for i in range(nu):
+            if i not in act and np.any(self.W[:, i, :]):
+                raise ValueError(
+                    f"actuator {i} is not active but its rows of W are not "
+                    "exactly zero"
+                )
+        self.history = list(self.history)
+        self.solver_stats = dict(self.solver_stats)
+        if self.formulation not in ("vertices", "multiplier"):
+            raise ValueError(
+                "formulation must be 'vertices' or 'multiplier', got "
+                f"{self.formulation!r}"
+            )
+        if self.multipliers is not None and not isinstance(
+                self.multipliers, dict):
+            raise ValueError("multipliers must be a dict or None")
+        if self.certificate is not None and not isinstance(
+            self.certificate, Certificate
+        ):
+            raise ValueError(
+                "certificate must be a Certificate or None, got "
+                f"{type(self.certificate).__name__}"
+            )
+
+    @property
+    def pruned(self):
+        """The actuators not in the design (sorted, 0-based)."""
+        return [i for i in range(self.model.nu) if i not in self.actuators]
+
+    def gain_coefficients(self):
+        """The gain's coefficients ``[K_0, K_1, ..., K_p]``, ``K_j = W_j X^-1``.
+
+        Returns
+        -------
+        numpy.ndarray, shape (1 + p, nu, nx) or (1, nu, nx)
+            ``K(rho) = K_0 + sum_j rho_j K_j`` (one slice for a constant
+            gain); rows of pruned actuators exactly zero.
+        """
+        # X is symmetric: W_j X^-1 = (X^-1 W_j^T)^T.
+        K = np.stack([np.linalg.solve(self.X, Wj.T).T for Wj in self.W])
+        K[:, self.pruned, :] = 0.0
+        return K
+
+    def gain(self, rho=()):
+        """The gain ``K(rho) = W(rho) X^-1`` at ``rho``.
+
+        Parameters
+        ----------
+        rho : array_like, shape (p,)
+            A parameter value; evaluated as given (not clipped to the box).
+            May be omitted for a constant gain.
+
+        Returns
+        -------
+        numpy.ndarray, shape (nu, nx)
+        """
+        K = self.gain_coefficients()
+        if K.shape[0] == 1:
+            if np.size(rho):
+                self.model.check_rho(rho)
+            return K[0]
+        r = self.model.check_rho(rho)
+        return K[0] + np.tensordot(r, K[1:], axes=1)
+
+    # ------------------------------------------------------------ JSON --
+
+    def to_dict(self):
+        """The design as a JSON-ready dict (keys: the module docstring)."""
+        return {
+            "format": DESIGN_FORMAT,
+            "version": DESIGN_VERSION,
+            "norm": self.norm,
+            "gamma0": self.gamma0,
+            "gamma_ub": encode(self.gamma_ub),
+            "scheduled": self.scheduled,
+            "actuators": list(self.actuators),
+            "gammas": self.gammas.tolist(),
+            "X": self.X.tolist(),
+            "W": self.W.tolist(),
+            "Z": None if self.Z is None else self.Z.tolist(),
+            "gain_coefficients": self.gain_coefficients().tolist(),
+            "model": self.model.to_dict(),
+            "history": [h.to_dict() for h in self.history],
+            "solver_stats": encode(self.solver_stats),
+            "certificate": (
+                None if self.certificate is None
+                else self.certificate.to_dict()
+            ),
+            "formulation": self.formulation,
+            "multipliers": encode(self.multipliers),
+        }
+
+    @classmethod
+    def from_dict(cls, d, *, recertify=False, allow_uncertified=False):
+        """Inverse of :meth:`to_dict`, validating every key and invariant.
+
+        Besides the types and shapes of every key, it checks what can be
+        checked cheaply (no LMI and no norm is evaluated): ``X`` symmetric
+        (to ``1e-9`` relative) and positive definite (Cholesky);
+        ``gain_coefficients`` equal to ``W_j X^-1`` (to ``1e-9`` of the
+        largest gain); ``gamma_i >= 0``, ``gamma_i <= gamma_ub`` (to the
+        certificate's ``1e-6`` relative), ``gamma_i > 0`` for active and
+        ``gamma_i = 0`` and exactly zero rows of ``W`` and of
+        ``gain_coefficients`` for pruned actuators; a certificate that is
+        present and passed; its ``norm``, ``gamma0``, ``actuators`` and
+        ``gamma_ub`` equal to the design's; and the SHA-256 fingerprints
+        it recorded of ``model``, ``X``, ``W``, ``gammas`` and ``Z`` equal
+        to those of the file's data, so that any edit of a number after
+        certification is refused. A certificate without fingerprints
+        (written by an earlier version) is re-run instead, as with
+        ``recertify=True``.
+
+        Parameters
+        ----------
+        d : dict
+            As written by :meth:`to_dict`.
+        recertify : bool
+            Also re-run :func:`~drake_sparse.certify.certify.certify_design` on the
+            file's own data (the same frozen rho: the vertices and
+            ``num_samples`` points of the recorded seed; the recorded
+            solver status is kept) and refuse the design when it fails;
+            the fresh certificate replaces the stored one.
+        allow_uncertified : bool
+            Accept a design whose certificate is missing or failed (to
+            inspect it; the controller still refuses it unless told
+            otherwise). The other checks still apply.
+
+        Raises
+        ------
+        DesignFileError
+            (a ValueError) naming the missing, malformed or inconsistent
+            key.
+        """
+        try:
+            design = cls(**design_kwargs(d))
+        except DesignFileError:
+            raise
+        except ValueError as e:
+            raise DesignFileError(str(e)) from None
+        check_numbers(design, d)
+        check_certificate(design, allow_uncertified=allow_uncertified)
+        cert = design.certificate
+        if recertify or (cert is not None and not cert.fingerprints):
+            # A certificate without fingerprints (written before they were
+            # kept) cannot show that the data it checked is this data.
+            design.certificate = _recertify(design)
+        return design
+
+    def save(self, path):
+        """Writes the design to one JSON file, atomically.
+
+        The JSON is written to a temporary file in the same folder and moved
+        over ``path`` with ``os.replace``, so ``path`` never holds a
+        half-written design.
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            The file to write (parent folder must exist).
+
+        Returns
+        -------
+        pathlib.Path
+            ``path``.
+        """
+        return write_design_file(path, self.to_dict())
+
+    @classmethod
+    def load(cls, path, *, recertify=False, allow_uncertified=False):
+        """Reads a design written by :meth:`save`, checking it.
+
+        Every invariant that can be checked cheaply is checked (see
+        :meth:`from_dict`): a design whose certificate is missing or
+        failed, whose numbers do not fit together (``X`` not symmetric
+        positive definite, gains not ``W X^-1``, ``gamma_i`` negative or
+        above ``gamma_ub``, a pruned actuator with a gain) or whose
+        ``model``, ``X``, ``W``, ``gammas``, ``Z``, ``gamma0`` differ from
+        what its certificate checked is refused.
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            The design file.
+        recertify : bool
+            Re-run the certificate on the file's own data and refuse the
+            design when it fails (about as long as the certificate took
+            when the design was made: seconds for the 5-bar wing).
+        allow_uncertified : bool
+            Accept a missing or failed certificate (for inspection).
+
+        Raises
+        ------
+        DesignFileError
+            (a ValueError) for a file that is not UTF-8 text, not strict
+            JSON, not a valid design or not consistent with its
+            certificate; one line that names the file and the bad key.
+        FileNotFoundError
+            When ``path`` does not exist.
+        """
+        path = Path(path)
+        d = read_design_file(path)
+        try:
+            return cls.from_dict(d, recertify=recertify,
+                                 allow_uncertified=allow_uncertified)
+        except DesignFileError as e:
+            raise DesignFileError(f"design file {path}: {e}") from None
+
+    def check_model(self, model, *, rtol=1e-6, atol=1e-9,
+                    matrices=("A", "Bu", "Bw", "Cz", "Du", "Dw"), box=True):
+        """Raises unless ``model`` is this design's model, up to rounding.
+
+        See :func:`drake_sparse.design.checks.check_model_matches` (this
+        calls it with ``self``): every coefficient of every matrix within
+        ``atol + rtol * max |design coefficient|``, the plant's box inside
+        the design's. The defaults accept a model rebuilt from the same
+        parameters (equal up to rounding) and refuse physical changes (0.1
+        % more stiffness on the wing moves entries by 1e-3 relative); the
+        certificate covers the design's model only. ``matrices`` and
+        ``box`` restrict the comparison (e.g. ``("A", "Bu", "Bw")`` and
+        ``box=False`` for the physical plant alone).
+
+        Raises
+        ------
+        ModelMismatchError
+            (a ValueError) naming the first dimension, matrix, coefficient
+            and entry, or box bound, that differs.
+        """
+        check_model_matches(self, model, rtol=rtol, atol=atol,
+                            matrices=matrices, box=box)
+
+    # --------------------------------------------------------- reports --
+
+    def summary(self):
+        """A plain-text table of the design and its certificate.
+
+        Returns
+        -------
+        str
+        """
+        return design_summary(self)

@@ -1,0 +1,17 @@
+"""Layer 4, the LMIs: Theorems 1 and 2 of the paper in MathematicalProgram.
+
+- ``synthesis``: :func:`~drake_sparse.lmi.synthesis.solve_sparse_lmi`,
+  one weighted-l1 LMI design (Theorem 1, H-infinity; Theorem 2, H2);
+- ``formulations``: choosing and building one program;
+- ``vertex``: the LMIs at the ``2**p`` vertices of the box (exact);
+- ``multiplier``: the LMIs on the whole box by multipliers (polynomial
+  in ``p``, sufficient);
+- ``algebra``: affine matrix functions of the decision vector;
+- ``solve``: posing, solving and checking one LMI program;
+- ``solution``: the solution of one problem;
+- ``gamma0``: the smallest achievable and the largest meaningful gamma0;
+- ``arguments``: the entry points' argument checks.
+
+May import: :mod:`drake_sparse.common`, :mod:`drake_sparse.model`,
+:mod:`drake_sparse.solvers`.
+"""

@@ -1,0 +1,144 @@
+"""The solution of one LMI synthesis problem (Theorem 1 or 2).
+
+:class:`LmiSolution` is what :func:`drake_sparse.lmi.synthesis.solve_sparse_lmi`
+and :func:`drake_sparse.lmi.synthesis.minimum_gamma0_design` return: the LMI
+variables in the model's own coordinates, the gain ``K(rho) = W(rho) X^-1``
+and the solve's statistics.
+"""
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from drake_sparse.lmi.multiplier import multiplier_data
+
+__all__ = ["LmiSolution", "solution_from_attempt"]
+
+
+@dataclass
+class LmiSolution:
+    """The solution of one LMI synthesis problem (Theorem 1 or 2).
+
+    Attributes
+    ----------
+    X : numpy.ndarray, shape (nx, nx)
+        The common Lyapunov matrix (symmetric positive definite).
+    W : numpy.ndarray, shape (1 + p, nu, nx)
+        ``W(rho) = W[0] + sum_j rho_j W[1 + j]``; ``p = 0`` for a robust
+        (``scheduled=False``) or LTI design. Rows of unselected actuators are
+        exactly zero.
+    gammas : numpy.ndarray, shape (nu,)
+        Per-actuator bounds: ``||G_{w -> u_i}||_H2 < sqrt(gammas[i])`` over
+        the box; 0 for unselected actuators.
+    Z : numpy.ndarray or None
+        The H2 output matrix ``Z`` (``nz x nz``), or None for H-infinity.
+    objective : float
+        ``alpha^T Gamma`` with the weights as given.
+    norm : str
+        ``"hinf"`` or ``"h2"``.
+    gamma0 : float
+        The performance bound imposed.
+    gamma_ub : float
+        The upper bound imposed on every ``gamma_i``.
+    actuators : list of int
+        The selected (0-based) actuators.
+    scheduled : bool
+        Whether ``W`` depends on ``rho``.
+    solver : str
+        The solver name.
+    status : str
+        The solver's status string.
+    solver_time : float
+        Time inside the solver [s] (as the solver reports it, else the time
+        of ``Solve``), summed over the attempts when a retry was needed.
+    wall_time : float
+        Time of the whole call [s], building the program and checking the
+        answer included.
+    num_variables : int
+        Decision variables in the program.
+    num_lmi_constraints : int
+        LMI constraints in the program.
+    iterations : int or None
+        Solver iterations of the successful attempt, when the solver
+        reports them.
+    scaling : float
+        The state scaling ``t`` of the attempt that succeeded (the LMIs were
+        solved in the coordinates ``x = t x~``; 1.0 if no retry was
+        needed). ``X``, ``W`` and ``Z`` are always in the model's own
+        coordinates.
+    formulation : str
+        ``"vertices"`` or ``"multiplier"`` (the one used).
+    multipliers : dict or None
+        For the multiplier formulation, what its certificate needs, in the
+        model's coordinates: ``center``, ``half_width`` (the box), ``L``,
+        ``R`` (the parameter factors), ``V`` (``W_j = V_j R_xj^T``), ``W_c``,
+        ``eliminated`` (the bounded-real LMI's ``w`` block eliminated) and
+        ``lmis`` (per LMI: ``name``, ``rows``, ``actuator``, ``implied``,
+        ``terms`` and ``S``, the multipliers by parameter); see
+        :mod:`drake_sparse.lmi.multiplier`. None for the vertex form.
+    """
+
+    X: np.ndarray
+    W: np.ndarray
+    gammas: np.ndarray
+    Z: np.ndarray | None
+    objective: float
+    norm: str
+    gamma0: float
+    gamma_ub: float
+    actuators: list
+    scheduled: bool
+    solver: str
+    status: str
+    solver_time: float
+    wall_time: float
+    num_variables: int
+    num_lmi_constraints: int
+    iterations: int | None
+    scaling: float
+    formulation: str = "vertices"
+    multipliers: dict | None = None
+
+    def gain(self, rho=()):
+        """The gain ``K(rho) = W(rho) X^-1``, shape ``(nu, nx)``.
+
+        Parameters
+        ----------
+        rho : array_like, shape (p,)
+            Parameter value, ``p = W.shape[0] - 1`` (empty for a robust or
+            LTI design). It is used as given, not clipped to the box.
+
+        Returns
+        -------
+        numpy.ndarray, shape (nu, nx)
+        """
+        r = np.asarray(rho, dtype=float).reshape(-1)
+        if r.size != self.W.shape[0] - 1:
+            raise ValueError(
+                f"rho must have {self.W.shape[0] - 1} entries, got {r.size}"
+            )
+        Wr = self.W[0] + np.tensordot(r, self.W[1:], axes=1)
+        return np.linalg.solve(self.X, Wr.T).T
+
+
+def solution_from_attempt(att, build, *, alpha, norm, gamma0, gamma_ub,
+                          selected, scheduled, name, t_start, status):
+    """The :class:`LmiSolution` of a successful attempt of
+    :func:`~drake_sparse.lmi.solve.solve_with_retries` (``build`` its
+    builder, ``t_start`` the call's start, from ``time.perf_counter``)."""
+    X, W, gammas, Z = att.unpack()
+    return LmiSolution(
+        X=X, W=W, gammas=gammas, Z=Z,
+        objective=float(alpha @ gammas[selected]), norm=norm,
+        gamma0=gamma0, gamma_ub=gamma_ub, actuators=selected,
+        scheduled=bool(scheduled), solver=name, status=status,
+        solver_time=att.solver_time,
+        wall_time=time.perf_counter() - t_start,
+        num_variables=att.num_variables, num_lmi_constraints=att.num_lmis,
+        iterations=att.iterations, scaling=att.scaling,
+        formulation=att.problem.formulation,
+        multipliers=(None if att.problem.formulation != "multiplier" else
+                     multiplier_data(att.problem, att.v, att.scaling,
+                                     build.factors)),
+    )

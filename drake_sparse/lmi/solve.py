@@ -1,0 +1,384 @@
+"""Posing, solving and checking one LMI program.
+
+A formulation (:mod:`drake_sparse.lmi.vertex` or
+:mod:`drake_sparse.lmi.multiplier`) builds an :class:`LmiProblem`: a list of
+LMIs ``M(v) <= -delta I`` affine in one decision vector ``v``, linear
+inequalities and a linear cost. This module turns it into a Drake
+MathematicalProgram (:meth:`LmiProblem.to_program`), solves it once
+(:func:`solve_once`, the single place where a solver is called), re-checks
+every LMI of the formulation, imposed or implied, with numpy at the returned
+point (:meth:`LmiProblem.violations`) and retries in other state
+coordinates (:func:`solve_with_retries`).
+
+Strict inequalities are imposed with a margin: every LMI ``M < 0`` is posed
+as ``M <= -delta I`` and every linear inequality ``a v < b`` as
+``a v <= b - delta``, with ``delta = eps * max(1, S)``, ``S`` the largest
+|entry| of all the LMIs' constant and coefficient matrices and ``eps`` = 1e-7
+(1e-5 for SCS): solvers meet their tolerances relative to the problem's data,
+so the margin is relative to it too (on the wing, ``delta`` is 1.3e-5 and
+moves the optimum by 0.06%). After every solve each LMI, those left out
+because they are implied included, is evaluated with numpy at the returned
+point; unless its largest eigenvalue is below ``-1e-12 max(1, max |M|)``
+(strictly negative beyond rounding), the point counts as a failure, whatever
+status the solver reported. A failure is retried in the coordinates
+``x = t x~`` (``t`` = 0.3, then 3: a congruence, so the same problem, better
+or worse conditioned), and, when the solver converged but its point missed,
+once with a 100x margin; then :class:`SolverFailureError` carries the
+solver's status. The solvers themselves (names, margins, options, the one
+solve step) are in :mod:`drake_sparse.solvers.registry`.
+"""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.solvers import MathematicalProgram, SolutionResult
+
+from drake_sparse.common.errors import SolverFailureError
+from drake_sparse.lmi.algebra import Affine
+from drake_sparse.model.lpv import AffineLpvModel
+
+# The solver registry and the single solve step (re-exported: formulations,
+# synthesis and the tests use them from here).
+from drake_sparse.solvers.registry import (  # noqa: F401
+    DEFAULT_OPTIONS,
+    EPS,
+    INFEASIBLE,
+    SOLVERS,
+    STRICT,
+    available_solvers,
+    make_solver,
+    merged_options,
+    solve_program,
+)
+
+
+@dataclass(frozen=True)
+class Reductions:
+    """The exact reductions applied by the formulations (all on by default).
+
+    Each one is proved next to its code in :mod:`drake_sparse.lmi.vertex`;
+    they are switched off one by one in ``benchmarks/bench_synthesis.py
+    --ablation`` to measure what each buys.
+
+    Attributes
+    ----------
+    eliminate_w : bool
+        Schur-eliminate Theorem 1's constant ``-gamma0 I`` block of ``w``.
+    drop_implied : bool
+        Leave out the Gramian bound when ``gamma0 <= 1`` and ``X > 0``
+        (implied by the other LMIs; still checked).
+    gram : bool
+        The Gram form of the scheduled per-actuator blocks (vertex form).
+    h2_congruence : bool
+        The congruence that splits Theorem 2's output LMI (vertex form).
+    """
+
+    eliminate_w: bool = True
+    drop_implied: bool = True
+    gram: bool = True
+    h2_congruence: bool = True
+
+
+@dataclass
+class Lmi:
+    """One LMI ``M(v) <= -delta I`` (imposed) or only checked (implied)."""
+
+    name: str
+    M: Affine
+    delta: float
+    imposed: bool = True
+
+
+@dataclass
+class LmiProblem:
+    """One LMI program, as a formulation built it.
+
+    Attributes
+    ----------
+    layout : object
+        The decision vector's layout (``n`` entries; ``sgam`` the slice of
+        the per-actuator bounds; ``unpack(v)`` gives ``(X, W, gammas, Z)``).
+    lmis : list
+        The LMIs ``M(v) <= -delta I``; each has ``name``, ``M`` (affine in
+        ``v``), ``delta`` and ``imposed`` (False: implied, only checked).
+    linear : list of tuple
+        ``(name, a, b, delta)``: ``a @ v <= b - delta``.
+    cost : numpy.ndarray
+        The linear cost on ``v``.
+    gamma_ub : float
+        The upper bound on every ``gamma_i``.
+    formulation : str
+        ``"vertices"`` or ``"multiplier"``.
+    """
+
+    layout: object
+    lmis: list  # of Lmi
+    linear: list  # of (name, a, b, delta): a . v <= b - delta
+    cost: np.ndarray  # linear cost on v
+    gamma_ub: float
+    formulation: str = "vertices"
+    extra: dict = field(default_factory=dict)
+
+    def to_program(self):
+        """``(prog, v, count)``: the MathematicalProgram, its decision
+        vector and the number of LMI constraints in it."""
+        return _to_program(self)
+
+    def violations(self, v):
+        """Descriptions of the LMIs and inequalities violated at ``v``."""
+        return _violations(self, v)
+
+
+def in_coordinates(model, t):
+    """The model in the coordinates ``x = t x~`` (a scalar state scaling).
+
+    Every LMI of the new model is congruent to the old one (``X = t^2 X~``,
+    ``W = t W~``, ``Z`` and ``Gamma`` unchanged), so the problem is the same;
+    only its numerical conditioning changes.
+    """
+    if t == 1.0:
+        return model
+    return AffineLpvModel(
+        A=list(model.A),
+        Bu=list(model.Bu / t),
+        Bw=list(model.Bw / t),
+        Cz=list(model.Cz * t),
+        Du=list(model.Du),
+        Dw=list(model.Dw),
+        rho_lower=model.rho_lower,
+        rho_upper=model.rho_upper,
+    )
+
+
+def set_margins(lmis, linear, eps):
+    """One margin ``delta = eps * max(1, S)`` for every imposed LMI and
+    linear inequality, ``S`` the largest |entry| of the LMIs' data.
+
+    Solvers meet their tolerances relative to the whole problem's data and
+    solution, so a margin relative to one LMI's data can be below the
+    solver's error (measured on the wing's per-actuator Gram LMIs, whose
+    data is O(1) but whose G is O(gamma)). The price: an LMI with a -X
+    block forces X >= delta I, which is felt when X is small. Returns the
+    linear inequalities with their margin, ``(name, a, b, delta)``.
+    """
+    delta = eps * max(1.0, _data_scale(lmis))
+    for lmi in lmis:
+        lmi.delta = delta if lmi.imposed else 0.0
+    return [(name, a, b, delta) for name, a, b in linear]
+
+
+def _data_scale(lmis):
+    """The largest |entry| of the constant and coefficient matrices."""
+    return max(
+        max(float(np.max(np.abs(lmi.M.const), initial=0.0)),
+            float(np.max(np.abs(lmi.M.coef), initial=0.0)))
+        for lmi in lmis
+    )
+
+
+def _to_program(problem):
+    """The MathematicalProgram of `problem`: compact LMIs on one vector."""
+    lay = problem.layout
+    prog = MathematicalProgram()
+    v = prog.NewContinuousVariables(lay.n, "v")
+    count = 0
+    for lmi in problem.lmis:
+        if not lmi.imposed:
+            continue
+        coef = lmi.M.coef
+        used = np.flatnonzero(np.any(coef != 0, axis=(1, 2)))
+        m = lmi.M.const.shape[0]
+        # Drake's LMI is F0 + sum_k x_k F_k >= 0; ours is M <= -delta I.
+        F = [-lmi.M.const - lmi.delta * np.eye(m)]
+        F.extend(-coef[used])
+        prog.AddLinearMatrixInequalityConstraint(F, v[used])
+        count += 1
+    if lay.ns:
+        # gamma_i >= 0 is implied by the per-actuator blocks; the upper
+        # bound is the hardware limit gamma_UB.
+        prog.AddBoundingBoxConstraint(0.0, problem.gamma_ub, v[lay.sgam])
+    if problem.linear:
+        A = np.array([a for _, a, _, _ in problem.linear])
+        b = np.array([b - d for _, _, b, d in problem.linear])
+        used = np.flatnonzero(np.any(A != 0, axis=0))
+        prog.AddLinearConstraint(A[:, used], np.full(b.size, -np.inf), b,
+                                 v[used])
+    used = np.flatnonzero(problem.cost)
+    if used.size:
+        prog.AddLinearCost(problem.cost[used], 0.0, v[used])
+    return prog, v, count
+
+
+def _violations(problem, v):
+    """The LMIs (imposed or implied) not satisfied at `v` (numpy check).
+
+    An LMI counts as violated unless its largest eigenvalue is below
+    ``-1e-12 max(1, max |M(v)|)``: strictly negative, by more than rounding
+    (the theorems need < 0). The margin imposed in the program is there to
+    make this hold although the solver meets the LMIs only to its
+    tolerance. Linear inequalities likewise.
+    """
+    bad = []
+    for lmi in problem.lmis:
+        M = lmi.M.const + np.tensordot(v, lmi.M.coef, axes=1)
+        M = 0.5 * (M + M.T)
+        lam = float(np.max(np.linalg.eigvalsh(M)))
+        tol = STRICT * max(1.0, float(np.max(np.abs(M))))
+        if not lam < -tol:
+            bad.append(f"{lmi.name}: max eigenvalue {lam:.3g} (must be "
+                       f"< 0; imposed <= {-lmi.delta:.3g})")
+    lay = problem.layout
+    gam = v[lay.sgam]
+    if gam.size and not np.max(gam) <= problem.gamma_ub * (1 + 1e-7):
+        bad.append(f"gamma_i <= gamma_ub = {problem.gamma_ub:g}: max gamma_i "
+                   f"= {np.max(gam):.9g}")
+    for name, a, b, d in problem.linear:
+        val = float(a @ v)
+        if not val < b - STRICT * max(1.0, abs(b)):
+            bad.append(f"{name}: {val:.9g} not below {b:.9g} (imposed "
+                       f"<= {b - d:.9g})")
+    return bad
+
+
+@dataclass
+class _Attempt:
+    """One solve of one LmiProblem (see :func:`solve_once`)."""
+
+    problem: LmiProblem
+    v: np.ndarray | None  # the solution in the scaled coordinates
+    status: str
+    result: SolutionResult
+    solver_time: float
+    iterations: int | None
+    num_variables: int
+    num_lmis: int
+    violations: list
+    scaling: float
+
+    @property
+    def ok(self):
+        return (self.v is not None and not self.violations
+                and self.result == SolutionResult.kSolutionFound)
+
+    def unpack(self):
+        """(X, W, gammas, Z) in the model's own coordinates."""
+        X, W, gammas, Z = self.problem.layout.unpack(self.v)
+        t = self.scaling
+        return t * t * X, t * W, gammas, Z
+
+
+def solve_once(problem, name, options, *, scaling=1.0):
+    """Solves one built problem with one solver: the single solve step.
+
+    Parameters
+    ----------
+    problem : LmiProblem
+        The problem (in the coordinates ``x = scaling x~``).
+    name : str
+        A validated solver name (a key of ``SOLVERS``).
+    options : pydrake.solvers.SolverOptions
+        The solver's options (see :func:`merged_options`).
+    scaling : float, optional
+        The state scaling the problem was built in (recorded only).
+
+    Returns
+    -------
+    _Attempt
+        With the numpy check of every LMI of the problem at the returned
+        point in ``violations`` (empty: all hold); ``v`` is None for an
+        infeasibility verdict or non-finite values.
+    """
+    prog, v, count = problem.to_program()
+    x, status, res, stime, iters = solve_program(name, prog, v, options)
+    if res in INFEASIBLE or x is None:
+        return _Attempt(problem, None, status, res, stime, iters,
+                        prog.num_vars(), count,
+                        [] if res in INFEASIBLE else [status], scaling)
+    if np.all(np.isfinite(x)):
+        viol = problem.violations(x)
+    else:
+        x, viol = None, ["the solver returned non-finite values"]
+    return _Attempt(problem, x, status, res, stime, iters, prog.num_vars(),
+                    count, viol, scaling)
+
+
+
+# Retries on numerical failure: state scalings x = t x~ tried in turn
+# (first-attempt failures on the wing were cured by t = 0.3), and a larger
+# LMI margin when the solver's point misses the margin.
+STATE_SCALINGS = (1.0, 0.3, 3.0)
+_MARGIN_GROWTH = 100.0
+
+
+def solve_with_retries(build, name, options, on_failure=None, retries=True):
+    """Solves with retries; returns the first good _Attempt, else the last.
+
+    With ``retries=False`` one attempt only (no other state scaling, no
+    larger margin): for callers with a cheaper fallback of their own.
+
+    ``build(t, eps)`` returns the LmiProblem in the coordinates ``x = t x~``
+    with the margin ``eps``. An infeasibility verdict is returned at once
+    (scaling does not change it; the caller finds out which bound fails),
+    unless it is Clarabel's ``AlmostPrimalInfeasible`` (an infeasibility
+    certificate met only to the reduced tolerances): that one gets a second
+    opinion, ``on_failure`` and then the next state scaling, and the
+    returned attempt's status says which opinion decided.
+    ``on_failure`` is called once, after the first failed attempt, and may
+    raise (an infeasible specification often ends in a numerical failure
+    rather than a certificate of infeasibility); not after a converged point
+    that only misses the margin.
+    """
+    eps = EPS[name]
+    last = None
+    spent = 0.0  # solver time of all attempts
+    queue = [(t, 1.0) for t in (STATE_SCALINGS if retries
+                                else STATE_SCALINGS[:1])]
+    grown = not retries
+    doubt = None  # an AlmostPrimalInfeasible verdict awaiting a second one
+    while queue:
+        t, growth = queue.pop(0)
+        att = solve_once(build(t, eps * growth), name, options, scaling=t)
+        spent += att.solver_time
+        att.solver_time = spent
+        if doubt is not None:
+            att.status += f" (second opinion at t = {t:g} after {doubt})"
+        if att.result in INFEASIBLE:
+            if not att.status.startswith("Almost") or doubt is not None:
+                return att
+            # Only almost infeasible: ask again (the minimum-gamma0 problem
+            # via on_failure, then other coordinates).
+            doubt = f"{att.status} at t = {t:g}"
+            queue = [q for q in queue if q[0] != t]
+            if on_failure is not None:
+                on_failure()
+                on_failure = None
+            last = att
+            continue
+        last = att
+        if att.ok:
+            return att
+        converged = att.result == SolutionResult.kSolutionFound
+        if on_failure is not None and not converged:
+            # (A converged point that misses the margin is no sign of an
+            # infeasible specification.)
+            on_failure()
+            on_failure = None
+        if converged and att.v is not None and not grown:
+            # The solver converged but not to within the margin: a larger
+            # margin, same coordinates, once.
+            grown = True
+            queue.insert(0, (t, _MARGIN_GROWTH))
+    return last
+
+
+def solver_failure(name, attempt, what):
+    detail = "; ".join(attempt.violations[:3]) if attempt.violations else ""
+    msg = (
+        f"{what}: solver {name!r} failed, also after retries with the state "
+        f"scalings x = t x~, t in {list(STATE_SCALINGS)}, and a "
+        f"{_MARGIN_GROWTH:g}x larger LMI margin; last status "
+        f"{attempt.status!r} ({attempt.result.name})"
+    )
+    if detail:
+        msg += f"; the returned point violates: {detail}"
+    return SolverFailureError(msg, status=attempt.status)

@@ -1,0 +1,247 @@
+"""Theorems 1 and 2 as LMIs in Drake's MathematicalProgram.
+
+This is the "LMI synthesis" stage of the pipeline. For an
+:class:`~drake_sparse.model.lpv.AffineLpvModel` over its parameter box it finds a
+state feedback ``u = K(rho) x`` with ``K(rho) = W(rho) X^-1`` that meets a
+closed-loop H-infinity (Theorem 1) or H2 (Theorem 2) bound ``gamma0`` from
+``w`` to ``z`` while minimising the weighted l1 norm ``alpha^T Gamma`` of the
+per-actuator bounds ``||G_{w -> u_i}||_H2 < sqrt(gamma_i)``.
+
+The public entry points are here (:func:`solve_sparse_lmi`, and
+:func:`minimum_gamma0`, :func:`minimum_gamma0_design`,
+:class:`LmiSolution` re-exported); the work is split by job:
+:mod:`drake_sparse.lmi.algebra` (affine matrix functions, block assembly),
+:mod:`drake_sparse.lmi.vertex` (the LMIs at the ``2**p`` vertices),
+:mod:`drake_sparse.lmi.solve` (to MathematicalProgram, solver options, the
+numpy check of every LMI at the returned point, retries),
+:mod:`drake_sparse.lmi.solution` (the solution type),
+:mod:`drake_sparse.lmi.gamma0` (the smallest achievable ``gamma0``),
+:mod:`drake_sparse.lmi.gamma0` (too loose a ``gamma0``) and
+:mod:`drake_sparse.common.errors`.
+
+Conventions and corrections to the paper:
+
+- ``He(M) = M + M^T``. The paper defines ``sym(M) = (M + M^T) / 2``; with
+  that factor the LMIs are not the bounded-real lemma: ``sym`` in place of
+  ``He`` is the same as halving ``A`` and ``Bu``. Its LMIs with ``gamma0``
+  hold only where the closed loop has norm below ``gamma0 / 2``
+  (H-infinity; ``gamma0 / sqrt(2)`` for H2): the stated bound is off by
+  that factor and the smallest feasible ``gamma0`` is twice (sqrt(2) times)
+  the Riccati optimum, which the He form reaches (checked against Riccati
+  in ``tests/test_synthesis.py``).
+- Theorem 2's per-actuator block uses ``row_i(W)`` (the paper writes ``W``).
+- Theorem 1's Gramian bound is a constraint of its own when ``gamma0 > 1``:
+  there Theorem 1's optimum can exceed the plain state-feedback H-infinity
+  optimum (the Riccati one), which it equals when that optimum is below 1.
+
+After the first solver failure the minimum-gamma0 problem is solved to tell
+an infeasible specification (:class:`InfeasibleSpecificationError`) from a
+numerical failure (:class:`SolverFailureError`).
+"""
+
+import time
+
+from drake_sparse.common.errors import (
+    InfeasibleSpecificationError,
+    LooseSpecificationError,
+    SolverFailureError,
+    SolverUnavailableError,
+)
+from drake_sparse.lmi.arguments import (
+    check_common,
+    check_positive,
+    check_reductions,
+    check_weights,
+)
+from drake_sparse.lmi.formulations import (
+    FORMULATIONS,
+    build_lmi_problem,
+    lmi_margin_eps,
+    make_builder,
+    resolve_solver,
+)
+from drake_sparse.lmi.gamma0 import (
+    compare_with_minimum,
+    minimum_gamma0,
+    minimum_gamma0_design,
+)
+from drake_sparse.lmi.gamma0 import margin_dominated, refuse_loose
+from drake_sparse.lmi.solution import LmiSolution, solution_from_attempt
+from drake_sparse.lmi.solve import (
+    LmiProblem,
+    Reductions,
+    solve_with_retries,
+    solver_failure,
+)
+from drake_sparse.model.parameter_factors import (
+    ParameterFactor,
+    parameter_factors,
+)
+from drake_sparse.solvers.registry import (
+    INFEASIBLE,
+    available_solvers,
+    make_solver,
+    merged_options,
+)
+
+__all__ = [
+    "FORMULATIONS",
+    "InfeasibleSpecificationError",
+    "LooseSpecificationError",
+    "LmiProblem",
+    "LmiSolution",
+    "ParameterFactor",
+    "Reductions",
+    "SolverFailureError",
+    "SolverUnavailableError",
+    "available_solvers",
+    "build_lmi_problem",
+    "lmi_margin_eps",
+    "minimum_gamma0",
+    "minimum_gamma0_design",
+    "parameter_factors",
+    "solve_sparse_lmi",
+]
+
+
+def solve_sparse_lmi(model, *, norm, gamma0, gamma_ub, weights=None,
+                     actuators=None, scheduled=True, solver="auto",
+                     solver_options=None, reductions=None,
+                     formulation="vertices", factors=None, retries=True):
+    """Solves Theorem 1 (H-infinity) or Theorem 2 (H2) for one weight vector.
+
+    Minimises ``alpha^T Gamma`` subject to the LMIs of the theorem at every
+    vertex of the model's box, ``0 <= gamma_i <= gamma_ub`` and
+    ``||G_{w -> z}|| < gamma0``.
+
+    Parameters
+    ----------
+    model : AffineLpvModel
+        The plant, affine in ``rho`` over its box.
+    norm : {"hinf", "h2"}
+        The performance norm (Theorem 1 or 2). H2 needs ``Dw = 0``.
+    gamma0 : float
+        The performance bound (positive, finite).
+    gamma_ub : float
+        Upper bound on every ``gamma_i`` (positive; ``inf`` for no bound).
+    weights : array_like, optional
+        ``alpha``, positive and finite, one per actuator (length ``nu``) or
+        one per selected actuator; default ones.
+    actuators : sequence of int, optional
+        The 0-based actuators that get variables (default: all). The others'
+        rows of ``W`` are exactly zero.
+    scheduled : bool, optional
+        ``W(rho) = W0 + sum_j rho_j W_j`` (default) or a constant ``W``.
+    solver : str, optional
+        ``"auto"`` (default: the faster per formulation and norm, now
+        ``"cvxopt"`` for all; see
+        :data:`drake_sparse.lmi.formulations.AUTO_SOLVERS`), ``"cvxopt"``,
+        ``"clarabel"``, ``"clarabel-drake"``, ``"mosek"`` (when licensed),
+        ``"scs"`` or ``"csdp"``.
+    solver_options : dict or pydrake.solvers.SolverOptions, optional
+        Options for the solver (dict keys: the solver's option names, or
+        ``CommonSolverOption`` values), applied over the defaults here.
+    reductions : Reductions, optional
+        The exact reductions to apply (default: all; switching one off
+        gives the same optimum with a larger program).
+    formulation : {"vertices", "multiplier", "auto"}, optional
+        ``"vertices"`` (default): the LMIs at the ``2**p`` vertices, exact
+        for a full ``W_j`` per parameter. ``"multiplier"``: one LMI per
+        condition over the box with multipliers, size linear in ``p``,
+        ``W_j = V_j R_xj^T`` of the parameter's rank; sufficient only (its
+        optimum is never below the vertex form's). ``"auto"``: vertices up
+        to ``AUTO_MAX_VERTEX_PARAMS`` parameters, multipliers beyond (see
+        :mod:`drake_sparse.lmi.formulations`).
+    factors : list of ParameterFactor, optional
+        The multiplier form's factors ``[[A_j, Bw_j], [Cz_j, Dw_j]] =
+        L_j R_j^T`` (default: :func:`parameter_factors`).
+    retries : bool, optional
+        After a numerical failure, try again in other state coordinates
+        and with a larger margin (default). ``False``: one attempt, for a
+        caller with a cheaper fallback (the polish and the reweighting's
+        removals fall back to :func:`minimum_gamma0_design`; near the
+        smallest gamma0 the l1 problem is thin and its retries fail too,
+        at 4 solves each: the study's H-infinity LPV design at
+        sqrt(gamma_UB) = 14). Infeasibility is still diagnosed.
+
+    Returns
+    -------
+    LmiSolution
+
+    Raises
+    ------
+    InfeasibleSpecificationError
+        When ``gamma0`` is below the smallest achievable value for this
+        ``gamma_ub`` (the message and ``feasible_gamma0`` give it), or
+        ``gamma_ub`` admits no design at all.
+    SolverFailureError
+        When the solver fails numerically or returns a point that violates
+        the LMIs, after retries with problem scaling.
+    SolverUnavailableError
+        When ``solver`` is unknown, not installed or not licensed.
+    ValueError
+        For invalid arguments (naming the argument).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from drake_sparse.model.lpv import AffineLpvModel
+    >>> m = AffineLpvModel(A=np.zeros((1, 1)), Bu=np.ones((1, 1)),
+    ...     Bw=np.ones((1, 1)), Cz=np.array([[1.0], [0.0]]),
+    ...     Du=np.array([[0.0], [1.0]]), Dw=np.zeros((2, 1)))
+    >>> sol = solve_sparse_lmi(m, norm="h2", gamma0=2.0, gamma_ub=10.0)
+    >>> bool(sol.gain()[0, 0] < 0)
+    True
+    """
+    t_start = time.perf_counter()
+    selected, pw = check_common(model, norm, actuators, scheduled)
+    gamma0 = check_positive("gamma0", gamma0)
+    gamma_ub = check_positive("gamma_ub", gamma_ub, allow_inf=True)
+    alpha = check_weights(weights, model.nu, selected, actuators)
+    reductions = check_reductions(reductions)
+    name, _ = make_solver(resolve_solver(solver, model, formulation, norm))
+    opts = merged_options(name, solver_options)
+    build = make_builder(
+        model, formulation=formulation, factors=factors, norm=norm,
+        gamma0=gamma0, gamma_ub=gamma_ub, alpha=alpha, selected=selected,
+        pw=pw, minimise_gamma0=False, reductions=reductions)
+    spec = dict(norm=norm, gamma0=gamma0, gamma_ub=gamma_ub,
+                actuators=selected, scheduled=scheduled, solver=name,
+                reductions=reductions, formulation=formulation,
+                factors=build.factors)
+
+    diagnosed = []
+
+    def diagnose():
+        # Only an infeasible specification is reported from here; when the
+        # minimum-gamma0 solve itself fails, the retries go on.
+        diagnosed.append(True)
+        try:
+            compare_with_minimum(model, **spec)
+        except SolverFailureError:
+            pass
+
+    att = solve_with_retries(build, name, opts,
+                             on_failure=diagnose, retries=bool(retries))
+    if att.v is None and att.result in INFEASIBLE:
+        g_min = compare_with_minimum(model, **spec)
+        refuse_loose(model, spec, alpha, att)
+        raise SolverFailureError(
+            f"solver {name!r} reported {att.status!r} for gamma0 = "
+            f"{gamma0:g}, gamma_ub = {gamma_ub:g}, although the "
+            f"minimum-gamma0 problem gives gamma0 = {g_min:.6g} as "
+            "achievable: a numerical failure",
+            status=att.status,
+        )
+    if not att.ok:
+        if not diagnosed:
+            diagnose()
+        refuse_loose(model, spec, alpha, att)
+        raise solver_failure(name, att, f"{norm} synthesis with gamma0 = "
+                                  f"{gamma0:g}, gamma_ub = {gamma_ub:g}")
+    if margin_dominated(att):
+        refuse_loose(model, spec, alpha, att)
+    return solution_from_attempt(
+        att, build, alpha=alpha, norm=norm, gamma0=gamma0, gamma_ub=gamma_ub,
+        selected=selected, scheduled=scheduled, name=name, t_start=t_start,
+        status=att.status)

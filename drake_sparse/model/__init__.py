@@ -1,0 +1,12 @@
+"""Layer 2, models: the plant as the LMIs see it.
+
+- ``lpv``: :class:`~drake_sparse.model.lpv.AffineLpvModel`, affine in rho
+  over a box (the paper's quasi-LPV form), and LTI matrices;
+- ``model_file``: the model file on disk (JSON or NPZ);
+- ``fit``: an affine model fitted to LTI models at sampled parameters;
+- ``interop``: python-control and scipy state-space objects in and out;
+- ``parameter_factors``: low-rank factors of the parameter dependence;
+- ``relaxation``: a model frozen in its box (LTI at rho = 0).
+
+May import: :mod:`drake_sparse.common`.
+"""

@@ -1,0 +1,452 @@
+"""Affine linear parameter-varying (LPV) models over a parameter box.
+
+This is the "LPV form" stage of the pipeline. A model is
+
+.. math::
+
+    \\dot x = A(\\rho) x + B_u(\\rho) u + B_w(\\rho) w, \\qquad
+    z = C_z(\\rho) x + D_u(\\rho) u + D_w(\\rho) w,
+
+with every matrix affine in the parameter,
+:math:`M(\\rho) = M_0 + \\sum_j \\rho_j M_j`, and
+:math:`\\rho` in the box :math:`\\underline\\rho \\le \\rho \\le \\bar\\rho`
+(the paper's Eq. (1) with affine dependence). Because every LMI of
+Theorems 1 and 2 is affine in :math:`\\rho` once the Lyapunov matrix is
+constant, imposing it at the :math:`2^{n_\\rho}` vertices of the box
+imposes it on the whole box.
+
+An LTI model is the same type with no parameters (one vertex).
+"""
+
+import itertools
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from drake_sparse.common.spec import validate_actuators
+
+__all__ = ["AffineLpvModel", "LtiMatrices"]
+
+MATRIX_NAMES = ("A", "Bu", "Bw", "Cz", "Du", "Dw")
+
+
+@dataclass(frozen=True)
+class LtiMatrices:
+    """The state-space matrices of an LPV model frozen at one parameter value.
+
+    Attributes
+    ----------
+    A, Bu, Bw, Cz, Du, Dw : numpy.ndarray
+        Shapes ``(nx, nx)``, ``(nx, nu)``, ``(nx, nw)``, ``(nz, nx)``,
+        ``(nz, nu)`` and ``(nz, nw)``.
+    """
+
+    A: np.ndarray
+    Bu: np.ndarray
+    Bw: np.ndarray
+    Cz: np.ndarray
+    Du: np.ndarray
+    Dw: np.ndarray
+
+    def closed_loop(self, K):
+        """Closed-loop matrices under ``u = K x`` (the paper's Eq. (2)).
+
+        Parameters
+        ----------
+        K : array_like, shape (nu, nx)
+            State-feedback gain.
+
+        Returns
+        -------
+        (Acl, Bw, Ccl, Dw) : tuple of numpy.ndarray
+            ``Acl = A + Bu K``, ``Ccl = Cz + Du K``.
+        """
+        K = np.asarray(K, dtype=float)
+        if K.shape != (self.Bu.shape[1], self.A.shape[0]):
+            raise ValueError(
+                f"K must have shape {(self.Bu.shape[1], self.A.shape[0])}, "
+                f"got {K.shape}"
+            )
+        return (
+            self.A + self.Bu @ K,
+            self.Bw,
+            self.Cz + self.Du @ K,
+            self.Dw,
+        )
+
+
+def with_control_weight(Cz, Du, Dw, control_weight):
+    """``(Cz, Du, Dw)`` with the rows ``r u`` appended to the performance
+    output, ``z = [Cz x + Du u + Dw w; r u]`` (``r = control_weight``);
+    unchanged for None."""
+    if control_weight is None:
+        return Cz, Du, Dw
+    r = float(control_weight)
+    if not (np.isfinite(r) and r > 0):
+        raise ValueError(
+            f"control_weight must be positive and finite, got {r}"
+        )
+    nx, nu, nw = Cz.shape[1], Du.shape[1], Dw.shape[1]
+    Cz = np.vstack([Cz, np.zeros((nu, nx))])
+    Du = np.vstack([Du, r * np.eye(nu)])
+    Dw = np.vstack([Dw, np.zeros((nu, nw))])
+    return Cz, Du, Dw
+
+
+def _as_coefficients(name, value, num_params):
+    """Turns a matrix or a list of 1 + num_params matrices into a 3-D array."""
+    if value is None:
+        raise ValueError(f"{name} is required")
+    if isinstance(value, np.ndarray) and value.ndim == 2:
+        items = [value]
+    elif isinstance(value, np.ndarray) and value.ndim == 3:
+        items = list(value)
+    elif isinstance(value, Sequence) and len(value) > 0 and all(
+        np.ndim(v) == 2 for v in value
+    ):
+        items = list(value)
+    else:
+        try:
+            arr = np.asarray(value, dtype=float)
+        except (TypeError, ValueError) as e:
+            raise ValueError(f"{name} must hold real numbers: {e}") from None
+        if arr.ndim != 2:
+            raise ValueError(
+                f"{name} must be a 2-D matrix or a sequence of 2-D matrices "
+                f"[{name}0, {name}1, ..., {name}p]; got an array of ndim "
+                f"{arr.ndim}"
+            )
+        items = [arr]
+    try:
+        items = [np.array(v, dtype=float) for v in items]
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"{name} must hold real numbers: {e}") from None
+    shapes = {v.shape for v in items}
+    if len(shapes) != 1:
+        raise ValueError(
+            f"{name}: the coefficient matrices {name}0..{name}p must share "
+            f"one shape, got {[v.shape for v in items]}"
+        )
+    if len(items) == 1:
+        # A constant matrix: zero coefficients for every parameter.
+        items = items + [np.zeros_like(items[0])] * num_params
+    elif len(items) != 1 + num_params:
+        raise ValueError(
+            f"{name} has {len(items)} coefficient matrices; expected 1 "
+            f"(constant) or 1 + {num_params} (one per parameter)"
+        )
+    out = np.stack(items)
+    if not np.all(np.isfinite(out)):
+        raise ValueError(f"{name} has non-finite entries (nan or inf)")
+    return out
+
+
+class AffineLpvModel:
+    """An LPV model affine in a parameter that lives in a box.
+
+    Parameters
+    ----------
+    A, Bu, Bw, Cz, Du, Dw : array_like
+        Each either one matrix (independent of the parameter) or a sequence
+        ``[M0, M1, ..., Mp]`` of ``1 + num_params`` matrices of one shape,
+        meaning ``M(rho) = M0 + sum_j rho_j M_j``.
+    rho_lower, rho_upper : array_like, shape (num_params,)
+        The parameter box. Each lower bound must be strictly below its upper
+        bound. Empty (the default) for an LTI model.
+    parameter_names : sequence of str, optional
+        Names of the parameters, for reports.
+    name : str, optional
+        A label for reports and design files.
+
+    Raises
+    ------
+    ValueError
+        Naming the argument, for mismatched shapes, non-finite entries, or an
+        empty, inverted or non-finite box.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> m = AffineLpvModel(A=[-np.eye(1), np.eye(1)], Bu=np.ones((1, 1)),
+    ...     Bw=np.ones((1, 1)), Cz=np.eye(1), Du=np.zeros((1, 1)),
+    ...     Dw=np.zeros((1, 1)), rho_lower=[0.0], rho_upper=[0.5])
+    >>> m.vertices()
+    array([[0. ],
+           [0.5]])
+    >>> m.evaluate([0.5]).A
+    array([[-0.5]])
+    """
+
+    def __init__(
+        self,
+        *,
+        A,
+        Bu,
+        Bw,
+        Cz,
+        Du,
+        Dw,
+        rho_lower=(),
+        rho_upper=(),
+        parameter_names=None,
+        name="",
+    ):
+        lo = np.array(rho_lower, dtype=float).reshape(-1)
+        hi = np.array(rho_upper, dtype=float).reshape(-1)
+        if lo.shape != hi.shape:
+            raise ValueError(
+                f"rho_lower has {lo.size} entries but rho_upper has {hi.size}"
+            )
+        if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
+            raise ValueError("rho_lower and rho_upper must be finite")
+        bad = np.flatnonzero(~(lo < hi))
+        if bad.size:
+            j = int(bad[0])
+            raise ValueError(
+                f"the parameter box is empty or inverted: rho_lower[{j}] = "
+                f"{lo[j]} is not below rho_upper[{j}] = {hi[j]}"
+            )
+        p = lo.size
+        coeffs = {
+            n: _as_coefficients(n, v, p)
+            for n, v in zip(MATRIX_NAMES, (A, Bu, Bw, Cz, Du, Dw), strict=True)
+        }
+        nx = coeffs["A"].shape[1]
+        if coeffs["A"].shape[2] != nx:
+            raise ValueError(f"A must be square, got {coeffs['A'].shape[1:]}")
+        nu = coeffs["Bu"].shape[2]
+        nw = coeffs["Bw"].shape[2]
+        nz = coeffs["Cz"].shape[1]
+        expected = {
+            "Bu": (nx, nu),
+            "Bw": (nx, nw),
+            "Cz": (nz, nx),
+            "Du": (nz, nu),
+            "Dw": (nz, nw),
+        }
+        for n, shape in expected.items():
+            if coeffs[n].shape[1:] != shape:
+                raise ValueError(
+                    f"{n} must have shape {shape} to match A {(nx, nx)}, "
+                    f"Bu columns {nu}, Bw columns {nw} and Cz rows {nz}; got "
+                    f"{coeffs[n].shape[1:]}"
+                )
+        if parameter_names is None:
+            parameter_names = [f"rho{j}" for j in range(p)]
+        parameter_names = [str(s) for s in parameter_names]
+        if len(parameter_names) != p:
+            raise ValueError(
+                f"parameter_names has {len(parameter_names)} names for {p} "
+                "parameters"
+            )
+        self._coeffs = coeffs
+        for c in coeffs.values():
+            c.setflags(write=False)
+        lo.setflags(write=False)
+        hi.setflags(write=False)
+        self._lo, self._hi = lo, hi
+        self.parameter_names = tuple(parameter_names)
+        self.name = str(name)
+
+    # Coefficient stacks, shape (1 + num_params, rows, cols).
+    @property
+    def A(self):
+        """Coefficients of A(rho), shape ``(1 + num_params, nx, nx)``."""
+        return self._coeffs["A"]
+
+    @property
+    def Bu(self):
+        """Coefficients of Bu(rho), shape ``(1 + num_params, nx, nu)``."""
+        return self._coeffs["Bu"]
+
+    @property
+    def Bw(self):
+        """Coefficients of Bw(rho), shape ``(1 + num_params, nx, nw)``."""
+        return self._coeffs["Bw"]
+
+    @property
+    def Cz(self):
+        """Coefficients of Cz(rho), shape ``(1 + num_params, nz, nx)``."""
+        return self._coeffs["Cz"]
+
+    @property
+    def Du(self):
+        """Coefficients of Du(rho), shape ``(1 + num_params, nz, nu)``."""
+        return self._coeffs["Du"]
+
+    @property
+    def Dw(self):
+        """Coefficients of Dw(rho), shape ``(1 + num_params, nz, nw)``."""
+        return self._coeffs["Dw"]
+
+    @property
+    def rho_lower(self):
+        """Lower corner of the parameter box, shape ``(num_params,)``."""
+        return self._lo
+
+    @property
+    def rho_upper(self):
+        """Upper corner of the parameter box, shape ``(num_params,)``."""
+        return self._hi
+
+    @property
+    def num_params(self):
+        """Number of scheduling parameters (0 for an LTI model)."""
+        return self._lo.size
+
+    @property
+    def nx(self):
+        """Number of states."""
+        return self.A.shape[1]
+
+    @property
+    def nu(self):
+        """Number of control inputs (candidate actuators)."""
+        return self.Bu.shape[2]
+
+    @property
+    def nw(self):
+        """Number of disturbance inputs."""
+        return self.Bw.shape[2]
+
+    @property
+    def nz(self):
+        """Number of regulated outputs."""
+        return self.Cz.shape[1]
+
+    @property
+    def is_lti(self):
+        """True when no matrix depends on the parameter."""
+        return all(
+            not np.any(c[1:]) for c in self._coeffs.values()
+        )
+
+    def depends_on_parameter(self, name):
+        """Whether matrix ``name`` (e.g. ``"Bu"``) varies with rho."""
+        if name not in self._coeffs:
+            raise ValueError(
+                f"name must be one of {MATRIX_NAMES}, got {name!r}"
+            )
+        return bool(np.any(self._coeffs[name][1:]))
+
+    def check_rho(self, rho, *, name="rho"):
+        """Validates a parameter value and returns it as a float array."""
+        r = np.asarray(rho, dtype=float).reshape(-1)
+        if r.size != self.num_params:
+            raise ValueError(
+                f"{name} must have {self.num_params} entries, got {r.size}"
+            )
+        if not np.all(np.isfinite(r)):
+            raise ValueError(f"{name} has non-finite entries")
+        return r
+
+    def contains(self, rho, *, tol=0.0):
+        """Whether ``rho`` lies in the box (with slack ``tol``)."""
+        r = self.check_rho(rho)
+        return bool(
+            np.all(r >= self._lo - tol) and np.all(r <= self._hi + tol)
+        )
+
+    def vertices(self):
+        """The ``2**num_params`` corners of the box.
+
+        Returns
+        -------
+        numpy.ndarray, shape (2**num_params, num_params)
+            Row ``k`` is a vertex; for an LTI model, one row of length 0.
+        """
+        corners = itertools.product(
+            *[(lo, hi) for lo, hi in zip(self._lo, self._hi, strict=True)]
+        )
+        return np.array(list(corners), dtype=float).reshape(
+            -1 if self.num_params else 1, self.num_params
+        )
+
+    def sample(self, num, *, seed=0):
+        """Uniform random parameter values inside the box.
+
+        Returns
+        -------
+        numpy.ndarray, shape (num, num_params)
+        """
+        rng = np.random.default_rng(seed)
+        u = rng.uniform(size=(int(num), self.num_params))
+        return self._lo + u * (self._hi - self._lo)
+
+    def _at(self, name, r):
+        c = self._coeffs[name]
+        return c[0] + np.tensordot(r, c[1:], axes=1)
+
+    def evaluate(self, rho=()):
+        """The model frozen at ``rho`` (an LTI system).
+
+        Parameters
+        ----------
+        rho : array_like, shape (num_params,)
+            A parameter value. It need not be in the box: evaluating outside
+            it is allowed (for analysis), but the design guarantees only hold
+            inside.
+
+        Returns
+        -------
+        LtiMatrices
+        """
+        r = self.check_rho(rho)
+        return LtiMatrices(*(self._at(n, r) for n in MATRIX_NAMES))
+
+    frozen = evaluate
+
+    def select_actuators(self, actuators):
+        """The same model with only some columns of ``Bu`` and ``Du``.
+
+        Parameters
+        ----------
+        actuators : sequence of int
+            0-based indices of the actuators to keep, in order.
+
+        Returns
+        -------
+        AffineLpvModel
+        """
+        idx = np.asarray(validate_actuators(actuators, self.nu, sort=False),
+                         dtype=int)
+        kw = {n: list(self._coeffs[n]) for n in MATRIX_NAMES}
+        kw["Bu"] = list(self.Bu[:, :, idx])
+        kw["Du"] = list(self.Du[:, :, idx])
+        return AffineLpvModel(
+            **kw,
+            rho_lower=self._lo,
+            rho_upper=self._hi,
+            parameter_names=self.parameter_names,
+            name=self.name,
+        )
+
+    def to_dict(self):
+        """A JSON-ready description (matrices as nested lists)."""
+        d = {n: self._coeffs[n].tolist() for n in MATRIX_NAMES}
+        d["rho_lower"] = self._lo.tolist()
+        d["rho_upper"] = self._hi.tolist()
+        d["parameter_names"] = list(self.parameter_names)
+        d["name"] = self.name
+        return d
+
+    @classmethod
+    def from_dict(cls, d):
+        """Inverse of :meth:`to_dict`, strictly checked.
+
+        The keys are those of the LPV model file
+        (:mod:`drake_sparse.model.model_file`); a bad one raises
+        :class:`~drake_sparse.model.model_file.ModelFileError` (a ValueError)
+        naming the first wrong key and shape.
+        """
+        # Deferred: model_file imports this module.
+        from drake_sparse.model.model_file import lpv_model_from_dict
+
+        return lpv_model_from_dict(d)
+
+    def __repr__(self):
+        return (
+            f"AffineLpvModel(name={self.name!r}, nx={self.nx}, nu={self.nu}, "
+            f"nw={self.nw}, nz={self.nz}, num_params={self.num_params})"
+        )

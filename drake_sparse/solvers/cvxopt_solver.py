@@ -1,0 +1,346 @@
+"""A MathematicalProgram solved by CVXOPT's ``conelp`` with a sparse KKT
+solver.
+
+CVXOPT's homogeneous self-dual interior-point method (``conelp``; with
+infeasibility certificates) solves
+
+    minimise ``c^T x``  subject to  ``G x + s = h``, ``A x = b``,
+    ``s`` in the product of a nonnegative cone and PSD cones,
+
+a PSD cone's ``s`` stored as its full ``m x m`` matrix, column by column.
+The program is read by :func:`drake_sparse.solvers.conic_program.read_program`
+(the reading :mod:`drake_sparse.solvers.clarabel_solver` uses too) and each
+iteration's KKT systems are solved by
+:class:`drake_sparse.solvers.kkt.sparse_lmi_kkt.SparseLmiKkt`, which forms the Schur
+complement from the LMIs' sparse coefficients instead of CVXOPT's dense
+``n m^3`` scaling of every column (on the 16-bar wing's multiplier
+program: 0.3 s per iteration instead of 7.6 s with CVXOPT's own KKT
+solver, and Clarabel's 660 s per solve; ``benchmarks/bench_synthesis.py``).
+
+Variables that occur in no constraint are left out (0 when their cost is 0;
+a nonzero cost on one makes the program unbounded: ``DualInfeasible``).
+Non-finite data is refused with :class:`CvxoptError`, before CVXOPT sees
+it.
+"""
+
+import math
+import re
+import sys
+import time
+from contextlib import redirect_stdout
+
+import numpy as np
+import scipy.sparse as sp
+from pydrake.solvers import MathematicalProgram, SolutionResult
+from threadpoolctl import threadpool_limits
+
+from drake_sparse.solvers.clarabel_solver import STATUS_RESULTS, ClarabelResult
+from drake_sparse.solvers.conic_program import NonFiniteDataError, read_program
+from drake_sparse.solvers.kkt.sparse_lmi_kkt import SparseLmiKkt, full_vec
+
+__all__ = [
+    "CvxoptError",
+    "ProgressWatch",
+    "CvxoptResult",
+    "DEFAULT_SETTINGS",
+    "solve_with_cvxopt",
+]
+
+# CVXOPT's options unless the caller overrides them: CVXOPT's own
+# tolerances (the normal equations do not reach Clarabel's 1e-8 on these
+# programs, see drake_sparse.solvers.kkt.sparse_lmi_kkt).
+DEFAULT_SETTINGS = {
+    "show_progress": False,
+    "maxiters": 100,
+    "abstol": 1e-7,
+    "reltol": 1e-6,
+    "feastol": 1e-7,
+    "refinement": 1,
+    # See drake_sparse.solvers.kkt.sparse_lmi_kkt: the largest loss of a Cholesky pivot
+    # before the solve stops with its last iterate.
+    "max_pivot_loss": 1e9,
+    # ... or, when CVXOPT's QR solver's dense array (sum m^2 x n entries)
+    # has at most qr_max_entries entries, the remaining iterations with it
+    # from a pivot loss of switch_pivot_loss on.
+    "switch_pivot_loss": 1e8,
+    "qr_max_entries": 2e7,
+    # BLAS threads during the solve: the dense kernels are small (order
+    # 1000), and two OpenBLAS threads on the loaded 2-core machine made a
+    # Cholesky of order 424 16x slower (43 ms instead of 2.7 ms).
+    "blas_threads": 1,
+}
+
+# A stop with status 'unknown' (iteration limit, the pivot-loss stop) whose
+# last iterate meets these reduced tolerances counts as "AlmostSolved" (or
+# almost infeasible): Clarabel's reduced tolerances (reduced_tol_feas 1e-4,
+# reduced_tol_gap_rel 5e-5, reduced_tol_infeas_rel 5e-5).
+_ALMOST = {"feas": 1e-4, "relgap": 5e-5, "infeas": 5e-5}
+
+
+class ProgressWatch:
+    """Reads CVXOPT's progress lines (``show_progress``) as they are
+    printed and tells when the iterates diverge after nearly converging.
+
+    Near the optimum the normal equations (and at times the QR endgame)
+    lose the accuracy the last steps need: the residuals, after reaching
+    about 1e-7, grow by orders of magnitude in a step and CVXOPT carries on
+    to its iteration cap (78 wasted iterations on the 10-bar wing's H2
+    program). ``diverged()`` is true once an iterate that met the
+    reduced tolerances (:data:`_ALMOST`) was followed by one whose largest
+    residual is ``growth`` times the best; the KKT solver then stops
+    CVXOPT (``ArithmeticError``) with that iterate, judged like any other
+    stop by its residuals. The lines are echoed to ``echo`` when given.
+    """
+
+    _LINE = re.compile(
+        r"^\s*(\d+):\s+(\S+)\s+(\S+)\s+(\S+)\s+(\S+)\s+(\S+)\s+\S+\s*$")
+
+    # CVXOPT's own lines other than the progress lines (not echoed unless
+    # asked; anything else printed meanwhile goes to ``passthrough``).
+    _OWN = re.compile(r"^\s*(pcost\b|Optimal solution found|Terminated|"
+                      r"Certificate of|Primal infeasib|Dual infeasib)")
+
+    def __init__(self, echo=None, growth=5.0, passthrough=None):
+        self.echo = echo
+        self.passthrough = passthrough
+        self.growth = growth
+        self.best = math.inf  # the smallest max(pres, dres) of an iterate
+        self.near = False     # some iterate met the reduced tolerances
+        self.last = math.inf
+        self.lines = 0
+        self._buf = ""
+
+    def write(self, text):
+        self._buf += text
+        *done, self._buf = self._buf.split("\n")
+        for line in done:
+            own = self._parse(line) or bool(self._OWN.match(line))
+            out = self.echo if own else self.passthrough
+            if out is not None:
+                out.write(line + "\n")
+        return len(text)
+
+    def flush(self):
+        for out in (self.echo, self.passthrough):
+            if out is not None:
+                out.flush()
+
+    def _parse(self, line):
+        """Records a progress line; whether ``line`` was one."""
+        m = self._LINE.match(line)
+        if not m:
+            return False
+        try:
+            pcost, dcost, gap, pres, dres = (float(v) for v in m.groups()[1:])
+        except ValueError:
+            return False
+        self.lines += 1
+        res = max(pres, dres)
+        rel = gap / max(abs(pcost), abs(dcost), 1e-300)
+        self.last = res
+        if res <= _ALMOST["feas"] and rel <= _ALMOST["relgap"]:
+            self.near = True
+        self.best = min(self.best, res)
+        return True
+
+    def diverged(self):
+        """Whether the latest iterate diverges from a nearly converged
+        one (see the class docstring)."""
+        return self.near and self.last > self.growth * self.best
+
+
+class CvxoptError(RuntimeError):
+    """CVXOPT could not be run on the program (bad data, rank defect)."""
+
+
+# The same fields as Clarabel's result (``status`` uses Clarabel's names,
+# mapped by clarabel_direct.STATUS_RESULTS), so lmi_solve uses either.
+CvxoptResult = ClarabelResult
+
+
+def _settings(overrides):
+    merged = dict(DEFAULT_SETTINGS)
+    for k, val in (overrides or {}).items():
+        if k == "verbose":
+            k, val = "show_progress", bool(val)
+        if k not in DEFAULT_SETTINGS:
+            raise ValueError(
+                f"unknown CVXOPT setting {k!r}; known: "
+                f"{sorted(DEFAULT_SETTINGS)} (and verbose)")
+        if k == "show_progress":
+            val = bool(val)
+        elif k in ("maxiters", "refinement", "blas_threads"):
+            if isinstance(val, bool) or int(val) != val or val < (
+                    0 if k == "refinement" else 1):
+                raise ValueError(f"CVXOPT setting {k!r} cannot be {val!r}")
+            val = int(val)
+        else:
+            if not (isinstance(val, (int, float)) and math.isfinite(val)
+                    and val > 0):
+                raise ValueError(f"CVXOPT setting {k!r} cannot be {val!r}")
+            val = float(val)
+        merged[k] = val
+    return merged
+
+
+def _spmatrix(M):
+    from cvxopt import matrix, spmatrix
+
+    # From numpy through the buffer protocol (5x faster than lists).
+    M = sp.coo_matrix(M)
+    return spmatrix(matrix(M.data.astype(float)),
+                    matrix(M.row.astype(np.int64)),
+                    matrix(M.col.astype(np.int64)), M.shape, "d")
+
+
+def _status(sol, maxiters):
+    """Clarabel's status name for CVXOPT's outcome."""
+    s = sol["status"]
+    if s == "optimal":
+        return "Solved"
+    if s == "primal infeasible":
+        return "PrimalInfeasible"
+    if s == "dual infeasible":
+        return "DualInfeasible"
+    pres, dres = sol["primal infeasibility"], sol["dual infeasibility"]
+    rel = sol["relative gap"]
+    if (pres is not None and dres is not None and rel is not None
+            and max(pres, dres) <= _ALMOST["feas"]
+            and rel <= _ALMOST["relgap"]):
+        return "AlmostSolved"
+    pinf = sol["residual as primal infeasibility certificate"]
+    if pinf is not None and pinf <= _ALMOST["infeas"]:
+        return "AlmostPrimalInfeasible"
+    dinf = sol["residual as dual infeasibility certificate"]
+    if dinf is not None and dinf <= _ALMOST["infeas"]:
+        return "AlmostDualInfeasible"
+    return "MaxIterations" if sol["iterations"] >= maxiters else (
+        "NumericalError")
+
+
+def _result(x, status, iters, elapsed, q, const, merged):
+    return CvxoptResult(
+        x=x, status=status,
+        solution_result=STATUS_RESULTS.get(
+            status, SolutionResult.kSolverSpecificError),
+        iterations=iters, solve_time=elapsed,
+        objective=float(q @ x + const) if np.all(np.isfinite(x))
+        else math.nan,
+        settings=merged)
+
+
+def solve_with_cvxopt(prog, settings=None):
+    """Solves ``prog`` with CVXOPT's ``conelp`` and the sparse KKT solver.
+
+    Parameters
+    ----------
+    prog : pydrake.solvers.MathematicalProgram
+        A program with linear costs and linear, LMI and PSD constraints.
+    settings : dict, optional
+        CVXOPT options overriding :data:`DEFAULT_SETTINGS`
+        (``abstol``, ``reltol``, ``feastol``, ``maxiters``, ``refinement``,
+        ``show_progress`` or ``verbose``).
+
+    Returns
+    -------
+    CvxoptResult
+        ``x`` in the order of ``prog.decision_variables()`` (NaN after an
+        infeasibility verdict); ``status`` in Clarabel's names.
+
+    Raises
+    ------
+    CvxoptError
+        Non-finite data, or CVXOPT refused the program (rank defect).
+    NotImplementedError
+        An unsupported cost or constraint (named).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from pydrake.solvers import MathematicalProgram
+    >>> prog = MathematicalProgram()
+    >>> x = prog.NewContinuousVariables(2)
+    >>> _ = prog.AddLinearCost(np.array([1.0, 0.0]), 0.0, x)
+    >>> # [[t, a], [a, t]] >= 0 with a = 1: the least t is 1.
+    >>> _ = prog.AddLinearMatrixInequalityConstraint(
+    ...     [np.zeros((2, 2)), np.eye(2), np.array([[0., 1], [1, 0]])], x)
+    >>> _ = prog.AddBoundingBoxConstraint(1.0, 1.0, x[1])
+    >>> r = solve_with_cvxopt(prog)
+    >>> r.status, round(r.objective, 6)
+    ('Solved', 1.0)
+    """
+    from cvxopt import matrix, solvers
+
+    if not isinstance(prog, MathematicalProgram):
+        raise ValueError(
+            f"prog must be a MathematicalProgram, got {type(prog).__name__}")
+    merged = _settings(settings)
+    try:
+        d = read_program(prog, "solve_with_cvxopt")
+    except NonFiniteDataError as e:
+        raise CvxoptError(f"{e}: CVXOPT needs finite data") from None
+    t0 = time.perf_counter()
+    used = np.zeros(d.n, bool)
+    for M in [d.A_eq, d.G_l] + [b.C for b in d.blocks]:
+        used[sp.csr_matrix(M).indices] = True
+    cols = np.flatnonzero(used)
+    x = np.zeros(d.n)
+    if np.any(d.q[~used] != 0):
+        # A free variable with a cost: unbounded below (when feasible).
+        x[:] = np.nan
+        return _result(x, "DualInfeasible", 0, 0.0, d.q, d.const, merged)
+    if cols.size == 0:
+        return _result(x, "Solved", 0, 0.0, d.q, d.const, merged)
+    G_l = d.G_l[:, cols]
+    blocks = [b for b in d.blocks if b.C[:, cols].nnz or np.any(b.f0)]
+    h_s = []
+    for b in blocks:
+        F0 = np.zeros((b.m, b.m))
+        F0[b.i, b.j] = b.f0
+        F0[b.j, b.i] = b.f0
+        h_s.append(F0.ravel(order="F"))
+    G = sp.vstack([G_l] + [full_vec(b, cols) for b in blocks], format="csr")
+    h = np.concatenate([d.h_l] + h_s)
+    if G.shape[0] == 0:
+        # conelp needs a cone: 0 <= 1.
+        G, h, G_l = sp.csr_matrix((1, cols.size)), np.ones(1), None
+    A = d.A_eq[:, cols]
+    Gc, Ac = _spmatrix(G), _spmatrix(A)
+    dims = {"l": G.shape[0] - sum(b.m ** 2 for b in blocks), "q": [],
+            "s": [b.m for b in blocks]}
+    accurate = None
+    if G.shape[0] * cols.size <= merged["qr_max_entries"]:
+        from cvxopt import misc
+
+        def accurate():
+            return misc.kkt_qr(Gc, dims, Ac)
+    watch = ProgressWatch(sys.stdout if merged["show_progress"] else None,
+                          passthrough=sys.stdout)
+    kkt = SparseLmiKkt(G_l if G_l is not None else G, blocks, A, cols,
+                       max_pivot_loss=merged["max_pivot_loss"],
+                       accurate=accurate,
+                       switch_pivot_loss=merged["switch_pivot_loss"],
+                       qr_max_entries=merged["qr_max_entries"],
+                       diverged=watch.diverged)
+    opts = {k: v for k, v in merged.items()
+            if k not in ("blas_threads", "max_pivot_loss",
+                         "switch_pivot_loss", "qr_max_entries")}
+    opts["show_progress"] = True  # read by the watch
+    try:
+        with threadpool_limits(limits=merged["blas_threads"],
+                               user_api="blas"), redirect_stdout(watch):
+            sol = solvers.conelp(
+                matrix(d.q[cols]), Gc, matrix(h), dims,
+                Ac, matrix(d.b_eq.reshape(-1, 1)),
+                kktsolver=kkt, options=opts)
+    except (ValueError, ArithmeticError) as e:
+        raise CvxoptError(f"CVXOPT refused the program: {e}") from None
+    elapsed = time.perf_counter() - t0
+    status = _status(sol, merged["maxiters"])
+    if sol["x"] is not None and status not in ("PrimalInfeasible",
+                                               "DualInfeasible"):
+        x[cols] = np.array(sol["x"]).ravel()
+    else:
+        x[:] = np.nan
+    return _result(x, status, int(sol["iterations"]), elapsed, d.q,
+                   d.const, merged)

@@ -1,0 +1,203 @@
+"""Reweighted, polished, exact: the smallest certified actuator set.
+
+:func:`select_actuators` is the whole sparsity stage for one
+specification: the reweighted l1 design
+(:func:`~drake_sparse.sparsity.reweighting.design_sparse_actuators`), its polish
+(:func:`~drake_sparse.sparsity.reweighting.polish_design`) and, where
+``nu <= 10``, the exact minimum (:mod:`drake_sparse.sparsity.subset_search`, seeded
+with the polish's solves and the polished set as known feasible). When the
+exact minimum is smaller than the polished set, its sets are designed
+(equal weights) and certified in order of margin, and the first that
+certifies is used; the report says which was used and why.
+"""
+
+import time
+from dataclasses import dataclass, field
+
+from drake_sparse.common.errors import (
+    InfeasibleSpecificationError,
+    SolverFailureError,
+)
+from drake_sparse.lmi.gamma0 import minimum_gamma0_design
+from drake_sparse.lmi.synthesis import solve_sparse_lmi
+from drake_sparse.sparsity.polish import (
+    CertificationError,
+    certified_design,
+    polish_design,
+)
+from drake_sparse.sparsity.reweighting import design_sparse_actuators
+from drake_sparse.sparsity.subset_search import (
+    MAX_EXHAUSTIVE_ACTUATORS,
+    configured_solver,
+    search_subsets,
+)
+
+__all__ = ["Selection", "select_actuators"]
+
+
+@dataclass
+class Selection:
+    """The outcome of :func:`select_actuators`.
+
+    Attributes
+    ----------
+    design : SparseDesign
+        The design used (certified).
+    reweighted, polished : list of int
+        The reweighted and the polished sets.
+    exact_cardinality : int or None
+        The exact minimum (None: not searched, or no set decided).
+    exact_sets : list of list of int
+        The exact minimum sets, most margin first.
+    exact_conclusive : bool or None
+        False when a numerical failure leaves a smaller set possible.
+    used : str
+        ``"reweighted"``, ``"polished"`` or ``"exact"``.
+    note : str
+        Why a smaller set was not used, if one was found; else empty.
+    num_solves : int
+        LMI solves of the polish, the exact search and the exact designs
+        (the reweighting's are in ``design.solver_stats``).
+    reweight_stop : str
+        The reweighting's stop reason.
+    times : dict
+        Seconds spent in ``reweight``, ``polish`` and ``exact``.
+    table : SubsetTable or None
+        The exact search's table, when it ran here (a relaxation for the
+        search of a harder specification, e.g. the LPV model's).
+    """
+
+    design: object
+    reweighted: list[int]
+    polished: list[int]
+    exact_cardinality: int | None = None
+    exact_sets: list[list[int]] = field(default_factory=list)
+    exact_conclusive: bool | None = None
+    used: str = "reweighted"
+    note: str = ""
+    num_solves: int = 0
+    reweight_stop: str = ""
+    times: dict = field(default_factory=dict)
+    table: object = None
+
+    def to_dict(self):
+        """The report without the design (plain data)."""
+        return {k: getattr(self, k) for k in (
+            "reweighted", "polished", "exact_cardinality", "exact_sets",
+            "exact_conclusive", "used", "note", "num_solves",
+            "reweight_stop", "times")}
+
+
+def select_actuators(model, *, norm, gamma0, gamma_ub, scheduled=True,
+                     solver=None, reweighting=None, exact=True,
+                     polish=True, num_samples=64, seed=0, executor=None,
+                     progress=None, relaxation=None):
+    """The smallest certified actuator set for one specification.
+
+    Parameters
+    ----------
+    model : AffineLpvModel
+        The plant with all candidate actuators.
+    norm, gamma0, gamma_ub, scheduled, solver
+        As :func:`~drake_sparse.sparsity.reweighting.design_sparse_actuators`
+        (``solver`` None or ``"default"``: the project's default,
+        :func:`~drake_sparse.sparsity.subset_search.default_solver`).
+    reweighting : dict, optional
+        More keyword arguments of ``design_sparse_actuators`` (``eps``,
+        ``max_iterations``, ``tol``, ``prune_threshold``, ...).
+    exact : bool or dict, optional
+        True: search the exact minimum here (when ``nu <= 10``); False:
+        skip it; a dict ``{"cardinality", "sets", "conclusive"}``: a
+        minimum found elsewhere (e.g. one search for a whole sweep).
+    polish : bool, optional
+        Run :func:`~drake_sparse.sparsity.reweighting.polish_design` (a sweep that
+        has the exact minimum already may skip it: ``polished`` is then the
+        reweighted set).
+    num_samples, seed : int, optional
+        Certificate samples and seed.
+    executor : Executor, optional
+        For the exact search's levels.
+    progress : callable or None, optional
+        One line per step.
+    relaxation : (AffineLpvModel, SubsetTable), optional
+        For the exact search
+        (:func:`~drake_sparse.sparsity.subset_search.search_subsets`): e.g. the LTI
+        model and its selection's ``table``, whose infeasible sets are
+        infeasible for the LPV model too and are not solved again.
+
+    Returns
+    -------
+    Selection
+
+    Raises
+    ------
+    InfeasibleSpecificationError, SolverFailureError, CertificationError
+        From the reweighted design (nothing to select from).
+    """
+    say = progress if progress is not None else (lambda _line: None)
+    solver = configured_solver(solver)
+    spec = dict(norm=norm, gamma0=gamma0, gamma_ub=gamma_ub,
+                scheduled=scheduled, solver=solver)
+    cert = dict(num_samples=num_samples, seed=seed)
+    t0 = time.perf_counter()
+    design = design_sparse_actuators(model, progress=progress, **spec,
+                                     **(reweighting or {}), **cert)
+    t1 = time.perf_counter()
+    if polish:
+        used, report = polish_design(design, progress=progress, **cert)
+    else:
+        used, report = design, {"changed": False, "num_solves": 0,
+                                "tried": []}
+    t2 = time.perf_counter()
+    sel = Selection(
+        design=used, reweighted=list(design.actuators),
+        polished=list(used.actuators),
+        used="polished" if report["changed"] else "reweighted",
+        num_solves=report["num_solves"],
+        reweight_stop=design.solver_stats["stop_reason"],
+        times={"reweight": t1 - t0, "polish": t2 - t1, "exact": 0.0})
+    if exact is True and model.nu <= MAX_EXHAUSTIVE_ACTUATORS:
+        table = search_subsets(
+            model, norm=norm, gamma_ub=gamma_ub, threshold=gamma0,
+            scheduled=scheduled, solver=solver,
+            known_feasible=[(used.actuators, gamma0)],
+            prior=report["tried"], relaxation=relaxation,
+            executor=executor, progress=progress)
+        res = table.minimum(gamma0)
+        sel.num_solves += table.num_solves
+        sel.table = table
+        exact = {"cardinality": res.cardinality, "sets": res.sets,
+                 "conclusive": res.conclusive}
+    if isinstance(exact, dict):
+        sel.exact_cardinality = exact["cardinality"]
+        sel.exact_sets = [list(s) for s in exact["sets"]]
+        sel.exact_conclusive = bool(exact["conclusive"])
+        card = exact["cardinality"]
+        if card is not None and card < len(used.actuators):
+            for s in sel.exact_sets:
+                if s == report.get("failed_set"):
+                    # The polish's re-solve on this very set just failed.
+                    sel.note = f"exact set {s}: its design failed (polish)"
+                    continue
+                sel.num_solves += 1
+                try:
+                    try:
+                        sol = solve_sparse_lmi(model, actuators=s, **spec)
+                    except SolverFailureError:
+                        # As the polish does: the minimum-gamma0 point is a
+                        # design for gamma0 too, certified like any other.
+                        sol = minimum_gamma0_design(model, actuators=s,
+                                                    **spec)
+                    sel.design = certified_design(model, sol, **cert)
+                except (InfeasibleSpecificationError, SolverFailureError,
+                        CertificationError) as e:
+                    sel.note = (f"exact set {s}: its design failed "
+                                f"({type(e).__name__})")
+                    say(f"[exact] {sel.note}")
+                    continue
+                sel.used, sel.note = "exact", ""
+                say(f"[exact] using the exact minimum {s} (polished "
+                    f"{sel.polished})")
+                break
+    sel.times["exact"] = time.perf_counter() - t2
+    return sel

@@ -1,0 +1,17 @@
+"""Layer 8, Drake Systems: the design in a Diagram.
+
+- ``controller``: the gain-scheduled controller ``u = K(rho) x`` as a
+  LeafSystem;
+- ``closed_loop``: any plant under it, with disturbance and visualizer;
+- ``simulation``, ``run_metrics``: running it and its summary numbers;
+- ``replay``: Meshcat replays with actuator markers;
+- ``disturbance``: the disturbance input and the initial condition;
+- ``point_forces``: candidate actuators as point forces on bodies;
+- ``plant_model``: a plant's ports and linearisation, the plant/model
+  check;
+- ``from_drake``: LTI and LPV models from any Drake System;
+- ``ports``, ``scheduling_box``: port lookup; clipping rho into its box.
+
+May import: :mod:`drake_sparse.common`, :mod:`drake_sparse.model`,
+:mod:`drake_sparse.certify`, :mod:`drake_sparse.design`.
+"""

@@ -1,0 +1,521 @@
+"""The closed-loop Diagram of any plant under a gain-scheduled controller.
+
+This is the "closed loop" stage of the pipeline. The plant is any Drake
+System with an actuation input ``u``, a disturbance input ``w`` and an
+output of the state ``x`` the design's model is written in (the caller
+names the three ports); a scheduling map ``x -> rho`` and a design
+(:class:`~drake_sparse.design.sparse_design.SparseDesign` or anything with its
+controller interface) complete the loop. :func:`build_closed_loop` adds the
+plant, the controller (or a zero input: the open loop), the disturbance
+source (:mod:`drake_sparse.systems.disturbance`), a :class:`SchedulingMonitor` and
+loggers to one Diagram; :func:`drake_sparse.systems.simulation.simulate` runs it.
+
+Before it wires a design in, :func:`build_closed_loop` checks that the
+design's model is a model of this plant (the plant linearised at ``x = 0``
+against the model at ``rho = scheduling(0)``:
+:func:`drake_sparse.systems.plant_model.check_plant_model`).
+
+Examples
+--------
+A mass on a damped spring, ``x = [q; v]``, with one actuator and one
+disturbance force, as a Diagram with ports ``u``, ``w`` and ``state``:
+
+>>> import numpy as np
+>>> from pydrake.systems.framework import DiagramBuilder
+>>> from pydrake.systems.primitives import LinearSystem, Multiplexer
+>>> builder = DiagramBuilder()
+>>> mux = builder.AddSystem(Multiplexer([1, 1]))
+>>> A = np.array([[0.0, 1.0], [-1.0, -0.1]])
+>>> B = np.array([[0.0, 0.0], [1.0, 1.0]])
+>>> mass = builder.AddSystem(LinearSystem(A, B, np.eye(2), np.zeros((2, 2))))
+>>> builder.Connect(mux.get_output_port(), mass.get_input_port())
+>>> _ = builder.ExportInput(mux.get_input_port(0), "u")
+>>> _ = builder.ExportInput(mux.get_input_port(1), "w")
+>>> _ = builder.ExportOutput(mass.get_output_port(), "state")
+>>> plant = builder.Build()
+>>> ports = dict(actuation_input="u", disturbance_input="w",
+...              state_output="state")
+>>> loop = build_closed_loop(plant, **ports, scheduling=lambda x: x[:0])
+>>> loop.diagram.get_name(), loop.num_states
+('open_loop', 2)
+"""
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from pydrake.geometry import Meshcat
+from pydrake.systems.framework import (
+    Diagram,
+    DiagramBuilder,
+    InputPortIndex,
+    LeafSystem_,
+    OutputPort,
+    OutputPortIndex,
+    System,
+)
+from pydrake.systems.primitives import (
+    ConstantVectorSource,
+    Linearize,
+    LinearSystem,
+    LogVectorOutput,
+)
+from pydrake.systems.scalar_conversion import TemplateSystem
+
+from drake_sparse.systems.controller import GainScheduledController
+from drake_sparse.systems.disturbance import DisturbanceConfig, make_disturbance
+from drake_sparse.systems.plant_model import (
+    MODEL_ATOL,
+    MODEL_RTOL,
+    Box,
+    Scheduling,
+    check_continuous_state,
+    check_plant_model,
+    plant_ports,
+    set_plant_state,
+)
+from drake_sparse.systems.ports import PortName
+from drake_sparse.systems.ports import resolve_port as _port
+from drake_sparse.systems.replay import add_visualizer
+from drake_sparse.systems.scheduling_box import box_excess
+
+__all__ = [
+    "ClosedLoop",
+    "SchedulingMonitor",
+    "SchedulingMonitor_",
+    "build_closed_loop",
+    "linearize_closed_loop",
+]
+
+
+@TemplateSystem.define("SchedulingMonitor_")
+def SchedulingMonitor_(T: Any) -> type:
+    """Instantiates the monitor for scalar type ``T``."""
+
+    class Impl(LeafSystem_[T]):
+        """Evaluates the scheduling map on the state and checks the box.
+
+        .. pydrake_system::
+
+            name: SchedulingMonitor
+            input_ports:
+            - x
+            output_ports:
+            - rho
+            - rho_excess
+
+        ``rho`` is the raw (unclipped) ``scheduling(x)``; ``rho_excess`` is
+        ``max(0, rho - rho_upper, rho_lower - rho)`` per entry (0 inside the
+        box). It logs the quasi-LPV parameter in the open loop as well as in
+        the closed loop.
+
+        Parameters
+        ----------
+        scheduling : callable
+            ``x -> rho`` (numpy array in, numpy array out; any Drake
+            scalar).
+        num_states : int
+            Size of ``x``.
+        rho_lower, rho_upper : array_like, shape (p,)
+            The box to monitor (``-inf``/``inf`` entries: unbounded).
+        """
+
+        def _construct(
+            self,
+            *,
+            scheduling,
+            num_states,
+            rho_lower,
+            rho_upper,
+            converter=None,
+        ):
+            LeafSystem_[T].__init__(self, converter)
+            if not callable(scheduling):
+                raise ValueError(
+                    f"scheduling must be a callable x -> rho, got "
+                    f"{scheduling!r}"
+                )
+            nx = int(num_states)
+            probe = np.asarray(scheduling(np.zeros(nx)), dtype=float)
+            p = probe.size
+            lo = np.array(rho_lower, dtype=float).reshape(-1)
+            hi = np.array(rho_upper, dtype=float).reshape(-1)
+            if lo.size != p or hi.size != p:
+                raise ValueError(
+                    f"rho_lower and rho_upper must have {p} entries (the "
+                    f"size of scheduling(x)), got {lo.size} and {hi.size}"
+                )
+            self._scheduling, self._nx = scheduling, nx
+            self._lo, self._hi = lo, hi
+            self._x = self.DeclareVectorInputPort("x", nx)
+            self.DeclareVectorOutputPort("rho", p, self._calc_rho)
+            self.DeclareVectorOutputPort("rho_excess", p, self._calc_excess)
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(
+                self,
+                scheduling=other._scheduling,
+                num_states=other._nx,
+                rho_lower=other._lo,
+                rho_upper=other._hi,
+                converter=converter,
+            )
+
+        def _rho(self, context):
+            x = self._x.Eval(context)
+            return np.asarray(self._scheduling(x)).reshape(-1)
+
+        def _calc_rho(self, context, output):
+            output.SetFromVector(self._rho(context))
+
+        def _calc_excess(self, context, output):
+            output.SetFromVector(
+                box_excess(self._rho(context), self._lo, self._hi)
+            )
+
+    return Impl
+
+
+SchedulingMonitor = SchedulingMonitor_[None]
+"""The float instantiation of :class:`SchedulingMonitor_`."""
+
+
+@dataclass
+class ClosedLoop:
+    """A built closed-loop (or open-loop) Diagram and handles into it.
+
+    Attributes
+    ----------
+    diagram : Diagram
+        The whole simulation Diagram.
+    plant : System
+        The plant subsystem.
+    state_port : OutputPort
+        The plant's state output ``x``.
+    controller : GainScheduledController or None
+        None for the open loop (``u`` is a zero ``ConstantVectorSource``).
+    disturbance : Diagram
+        The source feeding the plant's disturbance input.
+    monitor : SchedulingMonitor
+        Raw ``rho = scheduling(x)`` and its excess over ``rho_box``.
+    loggers : dict of str to VectorLogSink
+        Keys ``"state"``, ``"u"``, ``"w"``, ``"rho"``, ``"rho_excess"``.
+    design : object or None
+        The design the controller was built from.
+    scheduling : callable
+    disturbance_config : DisturbanceConfig
+    actuators : list of int
+        Active actuators (empty for the open loop).
+    rho_box : tuple of numpy.ndarray
+        ``(rho_lower, rho_upper)`` that ``rho_excess`` measures against.
+    log_period : float
+        Logger sample period [s].
+    num_positions : int
+        ``x = [q; v]`` splits after this many entries (for the
+        trajectory's ``q`` and ``v``).
+    visualizer, meshcat : object or None
+        The MeshcatVisualizer and its Meshcat (None when headless).
+    markers : callable or None
+        ``(closed_loop, context) -> list of ActuatorMarker``, drawn by
+        :func:`drake_sparse.systems.replay.add_actuator_markers`.
+    camera : tuple or None
+        ``(camera_in_world, target_in_world)`` for the Meshcat view.
+    """
+
+    diagram: Diagram
+    plant: System
+    state_port: OutputPort
+    controller: Any
+    disturbance: Diagram
+    monitor: Any
+    loggers: dict
+    design: Any
+    scheduling: Scheduling
+    disturbance_config: DisturbanceConfig
+    actuators: list[int]
+    rho_box: tuple[np.ndarray, np.ndarray]
+    log_period: float
+    num_positions: int
+    visualizer: Any = None
+    meshcat: Meshcat | None = None
+    markers: Callable[..., list] | None = None
+    camera: tuple[Sequence[float], Sequence[float]] | None = None
+    geometry_port: OutputPort | None = field(default=None, repr=False)
+
+    @property
+    def num_states(self) -> int:
+        """Size of the state ``x``."""
+        return self.state_port.size()
+
+    @property
+    def num_joints(self) -> int:
+        """Number of positions ``q`` in ``x = [q; v]`` (bars of the wing)."""
+        return self.num_positions
+
+
+def build_closed_loop(
+    plant: System,
+    *,
+    actuation_input: PortName,
+    disturbance_input: PortName,
+    state_output: PortName,
+    scheduling: Scheduling,
+    design: Any = None,
+    disturbance: DisturbanceConfig | None = None,
+    rho_box: Box | None = None,
+    log_period: float = 0.02,
+    num_positions: int | None = None,
+    meshcat: Meshcat | None = None,
+    geometry_output: PortName | None = None,
+    visualizer_period: float = 1.0 / 32.0,
+    markers: Callable[..., list] | None = None,
+    camera: tuple[Sequence[float], Sequence[float]] | None = None,
+    model_rtol: float = MODEL_RTOL,
+    model_atol: float = MODEL_ATOL,
+) -> ClosedLoop:
+    """Builds plant, controller, disturbance and loggers as one Diagram.
+
+    Parameters
+    ----------
+    plant : System
+        A new plant instance (the Diagram takes ownership). Its continuous
+        state is ``x``.
+    actuation_input, disturbance_input : str, int or InputPort
+        The plant's inputs ``u`` (size ``nu``) and ``w`` (size ``nw``).
+    state_output : str, int or OutputPort
+        The plant's output of ``x`` (size ``nx``).
+    scheduling : callable
+        ``x -> rho`` (numpy in, numpy out, any Drake scalar).
+    design : SparseDesign, optional
+        Anything with ``gain_coefficients()``, ``model`` (an
+        AffineLpvModel) and ``actuators``. None gives the open loop (``u``
+        held at zero).
+    disturbance : DisturbanceConfig, optional
+        Default: the paper's (``DisturbanceConfig()``).
+    rho_box : tuple (rho_lower, rho_upper), optional
+        Box for ``rho_excess``. Default: the design's box when it schedules
+        on ``scheduling(x)``, else unbounded (``rho_excess`` stays 0).
+    log_period : float
+        Sample period of the loggers [s]. Each log sample is a publish
+        event, so it also caps the integrator step.
+    num_positions : int, optional
+        ``x = [q; v]`` splits after this many entries; default ``nx // 2``.
+    meshcat : Meshcat, optional
+        When given, a MeshcatVisualizer is added on ``geometry_output``.
+    geometry_output : str, int or OutputPort, optional
+        The plant's SceneGraph ``query_object`` output (with ``meshcat``).
+    visualizer_period : float
+        Publish period of the visualizer [s] (also the replay frame period).
+    markers : callable, optional
+        ``(closed_loop, context) -> list of ActuatorMarker``, the actuators
+        drawn in Meshcat (see :mod:`drake_sparse.systems.replay`).
+    camera : tuple, optional
+        ``(camera_in_world, target_in_world)`` of the Meshcat view.
+    model_rtol, model_atol : float
+        Tolerance of the plant/model check (:func:`check_plant_model`).
+
+    Returns
+    -------
+    ClosedLoop
+
+    Raises
+    ------
+    ValueError
+        For unknown ports, non-positive periods, a design whose gains do
+        not match the plant's sizes or whose model is not the plant's
+        (beyond the tolerance), or ``meshcat`` without ``geometry_output``.
+    """
+    u_in, w_in, x_out = plant_ports(
+        plant, actuation_input, disturbance_input, state_output
+    )
+    disturbance = DisturbanceConfig() if disturbance is None else disturbance
+    disturbance.validate()
+    for name, value in (
+        ("log_period", log_period),
+        ("visualizer_period", visualizer_period),
+    ):
+        if not (np.isfinite(value) and value > 0.0):
+            raise ValueError(f"{name} must be > 0 [s], got {value}")
+    if not callable(scheduling):
+        raise ValueError(f"scheduling must be callable, got {scheduling!r}")
+    nx, nu, nw = x_out.size(), u_in.size(), w_in.size()
+    check_continuous_state(plant, nx)
+    if num_positions is None:
+        num_positions = nx // 2
+    if not 0 <= int(num_positions) <= nx:
+        raise ValueError(f"num_positions must be in [0, {nx}]")
+    if meshcat is not None and geometry_output is None:
+        raise ValueError("meshcat needs geometry_output (a query_object port)")
+    geometry = (
+        None
+        if geometry_output is None
+        else _port(plant, geometry_output, "output", "geometry_output")
+    )
+
+    if design is not None:
+        K = np.asarray(design.gain_coefficients(), dtype=float)
+        if K.ndim != 3 or K.shape[1:] != (nu, nx):
+            raise ValueError(
+                f"design gains have shape {K.shape}; the plant needs "
+                f"(1 + p, {nu}, {nx})"
+            )
+        check_plant_model(
+            plant,
+            design.model,
+            scheduling=scheduling,
+            actuation_input=u_in,
+            disturbance_input=w_in,
+            state_output=x_out,
+            rtol=model_rtol,
+            atol=model_atol,
+        )
+
+    builder = DiagramBuilder()
+    builder.AddSystem(plant)
+    if design is None:
+        controller = None
+        zero = builder.AddSystem(ConstantVectorSource(np.zeros(nu)))
+        zero.set_name("zero_control")
+        builder.Connect(zero.get_output_port(0), u_in)
+        u_port = zero.get_output_port(0)
+        actuators: list[int] = []
+    else:
+        controller = GainScheduledController.AddToBuilder(
+            builder=builder,
+            design=design,
+            scheduling=scheduling,
+            state_port=x_out,
+            control_input_port=u_in,
+        )
+        u_port = controller.get_control_output_port()
+        actuators = list(controller.actuators)
+
+    source = builder.AddSystem(make_disturbance(disturbance, size=nw))
+    builder.Connect(source.GetOutputPort("w"), w_in)
+
+    p = np.asarray(scheduling(np.zeros(nx)), dtype=float).size
+    box: Box = (np.full(p, -np.inf), np.full(p, np.inf))
+    if rho_box is not None:
+        box = rho_box
+    elif design is not None and design.model.num_params == p:
+        box = (design.model.rho_lower, design.model.rho_upper)
+    lo, hi = (np.asarray(b, dtype=float).reshape(-1) for b in box)
+    monitor = builder.AddSystem(
+        SchedulingMonitor(
+            scheduling=scheduling, num_states=nx, rho_lower=lo, rho_upper=hi
+        )
+    )
+    monitor.set_name("scheduling_monitor")
+    builder.Connect(x_out, monitor.get_input_port(0))
+
+    loggers = {}
+    for key, port in (
+        ("state", x_out),
+        ("u", u_port),
+        ("w", source.GetOutputPort("w")),
+        ("rho", monitor.GetOutputPort("rho")),
+        ("rho_excess", monitor.GetOutputPort("rho_excess")),
+    ):
+        loggers[key] = LogVectorOutput(port, builder, log_period)
+        loggers[key].set_name(f"log_{key}")
+
+    visualizer = None
+    if meshcat is not None:
+        visualizer = add_visualizer(
+            builder, geometry, meshcat, publish_period=visualizer_period
+        )
+
+    diagram = builder.Build()
+    diagram.set_name("closed_loop" if design is not None else "open_loop")
+    return ClosedLoop(
+        diagram=diagram,
+        plant=plant,
+        state_port=x_out,
+        controller=controller,
+        disturbance=source,
+        monitor=monitor,
+        loggers=loggers,
+        design=design,
+        scheduling=scheduling,
+        disturbance_config=disturbance,
+        actuators=actuators,
+        rho_box=(lo, hi),
+        log_period=float(log_period),
+        num_positions=int(num_positions),
+        visualizer=visualizer,
+        meshcat=meshcat,
+        markers=markers,
+        camera=camera,
+        geometry_port=geometry,
+    )
+
+
+def linearize_closed_loop(
+    plant: System,
+    *,
+    actuation_input: PortName,
+    disturbance_input: PortName,
+    state_output: PortName,
+    scheduling: Scheduling,
+    design: Any = None,
+    state: np.ndarray | None = None,
+) -> LinearSystem:
+    """Linearises the plant under the controller, from ``w`` to the state.
+
+    The Diagram is the plant with ``u`` from the controller (or zero when
+    ``design`` is None) and ``w`` exported as the only input; Drake's
+    ``Linearize`` converts it to AutoDiffXd. At ``x = 0`` the result's
+    ``A`` is ``A(rho0) + Bu(rho0) K(rho0)`` of the design.
+
+    Parameters
+    ----------
+    plant, actuation_input, disturbance_input, state_output, scheduling
+        As for :func:`build_closed_loop` (a new plant instance).
+    design : SparseDesign, optional
+    state : array_like, shape (nx,), optional
+        Equilibrium state (default 0), with ``w = 0``.
+
+    Returns
+    -------
+    LinearSystem
+        ``A``, ``B`` (from ``w``), ``C`` (identity, the state output), ``D``.
+
+    Raises
+    ------
+    ValueError
+        For a wrong-size ``state``; Drake raises RuntimeError when the
+        state is not an equilibrium.
+    """
+    u_in, w_in, x_out = plant_ports(
+        plant, actuation_input, disturbance_input, state_output
+    )
+    nx, nu = x_out.size(), u_in.size()
+    x0 = np.zeros(nx) if state is None else np.asarray(state, dtype=float)
+    if x0.shape != (nx,):
+        raise ValueError(f"state must have shape ({nx},), got {x0.shape}")
+    builder = DiagramBuilder()
+    builder.AddSystem(plant)
+    if design is None:
+        zero = builder.AddSystem(ConstantVectorSource(np.zeros(nu)))
+        builder.Connect(zero.get_output_port(0), u_in)
+    else:
+        GainScheduledController.AddToBuilder(
+            builder=builder,
+            design=design,
+            scheduling=scheduling,
+            state_port=x_out,
+            control_input_port=u_in,
+        )
+    builder.ExportInput(w_in, "w")
+    builder.ExportOutput(x_out, "state")
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    set_plant_state(plant, plant.GetMyMutableContextFromRoot(context), x0)
+    diagram.get_input_port(0).FixValue(context, np.zeros(w_in.size()))
+    return Linearize(
+        diagram,
+        context,
+        input_port_index=InputPortIndex(0),
+        output_port_index=OutputPortIndex(0),
+    )

@@ -1,0 +1,463 @@
+"""The gain-scheduled state-feedback controller as a Drake System.
+
+This is the "scheduled controller" stage of the pipeline. A design gives the
+coefficients of an affine gain, :math:`K(\\rho) = K_0 + \\sum_j \\rho_j K_j`
+with :math:`K_j = W_j X^{-1}` (the paper's :math:`u = K x`, :math:`K = W
+X^{-1}` under Theorems 1 and 2), and the quasi-LPV scheduling map gives
+:math:`\\rho` from the state (for the wing, :math:`\\rho_j = q_j^2`). The
+LMIs certify the closed loop only for :math:`\\rho` inside the design box, so
+the controller clips :math:`\\rho` to the box before evaluating the gain and
+reports how far the raw value left it.
+
+The system is templated on the scalar type (float, AutoDiffXd, Expression):
+Drake converts it to AutoDiffXd to linearize a closed loop and to Expression
+at ``DiagramBuilder.Build()`` to find direct feedthrough.
+
+Two refusals keep an unchecked loop from running silently:
+:meth:`GainScheduledController_.AddToBuilder` refuses a design whose
+certificate is missing or failed (unless ``allow_uncertified=True``), and a
+non-finite state reaching the (float) controller raises an error naming the
+port and the time instead of commanding a NaN force.
+"""
+
+import numpy as np
+from pydrake.systems.framework import LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
+
+from drake_sparse.common.spec import validate_actuators
+
+# clip_to_box and box_excess live in scheduling_box; imported from here too.
+from drake_sparse.systems.scheduling_box import box_excess, clip_to_box
+
+__all__ = [
+    "GainScheduledController",
+    "GainScheduledController_",
+    "UncertifiedDesignError",
+    "clip_to_box",
+    "box_excess",
+]
+
+# Pruned rows larger than this fraction of the largest gain entry mean the
+# actuator list and the gains disagree (for example a 1-based index), which
+# is an error; anything below it is numerical dust and is zeroed.
+_PRUNED_ROW_RTOL = 1e-9
+
+
+class UncertifiedDesignError(ValueError):
+    """A design without a passed certificate given to the controller."""
+
+
+def _check_certified(design, allow_uncertified):
+    """Refuses a design whose certificate is missing or failed."""
+    if allow_uncertified or not hasattr(design, "certificate"):
+        # No certificate attribute: gains built by the caller (an LQR
+        # baseline, a test double), taken as given like ``gains=``.
+        return
+    cert = design.certificate
+    if cert is None:
+        raise UncertifiedDesignError(
+            "design has no certificate (it was never checked by "
+            "drake_sparse.certify.certify.certify_design); certify it, or pass "
+            "allow_uncertified=True to run it anyway"
+        )
+    if getattr(cert, "passed", False) is not True:
+        failures = getattr(cert, "failures", None) or ["no failure recorded"]
+        raise UncertifiedDesignError(
+            f"design's certificate failed ({failures[0]}); pass "
+            "allow_uncertified=True to run it anyway"
+        )
+
+
+def _check_gains(gains):
+    """Validates the gain stack and returns it as a float array."""
+    try:
+        K = np.array(gains, dtype=float)
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"gains must hold real numbers: {e}") from None
+    if K.ndim == 2:
+        # A single (nu, nx) matrix: a constant (LTI or robust) gain.
+        K = K[np.newaxis]
+    if K.ndim != 3 or K.shape[1] == 0 or K.shape[2] == 0:
+        raise ValueError(
+            "gains must have shape (1 + p, nu, nx) = [K0, K1, ..., Kp] (or "
+            f"one (nu, nx) matrix); got shape {np.shape(gains)}"
+        )
+    if not np.all(np.isfinite(K)):
+        raise ValueError("gains has non-finite entries (nan or inf)")
+    return K
+
+
+def _check_box(rho_lower, rho_upper, p):
+    """Validates the scheduling box against the number of parameters."""
+    lo = np.array(rho_lower, dtype=float).reshape(-1)
+    hi = np.array(rho_upper, dtype=float).reshape(-1)
+    for name, v in (("rho_lower", lo), ("rho_upper", hi)):
+        if v.size != p:
+            raise ValueError(
+                f"{name} has {v.size} entries but gains has {p} parameter "
+                f"coefficients K1..Kp (gains.shape[0] = {1 + p})"
+            )
+        if not np.all(np.isfinite(v)):
+            raise ValueError(f"{name} must be finite, got {v.tolist()}")
+    bad = np.flatnonzero(lo > hi)
+    if bad.size:
+        j = int(bad[0])
+        raise ValueError(
+            f"the box is inverted: rho_lower[{j}] = {lo[j]} is above "
+            f"rho_upper[{j}] = {hi[j]}"
+        )
+    return lo, hi
+
+
+def _check_actuators(actuators, K):
+    """Validates the active set; zeroes (or rejects) pruned gain rows."""
+    nu = K.shape[1]
+    if actuators is None:
+        return list(range(nu)), K
+    active = validate_actuators(actuators, nu)
+    pruned = [i for i in range(nu) if i not in active]
+    K = K.copy()
+    if pruned:
+        scale = float(np.max(np.abs(K))) if K.size else 0.0
+        worst = float(np.max(np.abs(K[:, pruned, :])))
+        if worst > _PRUNED_ROW_RTOL * scale:
+            raise ValueError(
+                f"gains has non-zero rows (max |K| = {worst:.3g}) for the "
+                f"pruned actuators {pruned}; actuators = {active} must list "
+                "every actuator with a non-zero gain row (0-based)"
+            )
+        # Pruned actuators command exactly zero.
+        K[:, pruned, :] = 0.0
+    return active, K
+
+
+@TemplateSystem.define("GainScheduledController_")
+def GainScheduledController_(T):
+    """Instantiates the controller for scalar type ``T``."""
+
+    class Impl(LeafSystem_[T]):
+        """Gain-scheduled state feedback u = K(rho(x)) x with a clipped rho.
+
+        .. pydrake_system::
+
+            name: GainScheduledController
+            input_ports:
+            - x
+            output_ports:
+            - u
+            - rho
+            - rho_excess
+
+        The control is :math:`u = K(\\bar\\rho)\\,x` with
+        :math:`K(\\rho) = K_0 + \\sum_j \\rho_j K_j` and
+        :math:`\\bar\\rho = \\min(\\max(\\rho(x), \\underline\\rho),
+        \\bar\\rho_{\\max})`, the scheduling value clipped to the design box
+        (the paper's Theorems 1 and 2 certify the loop only inside the box,
+        so outside it the gain of the nearest box point is used). Port
+        ``rho`` is the clipped value actually used; ``rho_excess`` is
+        :math:`\\max(0, \\rho - \\bar\\rho_{\\max}, \\underline\\rho -
+        \\rho)` per parameter (0 inside the box), so the raw value can be
+        recovered where needed. Actuators not in ``actuators`` output
+        exactly 0.0. With ``p = 0`` (an LTI or robust design) the gain is
+        constant, ``scheduling`` is not used and ``rho``/``rho_excess`` have
+        size 0.
+
+        A state with a NaN or infinite entry is an error, not a NaN force:
+        evaluating any output of the float controller then raises
+        ``RuntimeError`` naming the system, the input port ``x``, the
+        simulation time and the first bad entry (a Simulator stops there;
+        a diverged plant or an unset state is the usual cause). The
+        AutoDiffXd and Expression instantiations do not check (their
+        values are derivatives or symbols).
+
+        Parameters
+        ----------
+        gains : array_like, shape (1 + p, nu, nx)
+            ``[K0, K1, ..., Kp]`` (a single ``(nu, nx)`` matrix means
+            ``p = 0``), e.g. ``SparseDesign.gain_coefficients()``.
+        rho_lower, rho_upper : array_like, shape (p,)
+            The scheduling box (the design model's box).
+        scheduling : callable
+            ``scheduling(x) -> rho`` of length ``p`` on a numpy array of
+            float, AutoDiffXd or Expression (e.g.
+            ``drake_sparse.wing.wing_scheduling``). Unused (may be None)
+            when ``p = 0``.
+        actuators : sequence of int, optional
+            Active actuators (0-based). Rows of the others must be zero in
+            ``gains`` (up to 1e-9 of the largest entry, then set to 0);
+            default: all active.
+
+        Raises
+        ------
+        ValueError
+            Naming the argument, for badly shaped or non-finite gains, a box
+            that does not match them, bad actuator indices, non-zero gain
+            rows of pruned actuators, or a scheduling map whose output does
+            not have ``p`` entries.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> c = GainScheduledController(
+        ...     gains=[-np.ones((1, 2)), -np.ones((1, 2))],
+        ...     rho_lower=[0.0], rho_upper=[1.0],
+        ...     scheduling=lambda x: x[:1] * x[:1])
+        >>> ctx = c.CreateDefaultContext()
+        >>> _ = c.get_state_input_port().FixValue(ctx, [2.0, 0.0])
+        >>> c.get_control_output_port().Eval(ctx)  # rho = 4 clipped to 1
+        array([-4.])
+        >>> c.get_rho_excess_output_port().Eval(ctx)
+        array([3.])
+        """
+
+        def _construct(
+            self,
+            *,
+            gains,
+            rho_lower,
+            rho_upper,
+            scheduling,
+            actuators=None,
+            converter=None,
+        ):
+            LeafSystem_[T].__init__(self, converter)
+            K = _check_gains(gains)
+            p, nu, nx = K.shape[0] - 1, K.shape[1], K.shape[2]
+            lo, hi = _check_box(rho_lower, rho_upper, p)
+            active, K = _check_actuators(actuators, K)
+            if p > 0:
+                if not callable(scheduling):
+                    raise ValueError(
+                        f"scheduling must be a callable x -> rho (p = {p}), "
+                        f"got {scheduling!r}"
+                    )
+                probe = np.asarray(scheduling(np.zeros(nx)), dtype=float)
+                if probe.shape != (p,):
+                    raise ValueError(
+                        f"scheduling(x) must return {p} values (one per "
+                        f"gain coefficient K1..Kp) for x of size {nx}; got "
+                        f"shape {probe.shape}"
+                    )
+            for a in (K, lo, hi):
+                a.setflags(write=False)
+            self._K, self._lo, self._hi = K, lo, hi
+            self._K_rows = K.reshape(-1, nx)
+            self._active = tuple(active)
+            self._pruned = tuple(i for i in range(nu) if i not in active)
+            self._scheduling = scheduling
+            self._x_port = self.DeclareVectorInputPort("x", nx)
+            # u depends on x directly (feedthrough); rho and rho_excess too.
+            self._u_port = self.DeclareVectorOutputPort("u", nu, self._calc_u)
+            self._rho_port = self.DeclareVectorOutputPort(
+                "rho", p, self._calc_rho
+            )
+            self._excess_port = self.DeclareVectorOutputPort(
+                "rho_excess", p, self._calc_rho_excess
+            )
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(
+                self,
+                gains=other._K,
+                rho_lower=other._lo,
+                rho_upper=other._hi,
+                scheduling=other._scheduling,
+                actuators=other._active,
+                converter=converter,
+            )
+
+        # Read-only views of the configuration.
+        @property
+        def gains(self):
+            """The gain stack ``[K0, ..., Kp]``, shape ``(1 + p, nu, nx)``."""
+            return self._K
+
+        @property
+        def rho_lower(self):
+            """Lower corner of the scheduling box, shape ``(p,)``."""
+            return self._lo
+
+        @property
+        def rho_upper(self):
+            """Upper corner of the scheduling box, shape ``(p,)``."""
+            return self._hi
+
+        @property
+        def actuators(self):
+            """Active actuators (0-based, sorted)."""
+            return list(self._active)
+
+        @property
+        def num_params(self):
+            """Number of scheduling parameters ``p``."""
+            return self._K.shape[0] - 1
+
+        def get_state_input_port(self):
+            """Returns the input port ``x`` (the plant state)."""
+            return self._x_port
+
+        def get_control_output_port(self):
+            """Returns the output port ``u`` = K(clipped rho) x."""
+            return self._u_port
+
+        def get_rho_output_port(self):
+            """Returns the output port ``rho`` (clipped to the box)."""
+            return self._rho_port
+
+        def get_rho_excess_output_port(self):
+            """Returns the output port ``rho_excess`` (0 inside the box)."""
+            return self._excess_port
+
+        def _raw_rho(self, x):
+            return np.asarray(self._scheduling(x)).reshape(-1)
+
+        def _control(self, x):
+            # Any scalar type: K(rho) x = K0 x + sum_j rho_j (K_j x).
+            K = self._K
+            u = K[0] @ x
+            if K.shape[0] > 1:
+                rho = clip_to_box(self._raw_rho(x), self._lo, self._hi)
+                for j in range(K.shape[0] - 1):
+                    u = u + rho[j] * (K[j + 1] @ x)
+            u = np.array(u, copy=True)
+            for i in self._pruned:
+                u[i] = T(0.0)
+            return u
+
+        def _control_float(self, x):
+            # The same for float, with one matmul (the simulation hot path).
+            K = self._K
+            Y = (self._K_rows @ x).reshape(K.shape[0], K.shape[1])
+            u = Y[0]
+            if K.shape[0] > 1:
+                raw = self._raw_rho(x)
+                rho = np.minimum(np.maximum(raw, self._lo), self._hi)
+                u = u + rho @ Y[1:]
+            u[list(self._pruned)] = 0.0
+            return u
+
+        def _state(self, context):
+            """The input x; non-finite entries raise (float only)."""
+            x = self._x_port.Eval(context)
+            if x.dtype != object and not np.all(np.isfinite(x)):
+                k = int(np.flatnonzero(~np.isfinite(x))[0])
+                raise RuntimeError(
+                    f"GainScheduledController {self.get_name()!r}: input "
+                    f"port 'x' has a non-finite entry at t = "
+                    f"{context.get_time():.9g} s (x[{k}] = {x[k]}); the "
+                    "plant's state diverged or was never set"
+                )
+            return x
+
+        def _calc_u(self, context, output):
+            x = self._state(context)
+            if x.dtype != object:
+                u = self._control_float(x)
+            else:
+                # numpy reports spurious floating-point flags for matmul on
+                # object (AutoDiffXd/Expression) arrays; the values are fine.
+                with np.errstate(invalid="ignore"):
+                    u = self._control(x)
+            output.SetFromVector(u)
+
+        def _calc_rho(self, context, output):
+            if self.num_params == 0:
+                return
+            x = self._state(context)
+            output.SetFromVector(
+                clip_to_box(self._raw_rho(x), self._lo, self._hi)
+            )
+
+        def _calc_rho_excess(self, context, output):
+            if self.num_params == 0:
+                return
+            x = self._state(context)
+            output.SetFromVector(
+                box_excess(self._raw_rho(x), self._lo, self._hi)
+            )
+
+        @staticmethod
+        def AddToBuilder(
+            *,
+            builder,
+            design,
+            scheduling,
+            state_port=None,
+            control_input_port=None,
+            name="controller",
+            allow_uncertified=False,
+        ):
+            """Adds a controller for ``design`` to ``builder`` and returns it.
+
+            A design with a ``certificate`` attribute (every
+            :class:`~drake_sparse.design.sparse_design.SparseDesign`) must carry a
+            certificate that passed; one that is missing (None) or failed
+            is refused unless ``allow_uncertified=True``. Objects without
+            the attribute hold gains the caller computed (an LQR baseline,
+            say) and are taken as given, as the ``gains=`` constructor
+            takes any gains. This does not check that the plant is the
+            design's model: use ``SparseDesign.check_model`` for that.
+
+            Parameters
+            ----------
+            builder : pydrake.systems.framework.DiagramBuilder
+                Where to add the controller.
+            design : SparseDesign
+                Anything with ``gain_coefficients() -> (1 + p, nu, nx)``,
+                ``model.rho_lower``/``model.rho_upper`` (the box; ignored
+                when ``p = 0``) and ``actuators``.
+            scheduling : callable
+                ``x -> rho`` (e.g. ``wing_scheduling``); unused when the
+                design has ``p = 0``.
+            state_port : OutputPort, optional
+                When given, connected to the controller's ``x`` input.
+            control_input_port : InputPort, optional
+                When given, the controller's ``u`` output is connected to it.
+            name : str
+                The system's name in the Diagram.
+            allow_uncertified : bool
+                Run a design whose certificate is missing or failed anyway
+                (an explicit decision of the caller).
+
+            Returns
+            -------
+            GainScheduledController
+
+            Raises
+            ------
+            UncertifiedDesignError
+                (a ValueError) for a design without a passed certificate,
+                unless ``allow_uncertified=True``.
+            """
+            _check_certified(design, allow_uncertified)
+            K = np.asarray(design.gain_coefficients(), dtype=float)
+            p = K.shape[0] - 1 if K.ndim == 3 else 0
+            lo = np.asarray(design.model.rho_lower, dtype=float)
+            hi = np.asarray(design.model.rho_upper, dtype=float)
+            if p == 0:
+                # An LTI or robust design: no scheduling, whatever the
+                # model's box.
+                lo, hi = np.zeros(0), np.zeros(0)
+            controller = builder.AddSystem(
+                GainScheduledController_[float](
+                    gains=K,
+                    rho_lower=lo,
+                    rho_upper=hi,
+                    scheduling=scheduling,
+                    actuators=design.actuators,
+                )
+            )
+            controller.set_name(name)
+            if state_port is not None:
+                builder.Connect(state_port, controller.get_state_input_port())
+            if control_input_port is not None:
+                builder.Connect(
+                    controller.get_control_output_port(), control_input_port
+                )
+            return controller
+
+    return Impl
+
+
+GainScheduledController = GainScheduledController_[None]
+"""The float instantiation of :class:`GainScheduledController_`."""

@@ -1,0 +1,272 @@
+"""Simulation of a built closed loop, and its logged trajectory.
+
+A run is repeatable: :func:`simulate` seeds the Diagram's random context
+(``SetRandomContext`` with a ``RandomGenerator(seed)``), so the same seed
+gives the same trajectory.
+
+Examples
+--------
+A mass on a damped spring, ``x = [q; v]``, with one actuator and one
+disturbance force, as a Diagram with ports ``u``, ``w`` and ``state``:
+
+>>> import numpy as np
+>>> from pydrake.systems.framework import DiagramBuilder
+>>> from pydrake.systems.primitives import LinearSystem, Multiplexer
+>>> builder = DiagramBuilder()
+>>> mux = builder.AddSystem(Multiplexer([1, 1]))
+>>> A = np.array([[0.0, 1.0], [-1.0, -0.1]])
+>>> B = np.array([[0.0, 0.0], [1.0, 1.0]])
+>>> mass = builder.AddSystem(LinearSystem(A, B, np.eye(2), np.zeros((2, 2))))
+>>> builder.Connect(mux.get_output_port(), mass.get_input_port())
+>>> _ = builder.ExportInput(mux.get_input_port(0), "u")
+>>> _ = builder.ExportInput(mux.get_input_port(1), "w")
+>>> _ = builder.ExportOutput(mass.get_output_port(), "state")
+>>> plant = builder.Build()
+>>> ports = dict(actuation_input="u", disturbance_input="w",
+...              state_output="state")
+>>> from drake_sparse import build_closed_loop
+>>> loop = build_closed_loop(plant, **ports, scheduling=lambda x: x[:0])
+>>> traj = simulate(loop, duration=1.0, seed=0)
+>>> float(traj.t[-1]), traj.q.shape, traj.x.shape
+(1.0, (51, 1), (51, 2))
+>>> float(traj.q[0, 0])  # DisturbanceConfig().initial_angles
+0.1
+"""
+
+import math
+import time
+from dataclasses import dataclass
+from os import PathLike
+
+import numpy as np
+from pydrake.common import RandomGenerator
+from pydrake.systems.analysis import (
+    ApplySimulatorConfig,
+    Simulator,
+    SimulatorConfig,
+)
+
+from drake_sparse.systems.closed_loop import ClosedLoop
+from drake_sparse.systems.disturbance import initial_condition
+from drake_sparse.systems.plant_model import set_plant_state
+from drake_sparse.systems.replay import add_actuator_markers
+
+__all__ = ["Trajectory", "default_simulator_config", "simulate"]
+
+
+@dataclass
+class Trajectory:
+    """A simulated run, sampled every ``log_period`` (time along axis 0).
+
+    Attributes
+    ----------
+    t : numpy.ndarray, shape (T,)
+        Sample times [s].
+    q, v : numpy.ndarray, shape (T, N) and (T, nx - N)
+        The state ``x = [q; v]`` split after ``num_positions`` entries
+        (for the wing: joint angles [rad] and rates [rad/s]).
+    u : numpy.ndarray, shape (T, nu)
+        Control forces (exactly 0 for pruned actuators).
+    w : numpy.ndarray, shape (T, nw)
+        Disturbance. A log sample at a noise draw instant holds the value
+        from before that draw (the sample at ``t = 0`` shows the seeded
+        initial value, replaced by the first draw at ``t = 0``), so the draw
+        acting over ``[k h, (k + 1) h)`` is logged in ``(k h, (k + 1) h]``.
+    rho : numpy.ndarray, shape (T, p)
+        Raw scheduling parameter ``scheduling(x)`` (not clipped).
+    rho_excess : numpy.ndarray, shape (T, p)
+        How far ``rho`` lay outside the box (0 inside).
+    actuators : list of int
+        Active actuators of the run (empty for the open loop).
+    seed : int
+        Seed of the noise.
+    wall_time : float
+        Wall-clock time of the simulation [s] (excluding the HTML export).
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    v: np.ndarray
+    u: np.ndarray
+    w: np.ndarray
+    rho: np.ndarray
+    rho_excess: np.ndarray
+    actuators: list[int]
+    seed: int
+    wall_time: float
+
+    @property
+    def x(self) -> np.ndarray:
+        """The whole state ``[q, v]``, shape (T, nx)."""
+        return np.hstack([self.q, self.v])
+
+
+def default_simulator_config(closed_loop: ClosedLoop) -> SimulatorConfig:
+    """The integrator settings :func:`simulate` uses by default.
+
+    Error-controlled third-order Runge-Kutta (Drake's default scheme) with
+    accuracy 1e-5 and the step capped at the logger period (the noise and
+    log samples are events the step lands on anyway). Measured on the
+    5-bar wing over 60 s against accuracy 1e-8: the undamped open loop's
+    RMS rate is off by 0.2 % at 1e-5 (1.5 % at Drake's default 1e-4); a
+    stabilized loop's metrics by about 1e-4 relative even at 1e-4. Wall
+    time on this machine: about 2 s per 60 s run at 1e-5.
+
+    Returns
+    -------
+    SimulatorConfig
+    """
+    return SimulatorConfig(
+        integration_scheme="runge_kutta3",
+        max_step_size=min(
+            closed_loop.log_period, closed_loop.disturbance_config.noise_period
+        ),
+        accuracy=1e-5,
+        use_error_control=True,
+        target_realtime_rate=0.0,
+        publish_every_time_step=False,
+    )
+
+
+def _initial_state(closed_loop, initial_state):
+    nx, n = closed_loop.num_states, closed_loop.num_positions
+    if initial_state is None:
+        if nx != 2 * n:
+            raise ValueError(
+                f"the state has {nx} entries, not [q; v] with {n} positions: "
+                "pass initial_state"
+            )
+        return initial_condition(closed_loop.disturbance_config, n)
+    x0 = np.asarray(initial_state, dtype=float).reshape(-1)
+    if x0.shape != (nx,) or not np.all(np.isfinite(x0)):
+        raise ValueError(
+            f"initial_state must be {nx} finite numbers [q; v], got "
+            f"shape {x0.shape}"
+        )
+    return x0
+
+
+def simulate(
+    closed_loop: ClosedLoop,
+    *,
+    duration: float,
+    initial_state: np.ndarray | None = None,
+    seed: int | None = None,
+    record: bool = False,
+    html_path: str | PathLike | None = None,
+    simulator_config: SimulatorConfig | None = None,
+) -> Trajectory:
+    """Simulates a built loop and returns the logged trajectory.
+
+    Parameters
+    ----------
+    closed_loop : ClosedLoop
+        From :func:`~drake_sparse.systems.closed_loop.build_closed_loop`.
+    duration : float
+        Simulated time [s].
+    initial_state : array_like, shape (nx,), optional
+        ``x(0)``; default ``[q(0); v(0)]`` from the loop's
+        ``DisturbanceConfig`` (``initial_angles``, ``initial_rates``).
+    seed : int, optional
+        Noise seed; default the config's ``seed``. Same seed, same run.
+    record : bool
+        With a meshcat: record the run and publish it as a replay
+        (StartRecording, simulate, StopRecording, PublishRecording).
+    html_path : str or path, optional
+        With ``record``: write ``meshcat.StaticHtml()`` there, a
+        self-contained replay file.
+    simulator_config : SimulatorConfig, optional
+        Default :func:`default_simulator_config`.
+
+    Returns
+    -------
+    Trajectory
+
+    Raises
+    ------
+    ValueError
+        For a non-positive duration, a wrong-size initial state, a
+        negative seed, or ``record``/``html_path`` without a meshcat.
+    """
+    if not (math.isfinite(duration) and duration > 0.0):
+        raise ValueError(f"duration must be > 0 [s], got {duration}")
+    if (record or html_path is not None) and closed_loop.meshcat is None:
+        raise ValueError(
+            "record and html_path need a loop built with a meshcat "
+            "(build_closed_loop(meshcat=...))"
+        )
+    if html_path is not None and not record:
+        raise ValueError("html_path needs record=True")
+    x0 = _initial_state(closed_loop, initial_state)
+    seed = closed_loop.disturbance_config.seed if seed is None else seed
+    if int(seed) != seed or seed < 0:
+        raise ValueError(f"seed must be an integer >= 0, got {seed}")
+    seed = int(seed)
+
+    diagram = closed_loop.diagram
+    context = diagram.CreateDefaultContext()
+    diagram.SetRandomContext(context, RandomGenerator(seed))
+    plant = closed_loop.plant
+    set_plant_state(plant, plant.GetMyMutableContextFromRoot(context), x0)
+
+    simulator = Simulator(diagram, context)
+    config = (
+        default_simulator_config(closed_loop)
+        if simulator_config is None
+        else simulator_config
+    )
+    ApplySimulatorConfig(config, simulator)
+    visualizer = closed_loop.visualizer
+    meshcat = closed_loop.meshcat
+    start = time.perf_counter()
+    if record:
+        visualizer.StartRecording()
+    simulator.Initialize()
+    if meshcat is not None:
+        if closed_loop.markers is not None:
+            add_actuator_markers(
+                meshcat,
+                closed_loop.markers(closed_loop, context),
+                closed_loop.actuators,
+            )
+        if closed_loop.camera is not None:
+            camera, target = closed_loop.camera
+            meshcat.SetCameraPose(
+                camera_in_world=camera, target_in_world=target
+            )
+    simulator.AdvanceTo(float(duration))
+    wall = time.perf_counter() - start
+    if record:
+        visualizer.StopRecording()
+        visualizer.PublishRecording()
+        if html_path is not None and meshcat is not None:
+            with open(html_path, "w", encoding="utf-8") as f:
+                f.write(meshcat.StaticHtml())
+
+    logs = {
+        key: logger.FindLog(context)
+        for key, logger in closed_loop.loggers.items()
+    }
+    t = logs["state"].sample_times()
+    data = {}
+    for key, log in logs.items():
+        values = log.data().T
+        if values.shape[0] != t.size:
+            raise RuntimeError(
+                f"logger {key!r} has {values.shape[0]} samples, the state "
+                f"logger {t.size}"
+            )
+        data[key] = values
+    n = closed_loop.num_positions
+    return Trajectory(
+        t=np.array(t),
+        q=data["state"][:, :n].copy(),
+        v=data["state"][:, n:].copy(),
+        u=data["u"],
+        w=data["w"],
+        rho=data["rho"],
+        rho_excess=data["rho_excess"],
+        actuators=list(closed_loop.actuators),
+        seed=seed,
+        wall_time=wall,
+    )

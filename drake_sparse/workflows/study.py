@@ -1,0 +1,431 @@
+"""The paper's study: designs, nonlinear simulations, figures and replays.
+
+This is the last stage of the pipeline. For each norm (H-infinity, H2) and
+each actuator limit sqrt(gamma_UB) it designs a sparse controller on the LTI
+model (k2 = 0) and on the quasi-LPV model, simulates both and the open loop
+on the nonlinear Drake plant under the same disturbance and seed, and writes
+into one folder:
+
+- ``design_<norm>_<model>_ub<sqrt(gamma_ub)>.json``: the certified designs;
+- ``theta_<norm>_ub<..>.png``, ``theta_dot_<norm>_ub<..>.png``: angle and
+  angle-rate trajectories, open loop vs LTI-model vs LPV-model controller
+  (the paper's Figs. 2, 3, 6, 7);
+- ``peak_u_<norm>_ub<..>.png``: peak |u_i| per actuator, LTI vs LPV (the
+  paper's Figs. 4, 5, 8, 9);
+- ``summary.md`` and ``summary.json``: every metric of every run;
+- ``replay_<run>.html``: self-contained Meshcat replays (with
+  ``replays: true``), active actuators green, pruned ones grey.
+
+Every field of :class:`StudyConfig` can be set in the YAML scenario
+(``models/study.yaml``) and overridden on the command line. The designs
+and simulations run as executor tasks (:mod:`drake_sparse.workflows.study_tasks`);
+the figures and the summary's tables are drawn by
+:mod:`drake_sparse.workflows.study_report`.
+"""
+
+import json
+import math
+import os
+import time
+from dataclasses import dataclass, field
+
+from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
+
+# One JSON encoding for the whole package (non-finite floats as strings).
+from drake_sparse.common.codec import encode
+from drake_sparse.common.spec import NORMS
+from drake_sparse.systems.disturbance import DisturbanceConfig
+from drake_sparse.wing.lpv import OutputWeights, wing_lpv_model, wing_lti_model
+from drake_sparse.wing.plant import WingParams
+from drake_sparse.workflows.output import (
+    check_output_dir,
+    discard_work_dir,
+    make_work_dir,
+    publish_dir,
+    write_marker,
+)
+
+__all__ = [
+    "ReweightingConfig",
+    "StudyConfig",
+    "load_study_config",
+    "run_study",
+]
+
+_MODELS = ("lti", "lpv")
+# Shortest simulated run [s]: 50 samples of the 0.02 s log and 10 periods
+# of the disturbance's held noise (0.1 s), so every metric has data.
+MIN_DURATION = 1.0
+
+
+@dataclass
+class ReweightingConfig:
+    """Settings of the iterative reweighted l1 loop (paper Sec. III-C)."""
+
+    # eps in alpha_i <- 1 / (eps + gamma_i) (Candes, Wakin, Boyd 2008).
+    eps: float = 1e-3
+    # Iteration cap of the reweighting loop (a safety net: the loop stops
+    # by its own criteria, converged or settled, well before it).
+    max_iterations: int = 30
+    # Convergence: relative change of Gamma below this (and the active set
+    # unchanged) stops the loop.
+    tol: float = 1e-3
+    # Actuators with gamma_i below this are pruned (the paper's 1e-3).
+    prune_threshold: float = 1e-3
+
+
+@dataclass
+class StudyConfig:
+    """The paper's study, every field overridable.
+
+    Defaults reproduce the paper's Results section with the modelling
+    choices documented in the README.
+    """
+
+    # The physical wing (the paper's Table I).
+    wing: WingParams = field(default_factory=WingParams)
+    # What the regulated output z penalises (README: "the regulated output").
+    weights: OutputWeights = field(default_factory=OutputWeights)
+    # Largest joint angle of the LPV parameter box [rad]:
+    # rho_j = q_j^2 in [0, max_angle^2].
+    max_angle: float = 0.5
+    # Performance bound gamma0 on w -> z (the paper's 0.15), for both norms.
+    gamma0: float = 0.15
+    # Actuator limits sqrt(gamma_UB) on ||w -> u_i||_H2 (the paper's 14, 8).
+    sqrt_gamma_ub: list[float] = field(default_factory=lambda: [14.0, 8.0])
+    # Norms to design for: "hinf" (Theorem 1) and/or "h2" (Theorem 2).
+    norms: list[str] = field(default_factory=lambda: ["hinf", "h2"])
+    # Design models: "lti" (k2 = 0, one vertex) and/or "lpv" (rho_j = q_j^2).
+    models: list[str] = field(default_factory=lambda: ["lti", "lpv"])
+    # True: W(rho) affine in rho, K(rho) = W(rho) X^-1 (gain scheduled).
+    # False: one constant W (robust) for the LPV model.
+    scheduled: bool = True
+    # The reweighted l1 loop.
+    reweighting: ReweightingConfig = field(default_factory=ReweightingConfig)
+    # SDP solver by name (clarabel, scs, csdp, mosek, ...); "default": the
+    # project's default (drake_sparse.sparsity.subset_search.default_solver).
+    solver: str = "default"
+    # Frozen-rho samples per certificate (besides the box vertices).
+    certificate_samples: int = 64
+    # Disturbance and initial condition of the nonlinear simulations.
+    disturbance: DisturbanceConfig = field(default_factory=DisturbanceConfig)
+    # Simulated time of every run [s].
+    duration: float = 60.0
+    # Noise seed, the same for every run.
+    seed: int = 0
+    # Write a self-contained Meshcat HTML replay of every run.
+    replays: bool = True
+
+    def validate(self):
+        """Raises ValueError naming the first field that is out of range."""
+        self.wing.validate()
+        self.weights.validate()
+        self.disturbance.validate()
+        for name in ("max_angle", "gamma0", "duration"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be finite and > 0, got {v}")
+        if self.duration < MIN_DURATION:
+            raise ValueError(
+                f"duration must be >= {MIN_DURATION:g} s (50 log samples, "
+                f"10 noise periods), got {self.duration:g}"
+            )
+        if not self.sqrt_gamma_ub or any(
+            not (math.isfinite(g) and g > 0) for g in self.sqrt_gamma_ub
+        ):
+            raise ValueError(
+                "sqrt_gamma_ub must be a non-empty list of positive numbers, "
+                f"got {self.sqrt_gamma_ub}"
+            )
+        bad = [n for n in self.norms if n not in NORMS]
+        if not self.norms or bad:
+            raise ValueError(
+                f"norms must be a non-empty subset of {list(NORMS)}, got "
+                f"{self.norms}"
+            )
+        bad = [m for m in self.models if m not in _MODELS]
+        if not self.models or bad:
+            raise ValueError(
+                f"models must be a non-empty subset of {list(_MODELS)}, got "
+                f"{self.models}"
+            )
+        # A repeated entry would run the same designs twice and duplicate
+        # summary rows and file names.
+        for name in ("sqrt_gamma_ub", "norms", "models"):
+            values = getattr(self, name)
+            labels = (
+                [_ub_label(v) for v in values]
+                if name == "sqrt_gamma_ub"
+                else values
+            )
+            if len(set(labels)) != len(labels):
+                raise ValueError(
+                    f"{name} lists an entry twice, got {values}"
+                )
+        if self.certificate_samples < 0:
+            raise ValueError(
+                "certificate_samples must be >= 0, got "
+                f"{self.certificate_samples}"
+            )
+
+
+def _read_config_text(path):
+    """The text of a scenario file, or a one-line ValueError naming it."""
+    name = os.fspath(path)
+    if not os.path.exists(name):
+        raise ValueError(f"config file {name!r}: does not exist")
+    if os.path.isdir(name):
+        raise ValueError(f"config file {name!r}: is a folder, not a file")
+    try:
+        with open(name, "rb") as f:
+            raw = f.read()
+    except OSError as e:
+        raise ValueError(f"config file {name!r}: {e.strerror}") from None
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise ValueError(
+            f"config file {name!r}: not UTF-8 text (byte "
+            f"0x{raw[e.start]:02x} at offset {e.start})"
+        ) from None
+
+
+def _yaml_problem(e):
+    """A one-line description of a YAML syntax error."""
+    mark = getattr(e, "problem_mark", None)
+    where = ""
+    if mark is not None:
+        where = f" at line {mark.line + 1}, column {mark.column + 1}"
+    problem = getattr(e, "problem", None) or str(e)
+    return f"invalid YAML{where}: {' '.join(str(problem).split())}"
+
+
+def load_study_config(path=None, *, overrides=()):
+    """Loads a study scenario, then applies ``key=value`` overrides.
+
+    Parameters
+    ----------
+    path : str or os.PathLike, optional
+        A YAML file in the :class:`StudyConfig` schema; None starts from the
+        defaults.
+    overrides : sequence of str
+        Each ``dotted.key=value`` with a YAML value, e.g.
+        ``duration=10``, ``sqrt_gamma_ub=[14]``, ``wing.k2=0``.
+
+    Returns
+    -------
+    StudyConfig
+
+    Raises
+    ------
+    ValueError
+        One line naming the file (missing, a folder, not UTF-8, invalid
+        YAML, a value that does not fit the schema) or the override's key.
+
+    Examples
+    --------
+    >>> load_study_config(overrides=["duration=abc"])
+    Traceback (most recent call last):
+    ...
+    ValueError: override 'duration=abc': key 'duration': could not convert \
+string to float: 'abc'
+    """
+    import yaml
+
+    config = StudyConfig()
+    if path is not None:
+        text = _read_config_text(path)
+        try:
+            config = yaml_load_typed(
+                schema=StudyConfig, data=text, defaults=config
+            )
+        except yaml.YAMLError as e:
+            raise ValueError(
+                f"config file {os.fspath(path)!r}: {_yaml_problem(e)}"
+            ) from None
+        except (RuntimeError, ValueError, TypeError) as e:
+            raise ValueError(
+                f"config file {os.fspath(path)!r}: {' '.join(str(e).split())}"
+            ) from None
+    for item in overrides:
+        key, sep, value = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise ValueError(
+                f"override {item!r} must look like key=value, e.g. duration=10"
+            )
+        parts = key.split(".")
+        data = value.strip()
+        for part in reversed(parts):
+            data = f"{{{part}: {data}}}"
+        try:
+            config = yaml_load_typed(
+                schema=StudyConfig, data=data, defaults=config
+            )
+        except yaml.YAMLError:
+            raise ValueError(
+                f"override {item!r}: key {key!r}: {value.strip()!r} is not "
+                "a YAML value (e.g. 20, [14, 8], true)"
+            ) from None
+        except (RuntimeError, ValueError, TypeError) as e:
+            raise ValueError(
+                f"override {item!r}: key {key!r}: {' '.join(str(e).split())}"
+            ) from None
+    config.validate()
+    return config
+
+
+def _ub_label(sqrt_ub):
+    return f"{sqrt_ub:g}".replace(".", "p")
+
+
+def _run_name(norm, model, sqrt_ub):
+    return f"{norm}_{model}_ub{_ub_label(sqrt_ub)}"
+
+
+def _write_text(path, text):
+    # Plain writes: the whole study folder is private until it is moved
+    # into place at the end, which is what makes the output atomic.
+    with open(path, "w", encoding="utf-8") as f:
+        f.write(text)
+
+
+def _build_model(config, model_name, say):
+    say(f"[study] building the {model_name.upper()} wing model")
+    t0 = time.time()
+    if model_name == "lti":
+        model = wing_lti_model(config.wing, weights=config.weights)
+    else:
+        model = wing_lpv_model(
+            config.wing, max_angle=config.max_angle, weights=config.weights
+        )
+    say(
+        f"[study] {model_name.upper()} model built in {time.time() - t0:.1f} "
+        f"s: nx={model.nx}, nu={model.nu}, {model.vertices().shape[0]} "
+        "vertices"
+    )
+    return model
+
+
+def run_study(
+    config=None, *, output_dir="study_out", progress=print, overwrite=False,
+    executor=None,
+):
+    """Runs the paper's study and writes every output into ``output_dir``.
+
+    Parameters
+    ----------
+    config : StudyConfig, optional
+        Default :class:`StudyConfig` (the paper's settings).
+    output_dir : str or os.PathLike
+        A new or empty folder (its parent must exist), or with
+        ``overwrite`` an earlier study output. Checked before any work
+        (:func:`drake_sparse.workflows.output.check_output_dir`: never the current
+        folder, one of its parents or the home folder; a symbolic link is
+        followed). The study is built in a hidden sibling folder, which
+        gets the marker file ``.drake_sparse_study.json`` listing every
+        file, and is renamed into place only once everything succeeded; on
+        any error or interrupt it is removed and ``output_dir`` is
+        unchanged.
+    progress : callable or None
+        Receives one line per step; None is silent.
+    overwrite : bool
+        Replace an earlier study output (a folder with the marker and
+        only the files the marker lists); anything else is refused.
+    executor : Executor, optional
+        Runs the designs and the simulations
+        (:mod:`drake_sparse.workflows.study_tasks`); default serial.
+
+    Returns
+    -------
+    dict
+        The summary (also written as ``summary.json``).
+    """
+    config = config or StudyConfig()
+    config.validate()
+    say = progress or (lambda *_: None)
+    out_dir = check_output_dir(output_dir, overwrite=overwrite)
+    t_start = time.time()
+    work = make_work_dir(out_dir)
+    from drake_sparse.common.executor import make_executor
+    from drake_sparse.workflows.study_report import (
+        MODEL_LABEL,
+        sets_markdown,
+        summary_markdown,
+        write_figures,
+    )
+    from drake_sparse.workflows.study_tasks import run_study_tasks
+
+    ex = make_executor(workers=1) if executor is None else executor
+    try:
+        names = {
+            _run_name(n, m, u): (n, m, u)
+            for n in config.norms
+            for u in config.sqrt_gamma_ub
+            for m in config.models
+        }
+        # Each model built once here (with progress), sent to the tasks.
+        models = {m: _build_model(config, m, say) for m in config.models}
+        # Designs and simulations as executor tasks, each simulation as
+        # soon as its design is done.
+        designs, sims, cpu = run_study_tasks(config, names, ex, say,
+                                        models=models, work=work)
+        for name, (design, _, _) in designs.items():
+            design.save(os.path.join(work, f"design_{name}.json"))
+        ol_traj, ol_metrics = sims["open_loop"]
+        rows = []
+        for norm in config.norms:
+            for sqrt_ub in config.sqrt_gamma_ub:
+                trajs = {"open loop": ol_traj}
+                peaks = {}
+                for model_name in config.models:
+                    name = _run_name(norm, model_name, sqrt_ub)
+                    design, selection, t_design = designs[name]
+                    traj, m = sims[name]
+                    label = MODEL_LABEL[model_name]
+                    trajs[label] = traj
+                    peaks[label] = m["peak_u"]
+                    rows.append(dict(
+                        name=name, norm=norm, model=model_name,
+                        sqrt_gamma_ub=sqrt_ub, active=list(design.actuators),
+                        gammas=list(design.gammas),
+                        certified=bool(design.certificate.passed),
+                        design_time=t_design, selection=selection,
+                        metrics=m))
+                write_figures(work, config, norm, sqrt_ub, trajs, peaks)
+        summary = dict(
+            config=yaml_dump_typed(config),
+            open_loop=ol_metrics,
+            runs=rows,
+            wall_time=time.time() - t_start,
+            # Per task: CPU seconds (the task's time on an idle core).
+            cpu_time=cpu,
+        )
+        _write_text(
+            os.path.join(work, "summary.json"),
+            json.dumps(encode(summary), indent=1),
+        )
+        _write_text(
+            os.path.join(work, "summary.md"),
+            summary_markdown(config, rows, ol_metrics)
+            + "\n"
+            + sets_markdown(rows),
+        )
+        write_marker(work, config=summary["config"])
+        left = publish_dir(work, out_dir, overwrite=overwrite)
+        if left:
+            say(
+                f"[study] note: {left} keeps files that appeared in the "
+                "earlier output during the run; look at them and remove it"
+            )
+        say(
+            f"[study] done in {time.time() - t_start:.0f} s; outputs in "
+            f"{out_dir}"
+        )
+        return summary
+    except BaseException:
+        discard_work_dir(work)
+        raise
+    finally:
+        if executor is None:
+            ex.close()

@@ -1,0 +1,279 @@
+"""The study's designs and simulations as executor tasks.
+
+:func:`run_study_tasks` runs every design of a :class:`~drake_sparse.workflows.study.
+StudyConfig` (norm x limit x model) through
+:func:`~drake_sparse.sparsity.selection.select_actuators` (reweighted, polished and
+exact minimum; the smallest certified set is used) and every nonlinear run
+(the open loop and each design, disturbed and free decay, with its Meshcat
+replay), each as one task of an :class:`~drake_sparse.common.executor.Executor`:
+a simulation starts as soon as its design is done, an LPV design as soon
+as the LTI design of its specification is done (whose exact search bounds
+the LPV one's from below). A task gets plain data (the config as YAML
+text, a design as its dict) and rebuilds the models, the plant and its own
+Meshcat in the worker; a replay comes back as HTML text.
+:func:`simulate_runs` is one controller's two nonlinear runs.
+"""
+
+import dataclasses
+import os
+import tempfile
+import time
+
+import numpy as np
+from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
+
+from drake_sparse.systems.disturbance import initial_condition
+from drake_sparse.systems.run_metrics import metrics
+from drake_sparse.systems.simulation import simulate
+from drake_sparse.wing.closed_loop import build_wing_closed_loop
+from drake_sparse.wing.lpv import wing_scheduling
+
+__all__ = ["design_order", "run_study_tasks", "simulate_runs", "study_stage"]
+
+_meshcat = []  # one Meshcat per worker process, started on first use
+
+
+def _config(text):
+    from drake_sparse.workflows.study import StudyConfig
+
+    return yaml_load_typed(schema=StudyConfig, data=text)
+
+
+def _model(config, name):
+    from drake_sparse.wing.lpv import wing_lpv_model, wing_lti_model
+
+    if name == "lti":
+        return wing_lti_model(config.wing, weights=config.weights)
+    return wing_lpv_model(config.wing, max_angle=config.max_angle,
+                          weights=config.weights)
+
+
+def design_task(task):
+    """One study design (an executor task)."""
+    from drake_sparse.model.lpv import AffineLpvModel
+    from drake_sparse.sparsity.selection import select_actuators
+
+    config = _config(task["config"])
+    model = task.get("model_data")
+    model = (_model(config, task["model"]) if model is None
+             else AffineLpvModel.from_dict(model))
+    rw = config.reweighting
+    t0, c0 = time.perf_counter(), time.process_time()
+    sel = select_actuators(
+        model, norm=task["norm"],
+        gamma0=config.gamma0, gamma_ub=task["sqrt_ub"] ** 2,
+        scheduled=config.scheduled, solver=config.solver,
+        reweighting=dict(eps=rw.eps, max_iterations=rw.max_iterations,
+                         tol=rw.tol, prune_threshold=rw.prune_threshold),
+        num_samples=config.certificate_samples, seed=config.seed,
+        relaxation=task.get("relaxation"))
+    table = sel.table
+    return {"design": sel.design.to_dict(), "report": sel.to_dict(),
+            "time": time.perf_counter() - t0,
+            # CPU seconds of this task: its wall time on an idle core when
+            # single-threaded (as the Clarabel solves are), whatever the
+            # machine's load.
+            "cpu": time.process_time() - c0,
+            "table": None if table is None else table.to_dict()}
+
+
+def simulate_runs(config, design, out_dir, name, meshcat):
+    """Two runs of one controller: the paper's disturbance and a free decay.
+
+    The disturbance run gives the trajectories, peak controls and the
+    replay; the free decay (same initial condition, no noise, no gust) gives
+    overshoot and settling time, which the persistent noise would otherwise
+    blur.
+    """
+    rho_box = None
+    if design is None:
+        n = config.wing.num_bars
+        rho_box = (np.zeros(n), np.full(n, config.max_angle**2))
+    x0 = initial_condition(config.disturbance, config.wing.num_bars)
+    quiet = dataclasses.replace(
+        config.disturbance, noise_amplitude=0.0, gust_amplitude=0.0
+    )
+    results = []
+    for disturbance, record in ((config.disturbance, True), (quiet, False)):
+        record = record and config.replays
+        loop = build_wing_closed_loop(
+            wing_params=config.wing,
+            design=design,
+            scheduling=wing_scheduling,
+            disturbance=disturbance,
+            meshcat=meshcat if record else None,
+            rho_box=rho_box,
+        )
+        traj = simulate(
+            loop,
+            duration=config.duration,
+            initial_state=x0,
+            seed=config.seed,
+            record=record,
+            html_path=(
+                os.path.join(out_dir, f"replay_{name}.html") if record else None
+            ),
+        )
+        results.append((traj, metrics(traj, design=design)))
+    (traj, m), (_, m_free) = results
+    m = dict(m)
+    m["free_decay"] = m_free
+    return traj, m
+
+
+def simulation_task(task):
+    """One design's (or the open loop's) two runs (an executor task)."""
+    from drake_sparse.design.sparse_design import SparseDesign
+    c0 = time.process_time()
+    config = _config(task["config"])
+    design = task["design"]
+    if design is not None:
+        design = SparseDesign.from_dict(design)
+    meshcat = None
+    if config.replays:
+        if not _meshcat:
+            from pydrake.geometry import StartMeshcat
+
+            _meshcat.append(StartMeshcat())
+        meshcat = _meshcat[0]
+    with tempfile.TemporaryDirectory() as tmp:
+        traj, m = simulate_runs(config, design, tmp, task["name"],
+                                  meshcat)
+        path = os.path.join(tmp, f"replay_{task['name']}.html")
+        html = None
+        if os.path.exists(path):
+            with open(path, encoding="utf-8") as f:
+                html = f.read()
+    return {"trajectory": traj, "metrics": m, "html": html,
+            "cpu": time.process_time() - c0}
+
+
+def study_task(task):
+    """A design or a simulation (the study's one executor function)."""
+    if task["kind"] == "design":
+        return design_task(task)
+    return simulation_task(task)
+
+
+def design_order(names):
+    """The order the designs start in: the LTI designs, whose exact
+    searches are the LPV searches' relaxations, first; H-infinity (the
+    long LPV designs) before H2; then as listed."""
+    rank = {"lti": 0, "lpv": 1}
+    norm = {"hinf": 0, "h2": 1}
+    keys = list(names)
+    return sorted(keys, key=lambda k: (rank.get(names[k][1], 2),
+                                       norm.get(names[k][0], 2),
+                                       keys.index(k)))
+
+
+def study_stage(designs_done, num_designs, sims_done, num_sims):
+    """What the study is doing, for its progress lines and the heartbeat.
+
+    Designing while any design is unfinished (simulations run in between,
+    each as soon as its design is done), then simulating.
+
+    Examples
+    --------
+    >>> study_stage(1, 4, 1, 5)
+    'designing 2 of 4 (1 of 5 simulations done)'
+    >>> study_stage(4, 4, 2, 5)
+    'simulating 3 of 5'
+    """
+    if designs_done < num_designs:
+        return (f"designing {designs_done + 1} of {num_designs} "
+                f"({sims_done} of {num_sims} simulations done)")
+    return f"simulating {min(sims_done + 1, num_sims)} of {num_sims}"
+
+
+def run_study_tasks(config, names, executor, say, *, models=None,
+                    work=None):
+    """Every design and simulation, each simulation as soon as its design
+    is done, each LPV design as soon as its LTI design is done (the LTI
+    exact search is the LPV one's relaxation: its infeasible sets are not
+    solved again, :func:`~drake_sparse.sparsity.subset_search.is_relaxation`).
+
+    ``names`` maps a run name to ``(norm, model, sqrt_ub)``; ``models``
+    (optional) the model names to built models, sent to the tasks (else
+    each task builds its own); replays are written into ``work``.
+
+    Returns
+    -------
+    designs : dict
+        ``{name: (design, report, seconds)}``.
+    sims : dict
+        ``{name: (trajectory, metrics)}``, the open loop as
+        ``"open_loop"``.
+    cpu : dict
+        ``{name: {"design": s, "simulation": s}}``, each task's CPU time.
+    """
+    from drake_sparse.design.sparse_design import SparseDesign
+    from drake_sparse.model.relaxation import is_relaxation
+    from drake_sparse.workflows.study_report import format_set, format_sets
+
+    text = yaml_dump_typed(config)
+    models = models or {}
+    data = {m: v.to_dict() for m, v in models.items()}
+    relaxable = ("lti" in models and "lpv" in models
+                 and is_relaxation(models["lti"], models["lpv"]))
+    by_spec = {(v[0], v[1], v[2]): k for k, v in names.items()}
+
+    def design(k, relaxation=None):
+        norm, model, sqrt_ub = names[k]
+        return dict(kind="design", name=k, config=text, norm=norm,
+                    model=model, sqrt_ub=sqrt_ub,
+                    model_data=data.get(model), relaxation=relaxation)
+
+    def waits(k):
+        norm, model, sqrt_ub = names[k]
+        return (relaxable and model == "lpv"
+                and (norm, "lti", sqrt_ub) in by_spec)
+
+    def now():
+        # The stage after each line ("; now ..."): what the CLI's
+        # heartbeat says while the next result is awaited.
+        return "; now " + study_stage(len(designs), len(names), len(sims),
+                                      len(names) + 1)
+
+    items = [design(k) for k in design_order(names) if not waits(k)]
+    items.append(dict(kind="simulation", config=text, design=None,
+                      name="open_loop"))
+    designs, sims, cpu = {}, {}, {}
+    tasks = list(items)  # the executor's list: what got() returns is added
+    say(f"[study] {len(names)} designs and {len(names) + 1} simulations"
+        f"{now()}")
+
+    def got(k, r):
+        task = tasks[k]
+        name = task["name"]
+        cpu.setdefault(name, {})[task["kind"]] = r.get("cpu")
+        if task["kind"] == "simulation":
+            if r["html"] is not None and work is not None:
+                path = os.path.join(work, f"replay_{name}.html")
+                with open(path, "w", encoding="utf-8") as f:
+                    f.write(r["html"])
+            sims[name] = (r["trajectory"], r["metrics"])
+            say(f"[study] {name}: simulated{now()}")
+            return ()
+        rep = r["report"]
+        designs[name] = (SparseDesign.from_dict(r["design"]), rep, r["time"])
+        say(f"[study] {name}: reweighted {format_set(rep['reweighted'])} "
+            f"({rep['reweight_stop']}), polished {format_set(rep['polished'])}, "
+            f"exact {format_sets(rep['exact_sets'])}; using {rep['used']} "
+            f"({r['time']:.0f} s, {rep['num_solves']} selection solves)"
+            f"{now()}")
+        more = []
+        norm, model, sqrt_ub = names[name]
+        lpv = by_spec.get((norm, "lpv", sqrt_ub))
+        if model == "lti" and lpv is not None and waits(lpv):
+            relaxation = (None if r["table"] is None
+                          else (data["lti"], r["table"]))
+            more.append(design(lpv, relaxation))
+        more.append(dict(kind="simulation", config=text, name=name,
+                         design=r["design"]))
+        tasks.extend(more)
+        return more
+
+    executor.map(study_task, items, desc="study: designs and simulations",
+                 on_result=got)
+    return designs, sims, cpu

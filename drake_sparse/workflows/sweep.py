@@ -1,0 +1,447 @@
+"""The trade-off curve: how many actuators, and which, against gamma0.
+
+``drake-sparse sweep`` runs, for every point of a grid ``model x norm x
+sqrt(gamma_UB) x gamma0`` on the wing, the reweighted design
+(:func:`~drake_sparse.sparsity.reweighting.design_sparse_actuators`), its polish
+(:func:`~drake_sparse.sparsity.reweighting.polish_design`) and, where ``nu <= 10``,
+the exact minimum (:mod:`drake_sparse.sparsity.subset_search`: one pruned search per
+``model x norm x sqrt(gamma_UB)`` answers every ``gamma0`` of the grid;
+with both models, an LPV search starts from the LTI one of its norm and
+limit, its relaxation, as the study's do), uses the smallest certified
+set, and simulates it briefly on the nonlinear wing for its peak control.
+It writes into one folder:
+
+- ``design_<model>_<norm>_ub<..>_g<gamma0>.json``: the certified design
+  used at each feasible point;
+- ``sweep.json`` (everything, rewritten after every finished point) and
+  ``sweep.csv`` (one row per point);
+- ``sweep_min_actuators.png`` (the staircase, reweighted against exact),
+  ``sweep_selection.png`` (actuator by gamma0, chosen or not) and
+  ``sweep_sum_sqrt_gamma.png``.
+
+An infeasible point is a row with the reason and the smallest feasible
+``gamma0``. An interrupted sweep run again with the same arguments and
+output folder resumes: the finished points (and exact searches) in
+``sweep.json`` are not redone. The output folder must be new, empty or an
+earlier sweep output (recognised by its marker file); nothing the sweep
+did not write is ever removed or overwritten.
+
+The grid and its keys are in :mod:`drake_sparse.workflows.sweep_config`. Points
+and searches are independent tasks for an
+:class:`~drake_sparse.common.executor.Executor` (serial, local processes or a Dask
+cluster); the tasks carry plain data and rebuild the models in the worker.
+"""
+
+import dataclasses
+import json
+import os
+import time
+
+import numpy as np
+
+from drake_sparse.common.codec import decode, encode
+from drake_sparse.common.spec import NORMS
+from drake_sparse.systems.disturbance import DisturbanceConfig
+from drake_sparse.workflows.sweep_config import (
+    MODELS,
+    SweepConfig,
+    group_key,
+    parse_values,
+    point_key,
+    settings_fingerprint,
+)
+
+__all__ = ["SweepConfig", "add_sweep_parser", "parse_values", "run_sweep"]
+
+MARKER = ".drake_sparse_sweep.json"
+
+
+def _model(config, name):
+    from drake_sparse.wing.lpv import wing_lpv_model, wing_lti_model
+    from drake_sparse.wing.plant import WingParams
+
+    params = WingParams(num_bars=config["num_bars"])
+    if name == "lti":
+        return wing_lti_model(params)
+    return wing_lpv_model(params, max_angle=config["max_angle"])
+
+
+def _search_task(task):
+    """The exact search of one model x norm x limit (an executor task).
+
+    ``task["relaxation"]``, when given, is ``(model, table)`` of the same
+    norm and limit on the LTI model, a relaxation of this LPV one
+    (:func:`~drake_sparse.sparsity.subset_search.search_subsets`).
+    """
+    from drake_sparse.sparsity.subset_search import search_subsets
+
+    c = task["config"]
+    model = _model(c, task["model"])
+    table = search_subsets(
+        model, norm=task["norm"], gamma_ub=task["sqrt_ub"] ** 2,
+        threshold=task["threshold"], scheduled=c["scheduled"],
+        solver=c["solver"], relaxation=task.get("relaxation"))
+    # The whole table (its relaxed one included: the sets it decided have
+    # no value of their own).
+    return {"table": table.to_dict(), "num_solves": table.num_solves,
+            "num_skipped": table.num_skipped,
+            "threshold": table.threshold, "wall_time": table.wall_time}
+
+
+def _table(nu, data):
+    from drake_sparse.sparsity.subset_search import SubsetTable
+
+    if "table" in data:
+        return SubsetTable.from_dict(data["table"])
+    # (sweep.json of an earlier version: the values only.)
+    return SubsetTable(
+        nu=nu, threshold=data["threshold"],
+        values={tuple(s): float(v) for s, v in data["values"]},
+        num_solves=data["num_solves"], num_skipped=data["num_skipped"])
+
+
+def _relaxed_models(config):
+    """``(lti, lpv)`` when the sweep has both models and the LTI one is a
+    relaxation of the LPV one (the LPV searches then start from the LTI
+    ones, as the study's do), else None."""
+    from drake_sparse.model.relaxation import is_relaxation
+
+    if not {"lti", "lpv"} <= set(config["models"]):
+        return None
+    lti, lpv = _model(config, "lti"), _model(config, "lpv")
+    return (lti, lpv) if is_relaxation(lti, lpv) else None
+
+
+def _peak_control(config, design):
+    from drake_sparse.systems.run_metrics import metrics
+    from drake_sparse.systems.simulation import simulate
+    from drake_sparse.wing.closed_loop import build_wing_closed_loop
+    from drake_sparse.wing.plant import WingParams
+
+    loop = build_wing_closed_loop(
+        wing_params=WingParams(num_bars=config["num_bars"]), design=design,
+        disturbance=DisturbanceConfig())
+    traj = simulate(loop, duration=config["duration"], seed=config["seed"])
+    return [float(u) for u in metrics(traj, design=design)["peak_u"]]
+
+
+def point_task(task):
+    """One sweep point (an executor task on plain data)."""
+    from drake_sparse.common.errors import (
+        InfeasibleSpecificationError,
+        SolverFailureError,
+    )
+    from drake_sparse.sparsity.polish import CertificationError
+    from drake_sparse.sparsity.selection import select_actuators
+
+    c = task["config"]
+    model = _model(c, task["model"])
+    row = dict(model=task["model"], norm=task["norm"],
+               sqrt_gamma_ub=task["sqrt_ub"], gamma0=task["gamma0"],
+               status="done", reason="", feasible_gamma0=None)
+    t0 = time.perf_counter()
+    try:
+        sel = select_actuators(
+            model, norm=task["norm"], gamma0=task["gamma0"],
+            gamma_ub=task["sqrt_ub"] ** 2, scheduled=c["scheduled"],
+            solver=c["solver"], exact=task.get("exact") or False,
+            # With the exact minimum known, the polish adds nothing.
+            polish=not task.get("exact"),
+            num_samples=c["certificate_samples"], seed=c["seed"])
+    except InfeasibleSpecificationError as e:
+        row.update(status="infeasible", reason=str(e),
+                   feasible_gamma0=e.feasible_gamma0,
+                   time=time.perf_counter() - t0)
+        return {"row": row, "design": None}
+    except (SolverFailureError, CertificationError) as e:
+        row.update(status="failed", reason=f"{type(e).__name__}: {e}",
+                   time=time.perf_counter() - t0)
+        return {"row": row, "design": None}
+    used = sel.design
+    peak = _peak_control(c, used)
+    g = np.asarray(used.gammas)
+    row.update(
+        reweighted=sel.reweighted, polished=sel.polished,
+        stop_reason=sel.reweight_stop, used=sel.used, reason=sel.note,
+        actuators=list(used.actuators), cardinality=len(used.actuators),
+        gammas=g.tolist(), sum_gamma=float(g.sum()),
+        sum_sqrt_gamma=float(np.sqrt(np.maximum(g, 0)).sum()),
+        peak_u=peak, peak_u_max=max(peak),
+        num_solves=sel.num_solves + sel.design.solver_stats.get(
+            "num_solves", 0),
+        time=time.perf_counter() - t0)
+    if task.get("exact"):
+        row.update(exact_cardinality=sel.exact_cardinality,
+                   exact_sets=sel.exact_sets,
+                   exact_conclusive=sel.exact_conclusive)
+    return {"row": row, "design": used.to_dict()}
+
+
+def _run_searches(cfg, groups, threshold, state, ex, save, say, bar):
+    """The exact searches still to do (saved as each finishes); returns
+    how many ran. An LPV search waits for the LTI search of its norm and
+    limit when that one is a relaxation (:func:`_relaxed_models`): the
+    sets the LTI search finds infeasible are not solved again."""
+    todo = [g for g in groups if group_key(*g) not in state["searches"]
+            or state["searches"][group_key(*g)]["threshold"] < threshold]
+    relaxed = _relaxed_models(cfg)
+    lti_data = None if relaxed is None else relaxed[0].to_dict()
+
+    def task(m, n, u):
+        t = dict(config=cfg, model=m, norm=n, sqrt_ub=u, threshold=threshold)
+        lti = state["searches"].get(group_key("lti", n, u))
+        if m == "lpv" and lti_data is not None and lti is not None and (
+                "table" in lti):
+            t["relaxation"] = (lti_data, lti["table"])
+        return t
+
+    def waits(m, n, u):
+        return (m == "lpv" and relaxed is not None
+                and ("lti", n, u) in todo)
+
+    started = [g for g in todo if not waits(*g)]
+    tasks = [task(*g) for g in started]
+
+    def got_search(k, r):
+        m, n, u = started[k]
+        state["searches"][group_key(m, n, u)] = r
+        save()
+        say(f"[sweep] exact search {group_key(m, n, u)}: "
+            f"{r['num_solves']} solves, {r['num_skipped']} sets "
+            f"skipped, {r['wall_time']:.1f} s")
+        if m == "lti" and ("lpv", n, u) in todo and waits("lpv", n, u):
+            started.append(("lpv", n, u))
+            return [task("lpv", n, u)]
+        return ()
+
+    ex.map(_search_task, tasks, desc="sweep: exact searches",
+           on_result=got_search, progress=bar)
+    return len(started)
+
+
+def _check_folder(path):
+    """The output folder: new, empty, or an earlier sweep (resumed)."""
+    # The study's rules (drake_sparse.workflows.output), except that an earlier
+    # sweep output is resumed in place rather than replaced.
+    from drake_sparse.workflows.output import check_output_dir, protected
+
+    raw = os.fspath(path)
+    real = os.path.realpath(os.path.abspath(raw)) if raw else ""
+    if real and not protected(real) and os.path.isdir(real) and (
+            os.listdir(real)):
+        if os.path.isfile(os.path.join(real, MARKER)):
+            return real
+        raise ValueError(
+            f"--output {raw!r} is a non-empty folder that is not a sweep "
+            f"output (no {MARKER}); not touching it (give a new or empty "
+            "folder)")
+    return check_output_dir(raw, "--output")
+
+
+def _write(path, text):
+    """Atomic write of a file the sweep owns."""
+    tmp = f"{path}.tmp"
+    with open(tmp, "w", encoding="utf-8") as f:
+        f.write(text)
+    os.replace(tmp, path)
+
+
+def run_sweep(config=None, *, output_dir="sweep_out", executor=None,
+              progress=print):
+    """Runs (or resumes) a sweep and writes its outputs.
+
+    Parameters
+    ----------
+    config : SweepConfig, optional
+        The grid and settings (default :class:`SweepConfig`).
+    output_dir : str or os.PathLike
+        New, empty, or an earlier output of the same sweep settings (then
+        its finished points are kept and not redone).
+    executor : Executor, optional
+        Default: serial.
+    progress : callable or None
+        One line per finished point.
+
+    Returns
+    -------
+    dict
+        ``points`` (the rows, in grid order), ``computed`` and ``reused``
+        (points this run did and took from the file), ``searches``
+        (exact searches run here), ``wall_time``.
+    """
+    from drake_sparse.common.executor import make_executor
+    from drake_sparse.design.sparse_design import SparseDesign
+    from drake_sparse.sparsity.subset_search import MAX_EXHAUSTIVE_ACTUATORS
+    from drake_sparse.workflows.sweep_plots import csv_text, write_plots
+
+    config = config or SweepConfig()
+    config.validate()
+    say = progress or (lambda _line: None)
+    out = _check_folder(os.fspath(output_dir))
+    os.makedirs(out, exist_ok=True)
+    fp = settings_fingerprint(config)
+    results_path = os.path.join(out, "sweep.json")
+    state = {"format": "drake_sparse.workflows.sweep", "settings": fp, "points": {},
+             "searches": {}}
+    if os.path.isfile(results_path):
+        with open(results_path, encoding="utf-8") as f:
+            old = decode(json.load(f))
+        if old.get("settings") != fp:
+            raise ValueError(
+                f"--output {output_dir!r} holds a sweep with other settings "
+                f"({old.get('settings')}); use a new folder")
+        state["points"] = old.get("points", {})
+        state["searches"] = old.get("searches", {})
+    marker = {"format": "drake_sparse.workflows.sweep-output", "files": []}
+
+    def save():
+        files = sorted({"sweep.json", *(
+            r["design_file"] for r in state["points"].values()
+            if r.get("design_file"))})
+        marker["files"] = files
+        _write(os.path.join(out, MARKER), json.dumps(marker, indent=1))
+        _write(results_path, json.dumps(encode(state), indent=1))
+
+    save()
+    t0 = time.time()
+    own = executor is None
+    ex = make_executor(workers=1) if own else executor
+    cfg = dataclasses.asdict(config)
+    nu = config.num_bars
+    groups = [(m, n, u) for m in config.models for n in config.norms
+              for u in config.sqrt_gamma_ub]
+    threshold = max(config.gamma0)
+    ran_searches = 0
+    try:
+        if config.exact and nu <= MAX_EXHAUSTIVE_ACTUATORS:
+            ran_searches = _run_searches(cfg, groups, threshold, state, ex,
+                                         save, say, progress is not None)
+        points = [(m, n, u, g) for m, n, u in groups for g in config.gamma0]
+        todo = [p for p in points if point_key(*p) not in state["points"]]
+        tasks = []
+        for m, n, u, g in todo:
+            exact = None
+            search = state["searches"].get(group_key(m, n, u))
+            if search is not None:
+                res = _table(nu, search).minimum(g)
+                exact = dict(cardinality=res.cardinality, sets=res.sets,
+                             conclusive=res.conclusive)
+            tasks.append(dict(config=cfg, model=m, norm=n, sqrt_ub=u,
+                              gamma0=g, exact=exact))
+        done = [0]
+
+        def got_point(k, r):
+            key = point_key(*todo[k])
+            row = r["row"]
+            if r["design"] is not None:
+                name = f"design_{key}.json"
+                SparseDesign.from_dict(r["design"]).save(
+                    os.path.join(out, name))
+                row["design_file"] = name
+            state["points"][key] = row
+            save()
+            done[0] += 1
+            say(f"[sweep] {done[0]}/{len(todo)} {key}: {row['status']}"
+                + (f", {row['cardinality']} actuators "
+                   f"{[i + 1 for i in row['actuators']]} ({row['used']})"
+                   if row["status"] == "done" else ""))
+
+        ex.map(point_task, tasks, desc="sweep: points",
+               on_result=got_point, progress=progress is not None)
+    finally:
+        if own:
+            ex.close()
+    rows = [state["points"][point_key(*p)] for p in points]
+    for r in rows:
+        if r["status"] != "done" and r.get("feasible_gamma0") is None:
+            search = state["searches"].get(
+                group_key(r["model"], r["norm"], r["sqrt_gamma_ub"]))
+            if search is not None:
+                full = _table(nu, search).values.get(tuple(range(nu)))
+                r["feasible_gamma0"] = full
+    _write(os.path.join(out, "sweep.csv"), csv_text(rows))
+    plots = write_plots(out, rows, nu)
+    marker["files"] = sorted(set(marker["files"]) | {"sweep.csv", *plots})
+    _write(os.path.join(out, MARKER), json.dumps(marker, indent=1))
+    wall = time.time() - t0
+    say(f"[sweep] {len(todo)} points computed, {len(points) - len(todo)} "
+        f"reused, {ran_searches} exact searches; {wall:.0f} s; outputs in "
+        f"{out}")
+    return {"points": rows, "computed": len(todo),
+            "reused": len(points) - len(todo), "searches": ran_searches,
+            "wall_time": wall}
+
+
+def _sweep_command(args):
+    from drake_sparse.common.executor import make_executor
+
+    config = SweepConfig(
+        models=args.model, norms=args.norm, gamma0=args.gamma0,
+        sqrt_gamma_ub=args.sqrt_gamma_ub, num_bars=args.num_bars,
+        max_angle=args.max_angle, exact=not args.no_exact,
+        solver=args.solver, duration=args.duration, seed=args.seed)
+    config.validate()
+    _check_folder(args.output)  # before any work
+    with make_executor(workers=args.workers,
+                       scheduler=args.scheduler) as ex:
+        run_sweep(config, output_dir=args.output, executor=ex,
+                  progress=lambda line: print(line, flush=True))
+    return 0
+
+
+def add_sweep_parser(sub):
+    """Adds the ``sweep`` sub-command to the CLI's sub-parsers."""
+    from drake_sparse.common.executor import add_executor_arguments
+
+    def names(allowed, flag):
+        def parse(text):
+            v = [x.strip() for x in text.split(",")]
+            bad = [x for x in v if x not in allowed]
+            if bad or not v:
+                raise ValueError(
+                    f"{flag} must be a comma list of {list(allowed)}")
+            return v
+        return parse
+
+    def values(flag):
+        return lambda text: parse_values(text, flag)
+
+    import argparse
+
+    def wrap(f):
+        def g(text):
+            try:
+                return f(text)
+            except ValueError as e:
+                raise argparse.ArgumentTypeError(str(e)) from None
+        return g
+
+    p = sub.add_parser(
+        "sweep", help="the trade-off curve: actuators against gamma0",
+        description=__doc__.split("\n\n")[0])
+    p.add_argument("--model", type=wrap(names(MODELS, "--model")),
+                   default=["lti"], help="lti,lpv (default lti)")
+    p.add_argument("--norm", type=wrap(names(NORMS, "--norm")),
+                   default=["hinf", "h2"], help="hinf,h2 (default both)")
+    p.add_argument("--gamma0", type=wrap(values("--gamma0")),
+                   default=[0.07, 0.1, 0.15, 0.2, 0.3, 0.5],
+                   help="a,b,c or start:stop:count (default "
+                   "0.07,0.1,0.15,0.2,0.3,0.5)")
+    p.add_argument("--sqrt-gamma-ub", type=wrap(values("--sqrt-gamma-ub")),
+                   default=[8.0, 14.0], help="actuator limits (default 8,14)")
+    p.add_argument("--num-bars", type=int, default=5)
+    p.add_argument("--max-angle", type=float, default=0.5,
+                   help="largest joint angle of the LPV box [rad]")
+    p.add_argument("--duration", type=float, default=5.0,
+                   help="nonlinear simulation per point [s] (peak control)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--solver", default="default",
+                   help="SDP solver (default: the project's default)")
+    p.add_argument("--no-exact", action="store_true",
+                   help="skip the exact minimum search")
+    add_executor_arguments(p)
+    p.add_argument("--output", "-o", default="sweep_out",
+                   help="output folder: new, empty, or an earlier sweep "
+                   "output (resumed)")
+    p.set_defaults(func=_sweep_command)
+    return p
