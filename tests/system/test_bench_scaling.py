@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-_PATH = Path(__file__).resolve().parents[1] / "benchmarks" / "bench_scaling.py"
+_PATH = Path(__file__).resolve().parents[2] / "benchmarks" / "bench_scaling.py"
 
 
 @pytest.fixture(scope="module")

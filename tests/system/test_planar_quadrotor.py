@@ -20,7 +20,7 @@ from pydrake.autodiffutils import AutoDiffXd
 from drake_sparse.design.sparse_design import SparseDesign
 from drake_sparse.systems.from_drake import lti_from_drake_system
 
-EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "planar_quadrotor"
+EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "planar_quadrotor"
 sys.path.insert(0, str(EXAMPLE))
 
 import quadrotor_model as qm  # noqa: E402

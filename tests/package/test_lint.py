@@ -7,7 +7,7 @@ import sys
 
 import pytest
 
-_ROOT = os.path.join(os.path.dirname(__file__), "..")
+_ROOT = os.path.join(os.path.dirname(__file__), "..", "..")
 
 
 def test_ruff_check():

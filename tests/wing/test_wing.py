@@ -33,7 +33,7 @@ from drake_sparse.wing.plant import (
     wing_sdf,
 )
 
-MODELS = Path(__file__).resolve().parent.parent / "models"
+MODELS = Path(__file__).resolve().parents[2] / "models"
 
 
 # --- Independent analytic model of the planar bar chain --------------------

@@ -16,7 +16,7 @@ from drake_sparse.workflows.study import (
 )
 
 _SCENARIO = os.path.join(
-    os.path.dirname(__file__), "..", "models", "study.yaml"
+    os.path.dirname(__file__), "..", "..", "models", "study.yaml"
 )
 
 

@@ -16,7 +16,7 @@ from drake_sparse.common.executor import default_workers, make_executor
 from drake_sparse.workflows.sweep import run_sweep
 from drake_sparse.workflows.sweep_config import SweepConfig
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 
 CONFIG = dict(models=["lti"], norms=["hinf"], gamma0=[0.15, 0.4],
               sqrt_gamma_ub=[14.0], num_bars=2, duration=1.0,

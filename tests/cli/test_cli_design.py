@@ -17,7 +17,7 @@ import pytest
 from drake_sparse.cli.main import make_parser
 from drake_sparse.solvers.registry import available_solvers
 
-_ROOT = str(Path(__file__).resolve().parents[1])
+_ROOT = str(Path(__file__).resolve().parents[2])
 ARGS = ["design", "--model", "lti", "--num-bars", "3"]
 
 

@@ -12,7 +12,7 @@ import pytest
 
 from drake_sparse.common.resources import model_path, models_dir
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def _setuptools():

@@ -1,5 +1,5 @@
-"""The public API: top-level exports, the core/application boundary, the
-README's example, and type checking of a user script."""
+"""The public API: top-level exports, the README's example, and type
+checking of a user script (the layers: tests/package/test_layers.py)."""
 
 import ast
 import os
@@ -13,90 +13,14 @@ import pytest
 
 import drake_sparse
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 PACKAGE = ROOT / "drake_sparse"
-# Applications on top of the core (the wing's study, its sweep, the
-# command line and their output handling); everything else in the package
-# is core, and imports neither the wing nor an application.
-APPLICATIONS = {
-    "study", "study_tasks", "study_report", "sweep", "sweep_config",
-    "sweep_plots", "cli", "cli_args", "cli_inputs", "output", "interrupt",
-}  # fmt: skip
-FORBIDDEN = ("drake_sparse.wing",) + tuple(
-    f"drake_sparse.{name}" for name in sorted(APPLICATIONS)
-)
 
 
 def _env():
     env = dict(os.environ)
     env["PYTHONPATH"] = str(ROOT)
     return env
-
-
-def _core_modules():
-    return sorted(
-        p
-        for p in PACKAGE.glob("*.py")
-        if p.stem not in APPLICATIONS and p.stem != "__init__"
-    ) + [PACKAGE / "__init__.py"]
-
-
-def _imports(text, package=("drake_sparse",)):
-    """Every module an import statement names, at any depth of the code.
-
-    ``package`` is the package the code lives in (for relative imports).
-    """
-    out = []
-    for node in ast.walk(ast.parse(text)):
-        if isinstance(node, ast.Import):
-            out += [a.name for a in node.names]
-        elif isinstance(node, ast.ImportFrom):
-            stem = node.module or ""
-            if node.level:
-                base = list(package)[: len(package) - (node.level - 1)]
-                stem = ".".join(base + ([node.module] if node.module else []))
-            out.append(stem)
-            out += [f"{stem}.{a.name}" for a in node.names]
-    return out
-
-
-def _module_imports(path):
-    parts = ("drake_sparse", *path.relative_to(PACKAGE).parent.parts)
-    return _imports(path.read_text(), parts)
-
-
-def test_the_import_scanner_sees_function_level_and_relative_imports():
-    # The scanner must find what the next test forbids, wherever it hides.
-    found = _imports(
-        "def f():\n"
-        "    from drake_sparse.wing import MakeWingPlant\n"
-        "    from . import study\n"
-        "    if True:\n"
-        "        import drake_sparse.cli.main as c\n"
-    )
-    assert {"drake_sparse.wing", "drake_sparse.workflows.study", "drake_sparse.cli.main"} <= (
-        set(found)
-    )
-    assert _imports("from ..wing import x", ("drake_sparse", "sub")) == [
-        "drake_sparse.wing",
-        "drake_sparse.wing.x",
-    ]
-
-
-def test_no_core_module_imports_the_wing_or_the_study():
-    modules = _core_modules()
-    assert {p.stem for p in modules} >= {
-        "lpv", "synthesis", "certify", "reweighting", "design",
-        "controller", "closed_loop", "simulation", "replay",
-        "disturbance", "run_metrics", "spec", "plant_model", "__init__",
-    }  # fmt: skip
-    offenders = [
-        f"{p.name}: {name}"
-        for p in modules
-        for name in _module_imports(p)
-        if name and name.startswith(FORBIDDEN)
-    ]
-    assert offenders == []
 
 
 def test_every_public_name_resolves_and_import_is_lazy():
@@ -156,9 +80,10 @@ def test_all_lists_exactly_the_lazy_exports():
 # Modules whose every public function and class is annotated, checked by
 # mypy (with the configuration in pyproject.toml).
 TYPED = [
-    "__init__.py", "spec.py", "disturbance.py", "closed_loop.py",
-    "plant_model.py",
-    "simulation.py", "replay.py", "run_metrics.py", "resources.py",
+    "__init__.py", "common/spec.py", "systems/disturbance.py",
+    "systems/closed_loop.py", "systems/plant_model.py",
+    "systems/simulation.py", "systems/replay.py", "systems/run_metrics.py",
+    "common/resources.py",
     "wing/closed_loop.py", "wing/plant.py",
 ]  # fmt: skip
 

@@ -6,7 +6,7 @@ import sys
 
 import pytest
 
-_EXAMPLES = os.path.join(os.path.dirname(__file__), "..", "examples")
+_EXAMPLES = os.path.join(os.path.dirname(__file__), "..", "..", "examples")
 
 
 @pytest.mark.parametrize(

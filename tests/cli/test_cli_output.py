@@ -20,7 +20,7 @@ from drake_sparse.workflows.output import (
     check_output_file,
 )
 
-_ROOT = str(Path(__file__).resolve().parents[1])
+_ROOT = str(Path(__file__).resolve().parents[2])
 
 # A study of about two seconds: one norm, the LTI model only, a 2-bar wing,
 # two reweighting iterations, a 1 s simulation, no replays.

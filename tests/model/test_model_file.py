@@ -27,7 +27,7 @@ from drake_sparse.model.model_file import (
 )
 from drake_sparse.sparsity.reweighting import design_sparse_actuators
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 EXAMPLE = ROOT / "examples" / "model_files" / "mass_spring.json"
 
 

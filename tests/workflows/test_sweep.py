@@ -23,7 +23,7 @@ from drake_sparse.wing.plant import WingParams
 from drake_sparse.workflows.sweep import run_sweep
 from drake_sparse.workflows.sweep_config import SweepConfig, parse_values
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 
 
 def small(**kw):

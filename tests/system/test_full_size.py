@@ -21,7 +21,7 @@ from drake_sparse.wing.closed_loop import (
     linearize_wing_closed_loop,
 )
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 @pytest.mark.slow

@@ -139,7 +139,7 @@ def test_cli_formulation_flag(tmp_path):
     import sys
     from pathlib import Path
 
-    root = Path(__file__).resolve().parents[1]
+    root = Path(__file__).resolve().parents[2]
     env = dict(os.environ, PYTHONPATH=str(root))
     out = tmp_path / "d.json"
     subprocess.run(
