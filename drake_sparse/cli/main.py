@@ -32,22 +32,20 @@ import sys
 import time
 
 from drake_sparse.cli.arguments import (
+    BOX_WARNING_ANGLE,
     OneLineParser,
     add_design_arguments,
     add_study_arguments,
     add_verify_arguments,
+    box_warning,
+    check_design_args,
     design_defaults,
+    is_design_file,
+    model_from_file,
 )
 from drake_sparse.cli.arguments import (
     # The study's default scenario, under the name it had here before.
     default_scenario as _default_scenario,  # noqa: F401
-)
-from drake_sparse.cli.arguments import (
-    BOX_WARNING_ANGLE,
-    box_warning,
-    check_design_args,
-    is_design_file,
-    model_from_file,
 )
 
 __all__ = ["BOX_WARNING_ANGLE", "box_warning", "main", "make_parser"]

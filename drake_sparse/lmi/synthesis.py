@@ -62,10 +62,11 @@ from drake_sparse.lmi.formulations import (
 )
 from drake_sparse.lmi.gamma0 import (
     compare_with_minimum,
+    margin_dominated,
     minimum_gamma0,
     minimum_gamma0_design,
+    refuse_loose,
 )
-from drake_sparse.lmi.gamma0 import margin_dominated, refuse_loose
 from drake_sparse.lmi.solution import LmiSolution, solution_from_attempt
 from drake_sparse.lmi.solve import (
     LmiProblem,

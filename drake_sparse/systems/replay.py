@@ -37,7 +37,6 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import Context, DiagramBuilder, OutputPort
 
 
-
 class GeometrySource(Protocol):
     """What :func:`body_markers` needs of a closed loop: the plant system
     and its geometry output (a
