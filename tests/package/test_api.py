@@ -77,6 +77,34 @@ def test_all_lists_exactly_the_lazy_exports():
     assert len(drake_sparse.__all__) == len(set(drake_sparse.__all__))
 
 
+def test_the_names_typed_for_checkers_are_the_api_table():
+    # The TYPE_CHECKING imports of drake_sparse/__init__.py repeat the
+    # table for type checkers: the same names from the same modules.
+    tree = ast.parse((PACKAGE / "__init__.py").read_text())
+    typed = {}
+    for node in ast.walk(tree):
+        if isinstance(node, ast.If) and getattr(node.test, "id", "") == (
+            "TYPE_CHECKING"
+        ):
+            for imp in node.body:
+                module = imp.module.removeprefix("drake_sparse.")
+                typed.update({a.name: module for a in imp.names})
+    assert typed == drake_sparse._EXPORTS
+    # Each name is defined in (not re-exported by) the module named.
+    for name, module in drake_sparse._EXPORTS.items():
+        source = (PACKAGE / (module.replace(".", "/") + ".py")).read_text()
+        defined = {
+            n.name for n in ast.parse(source).body
+            if isinstance(n, ast.FunctionDef | ast.ClassDef)
+        } | {
+            t.id for n in ast.parse(source).body
+            if isinstance(n, ast.Assign | ast.AnnAssign)
+            for t in (n.targets if isinstance(n, ast.Assign) else [n.target])
+            if isinstance(t, ast.Name)
+        }
+        assert name in defined, f"{name} is not defined in {module}"
+
+
 # Modules whose every public function and class is annotated, checked by
 # mypy (with the configuration in pyproject.toml).
 TYPED = [
