@@ -1,7 +1,7 @@
 """Tests of the LPV model file (model_file.py) and ``design --model-file``.
 
 Reference values: the hand-written example's matrices are read back and
-compared entry by entry with the README's text; error messages are the
+compared entry by entry with docs/file-formats.md's text; error messages are the
 documented one-line form.
 """
 
@@ -32,7 +32,7 @@ EXAMPLE = ROOT / "examples" / "model_files" / "mass_spring.json"
 
 
 def _readme_json():
-    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    text = (ROOT / "docs" / "file-formats.md").read_text(encoding="utf-8")
     section = text.split("## LPV model file", 1)[1].split("\n## ", 1)[0]
     blocks = re.findall(r"```json\n(.*?)```", section, flags=re.S)
     assert len(blocks) == 1
@@ -214,15 +214,15 @@ def test_cli_robust_design_when_bu_depends_on_rho(tmp_path):
 
 
 def test_readme_drake_example_runs():
-    # The README's "Models from python-control, scipy and Drake" block,
+    # docs/models.md's "Models from python-control, scipy and Drake" block,
     # run as written: a URDF string to a certified design.
-    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    text = (ROOT / "docs" / "models.md").read_text(encoding="utf-8")
     section = text.split("## Models from python-control, scipy and Drake",
                          1)[1].split("\n## ", 1)[0]
     blocks = re.findall(r"```python\n(.*?)```", section, flags=re.S)
     assert len(blocks) == 1
     scope = {}
-    exec(compile(blocks[0], "README.md", "exec"), scope)
+    exec(compile(blocks[0], "docs/models.md", "exec"), scope)
     design = scope["design"]
     assert design.certificate.passed
     assert scope["loop"].ninputs == 1

@@ -13,7 +13,7 @@ coordinates (:func:`solve_with_retries`).
 Strict inequalities are imposed with a margin: every LMI ``M < 0`` is posed
 as ``M <= -delta I`` and every linear inequality ``a v < b`` as
 ``a v <= b - delta``, with ``delta = eps * max(1, S)``, ``S`` the largest
-|entry| of all the LMIs' constant and coefficient matrices and ``eps`` = 1e-7
+``|entry|`` of all the LMIs' constant and coefficient matrices and ``eps`` = 1e-7
 (1e-5 for SCS): solvers meet their tolerances relative to the problem's data,
 so the margin is relative to it too (on the wing, ``delta`` is 1.3e-5 and
 moves the optimum by 0.06%). After every solve each LMI, those left out
@@ -152,7 +152,7 @@ def in_coordinates(model, t):
 
 def set_margins(lmis, linear, eps):
     """One margin ``delta = eps * max(1, S)`` for every imposed LMI and
-    linear inequality, ``S`` the largest |entry| of the LMIs' data.
+    linear inequality, ``S`` the largest ``|entry|`` of the LMIs' data.
 
     Solvers meet their tolerances relative to the whole problem's data and
     solution, so a margin relative to one LMI's data can be below the
@@ -168,7 +168,7 @@ def set_margins(lmis, linear, eps):
 
 
 def _data_scale(lmis):
-    """The largest |entry| of the constant and coefficient matrices."""
+    """The largest ``|entry|`` of the constant and coefficient matrices."""
     return max(
         max(float(np.max(np.abs(lmi.M.const), initial=0.0)),
             float(np.max(np.abs(lmi.M.coef), initial=0.0)))

@@ -58,15 +58,15 @@ def metrics(
 
     Definitions (every RMS is over the samples, uniformly spaced):
 
-    - ``peak_u[i]`` = max_t |u_i(t)|, the paper's ||u_i||_inf; ``rms_u[i]``.
-    - ``peak_q[j]`` = max_t |q_j(t)|; ``peak_q_max`` = max over joints.
+    - ``peak_u[i]`` = ``max_t |u_i(t)|``, the paper's ``||u_i||_inf``; ``rms_u[i]``.
+    - ``peak_q[j]`` = ``max_t |q_j(t)|``; ``peak_q_max`` = max over joints.
     - ``overshoot[j]``: the swing past zero, opposite to the initial
-      deflection, relative to it: max_t max(0, -sign(q_j(0)) q_j(t)) /
-      |q_j(0)| (nan when q_j(0) = 0). 1 means an undamped swing to the
+      deflection, relative to it: ``max_t max(0, -sign(q_j(0)) q_j(t)) /
+      |q_j(0)|`` (nan when q_j(0) = 0). 1 means an undamped swing to the
       mirror angle. ``overshoot_max`` = max over joints (ignoring nan).
-    - ``peak_ratio`` = ``peak_q_max`` / max_j |q_j(0)|.
+    - ``peak_ratio`` = ``peak_q_max`` / ``max_j |q_j(0)|``.
     - ``settling_time``: the classic criterion on the angles, the first
-      time after which max_j |q_j(t)| stays within ``settle_band`` =
+      time after which ``max_j |q_j(t)|`` stays within ``settle_band`` =
       ``settle_fraction * max_j |q_j(0)|`` (5 % by default) to the end of
       the run, ``inf`` if the last sample is outside it. It measures the
       initial-condition response: under the paper's persistent noise and
@@ -90,7 +90,7 @@ def metrics(
       ``rho_excess > 0``; ``rho_outside_fraction_param`` per parameter;
       ``max_rho_excess``.
     - With ``design``: ``active_actuators``, ``pruned_actuators``,
-      ``num_active`` and ``pruned_peak_u`` (max |u| over the pruned ones;
+      ``num_active`` and ``pruned_peak_u`` (``max |u|`` over the pruned ones;
       0.0 when they were silent).
 
     Parameters

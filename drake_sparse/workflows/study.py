@@ -10,7 +10,7 @@ into one folder:
 - ``theta_<norm>_ub<..>.png``, ``theta_dot_<norm>_ub<..>.png``: angle and
   angle-rate trajectories, open loop vs LTI-model vs LPV-model controller
   (the paper's Figs. 2, 3, 6, 7);
-- ``peak_u_<norm>_ub<..>.png``: peak |u_i| per actuator, LTI vs LPV (the
+- ``peak_u_<norm>_ub<..>.png``: peak ``|u_i|`` per actuator, LTI vs LPV (the
   paper's Figs. 4, 5, 8, 9);
 - ``summary.md`` and ``summary.json``: every metric of every run;
 - ``replay_<run>.html``: self-contained Meshcat replays (with

@@ -1,0 +1,66 @@
+"""Sphinx configuration: the API reference, built from the docstrings.
+
+Build it from the repository root with
+``python3 -m sphinx -W --keep-going -b html docs docs/_build/html``
+(``tests/test_docs.py`` runs the same build). The Markdown pages in
+``docs/`` are read on GitHub and are not part of this build.
+"""
+
+import os
+import sys
+
+# The package from this checkout, installed or not.
+sys.path.insert(0, os.path.abspath(".."))
+
+project = "drake_sparse"
+author = "the drake_sparse developers"
+copyright = "the drake_sparse developers"  # noqa: A001
+
+extensions = [
+    "sphinx.ext.autodoc",
+    "numpydoc",
+]
+
+# The Markdown topic pages are read on GitHub, not built here.
+exclude_patterns = ["_build", "*.md"]
+source_suffix = {".rst": "restructuredtext"}
+root_doc = "index"
+
+# Members in the order the source gives them; no class member tables
+# (numpydoc's autosummary tables would need stub pages).
+autodoc_member_order = "bysource"
+# A module's own members only: names a module re-exports (in its
+# ``__all__``) are documented where they are defined.
+autodoc_default_options = {
+    "members": True,
+    "show-inheritance": True,
+    "ignore-module-all": True,
+}
+autodoc_typehints = "none"
+numpydoc_show_class_members = False
+numpydoc_class_members_toctree = False
+numpydoc_xref_param_type = False
+
+nitpicky = False
+html_theme = "alabaster"
+
+
+def _pydrake_system_directive():
+    """Drake's ``.. pydrake_system::`` block (a System's name and ports, in
+    YAML), shown as the literal block it is in the source."""
+    from docutils import nodes
+    from docutils.parsers.rst import Directive
+
+    class PydrakeSystem(Directive):
+        has_content = True
+
+        def run(self):
+            text = "\n".join(self.content)
+            return [nodes.literal_block(text, text, language="yaml")]
+
+    return PydrakeSystem
+
+
+def setup(app):
+    app.add_directive("pydrake_system", _pydrake_system_directive())
+    return {"parallel_read_safe": True}
