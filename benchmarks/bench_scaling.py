@@ -24,7 +24,8 @@ polynomially in N. Three parts, each printing its table as it goes:
   ``simulate``, ``metrics``).
 
 With ``--plot`` the design time against N of both formulations goes to a
-log-scale figure (docs/scaling.png in the README). Public API only.
+log-scale figure (docs/scaling.png, in docs/performance.md). Public API
+only.
 
 Run from the repository root, e.g.::
 

@@ -16,7 +16,7 @@ __all__: list[str] = []
 # Beyond this box the quasi-LPV wing model means little: at |q| = pi/2 a
 # bar stands perpendicular to its neighbour, so the force directions and
 # mass matrix the model keeps from q = 0 are off by 100 %; its geometric
-# error grows like |q|^2 (README, "The quasi-LPV model").
+# error grows like |q|^2 (docs/formulations.md, "The quasi-LPV model").
 BOX_WARNING_ANGLE = math.pi / 2
 
 # The design options that describe the wing (not a --model-file plant).

@@ -5,7 +5,7 @@ Sub-commands:
 - ``design``: one certified sparse design (reweighted l1 on Theorem 1 or 2,
   then the polish, which drops every actuator the set can do without;
   ``--no-polish`` skips it) for the wing, or for your own plant with
-  ``--model-file`` (an LPV model file, see the README), written as a JSON
+  ``--model-file`` (an LPV model file, docs/file-formats.md), written as a JSON
   design file;
 - ``study``: the paper's whole study (designs, nonlinear simulations,
   figures, summary tables, Meshcat replays) into one folder;

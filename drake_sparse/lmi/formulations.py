@@ -8,11 +8,10 @@ controller with a rank-``r_j`` term per parameter and with the Young /
 D-scaling bound: sufficient only, so its optimum is never below the vertex
 form's. ``"auto"`` picks the vertex form up to
 ``AUTO_MAX_VERTEX_PARAMS`` = 6 parameters and the multiplier form beyond.
-Why 6: on the wing (README "Formulations") one vertex-form solve took 2.2,
-22, 38 and 157 s at p = 4..7 (issue 8's figures), growing about 4x per
-parameter, while the multiplier form took 0.15 s at p = 4 and 0.5 s at
-p = 5 for a smallest gamma0 1 to 6 % higher; up to 64 vertices the exact
-form is still affordable, beyond it is not.
+Why 6: on the wing one vertex-form solve grows about 4x in time per
+parameter, while the multiplier form stays cheap for a smallest gamma0 1
+to 6 % higher; up to 64 vertices the exact form is still affordable,
+beyond it is not (the figures: docs/performance.md, "Formulations").
 """
 
 from drake_sparse.lmi.arguments import (
@@ -98,16 +97,16 @@ def make_builder(model, *, formulation, factors, norm, gamma0, gamma_ub,
 
 
 # solver="auto": per formulation and norm, the solver that is faster on it
-# (benchmarks/bench_synthesis.py, README "Solvers"): CVXOPT with the sparse
-# KKT solver everywhere. On the multiplier form's few large, sparse LMIs
-# (16-bar wing: about 30 s per solve against Clarabel's 660 s); on the
-# vertex form's H-infinity LMIs (5-bar wing: Solved where Clarabel stops at
-# AlmostSolved, and the study's l1 solves near the smallest gamma0 succeed
-# where Clarabel's fail numerically); on its H2 LMIs since the KKT solver
-# sums a LMI's vertex blocks in compressed form and stops a diverging
-# endgame (CPU time, 14 Dec: 10-bar LTI wing with u in z 2.1-2.6 s against
-# Clarabel's 5.7-6.1 s; 5-bar LPV wing 1.5 against 2.4 s; an infeasible
-# 5-bar H2 specification refused in 4.7 s against 112 s).
+# (benchmarks/bench_synthesis.py; docs/performance.md, "Solvers"): CVXOPT
+# with the sparse KKT solver everywhere. On the multiplier form's few
+# large, sparse LMIs (many times faster than Clarabel on the 16-bar wing);
+# on the vertex form's H-infinity LMIs (5-bar wing: Solved where Clarabel
+# stops at AlmostSolved, and the study's l1 solves near the smallest gamma0
+# succeed where Clarabel's fail numerically); on its H2 LMIs since the KKT
+# solver sums a LMI's vertex blocks in compressed form and stops a
+# diverging endgame (faster than Clarabel on the 10-bar LTI and 5-bar LPV
+# wings, and much faster at refusing an infeasible specification; the
+# figures are in docs/performance.md).
 AUTO_SOLVERS = {
     ("multiplier", "hinf"): "cvxopt",
     ("multiplier", "h2"): "cvxopt",

@@ -19,7 +19,7 @@ centred: the nominal data are the model at ``c``.
 Controller. ``W(rho) = W_c + sum_j (rho_j - c_j) V_j R_xj^T`` with ``V_j``
 (``nu x r_j``) a variable, so ``K(rho) = W(rho) X^-1`` has a rank ``<= r_j``
 term per parameter (the vertex form allows a full ``W_j``: that is the
-price in conservatism, measured in README "Formulations");
+price in conservatism, measured in docs/performance.md, "Formulations");
 ``scheduled=False`` drops the ``V_j``. ``X`` stays one constant Lyapunov
 matrix.
 

@@ -32,7 +32,8 @@ coefficient matrices assembled here (no slack matrices). Exact reductions
 - H2: with ``z0 = C0 x`` the rows of ``z`` without ``u`` and ``F1`` the
   others, the congruence ``z0 <- z0 + C0 x`` turns Theorem 2's output LMI
   into one with a zero ``(z0, x)`` block, which splits into two cliques
-  (on the wing with ``u`` in ``z``: 553 s to 126 s).
+  (several times faster on the wing with ``u`` in ``z``; the figures are
+  in docs/performance.md, "Figures behind the code's choices").
 """
 
 import numpy as np

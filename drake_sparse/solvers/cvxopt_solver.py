@@ -14,8 +14,8 @@ iteration's KKT systems are solved by
 :class:`drake_sparse.solvers.kkt.sparse_lmi_kkt.SparseLmiKkt`, which forms the Schur
 complement from the LMIs' sparse coefficients instead of CVXOPT's dense
 ``n m^3`` scaling of every column (on the 16-bar wing's multiplier
-program: 0.3 s per iteration instead of 7.6 s with CVXOPT's own KKT
-solver, and Clarabel's 660 s per solve; ``benchmarks/bench_synthesis.py``).
+program about 25 times faster an iteration than CVXOPT's own KKT solver;
+``benchmarks/bench_synthesis.py``, figures in docs/performance.md).
 
 Variables that occur in no constraint are left out (0 when their cost is 0;
 a nonzero cost on one makes the program unbounded: ``DualInfeasible``).

@@ -40,7 +40,7 @@ _FAILURES = (InfeasibleSpecificationError, SolverFailureError)
 # converged solves of the wing took 24-36 iterations (N = 8-16), while the
 # 16-bar wing's final re-solve on [0, 5, 12, 14] stalled from iteration 36
 # on (dual residual 3e-7, then 1e2 and rising) and ran to CVXOPT's 100
-# (about 100 s) before the fallback.
+# before the fallback (docs/performance.md, "Scaling").
 FALLBACK_MAXITERS = 50
 
 

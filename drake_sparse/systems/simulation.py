@@ -109,8 +109,8 @@ def default_simulator_config(closed_loop: ClosedLoop) -> SimulatorConfig:
     log samples are events the step lands on anyway). Measured on the
     5-bar wing over 60 s against accuracy 1e-8: the undamped open loop's
     RMS rate is off by 0.2 % at 1e-5 (1.5 % at Drake's default 1e-4); a
-    stabilized loop's metrics by about 1e-4 relative even at 1e-4. Wall
-    time on this machine: about 2 s per 60 s run at 1e-5.
+    stabilized loop's metrics by about 1e-4 relative even at 1e-4. Its
+    wall time per run: docs/performance.md.
 
     Returns
     -------

@@ -64,7 +64,8 @@ class OutputWeights:
     is limited by the per-actuator bounds ``gamma_i <= gamma_UB`` alone, the
     role the paper gives ``gamma_UB`` ("emulate hardware limitations"). With
     this ``z`` the paper's ``gamma0 = 0.15`` is feasible for both norms at
-    both of its ``sqrt(gamma_UB)`` (README, "Modelling choices").
+    both of its ``sqrt(gamma_UB)`` (docs/formulations.md, "Modelling
+    choices the paper leaves open").
 
     Attributes
     ----------

@@ -342,7 +342,8 @@ def WingForce_(T: Any) -> type:
             # Declared prerequisites let Diagram Build read the feedthrough
             # off the dependency graph; by default it would evaluate this
             # output in Expression and walk the kinematics' expression
-            # trees, which grows exponentially with N (22 s at N = 14).
+            # trees, which grows exponentially with N (docs/performance.md,
+            # "Model building").
             self._force_port = self.DeclareVectorOutputPort(
                 "generalized_force",
                 n,

@@ -79,12 +79,12 @@ class StudyConfig:
     """The paper's study, every field overridable.
 
     Defaults reproduce the paper's Results section with the modelling
-    choices documented in the README.
+    choices documented in docs/formulations.md.
     """
 
     # The physical wing (the paper's Table I).
     wing: WingParams = field(default_factory=WingParams)
-    # What the regulated output z penalises (README: "the regulated output").
+    # What the regulated output z penalises (docs/formulations.md).
     weights: OutputWeights = field(default_factory=OutputWeights)
     # Largest joint angle of the LPV parameter box [rad]:
     # rho_j = q_j^2 in [0, max_angle^2].

@@ -36,8 +36,9 @@ def _may_have_parallel(C):
     """Whether two columns of the CSC ``C`` have the same row pattern
     (parallel columns must): when none do,
     :func:`~drake_sparse.solvers.kkt.compress.parallel_columns` would keep every
-    column, and its dense comparison costs 0.75 s a solve on the 16-bar
-    wing's multiplier program (17 blocks, none compressible)."""
+    column, and its dense comparison is a noticeable part of a solve on
+    the 16-bar wing's multiplier program (17 blocks, none compressible;
+    docs/performance.md)."""
     C.sort_indices()
     seen = set()
     for k in range(C.shape[1]):
@@ -169,8 +170,8 @@ class Block:
         of variables (``2 m^3`` flops a variable, at BLAS speed) instead
         of the ``m (m + 1) / 2 x n_p`` congruence matrix
         (:func:`~drake_sparse.solvers.kkt.compress.congruence_rows`) and a sparse
-        product with it (0.2-1.2 s a factorisation for the 16-bar wing's
-        96-block, 4656 x 2368)."""
+        product with it (the 16-bar wing's 96-block, 4656 x 2368, made
+        that product the endgame's largest cost; docs/performance.md)."""
         if self._parts is None:
             self._parts = self._congruence_parts()
         parts, c, d, w = self._parts
