@@ -1,12 +1,13 @@
 """benchmarks/bench_scaling.py's conservatism part on the 2-bar wing.
 
-Its numbers are not checked here (they are the README's, measured); this
-checks that the rows hold both formulations' reweighted and polished sets
-and that the table shows them. Reference values: the exact minimum set by
-brute force (:func:`~drake_sparse.sparsity.reweighting.exhaustive_minimum_set`), and
-the multiplier form's smallest gamma0 never below the vertex form's (it is
-a sufficient condition for the same LMIs; README "Formulations": 1.006 at
-N = 2).
+Its numbers are not checked here (they are docs/performance.md's,
+measured); this checks that the rows hold both formulations' reweighted and
+polished sets and that the table shows them. Reference values: the exact
+minimum set by brute force
+(:func:`~drake_sparse.sparsity.reweighting.exhaustive_minimum_set`), and the
+multiplier form's smallest gamma0 never below the vertex form's (it is a
+sufficient condition for the same LMIs; docs/performance.md,
+"Formulations": 1.006 at N = 2).
 """
 
 import importlib.util

@@ -292,7 +292,7 @@ def test_auto_solver_by_formulation():
     from drake_sparse.lmi.formulations import AUTO_SOLVERS, lmi_margin_eps
     from drake_sparse.lmi.synthesis import solve_sparse_lmi
 
-    # CVXOPT for every formulation and norm (README "Solvers").
+    # CVXOPT for every formulation and norm (docs/performance.md, "Solvers").
     assert AUTO_SOLVERS == {
         ("multiplier", "hinf"): "cvxopt", ("multiplier", "h2"): "cvxopt",
         ("vertices", "hinf"): "cvxopt", ("vertices", "h2"): "cvxopt"}

@@ -28,9 +28,9 @@ from drake_sparse.model.parameter_factors import (
 from drake_sparse.wing.lpv import wing_lpv_model
 from drake_sparse.wing.plant import WingParams
 
-# Measured (README "Formulations"): the multiplier form's smallest gamma0
-# is 0.6 % (N = 2, H-infinity) to 6.4 % (N = 5, H2) above the vertex
-# form's on the wing; the tests allow 10 % (the target).
+# Measured (docs/performance.md, "Formulations"): the multiplier form's
+# smallest gamma0 is 0.6 % (N = 2, H-infinity) to 6.4 % (N = 5, H2) above
+# the vertex form's on the wing; the tests allow 10 % (the target).
 FACTOR = 1.10
 # The accuracy of a minimum gamma0: the margins (relative to each
 # program's data, so different in the two forms) bias it; measured: a

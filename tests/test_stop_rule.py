@@ -114,7 +114,7 @@ def _scripted(monkeypatch, script):
 
     def min_gamma0(model, *, actuators, **kw):
         # The falling-removal check (step 3c): only the set the multiplier
-        # run tries, at its measured value (README "Conservatism": the
+        # run tries, at its measured value (docs/performance.md, the
         # multiplier form's smallest gamma0 of [0, 2, 3] at N = 5).
         calls.append(("minimum gamma0", list(actuators)))
         return {(0, 2, 3): 0.1514}[tuple(actuators)]
