@@ -8,6 +8,7 @@ Build it from the repository root with
 
 import os
 import sys
+import warnings
 
 # The package from this checkout, installed or not.
 sys.path.insert(0, os.path.abspath(".."))
@@ -42,6 +43,13 @@ numpydoc_class_members_toctree = False
 numpydoc_xref_param_type = False
 
 nitpicky = False
+
+# numpydoc parses the docstrings of pydrake classes the modules import
+# (to decide they are not documented here); their sections are not
+# numpydoc's.
+warnings.filterwarnings(
+    "ignore", message="Unknown section", category=UserWarning
+)
 html_theme = "alabaster"
 
 
