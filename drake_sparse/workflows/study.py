@@ -10,7 +10,7 @@ into one folder:
 - ``theta_<norm>_ub<..>.png``, ``theta_dot_<norm>_ub<..>.png``: angle and
   angle-rate trajectories, open loop vs LTI-model vs LPV-model controller
   (the paper's Figs. 2, 3, 6, 7);
-- ``peak_u_<norm>_ub<..>.png``: peak |u_i| per actuator, LTI vs LPV (the
+- ``peak_u_<norm>_ub<..>.png``: peak ``|u_i|`` per actuator, LTI vs LPV (the
   paper's Figs. 4, 5, 8, 9);
 - ``summary.md`` and ``summary.json``: every metric of every run;
 - ``replay_<run>.html``: self-contained Meshcat replays (with
@@ -79,12 +79,12 @@ class StudyConfig:
     """The paper's study, every field overridable.
 
     Defaults reproduce the paper's Results section with the modelling
-    choices documented in the README.
+    choices documented in docs/formulations.md.
     """
 
     # The physical wing (the paper's Table I).
     wing: WingParams = field(default_factory=WingParams)
-    # What the regulated output z penalises (README: "the regulated output").
+    # What the regulated output z penalises (docs/formulations.md).
     weights: OutputWeights = field(default_factory=OutputWeights)
     # Largest joint angle of the LPV parameter box [rad]:
     # rho_j = q_j^2 in [0, max_angle^2].
