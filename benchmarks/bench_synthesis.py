@@ -19,7 +19,7 @@ after the other, ``--repeats`` times each:
 
 - drake: ``drake_sparse.lmi.synthesis.solve_sparse_lmi`` (MathematicalProgram,
   compact LMIs, the exact reductions described in that module) as a user
-  calls it: solver ``"auto"`` (``drake_sparse.lmi.formulations.AUTO_SOLVERS``;
+  calls it: solver ``"auto"`` (``drake_sparse.solvers.registry.AUTO_SOLVERS``;
   now CVXOPT's conelp with the sparse Schur-complement KKT solver,
   ``drake_sparse.solvers.cvxopt_solver``); the ratios are this backend's;
 - drake-clarabel: the same, solver ``"clarabel"``: the pip Clarabel with

@@ -94,8 +94,9 @@ def model_from_file(args, defaults):
 
 class _AvailableSolvers:
     """``choices`` of ``--solver``: ``"auto"`` and the names of
-    :func:`drake_sparse.lmi.solve.available_solvers`, looked up (importing
-    Drake) only when ``--solver`` is given or the help is shown."""
+    :func:`drake_sparse.solvers.registry.available_solvers`, looked up
+    (importing Drake) only when ``--solver`` is given or the help is
+    shown."""
 
     def __init__(self):
         self._names = None
@@ -191,9 +192,9 @@ def add_design_arguments(parser):
         default="auto",
         choices=_AvailableSolvers(),
         help="SDP solver, one of those installed here "
-        "(drake_sparse.lmi.solve.available_solvers()), or auto (default: "
-        "the faster one per formulation and norm, now cvxopt for all; "
-        "drake_sparse.lmi.formulations.AUTO_SOLVERS)",
+        "(drake_sparse.solvers.registry.available_solvers()), or auto "
+        "(default: the faster one per formulation and norm, now cvxopt for "
+        "all; drake_sparse.solvers.registry.AUTO_SOLVERS)",
     )
     parser.add_argument(
         "--polish",

@@ -25,7 +25,13 @@ from drake_sparse.lmi.multiplier import build_multiplier_problem
 from drake_sparse.lmi.solve import in_coordinates
 from drake_sparse.lmi.vertex import build_vertex_problem
 from drake_sparse.model.parameter_factors import check_factors, scaled_factors
-from drake_sparse.solvers.registry import EPS, make_solver
+from drake_sparse.solvers.registry import (
+    AUTO_SOLVERS,
+    SOLVERS,
+    get_solver,
+    is_auto,
+    resolve_auto,
+)
 
 FORMULATIONS = ("vertices", "multiplier", "auto")
 
@@ -97,28 +103,9 @@ def make_builder(model, *, formulation, factors, norm, gamma0, gamma_ub,
     return build
 
 
-# solver="auto": per formulation and norm, the solver that is faster on it
-# (benchmarks/bench_synthesis.py, README "Solvers"): CVXOPT with the sparse
-# KKT solver everywhere. On the multiplier form's few large, sparse LMIs
-# (16-bar wing: about 30 s per solve against Clarabel's 660 s); on the
-# vertex form's H-infinity LMIs (5-bar wing: Solved where Clarabel stops at
-# AlmostSolved, and the study's l1 solves near the smallest gamma0 succeed
-# where Clarabel's fail numerically); on its H2 LMIs since the KKT solver
-# sums a LMI's vertex blocks in compressed form and stops a diverging
-# endgame (CPU time, 14 Dec: 10-bar LTI wing with u in z 2.1-2.6 s against
-# Clarabel's 5.7-6.1 s; 5-bar LPV wing 1.5 against 2.4 s; an infeasible
-# 5-bar H2 specification refused in 4.7 s against 112 s).
-AUTO_SOLVERS = {
-    ("multiplier", "hinf"): "cvxopt",
-    ("multiplier", "h2"): "cvxopt",
-    ("vertices", "hinf"): "cvxopt",
-    ("vertices", "h2"): "cvxopt",
-}
-
-
 def resolve_solver(solver, model, formulation, norm="hinf"):
     """The solver name for ``solver`` (``"auto"`` resolved by formulation
-    and norm, :data:`AUTO_SOLVERS`).
+    and norm: :func:`drake_sparse.solvers.registry.resolve_auto`).
 
     Parameters
     ----------
@@ -143,9 +130,9 @@ def resolve_solver(solver, model, formulation, norm="hinf"):
     ...     "scs", None, "vertices")
     ('cvxopt', 'scs')
     """
-    if isinstance(solver, str) and solver.lower() == "auto":
-        return AUTO_SOLVERS[resolve_formulation(model, formulation), norm]
-    return solver
+    if is_auto(solver):
+        formulation = resolve_formulation(model, formulation)
+    return resolve_auto(solver, formulation, norm)
 
 
 def lmi_margin_eps(solver="clarabel"):
@@ -171,10 +158,10 @@ def lmi_margin_eps(solver="clarabel"):
     if solver == "auto":
         # Every solver "auto" picks has the same margin (1e-7).
         solver = AUTO_SOLVERS["vertices", "h2"]
-    if solver not in EPS:
-        raise ValueError(f"solver must be one of {list(EPS)} or 'auto', "
+    if solver not in SOLVERS:
+        raise ValueError(f"solver must be one of {list(SOLVERS)} or 'auto', "
                          f"got {solver!r}")
-    return EPS[solver]
+    return SOLVERS[solver].lmi_margin
 
 
 def build_lmi_problem(model, *, norm, gamma0, gamma_ub, weights=None,
@@ -208,10 +195,10 @@ def build_lmi_problem(model, *, norm, gamma0, gamma_ub, weights=None,
     gamma0 = 1.0 if minimise_gamma0 else check_positive("gamma0", gamma0)
     gamma_ub = check_positive("gamma_ub", gamma_ub, allow_inf=True)
     alpha = check_weights(weights, model.nu, selected, actuators)
-    name, _ = make_solver(solver)
+    backend = get_solver(solver)
     build = make_builder(
         model, formulation=formulation, factors=factors, norm=norm,
         gamma0=gamma0, gamma_ub=gamma_ub, alpha=alpha, selected=selected,
         pw=pw, minimise_gamma0=bool(minimise_gamma0),
         reductions=check_reductions(reductions))
-    return build(1.0, EPS[name])
+    return build(1.0, backend.lmi_margin)

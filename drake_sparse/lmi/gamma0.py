@@ -31,13 +31,18 @@ from drake_sparse.lmi.formulations import (
 )
 from drake_sparse.lmi.solution import solution_from_attempt
 from drake_sparse.lmi.solve import solve_with_retries, solver_failure
-from drake_sparse.solvers.registry import (
-    INFEASIBLE,
-    make_solver,
-    merged_options,
-)
+from drake_sparse.solvers.contract import Outcome
+from drake_sparse.solvers.registry import get_solver, merged_options
 
-__all__ = ["compare_with_minimum", "margin", "margin_dominated", "minimum_attempt", "minimum_gamma0", "minimum_gamma0_design", "refuse_loose"]
+__all__ = [
+    "compare_with_minimum",
+    "margin",
+    "margin_dominated",
+    "minimum_attempt",
+    "minimum_gamma0",
+    "minimum_gamma0_design",
+    "refuse_loose",
+]
 
 
 # A solution whose every gamma_i is within _LOOSE times the LMI margin is
@@ -176,14 +181,14 @@ def minimum_attempt(model, *, norm, gamma_ub, actuators, scheduled, solver,
     selected, pw = check_common(model, norm, actuators, scheduled)
     gamma_ub = check_positive("gamma_ub", gamma_ub, allow_inf=True)
     reductions = check_reductions(reductions)
-    name, _ = make_solver(resolve_solver(solver, model, formulation, norm))
+    name = get_solver(resolve_solver(solver, model, formulation, norm)).name
     build = make_builder(
         model, formulation=formulation, factors=factors, norm=norm,
         gamma0=1.0, gamma_ub=gamma_ub, alpha=np.ones(len(selected)),
         selected=selected, pw=pw, minimise_gamma0=True,
         reductions=reductions)
     att = solve_with_retries(build, name, merged_options(name, None))
-    if att.v is None and att.result in INFEASIBLE:
+    if att.v is None and att.outcome.infeasible:
         raise InfeasibleSpecificationError(
             f"gamma_ub = {gamma_ub:g} is infeasible: no {norm} design with "
             f"every gamma_i <= gamma_ub (actuators {selected}) meets the "
@@ -203,7 +208,7 @@ def minimum_attempt(model, *, norm, gamma_ub, actuators, scheduled, solver,
     # (CVXOPT's AlmostSolved is its pivot-loss stop, relative gap at most
     # 5e-5: no second opinion, which would be a Clarabel solve, 16x slower
     # on the programs that need CVXOPT.)
-    if name == "clarabel" and att.status.startswith("AlmostSolved"):
+    if name == "clarabel" and att.outcome is Outcome.ALMOST_SOLVED:
         # An AlmostSolved minimum is feasible but may be far from optimal
         # (the 5-bar LPV wing, H-infinity: faer stopped at 0.0763 where
         # qdldl reaches 0.0665). Ask qdldl too and keep the smaller

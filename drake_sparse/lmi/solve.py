@@ -24,8 +24,10 @@ status the solver reported. A failure is retried in the coordinates
 ``x = t x~`` (``t`` = 0.3, then 3: a congruence, so the same problem, better
 or worse conditioned), and, when the solver converged but its point missed,
 once with a 100x margin; then :class:`SolverFailureError` carries the
-solver's status. The solvers themselves (names, margins, options, the one
-solve step) are in :mod:`drake_sparse.solvers.registry`.
+solver's status. The solvers themselves (names, margins, options, the
+solve) are the backends of :mod:`drake_sparse.solvers.registry`; their
+answer is a :class:`drake_sparse.solvers.contract.SolverResult`, whose
+``outcome`` this module acts on.
 """
 
 from dataclasses import dataclass, field
@@ -36,20 +38,11 @@ from pydrake.solvers import MathematicalProgram, SolutionResult
 from drake_sparse.common.errors import SolverFailureError
 from drake_sparse.lmi.algebra import Affine
 from drake_sparse.model.lpv import AffineLpvModel
+from drake_sparse.solvers.contract import Outcome
+from drake_sparse.solvers.registry import get_solver
 
-# The solver registry and the single solve step (re-exported: formulations,
-# synthesis and the tests use them from here).
-from drake_sparse.solvers.registry import (  # noqa: F401
-    DEFAULT_OPTIONS,
-    EPS,
-    INFEASIBLE,
-    SOLVERS,
-    STRICT,
-    available_solvers,
-    make_solver,
-    merged_options,
-    solve_program,
-)
+# Strictness of the numpy check, relative to the LMI's size at the point.
+STRICT = 1e-12
 
 
 @dataclass(frozen=True)
@@ -246,7 +239,8 @@ class _Attempt:
 
     problem: LmiProblem
     v: np.ndarray | None  # the solution in the scaled coordinates
-    status: str
+    status: str  # the backend's words (with retries' notes appended)
+    outcome: Outcome
     result: SolutionResult
     solver_time: float
     iterations: int | None
@@ -258,7 +252,7 @@ class _Attempt:
     @property
     def ok(self):
         return (self.v is not None and not self.violations
-                and self.result == SolutionResult.kSolutionFound)
+                and self.outcome.found)
 
     def unpack(self):
         """(X, W, gammas, Z) in the model's own coordinates."""
@@ -275,9 +269,11 @@ def solve_once(problem, name, options, *, scaling=1.0):
     problem : LmiProblem
         The problem (in the coordinates ``x = scaling x~``).
     name : str
-        A validated solver name (a key of ``SOLVERS``).
+        A validated solver name (a key of
+        :data:`drake_sparse.solvers.registry.SOLVERS`).
     options : pydrake.solvers.SolverOptions
-        The solver's options (see :func:`merged_options`).
+        The solver's options (see
+        :func:`drake_sparse.solvers.registry.merged_options`).
     scaling : float, optional
         The state scaling the problem was built in (recorded only).
 
@@ -289,17 +285,17 @@ def solve_once(problem, name, options, *, scaling=1.0):
         infeasibility verdict or non-finite values.
     """
     prog, v, count = problem.to_program()
-    x, status, res, stime, iters = solve_program(name, prog, v, options)
-    if res in INFEASIBLE or x is None:
-        return _Attempt(problem, None, status, res, stime, iters,
-                        prog.num_vars(), count,
-                        [] if res in INFEASIBLE else [status], scaling)
-    if np.all(np.isfinite(x)):
+    r = get_solver(name).solve(prog, v, options)
+    x, infeasible = r.x, r.outcome.infeasible
+    if infeasible or x is None:
+        x, viol = None, [] if infeasible else [r.status]
+    elif np.all(np.isfinite(x)):
         viol = problem.violations(x)
     else:
         x, viol = None, ["the solver returned non-finite values"]
-    return _Attempt(problem, x, status, res, stime, iters, prog.num_vars(),
-                    count, viol, scaling)
+    return _Attempt(problem, x, r.status, r.outcome, r.solution_result,
+                    r.solve_time, r.iterations, prog.num_vars(), count,
+                    viol, scaling)
 
 
 
@@ -328,7 +324,7 @@ def solve_with_retries(build, name, options, on_failure=None, retries=True):
     rather than a certificate of infeasibility); not after a converged point
     that only misses the margin.
     """
-    eps = EPS[name]
+    eps = get_solver(name).lmi_margin
     last = None
     spent = 0.0  # solver time of all attempts
     queue = [(t, 1.0) for t in (STATE_SCALINGS if retries
@@ -342,8 +338,9 @@ def solve_with_retries(build, name, options, on_failure=None, retries=True):
         att.solver_time = spent
         if doubt is not None:
             att.status += f" (second opinion at t = {t:g} after {doubt})"
-        if att.result in INFEASIBLE:
-            if not att.status.startswith("Almost") or doubt is not None:
+        if att.outcome.infeasible:
+            if att.outcome is not Outcome.ALMOST_INFEASIBLE or (
+                    doubt is not None):
                 return att
             # Only almost infeasible: ask again (the minimum-gamma0 problem
             # via on_failure, then other coordinates).
@@ -357,7 +354,7 @@ def solve_with_retries(build, name, options, on_failure=None, retries=True):
         last = att
         if att.ok:
             return att
-        converged = att.result == SolutionResult.kSolutionFound
+        converged = att.outcome.found
         if on_failure is not None and not converged:
             # (A converged point that misses the margin is no sign of an
             # infeasible specification.)

@@ -1,11 +1,12 @@
 """Theorems 1 and 2 as LMIs in Drake's MathematicalProgram.
 
 This is the "LMI synthesis" stage of the pipeline. For an
-:class:`~drake_sparse.model.lpv.AffineLpvModel` over its parameter box it finds a
-state feedback ``u = K(rho) x`` with ``K(rho) = W(rho) X^-1`` that meets a
-closed-loop H-infinity (Theorem 1) or H2 (Theorem 2) bound ``gamma0`` from
-``w`` to ``z`` while minimising the weighted l1 norm ``alpha^T Gamma`` of the
-per-actuator bounds ``||G_{w -> u_i}||_H2 < sqrt(gamma_i)``.
+:class:`~drake_sparse.model.lpv.AffineLpvModel` over its parameter box it
+finds a state feedback ``u = K(rho) x`` with ``K(rho) = W(rho) X^-1`` that
+meets a closed-loop H-infinity (Theorem 1) or H2 (Theorem 2) bound
+``gamma0`` from ``w`` to ``z`` while minimising the weighted l1 norm
+``alpha^T Gamma`` of the per-actuator bounds ``||G_{w -> u_i}||_H2 <
+sqrt(gamma_i)``.
 
 The public entry points are here (:func:`solve_sparse_lmi`, and
 :func:`minimum_gamma0`, :func:`minimum_gamma0_design`,
@@ -79,9 +80,8 @@ from drake_sparse.model.parameter_factors import (
     parameter_factors,
 )
 from drake_sparse.solvers.registry import (
-    INFEASIBLE,
     available_solvers,
-    make_solver,
+    get_solver,
     merged_options,
 )
 
@@ -136,7 +136,7 @@ def solve_sparse_lmi(model, *, norm, gamma0, gamma_ub, weights=None,
     solver : str, optional
         ``"auto"`` (default: the faster per formulation and norm, now
         ``"cvxopt"`` for all; see
-        :data:`drake_sparse.lmi.formulations.AUTO_SOLVERS`), ``"cvxopt"``,
+        :data:`drake_sparse.solvers.registry.AUTO_SOLVERS`), ``"cvxopt"``,
         ``"clarabel"``, ``"clarabel-drake"``, ``"mosek"`` (when licensed),
         ``"scs"`` or ``"csdp"``.
     solver_options : dict or pydrake.solvers.SolverOptions, optional
@@ -200,7 +200,7 @@ def solve_sparse_lmi(model, *, norm, gamma0, gamma_ub, weights=None,
     gamma_ub = check_positive("gamma_ub", gamma_ub, allow_inf=True)
     alpha = check_weights(weights, model.nu, selected, actuators)
     reductions = check_reductions(reductions)
-    name, _ = make_solver(resolve_solver(solver, model, formulation, norm))
+    name = get_solver(resolve_solver(solver, model, formulation, norm)).name
     opts = merged_options(name, solver_options)
     build = make_builder(
         model, formulation=formulation, factors=factors, norm=norm,
@@ -224,7 +224,7 @@ def solve_sparse_lmi(model, *, norm, gamma0, gamma_ub, weights=None,
 
     att = solve_with_retries(build, name, opts,
                              on_failure=diagnose, retries=bool(retries))
-    if att.v is None and att.result in INFEASIBLE:
+    if att.v is None and att.outcome.infeasible:
         g_min = compare_with_minimum(model, **spec)
         refuse_loose(model, spec, alpha, att)
         raise SolverFailureError(

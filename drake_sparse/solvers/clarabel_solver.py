@@ -35,17 +35,27 @@ import clarabel
 import numpy as np
 import scipy.sparse as sp
 from pydrake.solvers import (
+    ClarabelSolver,
     LinearConstraint,
     MathematicalProgram,
     SolutionResult,
+    SolverOptions,
 )
 
 from drake_sparse.solvers.conic_program import NonFiniteDataError, read_program
+from drake_sparse.solvers.contract import (
+    Outcome,
+    SdpSolver,
+    SolverResult,
+    adapter_settings,
+)
 
 __all__ = [
     "ClarabelError",
     "ClarabelResult",
+    "ClarabelSdpSolver",
     "DEFAULT_SETTINGS",
+    "STATUS_OUTCOMES",
     "STATUS_RESULTS",
     "drake_abort_risk",
     "solve_with_clarabel",
@@ -78,6 +88,22 @@ STATUS_RESULTS = {
     "Unsolved": SolutionResult.kSolverSpecificError,
 }
 
+# Clarabel's statuses as outcomes (the pip Clarabel's and Drake's bundled
+# one's: the same words); a status not listed is a failure.
+STATUS_OUTCOMES = {
+    "Solved": Outcome.SOLVED,
+    "AlmostSolved": Outcome.ALMOST_SOLVED,
+    "PrimalInfeasible": Outcome.INFEASIBLE,
+    "AlmostPrimalInfeasible": Outcome.ALMOST_INFEASIBLE,
+    "DualInfeasible": Outcome.DUAL_INFEASIBLE,
+    "AlmostDualInfeasible": Outcome.DUAL_INFEASIBLE,
+    "MaxIterations": Outcome.FAILED,
+    "MaxTime": Outcome.FAILED,
+    "NumericalError": Outcome.FAILED,
+    "InsufficientProgress": Outcome.FAILED,
+    "Unsolved": Outcome.FAILED,
+}
+
 _SQRT2 = math.sqrt(2.0)
 
 
@@ -98,6 +124,8 @@ class ClarabelResult:
     status : str
         Clarabel's status name (``"Solved"``, ``"AlmostSolved"``,
         ``"PrimalInfeasible"``, ...; see :data:`STATUS_RESULTS`).
+    outcome : drake_sparse.solvers.contract.Outcome
+        What that status means (:data:`STATUS_OUTCOMES`).
     solution_result : pydrake.solvers.SolutionResult
         The Drake result that status stands for.
     iterations : int
@@ -112,6 +140,7 @@ class ClarabelResult:
 
     x: np.ndarray
     status: str
+    outcome: Outcome
     solution_result: SolutionResult
     iterations: int
     solve_time: float
@@ -277,6 +306,7 @@ def solve_with_clarabel(prog, settings=None):
     return ClarabelResult(
         x=x,
         status=status,
+        outcome=STATUS_OUTCOMES.get(status, Outcome.FAILED),
         solution_result=STATUS_RESULTS.get(
             status, SolutionResult.kSolverSpecificError),
         iterations=int(sol.iterations),
@@ -284,3 +314,67 @@ def solve_with_clarabel(prog, settings=None):
         objective=float(q @ x + const),
         settings=merged,
     )
+
+
+# faer statuses after which the same program is solved once more with qdldl.
+_FAER_FALLBACK = ("NumericalError", "InsufficientProgress")
+
+
+class ClarabelSdpSolver(SdpSolver):
+    """The pip Clarabel (faer) through :func:`solve_with_clarabel`.
+
+    Its options live under Drake's Clarabel id (``"Clarabel"``): those of
+    :data:`DEFAULT_SETTINGS` and the caller's. A faer solve that ends in
+    ``NumericalError`` or ``InsufficientProgress`` is repeated once with
+    qdldl in the same call (faer's outcome depends on the variables' order
+    on some programs where qdldl, Drake's factorisation, converges); the
+    status then says so (``"Solved (qdldl, after faer's
+    NumericalError)"``).
+    """
+
+    name = "clarabel"
+    solver_id = ClarabelSolver.id()
+    lmi_margin = 1e-7
+    default_options = dict(DEFAULT_SETTINGS)
+
+    def solve(self, prog: MathematicalProgram, variables: np.ndarray,
+              options: SolverOptions) -> SolverResult:
+        """Solves ``prog`` (see :meth:`SdpSolver.solve`).
+
+        Parameters
+        ----------
+        prog : pydrake.solvers.MathematicalProgram
+        variables : numpy.ndarray of pydrake.symbolic.Variable
+        options : pydrake.solvers.SolverOptions
+
+        Returns
+        -------
+        drake_sparse.solvers.contract.SolverResult
+            A :class:`ClarabelError` is a FAILED result with its message
+            as the status.
+        """
+        settings = adapter_settings(options, self.solver_id)
+        idx = prog.FindDecisionVariableIndices(variables)
+        try:
+            r = solve_with_clarabel(prog, settings)
+        except ClarabelError as e:
+            return SolverResult(None, Outcome.FAILED, str(e),
+                                SolutionResult.kSolverSpecificError, 0.0,
+                                None)
+        status, stime = r.status, r.solve_time
+        if (r.status in _FAER_FALLBACK
+                and r.settings.get("direct_solve_method") == "faer"):
+            first = r
+            try:
+                r = solve_with_clarabel(
+                    prog, dict(settings, direct_solve_method="qdldl"))
+            except ClarabelError as e:
+                return SolverResult(
+                    None, Outcome.FAILED,
+                    f"{first.status} (faer), then {e} (qdldl)",
+                    SolutionResult.kSolverSpecificError, first.solve_time,
+                    first.iterations)
+            status = f"{r.status} (qdldl, after faer's {first.status})"
+            stime = first.solve_time + r.solve_time
+        return SolverResult(r.x[idx], r.outcome, status, r.solution_result,
+                            stime, r.iterations)

@@ -1,8 +1,8 @@
 """A MathematicalProgram read into solver-neutral conic data.
 
 The direct solver adapters (:mod:`drake_sparse.solvers.clarabel_solver`,
-:mod:`drake_sparse.solvers.cvxopt_solver`) hand a program to a conic solver without
-Drake. Both read it here, into :class:`ConicData`:
+:mod:`drake_sparse.solvers.cvxopt_solver`) hand a program to a conic solver
+without Drake. Both read it here, into :class:`ConicData`:
 
     minimise ``q^T x + const``  subject to
     ``A_eq x = b_eq``, ``G_l x <= h_l``, and for every PSD block

@@ -11,11 +11,11 @@ a PSD cone's ``s`` stored as its full ``m x m`` matrix, column by column.
 The program is read by :func:`drake_sparse.solvers.conic_program.read_program`
 (the reading :mod:`drake_sparse.solvers.clarabel_solver` uses too) and each
 iteration's KKT systems are solved by
-:class:`drake_sparse.solvers.kkt.sparse_lmi_kkt.SparseLmiKkt`, which forms the Schur
-complement from the LMIs' sparse coefficients instead of CVXOPT's dense
-``n m^3`` scaling of every column (on the 16-bar wing's multiplier
-program: 0.3 s per iteration instead of 7.6 s with CVXOPT's own KKT
-solver, and Clarabel's 660 s per solve; ``benchmarks/bench_synthesis.py``).
+:class:`drake_sparse.solvers.kkt.sparse_lmi_kkt.SparseLmiKkt`, which forms
+the Schur complement from the LMIs' sparse coefficients instead of CVXOPT's
+dense ``n m^3`` scaling of every column (on the 16-bar wing's multiplier
+program: 0.3 s per iteration instead of 7.6 s with CVXOPT's own KKT solver,
+and Clarabel's 660 s per solve; ``benchmarks/bench_synthesis.py``).
 
 Variables that occur in no constraint are left out (0 when their cost is 0;
 a nonzero cost on one makes the program unbounded: ``DualInfeasible``).
@@ -23,27 +23,45 @@ Non-finite data is refused with :class:`CvxoptError`, before CVXOPT sees
 it.
 """
 
+import importlib.util
 import math
 import re
 import sys
 import time
+from collections.abc import Mapping
 from contextlib import redirect_stdout
+from typing import Any, NamedTuple
 
 import numpy as np
 import scipy.sparse as sp
-from pydrake.solvers import MathematicalProgram, SolutionResult
+from pydrake.solvers import (
+    MathematicalProgram,
+    SolutionResult,
+    SolverId,
+    SolverOptions,
+)
 from threadpoolctl import threadpool_limits
 
-from drake_sparse.solvers.clarabel_solver import STATUS_RESULTS, ClarabelResult
+from drake_sparse.solvers.clarabel_solver import ClarabelResult
 from drake_sparse.solvers.conic_program import NonFiniteDataError, read_program
+from drake_sparse.solvers.contract import (
+    Outcome,
+    SdpSolver,
+    SolverResult,
+    adapter_settings,
+)
 from drake_sparse.solvers.kkt.sparse_lmi_kkt import SparseLmiKkt, full_vec
 
 __all__ = [
     "CvxoptError",
+    "CvxoptSdpSolver",
+    "CvxoptVerdict",
     "ProgressWatch",
     "CvxoptResult",
     "DEFAULT_SETTINGS",
+    "VERDICTS",
     "solve_with_cvxopt",
+    "verdict",
 ]
 
 # CVXOPT's options unless the caller overrides them: CVXOPT's own
@@ -56,8 +74,8 @@ DEFAULT_SETTINGS = {
     "reltol": 1e-6,
     "feastol": 1e-7,
     "refinement": 1,
-    # See drake_sparse.solvers.kkt.sparse_lmi_kkt: the largest loss of a Cholesky pivot
-    # before the solve stops with its last iterate.
+    # See drake_sparse.solvers.kkt.sparse_lmi_kkt: the largest loss of a
+    # Cholesky pivot before the solve stops with its last iterate.
     "max_pivot_loss": 1e9,
     # ... or, when CVXOPT's QR solver's dense array (sum m^2 x n entries)
     # has at most qr_max_entries entries, the remaining iterations with it
@@ -153,8 +171,9 @@ class CvxoptError(RuntimeError):
     """CVXOPT could not be run on the program (bad data, rank defect)."""
 
 
-# The same fields as Clarabel's result (``status`` uses Clarabel's names,
-# mapped by clarabel_direct.STATUS_RESULTS), so lmi_solve uses either.
+# The same fields as Clarabel's result (``status`` in Clarabel's names, as
+# recorded in design files; ``outcome`` and ``solution_result`` from
+# VERDICTS).
 CvxoptResult = ClarabelResult
 
 
@@ -193,36 +212,87 @@ def _spmatrix(M):
                     matrix(M.col.astype(np.int64)), M.shape, "d")
 
 
-def _status(sol, maxiters):
-    """Clarabel's status name for CVXOPT's outcome."""
+class CvxoptVerdict(NamedTuple):
+    """What one CVXOPT verdict means: the outcome, the status recorded
+    (Clarabel's words, as in design files) and Drake's result code."""
+
+    outcome: Outcome
+    status: str
+    solution_result: SolutionResult
+
+
+# CVXOPT's verdicts (its own status, and for "unknown" what the last
+# iterate's residuals show, see :func:`verdict`) and what each means: the
+# one place where CVXOPT's statuses are mapped.
+VERDICTS = {
+    "optimal": CvxoptVerdict(
+        Outcome.SOLVED, "Solved", SolutionResult.kSolutionFound),
+    "primal infeasible": CvxoptVerdict(
+        Outcome.INFEASIBLE, "PrimalInfeasible",
+        SolutionResult.kInfeasibleConstraints),
+    "dual infeasible": CvxoptVerdict(
+        Outcome.DUAL_INFEASIBLE, "DualInfeasible",
+        SolutionResult.kDualInfeasible),
+    # status "unknown" (iteration limit, the pivot-loss stop, the watch):
+    "unknown, near optimal": CvxoptVerdict(
+        Outcome.ALMOST_SOLVED, "AlmostSolved",
+        SolutionResult.kSolutionFound),
+    "unknown, near primal infeasible": CvxoptVerdict(
+        Outcome.ALMOST_INFEASIBLE, "AlmostPrimalInfeasible",
+        SolutionResult.kInfeasibleConstraints),
+    "unknown, near dual infeasible": CvxoptVerdict(
+        Outcome.DUAL_INFEASIBLE, "AlmostDualInfeasible",
+        SolutionResult.kDualInfeasible),
+    "unknown, iteration limit": CvxoptVerdict(
+        Outcome.FAILED, "MaxIterations", SolutionResult.kIterationLimit),
+    "unknown": CvxoptVerdict(
+        Outcome.FAILED, "NumericalError",
+        SolutionResult.kSolverSpecificError),
+}
+
+
+def verdict(sol: Mapping[str, Any], maxiters: int) -> str:
+    """The key of :data:`VERDICTS` for CVXOPT's answer ``sol``.
+
+    Parameters
+    ----------
+    sol : dict
+        What ``cvxopt.solvers.conelp`` returned (``status``, the
+        residuals, ``iterations``).
+    maxiters : int
+        The iteration limit it ran with.
+
+    Returns
+    -------
+    str
+        CVXOPT's status, and for ``"unknown"`` whether the last iterate
+        meets the reduced tolerances (``_ALMOST``) as a solution or as an
+        infeasibility certificate, or the iteration limit was reached.
+    """
     s = sol["status"]
-    if s == "optimal":
-        return "Solved"
-    if s == "primal infeasible":
-        return "PrimalInfeasible"
-    if s == "dual infeasible":
-        return "DualInfeasible"
+    if s != "unknown" and s in VERDICTS:
+        return s
     pres, dres = sol["primal infeasibility"], sol["dual infeasibility"]
     rel = sol["relative gap"]
     if (pres is not None and dres is not None and rel is not None
             and max(pres, dres) <= _ALMOST["feas"]
             and rel <= _ALMOST["relgap"]):
-        return "AlmostSolved"
+        return "unknown, near optimal"
     pinf = sol["residual as primal infeasibility certificate"]
     if pinf is not None and pinf <= _ALMOST["infeas"]:
-        return "AlmostPrimalInfeasible"
+        return "unknown, near primal infeasible"
     dinf = sol["residual as dual infeasibility certificate"]
     if dinf is not None and dinf <= _ALMOST["infeas"]:
-        return "AlmostDualInfeasible"
-    return "MaxIterations" if sol["iterations"] >= maxiters else (
-        "NumericalError")
+        return "unknown, near dual infeasible"
+    return ("unknown, iteration limit" if sol["iterations"] >= maxiters
+            else "unknown")
 
 
-def _result(x, status, iters, elapsed, q, const, merged):
+def _result(x, key, iters, elapsed, q, const, merged):
+    v = VERDICTS[key]
     return CvxoptResult(
-        x=x, status=status,
-        solution_result=STATUS_RESULTS.get(
-            status, SolutionResult.kSolverSpecificError),
+        x=x, status=v.status, outcome=v.outcome,
+        solution_result=v.solution_result,
         iterations=iters, solve_time=elapsed,
         objective=float(q @ x + const) if np.all(np.isfinite(x))
         else math.nan,
@@ -245,7 +315,8 @@ def solve_with_cvxopt(prog, settings=None):
     -------
     CvxoptResult
         ``x`` in the order of ``prog.decision_variables()`` (NaN after an
-        infeasibility verdict); ``status`` in Clarabel's names.
+        infeasibility verdict); ``status`` in Clarabel's names,
+        ``outcome`` from :data:`VERDICTS`.
 
     Raises
     ------
@@ -288,9 +359,9 @@ def solve_with_cvxopt(prog, settings=None):
     if np.any(d.q[~used] != 0):
         # A free variable with a cost: unbounded below (when feasible).
         x[:] = np.nan
-        return _result(x, "DualInfeasible", 0, 0.0, d.q, d.const, merged)
+        return _result(x, "dual infeasible", 0, 0.0, d.q, d.const, merged)
     if cols.size == 0:
-        return _result(x, "Solved", 0, 0.0, d.q, d.const, merged)
+        return _result(x, "optimal", 0, 0.0, d.q, d.const, merged)
     G_l = d.G_l[:, cols]
     blocks = [b for b in d.blocks if b.C[:, cols].nnz or np.any(b.f0)]
     h_s = []
@@ -336,11 +407,67 @@ def solve_with_cvxopt(prog, settings=None):
     except (ValueError, ArithmeticError) as e:
         raise CvxoptError(f"CVXOPT refused the program: {e}") from None
     elapsed = time.perf_counter() - t0
-    status = _status(sol, merged["maxiters"])
-    if sol["x"] is not None and status not in ("PrimalInfeasible",
-                                               "DualInfeasible"):
+    key = verdict(sol, merged["maxiters"])
+    if sol["x"] is not None and key not in ("primal infeasible",
+                                            "dual infeasible"):
         x[cols] = np.array(sol["x"]).ravel()
     else:
         x[:] = np.nan
-    return _result(x, status, int(sol["iterations"]), elapsed, d.q,
-                   d.const, merged)
+    return _result(x, key, int(sol["iterations"]), elapsed, d.q, d.const,
+                   merged)
+
+
+class CvxoptSdpSolver(SdpSolver):
+    """CVXOPT's ``conelp`` with the sparse KKT solver, through
+    :func:`solve_with_cvxopt` (options under the id ``"CVXOPT"``, over
+    :data:`DEFAULT_SETTINGS`, which the adapter applies)."""
+
+    name = "cvxopt"
+    solver_id = SolverId("CVXOPT")
+    lmi_margin = 1e-7
+    default_options: Mapping[str, Any] = {}
+
+    def available(self) -> bool:
+        """Whether CVXOPT is installed.
+
+        Returns
+        -------
+        bool
+        """
+        return importlib.util.find_spec("cvxopt") is not None
+
+    def unavailable_reason(self) -> str:
+        """Why CVXOPT cannot be used ("" when it can).
+
+        Returns
+        -------
+        str
+        """
+        return "" if self.available() else "not installed (pip cvxopt)"
+
+    def solve(self, prog: MathematicalProgram, variables: np.ndarray,
+              options: SolverOptions) -> SolverResult:
+        """Solves ``prog`` (see :meth:`SdpSolver.solve`).
+
+        Parameters
+        ----------
+        prog : pydrake.solvers.MathematicalProgram
+        variables : numpy.ndarray of pydrake.symbolic.Variable
+        options : pydrake.solvers.SolverOptions
+
+        Returns
+        -------
+        drake_sparse.solvers.contract.SolverResult
+            A :class:`CvxoptError` is a FAILED result with its message as
+            the status.
+        """
+        settings = adapter_settings(options, self.solver_id)
+        idx = prog.FindDecisionVariableIndices(variables)
+        try:
+            r = solve_with_cvxopt(prog, settings)
+        except CvxoptError as e:
+            return SolverResult(None, Outcome.FAILED, str(e),
+                                SolutionResult.kSolverSpecificError, 0.0,
+                                None)
+        return SolverResult(r.x[idx], r.outcome, r.status,
+                            r.solution_result, r.solve_time, r.iterations)

@@ -224,7 +224,7 @@ def design_sparse_actuators(
         once (0: never).
     solver : str, optional
         SDP solver name (one of
-        :func:`drake_sparse.lmi.solve.available_solvers`), or ``"auto"``
+        :func:`drake_sparse.solvers.registry.available_solvers`), or ``"auto"``
         (default: by formulation, :func:`drake_sparse.lmi.formulations.
         resolve_solver`).
     solver_options : dict or SolverOptions, optional

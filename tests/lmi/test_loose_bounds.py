@@ -11,6 +11,7 @@ from drake_sparse.common.errors import (
 )
 from drake_sparse.lmi import solve as lmi_solve
 from drake_sparse.lmi.synthesis import solve_sparse_lmi
+from drake_sparse.solvers.contract import Outcome, SolverResult
 from drake_sparse.wing.lpv import OutputWeights, wing_lti_model
 from drake_sparse.wing.plant import WingParams
 from tests.conftest import two_oscillators
@@ -59,17 +60,27 @@ def test_almost_primal_infeasible_gets_a_second_opinion(monkeypatch):
     # here: the real one is rare); the feasible spec must not be called
     # infeasible: the minimum-gamma0 solve and the solve in the next
     # coordinates (t = 0.3) decide, and the status says so.
-    real = lmi_solve.solve_program
+    real = lmi_solve.get_solver
     calls = []
 
-    def fake(name, prog, v, options):
-        calls.append(name)
-        if len(calls) == 1:
-            return (None, "AlmostPrimalInfeasible",
-                    SolutionResult.kInfeasibleConstraints, 0.0, 3)
-        return real(name, prog, v, options)
+    class Fake:
+        # The backend, its first solve answered AlmostPrimalInfeasible.
+        def __init__(self, backend):
+            self.backend = backend
 
-    monkeypatch.setattr(lmi_solve, "solve_program", fake)
+        def __getattr__(self, attr):
+            return getattr(self.backend, attr)
+
+        def solve(self, prog, v, options):
+            calls.append(self.backend.name)
+            if len(calls) == 1:
+                return SolverResult(
+                    None, Outcome.ALMOST_INFEASIBLE, "AlmostPrimalInfeasible",
+                    SolutionResult.kInfeasibleConstraints, 0.0, 3)
+            return self.backend.solve(prog, v, options)
+
+    monkeypatch.setattr(lmi_solve, "get_solver",
+                        lambda name: Fake(real(name)))
     sol = solve_sparse_lmi(two_oscillators(damping=0.1), norm="hinf",
                            gamma0=2.0, gamma_ub=50.0)
     assert len(calls) >= 3  # the fake, the minimum gamma0, t = 0.3
@@ -83,7 +94,8 @@ def test_an_almost_solved_minimum_is_improved_by_qdldl(monkeypatch):
     # 5-bar LPV wing: faer 0.0763 against qdldl 0.0665): minimum_gamma0
     # asks qdldl too and keeps the smaller value. Simulated here: the
     # first attempt is reported AlmostSolved at a gamma0 10 % too high.
-    from drake_sparse import gamma0_minimum, synthesis
+    from drake_sparse.lmi import gamma0 as gamma0_minimum
+    from drake_sparse.lmi import synthesis
 
     model = two_oscillators()
     exact = synthesis.minimum_gamma0(model, norm="hinf", gamma_ub=np.inf,
@@ -97,6 +109,7 @@ def test_an_almost_solved_minimum_is_improved_by_qdldl(monkeypatch):
         calls.append(settings.get("direct_solve_method", "faer"))
         if len(calls) == 1:
             att.status = "AlmostSolved"
+            att.outcome = Outcome.ALMOST_SOLVED
             att.v = att.v.copy()
             att.v[att.problem.layout.ig] *= 1.1
         return att

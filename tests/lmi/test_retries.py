@@ -15,6 +15,7 @@ from drake_sparse.common.errors import SolverFailureError
 from drake_sparse.lmi import solve as lmi_solve
 from drake_sparse.lmi.synthesis import solve_sparse_lmi
 from drake_sparse.model.lpv import AffineLpvModel
+from drake_sparse.solvers.contract import Outcome
 
 
 def _model():
@@ -38,7 +39,7 @@ def failing(monkeypatch):
         calls.append((l1, scaling))
         if l1:
             return dataclasses.replace(
-                att, status="NumericalError",
+                att, status="NumericalError", outcome=Outcome.FAILED,
                 result=SolutionResult.kSolverSpecificError)
         return att
 

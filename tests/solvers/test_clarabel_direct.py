@@ -226,15 +226,16 @@ def test_synthesis_default_is_the_adapter_and_agrees_with_drake():
 def test_drake_clarabel_guard_refuses_abort_inputs():
     # Handed to Drake's bundled Clarabel this program aborts the
     # interpreter; the solve step refuses it instead.
-    from drake_sparse.lmi import solve as lmi_solve
+    from drake_sparse.solvers.contract import Outcome
+    from drake_sparse.solvers.registry import get_solver, merged_options
 
     prog = _tridiagonal_program(1e24)
     assert "beyond Clarabel's infinity" in clarabel_direct.drake_abort_risk(
         prog)
     assert clarabel_direct.drake_abort_risk(_tridiagonal_program(1.0)) is None
     v = prog.decision_variables()
-    x, status, res, _, _ = lmi_solve.solve_program(
-        "clarabel-drake", prog, v, lmi_solve.merged_options("clarabel-drake",
-                                                      None))
-    assert x is None and res == SolutionResult.kInvalidInput
-    assert "not handed to Drake's Clarabel" in status
+    r = get_solver("clarabel-drake").solve(
+        prog, v, merged_options("clarabel-drake", None))
+    assert r.x is None and r.solution_result == SolutionResult.kInvalidInput
+    assert r.outcome is Outcome.FAILED
+    assert "not handed to Drake's Clarabel" in r.status

@@ -1,5 +1,5 @@
-"""drake_sparse.solvers.cvxopt_solver and cvxopt_kkt: CVXOPT's conelp with the sparse
-Schur-complement KKT solver."""
+"""drake_sparse.solvers.cvxopt_solver and cvxopt_kkt: CVXOPT's conelp with
+the sparse Schur-complement KKT solver."""
 
 import copy
 
@@ -289,8 +289,9 @@ def test_minimum_gamma0_and_infeasibility_agree_with_clarabel():
 
 
 def test_auto_solver_by_formulation():
-    from drake_sparse.lmi.formulations import AUTO_SOLVERS, lmi_margin_eps
+    from drake_sparse.lmi.formulations import lmi_margin_eps
     from drake_sparse.lmi.synthesis import solve_sparse_lmi
+    from drake_sparse.solvers.registry import AUTO_SOLVERS
 
     # CVXOPT for every formulation and norm (README "Solvers").
     assert AUTO_SOLVERS == {

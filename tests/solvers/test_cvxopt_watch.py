@@ -1,6 +1,6 @@
 """drake_sparse.solvers.cvxopt_solver.ProgressWatch and the grouped Schur
-complement of drake_sparse.solvers.kkt.sparse_lmi_kkt (vertex blocks summed in compressed
-form)."""
+complement of drake_sparse.solvers.kkt.sparse_lmi_kkt (vertex blocks summed
+in compressed form)."""
 
 import io
 

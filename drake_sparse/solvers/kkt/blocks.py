@@ -4,7 +4,8 @@
 A block ``F_0 + sum_k x_k F_k >= 0`` contributes
 ``H_kl = tr(F_k S F_l S) = (C^T T C)_kl`` to the Schur complement of an
 interior-point iteration with scaling ``S = R R^T`` (``C`` its
-coefficients by upper-triangle entry, see :mod:`drake_sparse.solvers.kkt.sparse_lmi_kkt`):
+coefficients by upper-triangle entry, see
+:mod:`drake_sparse.solvers.kkt.sparse_lmi_kkt`):
 :class:`Block` holds a block's data (its variables, its columns up to
 scale, ``T``'s gather pattern) and forms its part of ``H`` and, for the QR
 endgame, the rows ``pack_sym(R^T F_k R)``; :func:`group_blocks` sums the vertex
@@ -163,14 +164,15 @@ class Block:
 
     def scaled_rows(self, R):
         """``Y``, shape ``(m (m + 1) / 2, n_b)`` (``n_b`` base columns,
-        Fortran order): column ``k`` is :func:`~drake_sparse.solvers.kkt.compress.
-        pack_sym` of ``R^T F_k R``. By ``R^T F_k R = M_k + M_k^T`` with
-        ``M_k = R^T (U_k R)``: one sparse product and one GEMM per chunk
-        of variables (``2 m^3`` flops a variable, at BLAS speed) instead
-        of the ``m (m + 1) / 2 x n_p`` congruence matrix
-        (:func:`~drake_sparse.solvers.kkt.compress.congruence_rows`) and a sparse
-        product with it (0.2-1.2 s a factorisation for the 16-bar wing's
-        96-block, 4656 x 2368)."""
+        Fortran order): column ``k`` is
+        :func:`~drake_sparse.solvers.kkt.compress.pack_sym` of ``R^T F_k R``.
+        By ``R^T F_k R = M_k + M_k^T`` with ``M_k = R^T (U_k R)``: one sparse
+        product and one GEMM per chunk of variables (``2 m^3`` flops a
+        variable, at BLAS speed) instead of the ``m (m + 1) / 2 x n_p``
+        congruence matrix
+        (:func:`~drake_sparse.solvers.kkt.compress.congruence_rows`) and a
+        sparse product with it (0.2-1.2 s a factorisation for the 16-bar
+        wing's 96-block, 4656 x 2368)."""
         if self._parts is None:
             self._parts = self._congruence_parts()
         parts, c, d, w = self._parts

@@ -1,17 +1,16 @@
 """Parallel columns of a PSD block's coefficients, for the Schur complement.
 
 A block's Schur complement contribution is ``C^T T C``
-(:mod:`drake_sparse.solvers.kkt.sparse_lmi_kkt`). When ``C[:, k] = s_k C[:, b_k]`` for a
-set of base columns ``b``, ``C = Cb D`` with ``D[b_k, k] = s_k`` and
-``C^T T C = D^T (Cb^T T Cb) D``: the product costs as many base columns as
-there are. In the vertex form of the scheduled design the controller
-``W(rho) = W_0 + sum_j rho_j W_j`` enters vertex ``v``'s LMI through
-``W_0 + sum_j rho_vj W_j``: the columns of ``W_j`` are ``rho_vj`` times
-those of ``W_0`` (the detection below is generic: it knows no
-formulation).
+(:mod:`drake_sparse.solvers.kkt.sparse_lmi_kkt`). When ``C[:, k] = s_k C[:,
+b_k]`` for a set of base columns ``b``, ``C = Cb D`` with ``D[b_k, k] = s_k``
+and ``C^T T C = D^T (Cb^T T Cb) D``: the product costs as many base columns as
+there are. In the vertex form of the scheduled design the controller ``W(rho)
+= W_0 + sum_j rho_j W_j`` enters vertex ``v``'s LMI through ``W_0 + sum_j
+rho_vj W_j``: the columns of ``W_j`` are ``rho_vj`` times those of ``W_0``
+(the detection below is generic: it knows no formulation).
 
-The QR endgame of :mod:`drake_sparse.solvers.kkt.sparse_lmi_kkt` needs the scaled
-coefficients themselves: :func:`congruence_rows` maps a block's entries
+The QR endgame of :mod:`drake_sparse.solvers.kkt.sparse_lmi_kkt` needs the
+scaled coefficients themselves: :func:`congruence_rows` maps a block's entries
 to those of ``R^T F R`` in the packed storage of :func:`pack_sym`.
 """
 

@@ -1,12 +1,12 @@
 """A QR factorisation of stacked row blocks that share few columns.
 
-The QR endgame of :mod:`drake_sparse.solvers.kkt.sparse_lmi_kkt` factors ``Y = Q R``, ``Y``
-the rows of the scaled ``W^-T G`` stacked by PSD block, each block's rows
-on its own variables only. LAPACK's ``dgeqrf`` on the dense stack ignores
-that: on the 16-bar wing's multiplier program ``Y`` is 10864 x 1616 (5.4e10
-flops) although the sixteen 49-blocks (593 rows each) share 528 variables
-and have about 65 of their own. :class:`StackedQr` gets the same ``R`` (up
-to the signs of its rows) in three orthogonal steps:
+The QR endgame of :mod:`drake_sparse.solvers.kkt.sparse_lmi_kkt` factors ``Y =
+Q R``, ``Y`` the rows of the scaled ``W^-T G`` stacked by PSD block, each
+block's rows on its own variables only. LAPACK's ``dgeqrf`` on the dense stack
+ignores that: on the 16-bar wing's multiplier program ``Y`` is 10864 x 1616
+(5.4e10 flops) although the sixteen 49-blocks (593 rows each) share 528
+variables and have about 65 of their own. :class:`StackedQr` gets the same
+``R`` (up to the signs of its rows) in three orthogonal steps:
 
 1. every block of the *group* (all blocks but the one with the most
    columns) eliminates its *own* columns (in no other group block) by a
