@@ -51,6 +51,19 @@ def _readme_example():
     return re.search(r"```python\n(.*?)```", section, re.S).group(1)
 
 
+def _imports(text):
+    """Every module an import statement of ``text`` names (``from m import
+    n`` gives ``m`` and ``m.n``), at any depth of the code."""
+    out = []
+    for node in ast.walk(ast.parse(text)):
+        if isinstance(node, ast.Import):
+            out += [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.module:
+            out.append(node.module)
+            out += [f"{node.module}.{a.name}" for a in node.names]
+    return out
+
+
 def test_readme_example_imports_only_the_top_level_and_runs(capsys):
     code = _readme_example()
     # Only ``from drake_sparse import <public names>``: no submodule.
