@@ -6,11 +6,13 @@ at a real scaling ``W`` (CVXOPT's iterate after ``--iteration``
 iterations), side by side in one process with one BLAS thread (as
 ``cvxopt_direct`` runs them), medians of ``--repeats``:
 
-- ``schur``: every block's ``C^T T C`` (:meth:`drake_sparse.solvers.kkt.sparse_lmi_kkt.
+- ``schur``: every block's ``C^T T C``
+(:meth:`drake_sparse.solvers.kkt.sparse_lmi_kkt.
   _Block.schur`, ``T'`` by row gathers of ``S``) against the previous
   formula (``T`` by four ``n_p^2`` flat-index takes of ``S``);
 - ``scaled``: every block's reduced rows of the QR endgame
-  (:meth:`~drake_sparse.solvers.kkt.sparse_lmi_kkt._Block.scaled`: ``R^T (U_k R)`` by
+  (:meth:`~drake_sparse.solvers.kkt.sparse_lmi_kkt._Block.scaled`: ``R^T (U_k
+  R)`` by
   GEMMs, block reflectors in Householder form) against the previous
   (:func:`drake_sparse.solvers.kkt.compress.congruence_rows` times ``C``, then
   scipy's economic QR, which forms ``Q``).

@@ -6,7 +6,8 @@ it) and attributes wall time and every call of the one place a solver is
 called (:func:`drake_sparse.lmi.solve.solve_once`) to the design and the
 stage it happened in:
 
-- ``reweight``: :func:`~drake_sparse.sparsity.reweighting.design_sparse_actuators`
+- ``reweight``:
+:func:`~drake_sparse.sparsity.reweighting.design_sparse_actuators`
   (its certificate counted under ``certificate``);
 - ``polish``: :func:`~drake_sparse.sparsity.reweighting.polish_design`;
 - ``exact``: the exact-minimum search
@@ -98,7 +99,8 @@ def install():
     def design_name(task):
         return f"{task['norm']}_{task['model']}_ub{task['sqrt_ub']:g}"
 
-    # (Before the study's split, the plots lived in drake_sparse.workflows.study.)
+    # (Before the study's split, the plots lived in
+    # drake_sparse.workflows.study.)
     wrap(tk, "design_task", "other", design_of=design_name)
     wrap(tk, "simulation_task", "simulation",
          design_of=lambda task: task["name"])

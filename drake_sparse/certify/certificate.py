@@ -337,7 +337,8 @@ def design_fingerprints(model, *, X, W, gammas, Z=None):
     -------
     dict
         ``{"model.A": ..., ..., "model.rho_upper": ..., "X": ..., "W": ...,
-        "gammas": ..., "Z": ...}`` (:func:`drake_sparse.common.codec.fingerprint`
+        "gammas": ..., "Z": ...}``
+        (:func:`drake_sparse.common.codec.fingerprint`
         of each array; ``"Z"`` only when given). The design file stores
         floats bit for bit, so a file that was not edited gives the same
         fingerprints when loaded.

@@ -79,21 +79,13 @@ from drake_sparse.certify.certificate import (
     design_fingerprints,
     is_full_accuracy_status,
 )
-from drake_sparse.certify.norms import h2_norm, hinf_norm
 from drake_sparse.certify.points import FrozenChecks
 from drake_sparse.common.spec import validate_actuators, validate_norm
 from drake_sparse.model.lpv import AffineLpvModel
 
 __all__ = [
-    "Certificate",
     "DEFAULT_TOLERANCES",
-    "FULL_ACCURACY_STATUSES",
     "certify_design",
-    "check_record",
-    "design_fingerprints",
-    "is_full_accuracy_status",
-    "h2_norm",
-    "hinf_norm",
 ]
 
 

@@ -1,6 +1,7 @@
 """The frozen-rho part of the certificate: LMIs, eigenvalues, norms.
 
-:func:`drake_sparse.certify.certify.certify_design` evaluates, at every vertex of
+:func:`drake_sparse.certify.certify.certify_design` evaluates, at every vertex
+of
 the box (or the adversarial vertices beyond ``MAX_VERTEX_PARAMS``) and at
 random interior points, the LMIs of Theorem 1 or 2 in their full form
 (``He(M) = M + M^T``), the closed-loop eigenvalues of ``A(rho) + Bu(rho)

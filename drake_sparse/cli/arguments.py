@@ -1,4 +1,5 @@
-"""The arguments of the ``drake-sparse`` sub-commands (:mod:`drake_sparse.cli.main`).
+"""The arguments of the ``drake-sparse`` sub-commands
+(:mod:`drake_sparse.cli.main`).
 
 Each ``add_*_arguments`` function adds one sub-command's options to its
 parser; :func:`drake_sparse.cli.main.make_parser` binds them to the commands.

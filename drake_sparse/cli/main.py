@@ -32,7 +32,6 @@ import sys
 import time
 
 from drake_sparse.cli.arguments import (
-    BOX_WARNING_ANGLE,
     OneLineParser,
     add_design_arguments,
     add_study_arguments,
@@ -48,14 +47,18 @@ from drake_sparse.cli.arguments import (
     default_scenario as _default_scenario,  # noqa: F401
 )
 
-__all__ = ["BOX_WARNING_ANGLE", "box_warning", "main", "make_parser"]
+__all__ = [
+    "main",
+    "make_parser",
+]
 
 
 class _Progress:
     """Progress lines on stdout; tells the supervisor what runs next.
 
     Call it with each progress line; :meth:`step` announces a step. The
-    supervising process (:func:`drake_sparse.workflows.interrupt.supervise`) prints
+    supervising process (:func:`drake_sparse.workflows.interrupt.supervise`)
+    prints
     ``<prefix> still <doing> (<t> s)`` on stderr while a step is silent
     for longer than the heartbeat period, so a long solve is never silent.
     """
@@ -85,7 +88,8 @@ def next_step(line):
     """What runs after a progress line of the reweighting loop or study."""
     stage = re.search(r"; now ((?:designing|simulating) .*)$", line)
     if stage:
-        # The line says it (the study: drake_sparse.workflows.study_tasks.study_stage).
+        # The line says it (the study:
+        # drake_sparse.workflows.study_tasks.study_stage).
         return stage.group(1)
     for key, doing in (
         ("[reweight", "solving the next reweighting SDP"),
@@ -356,7 +360,8 @@ def main(argv=None):
     ----------
     argv : list of str, optional
         None (the real command line, ``sys.argv``): the work runs in a
-        supervised child process (:func:`drake_sparse.workflows.interrupt.supervise`:
+        supervised child process
+        (:func:`drake_sparse.workflows.interrupt.supervise`:
         heartbeat during long solves, SIGINT/SIGTERM remove the unfinished
         output and exit with 130/143). A list: runs in this process, no
         signal handling (for tests and scripts).

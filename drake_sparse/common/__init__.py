@@ -1,7 +1,8 @@
 """Layer 1, the base: what every other layer speaks.
 
 - ``spec``: the vocabulary (norm names, actuator sets, ``DesignSpec``);
-- ``errors``: the one error hierarchy (:class:`~drake_sparse.common.errors.DrakeSparseError`);
+- ``errors``: the one error hierarchy
+(:class:`~drake_sparse.common.errors.DrakeSparseError`);
 - ``codec``: JSON encoding of numbers and arrays, fingerprints;
 - ``untrusted``: bounded reads of user files, strict JSON, safe text;
 - ``executor``: independent tasks serially, on a process pool or on Dask;

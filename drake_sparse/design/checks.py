@@ -1,6 +1,7 @@
 """Checks of a design against its file, its certificate and a plant.
 
-What :meth:`drake_sparse.design.sparse_design.SparseDesign.load` verifies beyond types
+What :meth:`drake_sparse.design.sparse_design.SparseDesign.load` verifies beyond
+types
 and shapes (every invariant that is cheap: no LMI, no norm), the optional
 re-run of the certificate, and :func:`check_model_matches`, which tells
 whether a plant is the model a design was certified for.

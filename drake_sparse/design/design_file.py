@@ -1,9 +1,11 @@
-"""Reading and writing the design file (format: :mod:`drake_sparse.design.sparse_design`).
+"""Reading and writing the design file (format:
+:mod:`drake_sparse.design.sparse_design`).
 
 :func:`write_design_file` writes one strict-JSON object atomically,
 :func:`read_design_file` reads it back refusing anything that is not UTF-8
 strict JSON, and :func:`design_kwargs` checks every key's type and shape
-and returns the arguments of :class:`~drake_sparse.design.sparse_design.SparseDesign`.
+and returns the arguments of
+:class:`~drake_sparse.design.sparse_design.SparseDesign`.
 The checks of the numbers against each other and against the certificate
 are in :mod:`drake_sparse.design.checks`.
 """

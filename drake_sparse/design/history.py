@@ -1,7 +1,8 @@
 """One LMI solve of the reweighted l1 loop, as recorded in a design.
 
 :class:`ReweightIteration` is the row of the ``history`` key of a design
-file (:mod:`drake_sparse.design.sparse_design`): the weights alpha of the solve (Candes,
+file (:mod:`drake_sparse.design.sparse_design`): the weights alpha of the solve
+(Candes,
 Wakin and Boyd 2008), the resulting ``gamma_i``, the active set and the
 solver's status.
 """

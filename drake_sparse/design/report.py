@@ -1,6 +1,7 @@
 """The plain-text report of a design and its certificate.
 
-:meth:`drake_sparse.design.sparse_design.SparseDesign.summary` (and ``drake-sparse
+:meth:`drake_sparse.design.sparse_design.SparseDesign.summary` (and
+``drake-sparse
 show``): the active set with each ``gamma_i`` and the worst frozen
 ``||w -> u_i||_H2``, the certificate's checks (those that held only
 within tolerance named), its margins and the reweighting's solves.

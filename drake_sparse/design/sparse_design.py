@@ -102,7 +102,6 @@ from drake_sparse.common.codec import encode
 from drake_sparse.common.spec import validate_actuators, validate_norm
 from drake_sparse.design.checks import (
     DesignFileError,
-    ModelMismatchError,
     as_array,
     check_certificate,
     check_model_matches,
@@ -121,11 +120,6 @@ from drake_sparse.design.report import design_summary
 from drake_sparse.model.lpv import AffineLpvModel
 
 __all__ = [
-    "DESIGN_FORMAT",
-    "DESIGN_VERSION",
-    "DesignFileError",
-    "ModelMismatchError",
-    "ReweightIteration",
     "SparseDesign",
 ]
 
@@ -349,7 +343,8 @@ class SparseDesign:
         d : dict
             As written by :meth:`to_dict`.
         recertify : bool
-            Also re-run :func:`~drake_sparse.certify.certify.certify_design` on the
+            Also re-run :func:`~drake_sparse.certify.certify.certify_design` on
+            the
             file's own data (the same frozen rho: the vertices and
             ``num_samples`` points of the recorded seed; the recorded
             solver status is kept) and refuse the design when it fails;

@@ -91,7 +91,7 @@ from drake_sparse.model.parameter_factors import (  # noqa: F401
     scaled_factors,
 )
 
-__all__ = ["ParameterFactor", "parameter_factors"]
+__all__: list[str] = []
 
 
 class MultiplierLayout(LayoutOps):

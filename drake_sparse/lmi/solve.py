@@ -13,7 +13,8 @@ coordinates (:func:`solve_with_retries`).
 Strict inequalities are imposed with a margin: every LMI ``M < 0`` is posed
 as ``M <= -delta I`` and every linear inequality ``a v < b`` as
 ``a v <= b - delta``, with ``delta = eps * max(1, S)``, ``S`` the largest
-``|entry|`` of all the LMIs' constant and coefficient matrices and ``eps`` = 1e-7
+``|entry|`` of all the LMIs' constant and coefficient matrices and ``eps`` =
+1e-7
 (1e-5 for SCS): solvers meet their tolerances relative to the problem's data,
 so the margin is relative to it too (on the wing, ``delta`` is 1.3e-5 and
 moves the optimum by 0.06%). After every solve each LMI, those left out

@@ -43,10 +43,7 @@ numerical failure (:class:`SolverFailureError`).
 import time
 
 from drake_sparse.common.errors import (
-    InfeasibleSpecificationError,
-    LooseSpecificationError,
     SolverFailureError,
-    SolverUnavailableError,
 )
 from drake_sparse.lmi.arguments import (
     check_common,
@@ -55,52 +52,25 @@ from drake_sparse.lmi.arguments import (
     check_weights,
 )
 from drake_sparse.lmi.formulations import (
-    FORMULATIONS,
-    build_lmi_problem,
-    lmi_margin_eps,
     make_builder,
     resolve_solver,
 )
 from drake_sparse.lmi.gamma0 import (
     compare_with_minimum,
     margin_dominated,
-    minimum_gamma0,
-    minimum_gamma0_design,
     refuse_loose,
 )
-from drake_sparse.lmi.solution import LmiSolution, solution_from_attempt
+from drake_sparse.lmi.solution import solution_from_attempt
 from drake_sparse.lmi.solve import (
-    LmiProblem,
-    Reductions,
     solve_with_retries,
     solver_failure,
 )
-from drake_sparse.model.parameter_factors import (
-    ParameterFactor,
-    parameter_factors,
-)
 from drake_sparse.solvers.registry import (
-    available_solvers,
     get_solver,
     merged_options,
 )
 
 __all__ = [
-    "FORMULATIONS",
-    "InfeasibleSpecificationError",
-    "LooseSpecificationError",
-    "LmiProblem",
-    "LmiSolution",
-    "ParameterFactor",
-    "Reductions",
-    "SolverFailureError",
-    "SolverUnavailableError",
-    "available_solvers",
-    "build_lmi_problem",
-    "lmi_margin_eps",
-    "minimum_gamma0",
-    "minimum_gamma0_design",
-    "parameter_factors",
     "solve_sparse_lmi",
 ]
 

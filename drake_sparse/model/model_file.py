@@ -1,7 +1,9 @@
-"""The LPV model file: an :class:`~drake_sparse.model.lpv.AffineLpvModel` on disk.
+"""The LPV model file: an :class:`~drake_sparse.model.lpv.AffineLpvModel` on
+disk.
 
 A model file is the ``model`` object of a design file
-(:mod:`drake_sparse.design.sparse_design`) on its own: one JSON object (or an NPZ archive
+(:mod:`drake_sparse.design.sparse_design`) on its own: one JSON object (or an
+NPZ archive
 with the same keys) that a user can write by hand for their own plant and
 pass to ``drake-sparse design --model-file``.
 

@@ -4,7 +4,8 @@
 vertex of its parameter box (the LTI wing, ``k2 = 0``, is the LPV wing at
 ``rho = 0``). Then its LMIs are a subset of the other's, so its smallest
 ``gamma0`` with any actuator set is a lower bound for the other's:
-:func:`drake_sparse.sparsity.subset_search.search_subsets` (``relaxation=``) skips
+:func:`drake_sparse.sparsity.subset_search.search_subsets` (``relaxation=``)
+skips
 the sets the relaxed search found infeasible.
 """
 

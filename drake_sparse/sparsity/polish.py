@@ -168,7 +168,8 @@ def polish_design(design, *, solver=None, solver_options=None,
     Each try is one minimum-``gamma0`` solve on the set without that
     actuator, in the design's formulation; the actuator goes when the set
     stays feasible at the design's ``gamma0`` (with the margin
-    :data:`~drake_sparse.sparsity.subset_search.FEASIBILITY_MARGIN`). A smaller set
+    :data:`~drake_sparse.sparsity.subset_search.FEASIBILITY_MARGIN`). A smaller
+    set
     is re-solved with equal weights and certified.
 
     Parameters

@@ -55,7 +55,8 @@ This is the "reweighting" stage of the pipeline (the paper's Section
 4. Re-solve on the remaining actuators with equal weights (the paper's
    final refinement); if it fails numerically, the minimum-gamma0 point of
    the set is the design, as in the polish (with CVXOPT this re-solve
-   stops after :data:`~drake_sparse.sparsity.polish.FALLBACK_MAXITERS` iterations
+   stops after :data:`~drake_sparse.sparsity.polish.FALLBACK_MAXITERS`
+   iterations
    unless ``solver_options`` sets ``maxiters``: the 16-bar wing's final
    re-solve stalled and ran to CVXOPT's 100 before the fallback). If that
    fails too, the actuators removed in the last step come back one at a
@@ -65,7 +66,8 @@ This is the "reweighting" stage of the pipeline (the paper's Section
    of the LMI solver). A design whose certificate fails is not returned:
    :class:`CertificationError` is raised, carrying the certificate.
 
-:func:`polish_design` (:mod:`drake_sparse.sparsity.polish`, re-exported here) then
+:func:`polish_design` (:mod:`drake_sparse.sparsity.polish`, re-exported here)
+then
 tries to drop each remaining actuator, smallest ``gamma_i`` first, and
 returns a re-solved, certified design on the smaller set when one is
 feasible.
@@ -94,25 +96,18 @@ from drake_sparse.design.history import ReweightIteration
 from drake_sparse.lmi.gamma0 import minimum_gamma0, minimum_gamma0_design
 from drake_sparse.lmi.synthesis import solve_sparse_lmi
 from drake_sparse.model.lpv import AffineLpvModel
-from drake_sparse.sparsity.baselines import (
-    BaselineResult,
-    compare_with_baselines,
-    exhaustive_minimum_set,
-    greedy_elimination,
-)
 from drake_sparse.sparsity.polish import (
-    CertificationError,
     certified_design,
     fallback_options,
-    polish_design,
 )
 from drake_sparse.sparsity.stop_rule import still_falling
 from drake_sparse.sparsity.subset_search import (
     FEASIBILITY_MARGIN,
-    MAX_EXHAUSTIVE_ACTUATORS,
 )
 
-__all__ = ["BaselineResult", "CertificationError", "MAX_EXHAUSTIVE_ACTUATORS", "certified_design", "compare_with_baselines", "design_sparse_actuators", "exhaustive_minimum_set", "greedy_elimination", "polish_design"]
+__all__ = [
+    "design_sparse_actuators",
+]
 
 
 def check_common(model, norm, gamma0, gamma_ub, scheduled):

@@ -4,7 +4,8 @@
 specification: the reweighted l1 design
 (:func:`~drake_sparse.sparsity.reweighting.design_sparse_actuators`), its polish
 (:func:`~drake_sparse.sparsity.reweighting.polish_design`) and, where
-``nu <= 10``, the exact minimum (:mod:`drake_sparse.sparsity.subset_search`, seeded
+``nu <= 10``, the exact minimum (:mod:`drake_sparse.sparsity.subset_search`,
+seeded
 with the polish's solves and the polished set as known feasible). When the
 exact minimum is smaller than the polished set, its sets are designed
 (equal weights) and certified in order of margin, and the first that
@@ -110,7 +111,8 @@ def select_actuators(model, *, norm, gamma0, gamma_ub, scheduled=True,
         skip it; a dict ``{"cardinality", "sets", "conclusive"}``: a
         minimum found elsewhere (e.g. one search for a whole sweep).
     polish : bool, optional
-        Run :func:`~drake_sparse.sparsity.reweighting.polish_design` (a sweep that
+        Run :func:`~drake_sparse.sparsity.reweighting.polish_design` (a sweep
+        that
         has the exact minimum already may skip it: ``polished`` is then the
         reweighted set).
     num_samples, seed : int, optional
@@ -121,7 +123,8 @@ def select_actuators(model, *, norm, gamma0, gamma_ub, scheduled=True,
         One line per step.
     relaxation : (AffineLpvModel, SubsetTable), optional
         For the exact search
-        (:func:`~drake_sparse.sparsity.subset_search.search_subsets`): e.g. the LTI
+        (:func:`~drake_sparse.sparsity.subset_search.search_subsets`): e.g. the
+        LTI
         model and its selection's ``table``, whose infeasible sets are
         infeasible for the LPV model too and are not solved again.
 

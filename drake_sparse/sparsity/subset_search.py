@@ -51,7 +51,6 @@ __all__ = [
     "SubsetTable",
     "configured_solver",
     "default_solver",
-    "is_relaxation",
     "search_subsets",
 ]
 

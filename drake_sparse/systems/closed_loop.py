@@ -7,8 +7,10 @@ names the three ports); a scheduling map ``x -> rho`` and a design
 (:class:`~drake_sparse.design.sparse_design.SparseDesign` or anything with its
 controller interface) complete the loop. :func:`build_closed_loop` adds the
 plant, the controller (or a zero input: the open loop), the disturbance
-source (:mod:`drake_sparse.systems.disturbance`), a :class:`SchedulingMonitor` and
-loggers to one Diagram; :func:`drake_sparse.systems.simulation.simulate` runs it.
+source (:mod:`drake_sparse.systems.disturbance`), a :class:`SchedulingMonitor`
+and
+loggers to one Diagram; :func:`drake_sparse.systems.simulation.simulate` runs
+it.
 
 Before it wires a design in, :func:`build_closed_loop` checks that the
 design's model is a model of this plant (the plant linearised at ``x = 0``

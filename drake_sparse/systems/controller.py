@@ -33,8 +33,6 @@ __all__ = [
     "GainScheduledController",
     "GainScheduledController_",
     "UncertifiedDesignError",
-    "clip_to_box",
-    "box_excess",
 ]
 
 # Pruned rows larger than this fraction of the largest gain entry mean the
@@ -390,7 +388,8 @@ def GainScheduledController_(T):
             """Adds a controller for ``design`` to ``builder`` and returns it.
 
             A design with a ``certificate`` attribute (every
-            :class:`~drake_sparse.design.sparse_design.SparseDesign`) must carry a
+            :class:`~drake_sparse.design.sparse_design.SparseDesign`) must carry
+            a
             certificate that passed; one that is missing (None) or failed
             is refused unless ``allow_uncertified=True``. Objects without
             the attribute hold gains the caller computed (an LQR baseline,

@@ -44,7 +44,6 @@ __all__ = [
     "Linearization",
     "linearize_ports",
     "lpv_from_drake_system",
-    "lpv_from_samples",
     "lti_from_drake_system",
     "trim_actuation",
 ]

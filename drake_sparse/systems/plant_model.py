@@ -68,7 +68,6 @@ __all__ = [
     "MODEL_ATOL",
     "MODEL_RTOL",
     "Box",
-    "PortName",
     "Scheduling",
     "check_plant_model",
     "plant_linearization",

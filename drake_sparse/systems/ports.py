@@ -2,7 +2,8 @@
 
 :func:`resolve_port` is the one resolver of the package: the closed loop's
 plant ports (:mod:`drake_sparse.systems.plant_model`) and the ports that
-:mod:`drake_sparse.systems.from_drake` linearises; its errors name the argument and
+:mod:`drake_sparse.systems.from_drake` linearises; its errors name the argument
+and
 list the ports the system has.
 """
 

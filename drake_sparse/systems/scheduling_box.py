@@ -2,7 +2,8 @@
 
 The LMIs certify the closed loop only for rho inside the design box
 ``[rho_lower, rho_upper]``, so the controller
-(:mod:`drake_sparse.systems.controller`) evaluates its gain at the clipped rho and
+(:mod:`drake_sparse.systems.controller`) evaluates its gain at the clipped rho
+and
 reports the excess. Both functions work for every Drake scalar type
 (float, AutoDiffXd, Expression), as the controller is templated on it.
 

@@ -163,7 +163,8 @@ def linearize_wing_closed_loop(
     scheduling: Scheduling | None = None,
     state: np.ndarray | None = None,
 ) -> LinearSystem:
-    """:func:`~drake_sparse.systems.closed_loop.linearize_closed_loop` on the wing.
+    """:func:`~drake_sparse.systems.closed_loop.linearize_closed_loop` on the
+    wing.
 
     At ``x = 0`` the result's ``A`` is ``A0 + Bu K0`` of the design.
     """

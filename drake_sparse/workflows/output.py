@@ -45,7 +45,7 @@ __all__ = [
 # The marker file a study writes into its output folder; only a folder
 # holding it (and nothing the marker does not list) may be replaced.
 MARKER = ".drake_sparse_study.json"
-MARKER_FORMAT = "drake_sparse.workflows.study-output"
+MARKER_FORMAT = "drake_sparse.study-output"
 MARKER_VERSION = 1
 
 
@@ -105,7 +105,8 @@ def check_output_file(path, arg_name="path", *, may_replace=None):
     >>> check_output_file(d, "--output")  # doctest: +ELLIPSIS
     Traceback (most recent call last):
     ...
-    drake_sparse.workflows.output.OutputPathError: --output '...': is a folder; ...
+    drake_sparse.workflows.output.OutputPathError: --output '...': is a folder;
+    ...
     """
     raw = os.fspath(path)
     if not raw:
@@ -206,7 +207,8 @@ def check_output_dir(path, arg_name="output_dir", *, overwrite=False):
     >>> check_output_dir(".", "--output")  # doctest: +ELLIPSIS
     Traceback (most recent call last):
     ...
-    drake_sparse.workflows.output.OutputPathError: --output '.': is the current folder...
+    drake_sparse.workflows.output.OutputPathError: --output '.': is the current
+    folder...
     """
     raw = os.fspath(path)
     if not raw:

@@ -18,7 +18,8 @@ into one folder:
 
 Every field of :class:`StudyConfig` can be set in the YAML scenario
 (``models/study.yaml``) and overridden on the command line. The designs
-and simulations run as executor tasks (:mod:`drake_sparse.workflows.study_tasks`);
+and simulations run as executor tasks
+(:mod:`drake_sparse.workflows.study_tasks`);
 the figures and the summary's tables are drawn by
 :mod:`drake_sparse.workflows.study_report`.
 """
@@ -320,7 +321,8 @@ def run_study(
     output_dir : str or os.PathLike
         A new or empty folder (its parent must exist), or with
         ``overwrite`` an earlier study output. Checked before any work
-        (:func:`drake_sparse.workflows.output.check_output_dir`: never the current
+        (:func:`drake_sparse.workflows.output.check_output_dir`: never the
+        current
         folder, one of its parents or the home folder; a symbolic link is
         followed). The study is built in a hidden sibling folder, which
         gets the marker file ``.drake_sparse_study.json`` listing every

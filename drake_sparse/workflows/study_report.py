@@ -186,8 +186,9 @@ def sets_markdown(rows):
     lines += [
         "",
         "Exact minimum: every minimum-cardinality feasible set (pruned "
-        "search over all subsets, drake_sparse.sparsity.subset_search); when it is "
-        "smaller than the polished set, the study designs and certifies it "
+        "search over all subsets, drake_sparse.sparsity.subset_search); "
+        "when it is smaller than the polished set, the study designs and "
+        "certifies it "
         "and uses it.",
         "",
     ]

@@ -1,8 +1,10 @@
 """The study's designs and simulations as executor tasks.
 
-:func:`run_study_tasks` runs every design of a :class:`~drake_sparse.workflows.study.
+:func:`run_study_tasks` runs every design of a
+:class:`~drake_sparse.workflows.study.
 StudyConfig` (norm x limit x model) through
-:func:`~drake_sparse.sparsity.selection.select_actuators` (reweighted, polished and
+:func:`~drake_sparse.sparsity.selection.select_actuators` (reweighted, polished
+and
 exact minimum; the smallest certified set is used) and every nonlinear run
 (the open loop and each design, disturbed and free decay, with its Meshcat
 replay), each as one task of an :class:`~drake_sparse.common.executor.Executor`:
@@ -258,7 +260,8 @@ def run_study_tasks(config, names, executor, say, *, models=None,
         rep = r["report"]
         designs[name] = (SparseDesign.from_dict(r["design"]), rep, r["time"])
         say(f"[study] {name}: reweighted {format_set(rep['reweighted'])} "
-            f"({rep['reweight_stop']}), polished {format_set(rep['polished'])}, "
+            f"({rep['reweight_stop']}), "
+            f"polished {format_set(rep['polished'])}, "
             f"exact {format_sets(rep['exact_sets'])}; using {rep['used']} "
             f"({r['time']:.0f} s, {rep['num_solves']} selection solves)"
             f"{now()}")

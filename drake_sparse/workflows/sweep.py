@@ -3,8 +3,10 @@
 ``drake-sparse sweep`` runs, for every point of a grid ``model x norm x
 sqrt(gamma_UB) x gamma0`` on the wing, the reweighted design
 (:func:`~drake_sparse.sparsity.reweighting.design_sparse_actuators`), its polish
-(:func:`~drake_sparse.sparsity.reweighting.polish_design`) and, where ``nu <= 10``,
-the exact minimum (:mod:`drake_sparse.sparsity.subset_search`: one pruned search per
+(:func:`~drake_sparse.sparsity.reweighting.polish_design`) and, where ``nu <=
+10``,
+the exact minimum (:mod:`drake_sparse.sparsity.subset_search`: one pruned search
+per
 ``model x norm x sqrt(gamma_UB)`` answers every ``gamma0`` of the grid;
 with both models, an LPV search starts from the LTI one of its norm and
 limit, its relaxation, as the study's do), uses the smallest certified
@@ -28,7 +30,8 @@ did not write is ever removed or overwritten.
 
 The grid and its keys are in :mod:`drake_sparse.workflows.sweep_config`. Points
 and searches are independent tasks for an
-:class:`~drake_sparse.common.executor.Executor` (serial, local processes or a Dask
+:class:`~drake_sparse.common.executor.Executor` (serial, local processes or a
+Dask
 cluster); the tasks carry plain data and rebuild the models in the worker.
 """
 
@@ -51,7 +54,10 @@ from drake_sparse.workflows.sweep_config import (
     settings_fingerprint,
 )
 
-__all__ = ["SweepConfig", "add_sweep_parser", "parse_values", "run_sweep"]
+__all__ = [
+    "add_sweep_parser",
+    "run_sweep",
+]
 
 MARKER = ".drake_sparse_sweep.json"
 
@@ -281,7 +287,8 @@ def run_sweep(config=None, *, output_dir="sweep_out", executor=None,
     os.makedirs(out, exist_ok=True)
     fp = settings_fingerprint(config)
     results_path = os.path.join(out, "sweep.json")
-    state = {"format": "drake_sparse.workflows.sweep", "settings": fp, "points": {},
+    state = {"format": "drake_sparse.sweep", "settings": fp,
+             "points": {},
              "searches": {}}
     if os.path.isfile(results_path):
         with open(results_path, encoding="utf-8") as f:
@@ -292,7 +299,7 @@ def run_sweep(config=None, *, output_dir="sweep_out", executor=None,
                 f"({old.get('settings')}); use a new folder")
         state["points"] = old.get("points", {})
         state["searches"] = old.get("searches", {})
-    marker = {"format": "drake_sparse.workflows.sweep-output", "files": []}
+    marker = {"format": "drake_sparse.sweep-output", "files": []}
 
     def save():
         files = sorted({"sweep.json", *(

@@ -6,8 +6,10 @@ with six candidate actuators (five vertical thrusters along the body, one
 lateral thruster at the centre). Steps:
 
 1. the plant as a Drake Diagram from a URDF string, with the candidates as
-   point forces (``drake_sparse.systems.point_forces``); its linearisation at hover
-   (``drake_sparse.systems.from_drake``) checked against the exact quasi-LPV model;
+   point forces (``drake_sparse.systems.point_forces``); its linearisation at
+   hover
+   (``drake_sparse.systems.from_drake``) checked against the exact quasi-LPV
+   model;
 2. a certified sparse H-infinity design (``design_sparse_actuators``, then
    ``polish_design``) on
    the LPV model over ``|pitch| <= theta_max`` (a constant gain, robust

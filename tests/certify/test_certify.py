@@ -1,4 +1,5 @@
-"""Tests of drake_sparse.certify.certify: norms against references computed here,
+"""Tests of drake_sparse.certify.certify: norms against references computed
+here,
 and certificates that pass on LMI designs and fail on broken ones."""
 
 import json

@@ -102,7 +102,7 @@ def test_previous_output_needs_overwrite(tmp_path):
     assert proc.returncode == 0, proc.stderr
     out = tmp_path / "out"
     marker = json.loads((out / MARKER).read_text())
-    assert marker["format"] == "drake_sparse.workflows.study-output"
+    assert marker["format"] == "drake_sparse.study-output"
     assert set(marker["files"]) | {MARKER} == set(os.listdir(out))
     assert "summary.json" in marker["files"]
     first = (out / "summary.json").read_text()

@@ -1,4 +1,5 @@
-"""Tests of drake_sparse.design.sparse_design: gains, the JSON file, validation, summary."""
+"""Tests of drake_sparse.design.sparse_design: gains, the JSON file,
+validation, summary."""
 
 import dataclasses
 import json

@@ -67,7 +67,8 @@ def test_non_editable_install_finds_the_default_scenario(tmp_path):
     assert (target / "drake_sparse" / "py.typed").is_file()
     code = (
         "import drake_sparse, drake_sparse.cli.main as cli\n"
-        "from drake_sparse.workflows.study import StudyConfig, load_study_config\n"
+        "from drake_sparse.workflows.study import (\n"
+        "    StudyConfig, load_study_config)\n"
         "path = cli._default_scenario()\n"
         "assert load_study_config(path) == StudyConfig()\n"
         "print(drake_sparse.__file__); print(path)\n"

@@ -1,4 +1,5 @@
-"""Tests of drake_sparse.sparsity.reweighting on a small model with a known answer.
+"""Tests of drake_sparse.sparsity.reweighting on a small model with a known
+answer.
 
 The model: two decoupled, undamped unit masses (stiffness 1 + rho and 2,
 rho in [0, 1]), disturbed by a force on each. Candidate actuators:

@@ -1,4 +1,5 @@
-"""The reweighting's "settled" stop (drake_sparse.sparsity.reweighting.still_falling).
+"""The reweighting's "settled" stop
+(drake_sparse.sparsity.reweighting.still_falling).
 
 The scripted trajectories are Gamma of real runs of this project, measured
 with the stop disabled (``patience=1000``, ``tol=1e-12``, 30 solves; Drake

@@ -1,11 +1,13 @@
 """System tests of the closed-loop simulation on the wing (the generic
-drake_sparse.systems.closed_loop through drake_sparse.wing.build_wing_closed_loop).
+drake_sparse.systems.closed_loop through
+drake_sparse.wing.build_wing_closed_loop).
 
 Each test builds the whole Diagram (nonlinear wing, controller, disturbance,
 loggers) and simulates a short horizon. The controller under test is a
 genuine stabilizing gain: continuous-time LQR (scipy Riccati solution) for
 the wing's linearization at rest with actuators 1, 3, 4 only, not the
-sparse-design path; a real sparse design from drake_sparse.sparsity.reweighting is
+sparse-design path; a real sparse design from drake_sparse.sparsity.reweighting
+is
 exercised in test_real_sparse_design_on_lti_model, and the plant/model
 check in test_design_for_another_plant_is_refused.
 """

@@ -1,4 +1,5 @@
-"""Tests of the gain-scheduled controller System (drake_sparse.systems.controller).
+"""Tests of the gain-scheduled controller System
+(drake_sparse.systems.controller).
 
 Reference values are computed here with numpy from the definition
 u = K(clip(rho(x))) x, K(rho) = K0 + sum_j rho_j K_j (the paper's u = K x
