@@ -55,6 +55,8 @@ from numpy.typing import ArrayLike
 from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
 from pydrake.systems.framework import (
     Context,
+    InputPort,
+    OutputPort,
     PortDataType,
     System,
 )
@@ -92,7 +94,21 @@ Scheduling: TypeAlias = Callable[[np.ndarray], Any]
 Box: TypeAlias = tuple[ArrayLike, ArrayLike]
 
 
-def plant_ports(plant, actuation_input, disturbance_input, state_output):
+def plant_ports(
+    plant: System,
+    actuation_input: PortName,
+    disturbance_input: PortName,
+    state_output: PortName,
+) -> tuple[InputPort, InputPort, OutputPort]:
+    """The plant's actuation and disturbance inputs and its state output,
+    each named by the caller (a name, an index or the port).
+
+    Raises
+    ------
+    ValueError
+        If ``plant`` is not a System, a port does not exist, the two inputs
+        are the same port, or an input is not vector-valued.
+    """
     if not isinstance(plant, System):
         raise ValueError(f"plant must be a Drake System, got {plant!r}")
     u = _port(plant, actuation_input, "input", "actuation_input")
@@ -131,7 +147,15 @@ def set_plant_state(plant: System, context: Context, x: np.ndarray) -> None:
     context.SetContinuousState(x)
 
 
-def check_continuous_state(plant, nx):
+def check_continuous_state(plant: System, nx: int) -> None:
+    """Checks that ``plant``'s state is exactly ``nx`` continuous states.
+
+    Raises
+    ------
+    ValueError
+        If the plant has another number of continuous states, or discrete
+        state: the generic closed loop cannot place ``x`` there.
+    """
     nc = plant.num_continuous_states()
     if nc != nx or plant.num_discrete_state_groups():
         raise ValueError(

@@ -139,7 +139,7 @@ def _check_real(name, value, *, positive):
         )
 
 
-def validated_params(params):
+def validated_params(params: WingParams | None) -> WingParams:
     """Default parameters when None; validated (a checked copy) otherwise."""
     if params is None:
         return WingParams()
