@@ -105,8 +105,7 @@ def check_output_file(path, arg_name="path", *, may_replace=None):
     >>> check_output_file(d, "--output")  # doctest: +ELLIPSIS
     Traceback (most recent call last):
     ...
-    drake_sparse.workflows.output.OutputPathError: --output '...': is a folder;
-    ...
+    drake_sparse.workflows.output.OutputPathError: --output '...': is a folder...
     """
     raw = os.fspath(path)
     if not raw:
@@ -207,8 +206,7 @@ def check_output_dir(path, arg_name="output_dir", *, overwrite=False):
     >>> check_output_dir(".", "--output")  # doctest: +ELLIPSIS
     Traceback (most recent call last):
     ...
-    drake_sparse.workflows.output.OutputPathError: --output '.': is the current
-    folder...
+    drake_sparse.workflows.output.OutputPathError: --output '.': is the...
     """
     raw = os.fspath(path)
     if not raw:

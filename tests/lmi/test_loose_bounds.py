@@ -95,12 +95,12 @@ def test_an_almost_solved_minimum_is_improved_by_qdldl(monkeypatch):
     # asks qdldl too and keeps the smaller value. Simulated here: the
     # first attempt is reported AlmostSolved at a gamma0 10 % too high.
     from drake_sparse.lmi import gamma0 as gamma0_minimum
-    from drake_sparse.lmi import synthesis
+    from drake_sparse.lmi import solve as lmi_solve
 
     model = two_oscillators()
-    exact = synthesis.minimum_gamma0(model, norm="hinf", gamma_ub=np.inf,
-                                   solver="clarabel")
-    real = synthesis.solve_with_retries
+    exact = gamma0_minimum.minimum_gamma0(model, norm="hinf",
+                                         gamma_ub=np.inf, solver="clarabel")
+    real = lmi_solve.solve_with_retries
     calls = []
 
     def fake(build, name, options, on_failure=None):
@@ -116,8 +116,8 @@ def test_an_almost_solved_minimum_is_improved_by_qdldl(monkeypatch):
 
     # (minimum_gamma0's own module calls it.)
     monkeypatch.setattr(gamma0_minimum, "solve_with_retries", fake)
-    g = synthesis.minimum_gamma0(model, norm="hinf", gamma_ub=np.inf,
-                                 solver="clarabel")
+    g = gamma0_minimum.minimum_gamma0(model, norm="hinf", gamma_ub=np.inf,
+                                      solver="clarabel")
     assert calls == ["faer", "qdldl"]
     # Reference: the same minimum without the fake, solved above.
     np.testing.assert_allclose(g, exact, rtol=1e-4)
