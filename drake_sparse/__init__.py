@@ -67,7 +67,9 @@ _API: dict[str, tuple[str, ...]] = {
     "lmi.solution": ("LmiSolution",),
     "lmi.gamma0": ("minimum_gamma0", "minimum_gamma0_design"),
     "certify.certificate": ("Certificate",),
-    "certify.certify": ("certify_design",),
+    "certify.certify": (
+        "CertificationConfig", "CertificationTolerances", "certify_design",
+    ),
     "certify.norms": ("h2_norm", "hinf_norm"),
     "design.sparse_design": ("SparseDesign",),
     "design.checks": ("DesignFileError", "ModelMismatchError"),
@@ -83,7 +85,8 @@ _API: dict[str, tuple[str, ...]] = {
         "DisturbanceConfig", "initial_condition", "make_disturbance",
     ),
     "systems.closed_loop": (
-        "ClosedLoop", "build_closed_loop", "linearize_closed_loop",
+        "ClosedLoop", "ClosedLoopConfig", "build_closed_loop",
+        "linearize_closed_loop",
     ),
     "systems.plant_model": ("check_plant_model", "plant_linearization"),
     "systems.simulation": (
@@ -109,7 +112,11 @@ __all__ = sorted(_EXPORTS) + ["__version__"]
 # first use, below); tests/package/test_api.py checks these match _API.
 if TYPE_CHECKING:
     from drake_sparse.certify.certificate import Certificate
-    from drake_sparse.certify.certify import certify_design
+    from drake_sparse.certify.certify import (
+        CertificationConfig,
+        CertificationTolerances,
+        certify_design,
+    )
     from drake_sparse.certify.norms import h2_norm, hinf_norm
     from drake_sparse.common.errors import (
         InfeasibleSpecificationError,
@@ -154,6 +161,7 @@ if TYPE_CHECKING:
     from drake_sparse.sparsity.selection import Selection, select_actuators
     from drake_sparse.systems.closed_loop import (
         ClosedLoop,
+        ClosedLoopConfig,
         build_closed_loop,
         linearize_closed_loop,
     )

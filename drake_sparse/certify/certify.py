@@ -26,7 +26,8 @@ infeasible point. (The paper's ``sym`` with a factor 1/2 in place of ``He``
 is not wrong in this sense, only conservative: with it the same design
 meets ``gamma0 / 2`` in H-infinity.)
 
-Tolerances (all relative, defaults in :data:`DEFAULT_TOLERANCES`):
+Tolerances (all relative, defaults in :data:`DEFAULT_TOLERANCES`, the
+fields of :class:`CertificationTolerances`):
 
 - ``lmi_rtol = 1e-7``: an LMI ``L < 0`` passes when
   ``lambda_max(L) <= lmi_rtol * scale`` (scale below). An interior-point
@@ -61,9 +62,25 @@ the solve a design came from is recorded (``solver_status``), never used.
 Which LMIs are evaluated at each frozen rho is chosen in one place,
 ``_POINT_LMIS`` of :mod:`drake_sparse.certify.points` (one function per
 formulation).
+
+The settings of the check (how many interior samples, their seed, the
+tolerances) are a :class:`CertificationConfig`, a schema in Drake's
+``*Config`` style that loads from YAML:
+
+>>> from pydrake.common.yaml import yaml_load_typed
+>>> config = yaml_load_typed(
+...     schema=CertificationConfig,
+...     data="{num_samples: 16, tolerances: {lmi_rtol: 1.0e-6}}")
+>>> config.num_samples, config.seed, config.tolerances.lmi_rtol
+(16, 0, 1e-06)
 """
 
+import dataclasses
 import math
+import numbers
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -85,6 +102,8 @@ from drake_sparse.model.lpv import AffineLpvModel
 
 __all__ = [
     "DEFAULT_TOLERANCES",
+    "CertificationConfig",
+    "CertificationTolerances",
     "certify_design",
 ]
 
@@ -99,6 +118,148 @@ DEFAULT_TOLERANCES = {
 }
 
 
+@dataclass
+class CertificationTolerances:
+    """The tolerances of :func:`certify_design` (see the module docstring).
+
+    All are relative and dimensionless; the defaults are
+    :data:`DEFAULT_TOLERANCES`. ``dataclasses.asdict`` of this is the
+    ``tolerances`` dict a :class:`Certificate` records.
+    """
+
+    # An LMI L < 0 passes when lambda_max(L) <= lmi_rtol * scale, scale the
+    # size of the LMI's terms. Ten times an interior-point solver's
+    # feasibility tolerance (about 1e-8 relative for Clarabel), so optimal
+    # points on the boundary pass. Also the relative tolerance of the H2
+    # check trace(Z) < gamma0^2 and of the multiplier (box) LMIs.
+    lmi_rtol: float = 1e-7
+    # A norm passes when norm <= bound * (1 + norm_rtol): the closed-loop
+    # ||G_{w->z}|| <= gamma0, ||G_{w->u_i}||_H2 <= sqrt(gamma_i), and
+    # gamma_i <= gamma_ub. Room for hinf_rtol and for tight optima.
+    norm_rtol: float = 1e-6
+    # Relative accuracy of the H-infinity norm's bisection (hinf_norm's
+    # rtol, in (0, 1)); the norm is an upper bound to this accuracy.
+    hinf_rtol: float = 1e-8
+    # X (and Z) pass as symmetric when max |X - X^T| <= symmetry_rtol *
+    # max |X|.
+    symmetry_rtol: float = 1e-9
+    # The closed loop passes as stable when max Re(eig(Acl)) <
+    # -stability_rtol * ||Acl||_2 (an undamped mode left alone can come out
+    # of eigvals with real part -1e-17).
+    stability_rtol: float = 1e-9
+
+    def validate(self) -> None:
+        """Raises ValueError naming the first field that is out of range."""
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            ok = isinstance(v, numbers.Real) and not isinstance(v, bool)
+            if f.name == "hinf_rtol":
+                if not (ok and 0.0 < v < 1.0):
+                    raise ValueError(
+                        f"CertificationTolerances.hinf_rtol must be in "
+                        f"(0, 1), got {v!r}"
+                    )
+            elif not (ok and math.isfinite(v) and v >= 0.0):
+                raise ValueError(
+                    f"CertificationTolerances.{f.name} must be finite and "
+                    f">= 0, got {v!r}"
+                )
+
+
+@dataclass
+class CertificationConfig:
+    """The settings of :func:`certify_design`: the knobs of the check.
+
+    The design's data (model, ``X``, ``W``, ``gammas``, ``Z``, the active
+    actuators, ``gamma_ub``, the solver's status, the multipliers) are
+    arguments of :func:`certify_design`; this says how hard to look. Load
+    it with ``pydrake.common.yaml.yaml_load_typed(schema=
+    CertificationConfig, data=...)``.
+    """
+
+    # Random frozen rho inside the parameter box checked besides the
+    # vertices (model.sample(num_samples, seed=seed)); none for an LTI
+    # model. An integer >= 0 [count].
+    num_samples: int = 64
+    # Seed of those samples and of the adversarial-vertex search (models
+    # with more than MAX_VERTEX_PARAMS parameters). An integer >= 0;
+    # recorded in the certificate.
+    seed: int = 0
+    # The tolerances of the checks (all relative).
+    tolerances: CertificationTolerances = field(
+        default_factory=CertificationTolerances
+    )
+
+    def validate(self) -> None:
+        """Raises ValueError naming the first field that is out of range."""
+        for name in ("num_samples", "seed"):
+            v = getattr(self, name)
+            if not (
+                isinstance(v, numbers.Real)
+                and not isinstance(v, bool)
+                and math.isfinite(float(v))
+                and float(v).is_integer()
+                and float(v) >= 0
+            ):
+                raise ValueError(
+                    f"CertificationConfig.{name} must be an integer >= 0, "
+                    f"got {v!r}"
+                )
+        if not isinstance(self.tolerances, CertificationTolerances):
+            raise ValueError(
+                "CertificationConfig.tolerances must be a "
+                f"CertificationTolerances, got {self.tolerances!r}"
+            )
+        self.tolerances.validate()
+
+
+def _certification_config(
+    config: CertificationConfig | None,
+    num_samples: int | None,
+    seed: int | None,
+    tolerances: Mapping[str, float] | None,
+) -> CertificationConfig:
+    """``config`` with the shorthands applied; refuses a disagreement."""
+    known = sorted(DEFAULT_TOLERANCES)
+    if tolerances:
+        unknown = set(tolerances) - set(known)
+        if unknown:
+            raise ValueError(
+                f"tolerances has unknown keys {sorted(unknown)}; known: "
+                f"{known}"
+            )
+    if config is None:
+        tol = dict(DEFAULT_TOLERANCES)
+        tol.update({k: float(v) for k, v in (tolerances or {}).items()})
+        config = CertificationConfig(
+            num_samples=64 if num_samples is None else int(num_samples),
+            seed=0 if seed is None else seed,
+            tolerances=CertificationTolerances(**tol),
+        )
+    else:
+        if not isinstance(config, CertificationConfig):
+            raise ValueError(
+                f"config must be a CertificationConfig, got "
+                f"{type(config).__name__}"
+            )
+        given = {"num_samples": num_samples, "seed": seed}
+        for name, value in given.items():
+            if value is not None and value != getattr(config, name):
+                raise ValueError(
+                    f"{name}={value!r} disagrees with config.{name}="
+                    f"{getattr(config, name)!r}; pass one of them"
+                )
+        for key, override in (tolerances or {}).items():
+            ours = getattr(config.tolerances, key, None)
+            if float(override) != ours:
+                raise ValueError(
+                    f"tolerances[{key!r}]={override!r} disagrees with "
+                    f"config.tolerances.{key}={ours!r}; pass one of them"
+                )
+    config.validate()
+    return config
+
+
 def _as_matrix(name, value, shape):
     arr = np.asarray(value, dtype=float)
     if arr.shape != shape:
@@ -109,23 +270,29 @@ def _as_matrix(name, value, shape):
 
 
 def certify_design(
-    model,
+    model: AffineLpvModel,
     *,
-    norm,
-    gamma0,
-    X,
-    W,
-    gammas,
-    Z=None,
-    actuators,
-    num_samples=64,
-    seed=0,
-    gamma_ub=None,
-    tolerances=None,
-    solver_status=None,
-    multipliers=None,
-):
+    norm: str,
+    gamma0: float,
+    X: Any,
+    W: Any,
+    gammas: Any,
+    Z: Any = None,
+    actuators: Any,
+    num_samples: int | None = None,
+    seed: int | None = None,
+    gamma_ub: float | None = None,
+    tolerances: Mapping[str, float] | None = None,
+    solver_status: str | None = None,
+    multipliers: Mapping[str, Any] | None = None,
+    config: CertificationConfig | None = None,
+) -> Certificate:
     """Checks a design against Theorem 1/2 without using the LMI solver.
+
+    The check's settings come from ``config`` (a
+    :class:`CertificationConfig`); ``num_samples``, ``seed`` and
+    ``tolerances`` are shorthands for its fields. A shorthand given with a
+    ``config`` must agree with it.
 
     Parameters
     ----------
@@ -147,15 +314,18 @@ def certify_design(
         The active (0-based) actuators; every other row of ``W`` must be
         exactly zero.
     num_samples : int, optional
-        Random frozen rho inside the box checked besides the vertices
+        Shorthand for ``config.num_samples`` (default 64): random frozen
+        rho inside the box checked besides the vertices
         (``model.sample(num_samples, seed=seed)``); none for an LTI model.
     seed : int, optional
-        Seed of those samples.
+        Shorthand for ``config.seed`` (default 0): seed of those samples.
     gamma_ub : float, optional
         When given, also checks ``gamma_i <= gamma_ub`` (with
         ``norm_rtol``).
     tolerances : dict, optional
-        Overrides of :data:`DEFAULT_TOLERANCES`.
+        Shorthand for ``config.tolerances``: overrides of
+        :data:`DEFAULT_TOLERANCES` (keys the fields of
+        :class:`CertificationTolerances`).
     solver_status : str, optional
         The status the solver reported for the solve the design came from;
         recorded in the certificate (and noted when it is not in
@@ -169,6 +339,9 @@ def certify_design(
         (:func:`drake_sparse.certify.box.adversarial_vertices`) and the
         random samples, and the box is certified by the multipliers alone
         (required then).
+    config : CertificationConfig, optional
+        The settings of the check; default ``CertificationConfig()`` with
+        the shorthands above applied.
 
     Returns
     -------
@@ -181,8 +354,9 @@ def certify_design(
     ------
     ValueError
         For malformed input (shapes, unknown norm, missing Z for H2,
-        non-finite entries): a design that is merely wrong gives a failed
-        certificate, not an exception.
+        non-finite entries), a config field out of range, or a shorthand
+        that disagrees with ``config``: a design that is merely wrong gives
+        a failed certificate, not an exception.
     """
     if not isinstance(model, AffineLpvModel):
         raise ValueError(
@@ -192,15 +366,10 @@ def certify_design(
     gamma0 = float(gamma0)
     if not (math.isfinite(gamma0) and gamma0 > 0):
         raise ValueError(f"gamma0 must be positive and finite, got {gamma0}")
-    tol = dict(DEFAULT_TOLERANCES)
-    if tolerances:
-        unknown = set(tolerances) - set(tol)
-        if unknown:
-            raise ValueError(
-                f"tolerances has unknown keys {sorted(unknown)}; known: "
-                f"{sorted(tol)}"
-            )
-        tol.update({k: float(v) for k, v in tolerances.items()})
+    config = _certification_config(config, num_samples, seed, tolerances)
+    tol = {k: float(v) for k, v in
+           dataclasses.asdict(config.tolerances).items()}
+    num_samples, seed = int(config.num_samples), int(config.seed)
     nx, nu, nz, p = model.nx, model.nu, model.nz, model.num_params
     X = _as_matrix("X", X, (nx, nx))
     W = np.asarray(W, dtype=float)
@@ -218,9 +387,6 @@ def certify_design(
         Z = _as_matrix("Z", Z, (nz, nz))
     act = validate_actuators(actuators, nu)
     pruned = [i for i in range(nu) if i not in act]
-    num_samples = int(num_samples)
-    if num_samples < 0:
-        raise ValueError(f"num_samples must be >= 0, got {num_samples}")
     if gamma_ub is not None:
         gamma_ub = float(gamma_ub)
         if not (math.isfinite(gamma_ub) and gamma_ub > 0):

@@ -40,8 +40,27 @@ disturbance force, as a Diagram with ports ``u``, ``w`` and ``state``:
 >>> loop = build_closed_loop(plant, **ports, scheduling=lambda x: x[:0])
 >>> loop.diagram.get_name(), loop.num_states
 ('open_loop', 2)
+
+The same settings as data, a :class:`ClosedLoopConfig` (Drake's
+``*Config`` style, loadable from YAML):
+
+>>> from pydrake.common.yaml import yaml_load_typed
+>>> config = yaml_load_typed(schema=ClosedLoopConfig, data='''
+... actuation_input: u
+... disturbance_input: w
+... state_output: state
+... log_period: 0.05
+... ''')
+>>> config.log_period, config.num_positions
+(0.05, None)
+
+``build_closed_loop(new_plant, scheduling=..., config=config)`` then builds
+the same loop as the keyword arguments above with ``log_period=0.05``.
 """
 
+import dataclasses
+import math
+import numbers
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -84,6 +103,7 @@ from drake_sparse.systems.scheduling_box import box_excess
 
 __all__ = [
     "ClosedLoop",
+    "ClosedLoopConfig",
     "SchedulingMonitor",
     "SchedulingMonitor_",
     "build_closed_loop",
@@ -184,6 +204,162 @@ SchedulingMonitor = SchedulingMonitor_[None]
 
 
 @dataclass
+class ClosedLoopConfig:
+    """The settings of :func:`build_closed_loop` that are data.
+
+    The plant, the scheduling map, the design, the disturbance, the box,
+    the Meshcat and the marker callback are objects, so they stay
+    arguments of :func:`build_closed_loop`; this holds the port names,
+    periods, tolerances and view. Load it with
+    ``pydrake.common.yaml.yaml_load_typed(schema=ClosedLoopConfig,
+    data=...)``. The ports are checked against the plant when the loop is
+    built, not by :meth:`validate`.
+    """
+
+    # The plant's actuation input u (size nu): its name or its index. None
+    # here means it must be given to build_closed_loop.
+    actuation_input: str | int | None = None
+    # The plant's disturbance input w (size nw): its name or its index.
+    disturbance_input: str | int | None = None
+    # The plant's output of the state x (size nx) the design's model is
+    # written in: its name or its index.
+    state_output: str | int | None = None
+    # The plant's SceneGraph query_object output (name or index), needed
+    # for a Meshcat visualizer; None when headless.
+    geometry_output: str | int | None = None
+    # Sample period of the loggers [s], > 0. Each log sample is a publish
+    # event, so it also caps the integrator step.
+    log_period: float = 0.02
+    # Publish period of the Meshcat visualizer [s], > 0 (also the replay's
+    # frame period): 32 frames per second.
+    visualizer_period: float = 1.0 / 32.0
+    # x = [q; v] splits after this many entries (the trajectory's q and v)
+    # [count]; None means nx // 2.
+    num_positions: int | None = None
+    # Relative tolerance of the plant/model check (check_plant_model):
+    # max|P - M| <= model_atol + model_rtol * max|M| for each matrix.
+    model_rtol: float = MODEL_RTOL
+    # Absolute tolerance of that check, in the units of each matrix.
+    model_atol: float = MODEL_ATOL
+    # Meshcat camera position, world frame [m] (x, y, z); None: Meshcat's
+    # default view. Given together with target_in_world.
+    camera_in_world: list[float] | None = None
+    # Point the camera looks at, world frame [m] (x, y, z).
+    target_in_world: list[float] | None = None
+
+    def validate(self) -> None:
+        """Raises ValueError naming the first field that is out of range."""
+        for name in ("log_period", "visualizer_period"):
+            v = getattr(self, name)
+            if not (_is_real(v) and math.isfinite(v) and v > 0.0):
+                raise ValueError(
+                    f"ClosedLoopConfig.{name} must be > 0 [s], got {v!r}"
+                )
+        for name in ("model_rtol", "model_atol"):
+            v = getattr(self, name)
+            if not (_is_real(v) and math.isfinite(v) and v >= 0.0):
+                raise ValueError(
+                    f"ClosedLoopConfig.{name} must be finite and >= 0, got "
+                    f"{v!r}"
+                )
+        n = self.num_positions
+        if n is not None and not (
+            _is_real(n) and math.isfinite(n) and int(n) == n and n >= 0
+        ):
+            raise ValueError(
+                f"ClosedLoopConfig.num_positions must be None or an "
+                f"integer >= 0, got {n!r}"
+            )
+        views = (self.camera_in_world, self.target_in_world)
+        if (views[0] is None) != (views[1] is None):
+            raise ValueError(
+                "ClosedLoopConfig.camera_in_world and target_in_world must "
+                "be given together"
+            )
+        for name in ("camera_in_world", "target_in_world"):
+            v = getattr(self, name)
+            if v is None:
+                continue
+            try:
+                arr = np.asarray(v, dtype=float)
+            except (TypeError, ValueError):
+                arr = np.full(0, np.nan)
+            if arr.shape != (3,) or not np.all(np.isfinite(arr)):
+                raise ValueError(
+                    f"ClosedLoopConfig.{name} must be 3 finite numbers "
+                    f"[m], got {v!r}"
+                )
+
+
+def _is_real(value: Any) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)
+
+
+def _closed_loop_config(
+    config: ClosedLoopConfig | None, given: dict[str, Any]
+) -> ClosedLoopConfig:
+    """``config`` with the shorthands applied; refuses a disagreement.
+
+    ``given`` maps a field of :class:`ClosedLoopConfig` to the shorthand's
+    value (``camera`` stands for the two camera fields), None where it was
+    not given. A shorthand fills a field the config leaves None and must
+    equal any other.
+    """
+    if config is not None and not isinstance(config, ClosedLoopConfig):
+        raise ValueError(
+            f"config must be a ClosedLoopConfig, got {type(config).__name__}"
+        )
+    base = ClosedLoopConfig() if config is None else config
+    updates = {}
+    for name, value in given.items():
+        if value is None:
+            continue
+        if name == "camera":
+            ours = (base.camera_in_world, base.target_in_world)
+            shown = "config.camera_in_world, config.target_in_world"
+            agree = ours == (None, None) or _same_camera(value, ours)
+        else:
+            ours = getattr(base, name)
+            shown = f"config.{name}"
+            agree = ours is None or _same(value, ours)
+            updates[name] = value
+        if config is not None and not agree:
+            raise ValueError(
+                f"{name}={value!r} disagrees with {shown}={ours!r}; pass "
+                "one of them"
+            )
+    return dataclasses.replace(base, **updates)
+
+
+def _required_port(config: ClosedLoopConfig, name: str) -> PortName:
+    value = getattr(config, name)
+    if value is None:
+        raise ValueError(
+            f"{name} is required (the argument or ClosedLoopConfig.{name})"
+        )
+    return value
+
+
+def _same(a: Any, b: Any) -> bool:
+    try:
+        return type(a) is type(b) and bool(a == b) or (
+            _is_real(a) and _is_real(b) and float(a) == float(b)
+        )
+    except (TypeError, ValueError):
+        return False
+
+
+def _same_camera(value: Any, ours: tuple) -> bool:
+    try:
+        return len(value) == 2 and all(
+            np.array_equal(np.asarray(a, dtype=float), np.asarray(b, float))
+            for a, b in zip(value, ours, strict=True)
+        )
+    except (TypeError, ValueError):
+        return False
+
+
+@dataclass
 class ClosedLoop:
     """A built closed-loop (or open-loop) Diagram and handles into it.
 
@@ -259,34 +435,38 @@ class ClosedLoop:
 def build_closed_loop(
     plant: System,
     *,
-    actuation_input: PortName,
-    disturbance_input: PortName,
-    state_output: PortName,
     scheduling: Scheduling,
     design: Any = None,
     disturbance: DisturbanceConfig | None = None,
     rho_box: Box | None = None,
-    log_period: float = 0.02,
-    num_positions: int | None = None,
     meshcat: Meshcat | None = None,
-    geometry_output: PortName | None = None,
-    visualizer_period: float = 1.0 / 32.0,
     markers: Callable[..., list] | None = None,
+    config: ClosedLoopConfig | None = None,
+    actuation_input: PortName | None = None,
+    disturbance_input: PortName | None = None,
+    state_output: PortName | None = None,
+    log_period: float | None = None,
+    num_positions: int | None = None,
+    geometry_output: PortName | None = None,
+    visualizer_period: float | None = None,
     camera: tuple[Sequence[float], Sequence[float]] | None = None,
-    model_rtol: float = MODEL_RTOL,
-    model_atol: float = MODEL_ATOL,
+    model_rtol: float | None = None,
+    model_atol: float | None = None,
 ) -> ClosedLoop:
     """Builds plant, controller, disturbance and loggers as one Diagram.
+
+    The settings that are data (ports, periods, tolerances, view) come
+    from ``config``, a :class:`ClosedLoopConfig`; the keyword arguments of
+    the same names are shorthands for its fields. A shorthand given with a
+    ``config`` fills a field the config leaves None and must equal any
+    other (a port is compared as given: a name, an index or a port
+    object).
 
     Parameters
     ----------
     plant : System
         A new plant instance (the Diagram takes ownership). Its continuous
         state is ``x``.
-    actuation_input, disturbance_input : str, int or InputPort
-        The plant's inputs ``u`` (size ``nu``) and ``w`` (size ``nw``).
-    state_output : str, int or OutputPort
-        The plant's output of ``x`` (size ``nx``).
     scheduling : callable
         ``x -> rho`` (numpy in, numpy out, any Drake scalar).
     design : SparseDesign, optional
@@ -298,24 +478,44 @@ def build_closed_loop(
     rho_box : tuple (rho_lower, rho_upper), optional
         Box for ``rho_excess``. Default: the design's box when it schedules
         on ``scheduling(x)``, else unbounded (``rho_excess`` stays 0).
-    log_period : float
-        Sample period of the loggers [s]. Each log sample is a publish
-        event, so it also caps the integrator step.
-    num_positions : int, optional
-        ``x = [q; v]`` splits after this many entries; default ``nx // 2``.
     meshcat : Meshcat, optional
         When given, a MeshcatVisualizer is added on ``geometry_output``.
-    geometry_output : str, int or OutputPort, optional
-        The plant's SceneGraph ``query_object`` output (with ``meshcat``).
-    visualizer_period : float
-        Publish period of the visualizer [s] (also the replay frame period).
     markers : callable, optional
         ``(closed_loop, context) -> list of ActuatorMarker``, the actuators
         drawn in Meshcat (see :mod:`drake_sparse.systems.replay`).
+    config : ClosedLoopConfig, optional
+        The ports, periods, tolerances and view; default
+        ``ClosedLoopConfig()`` with the shorthands below applied. The three
+        ports ``actuation_input``, ``disturbance_input`` and
+        ``state_output`` must come from it or from the shorthands.
+    actuation_input, disturbance_input : str, int or InputPort, optional
+        Shorthands for ``config.actuation_input`` and
+        ``config.disturbance_input``: the plant's inputs ``u`` (size
+        ``nu``) and ``w`` (size ``nw``).
+    state_output : str, int or OutputPort, optional
+        Shorthand for ``config.state_output``: the plant's output of ``x``
+        (size ``nx``).
+    log_period : float, optional
+        Shorthand for ``config.log_period`` (default 0.02): sample period
+        of the loggers [s]. Each log sample is a publish event, so it also
+        caps the integrator step.
+    num_positions : int, optional
+        Shorthand for ``config.num_positions``: ``x = [q; v]`` splits after
+        this many entries; default ``nx // 2``.
+    geometry_output : str, int or OutputPort, optional
+        Shorthand for ``config.geometry_output``: the plant's SceneGraph
+        ``query_object`` output (with ``meshcat``).
+    visualizer_period : float, optional
+        Shorthand for ``config.visualizer_period`` (default 1/32): publish
+        period of the visualizer [s] (also the replay frame period).
     camera : tuple, optional
-        ``(camera_in_world, target_in_world)`` of the Meshcat view.
-    model_rtol, model_atol : float
-        Tolerance of the plant/model check (:func:`check_plant_model`).
+        Shorthand for ``config.camera_in_world`` and
+        ``config.target_in_world``: ``(camera_in_world, target_in_world)``
+        of the Meshcat view.
+    model_rtol, model_atol : float, optional
+        Shorthands for ``config.model_rtol`` and ``config.model_atol``
+        (defaults ``MODEL_RTOL``, ``MODEL_ATOL``): tolerance of the
+        plant/model check (:func:`check_plant_model`).
 
     Returns
     -------
@@ -324,21 +524,43 @@ def build_closed_loop(
     Raises
     ------
     ValueError
-        For unknown ports, non-positive periods, a design whose gains do
-        not match the plant's sizes or whose model is not the plant's
-        (beyond the tolerance), or ``meshcat`` without ``geometry_output``.
+        For unknown or missing ports, non-positive periods, a config field
+        out of range, a shorthand that disagrees with ``config``, a design
+        whose gains do not match the plant's sizes or whose model is not
+        the plant's (beyond the tolerance), or ``meshcat`` without
+        ``geometry_output``.
     """
+    cfg = _closed_loop_config(
+        config,
+        dict(
+            actuation_input=actuation_input,
+            disturbance_input=disturbance_input,
+            state_output=state_output,
+            geometry_output=geometry_output,
+            log_period=log_period,
+            visualizer_period=visualizer_period,
+            num_positions=num_positions,
+            model_rtol=model_rtol,
+            model_atol=model_atol,
+            camera=camera,
+        ),
+    )
+    actuation_input = _required_port(cfg, "actuation_input")
+    disturbance_input = _required_port(cfg, "disturbance_input")
+    state_output = _required_port(cfg, "state_output")
+    geometry_output = cfg.geometry_output
+    log_period, visualizer_period = cfg.log_period, cfg.visualizer_period
+    num_positions = cfg.num_positions
+    model_rtol, model_atol = cfg.model_rtol, cfg.model_atol
     u_in, w_in, x_out = plant_ports(
         plant, actuation_input, disturbance_input, state_output
     )
     disturbance = DisturbanceConfig() if disturbance is None else disturbance
     disturbance.validate()
-    for name, value in (
-        ("log_period", log_period),
-        ("visualizer_period", visualizer_period),
-    ):
-        if not (np.isfinite(value) and value > 0.0):
-            raise ValueError(f"{name} must be > 0 [s], got {value}")
+    cfg.validate()
+    views = (cfg.camera_in_world, cfg.target_in_world)
+    if camera is None and views[0] is not None and views[1] is not None:
+        camera = (list(views[0]), list(views[1]))
     if not callable(scheduling):
         raise ValueError(f"scheduling must be callable, got {scheduling!r}")
     nx, nu, nw = x_out.size(), u_in.size(), w_in.size()

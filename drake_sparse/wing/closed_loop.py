@@ -47,7 +47,7 @@ __all__ = [
 ]
 
 #: The wing's ports, as build_closed_loop's keyword arguments.
-WING_PORTS = dict(
+WING_PORTS: dict[str, Any] = dict(
     actuation_input="u", disturbance_input="w", state_output="state"
 )
 
