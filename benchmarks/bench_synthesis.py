@@ -69,6 +69,8 @@ from cvxpy_theorem1 import CvxpyTheorem1, cvxpy_design
 from cvxpy_theorem2 import CvxpyTheorem2
 
 from drake_sparse.lmi import synthesis
+from drake_sparse.lmi.formulations import build_lmi_problem
+from drake_sparse.lmi.solve import Reductions
 from drake_sparse.wing.lpv import OutputWeights, wing_lpv_model, wing_lti_model
 from drake_sparse.wing.plant import WingParams
 
@@ -117,9 +119,9 @@ def _time_cvxpy_h2(model, gamma0, gamma_ub):
     """Theorem 2 written plainly in CVXPY, drake_sparse's margin (the one of
     the unreduced form, every LMI the same delta)."""
     t0 = time.perf_counter()
-    plain = synthesis.Reductions(eliminate_w=False, drop_implied=False,
+    plain = Reductions(eliminate_w=False, drop_implied=False,
                                  gram=False, h2_congruence=False)
-    problem = synthesis.build_lmi_problem(
+    problem = build_lmi_problem(
         model, norm="h2", gamma0=gamma0, gamma_ub=gamma_ub,
         reductions=plain)
     delta = max(lmi.delta for lmi in problem.lmis)
@@ -151,7 +153,7 @@ def _time_cvxpy_h2(model, gamma0, gamma_ub):
 
 
 # Ablation: drake_sparse's formulation with its exact reductions switched on
-# one at a time (synthesis.Reductions), one Clarabel solve each, no retry.
+# one at a time (Reductions), one Clarabel solve each, no retry.
 _ABLATION = [
     ("paper LMIs, Clarabel defaults", dict(eliminate_w=False,
                                           drop_implied=False, gram=False),
@@ -179,11 +181,11 @@ def _ablation(model, gamma0, gamma_ub, repeats):
     print(f"  {'formulation':40s} {'vars':>5s} {'LMIs':>5s} {'iters':>5s} "
           f"{'Clarabel [s]':>12s} {'total [s]':>9s}  status")
     for label, red, opts in _ABLATION:
-        reductions = synthesis.Reductions(**red)
+        reductions = Reductions(**red)
         rows = []
         for _ in range(repeats):
             t0 = time.perf_counter()
-            problem = synthesis.build_lmi_problem(
+            problem = build_lmi_problem(
                 model, norm="hinf", gamma0=gamma0, gamma_ub=gamma_ub,
                 reductions=reductions)
             prog, v, count = problem.to_program()

@@ -16,7 +16,7 @@ import cvxpy as cp
 import numpy as np
 import scipy.sparse as sp
 
-from drake_sparse.lmi import synthesis
+from drake_sparse.lmi.formulations import build_lmi_problem
 
 
 class CvxpySameLmis:
@@ -56,7 +56,7 @@ def time_cvxpy_same(model, *, norm, gamma0, gamma_ub, formulation, solver):
     ``solver`` ("clarabel": Clarabel with drake_sparse's settings, faer and
     the standard chordal decomposition; "cvxopt": CVXOPT's defaults)."""
     t0 = time.perf_counter()
-    problem = synthesis.build_lmi_problem(
+    problem = build_lmi_problem(
         model, norm=norm, gamma0=gamma0, gamma_ub=gamma_ub,
         formulation=formulation)
     prob = CvxpySameLmis(problem)

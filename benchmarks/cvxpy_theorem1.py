@@ -13,19 +13,20 @@ import cvxpy as cp
 import numpy as np
 from cvxpy_theorem2 import neg_def
 
-from drake_sparse.lmi import synthesis
+from drake_sparse.lmi.formulations import build_lmi_problem, lmi_margin_eps
+from drake_sparse.lmi.solve import Reductions
 
 # Same relative strictness margin as drake_sparse (times the largest data
 # entry of the LMI).
-_EPS = synthesis.lmi_margin_eps("clarabel")
+_EPS = lmi_margin_eps("clarabel")
 
 
 def _margins(model, gamma0, gamma_ub, reduced, actuators):
     """drake_sparse's LMI margins (by LMI name) for the same problem, so
     that both backends solve exactly the same LMIs."""
-    reductions = synthesis.Reductions() if reduced else synthesis.Reductions(
+    reductions = Reductions() if reduced else Reductions(
         eliminate_w=False, drop_implied=False, gram=False)
-    problem = synthesis.build_lmi_problem(
+    problem = build_lmi_problem(
         model, norm="hinf", gamma0=gamma0, gamma_ub=gamma_ub,
         actuators=actuators, reductions=reductions)
     return {lmi.name: lmi.delta for lmi in problem.lmis}

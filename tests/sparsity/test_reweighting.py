@@ -29,6 +29,7 @@ from drake_sparse.common.errors import (
 )
 from drake_sparse.design.sparse_design import SparseDesign
 from drake_sparse.sparsity.baselines import (
+    BaselineResult,
     compare_with_baselines,
     exhaustive_minimum_set,
     greedy_elimination,
@@ -157,12 +158,12 @@ def test_exhaustive_and_greedy_directly(model):
 
 
 def test_verdicts():
-    ex = rw.BaselineResult("exhaustive", [0, 1], 2, [[0, 1], [1, 2]], 0,
+    ex = BaselineResult("exhaustive", [0, 1], 2, [[0, 1], [1, 2]], 0,
                            0.0)
     assert baselines.verdict_of([1, 2], ex) == "same set"
     assert baselines.verdict_of([0, 3], ex) == "same cardinality"
     assert baselines.verdict_of([0, 1, 2], ex) == "worse"
-    gr = rw.BaselineResult("greedy", [0, 1, 2], 3, [[0, 1, 2]], 0, 0.0)
+    gr = BaselineResult("greedy", [0, 1, 2], 3, [[0, 1, 2]], 0, 0.0)
     assert baselines.verdict_of([0, 1], gr) == "better"
     ex.conclusive = False
     assert baselines.verdict_of([0, 1], ex) == "inconclusive"

@@ -25,6 +25,7 @@ import numpy as np
 import pytest
 
 import drake_sparse.sparsity.reweighting as rw
+from drake_sparse.common.errors import SolverFailureError
 from drake_sparse.sparsity.reweighting import design_sparse_actuators
 from drake_sparse.sparsity.stop_rule import still_falling
 
@@ -183,7 +184,7 @@ def _failing_without(monkeypatch, script, reduced, g_reduced):
     def solve(model, *, actuators, weights=None, **kw):
         if list(actuators) == reduced:
             calls.append((list(actuators), weights is None))
-            raise rw.SolverFailureError("scripted", status="Insufficient")
+            raise SolverFailureError("scripted", status="Insufficient")
         return scripted(model, actuators=actuators, weights=weights, **kw)
 
     def min_gamma0(model, *, actuators, **kw):

@@ -15,7 +15,7 @@ from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Linearize
 
-from drake_sparse.certify import certify
+from drake_sparse.certify.norms import hinf_norm
 from drake_sparse.model.fit import lpv_from_samples
 from drake_sparse.model.lpv import LtiMatrices
 from drake_sparse.sparsity.reweighting import design_sparse_actuators
@@ -221,7 +221,7 @@ def test_urdf_string_to_certified_design():
     K = design.gain()
     Acl, Bw, Ccl, Dw = f.closed_loop(K)
     assert np.max(np.linalg.eigvals(Acl).real) < 0
-    assert certify.hinf_norm(Acl, Bw, Ccl, Dw) < 3.0
+    assert hinf_norm(Acl, Bw, Ccl, Dw) < 3.0
     assert 1 <= len(design.actuators) <= 3
 
 
