@@ -19,7 +19,14 @@ Back ends:
   this process's threads (a Meshcat server, for one);
 - ``"dask"``: a Dask distributed cluster (``distributed.Client(scheduler)``,
   e.g. ``tcp://10.0.0.5:8786``), so that a sweep which outgrows one machine
-  runs on many. Every worker needs this package installed.
+  runs on many. Every worker needs this package installed. The address
+  is checked first (:func:`check_scheduler_address`); the connection is
+  made when the executor is made (before any output exists), waits at
+  most :data:`CONNECT_TIMEOUT` seconds for the scheduler and
+  :data:`WORKER_WAIT` seconds for a first worker, then fails in one line.
+
+The pool's workers die with the process that made the pool (Linux
+``PR_SET_PDEATHSIG``), so a killed command leaves no process behind.
 
 Examples
 --------
@@ -30,19 +37,121 @@ Examples
 """
 
 import collections
+import contextlib
+import logging
+import math
 import multiprocessing
 import os
+import re
+import signal
 import sys
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
+from drake_sparse import interrupt
+from drake_sparse.untrusted import for_terminal
+
 __all__ = [
+    "CONNECT_TIMEOUT",
+    "WORKER_WAIT",
     "Executor",
     "add_executor_arguments",
+    "check_scheduler_address",
     "default_workers",
     "make_executor",
 ]
 
+_log = logging.getLogger(__name__)
+
 _BACKENDS = ("serial", "process", "dask")
+
+#: Seconds to wait for a Dask scheduler to answer (the environment
+#: variable DRAKE_SPARSE_CONNECT_TIMEOUT overrides it).
+CONNECT_TIMEOUT = 10.0
+#: Seconds to wait for a first worker of a Dask scheduler that has none
+#: (the environment variable DRAKE_SPARSE_WORKER_WAIT overrides it).
+WORKER_WAIT = 60.0
+
+# The schemes of distributed's comms that reach another machine (inproc
+# is one process only, ucx needs extra packages): scheme://HOST:PORT, HOST
+# a name, an IPv4 address or a bracketed IPv6 address.
+_ADDRESS = re.compile(
+    r"(tcp|tls|ws|wss)://(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9](?:[A-Za-z0-9._-]"
+    r"{0,252}))?:([0-9]{1,5})"
+)
+_ADDRESS_FORM = "tcp://HOST:PORT (or tls://, ws://, wss://)"
+
+
+def check_scheduler_address(address):
+    """``address`` if it is a Dask scheduler address this package connects
+    to, ``scheme://HOST:PORT`` with scheme tcp, tls, ws or wss.
+
+    Parameters
+    ----------
+    address : str
+        E.g. ``tcp://10.0.0.5:8786``.
+
+    Returns
+    -------
+    str
+        ``address``, unchanged.
+
+    Raises
+    ------
+    ValueError
+        For anything else (no scheme, another scheme, no host, no port or
+        one outside 1..65535), before any connection is tried.
+    """
+    m = _ADDRESS.fullmatch(address) if isinstance(address, str) else None
+    if m is None or m.group(2) is None or not 1 <= int(m.group(3)) <= 65535:
+        raise ValueError(
+            f"scheduler must be {_ADDRESS_FORM}, the address of a Dask "
+            f"scheduler; got {for_terminal(repr(address))}"
+        )
+    return address
+
+
+def _seconds(value, name, env):
+    """A positive, finite number of seconds: ``value``, else the
+    environment variable ``env``, else None."""
+    where = name
+    if value is None:
+        text = os.environ.get(env)
+        if text is None or not text.strip():
+            return None
+        where = f"the environment variable {env}"
+        try:
+            value = float(text)
+        except ValueError:
+            value = math.nan
+    if (isinstance(value, bool) or not isinstance(value, (int, float))
+            or not math.isfinite(value) or value <= 0):
+        raise ValueError(
+            f"{name} must be a number of seconds > 0, got "
+            f"{for_terminal(repr(value))}"
+            + (f" from {where}" if where != name else "")
+        )
+    return float(value)
+
+
+def _die_with_owner(owner):
+    """A pool worker's initializer: it dies (SIGKILL) when its parent, the
+    fork server, dies, which happens when the pool's owner ``owner`` has
+    ended; a worker started after that ends at once."""
+    interrupt.die_with_parent(signal.SIGKILL)
+    try:
+        os.kill(owner, 0)
+    except ProcessLookupError:
+        os._exit(1)
+    except PermissionError:
+        pass  # (alive, another user's: cannot be ours, but do not guess)
+
+
+def _check_supervisor():
+    # A result that arrives after the supervisor died is not saved: the
+    # command has ended (the SIGTERM it asked for may still be on its way
+    # when this process holds the interpreter lock in a long C++ call).
+    if interrupt.supervisor_gone():
+        raise interrupt.Interrupted(signal.SIGTERM)
 
 
 def default_workers():
@@ -81,10 +190,13 @@ class Executor:
         when connected).
     """
 
-    def __init__(self, backend, workers, scheduler=None):
+    def __init__(self, backend, workers, scheduler=None, *,
+                 connect_timeout=CONNECT_TIMEOUT, worker_wait=WORKER_WAIT):
         self.backend = backend
         self.workers = int(workers)
         self._scheduler = scheduler
+        self._connect_timeout = connect_timeout
+        self._worker_wait = worker_wait
         self._pool = None
         self._client = None
 
@@ -122,8 +234,10 @@ class Executor:
                         proc.terminate()
             self._pool = None
         if self._client is not None:
-            self._client.close()
-            self._client = None
+            client, self._client = self._client, None
+            # Bounded: a scheduler that went away must not hang the exit.
+            with contextlib.suppress(OSError, TimeoutError):
+                client.close(timeout=self._connect_timeout)
 
     def _process_pool(self):
         if self._pool is None:
@@ -131,7 +245,8 @@ class Executor:
             # Import the package (and pydrake) once in the fork server.
             ctx.set_forkserver_preload(["drake_sparse.synthesis"])
             self._pool = ProcessPoolExecutor(
-                max_workers=self.workers, mp_context=ctx
+                max_workers=self.workers, mp_context=ctx,
+                initializer=_die_with_owner, initargs=(os.getpid(),),
             )
         return self._pool
 
@@ -139,10 +254,43 @@ class Executor:
         if self._client is None:
             from distributed import Client
 
-            self._client = Client(self._scheduler, set_as_default=False)
-            threads = sum(self._client.nthreads().values())
-            self.workers = max(1, threads)
+            try:
+                self._client = Client(
+                    self._scheduler, timeout=self._connect_timeout,
+                    set_as_default=False,
+                )
+            except (OSError, TimeoutError) as e:
+                raise ConnectionError(
+                    f"--scheduler {self._scheduler}: no Dask scheduler "
+                    f"answered within {self._connect_timeout:g} s "
+                    f"({' '.join(str(e).split())})"
+                ) from None
+        self._wait_for_workers()
         return self._client
+
+    def _wait_for_workers(self):
+        """At least one worker, within the stated wait, or an error (a
+        task sent to a scheduler without workers would wait forever)."""
+        client = self._client
+        threads = sum(client.nthreads().values())
+        if not threads:
+            _log.warning(
+                "no Dask worker is connected to %s; waiting up to %g s "
+                "(DRAKE_SPARSE_WORKER_WAIT)", self._scheduler,
+                self._worker_wait,
+            )
+            try:
+                client.wait_for_workers(1, timeout=self._worker_wait)
+            except (OSError, TimeoutError):
+                self.close(wait=False)
+                raise ConnectionError(
+                    f"--scheduler {self._scheduler}: no Dask worker "
+                    f"connected within {self._worker_wait:g} s (the "
+                    "environment variable DRAKE_SPARSE_WORKER_WAIT sets "
+                    "the wait)"
+                ) from None
+            threads = sum(client.nthreads().values())
+        self.workers = max(1, threads)
 
     def map(self, fn, items, *, desc=None, progress=True, on_result=None):
         """``[fn(x) for x in items]``, run on this executor's back end.
@@ -190,6 +338,7 @@ class Executor:
         queue = collections.deque(range(len(items)))
 
         def got(k, r):
+            _check_supervisor()
             results[k] = r
             more = on_result(k, r) if on_result is not None else None
             more = list(more or ())
@@ -253,7 +402,8 @@ class Executor:
             return results
 
 
-def make_executor(workers=None, scheduler=None, *, backend=None):
+def make_executor(workers=None, scheduler=None, *, backend=None,
+                  connect_timeout=None, worker_wait=None):
     """An :class:`Executor` for the command line's ``--workers`` and
     ``--scheduler``.
 
@@ -263,10 +413,18 @@ def make_executor(workers=None, scheduler=None, *, backend=None):
         Local processes (default: the number of cores). ``1`` runs in this
         process (the serial back end).
     scheduler : str, optional
-        The address of a Dask scheduler (``tcp://HOST:PORT``); selects the
-        Dask back end (``workers`` is then ignored).
+        The address of a Dask scheduler (``tcp://HOST:PORT``, see
+        :func:`check_scheduler_address`); selects the Dask back end
+        (``workers`` is then ignored) and connects now.
     backend : {"serial", "process", "dask"}, optional
         Overrides the choice above.
+    connect_timeout : float, optional
+        Seconds to wait for the scheduler (default: the environment
+        variable DRAKE_SPARSE_CONNECT_TIMEOUT, else
+        :data:`CONNECT_TIMEOUT`).
+    worker_wait : float, optional
+        Seconds to wait for a first worker when the scheduler has none
+        (default: DRAKE_SPARSE_WORKER_WAIT, else :data:`WORKER_WAIT`).
 
     Returns
     -------
@@ -275,8 +433,11 @@ def make_executor(workers=None, scheduler=None, *, backend=None):
     Raises
     ------
     ValueError
-        For a ``workers`` below 1, an unknown back end, or ``"dask"``
-        without a scheduler.
+        For a ``workers`` below 1, an unknown back end, ``"dask"``
+        without a scheduler, a malformed scheduler address or a wait that
+        is not a positive number of seconds.
+    ConnectionError
+        No scheduler answered, or no worker connected, in time.
     """
     if workers is not None and (
         isinstance(workers, bool) or not isinstance(workers, int)
@@ -297,7 +458,18 @@ def make_executor(workers=None, scheduler=None, *, backend=None):
             raise ValueError(
                 "backend 'dask' needs scheduler (e.g. tcp://127.0.0.1:8786)"
             )
-        return Executor("dask", 1, scheduler)
+        check_scheduler_address(scheduler)
+        connect_timeout = _seconds(
+            connect_timeout, "connect_timeout", "DRAKE_SPARSE_CONNECT_TIMEOUT"
+        ) or CONNECT_TIMEOUT
+        worker_wait = _seconds(
+            worker_wait, "worker_wait", "DRAKE_SPARSE_WORKER_WAIT"
+        ) or WORKER_WAIT
+        ex = Executor("dask", 1, scheduler, connect_timeout=connect_timeout,
+                      worker_wait=worker_wait)
+        # Connected now, before the caller makes any output.
+        ex._dask_client()
+        return ex
     if backend == "serial":
         return Executor("serial", 1)
     return Executor("process", workers or default_workers())
@@ -316,6 +488,16 @@ def _workers_arg(text):
     return n
 
 
+def _scheduler_arg(text):
+    import argparse
+
+    try:
+        return check_scheduler_address(text)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(
+            str(e).removeprefix("scheduler ")) from None
+
+
 def add_executor_arguments(parser):
     """Adds ``--workers`` and ``--scheduler`` to an argparse parser; pass
     ``args.workers`` and ``args.scheduler`` to :func:`make_executor`."""
@@ -324,6 +506,9 @@ def add_executor_arguments(parser):
         help="local worker processes (default: the number of cores; 1: "
         "serial, in this process)")
     parser.add_argument(
-        "--scheduler", default=None,
-        help="address of a Dask scheduler, tcp://HOST:PORT: run the tasks "
-        "on that cluster (every worker needs drake_sparse installed)")
+        "--scheduler", default=None, type=_scheduler_arg,
+        help="address of a Dask scheduler, tcp://HOST:PORT (or tls://, "
+        "ws://, wss://): run the tasks on that cluster (every worker needs "
+        f"drake_sparse installed); waits {CONNECT_TIMEOUT:g} s for the "
+        f"scheduler (DRAKE_SPARSE_CONNECT_TIMEOUT) and {WORKER_WAIT:g} s "
+        "for a first worker (DRAKE_SPARSE_WORKER_WAIT)")

@@ -20,10 +20,20 @@ idle and always responsive:
 
 The worker side: :func:`install_worker_handlers`, :func:`notify`,
 :func:`deferred_signals` (no interrupt while an output is swapped in).
+
+A supervisor killed outright (``kill -9``) cannot pass anything on, so the
+worker asks the kernel for SIGTERM when its parent dies
+(:func:`die_with_parent`, Linux ``PR_SET_PDEATHSIG``; its handler removes
+the unfinished output as for any SIGTERM), the process pools' workers ask
+for SIGKILL, and :func:`deferred_signals` refuses to publish once the
+supervisor is gone (:func:`supervisor_gone`).
 """
 
 import contextlib
+import ctypes
+import ctypes.util
 import json
+import logging
 import os
 import select
 import shutil
@@ -37,10 +47,14 @@ __all__ = [
     "HEARTBEAT_PERIOD",
     "Interrupted",
     "deferred_signals",
+    "die_with_parent",
     "install_worker_handlers",
     "notify",
     "supervise",
+    "supervisor_gone",
 ]
+
+_log = logging.getLogger(__name__)
 
 # Seconds a worker gets to clean up after a signal before it is killed.
 GRACE = 3.0
@@ -49,9 +63,16 @@ GRACE = 3.0
 HEARTBEAT_PERIOD = 10.0
 # The environment variable naming the worker's status pipe.
 STATUS_ENV = "DRAKE_SPARSE_STATUS_FD"
+# The environment variable carrying the supervisor's pid to the worker.
+SUPERVISOR_ENV = "DRAKE_SPARSE_SUPERVISOR_PID"
+# prctl(2): deliver a signal to this process when its parent dies.
+_PR_SET_PDEATHSIG = 1
 
 _SIGNALS = (signal.SIGINT, signal.SIGTERM)
 _state = dict(first=None, pending=None, defer=0)
+# The supervisor's pid, once install_worker_handlers took it from the
+# environment (so that the worker's own children do not inherit it).
+_supervisor = []
 
 
 class Interrupted(KeyboardInterrupt):
@@ -78,14 +99,89 @@ def _handler(signum, frame):
 
 
 def install_worker_handlers():
-    """SIGINT and SIGTERM raise :class:`Interrupted` (main thread only)."""
+    """SIGINT and SIGTERM raise :class:`Interrupted` (main thread only).
+
+    In a worker started by :func:`supervise`, also asks for SIGTERM when
+    the supervisor dies (:func:`die_with_parent`), so that a ``kill -9``
+    of the ``drake-sparse`` process ends the run and removes its
+    unfinished output.
+    """
     for s in _SIGNALS:
         signal.signal(s, _handler)
+    pid = _supervisor_pid()
+    if pid is not None:
+        _supervisor[:] = [pid]
+        # Only this process has the supervisor as its parent.
+        os.environ.pop(SUPERVISOR_ENV, None)
+        die_with_parent(signal.SIGTERM)
+        if os.getppid() != pid:
+            # Gone before the request: nothing was made yet, end here.
+            os._exit(128 + signal.SIGTERM)
+
+
+def die_with_parent(signum=signal.SIGTERM, parent=None):
+    """Asks the kernel to send ``signum`` to this process when its parent
+    dies (Linux ``prctl(PR_SET_PDEATHSIG)``).
+
+    Parameters
+    ----------
+    signum : int, optional
+        The signal (SIGTERM: the handlers clean up; SIGKILL: at once).
+    parent : int, optional
+        The pid the parent should have: if it has already changed (the
+        parent died before the request), ``signum`` is sent now.
+
+    Returns
+    -------
+    bool
+        True if the request was made (False off Linux or without libc).
+    """
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6",
+                           use_errno=True)
+        if libc.prctl(_PR_SET_PDEATHSIG, int(signum), 0, 0, 0) != 0:
+            raise OSError(ctypes.get_errno(), "prctl(PR_SET_PDEATHSIG)")
+    except (OSError, AttributeError) as e:
+        _log.warning("cannot ask to die with the parent process: %s", e)
+        return False
+    # The parent may have died between fork and prctl: then no signal
+    # will ever come, so deliver it now.
+    if parent is not None and os.getppid() != parent:
+        os.kill(os.getpid(), signum)
+    return True
+
+
+def _supervisor_pid():
+    if _supervisor:
+        return _supervisor[0]
+    try:
+        return int(os.environ.get(SUPERVISOR_ENV, ""))
+    except ValueError:
+        return None
+
+
+def supervisor_gone():
+    """True if this process was started by :func:`supervise` and its
+    supervisor is no longer its parent (it died: nothing may be published
+    any more). False when not supervised.
+    """
+    pid = _supervisor_pid()
+    return pid is not None and os.getppid() != pid
 
 
 @contextlib.contextmanager
 def deferred_signals():
-    """Holds :class:`Interrupted` back inside the block, raises after it."""
+    """Holds :class:`Interrupted` back inside the block, raises after it.
+
+    Raises :class:`Interrupted` (SIGTERM) at once, before the block, if
+    the supervisor is gone (:func:`supervisor_gone`): an output is never
+    published after the command has ended.
+    """
+    if supervisor_gone() and _state["first"] is None:
+        _state["first"] = signal.SIGTERM
+        raise Interrupted(signal.SIGTERM)
     _state["defer"] += 1
     try:
         yield
@@ -164,7 +260,8 @@ def supervise(worker_argv, *, message):
         # starts are killed together, and a terminal's Ctrl-C reaches only
         # this process, which passes it on to the worker alone.
         proc = subprocess.Popen(
-            worker_argv, env=dict(os.environ, **{STATUS_ENV: str(w)}),
+            worker_argv, env=dict(os.environ, **{
+                STATUS_ENV: str(w), SUPERVISOR_ENV: str(os.getpid())}),
             pass_fds=(w,), process_group=0,
         )
     except BaseException:
