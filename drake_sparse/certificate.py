@@ -296,29 +296,105 @@ class Certificate:
                 "certificate key 'fingerprints' must map keys to strings"
             )
         d = decode(d)
-        try:
-            gamma0 = float(d.get("gamma0", math.nan))
-            seed = int(d.get("seed", 0))
-            gamma_ub = d.get("gamma_ub")
-            gamma_ub = None if gamma_ub is None else float(gamma_ub)
-        except (TypeError, ValueError) as e:
-            raise ValueError(f"certificate has a malformed number: {e}") \
-                from None
+        for c in d.get("checks", []):
+            _check_check(c)
+        gamma0 = d.get("gamma0", math.nan)
+        if not _is_number(gamma0):
+            raise ValueError("certificate key 'gamma0' must be a number")
+        gamma_ub = d.get("gamma_ub")
+        if gamma_ub is not None and not _is_number(gamma_ub):
+            raise ValueError(
+                "certificate key 'gamma_ub' must be a number or null"
+            )
+        seed = d.get("seed", 0)
+        if not _is_int(seed) or seed < 0:
+            raise ValueError(
+                "certificate key 'seed' must be a non-negative integer"
+            )
+        actuators = d.get("actuators", [])
+        if not isinstance(actuators, list) or not all(
+                _is_int(i) for i in actuators):
+            raise ValueError(
+                "certificate key 'actuators' must be a list of integers"
+            )
+        tolerances = d.get("tolerances", {})
+        if not isinstance(tolerances, dict) or not all(
+                _is_number(v) for v in tolerances.values()):
+            raise ValueError(
+                "certificate key 'tolerances' must map names to numbers"
+            )
+        notes = d.get("notes", [])
+        if not isinstance(notes, list) or not all(
+                isinstance(s, str) for s in notes):
+            raise ValueError(
+                "certificate key 'notes' must be a list of strings"
+            )
+        n = d["margins"].get("num_samples", 0)
+        # A re-run (--recertify) evaluates this many points; a hostile
+        # count must not make it run for days.
+        if not _is_int(n) or not 0 <= n <= _MAX_SAMPLES:
+            raise ValueError(
+                "certificate margin 'num_samples' must be an integer in "
+                f"0..{_MAX_SAMPLES}"
+            )
         return cls(
             passed=d["passed"],
             failures=list(d["failures"]),
             margins=dict(d["margins"]),
             norm=str(d.get("norm", "")),
-            gamma0=gamma0,
-            actuators=[int(i) for i in d.get("actuators", [])],
-            tolerances=dict(d.get("tolerances", {})),
-            notes=list(d.get("notes", [])),
+            gamma0=float(gamma0),
+            actuators=[int(i) for i in actuators],
+            tolerances=dict(tolerances),
+            notes=list(notes),
             checks=[dict(c) for c in d["checks"]] if "checks" in d else [],
             solver_status=status,
             fingerprints=dict(prints),
-            seed=seed,
-            gamma_ub=gamma_ub,
+            seed=int(seed),
+            gamma_ub=None if gamma_ub is None else float(gamma_ub),
         )
+
+
+# The most interior points a stored certificate may ask a re-run for
+# (the package's designs use 0 to 64).
+_MAX_SAMPLES = 100_000
+
+
+def _is_number(v):
+    return isinstance(v, int | float) and not isinstance(v, bool)
+
+
+def _is_int(v):
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _check_check(c):
+    """One record of ``checks`` (after decoding), or a one-line error."""
+    name = c["name"]
+    if not isinstance(name, str):
+        raise ValueError("certificate key 'checks': a name is not a string")
+    for key in ("value", "threshold", "tolerance"):
+        if not _is_number(c[key]):
+            raise ValueError(
+                f"certificate key 'checks': {key!r} of {name!r} must be a "
+                "number"
+            )
+    if c["relation"] not in _RELATIONS:
+        raise ValueError(
+            f"certificate key 'checks': 'relation' of {name!r} must be one "
+            f"of {_RELATIONS}"
+        )
+    for key in ("passed", "strict"):
+        if not isinstance(c[key], bool):
+            raise ValueError(
+                f"certificate key 'checks': {key!r} of {name!r} must be "
+                "true or false"
+            )
+    for key in ("num_points", "num_not_strict"):
+        if key in c and not (_is_int(c[key]) and c[key] >= 0):
+            raise ValueError(
+                f"certificate key 'checks': {key!r} of {name!r} must be a "
+                "non-negative integer"
+            )
 
 
 _MODEL_KEYS = ("A", "Bu", "Bw", "Cz", "Du", "Dw", "rho_lower", "rho_upper")

@@ -254,6 +254,7 @@ def _study(args):
 
 def _verify(args):
     from drake_sparse.design import SparseDesign
+    from drake_sparse.untrusted import for_terminal
 
     if args.recertify:
         _quiet_drake()
@@ -263,7 +264,8 @@ def _verify(args):
     print(design.summary())
     how = ("re-certified from the file's data" if args.recertify
            else "invariants and certificate fingerprints checked")
-    print(f"[verify] {args.file}: OK ({how})")
+    # The name is the user's: no escape sequence reaches the terminal.
+    print(f"[verify] {for_terminal(args.file)}: OK ({how})")
     return 0
 
 

@@ -70,8 +70,10 @@ statistics and certificate are written as the strings ``"inf"``, ``"-inf"``,
     the model's matrices and box, ``X``, ``W``, ``gammas``, ``Z``).
     :meth:`SparseDesign.load` refuses a file whose certificate is null or
     failed (unless ``allow_uncertified=True``) or does not fit the file's
-    data; certificates written before ``checks`` and ``fingerprints`` were
-    kept are still read (and re-run on load).
+    data or specification (each recorded check's threshold, tolerance and
+    value against ``gamma0``, ``gamma_ub``, ``norm``, ``actuators``,
+    ``gammas``); certificates written before ``checks`` and
+    ``fingerprints`` were kept are still read (and re-run on load).
 ``formulation``
     ``"vertices"`` or ``"multiplier"``: the LMI formulation of the solve
     (absent in older files: ``"vertices"``).
@@ -340,7 +342,15 @@ class SparseDesign:
         ``gamma_ub`` equal to the design's; and the SHA-256 fingerprints
         it recorded of ``model``, ``X``, ``W``, ``gammas`` and ``Z`` equal
         to those of the file's data, so that any edit of a number after
-        certification is refused. A certificate without fingerprints
+        certification is refused; and every check it recorded consistent
+        with that specification (``check_records_fit_specification`` in
+        ``design_checks``: the threshold and tolerance each used,
+        the worst norm it measured within its tolerance of ``gamma0``, the
+        checks of exactly the active actuators, verdicts and margins that
+        are those of the recorded numbers, tolerances no looser than the
+        package's), so that a specification edited together with the
+        certificate's copy of it is refused too (unless ``recertify``,
+        which re-runs the checks instead). A certificate without fingerprints
         (written by an earlier version) is re-run instead, as with
         ``recertify=True``.
 
@@ -372,7 +382,8 @@ class SparseDesign:
         except ValueError as e:
             raise DesignFileError(str(e)) from None
         check_numbers(design, d)
-        check_certificate(design, allow_uncertified=allow_uncertified)
+        check_certificate(design, allow_uncertified=allow_uncertified,
+                          recertify=recertify)
         cert = design.certificate
         if recertify or (cert is not None and not cert.fingerprints):
             # A certificate without fingerprints (written before they were

@@ -7,9 +7,11 @@ whether a plant is the model a design was certified for.
 """
 
 import math
+import re
 
 import numpy as np
 
+from drake_sparse.certificate import check_record
 from drake_sparse.certify import (
     DEFAULT_TOLERANCES,
     certify_design,
@@ -24,6 +26,8 @@ __all__ = [
     "check_certificate",
     "check_model_matches",
     "check_numbers",
+    "check_records_fit_data",
+    "check_records_fit_specification",
     "recertify",
 ]
 
@@ -56,10 +60,18 @@ _MATRIX_NAMES = ("A", "Bu", "Bw", "Cz", "Du", "Dw")
 def as_array(key, value, shape=None, ndim=None):
     """A float array from ``value``, with errors naming ``key``."""
     try:
-        arr = np.array(value, dtype=float)
-    except (TypeError, ValueError) as e:
+        arr = np.asarray(value)
+        # Numbers only: float() would also take the strings "1.5" or
+        # "nan" and the booleans of a hand-edited file.
+        if arr.dtype.kind not in "iuf" and not (
+            arr.size == 0 and arr.dtype.kind in "fO"
+        ):
+            raise TypeError(f"entries of type {_entry_type(arr)}")
+        arr = np.array(arr, dtype=float)
+    except (TypeError, ValueError, OverflowError) as e:
+        msg = str(e).splitlines()[0] if str(e) else type(e).__name__
         raise DesignFileError(
-            f"key {key!r}: must be a (nested) list of numbers ({e})"
+            f"key {key!r}: must be a (nested) list of numbers ({msg})"
         ) from None
     if ndim is not None and arr.ndim != ndim:
         raise DesignFileError(
@@ -73,6 +85,15 @@ def as_array(key, value, shape=None, ndim=None):
     if not np.all(np.isfinite(arr)):
         raise DesignFileError(f"key {key!r}: has non-finite entries")
     return arr
+
+
+def _entry_type(arr):
+    """The type name of the first entry of ``arr`` that is not a number."""
+    for v in arr.reshape(-1):
+        if isinstance(v, bool | np.bool_) or not isinstance(
+                v, int | float | np.integer | np.floating):
+            return type(v).__name__
+    return arr.dtype.name
 
 
 def _coefficients(M, p):
@@ -95,10 +116,12 @@ def check_numbers(design, d):
             f"key 'X': not symmetric (max |X - X^T| = {asym:.3e} > "
             f"{_SYMMETRY_RTOL:g} * max |X| = {scale:.3e})"
         )
+    # 0.5 X + 0.5 X^T, not 0.5 (X + X^T): no overflow near 1e308.
+    sym = 0.5 * X + 0.5 * X.T
     try:
-        np.linalg.cholesky(0.5 * (X + X.T))
+        np.linalg.cholesky(sym)
     except np.linalg.LinAlgError:
-        ev = float(np.linalg.eigvalsh(0.5 * (X + X.T))[0])
+        ev = float(np.linalg.eigvalsh(sym)[0])
         raise DesignFileError(
             f"key 'X': not positive definite (min eigenvalue {ev:.3e})"
         ) from None
@@ -141,8 +164,13 @@ def check_numbers(design, d):
         )
 
 
-def check_certificate(design, *, allow_uncertified):
-    """The certificate is present, passed and about this design's data."""
+def check_certificate(design, *, allow_uncertified, recertify=False):
+    """The certificate is present, passed and about this design's data.
+
+    With ``recertify`` the stored certificate is about to be replaced by a
+    fresh one, so its recorded checks are not compared with the file's
+    specification (the re-run decides); the other checks still apply.
+    """
     cert = design.certificate
     if cert is None:
         if allow_uncertified:
@@ -182,6 +210,9 @@ def check_certificate(design, *, allow_uncertified):
         )
     if not cert.fingerprints:
         return
+    records = cert.passed and not recertify
+    if records:
+        check_records_fit_specification(design)
     now = design_fingerprints(design.model, X=design.X, W=design.W,
                               gammas=design.gammas, Z=design.Z)
     for key in sorted(set(now) | set(cert.fingerprints)):
@@ -193,6 +224,8 @@ def check_certificate(design, *, allow_uncertified):
                 "(SHA-256 fingerprint mismatch); the file was edited after "
                 "certification"
             )
+    if records:
+        check_records_fit_data(design)
 
 
 def recertify(design):
@@ -326,3 +359,279 @@ def check_model_matches(design, model, *, rtol=1e-6, atol=1e-9,
                 f"outside the design's [{dlo:.9g}, {dhi:.9g}] (the "
                 "certificate covers only the design's box)"
             )
+
+
+# --------------------------------------- the certificate's own records --
+
+_RECERTIFY = (
+    "; the file was edited after certification (re-run the certificate "
+    "on its data with --recertify)"
+)
+# A margin and the check it was measured by hold the same float; 1e-12
+# relative allows nothing but a different rounding of the same number.
+_SAME_RTOL = 1e-12
+# Checks whose threshold the theorems fix at 0 (by name prefix).
+_ZERO_THRESHOLD = ("LMI ", "box: ", "X symmetric", "X > 0", "pruned rows",
+                   "min gamma_i", "Z symmetric")
+
+# The per-actuator checks (H2 bound, LMI block) of certify_design.
+_ACTUATOR_CHECK = re.compile(
+    r"H2 norm w -> u_(\d+) < sqrt\(gamma_\1\)|LMI actuator (\d+): max "
+    r"eigenvalue"
+)
+
+
+def _perf_name(norm):
+    label = "H-infinity" if norm == "hinf" else "H2"
+    return f"{label} norm w -> z < gamma0"
+
+
+def _same(a, b):
+    return math.isclose(a, b, rel_tol=_SAME_RTOL, abs_tol=0.0)
+
+
+def _records(cert):
+    """``{name: check}``, refusing a name recorded twice."""
+    out = {}
+    for c in cert.checks:
+        if c["name"] in out:
+            raise DesignFileError(
+                f"key 'certificate': check {c['name']!r} is recorded twice"
+                + _RECERTIFY
+            )
+        out[c["name"]] = c
+    return out
+
+
+def _require(records, name):
+    if name not in records:
+        raise DesignFileError(
+            f"key 'certificate': no recorded check {name!r} (a passed "
+            "certificate always has it)" + _RECERTIFY
+        )
+    return records[name]
+
+
+def _tolerances(cert):
+    """The certificate's tolerances, refused when looser than the
+    package's (a re-run, and so the claim, uses the package's)."""
+    tol = dict(DEFAULT_TOLERANCES)
+    for key, given in cert.tolerances.items():
+        if key not in DEFAULT_TOLERANCES:
+            raise DesignFileError(
+                f"key 'certificate': unknown tolerance {key!r}" + _RECERTIFY
+            )
+        if not (0 <= given <= DEFAULT_TOLERANCES[key]):
+            raise DesignFileError(
+                f"key 'certificate': tolerance {key!r} = {given:g} is "
+                f"looser than the {DEFAULT_TOLERANCES[key]:g} this package "
+                "certifies with" + _RECERTIFY
+            )
+        tol[key] = given
+    return tol
+
+
+def _bound_check(c, key, spec, tolerance):
+    """A recorded check ``value < spec`` (within ``tolerance``) that must
+    have used ``spec`` as its threshold."""
+    name, value = c["name"], c["value"]
+    if not _same(c["threshold"], spec):
+        raise DesignFileError(
+            f"key {key!r}: is {spec!r} but the certificate's check "
+            f"{name!r} used threshold {c['threshold']:.9g} (and measured "
+            f"{value:.9g})" + _RECERTIFY
+        )
+    if not _same(c["tolerance"], tolerance):
+        raise DesignFileError(
+            f"key 'certificate': check {name!r} used tolerance "
+            f"{c['tolerance']:.9g}, not the certificate's own "
+            f"{tolerance:.9g}" + _RECERTIFY
+        )
+    if not value <= spec + tolerance:
+        raise DesignFileError(
+            f"key {key!r}: the certificate's check {name!r} measured "
+            f"{value:.9g}, above {key} = {spec:.9g} (tolerance "
+            f"{tolerance:.3g})" + _RECERTIFY
+        )
+
+
+def _margin(cert, key, expected, check):
+    """A margin the report prints is the value its check recorded."""
+    v = cert.margins.get(key)
+    if isinstance(v, bool) or not isinstance(v, int | float) or not (
+        _same(v, expected)
+    ):
+        shown = f"{v:.9g}" if isinstance(v, float) else repr(v)
+        raise DesignFileError(
+            f"key 'certificate': margin {key!r} = {shown} but its check "
+            f"{check!r} measured {expected:.9g}" + _RECERTIFY
+        )
+
+
+def check_records_fit_specification(design):
+    """Every check a passed certificate recorded fits the file's spec.
+
+    A certificate records, per check, the measured value and the
+    threshold and tolerance it was compared with. Editing ``gamma0`` (or
+    ``gamma_ub``, ``norm``, ``actuators``) together with the certificate's
+    own copy of it leaves those records behind: the worst norm measured
+    against the old ``gamma0``. This refuses a certificate whose
+    tolerances are looser than the package's, whose records of the
+    specification's checks used another threshold or tolerance or
+    measured a value beyond the file's bound, lacks a check a passed
+    certificate always has, records a check of an actuator that is not
+    active, has a ``passed`` or ``strict`` flag its own numbers do not
+    give, or prints margins that are not its checks' values.
+
+    Parameters
+    ----------
+    design : SparseDesign
+        A design whose certificate passed and has fingerprints (and so
+        ``checks``); its norm, gamma0, gamma_ub and actuators are already
+        known to equal the certificate's.
+
+    Raises
+    ------
+    DesignFileError
+        One line naming the inconsistent key and suggesting
+        ``--recertify``.
+    """
+    cert = design.certificate
+    tol = _tolerances(cert)
+    records = _records(cert)
+    rel_norm = tol["norm_rtol"]
+    # The norm: the performance check of the other norm is an edit.
+    other = _perf_name("h2" if design.norm == "hinf" else "hinf")
+    if other in records:
+        raise DesignFileError(
+            f"key 'norm': is {design.norm!r} but the certificate recorded "
+            f"the check {other!r}" + _RECERTIFY
+        )
+    g0 = design.gamma0
+    perf = _require(records, _perf_name(design.norm))
+    _bound_check(perf, "gamma0", g0, rel_norm * g0)
+    if design.norm == "h2":
+        _bound_check(_require(records, "trace(Z) < gamma0^2"), "gamma0",
+                     g0 * g0, tol["lmi_rtol"] * g0 * g0)
+    act, pruned = list(design.actuators), design.pruned
+    ub = cert.gamma_ub
+    if ub is not None and act:
+        _bound_check(_require(records, "max gamma_i <= gamma_ub"),
+                     "gamma_ub", ub, rel_norm * ub)
+    # The actuators: each active one's checks, none of a pruned one.
+    want = {"X symmetric: max |X - X^T|", "X > 0: min eig X",
+            "closed loop Hurwitz: max Re eig(A + Bu K)"}
+    if act:
+        want.add("min gamma_i > 0 (active actuators)")
+    if pruned:
+        want.add(f"pruned rows of W exactly 0 (actuators {pruned})")
+    for name in sorted(want):
+        _require(records, name)
+    if not any(n.startswith(("LMI ", "box: ")) for n in records):
+        raise DesignFileError(
+            "key 'certificate': records no LMI check (a passed certificate "
+            "always has them)" + _RECERTIFY
+        )
+    for name in records:
+        m = _ACTUATOR_CHECK.fullmatch(name)
+        if (m is not None and int(m.group(1) or m.group(2)) not in act) or (
+                name.startswith("pruned rows of W") and name not in want):
+            raise DesignFileError(
+                f"key 'actuators': is {act} but the certificate recorded "
+                f"the check {name!r}" + _RECERTIFY
+            )
+    for i in act:
+        _require(records, f"H2 norm w -> u_{i} < sqrt(gamma_{i})")
+    hurwitz = records["closed loop Hurwitz: max Re eig(A + Bu K)"]
+    if not (hurwitz["threshold"] <= 0 and hurwitz["tolerance"] == 0):
+        raise DesignFileError(
+            "key 'certificate': check 'closed loop Hurwitz: max Re eig(A "
+            "+ Bu K)' must compare with a threshold <= 0 and no tolerance"
+            + _RECERTIFY
+        )
+    for name, c in records.items():
+        if name.startswith(_ZERO_THRESHOLD) and c["threshold"] != 0:
+            raise DesignFileError(
+                f"key 'certificate': check {name!r} used threshold "
+                f"{c['threshold']:.9g}, not the theorem's 0" + _RECERTIFY
+            )
+    # Each record's verdict is that of its own numbers.
+    for name, c in records.items():
+        again = check_record(name, c["value"], c["relation"],
+                             c["threshold"], c["tolerance"])
+        if (again["passed"], again["strict"]) != (c["passed"], c["strict"]):
+            raise DesignFileError(
+                f"key 'certificate': check {name!r} says passed: "
+                f"{str(c['passed']).lower()}, strict: "
+                f"{str(c['strict']).lower()}, but its value "
+                f"{c['value']:.9g} {c['relation']} {c['threshold']:.9g} "
+                f"(tolerance {c['tolerance']:.3g}) gives passed: "
+                f"{str(again['passed']).lower()}, strict: "
+                f"{str(again['strict']).lower()}" + _RECERTIFY
+            )
+    # The margins the report prints are the checks' values.
+    _margin(cert, "performance_norm", perf["value"], perf["name"])
+    _margin(cert, "performance_ratio", perf["value"] / g0, perf["name"])
+    _margin(cert, "min_eig_X", records["X > 0: min eig X"]["value"],
+            "X > 0: min eig X")
+    # The check records the point of the worst Re / ||Acl||, the margin
+    # the largest Re over all points: at least the check's, below 0.
+    re_max = cert.margins.get("max_closed_loop_real_part")
+    if isinstance(re_max, bool) or not isinstance(re_max, int | float) or (
+            not hurwitz["value"] <= re_max < 0):
+        raise DesignFileError(
+            f"key 'certificate': margin 'max_closed_loop_real_part' = "
+            f"{re_max!r} but its check {hurwitz['name']!r} measured "
+            f"{hurwitz['value']:.9g} (the margin is the largest over all "
+            "points, below 0)" + _RECERTIFY
+        )
+    h2 = cert.margins.get("actuator_h2_norm")
+    if not isinstance(h2, list) or len(h2) != design.model.nu:
+        raise DesignFileError(
+            "key 'certificate': margin 'actuator_h2_norm' must be a list "
+            f"of {design.model.nu} numbers" + _RECERTIFY
+        )
+    for i in act:
+        name = f"H2 norm w -> u_{i} < sqrt(gamma_{i})"
+        v = h2[i]
+        if isinstance(v, bool) or not isinstance(v, int | float) or not (
+                _same(v, records[name]["value"])):
+            raise DesignFileError(
+                f"key 'certificate': margin 'actuator_h2_norm'[{i}] = "
+                f"{v!r} but its check {name!r} measured "
+                f"{records[name]['value']:.9g}" + _RECERTIFY
+            )
+
+
+def check_records_fit_data(design):
+    """The recorded checks whose thresholds come from the data (``gammas``
+    and ``X``, known by now to be the data certified) used that data.
+
+    Raises
+    ------
+    DesignFileError
+        One line naming the key, suggesting ``--recertify``.
+    """
+    cert = design.certificate
+    tol = _tolerances(cert)
+    records = _records(cert)
+    g, rel_norm = design.gammas, tol["norm_rtol"]
+    for i in design.actuators:
+        bound = math.sqrt(g[i])
+        c = records[f"H2 norm w -> u_{i} < sqrt(gamma_{i})"]
+        if not (_same(c["threshold"], bound) and _same(
+                c["tolerance"], rel_norm * bound)):
+            raise DesignFileError(
+                f"key 'gammas': gamma_{i} = {g[i]:.9g} but the "
+                f"certificate's check {c['name']!r} used threshold "
+                f"{c['threshold']:.9g} and tolerance {c['tolerance']:.3g} "
+                f"(sqrt(gamma_{i}) = {bound:.9g})" + _RECERTIFY
+            )
+    X = design.X
+    c = records["X symmetric: max |X - X^T|"]
+    if not _same(c["tolerance"], tol["symmetry_rtol"] * float(
+            np.max(np.abs(X)))):
+        raise DesignFileError(
+            f"key 'certificate': check {c['name']!r} used tolerance "
+            f"{c['tolerance']:.3g}, not symmetry_rtol * max |X|" + _RECERTIFY
+        )

@@ -22,6 +22,7 @@ from drake_sparse.design_checks import DesignFileError, as_array
 from drake_sparse.lpv import AffineLpvModel
 from drake_sparse.reweight_history import ReweightIteration
 from drake_sparse.spec import NORMS
+from drake_sparse.untrusted import parse_json, read_input_text
 
 __all__ = [
     "DESIGN_FORMAT",
@@ -42,6 +43,33 @@ def _umask():
     mask = os.umask(0o022)
     os.umask(mask)
     return mask
+
+
+def _short(value, limit=60):
+    """``repr(value)``, cut to ``limit`` characters (a whole matrix pasted
+    into a key must not become a megabyte error line)."""
+    text = repr(value)
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
+def _check_actuators(act, nu):
+    """The active set as the format states it: distinct indices in
+    ``[0, nu)``, sorted."""
+    for i in act:
+        if not 0 <= i < nu:
+            raise DesignFileError(
+                f"key 'actuators': index {i} is not in 0..{nu - 1} (the "
+                f"model has {nu} actuators)"
+            )
+    if len(set(act)) != len(act):
+        raise DesignFileError(
+            f"key 'actuators': repeated indices in {_short(act)}"
+        )
+    if act != sorted(act):
+        raise DesignFileError(
+            f"key 'actuators': not sorted: {_short(act)} (the format "
+            "stores the active set sorted)"
+        )
 
 
 def design_kwargs(d):
@@ -78,16 +106,16 @@ def design_kwargs(d):
     if d["format"] != DESIGN_FORMAT:
         raise DesignFileError(
             f"key 'format': expected {DESIGN_FORMAT!r}, got "
-            f"{d['format']!r}"
+            f"{_short(d['format'])}"
         )
     if d["version"] != DESIGN_VERSION or isinstance(d["version"], bool):
         raise DesignFileError(
             f"key 'version': this reader understands version "
-            f"{DESIGN_VERSION}, got {d['version']!r}"
+            f"{DESIGN_VERSION}, got {_short(d['version'])}"
         )
     if d["norm"] not in NORMS:
         raise DesignFileError(
-            f"key 'norm': must be one of {NORMS}, got {d['norm']!r}"
+            f"key 'norm': must be one of {NORMS}, got {_short(d['norm'])}"
         )
     for key in ("gamma0", "gamma_ub"):
         v = decode(d[key])
@@ -97,7 +125,8 @@ def design_kwargs(d):
         ):
             what = "finite number" if finite else 'number or "inf"'
             raise DesignFileError(
-                f"key {key!r}: must be a positive {what}, got {d[key]!r}"
+                f"key {key!r}: must be a positive {what}, got "
+                f"{_short(d[key])}"
             )
     if not isinstance(d["scheduled"], bool):
         raise DesignFileError(
@@ -109,7 +138,8 @@ def design_kwargs(d):
         isinstance(i, int) and not isinstance(i, bool) for i in act
     ):
         raise DesignFileError(
-            f"key 'actuators': must be a list of 0-based ints, got {act!r}"
+            "key 'actuators': must be a list of 0-based ints, got "
+            f"{_short(act)}"
         )
     if not isinstance(d["model"], dict):
         raise DesignFileError("key 'model': must be an object")
@@ -117,9 +147,11 @@ def design_kwargs(d):
         model = AffineLpvModel.from_dict(d["model"])
     except KeyError as e:
         raise DesignFileError(f"key 'model': missing key {e}") from None
-    except (TypeError, ValueError) as e:
+    except (TypeError, ValueError, OverflowError) as e:
         raise DesignFileError(f"key 'model': {e}") from None
     nx, nu, nz = model.nx, model.nu, model.nz
+    # Before anything indexes with them (W's rows, gammas).
+    _check_actuators(act, nu)
     X = as_array("X", d["X"], (nx, nx))
     W = as_array("W", d["W"], ndim=3)
     gammas = as_array("gammas", d["gammas"], (nu,))
@@ -139,6 +171,10 @@ def design_kwargs(d):
         history = [ReweightIteration.from_dict(h) for h in history]
     except DesignFileError as e:
         raise DesignFileError(f"key 'history': {e}") from None
+    except OverflowError as e:
+        # int("inf") of an iteration number (from_dict catches the rest).
+        raise DesignFileError(f"key 'history': malformed entry ({e})") \
+            from None
     stats = d.get("solver_stats", {})
     if not isinstance(stats, dict):
         raise DesignFileError("key 'solver_stats': must be an object")
@@ -146,11 +182,20 @@ def design_kwargs(d):
     if cert is not None:
         try:
             cert = Certificate.from_dict(cert)
-        except (TypeError, ValueError) as e:
+        except (TypeError, ValueError, OverflowError) as e:
             raise DesignFileError(f"key 'certificate': {e}") from None
+    formulation = d.get("formulation", "vertices")
+    if formulation not in ("vertices", "multiplier"):
+        raise DesignFileError(
+            "key 'formulation': must be 'vertices' or 'multiplier', got "
+            f"{_short(formulation)}"
+        )
+    multipliers = decode(d.get("multipliers"))
+    if multipliers is not None and not isinstance(multipliers, dict):
+        raise DesignFileError("key 'multipliers': must be an object or null")
     return dict(
         norm=d["norm"],
-        gamma0=d["gamma0"],
+        gamma0=decode(d["gamma0"]),
         gamma_ub=decode(d["gamma_ub"]),
         actuators=act,
         gammas=gammas,
@@ -162,8 +207,8 @@ def design_kwargs(d):
         history=history,
         solver_stats=decode(stats),
         certificate=cert,
-        formulation=d.get("formulation", "vertices"),
-        multipliers=decode(d.get("multipliers")),
+        formulation=formulation,
+        multipliers=multipliers,
     )
 
 
@@ -224,33 +269,23 @@ def read_design_file(path):
     Raises
     ------
     DesignFileError
-        For a directory, a file that is not UTF-8 text or not strict JSON;
-        one line naming the file.
+        For a directory, FIFO, device or file larger than
+        :data:`~drake_sparse.untrusted.MAX_INPUT_BYTES`, a file that is not
+        UTF-8 text or not strict JSON (NaN, integers of more than 18
+        digits, nesting too deep); one line naming the file.
     FileNotFoundError
         When ``path`` does not exist.
     """
     path = Path(path)
     if path.is_dir():
         raise DesignFileError(f"design file {path}: is a directory")
-    raw = path.read_bytes()
+    # Bounded, regular files only (a FIFO would block, /dev/zero never
+    # ends); strict JSON without huge integers or deep nesting, which
+    # would otherwise surface as OverflowError or RecursionError later.
     try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as e:
-        raise DesignFileError(
-            f"design file {path}: not UTF-8 text (byte "
-            f"0x{raw[e.start]:02x} at offset {e.start}); a design file "
-            "is JSON written by SparseDesign.save"
-        ) from None
-
-    def no_constants(name):
-        raise ValueError(f"{name} is not strict JSON")
-
-    try:
-        d = json.loads(text, parse_constant=no_constants)
+        text = read_input_text(path, what="design file")
+        return parse_json(text, source=f"design file {path}")
+    except FileNotFoundError:
+        raise
     except ValueError as e:
-        # json.JSONDecodeError's message has line and column.
-        msg = str(e).splitlines()[0] if str(e) else type(e).__name__
-        raise DesignFileError(
-            f"design file {path}: not valid JSON ({msg})"
-        ) from None
-    return d
+        raise DesignFileError(str(e)) from None

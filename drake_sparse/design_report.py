@@ -9,8 +9,16 @@ within tolerance named), its margins and the reweighting's solves.
 import math
 
 from drake_sparse.certificate import is_full_accuracy_status
+from drake_sparse.untrusted import for_terminal
 
 __all__ = ["design_summary"]
+
+
+def _num(v, spec):
+    """``v`` formatted with ``spec`` when it is a number, else its repr."""
+    if isinstance(v, int | float) and not isinstance(v, bool):
+        return format(v, spec)
+    return repr(v)
 
 
 def design_summary(design):
@@ -23,6 +31,10 @@ def design_summary(design):
     Returns
     -------
     str
+        Text from the file (the model's name, solver statistics, notes) is
+        escaped with :func:`~drake_sparse.untrusted.for_terminal`, and a
+        margin that is not a number is shown as it is, not formatted: the
+        report of a hand-edited file never raises.
     """
     m = design.model
     label = {"hinf": "H-infinity", "h2": "H2"}[design.norm]
@@ -39,13 +51,15 @@ def design_summary(design):
     ]
     cert = design.certificate
     h2 = cert.margins.get("actuator_h2_norm") if cert else None
+    if not isinstance(h2, list) or len(h2) != m.nu:
+        h2 = None
     lines.append("")
     lines.append(
         f"  {'actuator':>8}  {'active':>6}  {'gamma_i':>12}  "
         f"{'sqrt(gamma_i)':>13}  {'worst ||w->u_i||_H2':>19}"
     )
     for i in range(m.nu):
-        worst = "" if h2 is None else f"{h2[i]:.6g}"
+        worst = "" if h2 is None else _num(h2[i], ".6g")
         lines.append(
             f"  {i:>8}  {'yes' if i in design.actuators else 'no':>6}  "
             f"{design.gammas[i]:>12.6g}  "
@@ -76,8 +90,8 @@ def design_summary(design):
                         f"{c['value']:.9g}, required {c['relation']} "
                         f"{c['threshold']:.9g} (tolerance "
                         f"{c['tolerance']:.3e}; not strict at "
-                        f"{c['num_not_strict']} of {c['num_points']} "
-                        "points)"
+                        f"{c.get('num_not_strict', '?')} of "
+                        f"{c.get('num_points', '?')} points)"
                     )
         status = cert.solver_status
         if status is None:
@@ -89,8 +103,11 @@ def design_summary(design):
                 "do not use the solver)"
             )
             lines.append(f"  solver status (final solve): {status}{mark}")
-        for fam, v in mg.get("lmi_max_eigenvalue", {}).items():
-            lines.append(f"  LMI {fam:<22} max eigenvalue {v:.3e}")
+        lmi = mg.get("lmi_max_eigenvalue", {})
+        for fam, v in (lmi.items() if isinstance(lmi, dict) else ()):
+            lines.append(
+                f"  LMI {fam:<22} max eigenvalue {_num(v, '.3e')}"
+            )
         for key, text in (
             ("min_eig_X", "min eig X"),
             ("max_closed_loop_real_part", "max Re eig(A + Bu K)"),
@@ -100,7 +117,7 @@ def design_summary(design):
         ):
             v = mg.get(key)
             if v is not None:
-                lines.append(f"  {text:<26} {v:.6g}")
+                lines.append(f"  {text:<26} {_num(v, '.6g')}")
         for f in cert.failures:
             lines.append(f"  FAILURE: {f}")
     if design.history:
@@ -112,6 +129,7 @@ def design_summary(design):
     for key in ("solver", "converged", "stop_reason", "wall_time"):
         if key in design.solver_stats:
             v = design.solver_stats[key]
-            text = f"{v:.3g} s" if key == "wall_time" else f"{v}"
+            text = (f"{_num(v, '.3g')} s" if key == "wall_time"
+                    else f"{v}")
             lines.append(f"  {key:<26} {text}")
-    return "\n".join(lines)
+    return for_terminal("\n".join(lines))
