@@ -77,6 +77,13 @@ def model_from_file(args, defaults):
         model = load_lpv_model(args.model_file)
     except FileNotFoundError as e:
         raise ValueError(f"--model-file: {e}") from None
+    except OSError as e:
+        # Unreadable in a way the loader does not name (an I/O error, a
+        # loop of symbolic links): still one line naming the file.
+        raise ValueError(
+            f"--model-file: model file {args.model_file}: "
+            f"{e.strerror or type(e).__name__}"
+        ) from None
     varying = [n for n in ("Bu", "Du") if model.depends_on_parameter(n)]
     if varying and args.scheduling == "scheduled":
         raise ValueError(

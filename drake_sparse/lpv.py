@@ -26,9 +26,18 @@ import numpy as np
 
 from drake_sparse.spec import validate_actuators
 
-__all__ = ["AffineLpvModel", "LtiMatrices"]
+__all__ = ["MAX_ENTRY_MAGNITUDE", "AffineLpvModel", "LtiMatrices"]
 
 _MATRIX_NAMES = ("A", "Bu", "Bw", "Cz", "Du", "Dw")
+
+#: The largest magnitude of a model entry (matrices and parameter box).
+#: The LMIs multiply model data by each other and by the decision
+#: variables (``A X``, ``Bu W``, ``rho_j A_j``, Gram matrices, the solvers'
+#: scalings), so a square of an entry must stay far from the float64 limit
+#: 1.8e308: 1e150 squared is 1e300. A larger entry made the solvers see
+#: inf ("Cannot accept nans or inf") after an overflow RuntimeWarning; no
+#: physical model in any sane units comes near it.
+MAX_ENTRY_MAGNITUDE = 1e150
 
 
 @dataclass(frozen=True)
@@ -139,7 +148,19 @@ def _as_coefficients(name, value, num_params):
     out = np.stack(items)
     if not np.all(np.isfinite(out)):
         raise ValueError(f"{name} has non-finite entries (nan or inf)")
+    _check_magnitude(name, out)
     return out
+
+
+def _check_magnitude(name, arr):
+    """Refuses finite entries too large for the LMIs (see
+    :data:`MAX_ENTRY_MAGNITUDE`); ``arr`` is finite."""
+    if arr.size and np.max(np.abs(arr)) > MAX_ENTRY_MAGNITUDE:
+        raise ValueError(
+            f"{name} has an entry of magnitude {np.max(np.abs(arr)):.3g}, "
+            f"above {MAX_ENTRY_MAGNITUDE:.0e} (its products in the LMIs "
+            "would overflow float64)"
+        )
 
 
 class AffineLpvModel:
@@ -200,6 +221,8 @@ class AffineLpvModel:
             )
         if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
             raise ValueError("rho_lower and rho_upper must be finite")
+        _check_magnitude("rho_lower", lo)
+        _check_magnitude("rho_upper", hi)
         bad = np.flatnonzero(~(lo < hi))
         if bad.size:
             j = int(bad[0])
@@ -218,6 +241,19 @@ class AffineLpvModel:
         nu = coeffs["Bu"].shape[2]
         nw = coeffs["Bw"].shape[2]
         nz = coeffs["Cz"].shape[1]
+        # No state or no actuator makes no design problem (and empty
+        # reductions fail deep in the LMI code): refused here, naming the
+        # argument. nw = 0 stays allowed: from_drake builds such models
+        # (disturbance=None, and its box helper); the model file, which is
+        # a design's input, refuses it.
+        for n, size, what in (("A", nx, "one state (nx >= 1)"),
+                              ("Bu", nu, "one column (a candidate "
+                                         "actuator, nu >= 1)")):
+            if size == 0:
+                raise ValueError(
+                    f"{n} must have at least {what}, got shape "
+                    f"{coeffs[n].shape[1:]}"
+                )
         expected = {
             "Bu": (nx, nu),
             "Bw": (nx, nw),

@@ -14,7 +14,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from drake_sparse.lpv import _MATRIX_NAMES, AffineLpvModel
+from drake_sparse.lpv import (
+    _MATRIX_NAMES,
+    MAX_ENTRY_MAGNITUDE,
+    AffineLpvModel,
+)
 
 __all__ = ["lpv_from_samples"]
 
@@ -97,6 +101,7 @@ def lpv_from_samples(
                       for m in mats])
         if any(np.shape(getattr(m, key)) != Y.shape[1:] for m in mats):
             raise ValueError(f"{key} has different shapes across samples")
+        _check_samples(key, Y, R)
         flat = Y.reshape(len(R), -1)
         theta = np.linalg.lstsq(X, flat, rcond=None)[0]
         res = np.abs(X @ theta - flat)
@@ -117,3 +122,23 @@ def lpv_from_samples(
         **coeffs, rho_lower=rho_lower, rho_upper=rho_upper,
         parameter_names=parameter_names, name=name,
     )
+
+
+def _check_samples(key, Y, R):
+    """Refuses a sample of matrix ``key`` with a non-finite entry or one
+    above :data:`~drake_sparse.lpv.MAX_ENTRY_MAGNITUDE`, before the least
+    squares (which would overflow with a RuntimeWarning and blame the fit).
+    """
+    for s, M in enumerate(Y):
+        if not np.all(np.isfinite(M)):
+            raise ValueError(
+                f"{key} of sample {s} (rho = {R[s].tolist()}) has non-finite "
+                "entries (nan or inf)"
+            )
+        if M.size and np.max(np.abs(M)) > MAX_ENTRY_MAGNITUDE:
+            raise ValueError(
+                f"{key} of sample {s} (rho = {R[s].tolist()}) has an entry "
+                f"of magnitude {np.max(np.abs(M)):.3g}, above "
+                f"{MAX_ENTRY_MAGNITUDE:.0e} (its products in the LMIs would "
+                "overflow float64)"
+            )

@@ -21,26 +21,46 @@ Keys (JSON)
 ``name``
     Optional label.
 ``format``, ``version``
-    Optional: ``"drake_sparse.AffineLpvModel"`` and ``1``.
+    Optional: ``"drake_sparse.AffineLpvModel"`` and the integer ``1`` (not
+    ``true`` or ``1.0``; in an NPZ archive a 0-d integer array).
 
-Every number must be finite; nothing else is accepted (a misspelt key is an
-error, not ignored). The first problem found is reported in one line with
-its key path, e.g. ``key 'Du': shape (5, 2), expected (5, 3) (nz = 5
-from 'Cz', nu = 3 from 'Bu')`` or ``key 'Bu'[1][0]: not finite (nan)``
+Every number must be finite and at most
+:data:`~drake_sparse.lpv.MAX_ENTRY_MAGNITUDE` (1e150) in magnitude, and the
+model needs at least one state, one actuator and one disturbance input;
+nothing else is accepted (a misspelt key is an error, not ignored).
+
+The file is untrusted input (:mod:`drake_sparse.untrusted`): a regular file
+of at most 256 MiB (a FIFO, device or directory is named as such, without
+blocking), strict JSON (no ``NaN``, no integer of more than 18 digits, no
+nesting deeper than a matrix stack), and for NPZ a zip archive whose
+members are ``.npy`` arrays: their headers (dtype, shape, declared size)
+are checked against each other and against caps (256 MiB inflated, 2**25
+entries) before any array is inflated, so a zip bomb is refused from a few
+kilobytes of it; pickled data is never loaded.
+
+The first problem found is reported in one line with its key path, e.g.
+``key 'Du': shape (5, 2), expected (5, 3) (nz = 5 from 'Cz', nu = 3 from
+'Bu')`` or ``key 'Bu'[1][0]: not finite (nan)``
 (``[1]``: the coefficient of ``rho_0``, then the row).
 """
 
+import io
 import json
 import math
 import os
 import tempfile
+import tokenize
+import zipfile
+import zlib
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import numpy.lib.format as npformat
 
-from drake_sparse.lpv import AffineLpvModel
+from drake_sparse import untrusted
+from drake_sparse.lpv import MAX_ENTRY_MAGNITUDE, AffineLpvModel
 
 __all__ = [
     "MODEL_FORMAT",
@@ -62,16 +82,54 @@ _KEYS = set(_MATRICES) | {
 }
 
 
+# The most entries of a model's coefficient stacks (all six matrices, each
+# 1 + p matrices once a constant one is expanded) and the most bytes the
+# members of an NPZ model file may inflate to: 2**25 float64 entries are
+# 256 MiB, the size limit of every input file (untrusted.MAX_INPUT_BYTES),
+# and far beyond any LMI a solver can take (nx = 1000 states already
+# makes an SDP out of reach); a zip bomb is refused from these numbers
+# before it is inflated.
+_MAX_ENTRIES = 2**25
+_NPZ_MAX_BYTES = untrusted.MAX_INPUT_BYTES
+# An NPZ model file has at most one member per key; more central-directory
+# entries than this are refused before zipfile parses them all.
+_NPZ_MAX_MEMBERS = 64
+# A matrix stack nests 3 lists deep; deeper nesting is refused before the
+# recursion of _nested could exhaust the stack.
+_MAX_DEPTH = 8
+
+
 class ModelFileError(ValueError):
     """A model file or dict that is not a valid LPV model (one line)."""
 
 
-def _nested(path, value):
+def _show(value, limit=60):
+    """``repr(value)`` cut to ``limit`` characters, for a message (a
+    hostile key or string must not make the line huge)."""
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def _too_large(path, v):
+    return ModelFileError(
+        f"{path}: magnitude {abs(v):.3g} above {MAX_ENTRY_MAGNITUDE:.0e} "
+        "(its products in the LMIs would overflow float64)"
+    )
+
+
+def _nested(path, value, depth=0):
     """A nested list of numbers (or an ndarray) as a float array.
 
     Raises ModelFileError naming the first entry (by its index path) that is
-    not a finite real number or whose list length differs from its siblings.
+    not a finite real number, whose magnitude exceeds
+    :data:`~drake_sparse.lpv.MAX_ENTRY_MAGNITUDE`, or whose list length
+    differs from its siblings.
     """
+    if depth > _MAX_DEPTH:
+        raise ModelFileError(
+            f"{path}: lists nested more than {_MAX_DEPTH} deep (a matrix "
+            "stack has 3 levels)"
+        )
     if isinstance(value, np.ndarray):
         if not np.issubdtype(value.dtype, np.number) or np.iscomplexobj(
             value
@@ -84,19 +142,28 @@ def _nested(path, value):
             raise ModelFileError(
                 f"{path}{idx}: not finite ({arr[tuple(bad[0])]})"
             )
+        big = np.argwhere(np.abs(arr) > MAX_ENTRY_MAGNITUDE)
+        if big.size:
+            idx = "".join(f"[{i}]" for i in big[0])
+            raise _too_large(f"{path}{idx}", arr[tuple(big[0])])
         return arr
-    if isinstance(value, bool) or value is None or isinstance(value, str):
-        raise ModelFileError(f"{path}: must be a number, got {value!r}")
+    if isinstance(value, bool | np.bool_) or value is None or isinstance(
+        value, str
+    ):
+        raise ModelFileError(f"{path}: must be a number, got {_show(value)}")
     if isinstance(value, int | float | np.integer | np.floating):
         v = float(value)
         if not math.isfinite(v):
             raise ModelFileError(f"{path}: not finite ({v})")
+        if abs(v) > MAX_ENTRY_MAGNITUDE:
+            raise _too_large(path, v)
         return np.array(v)
     if not isinstance(value, list | tuple):
         raise ModelFileError(
             f"{path}: must be a list of numbers, got {type(value).__name__}"
         )
-    items = [_nested(f"{path}[{i}]", v) for i, v in enumerate(value)]
+    items = [_nested(f"{path}[{i}]", v, depth + 1)
+             for i, v in enumerate(value)]
     for i, item in enumerate(items[1:], start=1):
         if item.shape != items[0].shape:
             raise ModelFileError(
@@ -118,25 +185,85 @@ def _vector(key, value):
     return arr
 
 
-def _stack(key, value, p):
-    """Coefficient stack (1 + p, rows, cols) of matrix ``key``."""
+def _stack_shape(key, shape, p):
+    """The coefficient-stack shape ``(1 + p, rows, cols)`` of matrix
+    ``key`` given as an array of ``shape``, and whether it is one matrix
+    (constant in rho). Shared by the dict and the NPZ-header checks."""
     path = f"key {key!r}"
-    arr = _nested(path, value)
-    if arr.ndim == 2 or (arr.ndim == 1 and arr.size == 0):
+    shape = tuple(shape)
+    if len(shape) == 2 or shape == (0,):
         # One matrix (constant in rho); [] is a 0 x 0 matrix.
-        arr = arr.reshape((0, 0)) if arr.ndim == 1 else arr
-        return np.concatenate([arr[None], np.zeros((p, *arr.shape))]), True
-    if arr.ndim != 3:
+        return (1 + p, *(shape if len(shape) == 2 else (0, 0))), True
+    if len(shape) != 3:
         raise ModelFileError(
             f"{path}: must be a matrix (list of rows) or a list of 1 + p = "
-            f"{1 + p} matrices, got an array of {arr.ndim} dimensions"
+            f"{1 + p} matrices, got an array of {len(shape)} dimensions"
         )
-    if arr.shape[0] != 1 + p:
+    if shape[0] != 1 + p:
         raise ModelFileError(
-            f"{path}: {arr.shape[0]} coefficient matrices, expected 1 "
+            f"{path}: {shape[0]} coefficient matrices, expected 1 "
             f"(constant) or 1 + p = {1 + p} (p = {p} from 'rho_lower')"
         )
-    return arr, False
+    return shape, False
+
+
+def _check_dimensions(shapes, constant):
+    """Checks the coefficient-stack shapes ``{key: (1 + p, rows, cols)}``
+    against each other (the model's dimensions), for empty dimensions and
+    against :data:`_MAX_ENTRIES`, before any stack is built."""
+    nx = shapes["A"][1]
+    nu = shapes["Bu"][2]
+    nw = shapes["Bw"][2]
+    nz = shapes["Cz"][1]
+    for k, n, what in (("A", nx, "at least one state (nx >= 1)"),
+                       ("Bu", nu, "at least one actuator (a column of "
+                                  "'Bu', nu >= 1)"),
+                       ("Bw", nw, "at least one disturbance input (a "
+                                  "column of 'Bw', nw >= 1)")):
+        if n == 0:
+            raise ModelFileError(
+                f"key {k!r}: shape {shapes[k][1:]}: the model must have "
+                f"{what}"
+            )
+    src = {"nx": "'A'", "nu": "'Bu'", "nw": "'Bw'", "nz": "'Cz'"}
+    expected = {
+        "A": ((nx, nx), ("nx", "nx")),
+        "Bu": ((nx, nu), ("nx", "nu")),
+        "Bw": ((nx, nw), ("nx", "nw")),
+        "Cz": ((nz, nx), ("nz", "nx")),
+        "Du": ((nz, nu), ("nz", "nu")),
+        "Dw": ((nz, nw), ("nz", "nw")),
+    }
+    for k in _MATRICES:
+        shape, dims = expected[k]
+        if tuple(shapes[k][1:]) != shape:
+            why = ", ".join(
+                dict.fromkeys(f"{n} = {s} from {src[n]}"
+                              for n, s in zip(dims, shape, strict=True))
+            )
+            where = f"key {k!r}" + ("" if constant[k] else "[0]")
+            raise ModelFileError(
+                f"{where}: shape {tuple(shapes[k][1:])}, expected {shape} "
+                f"({why})"
+            )
+    total = sum(math.prod(shapes[k]) for k in _MATRICES)
+    if total > _MAX_ENTRIES:
+        raise ModelFileError(
+            f"the coefficient matrices hold {total:,} entries (1 + p = "
+            f"{shapes['A'][0]} matrices each), more than the "
+            f"{_MAX_ENTRIES:,} accepted"
+        )
+
+
+def _check_version(v):
+    if isinstance(v, np.ndarray) and v.shape == () and v.dtype.kind in "iu":
+        v = v[()]
+    if (isinstance(v, bool | np.bool_)
+            or not isinstance(v, int | np.integer) or v != MODEL_VERSION):
+        raise ModelFileError(
+            f"key 'version': {_show(v)}, expected the integer "
+            f"{MODEL_VERSION} (the version this reader knows)"
+        )
 
 
 def lpv_model_from_dict(d: Mapping[str, Any]) -> AffineLpvModel:
@@ -174,23 +301,22 @@ expected (1, 2) (nz = 1 from 'Cz', nu = 2 from 'Bu')
         raise ModelFileError(
             f"a model must be a JSON object, got {type(d).__name__}"
         )
-    unknown = sorted(set(d) - _KEYS)
+    # Sorted by repr: keys of a user's dict need not be strings.
+    unknown = sorted(set(d) - _KEYS, key=repr)
     if unknown:
         raise ModelFileError(
-            f"key {unknown[0]!r}: unknown (allowed: {sorted(_KEYS)})"
+            f"key {_show(unknown[0])}: unknown (allowed: {sorted(_KEYS)})"
         )
     missing = [k for k in _MATRICES if k not in d]
     if missing:
         raise ModelFileError(f"key {missing[0]!r}: missing")
-    if d.get("format", MODEL_FORMAT) != MODEL_FORMAT:
+    fmt = d.get("format", MODEL_FORMAT)
+    if not isinstance(fmt, str) or fmt != MODEL_FORMAT:
         raise ModelFileError(
-            f"key 'format': {d['format']!r}, expected {MODEL_FORMAT!r}"
+            f"key 'format': {_show(fmt)}, expected {MODEL_FORMAT!r}"
         )
-    if d.get("version", MODEL_VERSION) != MODEL_VERSION:
-        raise ModelFileError(
-            f"key 'version': {d['version']!r}, this reader knows "
-            f"{MODEL_VERSION}"
-        )
+    if "version" in d:
+        _check_version(d["version"])
     lo = _vector("rho_lower", d.get("rho_lower", []))
     hi = _vector("rho_upper", d.get("rho_upper", []))
     if lo.size != hi.size:
@@ -206,35 +332,26 @@ expected (1, 2) (nz = 1 from 'Cz', nu = 2 from 'Bu')
             f"{hi[j]} (empty or inverted box)"
         )
     p = lo.size
-    parsed = {k: _stack(k, d[k], p) for k in _MATRICES}
-    stacks = {k: v[0] for k, v in parsed.items()}
-    nx = stacks["A"].shape[1]
-    nu = stacks["Bu"].shape[2]
-    nw = stacks["Bw"].shape[2]
-    nz = stacks["Cz"].shape[1]
-    src = {"nx": "'A'", "nu": "'Bu'", "nw": "'Bw'", "nz": "'Cz'"}
-    expected = {
-        "A": ((nx, nx), ("nx", "nx")),
-        "Bu": ((nx, nu), ("nx", "nu")),
-        "Bw": ((nx, nw), ("nx", "nw")),
-        "Cz": ((nz, nx), ("nz", "nx")),
-        "Du": ((nz, nu), ("nz", "nu")),
-        "Dw": ((nz, nw), ("nz", "nw")),
-    }
-    for k in _MATRICES:
-        shape, dims = expected[k]
-        for i, M in enumerate(stacks[k]):
-            if M.shape != shape:
-                why = ", ".join(
-                    dict.fromkeys(f"{n} = {s} from {src[n]}"
-                                  for n, s in zip(dims, shape, strict=True))
-                )
-                where = f"key {k!r}" + ("" if parsed[k][1] else f"[{i}]")
-                raise ModelFileError(
-                    f"{where}: shape {M.shape}, expected {shape} "
-                    f"({why})"
-                )
+    arrays = {k: _nested(f"key {k!r}", d[k]) for k in _MATRICES}
+    parsed = {k: _stack_shape(k, arrays[k].shape, p) for k in _MATRICES}
+    _check_dimensions({k: v[0] for k, v in parsed.items()},
+                      {k: v[1] for k, v in parsed.items()})
+    stacks = {}
+    for k, arr in arrays.items():
+        shape, constant = parsed[k]
+        if constant:
+            stacks[k] = np.concatenate(
+                [arr.reshape(shape[1:])[None],
+                 np.zeros((shape[0] - 1, *shape[1:]))]
+            )
+        else:
+            stacks[k] = arr
     names = d.get("parameter_names")
+    if isinstance(names, np.ndarray) and names.ndim != 1:
+        raise ModelFileError(
+            f"key 'parameter_names': must be a list of strings, got an "
+            f"array of shape {names.shape}"
+        )
     if names is not None:
         if not isinstance(names, list | tuple | np.ndarray) or not all(
             isinstance(s, str | np.str_) for s in names
@@ -247,7 +364,9 @@ expected (1, 2) (nz = 1 from 'Cz', nu = 2 from 'Bu')
             )
     name = d.get("name", "")
     if not isinstance(name, str | np.str_):
-        raise ModelFileError(f"key 'name': must be a string, got {name!r}")
+        raise ModelFileError(
+            f"key 'name': must be a string, got {_show(name)}"
+        )
     try:
         return AffineLpvModel(
             **{k: stacks[k] for k in _MATRICES},
@@ -260,17 +379,185 @@ expected (1, 2) (nz = 1 from 'Cz', nu = 2 from 'Bu')
         raise ModelFileError(str(e)) from None
 
 
-def _read_npz(path):
-    with np.load(path, allow_pickle=False) as z:
-        d = {k: z[k] for k in z.files}
+# The dtype kinds of an NPZ model file's numbers: integers and floats (no
+# bools, complex numbers or objects, as in a JSON model file).
+_NUMERIC = "iuf"
+# What numpy's .npy header parser (tokenize, ast.literal_eval) raises on a
+# malformed header.
+_BAD_HEADER = (ValueError, SyntaxError, TypeError, tokenize.TokenError,
+               RecursionError)
+
+
+def _npz_header(zf, info):
+    """``(key, shape, dtype, data bytes held)`` of one NPZ member, from its
+    ``.npy`` header alone (a few KB are inflated, not the data)."""
+    name = info.filename
+    if info.is_dir() or not name.endswith(".npy"):
+        raise ModelFileError(
+            f"member {_show(name)}: not a .npy array (an NPZ model file "
+            "holds one array per key)"
+        )
+    key = name[: -len(".npy")]
+    if key not in _KEYS:
+        raise ModelFileError(
+            f"key {_show(key)}: unknown (allowed: {sorted(_KEYS)})"
+        )
+    with zf.open(info) as f:
+        try:
+            version = npformat.read_magic(f)
+            if version == (1, 0):
+                shape, _, dtype = npformat.read_array_header_1_0(f)
+            elif version == (2, 0):
+                shape, _, dtype = npformat.read_array_header_2_0(f)
+            else:
+                raise ValueError(f"format version {version} (1.0 or 2.0 "
+                                 "are read)")
+        except _BAD_HEADER as e:
+            raise ModelFileError(
+                f"key {key!r}: not a .npy array ({_one_line(e)})"
+            ) from None
+        held = info.file_size - f.tell()
+    return key, tuple(shape), dtype, held
+
+
+def _check_npz_member(key, shape, dtype, held, p):
+    """Refuses a member whose header does not fit ``key`` or declares more
+    data than the member holds or the caps allow (nothing allocated)."""
+    if dtype.hasobject:
+        raise ModelFileError(
+            f"key {key!r}: dtype object (pickled data is not accepted)"
+        )
+    if any(n < 0 for n in shape):
+        raise ModelFileError(f"key {key!r}: negative shape {shape}")
+    count = math.prod(shape)
+    nbytes = count * dtype.itemsize
+    declared = f"header declares shape {shape} of {dtype} ({nbytes:,} bytes)"
+    if count > _MAX_ENTRIES or nbytes > _NPZ_MAX_BYTES:
+        raise ModelFileError(
+            f"key {key!r}: {declared}, more than the {_MAX_ENTRIES:,} "
+            f"entries or {_NPZ_MAX_BYTES:,} bytes accepted"
+        )
+    if nbytes > held:
+        raise ModelFileError(
+            f"key {key!r}: {declared} but the member holds {max(held, 0):,}"
+        )
+    if dtype.names is not None or dtype.subdtype is not None:
+        raise ModelFileError(f"key {key!r}: structured dtype {dtype}")
+    if key == "version":
+        if shape != ():
+            raise ModelFileError(
+                f"key 'version': shape {shape}, expected () (the integer "
+                f"{MODEL_VERSION} as a 0-d integer array)"
+            )
+        if dtype.kind not in "iu":
+            raise ModelFileError(
+                f"key 'version': dtype {dtype}, expected the integer "
+                f"{MODEL_VERSION} as a 0-d integer array"
+            )
+    elif key in ("name", "format", "parameter_names"):
+        want = (p,) if key == "parameter_names" else ()
+        what = f"p = {p} strings" if want else "a string"
+        if dtype.kind != "U":
+            raise ModelFileError(
+                f"key {key!r}: dtype {dtype}, expected {what} (a string "
+                "array)"
+            )
+        if shape != want:
+            raise ModelFileError(
+                f"key {key!r}: shape {shape}, expected {want} ({what})"
+            )
+    elif dtype.kind not in _NUMERIC:
+        raise ModelFileError(
+            f"key {key!r}: dtype {dtype}, expected real numbers (integers "
+            "or floats)"
+        )
+    elif key in ("rho_lower", "rho_upper") and len(shape) != 1:
+        raise ModelFileError(
+            f"key {key!r}: must be a list of numbers, got an array of "
+            f"shape {shape}"
+        )
+
+
+def _read_npz(raw):
+    """The model dict of the NPZ archive ``raw`` (its bytes).
+
+    Every member's header is checked (:func:`_check_npz_member`) and the
+    shapes against each other (:func:`_check_dimensions`) before any array
+    is inflated, so a zip bomb or a header declaring a huge shape is
+    refused without allocating it. ``np.load`` is not used: on a file that
+    is not a zip it falls back to unpickling.
+    """
+    buf = io.BytesIO(raw)
+    if not zipfile.is_zipfile(buf):
+        raise ModelFileError("not an NPZ archive (not a zip file)")
+    # Each central-directory entry starts with this signature: an upper
+    # bound of the entries zipfile would parse into objects.
+    if raw.count(b"PK\x01\x02") > _NPZ_MAX_MEMBERS:
+        raise ModelFileError(
+            f"not an NPZ model file (more than {_NPZ_MAX_MEMBERS} members)"
+        )
+    try:
+        with zipfile.ZipFile(buf) as zf:
+            infos = zf.infolist()
+            for info in infos:
+                # The declared size bounds what zipfile inflates.
+                if info.file_size > _NPZ_MAX_BYTES:
+                    raise ModelFileError(
+                        f"key {_show(info.filename.removesuffix('.npy'))}: "
+                        f"{info.file_size:,} bytes uncompressed, more than "
+                        f"the {_NPZ_MAX_BYTES:,} accepted"
+                    )
+            total = sum(i.file_size for i in infos)
+            if total > _NPZ_MAX_BYTES:
+                raise ModelFileError(
+                    f"the members inflate to {total:,} bytes, more than the "
+                    f"{_NPZ_MAX_BYTES:,} accepted"
+                )
+            headers = {}
+            for info in infos:
+                key, shape, dtype, held = _npz_header(zf, info)
+                if key in headers:
+                    raise ModelFileError(f"key {key!r}: twice in the archive")
+                headers[key] = (info, shape, dtype, held)
+            lo = headers.get("rho_lower")
+            p = lo[1][0] if lo is not None and len(lo[1]) == 1 else 0
+            for key, (_, shape, dtype, held) in headers.items():
+                _check_npz_member(key, shape, dtype, held, p)
+            missing = [k for k in _MATRICES if k not in headers]
+            if missing:
+                raise ModelFileError(f"key {missing[0]!r}: missing")
+            parsed = {k: _stack_shape(k, headers[k][1], p)
+                      for k in _MATRICES}
+            _check_dimensions({k: v[0] for k, v in parsed.items()},
+                              {k: v[1] for k, v in parsed.items()})
+            d = {}
+            for key, (info, shape, _, _) in headers.items():
+                with zf.open(info) as f:
+                    d[key] = npformat.read_array(f, allow_pickle=False)
+                if d[key].shape != shape:  # the header checked above
+                    raise ModelFileError(f"key {key!r}: changed while read")
+    except ModelFileError:
+        raise
+    except (zipfile.BadZipFile, zlib.error, EOFError, NotImplementedError,
+            RuntimeError, OSError, *_BAD_HEADER) as e:
+        # A corrupt or encrypted archive, an unknown compression, a
+        # truncated member (zipfile and numpy's own errors).
+        raise ModelFileError(
+            f"not a valid NPZ archive ({_one_line(e)})"
+        ) from None
     for k in ("name", "format"):
         if k in d:
-            d[k] = str(d[k])
+            d[k] = str(d[k][()])
     if "version" in d:
-        d["version"] = int(d["version"])
+        d["version"] = d["version"][()]
     if "parameter_names" in d:
         d["parameter_names"] = [str(s) for s in d["parameter_names"]]
     return d
+
+
+def _one_line(e):
+    text = " ".join(str(e).split()) or type(e).__name__
+    return text if len(text) <= 200 else text[:197] + "..."
 
 
 def load_lpv_model(path: str | os.PathLike) -> AffineLpvModel:
@@ -278,6 +565,11 @@ def load_lpv_model(path: str | os.PathLike) -> AffineLpvModel:
 
     A design file (:meth:`SparseDesign.save`) is accepted too: its
     ``model`` object is read.
+
+    The file is read as untrusted input (:mod:`drake_sparse.untrusted`):
+    a regular file of bounded size (a FIFO or a device is refused without
+    blocking), strict JSON, and an NPZ archive's headers checked before any
+    array is inflated.
 
     Parameters
     ----------
@@ -295,35 +587,34 @@ def load_lpv_model(path: str | os.PathLike) -> AffineLpvModel:
         When ``path`` does not exist.
     """
     path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"model file {path}: no such file")
+    where = f"model file {path}"
+    npz = path.suffix.lower() == ".npz"
     try:
-        if path.suffix.lower() == ".npz":
-            try:
-                d = _read_npz(path)
-            except (OSError, ValueError) as e:
-                raise ModelFileError(f"not a valid NPZ archive ({e})") from None
+        if npz:
+            raw = untrusted.read_input_bytes(path, what="model file")
         else:
-            try:
-                d = json.loads(
-                    path.read_text(encoding="utf-8"),
-                    parse_constant=_refuse_constant,
-                )
-            except (json.JSONDecodeError, UnicodeDecodeError) as e:
-                raise ModelFileError(f"not valid JSON ({e})") from None
-            if isinstance(d, dict) and d.get("format") == (
-                "drake_sparse.SparseDesign"
-            ):
-                d = d.get("model")
-                if not isinstance(d, dict):
-                    raise ModelFileError("key 'model': must be an object")
+            d = untrusted.parse_json(
+                untrusted.read_input_text(path, what="model file"),
+                source=where,
+            )
+    except FileNotFoundError:
+        raise
+    except ValueError as e:
+        # Already "model file PATH: ..." (a directory, a FIFO, too large,
+        # not UTF-8, not valid JSON).
+        raise ModelFileError(str(e)) from None
+    try:
+        if npz:
+            d = _read_npz(raw)
+        elif isinstance(d, dict) and d.get("format") == (
+            "drake_sparse.SparseDesign"
+        ):
+            d = d.get("model")
+            if not isinstance(d, dict):
+                raise ModelFileError("key 'model': must be an object")
         return lpv_model_from_dict(d)
     except ModelFileError as e:
-        raise ModelFileError(f"model file {path}: {e}") from None
-
-
-def _refuse_constant(name):
-    raise ModelFileError(f"{name} is not a finite number (not allowed)")
+        raise ModelFileError(f"{where}: {e}") from None
 
 
 def save_lpv_model(

@@ -129,7 +129,8 @@ def test_first_wrong_key_is_named(mutate, message):
 def test_file_errors_name_the_file(tmp_path):
     bad = tmp_path / "bad.json"
     bad.write_text('{"A": [[NaN]]}')
-    with pytest.raises(ModelFileError, match=r"bad.json: NaN is not a fin"):
+    with pytest.raises(ModelFileError,
+                       match=r"bad.json: not valid JSON \(NaN is not strict"):
         load_lpv_model(bad)
     bad.write_text("{")
     with pytest.raises(ModelFileError, match=r"bad.json: not valid JSON"):
