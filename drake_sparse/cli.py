@@ -170,7 +170,9 @@ def _design(args):
     say(
         f"model built in {time.time() - t0:.1f} s: {args.norm} on the "
         f"{label}, "
-        f"nx={model.nx}, nu={model.nu}, {model.vertices().shape[0]} "
+        # 2**p as a number: listing the vertices to count them hangs at
+        # p = 40 (issue 15, defect 9).
+        f"nx={model.nx}, nu={model.nu}, {2**model.num_params} "
         f"vertices, gamma0={args.gamma0:g}, gamma_ub={gamma_ub:g}, "
         f"W {'scheduled' if args.scheduling == 'scheduled' else 'constant'}"
     )

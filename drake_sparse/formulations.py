@@ -12,8 +12,17 @@ Why 6: on the wing (README "Formulations") one vertex-form solve took 2.2,
 22, 38 and 157 s at p = 4..7 (issue 8's figures), growing about 4x per
 parameter, while the multiplier form took 0.15 s at p = 4 and 0.5 s at
 p = 5 for a smallest gamma0 1 to 6 % higher; up to 64 vertices the exact
-form is still affordable, beyond it is not.
+form is still affordable, beyond it is not. The vertex form refuses more
+than ``MAX_VERTEX_PARAMETERS`` = 16 parameters outright.
+
+Before a program is built its memory is estimated from its size (the
+decision variables and the dense coefficient stack of every LMI,
+:func:`estimate_program_bytes`) and a program above
+:func:`program_memory_limit` is refused (:class:`ProgramTooLargeError`).
 """
+
+import logging
+import os
 
 from drake_sparse.lmi_args import (
     _check_common,
@@ -25,15 +34,150 @@ from drake_sparse.lmi_solve import _EPS, _in_coordinates, _make_solver
 from drake_sparse.multiplier_lmis import (
     build_multiplier_problem,
     check_factors,
+    multiplier_program_size,
     scaled_factors,
 )
-from drake_sparse.vertex_lmis import build_vertex_problem
+from drake_sparse.vertex_lmis import build_vertex_problem, vertex_program_size
+
+_log = logging.getLogger(__name__)
 
 FORMULATIONS = ("vertices", "multiplier", "auto")
 
 # "auto" uses the vertex form up to this many parameters (2**6 = 64 vertex
 # LMIs), the multiplier form beyond.
 AUTO_MAX_VERTEX_PARAMS = 6
+
+#: The most parameters the vertex form accepts (2**16 = 65,536 vertices).
+#: Why 16: building the vertex LMIs costs about 2 ms per vertex on the
+#: smallest plant (nx = 2, nu = 1: 0.5, 2.8 and 8.9 s at p = 8, 10, 12), so
+#: at p = 16 the build alone takes minutes before a solver sees 2**16
+#: bounded-real LMIs (one wing solve already took 157 s at p = 7, growing
+#: about 4x per parameter); beyond it only the multiplier form is sensible,
+#: and listing 2**40 vertices would never end.
+MAX_VERTEX_PARAMETERS = 16
+
+#: Environment variable: the largest estimated memory (bytes) of one LMI
+#: program; default half the physical memory (:func:`program_memory_limit`).
+MEMORY_LIMIT_ENV = "DRAKE_SPARSE_MAX_PROGRAM_BYTES"
+
+# The estimate's allowance for the temporaries of the block assembly, in
+# units of n * m_max**2 doubles (m_max the largest LMI). Calibrated with
+# tracemalloc's peak over build_lmi_problem against the stored stacks (8 n
+# sum m**2 bytes): vertex and multiplier forms, H-infinity and H2, nx = 20,
+# 30, 40, 60, p = 0, 2, 4, and nz >> nx (nx = 10, nz = 150); the peak
+# exceeded the stored stacks by 2.0 to 3.7 n m_max**2 doubles, so with 4
+# the estimate is 1.0 to 1.4 times the measured peak.
+_TEMPORARIES = 4
+
+
+class ProgramTooLargeError(ValueError):
+    """An LMI program whose estimated memory exceeds the limit (refused
+    before it is built)."""
+
+
+def program_memory_limit() -> int:
+    """The largest estimated memory of one LMI program, in bytes.
+
+    Returns
+    -------
+    int
+        ``$DRAKE_SPARSE_MAX_PROGRAM_BYTES`` when set (a positive integer),
+        else half the physical memory (all of it is never available: the
+        solver and the other processes need theirs).
+
+    Raises
+    ------
+    ValueError
+        When the environment variable is not a positive integer.
+    """
+    text = os.environ.get(MEMORY_LIMIT_ENV)
+    if text is not None:
+        try:
+            value = int(text.strip())
+        except ValueError:
+            value = 0
+        if value <= 0 or len(text.strip()) > 19:
+            raise ValueError(
+                f"{MEMORY_LIMIT_ENV} must be a positive number of bytes, "
+                f"got {text[:40]!r}")
+        return value
+    return os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE") // 2
+
+
+def estimate_program_bytes(n: int, blocks: list[tuple[int, int]]) -> int:
+    """The estimated peak memory of building one LMI program.
+
+    Parameters
+    ----------
+    n : int
+        The length of the decision vector.
+    blocks : list of tuple
+        ``(size, count)``: ``count`` LMIs of ``size`` rows.
+
+    Returns
+    -------
+    int
+        Bytes: every LMI is a dense ``n x m x m`` stack of doubles
+        (:class:`~drake_sparse.lmi_algebra._Affine`), all kept, plus the
+        assembly's temporaries (see ``_TEMPORARIES``).
+
+    Examples
+    --------
+    >>> estimate_program_bytes(10, [(3, 2)])
+    2160
+    """
+    stored = sum(int(count) * int(size) ** 2 for size, count in blocks)
+    largest = max((int(size) for size, _ in blocks), default=0)
+    return 8 * int(n) * (stored + _TEMPORARIES * largest**2)
+
+
+def _gib(b):
+    for unit, scale in (("PiB", 2**50), ("TiB", 2**40), ("GiB", 2**30)):
+        if b >= scale:
+            return f"{b / scale:.3g} {unit}"
+    return f"{b / 2**20:.3g} MiB"
+
+
+def check_program_size(model, kind: str, n: int,
+                       blocks: list[tuple[int, int]]) -> int:
+    """Refuses a program too large to build (before building it).
+
+    Parameters
+    ----------
+    model : AffineLpvModel
+    kind : {"vertices", "multiplier"}
+    n : int
+        The length of its decision vector.
+    blocks : list of tuple
+        Its LMIs, ``(size, count)``.
+
+    Returns
+    -------
+    int
+        The estimate in bytes, when within :func:`program_memory_limit`.
+
+    Raises
+    ------
+    ProgramTooLargeError
+        With the estimate and the limit, in one line.
+    """
+    need = estimate_program_bytes(n, blocks)
+    limit = program_memory_limit()
+    _log.debug("%s LMI program: n = %d, estimated %d bytes (limit %d)",
+               kind, n, need, limit)
+    if need > limit:
+        lmis = sum(c for _, c in blocks)
+        largest = max(s for s, _ in blocks)
+        raise ProgramTooLargeError(
+            f"the {kind} LMI program of this model (nx = {model.nx}, nu = "
+            f"{model.nu}, nz = {model.nz}, p = {model.num_params}: {n:,} "
+            f"decision variables, {lmis:,} LMIs of up to {largest} rows) "
+            f"needs an estimated {_gib(need)} to build, above the limit of "
+            f"{_gib(limit)} ({MEMORY_LIMIT_ENV}, default half the physical "
+            "memory); use a smaller model"
+            + (" or formulation='multiplier'" if kind == "vertices"
+               and model.num_params else ""))
+    return need
 
 
 def resolve_formulation(model, formulation):
@@ -66,6 +210,14 @@ def resolve_formulation(model, formulation):
     if formulation == "auto":
         return ("vertices" if model.num_params <= AUTO_MAX_VERTEX_PARAMS
                 else "multiplier")
+    if formulation == "vertices" and model.num_params > MAX_VERTEX_PARAMETERS:
+        raise ValueError(
+            f"formulation='vertices' (--formulation vertices) imposes the "
+            f"LMIs at the 2**{model.num_params} = {2**model.num_params:,} "
+            f"vertices of the box, above the {MAX_VERTEX_PARAMETERS} "
+            "parameters it accepts; use formulation='multiplier' "
+            "(--formulation multiplier), whose size is linear in p"
+        )
     if formulation == "multiplier" and (model.depends_on_parameter("Bu")
                                         or model.depends_on_parameter("Du")):
         raise ValueError(
@@ -83,13 +235,25 @@ def make_builder(model, *, formulation, factors, norm, gamma0, gamma_ub,
     kw = dict(norm=norm, gamma0=gamma0, gamma_ub=gamma_ub, alpha=alpha,
               selected=selected, minimise_gamma0=minimise_gamma0,
               reductions=reductions)
+    size = dict(norm=norm, gamma0=gamma0, selected=selected,
+                minimise_gamma0=minimise_gamma0, reductions=reductions)
     if kind == "vertices":
+        # Before any LMI is built (issue 15, defect 19): nx = 300 once
+        # asked for 30 GiB in the first dense stack.
+        check_program_size(model, kind, *vertex_program_size(
+            model, pw=pw, **size))
         def build(t, eps):
             return build_vertex_problem(_in_coordinates(model, t), eps=eps,
                                         pw=pw, **kw)
         build.factors = None
         return build
+    # Without the factors (no multipliers) first: a lower bound that needs
+    # no SVD of a huge model; then the exact count.
+    check_program_size(model, kind, *multiplier_program_size(
+        model, scheduled=pw > 0, factors=None, **size))
     factors = check_factors(model, factors)
+    check_program_size(model, kind, *multiplier_program_size(
+        model, scheduled=pw > 0, factors=factors, **size))
 
     def build(t, eps):
         return build_multiplier_problem(

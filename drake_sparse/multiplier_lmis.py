@@ -121,6 +121,82 @@ def _robust_lmi(name, Mc, terms, keys, d, lay, X):
     return _Lmi(name, _block(rows, n), 0.0)
 
 
+def multiplier_program_size(model, *, norm, gamma0, selected, scheduled,
+                            factors=None, minimise_gamma0=False,
+                            reductions=_ALL):
+    """The size of :func:`build_multiplier_problem`'s program, without
+    building it.
+
+    Parameters
+    ----------
+    model : AffineLpvModel
+    norm : {"hinf", "h2"}
+    gamma0 : float
+    selected : list of int
+    scheduled : bool
+    factors : list of ParameterFactor, optional
+        The model's factors; None counts no parameter terms (no
+        multipliers), a lower bound on the size that needs no SVD.
+    minimise_gamma0 : bool, optional
+    reductions : Reductions, optional
+
+    Returns
+    -------
+    tuple
+        ``(n, blocks)``: the length of the decision vector and a list of
+        ``(size, count)`` of its LMIs (as
+        :func:`~drake_sparse.vertex_lmis.vertex_program_size`).
+    """
+    nx, nz, nw = model.nx, model.nz, model.nw
+    ns = len(selected)
+    red = reductions
+    factors = list(factors or [])
+    sched = bool(scheduled and model.num_params)
+    bu, du = np.any(model.Bu[0]), np.any(model.Du[0])
+    has_v = [bool(sched and f.rank and np.any(f.R[:nx])) for f in factors]
+    n = (nx * (nx + 1) // 2 + ns * nx
+         + sum(ns * f.rank for f, h in zip(factors, has_v, strict=True) if h)
+         + ns + (nz * (nz + 1) // 2 if norm == "h2" else 0)
+         + int(minimise_gamma0 and norm == "hinf"))
+    varies_bw = any(np.any(f.R[nx:]) for f in factors)
+    eliminated = (red.eliminate_w and norm == "hinf" and not varies_bw
+                  and not minimise_gamma0)
+    gramian_implied = red.drop_implied and eliminated and gamma0 <= 1.0
+    size = dict(x=nx, w=nw, z=nz, xr=nx, g=1)
+    specs = []  # (rows, count, implied), as build_multiplier_problem's
+    if norm == "hinf":
+        specs.append((["x", "z"] if eliminated else ["x", "w", "z"], 1,
+                      False))
+    if norm == "h2":
+        specs.append((["z", "xr"], 1, False))
+    specs.append((["x", "w"] if varies_bw else ["x"], 1, gramian_implied))
+    if ns:
+        specs.append((["g", "xr"], ns, False))
+    blocks = []
+    for rows, count, implied in specs:
+        widths = []
+        for f, h in zip(factors, has_v, strict=True):
+            # _Terms' test of a structurally nonzero term, on the factors.
+            L, R = f.L, f.R
+            plant = f.rank > 0 and (
+                ("x" in rows and np.any(L[:nx])) or
+                ("z" in rows and np.any(L[nx:]))) and (
+                (("x" in rows or "xr" in rows) and np.any(R[:nx])) or
+                ("w" in rows and np.any(R[nx:])))
+            controller = h and (("x" in rows and bu) or ("z" in rows and du)
+                                or "g" in rows)
+            widths.append(f.rank * (bool(plant) + bool(controller)))
+        base = sum(size[k] for k in rows)
+        if implied:
+            blocks.append((base, count))
+            continue
+        n += count * sum(w * (w + 1) // 2 for w in widths)
+        blocks.append((base + sum(widths), count))
+    if (not selected and norm == "hinf") or not red.drop_implied:
+        blocks.append((nx, 1))
+    return n, blocks
+
+
 def build_multiplier_problem(model, *, norm, gamma0, gamma_ub, alpha,
                              selected, scheduled, eps, factors,
                              minimise_gamma0=False, reductions=_ALL):

@@ -43,6 +43,7 @@ import time
 
 from drake_sparse.formulations import (
     FORMULATIONS,
+    ProgramTooLargeError,
     build_lmi_problem,
     lmi_margin_eps,
     make_builder,
@@ -86,6 +87,7 @@ __all__ = [
     "LmiProblem",
     "LmiSolution",
     "ParameterFactor",
+    "ProgramTooLargeError",
     "Reductions",
     "SolverFailureError",
     "SolverUnavailableError",
@@ -174,8 +176,14 @@ def solve_sparse_lmi(model, *, norm, gamma0, gamma_ub, weights=None,
         the LMIs, after retries with problem scaling.
     SolverUnavailableError
         When ``solver`` is unknown, not installed or not licensed.
+    ProgramTooLargeError
+        (a ValueError) When the program's estimated memory exceeds
+        :func:`~drake_sparse.formulations.program_memory_limit`; raised
+        before it is built.
     ValueError
-        For invalid arguments (naming the argument).
+        For invalid arguments (naming the argument), and for
+        ``formulation="vertices"`` with more than
+        ``MAX_VERTEX_PARAMETERS`` parameters.
 
     Examples
     --------

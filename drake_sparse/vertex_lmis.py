@@ -50,6 +50,90 @@ def _vertex_list(model):
     return model.vertices()
 
 
+def _flags(model, *, norm, gamma0, pw, minimise_gamma0, reductions):
+    """Which blocks vary over the box and which reductions apply: shared by
+    :func:`build_vertex_problem` and :func:`vertex_program_size`, so the
+    size estimate counts the LMIs the builder makes."""
+    red = reductions
+    dep = model.depends_on_parameter
+    # Which blocks vary over the box (the others are imposed once).
+    varies_bw = dep("Bw") or dep("Dw")
+    eliminated = (red.eliminate_w and norm == "hinf" and not varies_bw
+                  and not minimise_gamma0)
+    # z rows without u (Du = 0 and Cz constant over the box), and the rest.
+    no_u = ~np.any(model.Du != 0, axis=(0, 2)) & ~np.any(model.Cz[1:] != 0,
+                                                         axis=(0, 2))
+    return dict(
+        varies_he=pw > 0 or dep("A") or dep("Bu"),
+        varies_f=dep("Cz") or dep("Du") or (pw > 0 and np.any(model.Du)),
+        varies_bw=varies_bw,
+        bw_const=not dep("Bw"),
+        eliminated=eliminated,
+        # With gamma0 <= 1 the Gramian bound is implied by the (1, 1) block
+        # of the eliminated bounded-real LMI: He + Bw Bw^T/gamma0 <= -delta
+        # I and Bw Bw^T/gamma0 >= Bw Bw^T.
+        gramian_implied=red.drop_implied and eliminated and gamma0 <= 1.0,
+        s0=np.flatnonzero(no_u), s1=np.flatnonzero(~no_u),
+    )
+
+
+def vertex_program_size(model, *, norm, gamma0, selected, pw,
+                        minimise_gamma0=False, reductions=_ALL):
+    """The size of :func:`build_vertex_problem`'s program, without
+    building it (nor listing the vertices).
+
+    Parameters
+    ----------
+    model : AffineLpvModel
+    norm : {"hinf", "h2"}
+    gamma0 : float
+    selected : list of int
+        The actuators with variables.
+    pw : int
+        The parameters of ``W`` (0: constant).
+    minimise_gamma0 : bool, optional
+    reductions : Reductions, optional
+
+    Returns
+    -------
+    tuple
+        ``(n, blocks)``: the length of the decision vector and a list of
+        ``(size, count)``, ``count`` LMIs of ``size`` rows (every LMI the
+        builder keeps, imposed or only checked).
+    """
+    nx, nz, nw = model.nx, model.nz, model.nw
+    ns = len(selected)
+    red = reductions
+    gram = red.gram and pw > 0
+    with_z, with_g = norm == "h2", minimise_gamma0 and norm == "hinf"
+    n = (nx * (nx + 1) // 2 + (1 + pw) * ns * nx + ns
+         + (nz * (nz + 1) // 2 if with_z else 0)
+         + (ns * (pw + 1) * (pw + 2) // 2 if gram else 0) + int(with_g))
+    fl = _flags(model, norm=norm, gamma0=gamma0, pw=pw,
+                minimise_gamma0=minimise_gamma0, reductions=red)
+    nv = 1 if model.is_lti else 2**model.num_params
+
+    def times(varies):
+        return nv if varies else 1
+
+    blocks = []
+    if norm == "hinf":
+        size = nx + nz if fl["eliminated"] else nx + nw + nz
+        blocks.append((size, times(fl["varies_he"] or fl["varies_f"]
+                                   or fl["varies_bw"])))
+    if norm == "h2":
+        split = red.h2_congruence and fl["s0"].size
+        blocks.append((nz + nx, times(fl["varies_f"]) * (2 if split else 1)))
+    blocks.append((nx if fl["bw_const"] else nx + nw,
+                   times(fl["varies_he"] or model.depends_on_parameter("Bw"))))
+    blocks.append((1 + nx, ns * (nv if pw else 1)))
+    if gram:
+        blocks.append((pw + 1 + nx, ns))
+    if (not selected and norm == "hinf") or not red.drop_implied:
+        blocks.append((nx, 1))
+    return n, blocks
+
+
 def build_vertex_problem(model, *, norm, gamma0, gamma_ub, alpha, selected,
                          pw, eps, minimise_gamma0=False,
                          reductions=_ALL):
@@ -67,21 +151,12 @@ def build_vertex_problem(model, *, norm, gamma0, gamma_ub, alpha, selected,
                   norm == "hinf", gram=gram)
     n = lay.n
     dep = model.depends_on_parameter
-    # Which blocks vary over the box (the others are imposed once).
-    varies_he = pw > 0 or dep("A") or dep("Bu")
-    varies_f = dep("Cz") or dep("Du") or (pw > 0 and np.any(model.Du))
-    varies_bw = dep("Bw") or dep("Dw")
-    bw_const = not dep("Bw")
-    eliminated = (red.eliminate_w and norm == "hinf" and not varies_bw
-                  and not minimise_gamma0)
-    # With gamma0 <= 1 the Gramian bound is implied by the (1, 1) block of
-    # the eliminated bounded-real LMI: He + Bw Bw^T/gamma0 <= -delta I and
-    # Bw Bw^T/gamma0 >= Bw Bw^T.
-    gramian_implied = red.drop_implied and eliminated and gamma0 <= 1.0
-    # z rows without u (Du = 0 and Cz constant over the box), and the rest.
-    no_u = ~np.any(model.Du != 0, axis=(0, 2)) & ~np.any(model.Cz[1:] != 0,
-                                                         axis=(0, 2))
-    s0, s1 = np.flatnonzero(no_u), np.flatnonzero(~no_u)
+    fl = _flags(model, norm=norm, gamma0=gamma0, pw=pw,
+                minimise_gamma0=minimise_gamma0, reductions=red)
+    varies_he, varies_f = fl["varies_he"], fl["varies_f"]
+    varies_bw, bw_const = fl["varies_bw"], fl["bw_const"]
+    eliminated, gramian_implied = fl["eliminated"], fl["gramian_implied"]
+    s0, s1 = fl["s0"], fl["s1"]
     X = lay.X()
     lmis = []
     linear = []  # (name, a, b, delta): a . v <= b - delta

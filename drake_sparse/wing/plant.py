@@ -52,6 +52,15 @@ __all__ = [
 ]
 
 
+#: The most bars a wing may have. Why 64: the smallest LMI program of the
+#: wing, the LTI H-infinity one (nx = 2N, nu = nw = N, nz = 2N), has an
+#: estimated 173 GiB at 64 bars (drake_sparse.formulations.
+#: estimate_program_bytes; 6.9 GiB at 32 bars), beyond any workstation, and
+#: building the model itself takes long past it (18 s at 500 bars, to be
+#: refused afterwards).
+MAX_NUM_BARS = 64
+
+
 @dataclass
 class WingParams:
     """Physical parameters of the wing (the paper's Table 1 by default).
@@ -109,14 +118,21 @@ class WingParams:
         ------
         ValueError
             Naming the first field that is out of range: ``num_bars`` must be
-            an integer >= 1; ``mass``, ``length``, ``chord`` and
-            ``thickness`` finite and > 0; ``k1``, ``k2`` and ``damping``
-            finite and >= 0.
+            an integer from 1 to :data:`MAX_NUM_BARS`; ``mass``, ``length``,
+            ``chord`` and ``thickness`` finite and > 0; ``k1``, ``k2`` and
+            ``damping`` finite and >= 0.
         """
         n = self.num_bars
         if isinstance(n, bool) or not isinstance(n, numbers.Integral) or n < 1:
             raise ValueError(
                 f"WingParams.num_bars must be an integer >= 1, got {n!r}"
+            )
+        if n > MAX_NUM_BARS:
+            raise ValueError(
+                f"WingParams.num_bars (--num-bars) must be at most "
+                f"{MAX_NUM_BARS}, got {n}: the wing's smallest LMI program "
+                f"would need far more memory than any machine has (about "
+                f"173 GiB at {MAX_NUM_BARS} bars)"
             )
         for name in ("mass", "length", "chord", "thickness"):
             _check_real(name, getattr(self, name), positive=True)
