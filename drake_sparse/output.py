@@ -57,16 +57,43 @@ def _fail(arg_name, path, why):
     raise OutputPathError(f"{arg_name} {os.fspath(path)!r}: {why}")
 
 
+# The temporary names beside an output add at most this many bytes to its
+# name: mkstemp's ".NAME.XXXXXXXX.tmp" (design files) and mkdtemp's
+# ".NAME.tmp-XXXXXXXX" (the study's work folder).
+TEMP_NAME_EXTRA = 16
+
+
 def _check_parent_writable(arg_name, path, parent):
     if not os.path.isdir(parent):
         _fail(arg_name, path, f"the folder {parent} does not exist")
     # Try it: os.access says yes to root even where a write then fails
-    # (/proc, read-only bind mounts).
+    # (/proc, read-only bind mounts, an immutable folder).
     try:
-        probe = tempfile.mkdtemp(prefix=".drake-sparse-probe-", dir=parent)
+        fd, probe = tempfile.mkstemp(prefix=".drake-sparse-probe-",
+                                     dir=parent)
     except OSError as e:
         _fail(arg_name, path, f"cannot write into {parent}: {e.strerror}")
-    os.rmdir(probe)
+    os.close(fd)
+    os.unlink(probe)
+
+
+def _check_name_fits(arg_name, path, folder, name, extra):
+    """Refuses ``name`` if it, or its temporary name (``extra`` bytes
+    longer), is too long for the file system of ``folder``."""
+    try:
+        limit = os.pathconf(folder, "PC_NAME_MAX")
+    except (OSError, ValueError):
+        limit = 255  # (the limit of every common Linux file system)
+    size = len(os.fsencode(name))
+    if size + extra > limit:
+        _fail(
+            arg_name,
+            path,
+            f"the name is {size} bytes; with the temporary name written "
+            f"first ({size + extra} bytes) it exceeds this file system's "
+            f"limit of {limit} bytes; give a name of at most "
+            f"{limit - extra} bytes",
+        )
 
 
 def check_output_file(path, arg_name="path", *, may_replace=None):
@@ -136,6 +163,8 @@ def check_output_file(path, arg_name="path", *, may_replace=None):
                 "it (choose another name)",
             )
     _check_parent_writable(arg_name, raw, os.path.dirname(real))
+    _check_name_fits(arg_name, raw, os.path.dirname(real),
+                     os.path.basename(real), TEMP_NAME_EXTRA)
     return real
 
 
@@ -174,7 +203,8 @@ def _protected(real):
     return None
 
 
-def check_output_dir(path, arg_name="output_dir", *, overwrite=False):
+def check_output_dir(path, arg_name="output_dir", *, overwrite=False,
+                     work_dir=True):
     """Checks that ``path`` may become an output folder; returns it resolved.
 
     Allowed: a folder that does not exist yet (its parent must), an empty
@@ -190,6 +220,9 @@ def check_output_dir(path, arg_name="output_dir", *, overwrite=False):
         How the error names the argument, e.g. ``"--output"``.
     overwrite : bool
         Allow replacing an earlier study output.
+    work_dir : bool
+        Whether the output is built in a sibling work folder
+        (:func:`make_work_dir`), whose name is longer than ``path``'s.
 
     Returns
     -------
@@ -256,6 +289,14 @@ def check_output_dir(path, arg_name="output_dir", *, overwrite=False):
                     f"did not write ({shown}); move them away first",
                 )
     _check_parent_writable(arg_name, raw, os.path.dirname(real))
+    if os.path.isdir(real):
+        # An existing folder is written into or renamed: the parent's
+        # permission is not enough (an immutable folder, a read-only
+        # mount point).
+        _check_parent_writable(arg_name, raw, real)
+    _check_name_fits(arg_name, raw, os.path.dirname(real),
+                     os.path.basename(real),
+                     TEMP_NAME_EXTRA if work_dir else 0)
     return real
 
 

@@ -33,8 +33,10 @@ cluster); the tasks carry plain data and rebuild the models in the worker.
 """
 
 import dataclasses
+import fcntl
 import json
 import os
+import tempfile
 import time
 
 import numpy as np
@@ -44,14 +46,18 @@ from drake_sparse.disturbance import DisturbanceConfig
 from drake_sparse.spec import NORMS
 from drake_sparse.sweep_config import (
     _MODELS,
+    MAX_SWEEP_POINTS,
     SweepConfig,
     _fingerprint,
     _group_key,
     _point_key,
+    check_seed,
     parse_values,
+    solver_names,
 )
 
-__all__ = ["SweepConfig", "add_sweep_parser", "parse_values", "run_sweep"]
+__all__ = ["MAX_SWEEP_POINTS", "SweepConfig", "add_sweep_parser",
+           "parse_values", "run_sweep"]
 
 MARKER = ".drake_sparse_sweep.json"
 
@@ -217,31 +223,269 @@ def _run_searches(cfg, groups, threshold, state, ex, save, say, bar):
     return len(started)
 
 
+#: The lock file of a sweep output in use (:class:`_FolderLock`).
+LOCK = ".drake_sparse_sweep.lock"
+
+# The sweep's own bookkeeping files; never in the way of the sweep.
+_OWN = (MARKER, LOCK)
+
+
+def _lock_holder(fd):
+    """The pid written in an open lock file ("unknown" while unwritten)."""
+    try:
+        text = os.pread(fd, 32, 0).decode("ascii", "replace").strip()
+    except OSError:
+        text = ""
+    return text if text.isdigit() else "unknown"
+
+
+def _in_use(raw, pid):
+    return ValueError(
+        f"--output {raw!r} is in use by another drake-sparse run (pid "
+        f"{pid}); wait for it to end, or give another folder")
+
+
+def _probe_lock(folder, raw):
+    """Refuses ``folder`` if another run holds its lock (not taking it)."""
+    try:
+        fd = os.open(os.path.join(folder, LOCK), os.O_RDONLY | os.O_CLOEXEC)
+    except OSError:
+        return  # no lock file (or not ours to read): nobody holds it
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        raise _in_use(raw, _lock_holder(fd)) from None
+    finally:
+        os.close(fd)
+
+
+class _FolderLock:
+    """An exclusive, non-blocking OS lock on a sweep output folder.
+
+    ``fcntl.flock`` on :data:`LOCK` inside the folder, held from before the
+    folder's state is read until the run ends, so that two runs can never
+    write the same folder. The lock file holds the holder's pid (for the
+    other run's message) and is removed on release; one left by a killed
+    run is not locked and is simply taken over.
+    """
+
+    def __init__(self, folder, raw):
+        self.path = os.path.join(folder, LOCK)
+        self.raw = raw
+        self.fd = None
+
+    def acquire(self):
+        while True:
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC,
+                         0o644)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                pid = _lock_holder(fd)
+                os.close(fd)
+                raise _in_use(self.raw, pid) from None
+            # The holder removes the file on release: a lock on a file
+            # that is no longer the one at the path locks nothing.
+            try:
+                same = os.stat(self.path).st_ino == os.fstat(fd).st_ino
+            except FileNotFoundError:
+                same = False
+            if same:
+                break
+            os.close(fd)
+        os.ftruncate(fd, 0)
+        os.write(fd, f"{os.getpid()}\n".encode())
+        self.fd = fd
+        return self
+
+    def release(self):
+        if self.fd is None:
+            return
+        # Removed while still held (see acquire), then unlocked.
+        try:
+            os.unlink(self.path)
+        except OSError:
+            pass
+        os.close(self.fd)
+        self.fd = None
+
+
 def _check_folder(path):
-    """The output folder: new, empty, or an earlier sweep (resumed)."""
+    """The output folder: new, empty, or an earlier sweep (resumed).
+
+    Checked before any work: not in use by another run, writable, and,
+    when not empty, holding a sweep marker.
+    """
     # The study's rules (drake_sparse.output), except that an earlier
     # sweep output is resumed in place rather than replaced.
-    from drake_sparse.output import _protected, check_output_dir
+    from drake_sparse.output import (
+        _check_parent_writable,
+        _protected,
+        check_output_dir,
+    )
 
     raw = os.fspath(path)
     real = os.path.realpath(os.path.abspath(raw)) if raw else ""
-    if real and not _protected(real) and os.path.isdir(real) and (
-            os.listdir(real)):
-        if os.path.isfile(os.path.join(real, MARKER)):
+    if real and not _protected(real) and os.path.isdir(real):
+        entries = set(os.listdir(real))
+        if LOCK in entries:
+            _probe_lock(real, raw)
+        if entries - {LOCK}:
+            if MARKER not in entries:
+                raise ValueError(
+                    f"--output {raw!r} is a non-empty folder that is not a "
+                    f"sweep output (no {MARKER}); not touching it (give a "
+                    "new or empty folder)")
+            _check_parent_writable("--output", raw, real)
             return real
-        raise ValueError(
-            f"--output {raw!r} is a non-empty folder that is not a sweep "
-            f"output (no {MARKER}); not touching it (give a new or empty "
-            "folder)")
-    return check_output_dir(raw, "--output")
+        if entries:
+            # Only a lock file a killed run left: an empty output.
+            _check_parent_writable("--output", raw, real)
+            return real
+    return check_output_dir(raw, "--output", work_dir=False)
 
 
 def _write(path, text):
-    """Atomic write of a file the sweep owns."""
-    tmp = f"{path}.tmp"
-    with open(tmp, "w", encoding="utf-8") as f:
-        f.write(text)
-    os.replace(tmp, path)
+    """Atomic write of a file the sweep owns: a temporary file in the same
+    folder (a short, unique name: two processes never share it), flushed
+    to disk, then moved over ``path``."""
+    folder = os.path.dirname(path)
+    fd, tmp = tempfile.mkstemp(prefix=".tmp-", dir=folder)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.chmod(tmp, 0o666 & ~_umask())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.lexists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def _umask():
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def _read_marker(out):
+    """The file names the folder's marker lists as the sweep's (plain
+    names in the folder only: a listed ``../x`` is ignored, never used)."""
+    from drake_sparse.untrusted import parse_json, read_input_text
+
+    path = os.path.join(out, MARKER)
+    if not os.path.lexists(path):
+        return []
+    data = parse_json(read_input_text(path, what="sweep marker"),
+                      source=f"sweep marker {path}")
+    if not isinstance(data, dict) or not isinstance(data.get("files"), list):
+        raise ValueError(
+            f"sweep marker {path}: not a sweep marker (no list 'files')")
+    return sorted({n for n in data["files"] if isinstance(n, str)
+                   and n and os.path.basename(n) == n
+                   and n not in (".", "..")})
+
+
+_STATUSES = ("done", "infeasible", "failed")
+
+
+def _bad(path, where, why):
+    return ValueError(f"sweep results {path}: {where}: {why}")
+
+
+def _check_row(path, key, row, nu):
+    """Refuses a point of ``sweep.json`` that the sweep could not use."""
+    where = f"points[{key!r}]"
+    if not isinstance(row, dict):
+        raise _bad(path, where, "not an object")
+    for k, kind in (("model", str), ("norm", str), ("status", str),
+                    ("sqrt_gamma_ub", (int, float)),
+                    ("gamma0", (int, float))):
+        if k not in row:
+            raise _bad(path, where, f"no key {k!r}")
+        if isinstance(row[k], bool) or not isinstance(row[k], kind):
+            raise _bad(path, f"{where}[{k!r}]", f"not a {kind}")
+    if row["status"] not in _STATUSES:
+        raise _bad(path, f"{where}['status']",
+                   f"{row['status']!r} is not one of {list(_STATUSES)}")
+    if _point_key(row["model"], row["norm"], row["sqrt_gamma_ub"],
+                  row["gamma0"]) != key:
+        raise _bad(path, where, "its model, norm, sqrt_gamma_ub and gamma0 "
+                   "do not match its key")
+    if row["status"] != "done":
+        return
+    for k in ("actuators", "reweighted"):
+        v = row.get(k)
+        if not isinstance(v, list) or not all(
+                isinstance(i, int) and not isinstance(i, bool)
+                and 0 <= i < nu for i in v):
+            raise _bad(path, f"{where}[{k!r}]",
+                       f"not a list of actuator indices 0..{nu - 1}")
+    v = row.get("sum_sqrt_gamma")
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise _bad(path, f"{where}['sum_sqrt_gamma']", "not a number")
+    name = row.get("design_file")
+    if name is not None and name != f"design_{key}.json":
+        raise _bad(path, f"{where}['design_file']",
+                   f"not design_{key}.json")
+
+
+def _read_state(out, raw, fp, nu):
+    """The state of an earlier run in ``out`` (its ``sweep.json``), checked
+    before any work, or None when there is none."""
+    from drake_sparse.untrusted import parse_json, read_input_text
+
+    path = os.path.join(out, "sweep.json")
+    if not os.path.lexists(path):
+        return None
+    old = parse_json(read_input_text(path, what="sweep results"),
+                     source=f"sweep results {path}")
+    if not isinstance(old, dict):
+        raise _bad(path, "top level", f"a JSON {type(old).__name__}, not "
+                   "an object")
+    for k in ("settings", "points", "searches"):
+        if not isinstance(old.get(k), dict):
+            raise _bad(path, repr(k), "missing or not an object")
+    try:
+        old = decode(old)
+    except (KeyError, TypeError, ValueError) as e:
+        raise _bad(path, "encoded values", f"{type(e).__name__}: {e}"
+                   ) from None
+    if old["settings"] != fp:
+        raise ValueError(
+            f"--output {raw!r} holds a sweep with other settings "
+            f"({old['settings']}); use a new folder")
+    for key, row in old["points"].items():
+        _check_row(path, key, row, nu)
+    for key, search in old["searches"].items():
+        try:
+            _table(nu, search)
+            float(search["threshold"])
+        except (KeyError, TypeError, ValueError, IndexError,
+                AttributeError) as e:
+            raise _bad(path, f"searches[{key!r}]",
+                       f"{type(e).__name__}: {e}") from None
+    return old
+
+
+def _check_in_the_way(out, raw, names, own):
+    """Refuses, before any work, a file the run would write that the
+    sweep did not write (not listed in its marker)."""
+    for name in sorted(names):
+        p = os.path.join(out, name)
+        if not os.path.lexists(p):
+            continue
+        if name not in own:
+            raise ValueError(
+                f"--output {raw!r}: {p} is in the way: the sweep would "
+                f"write it, but did not write it (not in {MARKER}); move "
+                "it away first, it is never overwritten")
+        if os.path.islink(p) or not os.path.isfile(p):
+            raise ValueError(
+                f"--output {raw!r}: {p} is not a regular file; move it "
+                "away first")
 
 
 def run_sweep(config=None, *, output_dir="sweep_out", executor=None,
@@ -267,55 +511,71 @@ def run_sweep(config=None, *, output_dir="sweep_out", executor=None,
         (points this run did and took from the file), ``searches``
         (exact searches run here), ``wall_time``.
     """
-    from drake_sparse.design import SparseDesign
-    from drake_sparse.executor import make_executor
-    from drake_sparse.subset_search import MAX_EXHAUSTIVE_ACTUATORS
-    from drake_sparse.sweep_plots import csv_text, write_plots
-
     config = config or SweepConfig()
     config.validate()
     say = progress or (lambda _line: None)
-    out = _check_folder(os.fspath(output_dir))
+    raw = os.fspath(output_dir)
+    out = _check_folder(raw)
     os.makedirs(out, exist_ok=True)
+    lock = _FolderLock(out, raw).acquire()
+    try:
+        return _run_locked(config, out, raw, executor, say, progress)
+    finally:
+        lock.release()
+
+
+def _run_locked(config, out, raw, executor, say, progress):
+    """:func:`run_sweep` in its folder ``out``, holding its lock."""
+    from drake_sparse.design import SparseDesign
+    from drake_sparse.executor import make_executor
+    from drake_sparse.subset_search import MAX_EXHAUSTIVE_ACTUATORS
+    from drake_sparse.sweep_plots import PLOT_NAMES, csv_text, write_plots
+
     fp = _fingerprint(config)
+    nu = config.num_bars
     results_path = os.path.join(out, "sweep.json")
     state = {"format": "drake_sparse.sweep", "settings": fp, "points": {},
              "searches": {}}
-    if os.path.isfile(results_path):
-        with open(results_path, encoding="utf-8") as f:
-            old = decode(json.load(f))
-        if old.get("settings") != fp:
-            raise ValueError(
-                f"--output {output_dir!r} holds a sweep with other settings "
-                f"({old.get('settings')}); use a new folder")
-        state["points"] = old.get("points", {})
-        state["searches"] = old.get("searches", {})
-    marker = {"format": "drake_sparse.sweep-output", "files": []}
+    # Everything read and checked under the lock, before any work.
+    old = _read_state(out, raw, fp, nu)
+    if old is not None:
+        state["points"] = old["points"]
+        state["searches"] = old["searches"]
+    groups = [(m, n, u) for m in config.models for n in config.norms
+              for u in config.sqrt_gamma_ub]
+    points = [(m, n, u, g) for m, n, u in groups for g in config.gamma0]
+    todo = [p for p in points if _point_key(*p) not in state["points"]]
+    listed = _read_marker(out)
+    _check_in_the_way(
+        out, raw,
+        {"sweep.json", "sweep.csv", *PLOT_NAMES,
+         *(f"design_{_point_key(*p)}.json" for p in todo)},
+        {*listed, *_OWN})
+    # A file is listed in the marker before it is first written, so that
+    # a run killed in between leaves nothing the marker does not claim.
+    marker = {"format": "drake_sparse.sweep-output",
+              "files": sorted({*listed, "sweep.json"})}
+
+    def add_files(*names):
+        if not set(names) <= set(marker["files"]):
+            marker["files"] = sorted({*marker["files"], *names})
+            _write(os.path.join(out, MARKER), json.dumps(marker, indent=1))
 
     def save():
-        files = sorted({"sweep.json", *(
-            r["design_file"] for r in state["points"].values()
-            if r.get("design_file"))})
-        marker["files"] = files
-        _write(os.path.join(out, MARKER), json.dumps(marker, indent=1))
         _write(results_path, json.dumps(encode(state), indent=1))
 
+    _write(os.path.join(out, MARKER), json.dumps(marker, indent=1))
     save()
     t0 = time.time()
     own = executor is None
     ex = make_executor(workers=1) if own else executor
     cfg = dataclasses.asdict(config)
-    nu = config.num_bars
-    groups = [(m, n, u) for m in config.models for n in config.norms
-              for u in config.sqrt_gamma_ub]
     threshold = max(config.gamma0)
     ran_searches = 0
     try:
         if config.exact and nu <= MAX_EXHAUSTIVE_ACTUATORS:
             ran_searches = _run_searches(cfg, groups, threshold, state, ex,
                                          save, say, progress is not None)
-        points = [(m, n, u, g) for m, n, u in groups for g in config.gamma0]
-        todo = [p for p in points if _point_key(*p) not in state["points"]]
         tasks = []
         for m, n, u, g in todo:
             exact = None
@@ -333,6 +593,7 @@ def run_sweep(config=None, *, output_dir="sweep_out", executor=None,
             row = r["row"]
             if r["design"] is not None:
                 name = f"design_{key}.json"
+                add_files(name)
                 SparseDesign.from_dict(r["design"]).save(
                     os.path.join(out, name))
                 row["design_file"] = name
@@ -357,10 +618,9 @@ def run_sweep(config=None, *, output_dir="sweep_out", executor=None,
             if search is not None:
                 full = _table(nu, search).values.get(tuple(range(nu)))
                 r["feasible_gamma0"] = full
+    add_files("sweep.csv", *PLOT_NAMES)
     _write(os.path.join(out, "sweep.csv"), csv_text(rows))
-    plots = write_plots(out, rows, nu)
-    marker["files"] = sorted(set(marker["files"]) | {"sweep.csv", *plots})
-    _write(os.path.join(out, MARKER), json.dumps(marker, indent=1))
+    write_plots(out, rows, nu)
     wall = time.time() - t0
     say(f"[sweep] {len(todo)} points computed, {len(points) - len(todo)} "
         f"reused, {ran_searches} exact searches; {wall:.0f} s; outputs in "
@@ -378,7 +638,7 @@ def _sweep_command(args):
         sqrt_gamma_ub=args.sqrt_gamma_ub, num_bars=args.num_bars,
         max_angle=args.max_angle, exact=not args.no_exact,
         solver=args.solver, duration=args.duration, seed=args.seed)
-    config.validate()
+    config.validate()  # every setting, before anything is created
     _check_folder(args.output)  # before any work
     with make_executor(workers=args.workers,
                        scheduler=args.scheduler) as ex:
@@ -404,6 +664,20 @@ def add_sweep_parser(sub):
     def values(flag):
         return lambda text: parse_values(text, flag)
 
+    def seed(text):
+        try:
+            value = int(text)
+        except ValueError:
+            value = text
+        return check_seed(value, "--seed")
+
+    def solver(text):
+        allowed = solver_names()
+        if text not in allowed:
+            raise ValueError(f"--solver must be one of {allowed}, got "
+                             f"{text!r}")
+        return text
+
     import argparse
 
     def wrap(f):
@@ -424,7 +698,8 @@ def add_sweep_parser(sub):
     p.add_argument("--gamma0", type=wrap(values("--gamma0")),
                    default=[0.07, 0.1, 0.15, 0.2, 0.3, 0.5],
                    help="a,b,c or start:stop:count (default "
-                   "0.07,0.1,0.15,0.2,0.3,0.5)")
+                   "0.07,0.1,0.15,0.2,0.3,0.5); a sweep has at most "
+                   f"{MAX_SWEEP_POINTS:,} points in all")
     p.add_argument("--sqrt-gamma-ub", type=wrap(values("--sqrt-gamma-ub")),
                    default=[8.0, 14.0], help="actuator limits (default 8,14)")
     p.add_argument("--num-bars", type=int, default=5)
@@ -432,14 +707,17 @@ def add_sweep_parser(sub):
                    help="largest joint angle of the LPV box [rad]")
     p.add_argument("--duration", type=float, default=5.0,
                    help="nonlinear simulation per point [s] (peak control)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--solver", default="default",
-                   help="SDP solver (default: the project's default)")
+    p.add_argument("--seed", type=wrap(seed), default=0,
+                   help="noise seed of the simulations, 0 to 2**32 - 1")
+    p.add_argument("--solver", type=wrap(solver), default="default",
+                   help="SDP solver: default (the project's), auto, or one "
+                   "installed here (drake_sparse.solver_calls."
+                   "available_solvers())")
     p.add_argument("--no-exact", action="store_true",
                    help="skip the exact minimum search")
     add_executor_arguments(p)
     p.add_argument("--output", "-o", default="sweep_out",
                    help="output folder: new, empty, or an earlier sweep "
-                   "output (resumed)")
+                   "output (resumed); locked while a run uses it")
     p.set_defaults(func=_sweep_command)
     return p

@@ -15,9 +15,58 @@ import numpy as np
 
 from drake_sparse.spec import NORMS
 
-__all__ = ["SweepConfig", "parse_values"]
+__all__ = ["MAX_SWEEP_POINTS", "SweepConfig", "check_seed", "parse_values",
+           "solver_names"]
 
 _MODELS = ("lti", "lpv")
+
+#: The most points of a sweep (and of one list of values): each point is a
+#: design and a simulation, so 10,000 is already days of work; a larger
+#: grid is a typo (``0.1:0.5:1000000000``) refused before it is expanded.
+MAX_SWEEP_POINTS = 10_000
+
+#: Solver names a sweep takes besides those installed here
+#: (:func:`drake_sparse.solver_calls.available_solvers`).
+_SOLVER_ALIASES = ("default", "auto")
+
+#: Seeds are 32-bit (Drake's RandomGenerator).
+_MAX_SEED = 2**32 - 1
+
+
+def solver_names():
+    """The ``solver`` values a sweep accepts.
+
+    Returns
+    -------
+    list of str
+        ``"default"`` (the project's default), ``"auto"`` and the solvers
+        installed here (:func:`drake_sparse.solver_calls.available_solvers`).
+    """
+    from drake_sparse.solver_calls import available_solvers
+
+    return [*_SOLVER_ALIASES, *available_solvers()]
+
+
+def check_seed(seed, name="seed"):
+    """``seed`` as an int, or a ValueError naming ``name``.
+
+    Parameters
+    ----------
+    seed : object
+        An integer in ``[0, 2**32 - 1]`` (a bool or a fractional number is
+        refused).
+    name : str
+        The argument's name, for the message.
+
+    Returns
+    -------
+    int
+    """
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or (
+            not 0 <= seed <= _MAX_SEED):
+        raise ValueError(
+            f"{name} must be an integer from 0 to {_MAX_SEED}, got {seed!r}")
+    return int(seed)
 
 
 @dataclass
@@ -52,7 +101,11 @@ class SweepConfig:
     seed: int = 0
 
     def validate(self):
-        """Raises ValueError naming the first field out of range."""
+        """Raises ValueError naming the first field out of range.
+
+        Every setting is checked here, so that a sweep with a bad one
+        stops before it creates its output folder.
+        """
         for name, allowed in (("models", _MODELS), ("norms", NORMS)):
             v = getattr(self, name)
             if not v or any(x not in allowed for x in v) or len(set(v)) < len(
@@ -67,12 +120,33 @@ class SweepConfig:
                     f"{name} must be positive finite numbers, got {v}")
             if len(set(v)) < len(v):
                 raise ValueError(f"{name} has repeated values: {v}")
+        count = (len(self.models) * len(self.norms)
+                 * len(self.sqrt_gamma_ub) * len(self.gamma0))
+        if count > MAX_SWEEP_POINTS:
+            raise ValueError(
+                f"the grid models x norms x sqrt_gamma_ub x gamma0 has "
+                f"{count:,} points, more than the {MAX_SWEEP_POINTS:,} a "
+                "sweep runs")
         if not (isinstance(self.num_bars, int) and self.num_bars >= 1):
             raise ValueError(f"num_bars must be >= 1, got {self.num_bars}")
         for name in ("max_angle", "duration"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be positive, got {v}")
+        for name in ("scheduled", "exact"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(
+                    f"{name} must be True or False, got "
+                    f"{getattr(self, name)!r}")
+        n = self.certificate_samples
+        if isinstance(n, bool) or not isinstance(n, int) or n < 0:
+            raise ValueError(
+                f"certificate_samples must be an integer >= 0, got {n!r}")
+        check_seed(self.seed)
+        allowed = solver_names()
+        if self.solver not in allowed:
+            raise ValueError(
+                f"solver must be one of {allowed}, got {self.solver!r}")
 
 
 def parse_values(text, name):
@@ -93,7 +167,8 @@ def parse_values(text, name):
     Raises
     ------
     ValueError
-        Naming ``name``.
+        Naming ``name``; also for more than :data:`MAX_SWEEP_POINTS`
+        values (checked before they are made).
 
     Examples
     --------
@@ -109,9 +184,15 @@ def parse_values(text, name):
             a, b, n = float(parts[0]), float(parts[1]), int(parts[2])
             if n < 1 or (n == 1 and a != b) or not a <= b:
                 raise ValueError
+            # Before linspace: a typo of a count would exhaust memory.
+            _check_count(n, name)
             values = [float(round(x, 12)) for x in np.linspace(a, b, n)]
         else:
-            values = [float(x) for x in text.split(",")]
+            items = text.split(",")
+            _check_count(len(items), name)
+            values = [float(x) for x in items]
+    except _TooMany as e:
+        raise ValueError(str(e)) from None
     except ValueError:
         raise ValueError(
             f"{name} must be a comma list (0.1,0.2) or start:stop:count "
@@ -122,6 +203,17 @@ def parse_values(text, name):
     if len(set(values)) < len(values):
         raise ValueError(f"{name} has repeated values: {text!r}")
     return values
+
+
+class _TooMany(ValueError):
+    pass
+
+
+def _check_count(n, name):
+    if n > MAX_SWEEP_POINTS:
+        raise _TooMany(
+            f"{name} asks for {n:,} values, more than the "
+            f"{MAX_SWEEP_POINTS:,} a sweep runs")
 
 
 def _label(x):

@@ -15,10 +15,16 @@ gamma0 axis.
 import csv
 import io
 import os
+import tempfile
 
 import numpy as np
 
-__all__ = ["csv_text", "write_plots"]
+__all__ = ["PLOT_NAMES", "csv_text", "write_plots"]
+
+#: The figures :func:`write_plots` writes (known before the work, so that
+#: the sweep can check that none of them is a file it did not write).
+PLOT_NAMES = ("sweep_min_actuators.png", "sweep_selection.png",
+              "sweep_sum_sqrt_gamma.png")
 
 _NORM = {"hinf": "H-inf", "h2": "H2"}
 
@@ -59,6 +65,24 @@ def _groups(rows):
     for v in out.values():
         v.sort(key=lambda r: r["gamma0"])
     return out
+
+
+def _save(fig, out_dir, name):
+    """Saves ``fig`` as ``out_dir/name`` atomically (a temporary file in
+    the same folder, then ``os.replace``): an interrupted run never leaves
+    a half-written figure."""
+    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".png", dir=out_dir)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            fig.savefig(f, format="png", dpi=110)
+        mask = os.umask(0)
+        os.umask(mask)
+        os.chmod(tmp, 0o666 & ~mask)
+        os.replace(tmp, os.path.join(out_dir, name))
+    except BaseException:
+        if os.path.lexists(tmp):
+            os.unlink(tmp)
+        raise
 
 
 def _name(key):
@@ -132,8 +156,8 @@ def write_plots(out_dir, rows, nu):
         ax.axis("off")
     fig.suptitle("Minimum number of actuators against gamma0", fontsize=10)
     fig.tight_layout()
-    names.append("sweep_min_actuators.png")
-    fig.savefig(os.path.join(out_dir, names[-1]), dpi=110)
+    names.append(PLOT_NAMES[0])
+    _save(fig, out_dir, names[-1])
     plt.close(fig)
 
     n = len(groups)
@@ -164,8 +188,8 @@ def write_plots(out_dir, rows, nu):
     fig.suptitle("Actuators used (green) by gamma0; grey: infeasible",
                  fontsize=9)
     fig.tight_layout()
-    names.append("sweep_selection.png")
-    fig.savefig(os.path.join(out_dir, names[-1]), dpi=110)
+    names.append(PLOT_NAMES[1])
+    _save(fig, out_dir, names[-1])
     plt.close(fig)
 
     fig, ax = plt.subplots(figsize=(8, 4.5))
@@ -181,7 +205,7 @@ def write_plots(out_dir, rows, nu):
     ax.legend(fontsize=7)
     ax.set_title("Control effort bound of the design used")
     fig.tight_layout()
-    names.append("sweep_sum_sqrt_gamma.png")
-    fig.savefig(os.path.join(out_dir, names[-1]), dpi=110)
+    names.append(PLOT_NAMES[2])
+    _save(fig, out_dir, names[-1])
     plt.close(fig)
     return names
