@@ -15,6 +15,12 @@ from drake_sparse.lpv import AffineLpvModel
 __all__ = ["is_relaxation"]
 
 
+#: Above this many parameters only two corners of the box are tried (the
+#: vertex form's own limit, drake_sparse.formulations.MAX_VERTEX_PARAMETERS:
+#: listing 2**p vertices beyond it takes longer than the solves it saves).
+MAX_SEARCHED_PARAMETERS = 16
+
+
 def is_relaxation(relaxed, model, *, rtol=1e-12):
     """Whether ``relaxed`` is ``model`` frozen at a vertex of its box.
 
@@ -57,7 +63,15 @@ def is_relaxation(relaxed, model, *, rtol=1e-12):
         return False
     frozen = relaxed.evaluate()
     names = ("A", "Bu", "Bw", "Cz", "Du", "Dw")
-    for rho in model.vertices():
+    if model.num_params <= MAX_SEARCHED_PARAMETERS:
+        candidates = model.vertices()
+    else:
+        # Too many vertices to list (2**p): only the two corners where
+        # every parameter is at one end (the wing's LTI model is its LPV
+        # model at the lower corner, rho = 0). Not finding a relaxation
+        # only costs solves: the caller then does not use the bound.
+        candidates = np.array([model.rho_lower, model.rho_upper])
+    for rho in candidates:
         at = model.evaluate(rho)
         if all(np.allclose(getattr(frozen, n), getattr(at, n), rtol=0.0,
                            atol=rtol * max(1.0, float(np.max(np.abs(
