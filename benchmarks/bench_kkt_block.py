@@ -8,10 +8,10 @@ iterations), side by side in one process with one BLAS thread (as
 
 - ``schur``: every block's ``C^T T C``
 (:meth:`drake_sparse.solvers.kkt.sparse_lmi_kkt.
-  _Block.schur`, ``T'`` by row gathers of ``S``) against the previous
+  Block.schur`, ``T'`` by row gathers of ``S``) against the previous
   formula (``T`` by four ``n_p^2`` flat-index takes of ``S``);
 - ``scaled``: every block's reduced rows of the QR endgame
-  (:meth:`~drake_sparse.solvers.kkt.sparse_lmi_kkt._Block.scaled`: ``R^T (U_k
+  (:meth:`~drake_sparse.solvers.kkt.sparse_lmi_kkt.Block.scaled`: ``R^T (U_k
   R)`` by
   GEMMs, block reflectors in Householder form) against the previous
   (:func:`drake_sparse.solvers.kkt.compress.congruence_rows` times ``C``, then
@@ -73,7 +73,7 @@ def _captured(num_bars, iteration):
 
 
 def _flat_schur(blk, R, idx):
-    """The previous ``_Block.schur``: T by flat-index takes, C^T (T C)."""
+    """The previous ``Block.schur``: T by flat-index takes, C^T (T C)."""
     Sf = (R @ R.T).ravel()
     iaa, ibb, iab, iba, gg = idx
     T = Sf.take(iaa) * Sf.take(ibb)
@@ -92,7 +92,7 @@ def _flat_schur(blk, R, idx):
 
 
 def _old_scaled(blk, R):
-    """The previous ``_Block.scaled``: congruence_rows, scipy's QR."""
+    """The previous ``Block.scaled``: congruence_rows, scipy's QR."""
     K = congruence_rows(R, blk.a, blk.b, blk.g)
     Y = np.asarray(K @ blk.C) if isinstance(blk.C, np.ndarray) \
         else np.asarray((blk.CT @ K.T).T)

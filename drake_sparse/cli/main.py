@@ -57,7 +57,7 @@ class _Progress:
     """Progress lines on stdout; tells the supervisor what runs next.
 
     Call it with each progress line; :meth:`step` announces a step. The
-    supervising process (:func:`drake_sparse.workflows.interrupt.supervise`)
+    supervising process (:func:`drake_sparse.common.interrupt.supervise`)
     prints
     ``<prefix> still <doing> (<t> s)`` on stderr while a step is silent
     for longer than the heartbeat period, so a long solve is never silent.
@@ -78,7 +78,7 @@ class _Progress:
 
     def set_doing(self, doing):
         """What the heartbeat says runs now."""
-        from drake_sparse.workflows.interrupt import notify
+        from drake_sparse.common.interrupt import notify
 
         self.doing = doing
         notify("step", f"{self.prefix} still {doing}")
@@ -172,7 +172,9 @@ def _design(args):
     say(
         f"model built in {time.time() - t0:.1f} s: {args.norm} on the "
         f"{label}, "
-        f"nx={model.nx}, nu={model.nu}, {model.vertices().shape[0]} "
+        # 2**p as a number: listing the vertices to count them hangs at
+        # p = 40 (issue 15, defect 9).
+        f"nx={model.nx}, nu={model.nu}, {2**model.num_params} "
         f"vertices, gamma0={args.gamma0:g}, gamma_ub={gamma_ub:g}, "
         f"W {'scheduled' if args.scheduling == 'scheduled' else 'constant'}"
     )
@@ -255,6 +257,7 @@ def _study(args):
 
 
 def _verify(args):
+    from drake_sparse.common.untrusted import for_terminal
     from drake_sparse.design.sparse_design import SparseDesign
 
     if args.recertify:
@@ -265,7 +268,8 @@ def _verify(args):
     print(design.summary())
     how = ("re-certified from the file's data" if args.recertify
            else "invariants and certificate fingerprints checked")
-    print(f"[verify] {args.file}: OK ({how})")
+    # The name is the user's: no escape sequence reaches the terminal.
+    print(f"[verify] {for_terminal(args.file)}: OK ({how})")
     return 0
 
 
@@ -343,7 +347,7 @@ def run_command(args):
 
 def _worker_main(argv):
     """The supervised child process of :func:`main` (see interrupt.py)."""
-    from drake_sparse.workflows import interrupt
+    from drake_sparse.common import interrupt
 
     interrupt.install_worker_handlers()
     args = make_parser().parse_args(argv)
@@ -361,7 +365,7 @@ def main(argv=None):
     argv : list of str, optional
         None (the real command line, ``sys.argv``): the work runs in a
         supervised child process
-        (:func:`drake_sparse.workflows.interrupt.supervise`:
+        (:func:`drake_sparse.common.interrupt.supervise`:
         heartbeat during long solves, SIGINT/SIGTERM remove the unfinished
         output and exit with 130/143). A list: runs in this process, no
         signal handling (for tests and scripts).
@@ -376,7 +380,7 @@ def main(argv=None):
     args = make_parser().parse_args(argv)
     if argv is not None:
         return run_command(args)
-    from drake_sparse.workflows.interrupt import supervise
+    from drake_sparse.common.interrupt import supervise
 
     # The child imports this very checkout, whatever the current folder
     # (this file is <root>/drake_sparse/cli/main.py).

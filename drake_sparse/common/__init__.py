@@ -6,6 +6,8 @@
 - ``codec``: JSON encoding of numbers and arrays, fingerprints;
 - ``untrusted``: bounded reads of user files, strict JSON, safe text;
 - ``executor``: independent tasks serially, on a process pool or on Dask;
+- ``interrupt``: the supervisor around long work (signals, heartbeat,
+  workers that die with their parent);
 - ``resources``: the data files shipped with the package.
 
 May import: the standard library, numpy, scipy, pydrake; nothing else of

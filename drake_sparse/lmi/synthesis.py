@@ -42,9 +42,7 @@ numerical failure (:class:`SolverFailureError`).
 
 import time
 
-from drake_sparse.common.errors import (
-    SolverFailureError,
-)
+from drake_sparse.common.errors import SolverFailureError
 from drake_sparse.lmi.arguments import (
     check_common,
     check_positive,
@@ -150,8 +148,14 @@ def solve_sparse_lmi(model, *, norm, gamma0, gamma_ub, weights=None,
         the LMIs, after retries with problem scaling.
     SolverUnavailableError
         When ``solver`` is unknown, not installed or not licensed.
+    ProgramTooLargeError
+        (a ValueError) When the program's estimated memory exceeds
+        :func:`~drake_sparse.lmi.formulations.program_memory_limit`; raised
+        before it is built.
     ValueError
-        For invalid arguments (naming the argument).
+        For invalid arguments (naming the argument), and for
+        ``formulation="vertices"`` with more than
+        ``MAX_VERTEX_PARAMETERS`` parameters.
 
     Examples
     --------
