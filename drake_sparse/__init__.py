@@ -142,11 +142,8 @@ if TYPE_CHECKING:
         model_statespace,
     )
     from drake_sparse.model.lpv import AffineLpvModel, LtiMatrices
-    from drake_sparse.model.model_file import (
-        ModelFileError,
-        load_lpv_model,
-        save_lpv_model,
-    )
+    from drake_sparse.model.model_dict import ModelFileError
+    from drake_sparse.model.model_file import load_lpv_model, save_lpv_model
     from drake_sparse.solvers.clarabel_solver import solve_with_clarabel
     from drake_sparse.solvers.cvxopt_solver import solve_with_cvxopt
     from drake_sparse.solvers.registry import available_solvers

@@ -25,9 +25,9 @@ import numpy.lib.format as npformat
 import pytest
 from conftest import two_oscillators
 
-from drake_sparse.model.lpv import MAX_ENTRY_MAGNITUDE, AffineLpvModel
+from drake_sparse.model.lpv import AffineLpvModel
+from drake_sparse.model.model_dict import MAX_ENTRY_MAGNITUDE, ModelFileError
 from drake_sparse.model.model_file import (
-    ModelFileError,
     load_lpv_model,
     lpv_model_from_dict,
     save_lpv_model,

@@ -47,8 +47,8 @@ import signal
 import sys
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
-from drake_sparse.common.untrusted import for_terminal
 from drake_sparse.common import interrupt
+from drake_sparse.common.untrusted import for_terminal
 
 __all__ = [
     "CONNECT_TIMEOUT",

@@ -14,11 +14,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from drake_sparse.model.lpv import (
-    MATRIX_NAMES,
-    MAX_ENTRY_MAGNITUDE,
-    AffineLpvModel,
-)
+from drake_sparse.model.lpv import MATRIX_NAMES, AffineLpvModel
+from drake_sparse.model.model_dict import MAX_ENTRY_MAGNITUDE
 
 __all__ = ["lpv_from_samples"]
 
@@ -126,7 +123,8 @@ def lpv_from_samples(
 
 def _check_samples(key, Y, R):
     """Refuses a sample of matrix ``key`` with a non-finite entry or one
-    above :data:`~drake_sparse.model.lpv.MAX_ENTRY_MAGNITUDE`, before the least
+    above :data:`~drake_sparse.model.model_dict.MAX_ENTRY_MAGNITUDE`, before the
+    least
     squares (which would overflow with a RuntimeWarning and blame the fit).
     """
     for s, M in enumerate(Y):

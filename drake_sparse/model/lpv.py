@@ -25,19 +25,16 @@ from dataclasses import dataclass
 import numpy as np
 
 from drake_sparse.common.spec import validate_actuators
+from drake_sparse.model.model_dict import (
+    MAX_ENTRY_MAGNITUDE,
+    ModelFileError,
+    model_arrays_from_dict,
+)
 
-__all__ = ["MAX_ENTRY_MAGNITUDE", "AffineLpvModel", "LtiMatrices"]
+__all__ = ["MATRIX_NAMES", "AffineLpvModel", "LtiMatrices"]
 
 MATRIX_NAMES = ("A", "Bu", "Bw", "Cz", "Du", "Dw")
 
-#: The largest magnitude of a model entry (matrices and parameter box).
-#: The LMIs multiply model data by each other and by the decision
-#: variables (``A X``, ``Bu W``, ``rho_j A_j``, Gram matrices, the solvers'
-#: scalings), so a square of an entry must stay far from the float64 limit
-#: 1.8e308: 1e150 squared is 1e300. A larger entry made the solvers see
-#: inf ("Cannot accept nans or inf") after an overflow RuntimeWarning; no
-#: physical model in any sane units comes near it.
-MAX_ENTRY_MAGNITUDE = 1e150
 
 
 @dataclass(frozen=True)
@@ -473,13 +470,14 @@ class AffineLpvModel:
 
         The keys are those of the LPV model file
         (:mod:`drake_sparse.model.model_file`); a bad one raises
-        :class:`~drake_sparse.model.model_file.ModelFileError` (a ValueError)
+        :class:`~drake_sparse.model.model_dict.ModelFileError` (a ValueError)
         naming the first wrong key and shape.
         """
-        # Deferred: model_file imports this module.
-        from drake_sparse.model.model_file import lpv_model_from_dict
-
-        return lpv_model_from_dict(d)
+        kwargs = model_arrays_from_dict(d)
+        try:
+            return cls(**kwargs)
+        except ValueError as e:  # pragma: no cover - checked by the parser
+            raise ModelFileError(str(e)) from None
 
     def __repr__(self):
         return (

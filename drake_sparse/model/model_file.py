@@ -27,7 +27,8 @@ Keys (JSON)
     ``true`` or ``1.0``; in an NPZ archive a 0-d integer array).
 
 Every number must be finite and at most
-:data:`~drake_sparse.model.lpv.MAX_ENTRY_MAGNITUDE` (1e150) in magnitude, and
+:data:`~drake_sparse.model.model_dict.MAX_ENTRY_MAGNITUDE` (1e150) in magnitude,
+and
 the
 model needs at least one state, one actuator and one disturbance input;
 nothing else is accepted (a misspelt key is an error, not ignored).
@@ -64,7 +65,18 @@ import numpy as np
 import numpy.lib.format as npformat
 
 from drake_sparse.common import untrusted
-from drake_sparse.model.lpv import MAX_ENTRY_MAGNITUDE, AffineLpvModel
+from drake_sparse.model.lpv import AffineLpvModel
+from drake_sparse.model.model_dict import (
+    KEYS,
+    MATRICES,
+    MAX_ENTRIES,
+    MODEL_FORMAT,
+    MODEL_VERSION,
+    ModelFileError,
+    check_dimensions,
+    show_value,
+    stack_shape,
+)
 
 __all__ = [
     "MODEL_FORMAT",
@@ -74,201 +86,6 @@ __all__ = [
     "lpv_model_from_dict",
     "save_lpv_model",
 ]
-
-#: Value of the optional ``format`` key of a model file.
-MODEL_FORMAT = "drake_sparse.AffineLpvModel"
-#: Value of the optional ``version`` key of a model file.
-MODEL_VERSION = 1
-
-_MATRICES = ("A", "Bu", "Bw", "Cz", "Du", "Dw")
-_KEYS = set(_MATRICES) | {
-    "rho_lower", "rho_upper", "parameter_names", "name", "format", "version",
-}
-
-
-# The most entries of a model's coefficient stacks (all six matrices, each
-# 1 + p matrices once a constant one is expanded) and the most bytes the
-# members of an NPZ model file may inflate to: 2**25 float64 entries are
-# 256 MiB, the size limit of every input file (untrusted.MAX_INPUT_BYTES),
-# and far beyond any LMI a solver can take (nx = 1000 states already
-# makes an SDP out of reach); a zip bomb is refused from these numbers
-# before it is inflated.
-_MAX_ENTRIES = 2**25
-_NPZ_MAX_BYTES = untrusted.MAX_INPUT_BYTES
-# An NPZ model file has at most one member per key; more central-directory
-# entries than this are refused before zipfile parses them all.
-_NPZ_MAX_MEMBERS = 64
-# A matrix stack nests 3 lists deep; deeper nesting is refused before the
-# recursion of _nested could exhaust the stack.
-_MAX_DEPTH = 8
-
-
-class ModelFileError(ValueError):
-    """A model file or dict that is not a valid LPV model (one line)."""
-
-
-def _show(value, limit=60):
-    """``repr(value)`` cut to ``limit`` characters, for a message (a
-    hostile key or string must not make the line huge)."""
-    text = repr(value)
-    return text if len(text) <= limit else text[: limit - 3] + "..."
-
-
-def _too_large(path, v):
-    return ModelFileError(
-        f"{path}: magnitude {abs(v):.3g} above {MAX_ENTRY_MAGNITUDE:.0e} "
-        "(its products in the LMIs would overflow float64)"
-    )
-
-
-def _nested(path, value, depth=0):
-    """A nested list of numbers (or an ndarray) as a float array.
-
-    Raises ModelFileError naming the first entry (by its index path) that is
-    not a finite real number, whose magnitude exceeds
-    :data:`~drake_sparse.model.lpv.MAX_ENTRY_MAGNITUDE`, or whose list length
-    differs from its siblings.
-    """
-    if depth > _MAX_DEPTH:
-        raise ModelFileError(
-            f"{path}: lists nested more than {_MAX_DEPTH} deep (a matrix "
-            "stack has 3 levels)"
-        )
-    if isinstance(value, np.ndarray):
-        if not np.issubdtype(value.dtype, np.number) or np.iscomplexobj(
-            value
-        ):
-            raise ModelFileError(f"{path}: must hold real numbers")
-        arr = value.astype(float)
-        bad = np.argwhere(~np.isfinite(arr))
-        if bad.size:
-            idx = "".join(f"[{i}]" for i in bad[0])
-            raise ModelFileError(
-                f"{path}{idx}: not finite ({arr[tuple(bad[0])]})"
-            )
-        big = np.argwhere(np.abs(arr) > MAX_ENTRY_MAGNITUDE)
-        if big.size:
-            idx = "".join(f"[{i}]" for i in big[0])
-            raise _too_large(f"{path}{idx}", arr[tuple(big[0])])
-        return arr
-    if isinstance(value, bool | np.bool_) or value is None or isinstance(
-        value, str
-    ):
-        raise ModelFileError(f"{path}: must be a number, got {_show(value)}")
-    if isinstance(value, int | float | np.integer | np.floating):
-        v = float(value)
-        if not math.isfinite(v):
-            raise ModelFileError(f"{path}: not finite ({v})")
-        if abs(v) > MAX_ENTRY_MAGNITUDE:
-            raise _too_large(path, v)
-        return np.array(v)
-    if not isinstance(value, list | tuple):
-        raise ModelFileError(
-            f"{path}: must be a list of numbers, got {type(value).__name__}"
-        )
-    items = [_nested(f"{path}[{i}]", v, depth + 1)
-             for i, v in enumerate(value)]
-    for i, item in enumerate(items[1:], start=1):
-        if item.shape != items[0].shape:
-            raise ModelFileError(
-                f"{path}[{i}]: shape {item.shape} differs from "
-                f"{path}[0] {items[0].shape} (ragged list)"
-            )
-    if not items:
-        return np.zeros((0,))
-    return np.stack(items)
-
-
-def _vector(key, value):
-    arr = _nested(f"key {key!r}", value)
-    if arr.ndim != 1:
-        raise ModelFileError(
-            f"key {key!r}: must be a list of numbers, got an array of "
-            f"shape {arr.shape}"
-        )
-    return arr
-
-
-def _stack_shape(key, shape, p):
-    """The coefficient-stack shape ``(1 + p, rows, cols)`` of matrix
-    ``key`` given as an array of ``shape``, and whether it is one matrix
-    (constant in rho). Shared by the dict and the NPZ-header checks."""
-    path = f"key {key!r}"
-    shape = tuple(shape)
-    if len(shape) == 2 or shape == (0,):
-        # One matrix (constant in rho); [] is a 0 x 0 matrix.
-        return (1 + p, *(shape if len(shape) == 2 else (0, 0))), True
-    if len(shape) != 3:
-        raise ModelFileError(
-            f"{path}: must be a matrix (list of rows) or a list of 1 + p = "
-            f"{1 + p} matrices, got an array of {len(shape)} dimensions"
-        )
-    if shape[0] != 1 + p:
-        raise ModelFileError(
-            f"{path}: {shape[0]} coefficient matrices, expected 1 "
-            f"(constant) or 1 + p = {1 + p} (p = {p} from 'rho_lower')"
-        )
-    return shape, False
-
-
-def _check_dimensions(shapes, constant):
-    """Checks the coefficient-stack shapes ``{key: (1 + p, rows, cols)}``
-    against each other (the model's dimensions), for empty dimensions and
-    against :data:`_MAX_ENTRIES`, before any stack is built."""
-    nx = shapes["A"][1]
-    nu = shapes["Bu"][2]
-    nw = shapes["Bw"][2]
-    nz = shapes["Cz"][1]
-    for k, n, what in (("A", nx, "at least one state (nx >= 1)"),
-                       ("Bu", nu, "at least one actuator (a column of "
-                                  "'Bu', nu >= 1)"),
-                       ("Bw", nw, "at least one disturbance input (a "
-                                  "column of 'Bw', nw >= 1)")):
-        if n == 0:
-            raise ModelFileError(
-                f"key {k!r}: shape {shapes[k][1:]}: the model must have "
-                f"{what}"
-            )
-    src = {"nx": "'A'", "nu": "'Bu'", "nw": "'Bw'", "nz": "'Cz'"}
-    expected = {
-        "A": ((nx, nx), ("nx", "nx")),
-        "Bu": ((nx, nu), ("nx", "nu")),
-        "Bw": ((nx, nw), ("nx", "nw")),
-        "Cz": ((nz, nx), ("nz", "nx")),
-        "Du": ((nz, nu), ("nz", "nu")),
-        "Dw": ((nz, nw), ("nz", "nw")),
-    }
-    for k in _MATRICES:
-        shape, dims = expected[k]
-        if tuple(shapes[k][1:]) != shape:
-            why = ", ".join(
-                dict.fromkeys(f"{n} = {s} from {src[n]}"
-                              for n, s in zip(dims, shape, strict=True))
-            )
-            where = f"key {k!r}" + ("" if constant[k] else "[0]")
-            raise ModelFileError(
-                f"{where}: shape {tuple(shapes[k][1:])}, expected {shape} "
-                f"({why})"
-            )
-    total = sum(math.prod(shapes[k]) for k in _MATRICES)
-    if total > _MAX_ENTRIES:
-        raise ModelFileError(
-            f"the coefficient matrices hold {total:,} entries (1 + p = "
-            f"{shapes['A'][0]} matrices each), more than the "
-            f"{_MAX_ENTRIES:,} accepted"
-        )
-
-
-def _check_version(v):
-    if isinstance(v, np.ndarray) and v.shape == () and v.dtype.kind in "iu":
-        v = v[()]
-    if (isinstance(v, bool | np.bool_)
-            or not isinstance(v, int | np.integer) or v != MODEL_VERSION):
-        raise ModelFileError(
-            f"key 'version': {_show(v)}, expected the integer "
-            f"{MODEL_VERSION} (the version this reader knows)"
-        )
-
 
 def lpv_model_from_dict(d: Mapping[str, Any]) -> AffineLpvModel:
     """An :class:`AffineLpvModel` from a model-file dict, strictly checked.
@@ -298,89 +115,10 @@ def lpv_model_from_dict(d: Mapping[str, Any]) -> AffineLpvModel:
     ...     "Bw": [[1.0]], "Cz": [[1.0]], "Du": [[0.0]], "Dw": [[0.0]]})
     Traceback (most recent call last):
     ...
-    drake_sparse.model.model_file.ModelFileError: key 'Du': shape (1, 1), \
+    drake_sparse.model.model_dict.ModelFileError: key 'Du': shape (1, 1), \
 expected (1, 2) (nz = 1 from 'Cz', nu = 2 from 'Bu')
     """
-    if not isinstance(d, Mapping):
-        raise ModelFileError(
-            f"a model must be a JSON object, got {type(d).__name__}"
-        )
-    # Sorted by repr: keys of a user's dict need not be strings.
-    unknown = sorted(set(d) - _KEYS, key=repr)
-    if unknown:
-        raise ModelFileError(
-            f"key {_show(unknown[0])}: unknown (allowed: {sorted(_KEYS)})"
-        )
-    missing = [k for k in _MATRICES if k not in d]
-    if missing:
-        raise ModelFileError(f"key {missing[0]!r}: missing")
-    fmt = d.get("format", MODEL_FORMAT)
-    if not isinstance(fmt, str) or fmt != MODEL_FORMAT:
-        raise ModelFileError(
-            f"key 'format': {_show(fmt)}, expected {MODEL_FORMAT!r}"
-        )
-    if "version" in d:
-        _check_version(d["version"])
-    lo = _vector("rho_lower", d.get("rho_lower", []))
-    hi = _vector("rho_upper", d.get("rho_upper", []))
-    if lo.size != hi.size:
-        raise ModelFileError(
-            f"key 'rho_upper': {hi.size} entries, expected {lo.size} (as "
-            "'rho_lower')"
-        )
-    bad = np.flatnonzero(~(lo < hi))
-    if bad.size:
-        j = int(bad[0])
-        raise ModelFileError(
-            f"key 'rho_lower'[{j}]: {lo[j]} is not below rho_upper[{j}] = "
-            f"{hi[j]} (empty or inverted box)"
-        )
-    p = lo.size
-    arrays = {k: _nested(f"key {k!r}", d[k]) for k in _MATRICES}
-    parsed = {k: _stack_shape(k, arrays[k].shape, p) for k in _MATRICES}
-    _check_dimensions({k: v[0] for k, v in parsed.items()},
-                      {k: v[1] for k, v in parsed.items()})
-    stacks = {}
-    for k, arr in arrays.items():
-        shape, constant = parsed[k]
-        if constant:
-            stacks[k] = np.concatenate(
-                [arr.reshape(shape[1:])[None],
-                 np.zeros((shape[0] - 1, *shape[1:]))]
-            )
-        else:
-            stacks[k] = arr
-    names = d.get("parameter_names")
-    if isinstance(names, np.ndarray) and names.ndim != 1:
-        raise ModelFileError(
-            f"key 'parameter_names': must be a list of strings, got an "
-            f"array of shape {names.shape}"
-        )
-    if names is not None:
-        if not isinstance(names, list | tuple | np.ndarray) or not all(
-            isinstance(s, str | np.str_) for s in names
-        ):
-            raise ModelFileError("key 'parameter_names': must be strings")
-        if len(names) != p:
-            raise ModelFileError(
-                f"key 'parameter_names': {len(names)} names for p = {p} "
-                "parameters"
-            )
-    name = d.get("name", "")
-    if not isinstance(name, str | np.str_):
-        raise ModelFileError(
-            f"key 'name': must be a string, got {_show(name)}"
-        )
-    try:
-        return AffineLpvModel(
-            **{k: stacks[k] for k in _MATRICES},
-            rho_lower=lo,
-            rho_upper=hi,
-            parameter_names=None if names is None else list(names),
-            name=str(name),
-        )
-    except ValueError as e:  # pragma: no cover - checked above
-        raise ModelFileError(str(e)) from None
+    return AffineLpvModel.from_dict(d)
 
 
 # The dtype kinds of an NPZ model file's numbers: integers and floats (no
@@ -392,19 +130,27 @@ _BAD_HEADER = (ValueError, SyntaxError, TypeError, tokenize.TokenError,
                RecursionError)
 
 
+# The most bytes the members of an NPZ model file may inflate to (the size
+# limit of every input file; model_dict.MAX_ENTRIES bounds the entries).
+_NPZ_MAX_BYTES = untrusted.MAX_INPUT_BYTES
+# An NPZ model file has at most one member per key; more central-directory
+# entries than this are refused before zipfile parses them all.
+_NPZ_MAX_MEMBERS = 64
+
+
 def _npz_header(zf, info):
     """``(key, shape, dtype, data bytes held)`` of one NPZ member, from its
     ``.npy`` header alone (a few KB are inflated, not the data)."""
     name = info.filename
     if info.is_dir() or not name.endswith(".npy"):
         raise ModelFileError(
-            f"member {_show(name)}: not a .npy array (an NPZ model file "
+            f"member {show_value(name)}: not a .npy array (an NPZ model file "
             "holds one array per key)"
         )
     key = name[: -len(".npy")]
-    if key not in _KEYS:
+    if key not in KEYS:
         raise ModelFileError(
-            f"key {_show(key)}: unknown (allowed: {sorted(_KEYS)})"
+            f"key {show_value(key)}: unknown (allowed: {sorted(KEYS)})"
         )
     with zf.open(info) as f:
         try:
@@ -436,9 +182,9 @@ def _check_npz_member(key, shape, dtype, held, p):
     count = math.prod(shape)
     nbytes = count * dtype.itemsize
     declared = f"header declares shape {shape} of {dtype} ({nbytes:,} bytes)"
-    if count > _MAX_ENTRIES or nbytes > _NPZ_MAX_BYTES:
+    if count > MAX_ENTRIES or nbytes > _NPZ_MAX_BYTES:
         raise ModelFileError(
-            f"key {key!r}: {declared}, more than the {_MAX_ENTRIES:,} "
+            f"key {key!r}: {declared}, more than the {MAX_ENTRIES:,} "
             f"entries or {_NPZ_MAX_BYTES:,} bytes accepted"
         )
     if nbytes > held:
@@ -486,7 +232,7 @@ def _read_npz(raw):
     """The model dict of the NPZ archive ``raw`` (its bytes).
 
     Every member's header is checked (:func:`_check_npz_member`) and the
-    shapes against each other (:func:`_check_dimensions`) before any array
+    shapes against each other (:func:`check_dimensions`) before any array
     is inflated, so a zip bomb or a header declaring a huge shape is
     refused without allocating it. ``np.load`` is not used: on a file that
     is not a zip it falls back to unpickling.
@@ -506,8 +252,9 @@ def _read_npz(raw):
             for info in infos:
                 # The declared size bounds what zipfile inflates.
                 if info.file_size > _NPZ_MAX_BYTES:
+                    key = show_value(info.filename.removesuffix(".npy"))
                     raise ModelFileError(
-                        f"key {_show(info.filename.removesuffix('.npy'))}: "
+                        f"key {key}: "
                         f"{info.file_size:,} bytes uncompressed, more than "
                         f"the {_NPZ_MAX_BYTES:,} accepted"
                     )
@@ -527,12 +274,12 @@ def _read_npz(raw):
             p = lo[1][0] if lo is not None and len(lo[1]) == 1 else 0
             for key, (_, shape, dtype, held) in headers.items():
                 _check_npz_member(key, shape, dtype, held, p)
-            missing = [k for k in _MATRICES if k not in headers]
+            missing = [k for k in MATRICES if k not in headers]
             if missing:
                 raise ModelFileError(f"key {missing[0]!r}: missing")
-            parsed = {k: _stack_shape(k, headers[k][1], p)
-                      for k in _MATRICES}
-            _check_dimensions({k: v[0] for k, v in parsed.items()},
+            parsed = {k: stack_shape(k, headers[k][1], p)
+                      for k in MATRICES}
+            check_dimensions({k: v[0] for k, v in parsed.items()},
                               {k: v[1] for k, v in parsed.items()})
             d = {}
             for key, (info, shape, _, _) in headers.items():
