@@ -16,8 +16,9 @@ Output paths are checked before any work. ``design -o FILE`` replaces an
 existing file only if it is a design file; ``study -o DIR`` writes a new or
 empty folder, or replaces an earlier study output with ``--overwrite``.
 Symbolic links are followed (the link is kept, its target written). Ctrl-C
-or SIGTERM removes the unfinished output and exits with 130 or 143. Errors
-are one line on stderr, exit code 2.
+or SIGTERM removes the unfinished output (the sweep keeps its folder with
+the finished points, to resume) and exits with 130 or 143. Errors are one
+line on stderr, exit code 2.
 """
 
 # (The docstring is the --help text.) The commands and the entry point are
@@ -46,9 +47,12 @@ from drake_sparse.cli_inputs import (
     BOX_WARNING_ANGLE,
     box_warning,
     check_design_args,
+    check_max_angle,
     is_design_file,
     model_from_file,
+    warn,
 )
+from drake_sparse.untrusted import for_terminal
 
 __all__ = ["BOX_WARNING_ANGLE", "box_warning", "main", "make_parser"]
 
@@ -67,18 +71,22 @@ class _Progress:
         self.doing = "working"
 
     def __call__(self, line):
-        print(f"{self.prefix} {line}", flush=True)
+        # Lines quote user text (a model's name, a file name): made safe
+        # for the terminal here, where they are printed.
+        print(for_terminal(f"{self.prefix} {line}"), flush=True)
         self.set_doing(_next_step(line))
 
     def step(self, doing):
         """Announces a step (``building the model``) and tracks it."""
-        print(f"{self.prefix} {doing} ...", flush=True)
+        print(for_terminal(f"{self.prefix} {doing} ..."), flush=True)
         self.set_doing(doing)
 
     def set_doing(self, doing):
         """What the heartbeat says runs now."""
         from drake_sparse.interrupt import notify
 
+        # The supervisor prints it as it is on stderr.
+        doing = for_terminal(doing)
         self.doing = doing
         notify("step", f"{self.prefix} still {doing}")
 
@@ -118,19 +126,16 @@ def _quiet_drake():
     logging.getLogger("drake").setLevel(logging.WARNING)
 
 
-def _warn(command, message):
-    print(f"drake-sparse {command}: warning: {message}", file=sys.stderr)
+# (One warning line for every command: drake_sparse.cli_inputs.warn.)
+_warn = warn
 
 
 def _design(args):
     from drake_sparse.output import check_output_file
 
+    # (Warns about a box beyond pi/2, after its errors.)
     check_design_args(args)
     max_angle = 0.5 if args.max_angle is None else args.max_angle
-    if args.model_file is None and args.model == "lpv":
-        warning = box_warning(max_angle, "--max-angle")
-        if warning:
-            _warn("design", warning)
     output = check_output_file(
         args.output, "--output", may_replace=is_design_file
     )
@@ -200,7 +205,7 @@ def _design(args):
     else:
         polished = "not run (--no-polish)"
     design.save(output)
-    print(design.summary())
+    print(for_terminal(design.summary()))
     say(f"reweighted set {reweighted}; polished set {polished}")
     say(f"wrote {args.output} ({time.time() - t0:.1f} s)")
     if args.baselines:
@@ -214,16 +219,16 @@ def _design(args):
 
 
 def _print_baselines(report):
-    print(f"[baselines] reweighted: {report['reweighted']}")
+    print(for_terminal(f"[baselines] reweighted: {report['reweighted']}"))
     for name in ("exhaustive", "greedy"):
         if name in report:
             r = report[name]
-            print(
+            print(for_terminal(
                 f"[baselines] {name}: {r['actuators']} "
                 f"(cardinality {r['cardinality']}, {r['num_solves']} "
                 f"solves, {r['wall_time']:.1f} s): reweighted is "
                 f"{r['verdict']}"
-            )
+            ))
 
 
 def _study(args):
@@ -233,11 +238,10 @@ def _study(args):
     _quiet_drake()
     from drake_sparse.study import load_study_config, run_study
 
+    # Loaded and validated whole (every field) before any work.
     config = load_study_config(args.config, overrides=args.set or ())
-    if "lpv" in config.models:
-        warning = box_warning(config.max_angle, "max_angle")
-        if warning:
-            _warn("study", warning)
+    check_max_angle(config.max_angle, config.models, command="study",
+                    name="max_angle", given=False)
     say = _Progress("[study]")
     from drake_sparse.executor import make_executor
 
@@ -260,10 +264,10 @@ def _verify(args):
     # load() checks every cheap invariant; --recertify re-runs the whole
     # certificate on the file's own data (design_checks.recertify).
     design = SparseDesign.load(args.file, recertify=args.recertify)
-    print(design.summary())
+    print(for_terminal(design.summary()))
     how = ("re-certified from the file's data" if args.recertify
            else "invariants and certificate fingerprints checked")
-    print(f"[verify] {args.file}: OK ({how})")
+    print(for_terminal(f"[verify] {args.file}: OK ({how})"))
     return 0
 
 
@@ -318,7 +322,19 @@ def _ours(exc):
     )
 
 
-def _interrupt_message(command):
+def _interrupt_message(command, output=None):
+    """The line printed after SIGINT/SIGTERM: what was kept and why.
+
+    ``design`` and ``study`` remove their unfinished output; ``sweep``
+    keeps its folder ``output`` with the finished points, so that the same
+    command resumes it (:mod:`drake_sparse.sweep`).
+    """
+    if command == "sweep":
+        return lambda name: for_terminal(
+            f"drake-sparse sweep: interrupted by {name}; the sweep folder "
+            f"{output} is kept with its finished points; rerun the same "
+            "command to resume"
+        )
     return lambda name: (
         f"drake-sparse {command}: interrupted by {name}; the unfinished "
         "output was removed, earlier outputs are untouched"
@@ -334,7 +350,8 @@ def _run(args):
             raise
         message = " ".join(str(e).split())  # one line
         print(
-            f"drake-sparse {args.command}: error: {message}", file=sys.stderr
+            for_terminal(f"drake-sparse {args.command}: error: {message}"),
+            file=sys.stderr,
         )
         return 2
 
@@ -384,7 +401,8 @@ def main(argv=None):
     )
     return supervise(
         [sys.executable, "-c", code, *sys.argv[1:]],
-        message=_interrupt_message(args.command),
+        message=_interrupt_message(
+            args.command, getattr(args, "output", None)),
     )
 
 

@@ -8,6 +8,8 @@ Kept apart from the commands so that the defaults can be read
 
 import argparse
 
+from drake_sparse.spec import MAX_DURATION
+
 
 class _AvailableSolvers:
     """``choices`` of ``--solver``: ``"auto"`` and the names of
@@ -38,7 +40,11 @@ class OneLineParser(argparse.ArgumentParser):
     """argparse with one-line errors (exit code 2, no usage block)."""
 
     def error(self, message):
-        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
+        from drake_sparse.untrusted import for_terminal
+
+        # The message quotes the offending argument as typed.
+        line = " ".join(f"{self.prog}: error: {message}".split())
+        self.exit(2, for_terminal(f"{line} (see --help)") + "\n")
 
 
 def default_scenario():
@@ -84,8 +90,8 @@ def add_design_arguments(parser):
         "--max-angle",
         type=float,
         default=None,
-        help="largest joint angle of the LPV box [rad] (default 0.5; "
-        "--model lpv only; above pi/2 a warning)",
+        help="largest joint angle of the LPV box [rad], finite and > 0 "
+        "(default 0.5; --model lpv only; above pi/2 a warning)",
     )
     parser.add_argument(
         "--scheduling",
@@ -147,8 +153,10 @@ def add_study_arguments(parser):
         "--set",
         action="append",
         metavar="KEY=VALUE",
-        help="override a scenario field, e.g. --set duration=20 "
-        "--set sqrt_gamma_ub=[14]",
+        help="override one scenario field: KEY a dotted field name, VALUE "
+        "one YAML scalar or [list], e.g. --set duration=20 --set "
+        "sqrt_gamma_ub=[14] --set wing.num_bars=3; repeat --set for more "
+        f"fields (duration: at most {MAX_DURATION:g} s)",
     )
     parser.add_argument(
         "--output",

@@ -7,6 +7,11 @@ output is touched.
 
 import json
 import math
+import sys
+from collections.abc import Iterable
+
+from drake_sparse.spec import validate_duration
+from drake_sparse.untrusted import for_terminal
 
 # Beyond this box the quasi-LPV wing model means little: at |q| = pi/2 a
 # bar stands perpendicular to its neighbour, so the force directions and
@@ -31,6 +36,90 @@ def box_warning(max_angle, arg_name):
     )
 
 
+def warn(command: str, message: str) -> None:
+    """Prints ``drake-sparse <command>: warning: <message>`` on stderr,
+    made safe for the terminal (the message may quote user text)."""
+    print(
+        for_terminal(f"drake-sparse {command}: warning: {message}"),
+        file=sys.stderr,
+        flush=True,
+    )
+
+
+def check_max_angle(
+    max_angle: float | None,
+    models: Iterable[str],
+    *,
+    command: str,
+    name: str = "--max-angle",
+    given: bool = True,
+) -> str | None:
+    """The one check of the LPV box angle, for ``design``, ``study`` and
+    ``sweep``, made before any work.
+
+    Finiteness and positivity first (so that ``nan`` gets the error, not
+    the pi/2 warning), then: an angle given with no LPV model among
+    ``models`` is refused, as it would have no effect; above pi/2 the
+    warning of :func:`box_warning` is printed (:func:`warn`).
+
+    Parameters
+    ----------
+    max_angle : float or None
+        The angle [rad]; None: not given (the default applies).
+    models : iterable of str
+        The design models of the run (``"lti"``, ``"lpv"``).
+    command : str
+        The sub-command, for the warning.
+    name : str
+        The argument or field, for the messages.
+    given : bool
+        False when the angle is a config's value, which may be left at
+        its default with LTI-only models (not refused).
+
+    Returns
+    -------
+    str or None
+        The warning printed, or None.
+
+    Raises
+    ------
+    ValueError
+        Naming ``name``.
+    """
+    if max_angle is None:
+        return None
+    models = list(models)
+    if not (math.isfinite(max_angle) and max_angle > 0):
+        raise ValueError(
+            f"{name} must be a finite number > 0 [rad], got {max_angle:g}"
+        )
+    if "lpv" not in models:
+        if given:
+            raise ValueError(
+                f"{name} has no effect with --model lti (the LTI model has "
+                "no parameter box); drop it or use --model lpv"
+            )
+        return None
+    warning = box_warning(max_angle, name)
+    if warning:
+        warn(command, warning)
+    return warning
+
+
+def check_sweep_args(args) -> None:
+    """The checks of ``sweep`` shared with ``design`` and ``study`` (the
+    box angle, the simulated duration), before any work.
+
+    ``args.max_angle`` None (not given) becomes the sweep's default.
+    """
+    from drake_sparse.sweep_config import SweepConfig
+
+    check_max_angle(args.max_angle, args.model, command="sweep")
+    if args.max_angle is None:
+        args.max_angle = SweepConfig().max_angle
+    validate_duration(args.duration, name="--duration")
+
+
 def is_design_file(path):
     """True if ``path`` holds a JSON design file (``format`` matches)."""
     from drake_sparse.design import DESIGN_FORMAT
@@ -50,11 +139,8 @@ def check_design_args(args):
         if v is not None and not (math.isfinite(v) and v > 0):
             flag = "--" + name.replace("_", "-")
             raise ValueError(f"{flag} must be a finite number > 0, got {v:g}")
-    if args.model == "lti" and args.max_angle is not None:
-        raise ValueError(
-            "--max-angle has no effect with --model lti (the LTI model has "
-            "no parameter box); drop it or use --model lpv"
-        )
+    if args.model_file is None:
+        check_max_angle(args.max_angle, [args.model], command="design")
 
 
 def model_from_file(args, defaults):

@@ -38,10 +38,12 @@ from dataclasses import dataclass
 from typing import Any, Literal
 
 __all__ = [
+    "MAX_DURATION",
     "NORMS",
     "DesignSpec",
     "Norm",
     "validate_actuators",
+    "validate_duration",
     "validate_norm",
 ]
 
@@ -50,6 +52,49 @@ NORMS: tuple[str, ...] = ("hinf", "h2")
 
 #: A norm name, for type checkers.
 Norm = Literal["hinf", "h2"]
+
+#: The longest simulated run accepted [s], by the study and the sweep: the
+#: paper's runs are 60 s and a simulated second of the wing costs seconds
+#: of wall time, so an hour is far beyond any useful run and a typo such as
+#: ``1e9`` is refused instead of running for days.
+MAX_DURATION: float = 3600.0
+
+
+def validate_duration(
+    value: Any, *, name: str = "duration", minimum: float = 0.0
+) -> float:
+    """Returns ``value`` as a float if it is a simulated time in seconds,
+    finite, > 0, at least ``minimum`` and at most :data:`MAX_DURATION`.
+
+    Raises
+    ------
+    ValueError
+        Naming ``name`` and the accepted range.
+
+    Examples
+    --------
+    >>> validate_duration(1e9, name="--duration")
+    Traceback (most recent call last):
+    ...
+    ValueError: --duration must be at most 3600 s (one hour: \
+drake_sparse.spec.MAX_DURATION), got 1e+09
+    """
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"{name} must be a number of seconds, got {value!r}"
+        ) from None
+    if not (math.isfinite(v) and v > 0):
+        raise ValueError(f"{name} must be finite and > 0 s, got {v:g}")
+    if v < minimum:
+        raise ValueError(f"{name} must be >= {minimum:g} s, got {v:g}")
+    if v > MAX_DURATION:
+        raise ValueError(
+            f"{name} must be at most {MAX_DURATION:g} s (one hour: "
+            f"drake_sparse.spec.MAX_DURATION), got {v:g}"
+        )
+    return v
 
 
 def validate_norm(norm: Any, *, name: str = "norm") -> str:

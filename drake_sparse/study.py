@@ -23,8 +23,10 @@ the figures and the summary's tables are drawn by
 :mod:`drake_sparse.study_report`.
 """
 
+import dataclasses
 import json
 import math
+import numbers
 import os
 import time
 from dataclasses import dataclass, field
@@ -41,7 +43,8 @@ from drake_sparse.output import (
     publish_dir,
     write_marker,
 )
-from drake_sparse.spec import NORMS
+from drake_sparse.spec import NORMS, validate_duration
+from drake_sparse.untrusted import read_input_text
 from drake_sparse.wing import (
     OutputWeights,
     WingParams,
@@ -125,15 +128,12 @@ class StudyConfig:
         self.wing.validate()
         self.weights.validate()
         self.disturbance.validate()
-        for name in ("max_angle", "gamma0", "duration"):
+        for name in ("max_angle", "gamma0"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be finite and > 0, got {v}")
-        if self.duration < MIN_DURATION:
-            raise ValueError(
-                f"duration must be >= {MIN_DURATION:g} s (50 log samples, "
-                f"10 noise periods), got {self.duration:g}"
-            )
+        # At least MIN_DURATION: 50 log samples, 10 noise periods.
+        validate_duration(self.duration, minimum=MIN_DURATION)
         if not self.sqrt_gamma_ub or any(
             not (math.isfinite(g) and g > 0) for g in self.sqrt_gamma_ub
         ):
@@ -171,27 +171,154 @@ class StudyConfig:
                 "certificate_samples must be >= 0, got "
                 f"{self.certificate_samples}"
             )
+        # The fields the designs and simulations use late, checked here so
+        # that a bad one fails before any work.
+        _check_seed(self.seed)
+        _check_solver(self.solver)
+        _check_reweighting(self.reweighting)
+
+
+# Drake's RandomGenerator takes a 32-bit seed.
+_MAX_SEED = 2**32 - 1
+
+
+def _check_seed(seed):
+    if (isinstance(seed, bool) or not isinstance(seed, numbers.Integral)
+            or not 0 <= seed <= _MAX_SEED):
+        raise ValueError(
+            f"seed must be an integer in [0, {_MAX_SEED}], got {seed!r}"
+        )
+
+
+def _check_solver(name):
+    """``solver``: ``"default"``, ``"auto"`` or a solver usable here
+    (:func:`drake_sparse.solver_calls.available_solvers`)."""
+    from drake_sparse.solver_calls import available_solvers
+
+    allowed = ["default", "auto", *available_solvers()]
+    if name not in allowed:
+        raise ValueError(f"solver must be one of {allowed}, got {name!r}")
+
+
+def _check_reweighting(rw):
+    # The reweighting loop's own checks (what design_sparse_actuators
+    # would raise at the first design), under the config's field names.
+    from drake_sparse.reweight_args import _check_int, _check_number
+
+    _check_number("reweighting.eps", rw.eps)
+    _check_int("reweighting.max_iterations", rw.max_iterations, 1)
+    _check_number("reweighting.tol", rw.tol)
+    _check_number("reweighting.prune_threshold", rw.prune_threshold,
+                  strict=False)
+
+
+# A scenario is a few hundred bytes; 1 MB is far above any real one.
+_MAX_CONFIG_BYTES = 2**20
 
 
 def _read_config_text(path):
-    """The text of a scenario file, or a one-line ValueError naming it."""
+    """The text of a scenario file, or a one-line ValueError naming it
+    (missing, a folder, a FIFO or device, too large, not UTF-8)."""
     name = os.fspath(path)
-    if not os.path.exists(name):
-        raise ValueError(f"config file {name!r}: does not exist")
     if os.path.isdir(name):
+        # (The wording of the earlier versions.)
         raise ValueError(f"config file {name!r}: is a folder, not a file")
     try:
-        with open(name, "rb") as f:
-            raw = f.read()
+        return read_input_text(
+            name, what="config file", limit=_MAX_CONFIG_BYTES
+        )
+    except FileNotFoundError:
+        raise ValueError(f"config file {name!r}: does not exist") from None
+    except ValueError as e:
+        # (The file name quoted, as in the other messages of a config.)
+        why = str(e).removeprefix(f"config file {name}: ")
+        raise ValueError(f"config file {name!r}: {why}") from None
     except OSError as e:
         raise ValueError(f"config file {name!r}: {e.strerror}") from None
-    try:
-        return raw.decode("utf-8")
-    except UnicodeDecodeError as e:
+
+
+def _field_types(schema, parts, item):
+    """The dataclass field at the dotted path ``parts`` of ``schema``, or
+    a ValueError naming ``--set`` and the allowed names."""
+    for i, part in enumerate(parts):
+        names = {f.name: f for f in dataclasses.fields(schema)}
+        if part not in names:
+            where = ".".join(parts[:i]) or "the scenario"
+            raise ValueError(
+                f"--set {item!r}: {'.'.join(parts[:i + 1])!r} is not a "
+                f"field of {where} (fields: {', '.join(names)})"
+            )
+        schema = names[part].type
+        if i < len(parts) - 1 and not dataclasses.is_dataclass(schema):
+            raise ValueError(
+                f"--set {item!r}: {'.'.join(parts[:i + 1])!r} has no fields"
+            )
+    if dataclasses.is_dataclass(schema):
         raise ValueError(
-            f"config file {name!r}: not UTF-8 text (byte "
-            f"0x{raw[e.start]:02x} at offset {e.start})"
+            f"--set {item!r}: {'.'.join(parts)!r} is a group of fields; set "
+            "one of them (e.g. --set "
+            f"{'.'.join(parts)}.{dataclasses.fields(schema)[0].name}=...)"
+        )
+
+
+def _override_yaml(item):
+    """The YAML document of one ``--set KEY=VALUE``: exactly one key.
+
+    KEY is a dotted field path of :class:`StudyConfig`, VALUE one YAML
+    scalar or flow sequence of scalars. The document is built from the key
+    in block style, with VALUE on its one line, and parsed back: it must
+    hold that one key with VALUE's own value, so a VALUE such as ``20,
+    norms: [h2]`` cannot add keys (it is refused).
+    """
+    import yaml
+
+    key, sep, value = item.partition("=")
+    key, value = key.strip(), value.strip()
+    if not sep or not key:
+        raise ValueError(
+            f"--set {item!r} must look like KEY=VALUE, e.g. duration=10"
+        )
+    parts = key.split(".")
+    if any(not p.isidentifier() for p in parts):
+        raise ValueError(
+            f"--set {item!r}: KEY must be a dotted field name such as "
+            f"wing.num_bars, got {key!r}"
+        )
+    _field_types(StudyConfig, parts, item)
+    if not value or "\n" in value or "\r" in value:
+        raise ValueError(
+            f"--set {item!r}: VALUE must be one YAML scalar or [list] on "
+            "one line (e.g. 20, [14, 8], true)"
+        )
+    bad = (
+        f"--set {item!r}: VALUE must be one YAML scalar or a [list] of "
+        "scalars (e.g. 20, [14, 8], true), for one key; use one --set per "
+        "field"
+    )
+    try:
+        parsed = yaml.safe_load(value)
+    except yaml.YAMLError:
+        raise ValueError(
+            f"--set {item!r}: key {key!r}: {value!r} is not a YAML value "
+            "(e.g. 20, [14, 8], true)"
         ) from None
+    scalar = (str, int, float, bool)
+    if not (isinstance(parsed, scalar) or (isinstance(parsed, list) and all(
+            isinstance(v, scalar) for v in parsed))):
+        raise ValueError(bad)
+    lines = [f"{'  ' * i}{p}:" for i, p in enumerate(parts)]
+    lines[-1] += f" {value}"
+    text = "\n".join(lines) + "\n"
+    expected = parsed
+    for p in reversed(parts):
+        expected = {p: expected}
+    try:
+        ok = yaml.safe_load(text) == expected
+    except yaml.YAMLError:
+        ok = False
+    if not ok:
+        raise ValueError(bad)
+    return text
 
 
 def _yaml_problem(e):
@@ -213,8 +340,12 @@ def load_study_config(path=None, *, overrides=()):
         A YAML file in the :class:`StudyConfig` schema; None starts from the
         defaults.
     overrides : sequence of str
-        Each ``dotted.key=value`` with a YAML value, e.g.
-        ``duration=10``, ``sqrt_gamma_ub=[14]``, ``wing.k2=0``.
+        Each ``dotted.key=value``: one field (a dotted path of the
+        schema) and one YAML scalar or flow sequence, e.g.
+        ``duration=10``, ``sqrt_gamma_ub=[14]``, ``wing.k2=0``; a value
+        that would set other keys is refused.
+
+    An empty file, or one of comments only, is the defaults.
 
     Returns
     -------
@@ -223,15 +354,18 @@ def load_study_config(path=None, *, overrides=()):
     Raises
     ------
     ValueError
-        One line naming the file (missing, a folder, not UTF-8, invalid
-        YAML, a value that does not fit the schema) or the override's key.
+        One line naming the file (missing, a folder, a FIFO or device,
+        larger than 1 MB, not UTF-8, invalid YAML, a value that does not
+        fit the schema) or ``--set`` and its key; or the first field out
+        of range (:meth:`StudyConfig.validate`, every field, including the
+        solver, the seed and the reweighting settings).
 
     Examples
     --------
     >>> load_study_config(overrides=["duration=abc"])
     Traceback (most recent call last):
     ...
-    ValueError: override 'duration=abc': key 'duration': could not convert \
+    ValueError: --set 'duration=abc': key 'duration': could not convert \
 string to float: 'abc'
     """
     import yaml
@@ -240,9 +374,17 @@ string to float: 'abc'
     if path is not None:
         text = _read_config_text(path)
         try:
-            config = yaml_load_typed(
-                schema=StudyConfig, data=text, defaults=config
-            )
+            # yaml_load_typed fails on a document with no node at all.
+            empty = yaml.safe_load(text) is None
+        except yaml.YAMLError as e:
+            raise ValueError(
+                f"config file {os.fspath(path)!r}: {_yaml_problem(e)}"
+            ) from None
+        try:
+            if not empty:
+                config = yaml_load_typed(
+                    schema=StudyConfig, data=text, defaults=config
+                )
         except yaml.YAMLError as e:
             raise ValueError(
                 f"config file {os.fspath(path)!r}: {_yaml_problem(e)}"
@@ -252,28 +394,20 @@ string to float: 'abc'
                 f"config file {os.fspath(path)!r}: {' '.join(str(e).split())}"
             ) from None
     for item in overrides:
-        key, sep, value = item.partition("=")
-        key = key.strip()
-        if not sep or not key:
-            raise ValueError(
-                f"override {item!r} must look like key=value, e.g. duration=10"
-            )
-        parts = key.split(".")
-        data = value.strip()
-        for part in reversed(parts):
-            data = f"{{{part}: {data}}}"
+        data = _override_yaml(item)
+        key = item.partition("=")[0].strip()
         try:
             config = yaml_load_typed(
                 schema=StudyConfig, data=data, defaults=config
             )
         except yaml.YAMLError:
             raise ValueError(
-                f"override {item!r}: key {key!r}: {value.strip()!r} is not "
-                "a YAML value (e.g. 20, [14, 8], true)"
+                f"--set {item!r}: key {key!r}: not a YAML value (e.g. 20, "
+                "[14, 8], true)"
             ) from None
         except (RuntimeError, ValueError, TypeError) as e:
             raise ValueError(
-                f"override {item!r}: key {key!r}: {' '.join(str(e).split())}"
+                f"--set {item!r}: key {key!r}: {' '.join(str(e).split())}"
             ) from None
     config.validate()
     return config

@@ -371,7 +371,11 @@ def run_sweep(config=None, *, output_dir="sweep_out", executor=None,
 
 
 def _sweep_command(args):
+    from drake_sparse.cli_inputs import check_sweep_args
     from drake_sparse.executor import make_executor
+
+    # The box angle and duration checks of design and study (issue 15).
+    check_sweep_args(args)
 
     config = SweepConfig(
         models=args.model, norms=args.norm, gamma0=args.gamma0,
@@ -428,10 +432,15 @@ def add_sweep_parser(sub):
     p.add_argument("--sqrt-gamma-ub", type=wrap(values("--sqrt-gamma-ub")),
                    default=[8.0, 14.0], help="actuator limits (default 8,14)")
     p.add_argument("--num-bars", type=int, default=5)
-    p.add_argument("--max-angle", type=float, default=0.5,
-                   help="largest joint angle of the LPV box [rad]")
+    from drake_sparse.spec import MAX_DURATION
+
+    # (--max-angle None: not given, see cli_inputs.check_sweep_args.)
+    p.add_argument("--max-angle", type=float, default=None,
+                   help="largest joint angle of the LPV box [rad] (default "
+                   "0.5; --model lpv only; above pi/2 a warning)")
     p.add_argument("--duration", type=float, default=5.0,
-                   help="nonlinear simulation per point [s] (peak control)")
+                   help="nonlinear simulation per point [s] (peak control; "
+                   f"at most {MAX_DURATION:g})")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--solver", default="default",
                    help="SDP solver (default: the project's default)")

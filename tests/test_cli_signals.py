@@ -100,7 +100,7 @@ def test_interrupted_study_leaves_earlier_output(
     before = tree_bytes(tmp_path / "out")
     # A long simulation, so the run is surely still going at the signal.
     args = ["study", "-o", "out", "--overwrite", *TINY,
-            "--set", "duration=5000"]
+            "--set", "duration=3600"]
     child = Child(args, cwd=tmp_path)
     child.wait_for(
         lambda: any(n.startswith(".out.tmp-") for n in os.listdir(tmp_path)),
@@ -212,7 +212,7 @@ def test_interrupted_parallel_study_leaves_no_process(tmp_path):
     # the worker was killed while waiting for them and the pool's
     # processes were left running after the command had exited.
     args = ["study", "-o", "out", *TINY, "--set", "norms=[hinf,h2]",
-            "--set", "duration=5000", "--workers", "2"]
+            "--set", "duration=3600", "--workers", "2"]
     child = Child(args, cwd=tmp_path)
     # Both designs done: the pool now runs the (long) simulations.
     child.wait_for(
