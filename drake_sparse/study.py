@@ -276,7 +276,7 @@ def _override_yaml(item):
     key, value = key.strip(), value.strip()
     if not sep or not key:
         raise ValueError(
-            f"--set {item!r} must look like KEY=VALUE, e.g. duration=10"
+            f"--set {item!r} must look like key=value, e.g. duration=10"
         )
     parts = key.split(".")
     if any(not p.isidentifier() for p in parts):
