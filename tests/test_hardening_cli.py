@@ -152,13 +152,20 @@ def test_absurd_durations_are_refused(tmp_path):
 
 
 @pytest.mark.parametrize("command", ["design", "sweep"])
-def test_max_angle_nan_is_an_error_without_a_warning(tmp_path, command):
-    for v in ("nan", "inf", "-1"):
-        r = cli(command, "--model", "lpv", "--max-angle", v, "-o", "out",
-                cwd=tmp_path)
-        refused(r, "--max-angle", "finite")
-        assert "warning" not in r.stderr
+def test_max_angle_nan_is_an_error_without_a_warning(tmp_path, command,
+                                                     capsys):
+    r = cli(command, "--model", "lpv", "--max-angle", "nan", "-o", "out",
+            cwd=tmp_path)
+    refused(r, "--max-angle", "finite")
+    assert "warning" not in r.stderr
     assert os.listdir(tmp_path) == []
+    # The same one check, in process, for the other bad angles.
+    from drake_sparse.cli_inputs import check_max_angle
+
+    for v in (float("inf"), -1.0, 0.0):
+        with pytest.raises(ValueError, match="--max-angle must be a finite"):
+            check_max_angle(v, ["lpv"], command=command)
+    assert capsys.readouterr().err == ""
 
 
 def test_sweep_checks_the_box_as_design_does(tmp_path):
@@ -178,19 +185,23 @@ def test_sweep_checks_the_box_as_design_does(tmp_path):
 # 30 ------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("setting, words", [
-    ("seed=-1", ["seed", "-1"]),
-    ("solver=nope", ["solver", "'nope'"]),
-    ("solver=</script><script>x", ["solver"]),
-    ("reweighting.eps=-1", ["reweighting.eps"]),
-    ("reweighting.max_iterations=0", ["reweighting.max_iterations"]),
-    ("reweighting.tol=0", ["reweighting.tol"]),
-])
-def test_study_fields_fail_before_any_work(tmp_path, setting, words):
-    r = cli("study", "-o", "out", *TINY, "--set", setting, cwd=tmp_path)
-    refused(r, *words)
+def test_study_fields_fail_before_any_work(tmp_path):
+    r = cli("study", "-o", "out", *TINY, "--set", "seed=-1", cwd=tmp_path)
+    refused(r, "seed", "-1")
     assert r.stdout == ""
     assert os.listdir(tmp_path) == []
+    # The rest of the same validation (load_study_config, as the CLI).
+    for setting, words in [
+        ("solver=nope", "solver must be one of .*got 'nope'"),
+        ("solver=</script><script>x", "solver must be one of"),
+        ("reweighting.eps=-1", "reweighting.eps must be"),
+        ("reweighting.max_iterations=0", "reweighting.max_iterations must"),
+        ("reweighting.tol=0", "reweighting.tol must be"),
+        ("reweighting.prune_threshold=-1", "reweighting.prune_threshold"),
+        ("seed=4294967296", "seed must be an integer"),
+    ]:
+        with pytest.raises(ValueError, match=words):
+            load_study_config(overrides=[setting])
 
 
 # 33 ------------------------------------------------------------------------
