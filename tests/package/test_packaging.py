@@ -66,10 +66,11 @@ def test_non_editable_install_finds_the_default_scenario(tmp_path):
     assert (target / "drake_sparse" / "models" / "study.yaml").is_file()
     assert (target / "drake_sparse" / "py.typed").is_file()
     code = (
-        "import drake_sparse, drake_sparse.cli.main as cli\n"
+        "import drake_sparse\n"
+        "from drake_sparse.cli.arguments import default_scenario\n"
         "from drake_sparse.workflows.study import (\n"
         "    StudyConfig, load_study_config)\n"
-        "path = cli._default_scenario()\n"
+        "path = default_scenario()\n"
         "assert load_study_config(path) == StudyConfig()\n"
         "print(drake_sparse.__file__); print(path)\n"
     )
