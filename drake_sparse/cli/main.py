@@ -137,6 +137,7 @@ def _design(args):
         args.output, "--output", may_replace=is_design_file
     )
     _quiet_drake()
+    from drake_sparse.common.spec import DesignSpec
     from drake_sparse.sparsity.reweighting import design_sparse_actuators
     from drake_sparse.wing.lpv import (
         OutputWeights,
@@ -177,8 +178,7 @@ def _design(args):
         f"W {'scheduled' if args.scheduling == 'scheduled' else 'constant'}"
     )
     say.set_doing("solving the first reweighting SDP")
-    design = design_sparse_actuators(
-        model,
+    spec = DesignSpec(
         norm=args.norm,
         gamma0=args.gamma0,
         gamma_ub=gamma_ub,
@@ -187,8 +187,8 @@ def _design(args):
         prune_threshold=args.prune_threshold,
         solver=args.solver,
         formulation=args.formulation,
-        progress=say,
     )
+    design = design_sparse_actuators(model, spec, progress=say)
     reweighted, reweighted_design = list(design.actuators), design
     if args.polish:
         from drake_sparse.sparsity.polish import polish_design

@@ -31,10 +31,11 @@ Traceback (most recent call last):
 ValueError: DesignSpec.norm must be one of ('hinf', 'h2'), got 'hinfinity'
 """
 
+import dataclasses
 import math
 import numbers
 from collections.abc import Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import Any, Literal
 
 __all__ = [
@@ -124,22 +125,41 @@ def validate_actuators(
     return sorted(out) if sort else out
 
 
-def _positive(name, value, *, allow_inf=False):
+def _positive(name, value, *, allow_inf=False, allow_zero=False):
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise ValueError(f"DesignSpec.{name} must be a number, got {value!r}")
     v = float(value)
-    if not (v > 0.0 and (allow_inf or math.isfinite(v))):
-        bound = "> 0 (inf allowed)" if allow_inf else "finite and > 0"
+    ok = v >= 0.0 if allow_zero else v > 0.0
+    if not (ok and (allow_inf or math.isfinite(v))):
+        rel = ">= 0" if allow_zero else "> 0"
+        bound = f"{rel} (inf allowed)" if allow_inf else f"finite and {rel}"
         raise ValueError(f"DesignSpec.{name} must be {bound}, got {value!r}")
+
+
+def _integer(name, value, minimum):
+    if isinstance(value, bool) or not isinstance(
+        value, numbers.Integral
+    ) or value < minimum:
+        raise ValueError(
+            f"DesignSpec.{name} must be an integer >= {minimum}, "
+            f"got {value!r}"
+        )
+
+
+#: The fields of :class:`DesignSpec` that are not keyword arguments of
+#: ``design_sparse_actuators`` (it starts from every actuator).
+_NOT_REWEIGHTING = ("actuators",)
 
 
 @dataclass
 class DesignSpec:
     """What a sparse design must achieve, and how the search runs.
 
-    Field names are the keyword arguments of
-    :func:`drake_sparse.sparsity.reweighting.design_sparse_actuators` and
-    :func:`drake_sparse.lmi.synthesis.solve_sparse_lmi`.
+    The one specification object, with the one set of defaults: field
+    names (and defaults) are the keyword arguments of
+    :func:`drake_sparse.sparsity.reweighting.design_sparse_actuators`, which
+    takes a ``DesignSpec`` whole, and of
+    :func:`drake_sparse.lmi.synthesis.solve_sparse_lmi` (:meth:`lmi_kwargs`).
     """
 
     # Performance norm: "hinf" (Theorem 1) or "h2" (Theorem 2).
@@ -154,19 +174,45 @@ class DesignSpec:
     scheduled: bool = True
     # Candidate actuators (0-based); None for all of the model's.
     actuators: list[int] | None = None
-    # Reweighting: alpha_i = 1 / (eps + gamma_i) (Candes, Wakin, Boyd 2008).
+    # Reweighting: the final eps of alpha_i = 1 / (eps + gamma_i) (Candes,
+    # Wakin, Boyd 2008).
     eps: float = 1e-3
     # Reweighting: cap on the number of solves, the first included.
-    max_iterations: int = 10
+    max_iterations: int = 30
     # Reweighting: tolerance on the relative change of Gamma.
     tol: float = 1e-3
     # Actuators with gamma_i <= prune_threshold are removed.
     prune_threshold: float = 1e-3
-    # Conic solver by name ("clarabel", "mosek", "scs", ...).
-    solver: str = "clarabel"
+    # Conic solver by name ("clarabel", "mosek", "scs", ...), or "auto"
+    # (by formulation and norm).
+    solver: str = "auto"
+    # Reweighting: the first reweighting's eps (None: eps, no schedule).
+    eps_start: float | None = None
+    # Reweighting: eps_{k+1} = max(eps, eps_decay * eps_k), in (0, 1].
+    eps_decay: float = 0.1
+    # The "settled" stop: solves with the set unchanged.
+    patience: int = 3
+    # The "settled" stop: solves ahead of the constant-rate projection.
+    horizon: int = 20
+    # Falling gamma_i at most confirm_falling * prune_threshold are tried
+    # for removal by one minimum-gamma0 solve (0: never).
+    confirm_falling: float = 100.0
+    # Options passed to the conic solver (None: the formulation's).
+    solver_options: dict[str, Any] | None = None
+    # Certificate: random frozen rho checked besides the vertices.
+    num_samples: int = 64
+    # Certificate: seed of those samples.
+    seed: int = 0
+    # LMI form: "vertices", "multiplier" or "auto".
+    formulation: str = "vertices"
 
     def validate(self, nu: int | None = None) -> None:
         """Checks every field (and the actuators against ``nu`` if given).
+
+        Parameters
+        ----------
+        nu : int or None, optional
+            The model's number of actuators (None: not known yet).
 
         Raises
         ------
@@ -186,20 +232,49 @@ class DesignSpec:
                 self.actuators, nu, name="DesignSpec.actuators"
             )
         _positive("eps", self.eps)
-        _positive("tol", self.tol)
-        _positive("prune_threshold", self.prune_threshold)
-        m = self.max_iterations
-        if isinstance(m, bool) or not isinstance(m, numbers.Integral) or m < 1:
+        if self.eps_start is not None:
+            _positive("eps_start", self.eps_start)
+        _positive("eps_decay", self.eps_decay)
+        if self.eps_decay > 1:
             raise ValueError(
-                f"DesignSpec.max_iterations must be an integer >= 1, got {m!r}"
+                f"DesignSpec.eps_decay must be in (0, 1], got "
+                f"{self.eps_decay!r}"
             )
+        _integer("max_iterations", self.max_iterations, 1)
+        _positive("tol", self.tol)
+        _positive("prune_threshold", self.prune_threshold, allow_zero=True)
+        _integer("patience", self.patience, 1)
+        _integer("horizon", self.horizon, 1)
+        _positive("confirm_falling", self.confirm_falling, allow_zero=True)
         if not isinstance(self.solver, str) or not self.solver:
             raise ValueError(
                 f"DesignSpec.solver must be a solver name, got {self.solver!r}"
             )
+        if self.formulation not in ("vertices", "multiplier", "auto"):
+            raise ValueError(
+                "DesignSpec.formulation must be one of ('vertices', "
+                f"'multiplier', 'auto'), got {self.formulation!r}"
+            )
+        _integer("num_samples", self.num_samples, 0)
+        if self.seed is not None and (
+            isinstance(self.seed, bool)
+            or not isinstance(self.seed, numbers.Integral)
+        ):
+            raise ValueError(
+                f"DesignSpec.seed must be an integer, got {self.seed!r}"
+            )
 
     def reweighting_kwargs(self) -> dict[str, Any]:
-        """Keyword arguments of ``design_sparse_actuators`` (validated)."""
+        """Keyword arguments of ``design_sparse_actuators`` (validated).
+
+        Every field but ``actuators`` (``design_sparse_actuators`` takes the
+        spec itself too: ``design_sparse_actuators(model, spec)``).
+
+        Raises
+        ------
+        ValueError
+            For an invalid field, or ``actuators`` set.
+        """
         self.validate()
         if self.actuators is not None:
             raise ValueError(
@@ -207,17 +282,18 @@ class DesignSpec:
                 "every actuator of the model; select candidates with "
                 "model.select_actuators(...)"
             )
-        return dict(
-            norm=self.norm,
-            gamma0=float(self.gamma0),
-            gamma_ub=float(self.gamma_ub),
-            scheduled=self.scheduled,
-            eps=float(self.eps),
-            max_iterations=int(self.max_iterations),
-            tol=float(self.tol),
-            prune_threshold=float(self.prune_threshold),
-            solver=self.solver,
-        )
+        out = {
+            f.name: getattr(self, f.name)
+            for f in fields(self)
+            if f.name not in _NOT_REWEIGHTING
+        }
+        for name in ("gamma0", "gamma_ub", "eps", "tol", "prune_threshold",
+                     "eps_decay", "confirm_falling"):
+            out[name] = float(out[name])
+        if out["eps_start"] is not None:
+            out["eps_start"] = float(out["eps_start"])
+        out["max_iterations"] = int(out["max_iterations"])
+        return out
 
     def lmi_kwargs(self) -> dict[str, Any]:
         """Keyword arguments of ``solve_sparse_lmi`` (validated)."""
@@ -229,4 +305,23 @@ class DesignSpec:
             actuators=self.actuators,
             scheduled=self.scheduled,
             solver=self.solver,
+            solver_options=self.solver_options,
+            formulation=self.formulation,
         )
+
+    def replace(self, **changes: Any) -> "DesignSpec":
+        """A copy with ``changes`` (field names) applied, not validated.
+
+        Raises
+        ------
+        TypeError
+            Naming a keyword that is not a field.
+        """
+        names = {f.name for f in fields(self)}
+        unknown = sorted(set(changes) - names)
+        if unknown:
+            raise TypeError(
+                f"DesignSpec has no field {unknown[0]!r} (fields: "
+                f"{', '.join(sorted(names))})"
+            )
+        return dataclasses.replace(self, **changes)

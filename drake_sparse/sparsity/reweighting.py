@@ -66,6 +66,15 @@ This is the "reweighting" stage of the pipeline (the paper's Section
    of the LMI solver). A design whose certificate fails is not returned:
    :class:`CertificationError` is raised, carrying the certificate.
 
+The loop is a small state machine: :func:`design_spec` checks and
+normalises the :class:`~drake_sparse.common.spec.DesignSpec` (keyword
+arguments override its fields), :class:`ReweightRun` holds what every
+step shares (model, spec, progress, the history of solves),
+:class:`ReweightState` the loop's state (weights, eps, the active set, the
+pending removals, the last Gamma, counters, the stop reason), and
+:func:`reweight_step` does one iteration (steps 1-3) and says whether the
+loop stops; :func:`finish_design` then does steps 4 and 5.
+
 :func:`polish_design` (:mod:`drake_sparse.sparsity.polish`, re-exported here)
 then
 tries to drop each remaining actuator, smallest ``gamma_i`` first, and
@@ -84,6 +93,9 @@ The baselines (exact minimum, greedy elimination, comparison) live in
 import itertools
 import math
 import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -91,9 +103,11 @@ from drake_sparse.common.errors import (
     InfeasibleSpecificationError,
     SolverFailureError,
 )
-from drake_sparse.common.spec import validate_norm
+from drake_sparse.common.spec import DesignSpec, validate_norm
 from drake_sparse.design.history import ReweightIteration
+from drake_sparse.design.sparse_design import SparseDesign
 from drake_sparse.lmi.gamma0 import minimum_gamma0, minimum_gamma0_design
+from drake_sparse.lmi.solution import LmiSolution
 from drake_sparse.lmi.synthesis import solve_sparse_lmi
 from drake_sparse.model.lpv import AffineLpvModel
 from drake_sparse.sparsity.polish import (
@@ -106,7 +120,12 @@ from drake_sparse.sparsity.subset_search import (
 )
 
 __all__ = [
+    "ReweightRun",
+    "ReweightState",
     "design_sparse_actuators",
+    "design_spec",
+    "finish_design",
+    "reweight_step",
 ]
 
 
@@ -161,39 +180,30 @@ _FAILURES = (InfeasibleSpecificationError, SolverFailureError)
 
 
 def design_sparse_actuators(
-    model,
+    model: AffineLpvModel,
+    spec: DesignSpec | None = None,
     *,
-    norm,
-    gamma0,
-    gamma_ub,
-    scheduled=True,
-    eps=1e-3,
-    eps_start=None,
-    eps_decay=0.1,
-    max_iterations=30,
-    tol=1e-3,
-    prune_threshold=1e-3,
-    patience=3,
-    horizon=20,
-    confirm_falling=100.0,
-    solver="auto",
-    solver_options=None,
-    progress=print,
-    num_samples=64,
-    seed=0,
-    formulation="vertices",
-):
+    progress: Callable[[str], Any] | None = print,
+    **fields: Any,
+) -> SparseDesign:
     """Sparse actuator selection by reweighted l1 minimisation of Gamma.
 
     Parameters
     ----------
     model : AffineLpvModel
         The plant with all candidate actuators.
+    spec : DesignSpec, optional
+        The specification (default ``DesignSpec()``); every field below
+        but ``progress`` is a field of it, and a keyword argument overrides
+        that field (``design_sparse_actuators(model, norm="h2", ...)``, as
+        before the spec existed, builds one from the defaults). Its
+        ``actuators`` must be None (select candidates with
+        ``model.select_actuators(...)``).
     norm : {"hinf", "h2"}
         Theorem 1 (H-infinity) or Theorem 2 (H2).
-    gamma0 : float
+    gamma0 : float, optional
         The performance bound ``||G_{w->z}|| < gamma0``.
-    gamma_ub : float
+    gamma_ub : float, optional
         Upper bound on every ``gamma_i`` (``inf`` for none).
     scheduled : bool, optional
         Scheduled ``K(rho)`` (default) or a constant gain.
@@ -246,7 +256,8 @@ def design_sparse_actuators(
     Raises
     ------
     ValueError
-        For invalid arguments (naming them), and
+        For invalid arguments (naming them; an unknown keyword is a
+        TypeError), and
         :class:`~drake_sparse.lmi.synthesis.InfeasibleSpecificationError` (a
         ValueError) when the specification is infeasible even with all
         actuators.
@@ -255,56 +266,167 @@ def design_sparse_actuators(
     CertificationError
         When the final design fails its certificate.
     """
+    spec = design_spec(model, spec, progress, **fields)
+    run = ReweightRun(model, spec, progress)
+    state = ReweightState.initial(spec, model.nu)
+    while not reweight_step(run, state):
+        pass
+    return finish_design(run, state)
+
+
+def design_spec(
+    model: AffineLpvModel,
+    spec: DesignSpec | None,
+    progress: Callable[[str], Any] | None = None,
+    **fields: Any,
+) -> DesignSpec:
+    """The validated, normalised spec of one ``design_sparse_actuators``.
+
+    Parameters
+    ----------
+    model : AffineLpvModel
+    spec : DesignSpec or None
+        None: ``DesignSpec()``.
+    progress : callable or None, optional
+        Checked only (callable or None).
+    **fields
+        Overrides of ``spec``'s fields.
+
+    Returns
+    -------
+    DesignSpec
+        A copy with ``gamma0`` and ``gamma_ub`` floats, ``scheduled`` a bool
+        and ``eps_start`` resolved (``eps`` when None).
+
+    Raises
+    ------
+    ValueError
+        Naming the invalid argument (in the wording of the keyword
+        arguments, then of :meth:`DesignSpec.validate`).
+    TypeError
+        For a keyword that is no field of :class:`DesignSpec`.
+    """
+    if spec is None:
+        spec = DesignSpec()
+    elif not isinstance(spec, DesignSpec):
+        raise ValueError(
+            f"spec must be a DesignSpec, got {type(spec).__name__}"
+        )
+    spec = spec.replace(**fields)
     gamma0, gamma_ub, scheduled = check_common(
-        model, norm, gamma0, gamma_ub, scheduled
+        model, spec.norm, spec.gamma0, spec.gamma_ub, spec.scheduled
     )
-    check_number("eps", eps)
-    eps_start = eps if eps_start is None else eps_start
+    check_number("eps", spec.eps)
+    eps_start = spec.eps if spec.eps_start is None else spec.eps_start
     check_number("eps_start", eps_start)
-    check_number("eps_decay", eps_decay)
-    if eps_decay > 1:
-        raise ValueError(f"eps_decay must be in (0, 1], got {eps_decay}")
-    check_int("max_iterations", max_iterations, 1)
-    check_number("tol", tol)
-    check_number("prune_threshold", prune_threshold, strict=False)
-    check_int("patience", patience, 1)
-    check_int("horizon", horizon, 1)
-    check_number("confirm_falling", confirm_falling, strict=False)
+    check_number("eps_decay", spec.eps_decay)
+    if spec.eps_decay > 1:
+        raise ValueError(f"eps_decay must be in (0, 1], got {spec.eps_decay}")
+    check_int("max_iterations", spec.max_iterations, 1)
+    check_number("tol", spec.tol)
+    check_number("prune_threshold", spec.prune_threshold, strict=False)
+    check_int("patience", spec.patience, 1)
+    check_int("horizon", spec.horizon, 1)
+    check_number("confirm_falling", spec.confirm_falling, strict=False)
     if progress is not None and not callable(progress):
         raise ValueError(
             f"progress must be callable or None, got {type(progress).__name__}"
         )
-    check_int("num_samples", num_samples, 0)
-    say = progress if progress is not None else (lambda _line: None)
-    nu = model.nu
-    kw = dict(norm=norm, gamma0=gamma0, gamma_ub=gamma_ub,
-              scheduled=scheduled, solver=solver,
-              solver_options=solver_options, formulation=formulation)
-    t_start = time.perf_counter()
-    history = []
-    counter = itertools.count()
+    check_int("num_samples", spec.num_samples, 0)
+    if spec.actuators is not None:
+        raise ValueError(
+            "DesignSpec.actuators: design_sparse_actuators starts from "
+            "every actuator of the model; select candidates with "
+            "model.select_actuators(...)"
+        )
+    spec = spec.replace(gamma0=gamma0, gamma_ub=gamma_ub,
+                        scheduled=scheduled, eps_start=eps_start)
+    spec.validate(model.nu)
+    return spec
 
-    def run(actuators, alpha, stage, retries=True):
-        """One solve on `actuators`, recorded in the history (failures
-        too). Returns the LmiSolution and the solve time. ``retries=False``
-        where a minimum-gamma0 solve is the cheaper fallback (a removal's
-        check, the final re-solve)."""
-        k = next(counter)
+
+class ReweightRun:
+    """What one reweighting run shares across its steps: the model, the
+    spec, the progress callback and the history of every solve.
+
+    Parameters
+    ----------
+    model : AffineLpvModel
+        The plant with all candidate actuators.
+    spec : DesignSpec
+        Validated and normalised (:func:`design_spec`).
+    progress : callable or None, optional
+        One line per solve; None for silence.
+
+    Attributes
+    ----------
+    history : list of ReweightIteration
+        Every solve so far, failures included, in order.
+    """
+
+    def __init__(
+        self,
+        model: AffineLpvModel,
+        spec: DesignSpec,
+        progress: Callable[[str], Any] | None = None,
+    ) -> None:
+        self.model = model
+        self.spec = spec
+        self.say = progress if progress is not None else (lambda _line: None)
+        self.nu = model.nu
+        self.kw = dict(norm=spec.norm, gamma0=spec.gamma0,
+                       gamma_ub=spec.gamma_ub, scheduled=spec.scheduled,
+                       solver=spec.solver,
+                       solver_options=spec.solver_options,
+                       formulation=spec.formulation)
+        self.t_start = time.perf_counter()
+        self.history: list[ReweightIteration] = []
+        self.counter = itertools.count()
+
+    def solve(
+        self,
+        actuators: list[int],
+        alpha: np.ndarray | None,
+        stage: str,
+        retries: bool = True,
+    ) -> tuple[LmiSolution, float]:
+        """One solve on ``actuators``, recorded in the history (failures
+        too).
+
+        Parameters
+        ----------
+        actuators : list of int
+        alpha : numpy.ndarray or None
+            Weights of all ``nu`` actuators (None: equal weights).
+        stage : str
+            ``"reweight"``, ``"final"`` or ``"restore"``.
+        retries : bool, optional
+            False where a minimum-gamma0 solve is the cheaper fallback (a
+            removal's check, the final re-solve).
+
+        Returns
+        -------
+        (LmiSolution, float)
+            The solution and the solve time.
+        """
+        spec, nu = self.spec, self.nu
+        k = next(self.counter)
         weights = np.zeros(nu)
         weights[actuators] = 1.0 if alpha is None else alpha[actuators]
         t0 = time.perf_counter()
-        args = dict(kw)
+        args = dict(self.kw)
         if stage in ("final", "restore"):
             # The minimum-gamma0 point is the fallback: no long stall.
             args["solver_options"] = fallback_options(
-                solver_options, solver, model, formulation, norm)
+                spec.solver_options, spec.solver, self.model,
+                spec.formulation, spec.norm)
         try:
             sol = solve_sparse_lmi(
-                model, actuators=actuators,
+                self.model, actuators=actuators,
                 weights=None if alpha is None else alpha[actuators],
                 retries=retries, **args)
         except _FAILURES as e:
-            history.append(ReweightIteration(
+            self.history.append(ReweightIteration(
                 iteration=k, weights=weights.tolist(),
                 gammas=[math.nan] * nu, objective=math.nan, active_set=[],
                 solve_time=time.perf_counter() - t0,
@@ -314,8 +436,9 @@ def design_sparse_actuators(
         dt = time.perf_counter() - t0
         active = list(sol.actuators)
         if stage == "reweight":
-            active = [i for i in active if sol.gammas[i] > prune_threshold]
-        history.append(ReweightIteration(
+            active = [i for i in active
+                      if sol.gammas[i] > spec.prune_threshold]
+        self.history.append(ReweightIteration(
             iteration=k, weights=weights.tolist(),
             gammas=sol.gammas.tolist(), objective=float(sol.objective),
             active_set=active, solve_time=dt, status=str(sol.status),
@@ -323,22 +446,38 @@ def design_sparse_actuators(
         ))
         return sol, dt
 
-    def feasible_without(actuators, it, why=None):
+    def feasible_without(
+        self, actuators: list[int], it: int, why: str | None = None
+    ) -> bool:
         """Whether ``actuators`` alone meet gamma0, by one minimum-gamma0
-        solve (the polish's rule), recorded in the history; ``why`` the
-        progress line's reason (default: the l1 solve failed)."""
+        solve (the polish's rule), recorded in the history.
+
+        Parameters
+        ----------
+        actuators : list of int
+        it : int
+            The reweighting iteration (for the progress line).
+        why : str or None, optional
+            The progress line's reason (default: the l1 solve failed).
+
+        Returns
+        -------
+        bool
+        """
+        nu, say = self.nu, self.say
         t0 = time.perf_counter()
-        spec = {k: v for k, v in kw.items()
+        spec = {k: v for k, v in self.kw.items()
                 if k not in ("gamma0", "solver_options")}
         try:
-            g0 = float(minimum_gamma0(model, actuators=actuators, **spec))
+            g0 = float(minimum_gamma0(self.model, actuators=actuators,
+                                      **spec))
         except InfeasibleSpecificationError:
             g0 = math.inf
         except SolverFailureError:
             g0 = math.nan
-        ok = g0 * (1 + FEASIBILITY_MARGIN) < gamma0
-        history.append(ReweightIteration(
-            iteration=next(counter), weights=[0.0] * nu,
+        ok = g0 * (1 + FEASIBILITY_MARGIN) < self.spec.gamma0
+        self.history.append(ReweightIteration(
+            iteration=next(self.counter), weights=[0.0] * nu,
             gammas=[math.nan] * nu, objective=math.nan,
             active_set=list(actuators) if ok else [],
             solve_time=time.perf_counter() - t0,
@@ -356,135 +495,278 @@ def design_sparse_actuators(
                    else ">= gamma0 (or failed): reweighting on"))
         return ok
 
-    def minimum_point(actuators, stage):
+    def minimum_point(
+        self, actuators: list[int], stage: str
+    ) -> tuple[LmiSolution, float]:
         """The minimum-gamma0 point on ``actuators`` as the design,
-        recorded in the history like a solve."""
+        recorded in the history like a solve.
+
+        Returns
+        -------
+        (LmiSolution, float)
+            The solution and the solve time.
+        """
+        nu = self.nu
         t0 = time.perf_counter()
-        spec = {k: v for k, v in kw.items() if k != "solver_options"}
+        spec = {k: v for k, v in self.kw.items() if k != "solver_options"}
         try:
-            sol = minimum_gamma0_design(model, actuators=actuators, **spec)
+            sol = minimum_gamma0_design(self.model, actuators=actuators,
+                                        **spec)
         except _FAILURES as e:
-            history.append(ReweightIteration(
-                iteration=next(counter), weights=[0.0] * nu,
+            self.history.append(ReweightIteration(
+                iteration=next(self.counter), weights=[0.0] * nu,
                 gammas=[math.nan] * nu, objective=math.nan, active_set=[],
                 solve_time=time.perf_counter() - t0,
                 status=f"failed: {type(e).__name__}", stage=stage))
             raise
         dt = time.perf_counter() - t0
-        history.append(ReweightIteration(
-            iteration=next(counter),
+        self.history.append(ReweightIteration(
+            iteration=next(self.counter),
             weights=[1.0 if j in actuators else 0.0 for j in range(nu)],
             gammas=sol.gammas.tolist(), objective=float(sol.objective),
             active_set=list(sol.actuators), solve_time=dt,
             status=f"{sol.status} (minimum-gamma0 point)", stage=stage))
         return sol, dt
 
-    alpha = np.ones(nu)
-    current = list(range(nu))   # the actuators with variables
-    kept = set()                # put back after a failed early removal
-    removed = []                # removed before the coming solve
-    sol = None
-    gam_prev = None
-    trail = []                  # Gamma of the last three solves
-    unchanged = 0
-    eps_k = eps_start
-    eps_solve = math.inf  # eps of the weights of the coming solve
-    converged = False
-    stop_reason = f"iteration cap ({max_iterations})"
-    tested = set()  # falling sets whose removal was tried (step 3c)
-    for it in range(max_iterations):
-        try:
-            new, dt = run(current, alpha, "reweight", retries=not removed)
-        except _FAILURES as e:
-            if sol is None:
-                raise
-            if removed and isinstance(e, SolverFailureError) and (
-                    feasible_without(current, it)):
-                # A numerical failure is no sign of infeasibility: the
-                # minimum-gamma0 problem says the smaller set is feasible,
-                # so the removal stands and the set is decided.
-                stop_reason = (f"removal of {removed} confirmed by the "
-                               "minimum gamma0 (the l1 solve failed "
-                               "numerically)")
-                converged = True
-                break
-            if removed:
-                # The early removal was not negligible after all: put back
-                # the largest of the removed (kept to the end), retry.
-                i = max(removed, key=lambda j: (sol.gammas[j], j))
-                say(f"[reweight {it:2d}] without {removed} the solve fails "
-                    f"({type(e).__name__}); keeping actuator {i}")
-                kept.add(i)
-                removed.remove(i)
-                current = sorted(current + [i])
-                unchanged = 0
-                continue
-            # Reweighting only changes the objective, not the feasible set:
-            # a failure here is numerical. Keep the last good iterate.
-            say(f"[reweight {it:2d}] solve failed ({e}); stopping with the "
-                "previous iterate")
-            stop_reason = "solver failure"
-            break
-        sol, removed = new, []
-        g = sol.gammas
-        trail = (trail + [g.copy()])[-3:]
-        small = [i for i in current
-                 if g[i] <= prune_threshold and i not in kept]
-        if gam_prev is None:
-            change = math.inf
-        else:
-            change = float(np.max(np.abs(g - gam_prev))) / max(
-                float(np.max(np.abs(gam_prev))), np.finfo(float).tiny)
-        eps_text = "-" if math.isinf(eps_solve) else f"{eps_solve:.3g}"
-        say(
-            f"[reweight {it:2d}] actuators {current} ({len(current)}/{nu})  "
-            f"Gamma {fmt_vec(g)}  eps {eps_text}  objective "
-            f"{sol.objective:.6g}  change {change:.2e}  {dt:.2f} s  "
-            f"{sol.status}" + (f"  removing {small}" if small else "")
-        )
-        if small:
-            removed = small
-            current = [i for i in current if i not in small]
-            unchanged = 0
-        else:
-            unchanged += 1
-            if change < tol and eps_solve <= eps:
-                converged = True
-                stop_reason = f"converged (change {change:.2e} < tol {tol:g})"
-                break
-            if unchanged >= patience and eps_solve <= eps:
-                falling = still_falling(
-                    trail, [i for i in current if i not in kept],
-                    prune_threshold=prune_threshold, horizon=horizon,
-                    tol=tol)
-                if not falling:
-                    converged = True
-                    stop_reason = (
-                        f"settled (set unchanged for {unchanged} solves, no "
-                        f"gamma_i reaching {prune_threshold:g} within "
-                        f"{horizon} more or falling ever faster)")
-                    break
-                rest = [i for i in current if i not in falling]
-                small_fall = all(
-                    g[i] <= confirm_falling * prune_threshold
-                    for i in falling)
-                if small_fall and rest and tuple(falling) not in tested:
-                    tested.add(tuple(falling))
-                    if feasible_without(rest, it, why=(
-                            f"only {falling} still falling")):
-                        removed, current = list(falling), rest
-                        converged = True
-                        stop_reason = (
-                            f"settled but for {falling}, still falling, "
-                            "whose removal the minimum gamma0 confirms (set "
-                            f"unchanged for {unchanged} solves)")
-                        break
-        gam_prev = g.copy()
-        alpha = 1.0 / (eps_k + g)
-        eps_solve, eps_k = eps_k, max(eps, eps_decay * eps_k)
 
+@dataclass
+class ReweightState:
+    """The reweighting loop's state between two steps.
+
+    Attributes
+    ----------
+    alpha : numpy.ndarray
+        The weights of the coming solve (all ``nu`` actuators).
+    current : list of int
+        The actuators with variables in the coming solve.
+    eps_k : float
+        The eps of the next reweighting, ``alpha_i = 1 / (eps_k + gamma_i)``.
+    eps_solve : float
+        The eps of the coming solve's weights (inf: the unweighted first).
+    iteration : int
+        Steps taken (the coming step's number).
+    max_iterations : int
+        The step cap.
+    kept : set of int
+        Put back after a failed early removal (kept to the end).
+    removed : list of int
+        Removed before the coming solve (its check pending).
+    sol : LmiSolution or None
+        The last successful reweighting solve.
+    gam_prev : numpy.ndarray or None
+        Gamma of the solve before ``sol`` (None before the second).
+    trail : list of numpy.ndarray
+        Gamma of the last three solves, oldest first.
+    unchanged : int
+        Solves with the active set unchanged.
+    tested : set of tuple
+        Falling sets whose removal was tried (step 3c).
+    converged : bool
+    stop_reason : str
+        Why the loop stopped (the iteration cap until another stop).
+    done : bool
+        The loop has stopped.
+    """
+
+    alpha: np.ndarray
+    current: list[int]
+    eps_k: float
+    max_iterations: int
+    eps_solve: float = math.inf
+    iteration: int = 0
+    kept: set[int] = field(default_factory=set)
+    removed: list[int] = field(default_factory=list)
+    sol: LmiSolution | None = None
+    gam_prev: np.ndarray | None = None
+    trail: list[np.ndarray] = field(default_factory=list)
+    unchanged: int = 0
+    tested: set[tuple[int, ...]] = field(default_factory=set)
+    converged: bool = False
+    stop_reason: str = ""
+    done: bool = False
+
+    @classmethod
+    def initial(cls, spec: DesignSpec, nu: int) -> "ReweightState":
+        """The state before the first (unweighted) solve.
+
+        Parameters
+        ----------
+        spec : DesignSpec
+            Normalised (:func:`design_spec`: ``eps_start`` set).
+        nu : int
+            Number of actuators (all active).
+
+        Returns
+        -------
+        ReweightState
+        """
+        eps_start = spec.eps if spec.eps_start is None else spec.eps_start
+        return cls(
+            alpha=np.ones(nu), current=list(range(nu)), eps_k=eps_start,
+            max_iterations=int(spec.max_iterations),
+            stop_reason=f"iteration cap ({spec.max_iterations})")
+
+
+def reweight_step(run: ReweightRun, state: ReweightState) -> bool:
+    """One reweighting iteration: solve, prune or confirm removals, test
+    the stop rules, reweight (steps 1-3 of the module docstring).
+
+    Parameters
+    ----------
+    run : ReweightRun
+        The model, spec, progress and history (the solve is recorded).
+    state : ReweightState
+        Updated in place.
+
+    Returns
+    -------
+    bool
+        True when the loop stops (``state.done``; ``state.stop_reason``
+        says why, the iteration cap included).
+
+    Raises
+    ------
+    InfeasibleSpecificationError, SolverFailureError
+        When the first solve fails.
+    """
+    stop = _step(run, state)
+    state.iteration += 1
+    state.done = stop or state.iteration >= state.max_iterations
+    return state.done
+
+
+def _step(run: ReweightRun, state: ReweightState) -> bool:
+    spec, say, nu, it = run.spec, run.say, run.nu, state.iteration
+    eps, tol = spec.eps, spec.tol
+    prune_threshold = spec.prune_threshold
+    try:
+        new, dt = run.solve(state.current, state.alpha, "reweight",
+                            retries=not state.removed)
+    except _FAILURES as e:
+        if state.sol is None:
+            raise
+        removed = state.removed
+        if removed and isinstance(e, SolverFailureError) and (
+                run.feasible_without(state.current, it)):
+            # A numerical failure is no sign of infeasibility: the
+            # minimum-gamma0 problem says the smaller set is feasible,
+            # so the removal stands and the set is decided.
+            state.stop_reason = (f"removal of {removed} confirmed by the "
+                                 "minimum gamma0 (the l1 solve failed "
+                                 "numerically)")
+            state.converged = True
+            return True
+        if removed:
+            # The early removal was not negligible after all: put back
+            # the largest of the removed (kept to the end), retry.
+            i = max(removed, key=lambda j: (state.sol.gammas[j], j))
+            say(f"[reweight {it:2d}] without {removed} the solve fails "
+                f"({type(e).__name__}); keeping actuator {i}")
+            state.kept.add(i)
+            removed.remove(i)
+            state.current = sorted(state.current + [i])
+            state.unchanged = 0
+            return False
+        # Reweighting only changes the objective, not the feasible set:
+        # a failure here is numerical. Keep the last good iterate.
+        say(f"[reweight {it:2d}] solve failed ({e}); stopping with the "
+            "previous iterate")
+        state.stop_reason = "solver failure"
+        return True
+    state.sol, state.removed = new, []
+    sol, current, kept = new, state.current, state.kept
+    g = sol.gammas
+    state.trail = (state.trail + [g.copy()])[-3:]
+    small = [i for i in current
+             if g[i] <= prune_threshold and i not in kept]
+    if state.gam_prev is None:
+        change = math.inf
+    else:
+        gam_prev = state.gam_prev
+        change = float(np.max(np.abs(g - gam_prev))) / max(
+            float(np.max(np.abs(gam_prev))), np.finfo(float).tiny)
+    eps_solve = state.eps_solve
+    eps_text = "-" if math.isinf(eps_solve) else f"{eps_solve:.3g}"
+    say(
+        f"[reweight {it:2d}] actuators {current} ({len(current)}/{nu})  "
+        f"Gamma {fmt_vec(g)}  eps {eps_text}  objective "
+        f"{sol.objective:.6g}  change {change:.2e}  {dt:.2f} s  "
+        f"{sol.status}" + (f"  removing {small}" if small else "")
+    )
+    if small:
+        state.removed = small
+        state.current = [i for i in current if i not in small]
+        state.unchanged = 0
+    else:
+        state.unchanged += 1
+        unchanged = state.unchanged
+        if change < tol and eps_solve <= eps:
+            state.converged = True
+            state.stop_reason = (
+                f"converged (change {change:.2e} < tol {tol:g})")
+            return True
+        if unchanged >= spec.patience and eps_solve <= eps:
+            horizon = spec.horizon
+            falling = still_falling(
+                state.trail, [i for i in current if i not in kept],
+                prune_threshold=prune_threshold, horizon=horizon,
+                tol=tol)
+            if not falling:
+                state.converged = True
+                state.stop_reason = (
+                    f"settled (set unchanged for {unchanged} solves, no "
+                    f"gamma_i reaching {prune_threshold:g} within "
+                    f"{horizon} more or falling ever faster)")
+                return True
+            rest = [i for i in current if i not in falling]
+            small_fall = all(
+                g[i] <= spec.confirm_falling * prune_threshold
+                for i in falling)
+            if small_fall and rest and tuple(falling) not in state.tested:
+                state.tested.add(tuple(falling))
+                if run.feasible_without(rest, it, why=(
+                        f"only {falling} still falling")):
+                    state.removed, state.current = list(falling), rest
+                    state.converged = True
+                    state.stop_reason = (
+                        f"settled but for {falling}, still falling, "
+                        "whose removal the minimum gamma0 confirms (set "
+                        f"unchanged for {unchanged} solves)")
+                    return True
+    state.gam_prev = g.copy()
+    state.alpha = 1.0 / (state.eps_k + g)
+    state.eps_solve, state.eps_k = (
+        state.eps_k, max(eps, spec.eps_decay * state.eps_k))
+    return False
+
+
+def finish_design(run: ReweightRun, state: ReweightState) -> SparseDesign:
+    """After the loop: the equal-weight re-solve (restoring removals if it
+    fails) and the certificate (steps 4-5 of the module docstring).
+
+    Parameters
+    ----------
+    run : ReweightRun
+    state : ReweightState
+        A stopped loop's (``state.sol`` set).
+
+    Returns
+    -------
+    SparseDesign
+        Certified, with the run's history and ``solver_stats``.
+
+    Raises
+    ------
+    InfeasibleSpecificationError, SolverFailureError
+        When no re-solve succeeds.
+    CertificationError
+        When the design fails its certificate.
+    """
+    spec, say, sol = run.spec, run.say, state.sol
+    removed, current, kept = state.removed, state.current, state.kept
+    stop_reason = state.stop_reason
     why = ("still falling" if stop_reason.startswith("settled but")
-           else f"gamma_i <= {prune_threshold:g}")
+           else f"gamma_i <= {spec.prune_threshold:g}")
     say(f"[prune] {stop_reason}; keeping {current}" + (
         f", pruning {removed} ({why})" if removed else ""))
     # Equal-weight re-solve; put back the last removals (largest gamma_i
@@ -495,7 +777,7 @@ def design_sparse_actuators(
         stage = "final" if not restored else "restore"
         try:
             try:
-                final, dt = run(keep, None, stage, retries=False)
+                final, dt = run.solve(keep, None, stage, retries=False)
             except SolverFailureError as e:
                 # As the polish does: close to the set's smallest gamma0 the
                 # l1 problem can fail where the minimum-gamma0 one solves,
@@ -503,7 +785,7 @@ def design_sparse_actuators(
                 # below like any other).
                 say(f"[{stage}] equal-weight re-solve on {keep} failed "
                     f"({e.status}); using the minimum-gamma0 point")
-                final, dt = minimum_point(keep, stage)
+                final, dt = run.minimum_point(keep, stage)
         except _FAILURES as e:
             if not queue:
                 raise
@@ -516,24 +798,27 @@ def design_sparse_actuators(
         say(f"[{stage}] actuators {keep}  Gamma {fmt_vec(final.gammas)}  "
             f"objective {final.objective:.6g}  {dt:.2f} s  {final.status}")
 
+    history = run.history
     stats = {
         "num_solves": len(history),
         "total_solve_time": float(sum(h.solve_time for h in history)),
-        "converged": bool(converged),
+        "converged": bool(state.converged),
         "stop_reason": stop_reason,
         "restored_actuators": restored + sorted(kept),
-        "eps": float(eps),
-        "eps_start": float(eps_start),
-        "eps_decay": float(eps_decay),
-        "tol": float(tol),
-        "prune_threshold": float(prune_threshold),
-        "max_iterations": int(max_iterations),
+        "eps": float(spec.eps),
+        "eps_start": float(spec.eps_start),
+        "eps_decay": float(spec.eps_decay),
+        "tol": float(spec.tol),
+        "prune_threshold": float(spec.prune_threshold),
+        "max_iterations": int(spec.max_iterations),
     }
-    design = certified_design(model, final, history=history, stats=stats,
-                              num_samples=num_samples, seed=seed)
-    design.solver_stats["wall_time"] = float(time.perf_counter() - t_start)
+    design = certified_design(run.model, final, history=history,
+                              stats=stats, num_samples=spec.num_samples,
+                              seed=spec.seed)
+    design.solver_stats["wall_time"] = float(
+        time.perf_counter() - run.t_start)
     cert = design.certificate
     say(f"[certify] passed at {cert.margins['num_points']} frozen rho: "
         f"performance {cert.margins['performance_norm']:.6g} <= gamma0 "
-        f"{gamma0:.6g}")
+        f"{spec.gamma0:.6g}")
     return design

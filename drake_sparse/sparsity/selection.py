@@ -13,14 +13,18 @@ certifies is used; the report says which was used and why.
 """
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 from drake_sparse.common.errors import (
     InfeasibleSpecificationError,
     SolverFailureError,
 )
+from drake_sparse.common.spec import DesignSpec
 from drake_sparse.lmi.gamma0 import minimum_gamma0_design
 from drake_sparse.lmi.synthesis import solve_sparse_lmi
+from drake_sparse.model.lpv import AffineLpvModel
 from drake_sparse.sparsity.polish import (
     CertificationError,
     certified_design,
@@ -89,23 +93,38 @@ class Selection:
             "reweight_stop", "times")}
 
 
-def select_actuators(model, *, norm, gamma0, gamma_ub, scheduled=True,
-                     solver=None, reweighting=None, exact=True,
-                     polish=True, num_samples=64, seed=0, executor=None,
-                     progress=None, relaxation=None):
+def select_actuators(
+    model: AffineLpvModel,
+    spec: DesignSpec | None = None,
+    *,
+    reweighting: dict[str, Any] | None = None,
+    exact: bool | dict[str, Any] = True,
+    polish: bool = True,
+    executor: Any = None,
+    progress: Callable[[str], Any] | None = None,
+    relaxation: tuple[AffineLpvModel, Any] | None = None,
+    **fields: Any,
+) -> Selection:
     """The smallest certified actuator set for one specification.
 
     Parameters
     ----------
     model : AffineLpvModel
         The plant with all candidate actuators.
-    norm, gamma0, gamma_ub, scheduled, solver
-        As :func:`~drake_sparse.sparsity.reweighting.design_sparse_actuators`
-        (``solver`` None or ``"default"``: the project's default,
-        :func:`~drake_sparse.sparsity.subset_search.default_solver`).
+    spec : DesignSpec, optional
+        The specification: the reweighting's (all of it), the polish's
+        certificate samples and seed, and the exact search's norm,
+        ``gamma0``, ``gamma_ub``, ``scheduled`` and solver. Its ``solver``
+        None or ``"default"``: the project's default,
+        :func:`~drake_sparse.sparsity.subset_search.default_solver`.
+    **fields
+        Overrides of ``spec``'s fields (``norm``, ``gamma0``, ``gamma_ub``,
+        ``scheduled``, ``solver``, ``num_samples``, ``seed``, ...): without
+        ``spec``, a spec is built from them and the defaults, with
+        ``solver`` None (the project's default) unless given.
     reweighting : dict, optional
-        More keyword arguments of ``design_sparse_actuators`` (``eps``,
-        ``max_iterations``, ``tol``, ``prune_threshold``, ...).
+        More overrides (``eps``, ``max_iterations``, ``tol``,
+        ``prune_threshold``, ...), as before the spec existed.
     exact : bool or dict, optional
         True: search the exact minimum here (when ``nu <= 10``); False:
         skip it; a dict ``{"cardinality", "sets", "conclusive"}``: a
@@ -138,13 +157,20 @@ def select_actuators(model, *, norm, gamma0, gamma_ub, scheduled=True,
         From the reweighted design (nothing to select from).
     """
     say = progress if progress is not None else (lambda _line: None)
-    solver = configured_solver(solver)
-    spec = dict(norm=norm, gamma0=gamma0, gamma_ub=gamma_ub,
-                scheduled=scheduled, solver=solver)
-    cert = dict(num_samples=num_samples, seed=seed)
+    if spec is None:
+        fields.setdefault("solver", None)
+        spec = DesignSpec()
+    spec = spec.replace(**fields, **(reweighting or {}))
+    spec = spec.replace(solver=configured_solver(spec.solver))
+    norm, gamma0, gamma_ub = spec.norm, spec.gamma0, spec.gamma_ub
+    scheduled, solver = spec.scheduled, spec.solver
+    # The exact sets' solves take the same specification (not the
+    # reweighting's knobs).
+    lmi = dict(norm=norm, gamma0=gamma0, gamma_ub=gamma_ub,
+               scheduled=scheduled, solver=solver)
+    cert = dict(num_samples=spec.num_samples, seed=spec.seed)
     t0 = time.perf_counter()
-    design = design_sparse_actuators(model, progress=progress, **spec,
-                                     **(reweighting or {}), **cert)
+    design = design_sparse_actuators(model, spec, progress=progress)
     t1 = time.perf_counter()
     if polish:
         used, report = polish_design(design, progress=progress, **cert)
@@ -185,12 +211,12 @@ def select_actuators(model, *, norm, gamma0, gamma_ub, scheduled=True,
                 sel.num_solves += 1
                 try:
                     try:
-                        sol = solve_sparse_lmi(model, actuators=s, **spec)
+                        sol = solve_sparse_lmi(model, actuators=s, **lmi)
                     except SolverFailureError:
                         # As the polish does: the minimum-gamma0 point is a
                         # design for gamma0 too, certified like any other.
                         sol = minimum_gamma0_design(model, actuators=s,
-                                                    **spec)
+                                                    **lmi)
                     sel.design = certified_design(model, sol, **cert)
                 except (InfeasibleSpecificationError, SolverFailureError,
                         CertificationError) as e:

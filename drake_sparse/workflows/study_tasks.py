@@ -52,8 +52,10 @@ def _model(config, name):
 
 def design_task(task):
     """One study design (an executor task)."""
+    from drake_sparse.common.spec import DesignSpec
     from drake_sparse.model.lpv import AffineLpvModel
     from drake_sparse.sparsity.selection import select_actuators
+    from drake_sparse.sparsity.subset_search import configured_solver
 
     config = _config(task["config"])
     model = task.get("model_data")
@@ -61,14 +63,14 @@ def design_task(task):
              else AffineLpvModel.from_dict(model))
     rw = config.reweighting
     t0, c0 = time.perf_counter(), time.process_time()
-    sel = select_actuators(
-        model, norm=task["norm"],
-        gamma0=config.gamma0, gamma_ub=task["sqrt_ub"] ** 2,
-        scheduled=config.scheduled, solver=config.solver,
-        reweighting=dict(eps=rw.eps, max_iterations=rw.max_iterations,
-                         tol=rw.tol, prune_threshold=rw.prune_threshold),
-        num_samples=config.certificate_samples, seed=config.seed,
-        relaxation=task.get("relaxation"))
+    spec = DesignSpec(
+        norm=task["norm"], gamma0=config.gamma0,
+        gamma_ub=task["sqrt_ub"] ** 2, scheduled=config.scheduled,
+        solver=configured_solver(config.solver), eps=rw.eps,
+        max_iterations=rw.max_iterations, tol=rw.tol,
+        prune_threshold=rw.prune_threshold,
+        num_samples=config.certificate_samples, seed=config.seed)
+    sel = select_actuators(model, spec, relaxation=task.get("relaxation"))
     table = sel.table
     return {"design": sel.design.to_dict(), "report": sel.to_dict(),
             "time": time.perf_counter() - t0,

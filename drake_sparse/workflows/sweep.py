@@ -137,8 +137,10 @@ def point_task(task):
         InfeasibleSpecificationError,
         SolverFailureError,
     )
+    from drake_sparse.common.spec import DesignSpec
     from drake_sparse.sparsity.polish import CertificationError
     from drake_sparse.sparsity.selection import select_actuators
+    from drake_sparse.sparsity.subset_search import configured_solver
 
     c = task["config"]
     model = _model(c, task["model"])
@@ -147,13 +149,15 @@ def point_task(task):
                status="done", reason="", feasible_gamma0=None)
     t0 = time.perf_counter()
     try:
-        sel = select_actuators(
-            model, norm=task["norm"], gamma0=task["gamma0"],
+        spec = DesignSpec(
+            norm=task["norm"], gamma0=task["gamma0"],
             gamma_ub=task["sqrt_ub"] ** 2, scheduled=c["scheduled"],
-            solver=c["solver"], exact=task.get("exact") or False,
-            # With the exact minimum known, the polish adds nothing.
-            polish=not task.get("exact"),
+            solver=configured_solver(c["solver"]),
             num_samples=c["certificate_samples"], seed=c["seed"])
+        sel = select_actuators(
+            model, spec, exact=task.get("exact") or False,
+            # With the exact minimum known, the polish adds nothing.
+            polish=not task.get("exact"))
     except InfeasibleSpecificationError as e:
         row.update(status="infeasible", reason=str(e),
                    feasible_gamma0=e.feasible_gamma0,

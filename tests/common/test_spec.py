@@ -70,7 +70,10 @@ def test_design_spec_from_yaml_and_into_the_design_functions(
 ):
     spec = yaml_load_typed(
         schema=DesignSpec,
-        data="norm: h2\ngamma0: 2.0\ngamma_ub: 50.0\nmax_iterations: 3\n",
+        data=(
+            "norm: h2\ngamma0: 2.0\ngamma_ub: 50.0\nmax_iterations: 3\n"
+            "solver: clarabel\n"
+        ),
     )
     assert (spec.norm, spec.gamma0, spec.max_iterations) == ("h2", 2.0, 3)
     kwargs = spec.reweighting_kwargs()
