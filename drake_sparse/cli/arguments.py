@@ -11,6 +11,8 @@ import argparse
 import json
 import math
 
+from drake_sparse.common.spec import NORMS, DesignSpec
+
 __all__: list[str] = []
 
 
@@ -148,9 +150,12 @@ def add_design_arguments(parser):
         "see the README's 'LPV model file') instead of the wing; "
         "--model, --max-angle and --num-bars do not apply",
     )
-    parser.add_argument("--norm", choices=["hinf", "h2"], default="hinf")
     parser.add_argument(
-        "--gamma0", type=float, default=0.15, help="bound on w -> z"
+        "--norm", choices=list(NORMS), default=DesignSpec.norm
+    )
+    parser.add_argument(
+        "--gamma0", type=float, default=DesignSpec.gamma0,
+        help="bound on w -> z",
     )
     ub = parser.add_mutually_exclusive_group()
     ub.add_argument(
@@ -181,16 +186,21 @@ def add_design_arguments(parser):
     parser.add_argument(
         "--formulation",
         choices=["vertices", "multiplier", "auto"],
-        default="vertices",
+        default=DesignSpec.formulation,
         help="LMIs at the 2**p vertices (exact), with multipliers (size "
         "linear in p, sufficient only), or auto (vertices up to p = 6)",
     )
     parser.add_argument("--num-bars", type=int, default=5)
-    parser.add_argument("--max-iterations", type=int, default=30)
-    parser.add_argument("--prune-threshold", type=float, default=1e-3)
+    # The reweighting's defaults are DesignSpec's (the one set).
+    parser.add_argument(
+        "--max-iterations", type=int, default=DesignSpec.max_iterations
+    )
+    parser.add_argument(
+        "--prune-threshold", type=float, default=DesignSpec.prune_threshold
+    )
     parser.add_argument(
         "--solver",
-        default="auto",
+        default=DesignSpec.solver,
         choices=_AvailableSolvers(),
         help="SDP solver, one of those installed here "
         "(drake_sparse.solvers.registry.available_solvers()), or auto "

@@ -125,7 +125,9 @@ def validate_actuators(
     return sorted(out) if sort else out
 
 
-def _positive(name, value, *, allow_inf=False, allow_zero=False):
+def _positive(
+    name: str, value: Any, *, allow_inf: bool = False, allow_zero: bool = False
+) -> None:
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise ValueError(f"DesignSpec.{name} must be a number, got {value!r}")
     v = float(value)
@@ -136,7 +138,7 @@ def _positive(name, value, *, allow_inf=False, allow_zero=False):
         raise ValueError(f"DesignSpec.{name} must be {bound}, got {value!r}")
 
 
-def _integer(name, value, minimum):
+def _integer(name: str, value: Any, minimum: int) -> None:
     if isinstance(value, bool) or not isinstance(
         value, numbers.Integral
     ) or value < minimum:
