@@ -34,7 +34,7 @@ from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 
 # One JSON encoding for the whole package (non-finite floats as strings).
 from drake_sparse.common.codec import encode
-from drake_sparse.common.spec import NORMS
+from drake_sparse.common.spec import NORMS, DesignSpec
 from drake_sparse.systems.disturbance import DisturbanceConfig
 from drake_sparse.wing.lpv import OutputWeights, wing_lpv_model, wing_lti_model
 from drake_sparse.wing.plant import WingParams
@@ -61,18 +61,21 @@ MIN_DURATION = 1.0
 
 @dataclass
 class ReweightingConfig:
-    """Settings of the iterative reweighted l1 loop (paper Sec. III-C)."""
+    """Settings of the iterative reweighted l1 loop (paper Sec. III-C).
+
+    The defaults are :class:`~drake_sparse.common.spec.DesignSpec`'s.
+    """
 
     # eps in alpha_i <- 1 / (eps + gamma_i) (Candes, Wakin, Boyd 2008).
-    eps: float = 1e-3
+    eps: float = DesignSpec.eps
     # Iteration cap of the reweighting loop (a safety net: the loop stops
     # by its own criteria, converged or settled, well before it).
-    max_iterations: int = 30
+    max_iterations: int = DesignSpec.max_iterations
     # Convergence: relative change of Gamma below this (and the active set
     # unchanged) stops the loop.
-    tol: float = 1e-3
+    tol: float = DesignSpec.tol
     # Actuators with gamma_i below this are pruned (the paper's 1e-3).
-    prune_threshold: float = 1e-3
+    prune_threshold: float = DesignSpec.prune_threshold
 
 
 @dataclass
