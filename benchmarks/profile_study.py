@@ -257,7 +257,8 @@ def main(argv=None):
     if not args.output:
         p.error("-o/--output is required (unless --estimate)")
     install()
-    from drake_sparse.workflows.study import load_study_config, run_study
+    from drake_sparse.workflows.study import run_study
+    from drake_sparse.workflows.study_config import load_study_config
 
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     config = load_study_config(os.path.join(root, "models", "study.yaml"),

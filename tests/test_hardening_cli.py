@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pytest
 
-from drake_sparse.workflows.study import StudyConfig, load_study_config
+from drake_sparse.workflows.study_config import StudyConfig, load_study_config
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "model_files" / "mass_spring.json"

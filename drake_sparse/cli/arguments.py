@@ -389,3 +389,92 @@ def design_defaults():
     parser = OneLineParser(prog="drake-sparse design")
     add_design_arguments(parser)
     return parser.parse_args([])
+
+
+def add_sweep_parser(sub):
+    """Adds the ``sweep`` sub-command to the CLI's sub-parsers; returns
+    its parser (the command is bound in :mod:`drake_sparse.cli.main`)."""
+    from drake_sparse.common.executor import add_executor_arguments
+    from drake_sparse.common.spec import NORMS
+    from drake_sparse.workflows import sweep
+    from drake_sparse.workflows.sweep_config import (
+        MAX_SWEEP_POINTS,
+        MODELS,
+        check_seed,
+        parse_values,
+        solver_names,
+    )
+
+    def names(allowed, flag):
+        def parse(text):
+            v = [x.strip() for x in text.split(",")]
+            bad = [x for x in v if x not in allowed]
+            if bad or not v:
+                raise ValueError(
+                    f"{flag} must be a comma list of {list(allowed)}")
+            return v
+        return parse
+
+    def values(flag):
+        return lambda text: parse_values(text, flag)
+
+    def seed(text):
+        try:
+            value = int(text)
+        except ValueError:
+            value = text
+        return check_seed(value, "--seed")
+
+    def solver(text):
+        allowed = solver_names()
+        if text not in allowed:
+            raise ValueError(f"--solver must be one of {allowed}, got "
+                             f"{text!r}")
+        return text
+
+    import argparse
+
+    def wrap(f):
+        def g(text):
+            try:
+                return f(text)
+            except ValueError as e:
+                raise argparse.ArgumentTypeError(str(e)) from None
+        return g
+
+    p = sub.add_parser(
+        "sweep", help="the trade-off curve: actuators against gamma0",
+        description=sweep.__doc__.split("\n\n")[0])
+    p.add_argument("--model", type=wrap(names(MODELS, "--model")),
+                   default=["lti"], help="lti,lpv (default lti)")
+    p.add_argument("--norm", type=wrap(names(NORMS, "--norm")),
+                   default=["hinf", "h2"], help="hinf,h2 (default both)")
+    p.add_argument("--gamma0", type=wrap(values("--gamma0")),
+                   default=[0.07, 0.1, 0.15, 0.2, 0.3, 0.5],
+                   help="a,b,c or start:stop:count (default "
+                   "0.07,0.1,0.15,0.2,0.3,0.5); a sweep has at most "
+                   f"{MAX_SWEEP_POINTS:,} points in all")
+    p.add_argument("--sqrt-gamma-ub", type=wrap(values("--sqrt-gamma-ub")),
+                   default=[8.0, 14.0], help="actuator limits (default 8,14)")
+    p.add_argument("--num-bars", type=int, default=5)
+
+    # (--max-angle None: not given, see cli_inputs.check_sweep_args.)
+    p.add_argument("--max-angle", type=float, default=None,
+                   help="largest joint angle of the LPV box [rad] (default "
+                   "0.5; --model lpv only; above pi/2 a warning)")
+    p.add_argument("--duration", type=float, default=5.0,
+                   help="nonlinear simulation per point [s] (peak control; "
+                   f"at most {MAX_DURATION:g})")
+    p.add_argument("--seed", type=wrap(seed), default=0,
+                   help="noise seed of the simulations, 0 to 2**32 - 1")
+    p.add_argument("--solver", type=wrap(solver), default="default",
+                   help="SDP solver: default (the project's), auto, or one "
+                   "installed here (drake_sparse.solvers.registry."
+                   "available_solvers())")
+    p.add_argument("--no-exact", action="store_true",
+                   help="skip the exact minimum search")
+    add_executor_arguments(p)
+    p.add_argument("--output", "-o", default="sweep_out",
+                   help="output folder: new, empty, or an earlier sweep "
+                   "output (resumed); locked while a run uses it")
+    return p

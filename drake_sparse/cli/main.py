@@ -36,9 +36,11 @@ from drake_sparse.cli.arguments import (
     OneLineParser,
     add_design_arguments,
     add_study_arguments,
+    add_sweep_parser,
     add_verify_arguments,
     check_design_args,
     check_max_angle,
+    check_sweep_args,
     design_defaults,
     is_design_file,
     model_from_file,
@@ -235,7 +237,8 @@ def _study(args):
 
     check_output_dir(args.output, "--output", overwrite=args.overwrite)
     _quiet_drake()
-    from drake_sparse.workflows.study import load_study_config, run_study
+    from drake_sparse.workflows.study import run_study
+    from drake_sparse.workflows.study_config import load_study_config
 
     # Loaded and validated whole (every field) before any work.
     config = load_study_config(args.config, overrides=args.set or ())
@@ -271,6 +274,28 @@ def _verify(args):
     return 0
 
 
+def _sweep(args):
+    from drake_sparse.common.executor import make_executor
+    from drake_sparse.workflows.sweep import check_sweep_folder, run_sweep
+    from drake_sparse.workflows.sweep_config import SweepConfig
+
+    # The box angle and duration checks of design and study (issue 15).
+    check_sweep_args(args)
+
+    config = SweepConfig(
+        models=args.model, norms=args.norm, gamma0=args.gamma0,
+        sqrt_gamma_ub=args.sqrt_gamma_ub, num_bars=args.num_bars,
+        max_angle=args.max_angle, exact=not args.no_exact,
+        solver=args.solver, duration=args.duration, seed=args.seed)
+    config.validate()  # every setting, before anything is created
+    check_sweep_folder(args.output)  # before any work
+    with make_executor(workers=args.workers,
+                       scheduler=args.scheduler) as ex:
+        run_sweep(config, output_dir=args.output, executor=ex,
+                  progress=lambda line: print(line, flush=True))
+    return 0
+
+
 def make_parser():
     """The argument parser of the ``drake-sparse`` command."""
     parser = OneLineParser(
@@ -300,9 +325,7 @@ def make_parser():
     add_verify_arguments(v)
     v.set_defaults(func=_verify)
 
-    from drake_sparse.workflows.sweep import add_sweep_parser
-
-    add_sweep_parser(sub)
+    add_sweep_parser(sub).set_defaults(func=_sweep)
     return parser
 
 

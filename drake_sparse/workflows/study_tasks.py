@@ -36,7 +36,7 @@ _meshcat = []  # one Meshcat per worker process, started on first use
 
 
 def _config(text):
-    from drake_sparse.workflows.study import StudyConfig
+    from drake_sparse.workflows.study_config import StudyConfig
 
     return yaml_load_typed(schema=StudyConfig, data=text)
 

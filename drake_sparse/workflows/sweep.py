@@ -45,22 +45,15 @@ import time
 import numpy as np
 
 from drake_sparse.common.codec import decode, encode
-from drake_sparse.common.spec import NORMS
 from drake_sparse.systems.disturbance import DisturbanceConfig
 from drake_sparse.workflows.sweep_config import (
-    MAX_SWEEP_POINTS,
-    MODELS,
     SweepConfig,
-    check_seed,
     group_key,
-    parse_values,
     point_key,
     settings_fingerprint,
-    solver_names,
 )
 
-__all__ = ["MAX_SWEEP_POINTS", "SweepConfig", "add_sweep_parser",
-           "parse_values", "run_sweep"]
+__all__ = ["MARKER", "check_sweep_folder", "run_sweep"]
 
 MARKER = ".drake_sparse_sweep.json"
 
@@ -319,7 +312,7 @@ class _FolderLock:
         self.fd = None
 
 
-def _check_folder(path):
+def check_sweep_folder(path):
     """The output folder: new, empty, or an earlier sweep (resumed).
 
     Checked before any work: not in use by another run, writable, and,
@@ -524,7 +517,7 @@ def run_sweep(config=None, *, output_dir="sweep_out", executor=None,
     config.validate()
     say = progress or (lambda _line: None)
     raw = os.fspath(output_dir)
-    out = _check_folder(raw)
+    out = check_sweep_folder(raw)
     os.makedirs(out, exist_ok=True)
     lock = _FolderLock(out, raw).acquire()
     try:
@@ -642,105 +635,3 @@ def _run_locked(config, out, raw, executor, say, progress):
     return {"points": rows, "computed": len(todo),
             "reused": len(points) - len(todo), "searches": ran_searches,
             "wall_time": wall}
-
-
-def _sweep_command(args):
-    from drake_sparse.cli.arguments import check_sweep_args
-    from drake_sparse.common.executor import make_executor
-
-    # The box angle and duration checks of design and study (issue 15).
-    check_sweep_args(args)
-
-    config = SweepConfig(
-        models=args.model, norms=args.norm, gamma0=args.gamma0,
-        sqrt_gamma_ub=args.sqrt_gamma_ub, num_bars=args.num_bars,
-        max_angle=args.max_angle, exact=not args.no_exact,
-        solver=args.solver, duration=args.duration, seed=args.seed)
-    config.validate()  # every setting, before anything is created
-    _check_folder(args.output)  # before any work
-    with make_executor(workers=args.workers,
-                       scheduler=args.scheduler) as ex:
-        run_sweep(config, output_dir=args.output, executor=ex,
-                  progress=lambda line: print(line, flush=True))
-    return 0
-
-
-def add_sweep_parser(sub):
-    """Adds the ``sweep`` sub-command to the CLI's sub-parsers."""
-    from drake_sparse.common.executor import add_executor_arguments
-
-    def names(allowed, flag):
-        def parse(text):
-            v = [x.strip() for x in text.split(",")]
-            bad = [x for x in v if x not in allowed]
-            if bad or not v:
-                raise ValueError(
-                    f"{flag} must be a comma list of {list(allowed)}")
-            return v
-        return parse
-
-    def values(flag):
-        return lambda text: parse_values(text, flag)
-
-    def seed(text):
-        try:
-            value = int(text)
-        except ValueError:
-            value = text
-        return check_seed(value, "--seed")
-
-    def solver(text):
-        allowed = solver_names()
-        if text not in allowed:
-            raise ValueError(f"--solver must be one of {allowed}, got "
-                             f"{text!r}")
-        return text
-
-    import argparse
-
-    def wrap(f):
-        def g(text):
-            try:
-                return f(text)
-            except ValueError as e:
-                raise argparse.ArgumentTypeError(str(e)) from None
-        return g
-
-    p = sub.add_parser(
-        "sweep", help="the trade-off curve: actuators against gamma0",
-        description=__doc__.split("\n\n")[0])
-    p.add_argument("--model", type=wrap(names(MODELS, "--model")),
-                   default=["lti"], help="lti,lpv (default lti)")
-    p.add_argument("--norm", type=wrap(names(NORMS, "--norm")),
-                   default=["hinf", "h2"], help="hinf,h2 (default both)")
-    p.add_argument("--gamma0", type=wrap(values("--gamma0")),
-                   default=[0.07, 0.1, 0.15, 0.2, 0.3, 0.5],
-                   help="a,b,c or start:stop:count (default "
-                   "0.07,0.1,0.15,0.2,0.3,0.5); a sweep has at most "
-                   f"{MAX_SWEEP_POINTS:,} points in all")
-    p.add_argument("--sqrt-gamma-ub", type=wrap(values("--sqrt-gamma-ub")),
-                   default=[8.0, 14.0], help="actuator limits (default 8,14)")
-    p.add_argument("--num-bars", type=int, default=5)
-    from drake_sparse.common.spec import MAX_DURATION
-
-    # (--max-angle None: not given, see cli_inputs.check_sweep_args.)
-    p.add_argument("--max-angle", type=float, default=None,
-                   help="largest joint angle of the LPV box [rad] (default "
-                   "0.5; --model lpv only; above pi/2 a warning)")
-    p.add_argument("--duration", type=float, default=5.0,
-                   help="nonlinear simulation per point [s] (peak control; "
-                   f"at most {MAX_DURATION:g})")
-    p.add_argument("--seed", type=wrap(seed), default=0,
-                   help="noise seed of the simulations, 0 to 2**32 - 1")
-    p.add_argument("--solver", type=wrap(solver), default="default",
-                   help="SDP solver: default (the project's), auto, or one "
-                   "installed here (drake_sparse.solvers.registry."
-                   "available_solvers())")
-    p.add_argument("--no-exact", action="store_true",
-                   help="skip the exact minimum search")
-    add_executor_arguments(p)
-    p.add_argument("--output", "-o", default="sweep_out",
-                   help="output folder: new, empty, or an earlier sweep "
-                   "output (resumed); locked while a run uses it")
-    p.set_defaults(func=_sweep_command)
-    return p

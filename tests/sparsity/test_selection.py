@@ -61,7 +61,7 @@ def test_default_solver_follows_the_synthesis_default(monkeypatch):
         configured_solver,
         default_solver,
     )
-    from drake_sparse.workflows.study import StudyConfig
+    from drake_sparse.workflows.study_config import StudyConfig
 
     # Reference: the default of solve_sparse_lmi's solver argument.
     sig = inspect.signature(synthesis.solve_sparse_lmi)

@@ -9,11 +9,8 @@ import pytest
 from drake_sparse.cli.main import main
 from drake_sparse.design.sparse_design import SparseDesign
 from drake_sparse.workflows.output import MARKER
-from drake_sparse.workflows.study import (
-    StudyConfig,
-    load_study_config,
-    run_study,
-)
+from drake_sparse.workflows.study import run_study
+from drake_sparse.workflows.study_config import StudyConfig, load_study_config
 
 _SCENARIO = os.path.join(
     os.path.dirname(__file__), "..", "..", "models", "study.yaml"

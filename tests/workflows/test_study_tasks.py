@@ -13,7 +13,8 @@ from drake_sparse.common.errors import InfeasibleSpecificationError
 from drake_sparse.common.executor import make_executor
 from drake_sparse.lmi.synthesis import solve_sparse_lmi
 from drake_sparse.wing.lpv import wing_lti_model
-from drake_sparse.workflows.study import load_study_config, run_study
+from drake_sparse.workflows.study import run_study
+from drake_sparse.workflows.study_config import load_study_config
 
 OVERRIDES = ["wing.num_bars=3", "models=[lti]", "norms=[hinf]",
              "sqrt_gamma_ub=[14]", "duration=2", "replays=false",

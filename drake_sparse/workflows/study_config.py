@@ -1,0 +1,394 @@
+"""The study's scenario: :class:`StudyConfig`, loaded and checked.
+
+The scenario is a commented dataclass in Drake's ``*Config`` style, loaded
+from YAML (``models/study.yaml``) with ``yaml_load_typed`` and overridden
+field by field (``--set KEY=VALUE``); every field is checked before any
+work (:meth:`StudyConfig.validate`). :mod:`drake_sparse.workflows.study`
+runs it; :mod:`drake_sparse.workflows.study_tasks` runs its designs and
+simulations as executor tasks.
+"""
+
+import dataclasses
+import math
+import numbers
+import os
+from dataclasses import dataclass, field
+
+from pydrake.common.yaml import yaml_load_typed
+
+# One JSON encoding for the whole package (non-finite floats as strings).
+from drake_sparse.common.spec import NORMS, DesignSpec, validate_duration
+from drake_sparse.common.untrusted import read_input_text
+from drake_sparse.systems.disturbance import DisturbanceConfig
+from drake_sparse.wing.lpv import OutputWeights
+from drake_sparse.wing.plant import WingParams
+
+__all__ = [
+    "MIN_DURATION",
+    "ReweightingConfig",
+    "StudyConfig",
+    "load_study_config",
+    "ub_label",
+]
+
+_MODELS = ("lti", "lpv")
+# Shortest simulated run [s]: 50 samples of the 0.02 s log and 10 periods
+# of the disturbance's held noise (0.1 s), so every metric has data.
+MIN_DURATION = 1.0
+
+
+def ub_label(sqrt_ub: float) -> str:
+    """The label of a limit sqrt(gamma_UB) in run and file names
+    (``14`` -> ``"14"``, ``8.5`` -> ``"8p5"``)."""
+    return f"{sqrt_ub:g}".replace(".", "p")
+
+
+@dataclass
+class ReweightingConfig:
+    """Settings of the iterative reweighted l1 loop (paper Sec. III-C).
+
+    The defaults are :class:`~drake_sparse.common.spec.DesignSpec`'s.
+    """
+
+    # eps in alpha_i <- 1 / (eps + gamma_i) (Candes, Wakin, Boyd 2008).
+    eps: float = DesignSpec.eps
+    # Iteration cap of the reweighting loop (a safety net: the loop stops
+    # by its own criteria, converged or settled, well before it).
+    max_iterations: int = DesignSpec.max_iterations
+    # Convergence: relative change of Gamma below this (and the active set
+    # unchanged) stops the loop.
+    tol: float = DesignSpec.tol
+    # Actuators with gamma_i below this are pruned (the paper's 1e-3).
+    prune_threshold: float = DesignSpec.prune_threshold
+
+
+@dataclass
+class StudyConfig:
+    """The paper's study, every field overridable.
+
+    Defaults reproduce the paper's Results section with the modelling
+    choices documented in docs/formulations.md.
+    """
+
+    # The physical wing (the paper's Table I).
+    wing: WingParams = field(default_factory=WingParams)
+    # What the regulated output z penalises (docs/formulations.md).
+    weights: OutputWeights = field(default_factory=OutputWeights)
+    # Largest joint angle of the LPV parameter box [rad]:
+    # rho_j = q_j^2 in [0, max_angle^2].
+    max_angle: float = 0.5
+    # Performance bound gamma0 on w -> z (the paper's 0.15), for both norms.
+    gamma0: float = 0.15
+    # Actuator limits sqrt(gamma_UB) on ||w -> u_i||_H2 (the paper's 14, 8).
+    sqrt_gamma_ub: list[float] = field(default_factory=lambda: [14.0, 8.0])
+    # Norms to design for: "hinf" (Theorem 1) and/or "h2" (Theorem 2).
+    norms: list[str] = field(default_factory=lambda: ["hinf", "h2"])
+    # Design models: "lti" (k2 = 0, one vertex) and/or "lpv" (rho_j = q_j^2).
+    models: list[str] = field(default_factory=lambda: ["lti", "lpv"])
+    # True: W(rho) affine in rho, K(rho) = W(rho) X^-1 (gain scheduled).
+    # False: one constant W (robust) for the LPV model.
+    scheduled: bool = True
+    # The reweighted l1 loop.
+    reweighting: ReweightingConfig = field(default_factory=ReweightingConfig)
+    # SDP solver by name (clarabel, scs, csdp, mosek, ...); "default": the
+    # project's default (drake_sparse.sparsity.subset_search.default_solver).
+    solver: str = "default"
+    # Frozen-rho samples per certificate (besides the box vertices).
+    certificate_samples: int = 64
+    # Disturbance and initial condition of the nonlinear simulations.
+    disturbance: DisturbanceConfig = field(default_factory=DisturbanceConfig)
+    # Simulated time of every run [s].
+    duration: float = 60.0
+    # Noise seed, the same for every run.
+    seed: int = 0
+    # Write a self-contained Meshcat HTML replay of every run.
+    replays: bool = True
+
+    def validate(self):
+        """Raises ValueError naming the first field that is out of range."""
+        self.wing.validate()
+        self.weights.validate()
+        self.disturbance.validate()
+        for name in ("max_angle", "gamma0"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be finite and > 0, got {v}")
+        # At least MIN_DURATION: 50 log samples, 10 noise periods.
+        validate_duration(self.duration, minimum=MIN_DURATION)
+        if not self.sqrt_gamma_ub or any(
+            not (math.isfinite(g) and g > 0) for g in self.sqrt_gamma_ub
+        ):
+            raise ValueError(
+                "sqrt_gamma_ub must be a non-empty list of positive numbers, "
+                f"got {self.sqrt_gamma_ub}"
+            )
+        bad = [n for n in self.norms if n not in NORMS]
+        if not self.norms or bad:
+            raise ValueError(
+                f"norms must be a non-empty subset of {list(NORMS)}, got "
+                f"{self.norms}"
+            )
+        bad = [m for m in self.models if m not in _MODELS]
+        if not self.models or bad:
+            raise ValueError(
+                f"models must be a non-empty subset of {list(_MODELS)}, got "
+                f"{self.models}"
+            )
+        # A repeated entry would run the same designs twice and duplicate
+        # summary rows and file names.
+        for name in ("sqrt_gamma_ub", "norms", "models"):
+            values = getattr(self, name)
+            labels = (
+                [ub_label(v) for v in values]
+                if name == "sqrt_gamma_ub"
+                else values
+            )
+            if len(set(labels)) != len(labels):
+                raise ValueError(
+                    f"{name} lists an entry twice, got {values}"
+                )
+        if self.certificate_samples < 0:
+            raise ValueError(
+                "certificate_samples must be >= 0, got "
+                f"{self.certificate_samples}"
+            )
+        # The fields the designs and simulations use late, checked here so
+        # that a bad one fails before any work.
+        _check_seed(self.seed)
+        _check_solver(self.solver)
+        _check_reweighting(self.reweighting)
+
+
+# Drake's RandomGenerator takes a 32-bit seed.
+_MAX_SEED = 2**32 - 1
+
+
+def _check_seed(seed):
+    if (isinstance(seed, bool) or not isinstance(seed, numbers.Integral)
+            or not 0 <= seed <= _MAX_SEED):
+        raise ValueError(
+            f"seed must be an integer in [0, {_MAX_SEED}], got {seed!r}"
+        )
+
+
+def _check_solver(name):
+    """``solver``: ``"default"``, ``"auto"`` or a solver usable here
+    (:func:`drake_sparse.solvers.registry.available_solvers`)."""
+    from drake_sparse.solvers.registry import available_solvers
+
+    allowed = ["default", "auto", *available_solvers()]
+    if name not in allowed:
+        raise ValueError(f"solver must be one of {allowed}, got {name!r}")
+
+
+def _check_reweighting(rw):
+    # The reweighting loop's own checks (what design_sparse_actuators
+    # would raise at the first design), under the config's field names.
+    from drake_sparse.sparsity.reweighting import check_int, check_number
+
+    check_number("reweighting.eps", rw.eps)
+    check_int("reweighting.max_iterations", rw.max_iterations, 1)
+    check_number("reweighting.tol", rw.tol)
+    check_number("reweighting.prune_threshold", rw.prune_threshold,
+                  strict=False)
+
+
+# A scenario is a few hundred bytes; 1 MB is far above any real one.
+_MAX_CONFIG_BYTES = 2**20
+
+
+def _read_config_text(path):
+    """The text of a scenario file, or a one-line ValueError naming it
+    (missing, a folder, a FIFO or device, too large, not UTF-8)."""
+    name = os.fspath(path)
+    if os.path.isdir(name):
+        # (The wording of the earlier versions.)
+        raise ValueError(f"config file {name!r}: is a folder, not a file")
+    try:
+        return read_input_text(
+            name, what="config file", limit=_MAX_CONFIG_BYTES
+        )
+    except FileNotFoundError:
+        raise ValueError(f"config file {name!r}: does not exist") from None
+    except ValueError as e:
+        # (The file name quoted, as in the other messages of a config.)
+        why = str(e).removeprefix(f"config file {name}: ")
+        raise ValueError(f"config file {name!r}: {why}") from None
+    except OSError as e:
+        raise ValueError(f"config file {name!r}: {e.strerror}") from None
+
+
+def _field_types(schema, parts, item):
+    """The dataclass field at the dotted path ``parts`` of ``schema``, or
+    a ValueError naming ``--set`` and the allowed names."""
+    for i, part in enumerate(parts):
+        names = {f.name: f for f in dataclasses.fields(schema)}
+        if part not in names:
+            where = ".".join(parts[:i]) or "the scenario"
+            raise ValueError(
+                f"--set {item!r}: {'.'.join(parts[:i + 1])!r} is not a "
+                f"field of {where} (fields: {', '.join(names)})"
+            )
+        schema = names[part].type
+        if i < len(parts) - 1 and not dataclasses.is_dataclass(schema):
+            raise ValueError(
+                f"--set {item!r}: {'.'.join(parts[:i + 1])!r} has no fields"
+            )
+    if dataclasses.is_dataclass(schema):
+        raise ValueError(
+            f"--set {item!r}: {'.'.join(parts)!r} is a group of fields; set "
+            "one of them (e.g. --set "
+            f"{'.'.join(parts)}.{dataclasses.fields(schema)[0].name}=...)"
+        )
+
+
+def _override_yaml(item):
+    """The YAML document of one ``--set KEY=VALUE``: exactly one key.
+
+    KEY is a dotted field path of :class:`StudyConfig`, VALUE one YAML
+    scalar or flow sequence of scalars. The document is built from the key
+    in block style, with VALUE on its one line, and parsed back: it must
+    hold that one key with VALUE's own value, so a VALUE such as ``20,
+    norms: [h2]`` cannot add keys (it is refused).
+    """
+    import yaml
+
+    key, sep, value = item.partition("=")
+    key, value = key.strip(), value.strip()
+    if not sep or not key:
+        raise ValueError(
+            f"--set {item!r} must look like key=value, e.g. duration=10"
+        )
+    parts = key.split(".")
+    if any(not p.isidentifier() for p in parts):
+        raise ValueError(
+            f"--set {item!r}: KEY must be a dotted field name such as "
+            f"wing.num_bars, got {key!r}"
+        )
+    _field_types(StudyConfig, parts, item)
+    if not value or "\n" in value or "\r" in value:
+        raise ValueError(
+            f"--set {item!r}: VALUE must be one YAML scalar or [list] on "
+            "one line (e.g. 20, [14, 8], true)"
+        )
+    bad = (
+        f"--set {item!r}: VALUE must be one YAML scalar or a [list] of "
+        "scalars (e.g. 20, [14, 8], true), for one key; use one --set per "
+        "field"
+    )
+    try:
+        parsed = yaml.safe_load(value)
+    except yaml.YAMLError:
+        raise ValueError(
+            f"--set {item!r}: key {key!r}: {value!r} is not a YAML value "
+            "(e.g. 20, [14, 8], true)"
+        ) from None
+    scalar = (str, int, float, bool)
+    if not (isinstance(parsed, scalar) or (isinstance(parsed, list) and all(
+            isinstance(v, scalar) for v in parsed))):
+        raise ValueError(bad)
+    lines = [f"{'  ' * i}{p}:" for i, p in enumerate(parts)]
+    lines[-1] += f" {value}"
+    text = "\n".join(lines) + "\n"
+    expected = parsed
+    for p in reversed(parts):
+        expected = {p: expected}
+    try:
+        ok = yaml.safe_load(text) == expected
+    except yaml.YAMLError:
+        ok = False
+    if not ok:
+        raise ValueError(bad)
+    return text
+
+
+def _yaml_problem(e):
+    """A one-line description of a YAML syntax error."""
+    mark = getattr(e, "problem_mark", None)
+    where = ""
+    if mark is not None:
+        where = f" at line {mark.line + 1}, column {mark.column + 1}"
+    problem = getattr(e, "problem", None) or str(e)
+    return f"invalid YAML{where}: {' '.join(str(problem).split())}"
+
+
+def load_study_config(path=None, *, overrides=()):
+    """Loads a study scenario, then applies ``key=value`` overrides.
+
+    Parameters
+    ----------
+    path : str or os.PathLike, optional
+        A YAML file in the :class:`StudyConfig` schema; None starts from the
+        defaults.
+    overrides : sequence of str
+        Each ``dotted.key=value``: one field (a dotted path of the
+        schema) and one YAML scalar or flow sequence, e.g.
+        ``duration=10``, ``sqrt_gamma_ub=[14]``, ``wing.k2=0``; a value
+        that would set other keys is refused.
+
+    An empty file, or one of comments only, is the defaults.
+
+    Returns
+    -------
+    StudyConfig
+
+    Raises
+    ------
+    ValueError
+        One line naming the file (missing, a folder, a FIFO or device,
+        larger than 1 MB, not UTF-8, invalid YAML, a value that does not
+        fit the schema) or ``--set`` and its key; or the first field out
+        of range (:meth:`StudyConfig.validate`, every field, including the
+        solver, the seed and the reweighting settings).
+
+    Examples
+    --------
+    >>> load_study_config(overrides=["duration=abc"])
+    Traceback (most recent call last):
+    ...
+    ValueError: --set 'duration=abc': key 'duration': could not convert \
+string to float: 'abc'
+    """
+    import yaml
+
+    config = StudyConfig()
+    if path is not None:
+        text = _read_config_text(path)
+        try:
+            # yaml_load_typed fails on a document with no node at all.
+            empty = yaml.safe_load(text) is None
+        except yaml.YAMLError as e:
+            raise ValueError(
+                f"config file {os.fspath(path)!r}: {_yaml_problem(e)}"
+            ) from None
+        try:
+            if not empty:
+                config = yaml_load_typed(
+                    schema=StudyConfig, data=text, defaults=config
+                )
+        except yaml.YAMLError as e:
+            raise ValueError(
+                f"config file {os.fspath(path)!r}: {_yaml_problem(e)}"
+            ) from None
+        except (RuntimeError, ValueError, TypeError) as e:
+            raise ValueError(
+                f"config file {os.fspath(path)!r}: {' '.join(str(e).split())}"
+            ) from None
+    for item in overrides:
+        data = _override_yaml(item)
+        key = item.partition("=")[0].strip()
+        try:
+            config = yaml_load_typed(
+                schema=StudyConfig, data=data, defaults=config
+            )
+        except yaml.YAMLError:
+            raise ValueError(
+                f"--set {item!r}: key {key!r}: not a YAML value (e.g. 20, "
+                "[14, 8], true)"
+            ) from None
+        except (RuntimeError, ValueError, TypeError) as e:
+            raise ValueError(
+                f"--set {item!r}: key {key!r}: {' '.join(str(e).split())}"
+            ) from None
+    config.validate()
+    return config
