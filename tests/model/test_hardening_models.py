@@ -33,7 +33,7 @@ from drake_sparse.model.model_file import (
     save_lpv_model,
 )
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 EXAMPLE = ROOT / "examples" / "model_files" / "mass_spring.json"
 
 # A hang is a failure, not a stuck suite [s].

@@ -20,7 +20,7 @@ import pytest
 
 from drake_sparse.workflows.study_config import StudyConfig, load_study_config
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 EXAMPLE = ROOT / "examples" / "model_files" / "mass_spring.json"
 HOSTILE = "evil\x1b]0;pwned\x07\x1b[2J\x1b[31mred"
 # A study of a few seconds (as tests/test_cli_output.py's TINY).

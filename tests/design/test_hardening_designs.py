@@ -23,7 +23,7 @@ from drake_sparse.design.checks import DesignFileError
 from drake_sparse.design.sparse_design import SparseDesign
 from drake_sparse.lmi.synthesis import solve_sparse_lmi
 
-_ROOT = str(Path(__file__).resolve().parents[1])
+_ROOT = str(Path(__file__).resolve().parents[2])
 # A verify subprocess (imports numpy and drake_sparse; no solve) [s].
 _TIMEOUT = 120
 
