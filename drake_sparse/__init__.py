@@ -50,12 +50,17 @@ _API: dict[str, tuple[str, ...]] = {
         "NORMS", "DesignSpec", "validate_actuators", "validate_norm",
     ),
     "common.errors": (
-        "InfeasibleSpecificationError", "SolverFailureError",
-        "SolverUnavailableError",
+        "CertificationError", "ClarabelError", "CvxoptError",
+        "DesignFileError", "DrakeSparseError", "InfeasibleSpecificationError",
+        "InputFileError", "InvalidArgumentError", "LooseSpecificationError",
+        "ModelFileError", "ModelMismatchError", "NonFiniteDataError",
+        "OutputPathError", "ProgramTooLargeError", "SimulationError",
+        "SolverBackendError", "SolverFailureError", "SolverUnavailableError",
+        "UncertifiedDesignError", "UnsupportedProgramError",
     ),
     "common.executor": ("Executor", "make_executor"),
     "model.lpv": ("AffineLpvModel", "LtiMatrices"),
-    "model.model_file": ("ModelFileError", "load_lpv_model", "save_lpv_model"),
+    "model.model_file": ("load_lpv_model", "save_lpv_model"),
     "model.fit": ("lpv_from_samples",),
     "model.interop": (
         "closed_loop_statespace", "lti_from_statespace", "model_statespace",
@@ -72,9 +77,8 @@ _API: dict[str, tuple[str, ...]] = {
     ),
     "certify.norms": ("h2_norm", "hinf_norm"),
     "design.sparse_design": ("SparseDesign",),
-    "design.checks": ("DesignFileError", "ModelMismatchError"),
     "sparsity.reweighting": ("design_sparse_actuators",),
-    "sparsity.polish": ("CertificationError", "polish_design"),
+    "sparsity.polish": ("polish_design",),
     "sparsity.baselines": (
         "BaselineResult", "compare_with_baselines", "exhaustive_minimum_set",
         "greedy_elimination",
@@ -119,9 +123,26 @@ if TYPE_CHECKING:
     )
     from drake_sparse.certify.norms import h2_norm, hinf_norm
     from drake_sparse.common.errors import (
+        CertificationError,
+        ClarabelError,
+        CvxoptError,
+        DesignFileError,
+        DrakeSparseError,
         InfeasibleSpecificationError,
+        InputFileError,
+        InvalidArgumentError,
+        LooseSpecificationError,
+        ModelFileError,
+        ModelMismatchError,
+        NonFiniteDataError,
+        OutputPathError,
+        ProgramTooLargeError,
+        SimulationError,
+        SolverBackendError,
         SolverFailureError,
         SolverUnavailableError,
+        UncertifiedDesignError,
+        UnsupportedProgramError,
     )
     from drake_sparse.common.executor import Executor, make_executor
     from drake_sparse.common.spec import (
@@ -130,7 +151,6 @@ if TYPE_CHECKING:
         validate_actuators,
         validate_norm,
     )
-    from drake_sparse.design.checks import DesignFileError, ModelMismatchError
     from drake_sparse.design.sparse_design import SparseDesign
     from drake_sparse.lmi.gamma0 import minimum_gamma0, minimum_gamma0_design
     from drake_sparse.lmi.solution import LmiSolution
@@ -142,7 +162,6 @@ if TYPE_CHECKING:
         model_statespace,
     )
     from drake_sparse.model.lpv import AffineLpvModel, LtiMatrices
-    from drake_sparse.model.model_dict import ModelFileError
     from drake_sparse.model.model_file import load_lpv_model, save_lpv_model
     from drake_sparse.solvers.clarabel_solver import solve_with_clarabel
     from drake_sparse.solvers.cvxopt_solver import solve_with_cvxopt
@@ -153,7 +172,7 @@ if TYPE_CHECKING:
         exhaustive_minimum_set,
         greedy_elimination,
     )
-    from drake_sparse.sparsity.polish import CertificationError, polish_design
+    from drake_sparse.sparsity.polish import polish_design
     from drake_sparse.sparsity.reweighting import design_sparse_actuators
     from drake_sparse.sparsity.selection import Selection, select_actuators
     from drake_sparse.systems.closed_loop import (

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from drake_sparse.common.codec import decode, encode, fingerprint
+from drake_sparse.common.errors import InvalidArgumentError
 
 __all__ = [
     "Certificate",
@@ -78,7 +79,7 @@ def check_record(name, value, relation, threshold, tolerance, *,
     (True, False)
     """
     if relation not in _RELATIONS:
-        raise ValueError(f"relation must be one of {_RELATIONS}")
+        raise InvalidArgumentError(f"relation must be one of {_RELATIONS}")
     value, threshold = float(value), float(threshold)
     tolerance = float(tolerance)
     strict = {
@@ -258,22 +259,28 @@ class Certificate:
             Naming the missing or malformed key.
         """
         if not isinstance(d, dict):
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"certificate must be a dict, got {type(d).__name__}"
             )
         for key in ("passed", "failures", "margins"):
             if key not in d:
-                raise ValueError(f"certificate is missing the key {key!r}")
+                raise InvalidArgumentError(
+                    f"certificate is missing the key {key!r}"
+                )
         if not isinstance(d["passed"], bool):
-            raise ValueError("certificate key 'passed' must be a bool")
+            raise InvalidArgumentError(
+                "certificate key 'passed' must be a bool"
+            )
         if not isinstance(d["failures"], list) or not all(
             isinstance(s, str) for s in d["failures"]
         ):
-            raise ValueError(
+            raise InvalidArgumentError(
                 "certificate key 'failures' must be a list of strings"
             )
         if not isinstance(d["margins"], dict):
-            raise ValueError("certificate key 'margins' must be a dict")
+            raise InvalidArgumentError(
+                "certificate key 'margins' must be a dict"
+            )
         checks = d.get("checks", [])
         keys = ("name", "value", "relation", "threshold", "tolerance",
                 "passed", "strict")
@@ -281,18 +288,20 @@ class Certificate:
             isinstance(c, dict) and all(k in c for k in keys)
             for c in checks
         ):
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"certificate key 'checks' must be a list of objects with "
                 f"keys {list(keys)}"
             )
         status = d.get("solver_status")
         if status is not None and not isinstance(status, str):
-            raise ValueError("certificate key 'solver_status' must be a string")
+            raise InvalidArgumentError(
+                "certificate key 'solver_status' must be a string"
+            )
         prints = d.get("fingerprints", {})
         if not isinstance(prints, dict) or not all(
             isinstance(v, str) for v in prints.values()
         ):
-            raise ValueError(
+            raise InvalidArgumentError(
                 "certificate key 'fingerprints' must map keys to strings"
             )
         d = decode(d)
@@ -300,40 +309,42 @@ class Certificate:
             _check_check(c)
         gamma0 = d.get("gamma0", math.nan)
         if not _is_number(gamma0):
-            raise ValueError("certificate key 'gamma0' must be a number")
+            raise InvalidArgumentError(
+                "certificate key 'gamma0' must be a number"
+            )
         gamma_ub = d.get("gamma_ub")
         if gamma_ub is not None and not _is_number(gamma_ub):
-            raise ValueError(
+            raise InvalidArgumentError(
                 "certificate key 'gamma_ub' must be a number or null"
             )
         seed = d.get("seed", 0)
         if not _is_int(seed) or seed < 0:
-            raise ValueError(
+            raise InvalidArgumentError(
                 "certificate key 'seed' must be a non-negative integer"
             )
         actuators = d.get("actuators", [])
         if not isinstance(actuators, list) or not all(
                 _is_int(i) for i in actuators):
-            raise ValueError(
+            raise InvalidArgumentError(
                 "certificate key 'actuators' must be a list of integers"
             )
         tolerances = d.get("tolerances", {})
         if not isinstance(tolerances, dict) or not all(
                 _is_number(v) for v in tolerances.values()):
-            raise ValueError(
+            raise InvalidArgumentError(
                 "certificate key 'tolerances' must map names to numbers"
             )
         notes = d.get("notes", [])
         if not isinstance(notes, list) or not all(
                 isinstance(s, str) for s in notes):
-            raise ValueError(
+            raise InvalidArgumentError(
                 "certificate key 'notes' must be a list of strings"
             )
         n = d["margins"].get("num_samples", 0)
         # A re-run (--recertify) evaluates this many points; a hostile
         # count must not make it run for days.
         if not _is_int(n) or not 0 <= n <= _MAX_SAMPLES:
-            raise ValueError(
+            raise InvalidArgumentError(
                 "certificate margin 'num_samples' must be an integer in "
                 f"0..{_MAX_SAMPLES}"
             )
@@ -371,27 +382,29 @@ def _check_check(c):
     """One record of ``checks`` (after decoding), or a one-line error."""
     name = c["name"]
     if not isinstance(name, str):
-        raise ValueError("certificate key 'checks': a name is not a string")
+        raise InvalidArgumentError(
+            "certificate key 'checks': a name is not a string"
+        )
     for key in ("value", "threshold", "tolerance"):
         if not _is_number(c[key]):
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"certificate key 'checks': {key!r} of {name!r} must be a "
                 "number"
             )
     if c["relation"] not in _RELATIONS:
-        raise ValueError(
+        raise InvalidArgumentError(
             f"certificate key 'checks': 'relation' of {name!r} must be one "
             f"of {_RELATIONS}"
         )
     for key in ("passed", "strict"):
         if not isinstance(c[key], bool):
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"certificate key 'checks': {key!r} of {name!r} must be "
                 "true or false"
             )
     for key in ("num_points", "num_not_strict"):
         if key in c and not (_is_int(c[key]) and c[key] >= 0):
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"certificate key 'checks': {key!r} of {name!r} must be a "
                 "non-negative integer"
             )

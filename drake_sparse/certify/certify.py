@@ -97,6 +97,7 @@ from drake_sparse.certify.certificate import (
     is_full_accuracy_status,
 )
 from drake_sparse.certify.points import FrozenChecks
+from drake_sparse.common.errors import InvalidArgumentError
 from drake_sparse.common.spec import validate_actuators, validate_norm
 from drake_sparse.model.lpv import AffineLpvModel
 
@@ -155,12 +156,12 @@ class CertificationTolerances:
             ok = isinstance(v, numbers.Real) and not isinstance(v, bool)
             if f.name == "hinf_rtol":
                 if not (ok and 0.0 < v < 1.0):
-                    raise ValueError(
+                    raise InvalidArgumentError(
                         f"CertificationTolerances.hinf_rtol must be in "
                         f"(0, 1), got {v!r}"
                     )
             elif not (ok and math.isfinite(v) and v >= 0.0):
-                raise ValueError(
+                raise InvalidArgumentError(
                     f"CertificationTolerances.{f.name} must be finite and "
                     f">= 0, got {v!r}"
                 )
@@ -201,12 +202,12 @@ class CertificationConfig:
                 and float(v).is_integer()
                 and float(v) >= 0
             ):
-                raise ValueError(
+                raise InvalidArgumentError(
                     f"CertificationConfig.{name} must be an integer >= 0, "
                     f"got {v!r}"
                 )
         if not isinstance(self.tolerances, CertificationTolerances):
-            raise ValueError(
+            raise InvalidArgumentError(
                 "CertificationConfig.tolerances must be a "
                 f"CertificationTolerances, got {self.tolerances!r}"
             )
@@ -224,7 +225,7 @@ def _certification_config(
     if tolerances:
         unknown = set(tolerances) - set(known)
         if unknown:
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"tolerances has unknown keys {sorted(unknown)}; known: "
                 f"{known}"
             )
@@ -238,21 +239,21 @@ def _certification_config(
         )
     else:
         if not isinstance(config, CertificationConfig):
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"config must be a CertificationConfig, got "
                 f"{type(config).__name__}"
             )
         given = {"num_samples": num_samples, "seed": seed}
         for name, value in given.items():
             if value is not None and value != getattr(config, name):
-                raise ValueError(
+                raise InvalidArgumentError(
                     f"{name}={value!r} disagrees with config.{name}="
                     f"{getattr(config, name)!r}; pass one of them"
                 )
         for key, override in (tolerances or {}).items():
             ours = getattr(config.tolerances, key, None)
             if float(override) != ours:
-                raise ValueError(
+                raise InvalidArgumentError(
                     f"tolerances[{key!r}]={override!r} disagrees with "
                     f"config.tolerances.{key}={ours!r}; pass one of them"
                 )
@@ -263,9 +264,11 @@ def _certification_config(
 def _as_matrix(name, value, shape):
     arr = np.asarray(value, dtype=float)
     if arr.shape != shape:
-        raise ValueError(f"{name} must have shape {shape}, got {arr.shape}")
+        raise InvalidArgumentError(
+            f"{name} must have shape {shape}, got {arr.shape}"
+        )
     if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} has non-finite entries")
+        raise InvalidArgumentError(f"{name} has non-finite entries")
     return arr
 
 
@@ -359,13 +362,15 @@ def certify_design(
         a failed certificate, not an exception.
     """
     if not isinstance(model, AffineLpvModel):
-        raise ValueError(
+        raise InvalidArgumentError(
             f"model must be an AffineLpvModel, got {type(model).__name__}"
         )
     validate_norm(norm)
     gamma0 = float(gamma0)
     if not (math.isfinite(gamma0) and gamma0 > 0):
-        raise ValueError(f"gamma0 must be positive and finite, got {gamma0}")
+        raise InvalidArgumentError(
+            f"gamma0 must be positive and finite, got {gamma0}"
+        )
     config = _certification_config(config, num_samples, seed, tolerances)
     tol = {k: float(v) for k, v in
            dataclasses.asdict(config.tolerances).items()}
@@ -374,23 +379,25 @@ def certify_design(
     X = _as_matrix("X", X, (nx, nx))
     W = np.asarray(W, dtype=float)
     if W.ndim != 3 or W.shape[1:] != (nu, nx) or W.shape[0] not in (1, 1 + p):
-        raise ValueError(
+        raise InvalidArgumentError(
             f"W must have shape ({1 + p}, {nu}, {nx}) (scheduled) or "
             f"(1, {nu}, {nx}) (constant gain), got {W.shape}"
         )
     if not np.all(np.isfinite(W)):
-        raise ValueError("W has non-finite entries")
+        raise InvalidArgumentError("W has non-finite entries")
     gammas = _as_matrix("gammas", np.reshape(gammas, -1), (nu,))
     if norm == "h2":
         if Z is None:
-            raise ValueError('Z is required for norm="h2" (Theorem 2)')
+            raise InvalidArgumentError(
+                'Z is required for norm="h2" (Theorem 2)'
+            )
         Z = _as_matrix("Z", Z, (nz, nz))
     act = validate_actuators(actuators, nu)
     pruned = [i for i in range(nu) if i not in act]
     if gamma_ub is not None:
         gamma_ub = float(gamma_ub)
         if not (math.isfinite(gamma_ub) and gamma_ub > 0):
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"gamma_ub must be positive and finite, got {gamma_ub}"
             )
 

@@ -11,6 +11,8 @@ import math
 import numpy as np
 import scipy.linalg
 
+from drake_sparse.common.errors import InvalidArgumentError
+
 __all__ = ["h2_norm", "hinf_norm"]
 
 
@@ -20,27 +22,29 @@ def _state_space(A, B, C, D):
     B = np.asarray(B, dtype=float)
     C = np.asarray(C, dtype=float)
     if A.ndim != 2 or A.shape[0] != A.shape[1]:
-        raise ValueError(f"A must be a square matrix, got shape {A.shape}")
+        raise InvalidArgumentError(
+            f"A must be a square matrix, got shape {A.shape}"
+        )
     n = A.shape[0]
     if B.ndim != 2 or B.shape[0] != n:
-        raise ValueError(
+        raise InvalidArgumentError(
             f"B must have shape ({n}, m) to match A, got {B.shape}"
         )
     if C.ndim != 2 or C.shape[1] != n:
-        raise ValueError(
+        raise InvalidArgumentError(
             f"C must have shape (p, {n}) to match A, got {C.shape}"
         )
     if D is None:
         D = np.zeros((C.shape[0], B.shape[1]))
     D = np.asarray(D, dtype=float)
     if D.shape != (C.shape[0], B.shape[1]):
-        raise ValueError(
+        raise InvalidArgumentError(
             f"D must have shape {(C.shape[0], B.shape[1])} to match C and "
             f"B, got {D.shape}"
         )
     for name, M in (("A", A), ("B", B), ("C", C), ("D", D)):
         if not np.all(np.isfinite(M)):
-            raise ValueError(f"{name} has non-finite entries")
+            raise InvalidArgumentError(f"{name} has non-finite entries")
     return A, B, C, D
 
 
@@ -120,7 +124,7 @@ def hinf_norm(A, B, C, D=None, *, rtol=1e-6):
     """
     A, B, C, D = _state_space(A, B, C, D)
     if not (0.0 < rtol < 1.0):
-        raise ValueError(f"rtol must be in (0, 1), got {rtol}")
+        raise InvalidArgumentError(f"rtol must be in (0, 1), got {rtol}")
     if not _is_hurwitz(A):
         return math.inf
     if B.shape[1] == 0 or C.shape[0] == 0 or _is_zero_system(A, B, C, D):

@@ -13,6 +13,7 @@ import math
 import sys
 from collections.abc import Iterable
 
+from drake_sparse.common.errors import InvalidArgumentError
 from drake_sparse.common.spec import (
     MAX_DURATION,
     NORMS,
@@ -101,12 +102,12 @@ def check_max_angle(
         return None
     models = list(models)
     if not (math.isfinite(max_angle) and max_angle > 0):
-        raise ValueError(
+        raise InvalidArgumentError(
             f"{name} must be a finite number > 0 [rad], got {max_angle:g}"
         )
     if "lpv" not in models:
         if given:
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"{name} has no effect with --model lti (the LTI model has "
                 "no parameter box); drop it or use --model lpv"
             )
@@ -149,7 +150,9 @@ def check_design_args(args):
         v = getattr(args, name)
         if v is not None and not (math.isfinite(v) and v > 0):
             flag = "--" + name.replace("_", "-")
-            raise ValueError(f"{flag} must be a finite number > 0, got {v:g}")
+            raise InvalidArgumentError(
+                f"{flag} must be a finite number > 0, got {v:g}"
+            )
     if args.model_file is None:
         check_max_angle(args.max_angle, [args.model], command="design")
 
@@ -166,24 +169,24 @@ def model_from_file(args, defaults):
     changed = [flag for key, flag in _WING_FLAGS.items()
                if getattr(args, key) != getattr(defaults, key)]
     if changed:
-        raise ValueError(
+        raise InvalidArgumentError(
             f"{changed[0]} describes the wing model and cannot be combined "
             "with --model-file (the file is the model)"
         )
     try:
         model = load_lpv_model(args.model_file)
     except FileNotFoundError as e:
-        raise ValueError(f"--model-file: {e}") from None
+        raise InvalidArgumentError(f"--model-file: {e}") from None
     except OSError as e:
         # Unreadable in a way the loader does not name (an I/O error, a
         # loop of symbolic links): still one line naming the file.
-        raise ValueError(
+        raise InvalidArgumentError(
             f"--model-file: model file {args.model_file}: "
             f"{e.strerror or type(e).__name__}"
         ) from None
     varying = [n for n in ("Bu", "Du") if model.depends_on_parameter(n)]
     if varying and args.scheduling == "scheduled":
-        raise ValueError(
+        raise InvalidArgumentError(
             f"{varying[0]} of {args.model_file} depends on rho, so a scheduled "
             "gain would make Bu(rho) W(rho) quadratic in rho: pass "
             "--scheduling robust (one constant gain over the box)"
@@ -410,7 +413,7 @@ def add_sweep_parser(sub):
             v = [x.strip() for x in text.split(",")]
             bad = [x for x in v if x not in allowed]
             if bad or not v:
-                raise ValueError(
+                raise InvalidArgumentError(
                     f"{flag} must be a comma list of {list(allowed)}")
             return v
         return parse
@@ -428,7 +431,8 @@ def add_sweep_parser(sub):
     def solver(text):
         allowed = solver_names()
         if text not in allowed:
-            raise ValueError(f"--solver must be one of {allowed}, got "
+            raise InvalidArgumentError(
+                f"--solver must be one of {allowed}, got "
                              f"{text!r}")
         return text
 

@@ -46,6 +46,7 @@ from drake_sparse.cli.arguments import (
     model_from_file,
     warn,
 )
+from drake_sparse.common.errors import DrakeSparseError
 from drake_sparse.common.untrusted import for_terminal
 
 __all__ = [
@@ -329,22 +330,6 @@ def make_parser():
     return parser
 
 
-def _ours(exc):
-    """True for a documented error: a drake_sparse exception class, or one
-    raised by drake_sparse code itself (not deep inside a library)."""
-    if type(exc).__module__.split(".")[0] == "drake_sparse":
-        return True
-    tb = exc.__traceback__
-    if tb is None:
-        return False
-    while tb.tb_next is not None:
-        tb = tb.tb_next
-    here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    return os.path.abspath(tb.tb_frame.f_code.co_filename).startswith(
-        here + os.sep
-    )
-
-
 def _interrupt_message(command, output=None):
     """The line printed after SIGINT/SIGTERM: what was kept and why.
 
@@ -365,12 +350,17 @@ def _interrupt_message(command, output=None):
 
 
 def run_command(args):
-    """Runs a parsed command; documented errors become one line (2)."""
+    """Runs a parsed command; the user's errors become one line (2).
+
+    The user's errors, by class: every :class:`DrakeSparseError` (bad
+    input, infeasible specifications, solver failures, failed
+    certificates), ``OSError`` (the file system said no) and
+    ``ValueError`` (a bad value, as argparse, YAML and numpy report it).
+    Anything else is a bug and keeps its traceback.
+    """
     try:
         return args.func(args)
-    except (ValueError, OSError, RuntimeError) as e:
-        if isinstance(e, RuntimeError) and not _ours(e):
-            raise
+    except (DrakeSparseError, OSError, ValueError) as e:
         message = " ".join(str(e).split())  # one line
         print(
             for_terminal(f"drake-sparse {args.command}: error: {message}"),

@@ -1,7 +1,150 @@
-"""The errors of the LMI synthesis (re-exported by
-:mod:`drake_sparse.lmi.synthesis`)."""
+"""Every error drake_sparse raises on purpose, in one hierarchy.
 
-class InfeasibleSpecificationError(ValueError):
+All derive from :class:`DrakeSparseError`; each also derives from the
+built-in class a caller would catch without knowing this package
+(``ValueError`` for bad input and specifications, ``RuntimeError`` for a
+solve or a run that failed), so ``except ValueError`` keeps working. The
+command line turns a :class:`DrakeSparseError` (and an ``OSError``) into
+one line and exit code 2; anything else is a bug and keeps its traceback.
+
+- Bad input: :class:`InvalidArgumentError` (an argument or setting),
+  :class:`InputFileError` (an unreadable, oversized or malformed file),
+  :class:`ModelFileError`, :class:`DesignFileError`,
+  :class:`OutputPathError`.
+- Specifications: :class:`InfeasibleSpecificationError`,
+  :class:`LooseSpecificationError`, :class:`ProgramTooLargeError`.
+- Solvers: :class:`SolverUnavailableError`, :class:`SolverFailureError`,
+  :class:`SolverBackendError` (:class:`ClarabelError`,
+  :class:`CvxoptError`), :class:`NonFiniteDataError`,
+  :class:`UnsupportedProgramError`.
+- Designs and plants: :class:`CertificationError`,
+  :class:`UncertifiedDesignError`, :class:`ModelMismatchError`,
+  :class:`SimulationError`.
+
+Examples
+--------
+>>> from drake_sparse.common.errors import DrakeSparseError, ModelFileError
+>>> issubclass(ModelFileError, DrakeSparseError)
+True
+>>> issubclass(ModelFileError, ValueError)
+True
+"""
+
+from typing import Any
+
+__all__ = [
+    "CertificationError",
+    "ClarabelError",
+    "CvxoptError",
+    "DesignFileError",
+    "DrakeSparseError",
+    "InfeasibleSpecificationError",
+    "InputFileError",
+    "InvalidArgumentError",
+    "LooseSpecificationError",
+    "ModelFileError",
+    "ModelMismatchError",
+    "NonFiniteDataError",
+    "OutputPathError",
+    "ProgramTooLargeError",
+    "SimulationError",
+    "SolverBackendError",
+    "SolverFailureError",
+    "SolverUnavailableError",
+    "UncertifiedDesignError",
+    "UnsupportedProgramError",
+]
+
+
+class DrakeSparseError(Exception):
+    """The base of every error drake_sparse raises on purpose."""
+
+
+class InvalidArgumentError(DrakeSparseError, ValueError):
+    """An argument or a setting with a bad value; the message names it."""
+
+
+class InputFileError(DrakeSparseError, ValueError):
+    """A user's input file that cannot be taken: not a regular file, too
+    large, not UTF-8 or not valid JSON; the message names the file."""
+
+
+class ModelFileError(DrakeSparseError, ValueError):
+    """A model file or dict that is not a valid LPV model (one line)."""
+
+
+class DesignFileError(DrakeSparseError, ValueError):
+    """A design file or dict that is not a valid :class:`SparseDesign`.
+
+    The message names the bad key (and the file, when loading one).
+    """
+
+
+class OutputPathError(DrakeSparseError, ValueError):
+    """An output path that must not or cannot be written; says why."""
+
+
+class ModelMismatchError(DrakeSparseError, ValueError):
+    """A plant that is not the model a design was made (and certified) for.
+
+    Raised by :meth:`SparseDesign.check_model`; the message names the first
+    matrix and coefficient (or the box bound) that differs.
+    """
+
+
+class UncertifiedDesignError(DrakeSparseError, ValueError):
+    """A design without a passed certificate given to the controller."""
+
+
+class ProgramTooLargeError(DrakeSparseError, ValueError):
+    """An LMI program whose estimated memory exceeds the limit (refused
+    before it is built)."""
+
+
+class NonFiniteDataError(DrakeSparseError, ValueError):
+    """The program has a NaN or infinite entry where a number is needed."""
+
+
+class UnsupportedProgramError(DrakeSparseError, NotImplementedError):
+    """A MathematicalProgram with a constraint or cost the conic reader
+    does not translate."""
+
+
+class SolverBackendError(DrakeSparseError, RuntimeError):
+    """A solver backend could not be run on the program (bad data, a rank
+    defect, a panic); the solve reports it as a failed attempt."""
+
+
+class ClarabelError(SolverBackendError):
+    """Clarabel could not be run on the program (bad data or a panic)."""
+
+
+class CvxoptError(SolverBackendError):
+    """CVXOPT could not be run on the program (bad data, rank defect)."""
+
+
+class CertificationError(DrakeSparseError, RuntimeError):
+    """The final design failed its independent certificate.
+
+    Attributes
+    ----------
+    certificate : Certificate
+        The failed certificate (``failures`` says what failed).
+    design : SparseDesign
+        The uncertified design, for inspection only.
+    """
+
+    def __init__(self, message: str, *, certificate: Any, design: Any):
+        super().__init__(message)
+        self.certificate = certificate
+        self.design = design
+
+
+class SimulationError(DrakeSparseError, RuntimeError):
+    """A simulation that cannot go on (a diverged or unset state)."""
+
+
+class InfeasibleSpecificationError(DrakeSparseError, ValueError):
     """A bound of the specification cannot be met.
 
     Attributes
@@ -27,7 +170,7 @@ class InfeasibleSpecificationError(ValueError):
         )
 
 
-class LooseSpecificationError(ValueError):
+class LooseSpecificationError(DrakeSparseError, ValueError):
     """``gamma0`` is so loose that the LMI margin, not ``gamma0``, sets
     the design.
 
@@ -53,7 +196,7 @@ class LooseSpecificationError(ValueError):
         self.largest_gamma0 = float(largest_gamma0)
 
 
-class SolverFailureError(RuntimeError):
+class SolverFailureError(DrakeSparseError, RuntimeError):
     """The solver failed numerically (after retries with problem scaling).
 
     Attributes
@@ -70,7 +213,7 @@ class SolverFailureError(RuntimeError):
         self.status = str(status)
 
 
-class SolverUnavailableError(ValueError):
+class SolverUnavailableError(DrakeSparseError, ValueError):
     """The requested solver is unknown, not installed or not licensed.
 
     Attributes

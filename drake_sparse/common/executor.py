@@ -48,6 +48,7 @@ import sys
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
 from drake_sparse.common import interrupt
+from drake_sparse.common.errors import InvalidArgumentError
 from drake_sparse.common.untrusted import for_terminal
 
 __all__ = [
@@ -103,7 +104,7 @@ def check_scheduler_address(address):
     """
     m = _ADDRESS.fullmatch(address) if isinstance(address, str) else None
     if m is None or m.group(2) is None or not 1 <= int(m.group(3)) <= 65535:
-        raise ValueError(
+        raise InvalidArgumentError(
             f"scheduler must be {_ADDRESS_FORM}, the address of a Dask "
             f"scheduler; got {for_terminal(repr(address))}"
         )
@@ -125,7 +126,7 @@ def _seconds(value, name, env):
             value = math.nan
     if (isinstance(value, bool) or not isinstance(value, (int, float))
             or not math.isfinite(value) or value <= 0):
-        raise ValueError(
+        raise InvalidArgumentError(
             f"{name} must be a number of seconds > 0, got "
             f"{for_terminal(repr(value))}"
             + (f" from {where}" if where != name else "")
@@ -443,7 +444,9 @@ def make_executor(workers=None, scheduler=None, *, backend=None,
         isinstance(workers, bool) or not isinstance(workers, int)
         or workers < 1
     ):
-        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+        raise InvalidArgumentError(
+            f"workers must be an integer >= 1, got {workers!r}"
+        )
     if backend is None:
         if scheduler:
             backend = "dask"
@@ -452,10 +455,12 @@ def make_executor(workers=None, scheduler=None, *, backend=None,
         else:
             backend = "process"
     if backend not in _BACKENDS:
-        raise ValueError(f"backend must be one of {_BACKENDS}, got {backend!r}")
+        raise InvalidArgumentError(
+            f"backend must be one of {_BACKENDS}, got {backend!r}"
+        )
     if backend == "dask":
         if not scheduler:
-            raise ValueError(
+            raise InvalidArgumentError(
                 "backend 'dask' needs scheduler (e.g. tcp://127.0.0.1:8786)"
             )
         check_scheduler_address(scheduler)

@@ -17,18 +17,18 @@ Examples
 [1, 3]
 >>> validate_actuators([3, 1], nu=5, sort=False)
 [3, 1]
->>> validate_actuators([1, 5], nu=5)
+>>> validate_actuators([1, 5], nu=5)  # doctest: +ELLIPSIS
 Traceback (most recent call last):
 ...
-ValueError: actuators must be 0-based indices below nu = 5, got [1, 5]
+drake_sparse.common.errors.InvalidArgumentError: actuators must be 0-based...
 >>> spec = DesignSpec(norm="h2", gamma0=0.5, gamma_ub=196.0)
 >>> spec.validate()
 >>> spec.reweighting_kwargs()["norm"]
 'h2'
->>> DesignSpec(norm="hinfinity").validate()
+>>> DesignSpec(norm="hinfinity").validate()  # doctest: +ELLIPSIS
 Traceback (most recent call last):
 ...
-ValueError: DesignSpec.norm must be one of ('hinf', 'h2'), got 'hinfinity'
+drake_sparse.common.errors.InvalidArgumentError: DesignSpec.norm must be one...
 """
 
 import dataclasses
@@ -37,6 +37,8 @@ import numbers
 from collections.abc import Iterable
 from dataclasses import dataclass, fields
 from typing import Any, Literal
+
+from drake_sparse.common.errors import InvalidArgumentError
 
 __all__ = [
     "MAX_DURATION",
@@ -74,24 +76,27 @@ def validate_duration(
 
     Examples
     --------
-    >>> validate_duration(1e9, name="--duration")
+    >>> validate_duration(1e9, name="--duration")  # doctest: +ELLIPSIS
     Traceback (most recent call last):
     ...
-    ValueError: --duration must be at most 3600 s (one hour: \
-drake_sparse.common.spec.MAX_DURATION), got 1e+09
+    drake_sparse.common.errors.InvalidArgumentError: --duration must be at...
     """
     try:
         v = float(value)
     except (TypeError, ValueError):
-        raise ValueError(
+        raise InvalidArgumentError(
             f"{name} must be a number of seconds, got {value!r}"
         ) from None
     if not (math.isfinite(v) and v > 0):
-        raise ValueError(f"{name} must be finite and > 0 s, got {v:g}")
+        raise InvalidArgumentError(
+            f"{name} must be finite and > 0 s, got {v:g}"
+        )
     if v < minimum:
-        raise ValueError(f"{name} must be >= {minimum:g} s, got {v:g}")
+        raise InvalidArgumentError(
+            f"{name} must be >= {minimum:g} s, got {v:g}"
+        )
     if v > MAX_DURATION:
-        raise ValueError(
+        raise InvalidArgumentError(
             f"{name} must be at most {MAX_DURATION:g} s (one hour: "
             f"drake_sparse.common.spec.MAX_DURATION), got {v:g}"
         )
@@ -107,7 +112,9 @@ def validate_norm(norm: Any, *, name: str = "norm") -> str:
         ``"<name> must be one of ('hinf', 'h2'), got ..."``.
     """
     if not isinstance(norm, str) or norm not in NORMS:
-        raise ValueError(f"{name} must be one of {NORMS}, got {norm!r}")
+        raise InvalidArgumentError(
+            f"{name} must be one of {NORMS}, got {norm!r}"
+        )
     return norm
 
 
@@ -148,7 +155,7 @@ def validate_actuators(
     try:
         items = list(actuators)
     except TypeError:
-        raise ValueError(
+        raise InvalidArgumentError(
             f"{name} must be a sequence of 0-based ints, got {actuators!r}"
         ) from None
     out = []
@@ -157,16 +164,16 @@ def validate_actuators(
             isinstance(i, numbers.Real) and float(i).is_integer()
         )
         if isinstance(i, bool) or not integral:
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"{name} must be a sequence of 0-based ints, got {items!r}"
             )
         out.append(int(i))
     if any(i < 0 or (nu is not None and i >= nu) for i in out):
-        raise ValueError(
+        raise InvalidArgumentError(
             f"{name} must be 0-based indices below nu = {nu}, got {out}"
         )
     if len(set(out)) != len(out):
-        raise ValueError(f"{name} has repeated entries: {out}")
+        raise InvalidArgumentError(f"{name} has repeated entries: {out}")
     return sorted(out) if sort else out
 
 
@@ -174,20 +181,24 @@ def _positive(
     name: str, value: Any, *, allow_inf: bool = False, allow_zero: bool = False
 ) -> None:
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise ValueError(f"DesignSpec.{name} must be a number, got {value!r}")
+        raise InvalidArgumentError(
+            f"DesignSpec.{name} must be a number, got {value!r}"
+        )
     v = float(value)
     ok = v >= 0.0 if allow_zero else v > 0.0
     if not (ok and (allow_inf or math.isfinite(v))):
         rel = ">= 0" if allow_zero else "> 0"
         bound = f"{rel} (inf allowed)" if allow_inf else f"finite and {rel}"
-        raise ValueError(f"DesignSpec.{name} must be {bound}, got {value!r}")
+        raise InvalidArgumentError(
+            f"DesignSpec.{name} must be {bound}, got {value!r}"
+        )
 
 
 def _integer(name: str, value: Any, minimum: int) -> None:
     if isinstance(value, bool) or not isinstance(
         value, numbers.Integral
     ) or value < minimum:
-        raise ValueError(
+        raise InvalidArgumentError(
             f"DesignSpec.{name} must be an integer >= {minimum}, "
             f"got {value!r}"
         )
@@ -270,7 +281,7 @@ class DesignSpec:
         _positive("gamma0", self.gamma0)
         _positive("gamma_ub", self.gamma_ub, allow_inf=True)
         if not isinstance(self.scheduled, bool):
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"DesignSpec.scheduled must be true or false, got "
                 f"{self.scheduled!r}"
             )
@@ -283,7 +294,7 @@ class DesignSpec:
             _positive("eps_start", self.eps_start)
         _positive("eps_decay", self.eps_decay)
         if self.eps_decay > 1:
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"DesignSpec.eps_decay must be in (0, 1], got "
                 f"{self.eps_decay!r}"
             )
@@ -294,11 +305,11 @@ class DesignSpec:
         _integer("horizon", self.horizon, 1)
         _positive("confirm_falling", self.confirm_falling, allow_zero=True)
         if not isinstance(self.solver, str) or not self.solver:
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"DesignSpec.solver must be a solver name, got {self.solver!r}"
             )
         if self.formulation not in ("vertices", "multiplier", "auto"):
-            raise ValueError(
+            raise InvalidArgumentError(
                 "DesignSpec.formulation must be one of ('vertices', "
                 f"'multiplier', 'auto'), got {self.formulation!r}"
             )
@@ -307,7 +318,7 @@ class DesignSpec:
             isinstance(self.seed, bool)
             or not isinstance(self.seed, numbers.Integral)
         ):
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"DesignSpec.seed must be an integer, got {self.seed!r}"
             )
 
@@ -324,7 +335,7 @@ class DesignSpec:
         """
         self.validate()
         if self.actuators is not None:
-            raise ValueError(
+            raise InvalidArgumentError(
                 "DesignSpec.actuators: design_sparse_actuators starts from "
                 "every actuator of the model; select candidates with "
                 "model.select_actuators(...)"

@@ -16,6 +16,8 @@ import stat
 import unicodedata
 from pathlib import Path
 
+from drake_sparse.common.errors import InputFileError
+
 __all__ = [
     "MAX_INPUT_BYTES",
     "MAX_JSON_INT_DIGITS",
@@ -81,10 +83,10 @@ def read_input_bytes(path, *, what, limit=MAX_INPUT_BYTES):
 
     Examples
     --------
-    >>> read_input_bytes("/dev/null", what="model file")
+    >>> read_input_bytes("/dev/null", what="model file")  # doctest: +ELLIPSIS
     Traceback (most recent call last):
     ...
-    ValueError: model file /dev/null: a character device, not a regular file
+    drake_sparse.common.errors.InputFileError: model file /dev/null: a...
     """
     path = Path(path)
     try:
@@ -92,19 +94,19 @@ def read_input_bytes(path, *, what, limit=MAX_INPUT_BYTES):
     except FileNotFoundError:
         raise FileNotFoundError(f"{what} {path}: no such file") from None
     except IsADirectoryError:
-        raise ValueError(
+        raise InputFileError(
             f"{what} {path}: a directory, not a regular file"
         ) from None
     except PermissionError:
-        raise ValueError(f"{what} {path}: not readable (permission "
+        raise InputFileError(f"{what} {path}: not readable (permission "
                          "denied)") from None
     try:
         st = os.fstat(fd)
         if not stat.S_ISREG(st.st_mode):
             kind = _kind(st.st_mode)
-            raise ValueError(f"{what} {path}: {kind}, not a regular file")
+            raise InputFileError(f"{what} {path}: {kind}, not a regular file")
         if st.st_size > limit:
-            raise ValueError(
+            raise InputFileError(
                 f"{what} {path}: {st.st_size:,} bytes, more than the "
                 f"{limit:,} accepted"
             )
@@ -117,7 +119,7 @@ def read_input_bytes(path, *, what, limit=MAX_INPUT_BYTES):
         if fd >= 0:
             os.close(fd)
     if len(data) > limit:
-        raise ValueError(
+        raise InputFileError(
             f"{what} {path}: more than the {limit:,} bytes accepted"
         )
     return data
@@ -136,7 +138,7 @@ def read_input_text(path, *, what, limit=MAX_INPUT_BYTES):
     try:
         return raw.decode("utf-8")
     except UnicodeDecodeError as e:
-        raise ValueError(
+        raise InputFileError(
             f"{what} {path}: not UTF-8 text (byte 0x{raw[e.start]:02x} at "
             f"offset {e.start})"
         ) from None
@@ -163,19 +165,19 @@ def parse_json(text, *, source):
     --------
     >>> parse_json('{"a": [1, 2.5]}', source="x.json")
     {'a': [1, 2.5]}
-    >>> parse_json("[" * 100000, source="x.json")
+    >>> parse_json("[" * 100000, source="x.json")  # doctest: +ELLIPSIS
     Traceback (most recent call last):
     ...
-    ValueError: x.json: not valid JSON (nested too deeply)
+    drake_sparse.common.errors.InputFileError: x.json: not valid JSON...
     """
 
     def no_constants(name):
-        raise ValueError(f"{name} is not strict JSON")
+        raise InputFileError(f"{name} is not strict JSON")
 
     def bounded_int(literal):
         digits = len(literal.lstrip("-"))
         if digits > MAX_JSON_INT_DIGITS:
-            raise ValueError(
+            raise InputFileError(
                 f"an integer of {digits} digits (at most "
                 f"{MAX_JSON_INT_DIGITS})"
             )
@@ -186,13 +188,13 @@ def parse_json(text, *, source):
             text, parse_constant=no_constants, parse_int=bounded_int
         )
     except RecursionError:
-        raise ValueError(
+        raise InputFileError(
             f"{source}: not valid JSON (nested too deeply)"
         ) from None
     except ValueError as e:
         # json.JSONDecodeError's message has line and column.
         msg = str(e).splitlines()[0] if str(e) else type(e).__name__
-        raise ValueError(f"{source}: not valid JSON ({msg})") from None
+        raise InputFileError(f"{source}: not valid JSON ({msg})") from None
 
 
 def for_terminal(text):

@@ -14,11 +14,14 @@ import numpy as np
 
 from drake_sparse.certify.certificate import check_record, design_fingerprints
 from drake_sparse.certify.certify import DEFAULT_TOLERANCES, certify_design
+from drake_sparse.common.errors import (
+    DesignFileError,
+    InvalidArgumentError,
+    ModelMismatchError,
+)
 from drake_sparse.model.lpv import AffineLpvModel
 
 __all__ = [
-    "DesignFileError",
-    "ModelMismatchError",
     "as_array",
     "check_certificate",
     "check_model_matches",
@@ -29,19 +32,8 @@ __all__ = [
 ]
 
 
-class DesignFileError(ValueError):
-    """A design file or dict that is not a valid :class:`SparseDesign`.
-
-    The message names the bad key (and the file, when loading one).
-    """
 
 
-class ModelMismatchError(ValueError):
-    """A plant that is not the model a design was made (and certified) for.
-
-    Raised by :meth:`SparseDesign.check_model`; the message names the first
-    matrix and coefficient (or the box bound) that differs.
-    """
 
 
 # The design's numbers checked on load, with the certificate's tolerances:
@@ -305,19 +297,19 @@ def check_model_matches(design, model, *, rtol=1e-6, atol=1e-9,
 
     """
     if not isinstance(model, AffineLpvModel):
-        raise ValueError(
+        raise InvalidArgumentError(
             f"model must be an AffineLpvModel, got {type(model).__name__}"
         )
     rtol, atol = float(rtol), float(atol)
     if not (rtol >= 0 and atol >= 0):
-        raise ValueError(
+        raise InvalidArgumentError(
             f"rtol and atol must be >= 0, got {rtol} and {atol}"
         )
     mine = design.model
     matrices = tuple(matrices)
     unknown = [n for n in matrices if n not in _MATRIX_NAMES]
     if unknown:
-        raise ValueError(
+        raise InvalidArgumentError(
             f"matrices must be among {_MATRIX_NAMES}, got {unknown}"
         )
     for dim in ("nx", "nu", "nw", "nz", "num_params"):

@@ -20,9 +20,10 @@ import numpy as np
 
 from drake_sparse.certify.certificate import Certificate
 from drake_sparse.common.codec import decode
+from drake_sparse.common.errors import DesignFileError
 from drake_sparse.common.spec import NORMS
 from drake_sparse.common.untrusted import parse_json, read_input_text
-from drake_sparse.design.checks import DesignFileError, as_array
+from drake_sparse.design.checks import as_array
 from drake_sparse.design.history import ReweightIteration
 from drake_sparse.model.lpv import AffineLpvModel
 

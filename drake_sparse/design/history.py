@@ -10,7 +10,7 @@ solver's status.
 from dataclasses import dataclass
 
 from drake_sparse.common.codec import decode, encode
-from drake_sparse.design.checks import DesignFileError
+from drake_sparse.common.errors import DesignFileError
 
 __all__ = ["ReweightIteration"]
 

@@ -101,9 +101,9 @@ import numpy as np
 
 from drake_sparse.certify.certificate import Certificate
 from drake_sparse.common.codec import encode
+from drake_sparse.common.errors import DesignFileError, InvalidArgumentError
 from drake_sparse.common.spec import validate_actuators, validate_norm
 from drake_sparse.design.checks import (
-    DesignFileError,
     as_array,
     check_certificate,
     check_model_matches,
@@ -191,20 +191,22 @@ class SparseDesign:
 
     def __post_init__(self):
         if not isinstance(self.model, AffineLpvModel):
-            raise ValueError(
+            raise InvalidArgumentError(
                 "model must be an AffineLpvModel, got "
                 f"{type(self.model).__name__}"
             )
         validate_norm(self.norm)
         self.gamma0 = float(self.gamma0)
         if not (math.isfinite(self.gamma0) and self.gamma0 > 0):
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"gamma0 must be positive and finite, got {self.gamma0}"
             )
         # gamma_ub = inf means "no bound" (written "inf" in the file).
         self.gamma_ub = float(self.gamma_ub)
         if not self.gamma_ub > 0:
-            raise ValueError(f"gamma_ub must be positive, got {self.gamma_ub}")
+            raise InvalidArgumentError(
+                f"gamma_ub must be positive, got {self.gamma_ub}"
+            )
         m = self.model
         nx, nu, nz, p = m.nx, m.nu, m.nz, m.num_params
         self.scheduled = bool(self.scheduled)
@@ -217,7 +219,7 @@ class SparseDesign:
         else:
             allowed = (1, 1 + p) if m.is_lti else (1 + p,)
         if self.W.shape[1:] != (nu, nx) or self.W.shape[0] not in allowed:
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"W must have shape ({' or '.join(map(str, allowed))}, {nu}, "
                 f"{nx}) for a {'scheduled' if self.scheduled else 'constant'}"
                 f" gain on a model with {p} parameters, got {self.W.shape}"
@@ -226,28 +228,30 @@ class SparseDesign:
         if self.Z is not None:
             self.Z = as_array("Z", self.Z, (nz, nz))
         elif self.norm == "h2":
-            raise ValueError('Z is required for norm="h2" (Theorem 2)')
+            raise InvalidArgumentError(
+                'Z is required for norm="h2" (Theorem 2)'
+            )
         self.actuators = act = validate_actuators(self.actuators, nu)
         for i in range(nu):
             if i not in act and np.any(self.W[:, i, :]):
-                raise ValueError(
+                raise InvalidArgumentError(
                     f"actuator {i} is not active but its rows of W are not "
                     "exactly zero"
                 )
         self.history = list(self.history)
         self.solver_stats = dict(self.solver_stats)
         if self.formulation not in ("vertices", "multiplier"):
-            raise ValueError(
+            raise InvalidArgumentError(
                 "formulation must be 'vertices' or 'multiplier', got "
                 f"{self.formulation!r}"
             )
         if self.multipliers is not None and not isinstance(
                 self.multipliers, dict):
-            raise ValueError("multipliers must be a dict or None")
+            raise InvalidArgumentError("multipliers must be a dict or None")
         if self.certificate is not None and not isinstance(
             self.certificate, Certificate
         ):
-            raise ValueError(
+            raise InvalidArgumentError(
                 "certificate must be a Certificate or None, got "
                 f"{type(self.certificate).__name__}"
             )

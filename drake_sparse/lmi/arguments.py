@@ -5,6 +5,7 @@ import math
 
 import numpy as np
 
+from drake_sparse.common.errors import InvalidArgumentError
 from drake_sparse.common.spec import validate_actuators, validate_norm
 from drake_sparse.lmi.solve import Reductions
 from drake_sparse.model.lpv import AffineLpvModel
@@ -14,11 +15,11 @@ def check_positive(name, value, *, allow_inf=False):
     try:
         x = float(value)
     except (TypeError, ValueError):
-        raise ValueError(
+        raise InvalidArgumentError(
             f"{name} must be a positive number, got {value!r}"
         ) from None
     if math.isnan(x) or x <= 0 or (math.isinf(x) and not allow_inf):
-        raise ValueError(
+        raise InvalidArgumentError(
             f"{name} must be positive and finite, got {value!r}"
         )
     return x
@@ -26,25 +27,27 @@ def check_positive(name, value, *, allow_inf=False):
 
 def check_common(model, norm, actuators, scheduled):
     if not isinstance(model, AffineLpvModel):
-        raise ValueError(
+        raise InvalidArgumentError(
             f"model must be an AffineLpvModel, got {type(model).__name__}"
         )
     validate_norm(norm)
     if not isinstance(scheduled, bool | np.bool_):
-        raise ValueError(f"scheduled must be True or False, got {scheduled!r}")
+        raise InvalidArgumentError(
+            f"scheduled must be True or False, got {scheduled!r}"
+        )
     # The one check of an actuator set (also the design file's, the
     # controller's and the certificate's).
     selected = (list(range(model.nu)) if actuators is None
                 else validate_actuators(actuators, model.nu))
     if norm == "h2" and np.any(model.Dw != 0):
-        raise ValueError(
+        raise InvalidArgumentError(
             "norm='h2' needs Dw = 0 (a nonzero feedthrough from w to z makes "
             "the H2 norm infinite); the model has a nonzero Dw"
         )
     pw = model.num_params if (scheduled and not model.is_lti) else 0
     if pw and (model.depends_on_parameter("Bu")
                or model.depends_on_parameter("Du")):
-        raise ValueError(
+        raise InvalidArgumentError(
             "scheduled=True needs Bu and Du independent of rho: Bu(rho) "
             "W(rho) would be quadratic in rho and the vertices of the box "
             "would not suffice; use scheduled=False"
@@ -60,7 +63,7 @@ def check_weights(weights, nu, selected, actuators):
     try:
         a = np.asarray(weights, dtype=float).reshape(-1)
     except (TypeError, ValueError):
-        raise ValueError(
+        raise InvalidArgumentError(
             f"weights must be a sequence of positive numbers, got {weights!r}"
         ) from None
     if a.size == nu:
@@ -69,12 +72,12 @@ def check_weights(weights, nu, selected, actuators):
         given = selected if actuators is None else [int(i) for i in actuators]
         a = np.array([a[given.index(i)] for i in selected])
     else:
-        raise ValueError(
+        raise InvalidArgumentError(
             f"weights must have nu = {nu} or len(actuators) = "
             f"{len(selected)} entries, got {a.size}"
         )
     if not np.all(np.isfinite(a)) or np.any(a <= 0):
-        raise ValueError(
+        raise InvalidArgumentError(
             f"weights must be positive and finite, got {a.tolist()}"
         )
     return a
@@ -84,7 +87,7 @@ def check_reductions(reductions):
     if reductions is None:
         return Reductions()
     if not isinstance(reductions, Reductions):
-        raise ValueError(
+        raise InvalidArgumentError(
             f"reductions must be a drake_sparse.lmi.synthesis.Reductions, got "
             f"{type(reductions).__name__}"
         )

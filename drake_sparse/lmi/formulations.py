@@ -24,6 +24,10 @@ decision variables and the dense coefficient stack of every LMI,
 import logging
 import os
 
+from drake_sparse.common.errors import (
+    InvalidArgumentError,
+    ProgramTooLargeError,
+)
 from drake_sparse.lmi.arguments import (
     check_common,
     check_positive,
@@ -76,9 +80,6 @@ MEMORY_LIMIT_ENV = "DRAKE_SPARSE_MAX_PROGRAM_BYTES"
 _TEMPORARIES = 4
 
 
-class ProgramTooLargeError(ValueError):
-    """An LMI program whose estimated memory exceeds the limit (refused
-    before it is built)."""
 
 
 def program_memory_limit() -> int:
@@ -103,7 +104,7 @@ def program_memory_limit() -> int:
         except ValueError:
             value = 0
         if value <= 0 or len(text.strip()) > 19:
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"{MEMORY_LIMIT_ENV} must be a positive number of bytes, "
                 f"got {text[:40]!r}")
         return value
@@ -129,8 +130,11 @@ def estimate_program_bytes(n: int, blocks: list[tuple[int, int]]) -> int:
 
     Examples
     --------
+    10 variables, two LMIs of 3 rows: 8 bytes x 10 x (2 x 3**2 stored +
+    4 x 3**2 temporaries).
+
     >>> estimate_program_bytes(10, [(3, 2)])
-    2160
+    4320
     """
     stored = sum(int(count) * int(size) ** 2 for size, count in blocks)
     largest = max((int(size) for size, _ in blocks), default=0)
@@ -211,13 +215,15 @@ def resolve_formulation(model, formulation):
     'vertices'
     """
     if formulation not in FORMULATIONS:
-        raise ValueError(f"formulation must be one of {FORMULATIONS}, got "
+        raise InvalidArgumentError(
+            f"formulation must be one of {FORMULATIONS}, got "
                          f"{formulation!r}")
     if formulation == "auto":
         return ("vertices" if model.num_params <= AUTO_MAX_VERTEX_PARAMS
                 else "multiplier")
-    if formulation == "vertices" and model.num_params > MAX_VERTEX_PARAMETERS:
-        raise ValueError(
+    if (formulation == "vertices" and model is not None
+            and model.num_params > MAX_VERTEX_PARAMETERS):
+        raise InvalidArgumentError(
             f"formulation='vertices' (--formulation vertices) imposes the "
             f"LMIs at the 2**{model.num_params} = {2**model.num_params:,} "
             f"vertices of the box, above the {MAX_VERTEX_PARAMETERS} "
@@ -226,7 +232,7 @@ def resolve_formulation(model, formulation):
         )
     if formulation == "multiplier" and (model.depends_on_parameter("Bu")
                                         or model.depends_on_parameter("Du")):
-        raise ValueError(
+        raise InvalidArgumentError(
             "formulation='multiplier' needs Bu and Du independent of rho "
             "(the model's vary); use formulation='vertices'"
         )
@@ -325,7 +331,8 @@ def lmi_margin_eps(solver="clarabel"):
         # Every solver "auto" picks has the same margin (1e-7).
         solver = AUTO_SOLVERS["vertices", "h2"]
     if solver not in SOLVERS:
-        raise ValueError(f"solver must be one of {list(SOLVERS)} or 'auto', "
+        raise InvalidArgumentError(
+            f"solver must be one of {list(SOLVERS)} or 'auto', "
                          f"got {solver!r}")
     return SOLVERS[solver].lmi_margin
 

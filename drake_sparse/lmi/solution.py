@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from drake_sparse.common.errors import InvalidArgumentError
 from drake_sparse.lmi.multiplier import multiplier_data
 
 __all__ = ["LmiSolution", "solution_from_attempt"]
@@ -115,7 +116,7 @@ class LmiSolution:
         """
         r = np.asarray(rho, dtype=float).reshape(-1)
         if r.size != self.W.shape[0] - 1:
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"rho must have {self.W.shape[0] - 1} entries, got {r.size}"
             )
         Wr = self.W[0] + np.tensordot(r, self.W[1:], axes=1)

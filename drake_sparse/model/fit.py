@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from drake_sparse.common.errors import InvalidArgumentError
 from drake_sparse.model.lpv import MATRIX_NAMES, AffineLpvModel
 from drake_sparse.model.model_dict import MAX_ENTRY_MAGNITUDE
 
@@ -74,14 +75,14 @@ def lpv_from_samples(
     """
     R = np.asarray(rhos, dtype=float)
     if R.ndim != 2 or len(R) != len(models):
-        raise ValueError(
+        raise InvalidArgumentError(
             f"rhos must have shape (N, p) with N = len(models) = "
             f"{len(models)}, got {R.shape}"
         )
     p = R.shape[1]
     X = np.hstack([np.ones((len(R), 1)), R])
     if len(R) < p + 2 or np.linalg.matrix_rank(X) < p + 1:
-        raise ValueError(
+        raise InvalidArgumentError(
             f"need at least p + 2 = {p + 2} samples spanning the box to fit "
             f"and check an affine model, got {len(R)}"
         )
@@ -89,7 +90,9 @@ def lpv_from_samples(
     for m in models:
         if isinstance(m, AffineLpvModel):
             if m.num_params:
-                raise ValueError("models must be LTI (num_params = 0)")
+                raise InvalidArgumentError(
+                    "models must be LTI (num_params = 0)"
+                )
             m = m.evaluate()
         mats.append(m)
     coeffs = {}
@@ -97,7 +100,9 @@ def lpv_from_samples(
         Y = np.stack([np.asarray(getattr(m, key), dtype=float)
                       for m in mats])
         if any(np.shape(getattr(m, key)) != Y.shape[1:] for m in mats):
-            raise ValueError(f"{key} has different shapes across samples")
+            raise InvalidArgumentError(
+                f"{key} has different shapes across samples"
+            )
         _check_samples(key, Y, R)
         flat = Y.reshape(len(R), -1)
         theta = np.linalg.lstsq(X, flat, rcond=None)[0]
@@ -106,7 +111,7 @@ def lpv_from_samples(
         if res.size and res.max() > tol * scale:
             s, e = np.unravel_index(int(np.argmax(res)), res.shape)
             entry = np.unravel_index(e, Y.shape[1:])
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"{key}{list(map(int, entry))} is not affine in rho: the "
                 f"least-squares fit misses sample {int(s)} (rho = "
                 f"{R[s].tolist()}) by {res.max():.3g} (tol {tol:g} x "
@@ -129,12 +134,12 @@ def _check_samples(key, Y, R):
     """
     for s, M in enumerate(Y):
         if not np.all(np.isfinite(M)):
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"{key} of sample {s} (rho = {R[s].tolist()}) has non-finite "
                 "entries (nan or inf)"
             )
         if M.size and np.max(np.abs(M)) > MAX_ENTRY_MAGNITUDE:
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"{key} of sample {s} (rho = {R[s].tolist()}) has an entry "
                 f"of magnitude {np.max(np.abs(M)):.3g}, above "
                 f"{MAX_ENTRY_MAGNITUDE:.0e} (its products in the LMIs would "

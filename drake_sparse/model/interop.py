@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from drake_sparse.common.errors import InvalidArgumentError
 from drake_sparse.common.spec import validate_actuators
 from drake_sparse.model.lpv import AffineLpvModel, with_control_weight
 
@@ -35,20 +36,20 @@ def _matrices(sys):
     mod = type(sys).__module__
     if mod.startswith("control"):
         if not sys.isctime(strict=False):
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"sys must be continuous-time, got dt = {sys.dt}"
             )
         return (sys.A, sys.B, sys.C, sys.D, list(sys.input_labels),
                 list(sys.output_labels))
     if mod.startswith("scipy.signal"):
         if getattr(sys, "dt", None) is not None:
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"sys must be continuous-time, got dt = {sys.dt}"
             )
         A, B, C, D = (np.atleast_2d(np.asarray(M, dtype=float))
                       for M in (sys.A, sys.B, sys.C, sys.D))
         return A, B, C, D, None, None
-    raise ValueError(
+    raise InvalidArgumentError(
         "sys must be a control.StateSpace or scipy.signal.StateSpace, got "
         f"{type(sys).__name__}"
     )
@@ -59,23 +60,27 @@ def _indices(name, value, size, labels):
     if isinstance(value, str | int | np.integer):
         value = [value]
     if not isinstance(value, Sequence | np.ndarray):
-        raise ValueError(f"{name} must be a list of indices or labels")
+        raise InvalidArgumentError(
+            f"{name} must be a list of indices or labels"
+        )
     out = []
     for v in value:
         if isinstance(v, str):
             if labels is None or v not in labels:
-                raise ValueError(
+                raise InvalidArgumentError(
                     f"{name}: no signal named {v!r} (labels: {labels})"
                 )
             out.append(labels.index(v))
         elif isinstance(v, int | np.integer) and not isinstance(v, bool):
             if not 0 <= v < size:
-                raise ValueError(
+                raise InvalidArgumentError(
                     f"{name}: index {v} out of range (0..{size - 1})"
                 )
             out.append(int(v))
         else:
-            raise ValueError(f"{name}: {v!r} is not an index or a label")
+            raise InvalidArgumentError(
+                f"{name}: {v!r} is not an index or a label"
+            )
     # In range by now: this checks for repeated entries, in one wording.
     return validate_actuators(out, size, name=name, sort=False)
 
@@ -137,11 +142,11 @@ def lti_from_statespace(
     iw = _indices("disturbance", disturbance, B.shape[1], in_labels)
     both = sorted(set(iu) & set(iw))
     if both:
-        raise ValueError(
+        raise InvalidArgumentError(
             f"input {both[0]} is in both actuation and disturbance"
         )
     if not iu:
-        raise ValueError("actuation must name at least one input")
+        raise InvalidArgumentError("actuation must name at least one input")
     iz = (list(range(C.shape[0])) if performance is None
           else _indices("performance", performance, C.shape[0], out_labels))
     Cz, Du, Dw = C[iz], D[iz][:, iu], D[iz][:, iw]
@@ -159,7 +164,7 @@ def _output(A, B, C, D, inputs, outputs, library, name):
 
         return scipy.signal.StateSpace(A, B, C, D)
     if library != "control":
-        raise ValueError(
+        raise InvalidArgumentError(
             f"library must be 'control' or 'scipy', got {library!r}"
         )
     import control

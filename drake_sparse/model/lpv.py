@@ -24,10 +24,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from drake_sparse.common.errors import InvalidArgumentError, ModelFileError
 from drake_sparse.common.spec import validate_actuators
 from drake_sparse.model.model_dict import (
     MAX_ENTRY_MAGNITUDE,
-    ModelFileError,
     model_arrays_from_dict,
 )
 
@@ -70,7 +70,7 @@ class LtiMatrices:
         """
         K = np.asarray(K, dtype=float)
         if K.shape != (self.Bu.shape[1], self.A.shape[0]):
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"K must have shape {(self.Bu.shape[1], self.A.shape[0])}, "
                 f"got {K.shape}"
             )
@@ -90,7 +90,7 @@ def with_control_weight(Cz, Du, Dw, control_weight):
         return Cz, Du, Dw
     r = float(control_weight)
     if not (np.isfinite(r) and r > 0):
-        raise ValueError(
+        raise InvalidArgumentError(
             f"control_weight must be positive and finite, got {r}"
         )
     nx, nu, nw = Cz.shape[1], Du.shape[1], Dw.shape[1]
@@ -103,7 +103,7 @@ def with_control_weight(Cz, Du, Dw, control_weight):
 def _as_coefficients(name, value, num_params):
     """Turns a matrix or a list of 1 + num_params matrices into a 3-D array."""
     if value is None:
-        raise ValueError(f"{name} is required")
+        raise InvalidArgumentError(f"{name} is required")
     if isinstance(value, np.ndarray) and value.ndim == 2:
         items = [value]
     elif isinstance(value, np.ndarray) and value.ndim == 3:
@@ -116,9 +116,11 @@ def _as_coefficients(name, value, num_params):
         try:
             arr = np.asarray(value, dtype=float)
         except (TypeError, ValueError) as e:
-            raise ValueError(f"{name} must hold real numbers: {e}") from None
+            raise InvalidArgumentError(
+                f"{name} must hold real numbers: {e}"
+            ) from None
         if arr.ndim != 2:
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"{name} must be a 2-D matrix or a sequence of 2-D matrices "
                 f"[{name}0, {name}1, ..., {name}p]; got an array of ndim "
                 f"{arr.ndim}"
@@ -127,10 +129,12 @@ def _as_coefficients(name, value, num_params):
     try:
         items = [np.array(v, dtype=float) for v in items]
     except (TypeError, ValueError) as e:
-        raise ValueError(f"{name} must hold real numbers: {e}") from None
+        raise InvalidArgumentError(
+            f"{name} must hold real numbers: {e}"
+        ) from None
     shapes = {v.shape for v in items}
     if len(shapes) != 1:
-        raise ValueError(
+        raise InvalidArgumentError(
             f"{name}: the coefficient matrices {name}0..{name}p must share "
             f"one shape, got {[v.shape for v in items]}"
         )
@@ -138,13 +142,15 @@ def _as_coefficients(name, value, num_params):
         # A constant matrix: zero coefficients for every parameter.
         items = items + [np.zeros_like(items[0])] * num_params
     elif len(items) != 1 + num_params:
-        raise ValueError(
+        raise InvalidArgumentError(
             f"{name} has {len(items)} coefficient matrices; expected 1 "
             f"(constant) or 1 + {num_params} (one per parameter)"
         )
     out = np.stack(items)
     if not np.all(np.isfinite(out)):
-        raise ValueError(f"{name} has non-finite entries (nan or inf)")
+        raise InvalidArgumentError(
+            f"{name} has non-finite entries (nan or inf)"
+        )
     _check_magnitude(name, out)
     return out
 
@@ -153,7 +159,7 @@ def _check_magnitude(name, arr):
     """Refuses finite entries too large for the LMIs (see
     :data:`MAX_ENTRY_MAGNITUDE`); ``arr`` is finite."""
     if arr.size and np.max(np.abs(arr)) > MAX_ENTRY_MAGNITUDE:
-        raise ValueError(
+        raise InvalidArgumentError(
             f"{name} has an entry of magnitude {np.max(np.abs(arr)):.3g}, "
             f"above {MAX_ENTRY_MAGNITUDE:.0e} (its products in the LMIs "
             "would overflow float64)"
@@ -213,17 +219,17 @@ class AffineLpvModel:
         lo = np.array(rho_lower, dtype=float).reshape(-1)
         hi = np.array(rho_upper, dtype=float).reshape(-1)
         if lo.shape != hi.shape:
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"rho_lower has {lo.size} entries but rho_upper has {hi.size}"
             )
         if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
-            raise ValueError("rho_lower and rho_upper must be finite")
+            raise InvalidArgumentError("rho_lower and rho_upper must be finite")
         _check_magnitude("rho_lower", lo)
         _check_magnitude("rho_upper", hi)
         bad = np.flatnonzero(~(lo < hi))
         if bad.size:
             j = int(bad[0])
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"the parameter box is empty or inverted: rho_lower[{j}] = "
                 f"{lo[j]} is not below rho_upper[{j}] = {hi[j]}"
             )
@@ -234,7 +240,9 @@ class AffineLpvModel:
         }
         nx = coeffs["A"].shape[1]
         if coeffs["A"].shape[2] != nx:
-            raise ValueError(f"A must be square, got {coeffs['A'].shape[1:]}")
+            raise InvalidArgumentError(
+                f"A must be square, got {coeffs['A'].shape[1:]}"
+            )
         nu = coeffs["Bu"].shape[2]
         nw = coeffs["Bw"].shape[2]
         nz = coeffs["Cz"].shape[1]
@@ -247,7 +255,7 @@ class AffineLpvModel:
                               ("Bu", nu, "one column (a candidate "
                                          "actuator, nu >= 1)")):
             if size == 0:
-                raise ValueError(
+                raise InvalidArgumentError(
                     f"{n} must have at least {what}, got shape "
                     f"{coeffs[n].shape[1:]}"
                 )
@@ -260,7 +268,7 @@ class AffineLpvModel:
         }
         for n, shape in expected.items():
             if coeffs[n].shape[1:] != shape:
-                raise ValueError(
+                raise InvalidArgumentError(
                     f"{n} must have shape {shape} to match A {(nx, nx)}, "
                     f"Bu columns {nu}, Bw columns {nw} and Cz rows {nz}; got "
                     f"{coeffs[n].shape[1:]}"
@@ -269,7 +277,7 @@ class AffineLpvModel:
             parameter_names = [f"rho{j}" for j in range(p)]
         parameter_names = [str(s) for s in parameter_names]
         if len(parameter_names) != p:
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"parameter_names has {len(parameter_names)} names for {p} "
                 "parameters"
             )
@@ -358,7 +366,7 @@ class AffineLpvModel:
     def depends_on_parameter(self, name):
         """Whether matrix ``name`` (e.g. ``"Bu"``) varies with rho."""
         if name not in self._coeffs:
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"name must be one of {MATRIX_NAMES}, got {name!r}"
             )
         return bool(np.any(self._coeffs[name][1:]))
@@ -367,11 +375,11 @@ class AffineLpvModel:
         """Validates a parameter value and returns it as a float array."""
         r = np.asarray(rho, dtype=float).reshape(-1)
         if r.size != self.num_params:
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"{name} must have {self.num_params} entries, got {r.size}"
             )
         if not np.all(np.isfinite(r)):
-            raise ValueError(f"{name} has non-finite entries")
+            raise InvalidArgumentError(f"{name} has non-finite entries")
         return r
 
     def contains(self, rho, *, tol=0.0):
@@ -470,7 +478,7 @@ class AffineLpvModel:
 
         The keys are those of the LPV model file
         (:mod:`drake_sparse.model.model_file`); a bad one raises
-        :class:`~drake_sparse.model.model_dict.ModelFileError` (a ValueError)
+        :class:`~drake_sparse.common.errors.ModelFileError` (a ValueError)
         naming the first wrong key and shape.
         """
         kwargs = model_arrays_from_dict(d)

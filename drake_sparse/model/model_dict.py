@@ -16,6 +16,8 @@ from typing import Any
 
 import numpy as np
 
+from drake_sparse.common.errors import ModelFileError
+
 __all__ = [
     "KEYS",
     "MATRICES",
@@ -23,7 +25,6 @@ __all__ = [
     "MAX_ENTRY_MAGNITUDE",
     "MODEL_FORMAT",
     "MODEL_VERSION",
-    "ModelFileError",
     "check_dimensions",
     "check_version",
     "model_arrays_from_dict",
@@ -64,8 +65,6 @@ MAX_ENTRIES = 2**25
 _MAX_DEPTH = 8
 
 
-class ModelFileError(ValueError):
-    """A model file or dict that is not a valid LPV model (one line)."""
 
 
 def show_value(value, limit=60):

@@ -65,6 +65,7 @@ import numpy as np
 import numpy.lib.format as npformat
 
 from drake_sparse.common import untrusted
+from drake_sparse.common.errors import InvalidArgumentError, ModelFileError
 from drake_sparse.model.lpv import AffineLpvModel
 from drake_sparse.model.model_dict import (
     KEYS,
@@ -72,16 +73,12 @@ from drake_sparse.model.model_dict import (
     MAX_ENTRIES,
     MODEL_FORMAT,
     MODEL_VERSION,
-    ModelFileError,
     check_dimensions,
     show_value,
     stack_shape,
 )
 
 __all__ = [
-    "MODEL_FORMAT",
-    "MODEL_VERSION",
-    "ModelFileError",
     "load_lpv_model",
     "lpv_model_from_dict",
     "save_lpv_model",
@@ -115,7 +112,7 @@ def lpv_model_from_dict(d: Mapping[str, Any]) -> AffineLpvModel:
     ...     "Bw": [[1.0]], "Cz": [[1.0]], "Du": [[0.0]], "Dw": [[0.0]]})
     Traceback (most recent call last):
     ...
-    drake_sparse.model.model_dict.ModelFileError: key 'Du': shape (1, 1), \
+    drake_sparse.common.errors.ModelFileError: key 'Du': shape (1, 1), \
 expected (1, 2) (nz = 1 from 'Cz', nu = 2 from 'Bu')
     """
     return AffineLpvModel.from_dict(d)
@@ -160,7 +157,8 @@ def _npz_header(zf, info):
             elif version == (2, 0):
                 shape, _, dtype = npformat.read_array_header_2_0(f)
             else:
-                raise ValueError(f"format version {version} (1.0 or 2.0 "
+                raise InvalidArgumentError(
+                    f"format version {version} (1.0 or 2.0 "
                                  "are read)")
         except _BAD_HEADER as e:
             raise ModelFileError(
@@ -394,7 +392,7 @@ def save_lpv_model(
         When ``path`` exists and ``overwrite`` is false.
     """
     if not isinstance(model, AffineLpvModel):
-        raise ValueError(
+        raise InvalidArgumentError(
             f"model must be an AffineLpvModel, got {type(model).__name__}"
         )
     path = Path(path)

@@ -12,6 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from drake_sparse.common.errors import InvalidArgumentError
+
 __all__ = [
     "ParameterFactor",
     "check_factors",
@@ -103,20 +105,21 @@ def check_factors(model, factors, *, rtol=1e-9):
                                    np.asarray(f.R, float).reshape(nx + nw, -1))
                    for f in factors]
     except (AttributeError, TypeError, ValueError):
-        raise ValueError(
+        raise InvalidArgumentError(
             f"factors must be a list of num_params = {model.num_params} "
             f"ParameterFactor(L, R) with L of nx + nz = {nx + nz} and R of "
             f"nx + nw = {nx + nw} rows"
         ) from None
     if len(factors) != model.num_params:
-        raise ValueError(f"factors must have num_params = {model.num_params}"
+        raise InvalidArgumentError(
+            f"factors must have num_params = {model.num_params}"
                          f" entries, got {len(factors)}")
     for j, f in enumerate(factors):
         M = np.block([[model.A[1 + j], model.Bw[1 + j]],
                       [model.Cz[1 + j], model.Dw[1 + j]]])
         if f.L.shape[1] != f.R.shape[1] or not np.allclose(
                 f.L @ f.R.T, M, rtol=0, atol=rtol * max(1.0, np.abs(M).max())):
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"factors[{j}]: L R^T does not reproduce [[A_j, Bw_j], "
                 f"[Cz_j, Dw_j]] of parameter {j}"
             )

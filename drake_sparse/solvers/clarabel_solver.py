@@ -42,7 +42,12 @@ from pydrake.solvers import (
     SolverOptions,
 )
 
-from drake_sparse.solvers.conic_program import NonFiniteDataError, read_program
+from drake_sparse.common.errors import (
+    ClarabelError,
+    InvalidArgumentError,
+    NonFiniteDataError,
+)
+from drake_sparse.solvers.conic_program import read_program
 from drake_sparse.solvers.contract import (
     Outcome,
     SdpSolver,
@@ -51,7 +56,6 @@ from drake_sparse.solvers.contract import (
 )
 
 __all__ = [
-    "ClarabelError",
     "ClarabelResult",
     "ClarabelSdpSolver",
     "DEFAULT_SETTINGS",
@@ -107,8 +111,6 @@ STATUS_OUTCOMES = {
 _SQRT2 = math.sqrt(2.0)
 
 
-class ClarabelError(RuntimeError):
-    """Clarabel could not be run on the program (bad data or a panic)."""
 
 
 @dataclass
@@ -226,7 +228,7 @@ def clarabel_settings(overrides):
     merged.update(overrides or {})
     for k, val in merged.items():
         if not hasattr(s, k):
-            raise ValueError(f"unknown Clarabel setting {k!r}")
+            raise InvalidArgumentError(f"unknown Clarabel setting {k!r}")
         cur = getattr(s, k)
         if isinstance(cur, bool):
             val = bool(val)
@@ -237,7 +239,7 @@ def clarabel_settings(overrides):
         try:
             setattr(s, k, val)
         except (TypeError, ValueError, OverflowError) as e:
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"Clarabel setting {k!r} cannot be {val!r}: {e}"
             ) from None
     return s, merged
@@ -292,7 +294,7 @@ def solve_with_clarabel(prog, settings=None):
     ('Solved', 2.0)
     """
     if not isinstance(prog, MathematicalProgram):
-        raise ValueError(
+        raise InvalidArgumentError(
             f"prog must be a MathematicalProgram, got {type(prog).__name__}"
         )
     s, merged = clarabel_settings(settings)

@@ -34,15 +34,22 @@ from pydrake.solvers import (
     PositiveSemidefiniteConstraint,
 )
 
-__all__ = ["ConicData", "NonFiniteDataError", "PsdBlock", "read_program"]
+from drake_sparse.common.errors import (
+    NonFiniteDataError,
+    UnsupportedProgramError,
+)
+
+__all__ = [
+    "ConicData",
+    "PsdBlock",
+    "read_program",
+]
 
 SUPPORTED = ("LinearConstraint, BoundingBoxConstraint, "
              "LinearEqualityConstraint, LinearMatrixInequalityConstraint, "
              "PositiveSemidefiniteConstraint")
 
 
-class NonFiniteDataError(ValueError):
-    """The program has a NaN or infinite entry where a number is needed."""
 
 
 @dataclass
@@ -208,7 +215,7 @@ def read_program(prog, who="the solver", infinity=1e20):
         if not isinstance(ev, (LinearConstraint,
                                LinearMatrixInequalityConstraint,
                                PositiveSemidefiniteConstraint)):
-            raise NotImplementedError(
+            raise UnsupportedProgramError(
                 f"{who} does not support {type(ev).__name__} ({binding}); "
                 f"supported: {SUPPORTED}")
     q = np.zeros(n)
@@ -216,7 +223,7 @@ def read_program(prog, who="the solver", infinity=1e20):
     for binding in prog.GetAllCosts():
         ev = binding.evaluator()
         if type(ev).__name__ != "LinearCost":
-            raise NotImplementedError(
+            raise UnsupportedProgramError(
                 f"{who} does not support {type(ev).__name__} ({binding}); "
                 "supported costs: LinearCost")
         a = np.asarray(ev.a(), dtype=float)

@@ -42,8 +42,13 @@ from pydrake.solvers import (
 )
 from threadpoolctl import threadpool_limits
 
+from drake_sparse.common.errors import (
+    CvxoptError,
+    InvalidArgumentError,
+    NonFiniteDataError,
+)
 from drake_sparse.solvers.clarabel_solver import ClarabelResult
-from drake_sparse.solvers.conic_program import NonFiniteDataError, read_program
+from drake_sparse.solvers.conic_program import read_program
 from drake_sparse.solvers.contract import (
     Outcome,
     SdpSolver,
@@ -53,7 +58,6 @@ from drake_sparse.solvers.contract import (
 from drake_sparse.solvers.kkt.sparse_lmi_kkt import SparseLmiKkt, full_vec
 
 __all__ = [
-    "CvxoptError",
     "CvxoptSdpSolver",
     "CvxoptVerdict",
     "ProgressWatch",
@@ -167,8 +171,6 @@ class ProgressWatch:
         return self.near and self.last > self.growth * self.best
 
 
-class CvxoptError(RuntimeError):
-    """CVXOPT could not be run on the program (bad data, rank defect)."""
 
 
 # The same fields as Clarabel's result (``status`` in Clarabel's names, as
@@ -183,7 +185,7 @@ def _settings(overrides):
         if k == "verbose":
             k, val = "show_progress", bool(val)
         if k not in DEFAULT_SETTINGS:
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"unknown CVXOPT setting {k!r}; known: "
                 f"{sorted(DEFAULT_SETTINGS)} (and verbose)")
         if k == "show_progress":
@@ -191,12 +193,16 @@ def _settings(overrides):
         elif k in ("maxiters", "refinement", "blas_threads"):
             if isinstance(val, bool) or int(val) != val or val < (
                     0 if k == "refinement" else 1):
-                raise ValueError(f"CVXOPT setting {k!r} cannot be {val!r}")
+                raise InvalidArgumentError(
+                    f"CVXOPT setting {k!r} cannot be {val!r}"
+                )
             val = int(val)
         else:
             if not (isinstance(val, (int, float)) and math.isfinite(val)
                     and val > 0):
-                raise ValueError(f"CVXOPT setting {k!r} cannot be {val!r}")
+                raise InvalidArgumentError(
+                    f"CVXOPT setting {k!r} cannot be {val!r}"
+                )
             val = float(val)
         merged[k] = val
     return merged
@@ -343,7 +349,7 @@ def solve_with_cvxopt(prog, settings=None):
     from cvxopt import matrix, solvers
 
     if not isinstance(prog, MathematicalProgram):
-        raise ValueError(
+        raise InvalidArgumentError(
             f"prog must be a MathematicalProgram, got {type(prog).__name__}")
     merged = _settings(settings)
     try:

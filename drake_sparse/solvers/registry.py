@@ -48,7 +48,10 @@ from typing import Any
 
 from pydrake.solvers import CommonSolverOption, SolverOptions
 
-from drake_sparse.common.errors import SolverUnavailableError
+from drake_sparse.common.errors import (
+    InvalidArgumentError,
+    SolverUnavailableError,
+)
 from drake_sparse.solvers.clarabel_solver import ClarabelSdpSolver
 from drake_sparse.solvers.contract import SdpSolver
 from drake_sparse.solvers.cvxopt_solver import CvxoptSdpSolver
@@ -174,7 +177,7 @@ def merged_options(name: str, solver_options: Any) -> SolverOptions:
                     opts.SetOption(sid, k, val)
         return opts
     if not isinstance(solver_options, dict):
-        raise ValueError(
+        raise InvalidArgumentError(
             "solver_options must be a pydrake SolverOptions or a dict of "
             f"{name} option names to values, got "
             f"{type(solver_options).__name__}"

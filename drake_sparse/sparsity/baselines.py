@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 
 from drake_sparse.common.errors import (
     InfeasibleSpecificationError,
+    InvalidArgumentError,
     SolverFailureError,
 )
 from drake_sparse.design.sparse_design import SparseDesign
@@ -279,7 +280,7 @@ def compare_with_baselines(
         actuators) or ``"better"`` (fewer: possible against greedy).
     """
     if not isinstance(design, SparseDesign):
-        raise ValueError(
+        raise InvalidArgumentError(
             f"design must be a SparseDesign, got {type(design).__name__}"
         )
     nu = design.model.nu
@@ -288,7 +289,7 @@ def compare_with_baselines(
             nu <= MAX_EXHAUSTIVE_ACTUATORS) else ("greedy",)
     bad = [b for b in baselines if b not in ("exhaustive", "greedy")]
     if bad:
-        raise ValueError(
+        raise InvalidArgumentError(
             "baselines must be among ['exhaustive', 'greedy'], got "
             f"{list(baselines)}"
         )

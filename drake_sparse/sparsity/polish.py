@@ -20,7 +20,9 @@ import time
 
 from drake_sparse.certify.certify import certify_design
 from drake_sparse.common.errors import (
+    CertificationError,
     InfeasibleSpecificationError,
+    InvalidArgumentError,
     SolverFailureError,
 )
 from drake_sparse.design.history import ReweightIteration
@@ -30,7 +32,10 @@ from drake_sparse.lmi.gamma0 import minimum_gamma0, minimum_gamma0_design
 from drake_sparse.lmi.synthesis import solve_sparse_lmi
 from drake_sparse.sparsity.subset_search import FEASIBILITY_MARGIN
 
-__all__ = ["CertificationError", "certified_design", "polish_design"]
+__all__ = [
+    "certified_design",
+    "polish_design",
+]
 
 _FAILURES = (InfeasibleSpecificationError, SolverFailureError)
 
@@ -68,21 +73,6 @@ def fallback_options(solver_options, solver, model, formulation, norm):
     return solver_options
 
 
-class CertificationError(RuntimeError):
-    """The final design failed its independent certificate.
-
-    Attributes
-    ----------
-    certificate : Certificate
-        The failed certificate (``failures`` says what failed).
-    design : SparseDesign
-        The uncertified design, for inspection only.
-    """
-
-    def __init__(self, message, *, certificate, design):
-        super().__init__(message)
-        self.certificate = certificate
-        self.design = design
 
 
 def certified_design(model, sol, *, history=(), stats=None, num_samples=64,
@@ -200,7 +190,7 @@ def polish_design(design, *, solver=None, solver_options=None,
         ``solver_stats["polish"]`` (so in its design file).
     """
     if not isinstance(design, SparseDesign):
-        raise ValueError(
+        raise InvalidArgumentError(
             f"design must be a SparseDesign, got {type(design).__name__}"
         )
     say = progress if progress is not None else (lambda _line: None)

@@ -101,6 +101,7 @@ import numpy as np
 
 from drake_sparse.common.errors import (
     InfeasibleSpecificationError,
+    InvalidArgumentError,
     SolverFailureError,
 )
 from drake_sparse.common.spec import DesignSpec, validate_norm
@@ -131,7 +132,7 @@ __all__ = [
 
 def check_common(model, norm, gamma0, gamma_ub, scheduled):
     if not isinstance(model, AffineLpvModel):
-        raise ValueError(
+        raise InvalidArgumentError(
             f"model must be an AffineLpvModel, got {type(model).__name__}"
         )
     validate_norm(norm)
@@ -139,16 +140,20 @@ def check_common(model, norm, gamma0, gamma_ub, scheduled):
         gamma0 = float(gamma0)
         gamma_ub = float(gamma_ub)
     except (TypeError, ValueError):
-        raise ValueError(
+        raise InvalidArgumentError(
             f"gamma0 and gamma_ub must be numbers, got {gamma0!r}, "
             f"{gamma_ub!r}"
         ) from None
     if not (math.isfinite(gamma0) and gamma0 > 0):
-        raise ValueError(f"gamma0 must be positive and finite, got {gamma0}")
+        raise InvalidArgumentError(
+            f"gamma0 must be positive and finite, got {gamma0}"
+        )
     if not gamma_ub > 0:
-        raise ValueError(f"gamma_ub must be positive, got {gamma_ub}")
+        raise InvalidArgumentError(f"gamma_ub must be positive, got {gamma_ub}")
     if not isinstance(scheduled, bool | np.bool_):
-        raise ValueError(f"scheduled must be True or False, got {scheduled!r}")
+        raise InvalidArgumentError(
+            f"scheduled must be True or False, got {scheduled!r}"
+        )
     return gamma0, gamma_ub, bool(scheduled)
 
 
@@ -158,7 +163,7 @@ def check_number(name, value, *, minimum=0.0, strict=True):
         value > minimum if strict else value >= minimum)
     if not ok:
         rel = ">" if strict else ">="
-        raise ValueError(
+        raise InvalidArgumentError(
             f"{name} must be finite and {rel} {minimum:g}, got {value!r}"
         )
 
@@ -167,7 +172,7 @@ def check_int(name, value, minimum):
     if isinstance(value, bool) or not isinstance(
         value, int | np.integer
     ) or value < minimum:
-        raise ValueError(
+        raise InvalidArgumentError(
             f"{name} must be an integer >= {minimum}, got {value!r}"
         )
 
@@ -258,7 +263,7 @@ def design_sparse_actuators(
     ValueError
         For invalid arguments (naming them; an unknown keyword is a
         TypeError), and
-        :class:`~drake_sparse.lmi.synthesis.InfeasibleSpecificationError` (a
+        :class:`~drake_sparse.common.errors.InfeasibleSpecificationError` (a
         ValueError) when the specification is infeasible even with all
         actuators.
     SolverFailureError
@@ -309,7 +314,7 @@ def design_spec(
     if spec is None:
         spec = DesignSpec()
     elif not isinstance(spec, DesignSpec):
-        raise ValueError(
+        raise InvalidArgumentError(
             f"spec must be a DesignSpec, got {type(spec).__name__}"
         )
     spec = spec.replace(**fields)
@@ -321,7 +326,8 @@ def design_spec(
     check_number("eps_start", eps_start)
     check_number("eps_decay", spec.eps_decay)
     if spec.eps_decay > 1:
-        raise ValueError(f"eps_decay must be in (0, 1], got {spec.eps_decay}")
+        raise InvalidArgumentError(
+            f"eps_decay must be in (0, 1], got {spec.eps_decay}")
     check_int("max_iterations", spec.max_iterations, 1)
     check_number("tol", spec.tol)
     check_number("prune_threshold", spec.prune_threshold, strict=False)
@@ -329,12 +335,12 @@ def design_spec(
     check_int("horizon", spec.horizon, 1)
     check_number("confirm_falling", spec.confirm_falling, strict=False)
     if progress is not None and not callable(progress):
-        raise ValueError(
+        raise InvalidArgumentError(
             f"progress must be callable or None, got {type(progress).__name__}"
         )
     check_int("num_samples", spec.num_samples, 0)
     if spec.actuators is not None:
-        raise ValueError(
+        raise InvalidArgumentError(
             "DesignSpec.actuators: design_sparse_actuators starts from "
             "every actuator of the model; select candidates with "
             "model.select_actuators(...)"

@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from drake_sparse.common.errors import (
+    CertificationError,
     InfeasibleSpecificationError,
     SolverFailureError,
 )
@@ -25,11 +26,7 @@ from drake_sparse.common.spec import DesignSpec
 from drake_sparse.lmi.gamma0 import minimum_gamma0_design
 from drake_sparse.lmi.synthesis import solve_sparse_lmi
 from drake_sparse.model.lpv import AffineLpvModel
-from drake_sparse.sparsity.polish import (
-    CertificationError,
-    certified_design,
-    polish_design,
-)
+from drake_sparse.sparsity.polish import certified_design, polish_design
 from drake_sparse.sparsity.reweighting import design_sparse_actuators
 from drake_sparse.sparsity.subset_search import (
     MAX_EXHAUSTIVE_ACTUATORS,

@@ -38,6 +38,7 @@ from dataclasses import dataclass, field
 
 from drake_sparse.common.errors import (
     InfeasibleSpecificationError,
+    InvalidArgumentError,
     SolverFailureError,
 )
 from drake_sparse.lmi.gamma0 import minimum_gamma0
@@ -271,7 +272,7 @@ class SubsetTable:
         MinimumResult
         """
         if gamma0 > self.threshold * (1 + 1e-12):
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"gamma0 = {gamma0:g} is above the search threshold "
                 f"{self.threshold:g}; search again with a larger threshold"
             )
@@ -323,7 +324,8 @@ def _check_relaxation(relaxation, model, norm, gamma_ub):
     if why is None and not is_relaxation(relaxed_model, model):
         why = "its model is not this model frozen at a vertex of the box"
     if why is not None:
-        raise ValueError(f"relaxation: not a relaxation of this search: "
+        raise InvalidArgumentError(
+            f"relaxation: not a relaxation of this search: "
                          f"{why}")
     return table
 
@@ -429,19 +431,21 @@ def search_subsets(
     from drake_sparse.common.executor import make_executor
 
     if not isinstance(model, AffineLpvModel):
-        raise ValueError(
+        raise InvalidArgumentError(
             f"model must be an AffineLpvModel, got {type(model).__name__}"
         )
     nu = model.nu
     if nu > MAX_EXHAUSTIVE_ACTUATORS:
-        raise ValueError(
+        raise InvalidArgumentError(
             f"the exact search refuses nu = {nu} > "
             f"{MAX_EXHAUSTIVE_ACTUATORS} candidate actuators (2**nu = "
             f"{2**nu} sets); use greedy_elimination or the reweighting"
         )
     threshold = float(threshold)
     if not (math.isfinite(threshold) and threshold > 0):
-        raise ValueError(f"threshold must be positive, got {threshold}")
+        raise InvalidArgumentError(
+            f"threshold must be positive, got {threshold}"
+        )
     say = progress if progress is not None else (lambda _line: None)
     solver = configured_solver(solver)
     relaxed = (None if relaxation is None else _check_relaxation(

@@ -84,6 +84,7 @@ from pydrake.systems.primitives import (
 )
 from pydrake.systems.scalar_conversion import TemplateSystem
 
+from drake_sparse.common.errors import InvalidArgumentError
 from drake_sparse.systems.controller import GainScheduledController
 from drake_sparse.systems.disturbance import DisturbanceConfig, make_disturbance
 from drake_sparse.systems.plant_model import (
@@ -154,7 +155,7 @@ def SchedulingMonitor_(T: Any) -> type:
         ):
             LeafSystem_[T].__init__(self, converter)
             if not callable(scheduling):
-                raise ValueError(
+                raise InvalidArgumentError(
                     f"scheduling must be a callable x -> rho, got "
                     f"{scheduling!r}"
                 )
@@ -164,7 +165,7 @@ def SchedulingMonitor_(T: Any) -> type:
             lo = np.array(rho_lower, dtype=float).reshape(-1)
             hi = np.array(rho_upper, dtype=float).reshape(-1)
             if lo.size != p or hi.size != p:
-                raise ValueError(
+                raise InvalidArgumentError(
                     f"rho_lower and rho_upper must have {p} entries (the "
                     f"size of scheduling(x)), got {lo.size} and {hi.size}"
                 )
@@ -252,13 +253,13 @@ class ClosedLoopConfig:
         for name in ("log_period", "visualizer_period"):
             v = getattr(self, name)
             if not (_is_real(v) and math.isfinite(v) and v > 0.0):
-                raise ValueError(
+                raise InvalidArgumentError(
                     f"ClosedLoopConfig.{name} must be > 0 [s], got {v!r}"
                 )
         for name in ("model_rtol", "model_atol"):
             v = getattr(self, name)
             if not (_is_real(v) and math.isfinite(v) and v >= 0.0):
-                raise ValueError(
+                raise InvalidArgumentError(
                     f"ClosedLoopConfig.{name} must be finite and >= 0, got "
                     f"{v!r}"
                 )
@@ -266,13 +267,13 @@ class ClosedLoopConfig:
         if n is not None and not (
             _is_real(n) and math.isfinite(n) and int(n) == n and n >= 0
         ):
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"ClosedLoopConfig.num_positions must be None or an "
                 f"integer >= 0, got {n!r}"
             )
         views = (self.camera_in_world, self.target_in_world)
         if (views[0] is None) != (views[1] is None):
-            raise ValueError(
+            raise InvalidArgumentError(
                 "ClosedLoopConfig.camera_in_world and target_in_world must "
                 "be given together"
             )
@@ -285,7 +286,7 @@ class ClosedLoopConfig:
             except (TypeError, ValueError):
                 arr = np.full(0, np.nan)
             if arr.shape != (3,) or not np.all(np.isfinite(arr)):
-                raise ValueError(
+                raise InvalidArgumentError(
                     f"ClosedLoopConfig.{name} must be 3 finite numbers "
                     f"[m], got {v!r}"
                 )
@@ -306,7 +307,7 @@ def _closed_loop_config(
     equal any other.
     """
     if config is not None and not isinstance(config, ClosedLoopConfig):
-        raise ValueError(
+        raise InvalidArgumentError(
             f"config must be a ClosedLoopConfig, got {type(config).__name__}"
         )
     base = ClosedLoopConfig() if config is None else config
@@ -324,7 +325,7 @@ def _closed_loop_config(
             agree = ours is None or _same(value, ours)
             updates[name] = value
         if config is not None and not agree:
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"{name}={value!r} disagrees with {shown}={ours!r}; pass "
                 "one of them"
             )
@@ -334,7 +335,7 @@ def _closed_loop_config(
 def _required_port(config: ClosedLoopConfig, name: str) -> PortName:
     value = getattr(config, name)
     if value is None:
-        raise ValueError(
+        raise InvalidArgumentError(
             f"{name} is required (the argument or ClosedLoopConfig.{name})"
         )
     return value
@@ -562,15 +563,19 @@ def build_closed_loop(
     if camera is None and views[0] is not None and views[1] is not None:
         camera = (list(views[0]), list(views[1]))
     if not callable(scheduling):
-        raise ValueError(f"scheduling must be callable, got {scheduling!r}")
+        raise InvalidArgumentError(
+            f"scheduling must be callable, got {scheduling!r}"
+        )
     nx, nu, nw = x_out.size(), u_in.size(), w_in.size()
     check_continuous_state(plant, nx)
     if num_positions is None:
         num_positions = nx // 2
     if not 0 <= int(num_positions) <= nx:
-        raise ValueError(f"num_positions must be in [0, {nx}]")
+        raise InvalidArgumentError(f"num_positions must be in [0, {nx}]")
     if meshcat is not None and geometry_output is None:
-        raise ValueError("meshcat needs geometry_output (a query_object port)")
+        raise InvalidArgumentError(
+            "meshcat needs geometry_output (a query_object port)"
+        )
     geometry = (
         None
         if geometry_output is None
@@ -580,7 +585,7 @@ def build_closed_loop(
     if design is not None:
         K = np.asarray(design.gain_coefficients(), dtype=float)
         if K.ndim != 3 or K.shape[1:] != (nu, nx):
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"design gains have shape {K.shape}; the plant needs "
                 f"(1 + p, {nu}, {nx})"
             )
@@ -717,7 +722,9 @@ def linearize_closed_loop(
     nx, nu = x_out.size(), u_in.size()
     x0 = np.zeros(nx) if state is None else np.asarray(state, dtype=float)
     if x0.shape != (nx,):
-        raise ValueError(f"state must have shape ({nx},), got {x0.shape}")
+        raise InvalidArgumentError(
+            f"state must have shape ({nx},), got {x0.shape}"
+        )
     builder = DiagramBuilder()
     builder.AddSystem(plant)
     if design is None:

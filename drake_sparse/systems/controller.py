@@ -24,6 +24,11 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
+from drake_sparse.common.errors import (
+    InvalidArgumentError,
+    SimulationError,
+    UncertifiedDesignError,
+)
 from drake_sparse.common.spec import validate_actuators
 
 # clip_to_box and box_excess live in scheduling_box; imported from here too.
@@ -32,7 +37,6 @@ from drake_sparse.systems.scheduling_box import box_excess, clip_to_box
 __all__ = [
     "GainScheduledController",
     "GainScheduledController_",
-    "UncertifiedDesignError",
 ]
 
 # Pruned rows larger than this fraction of the largest gain entry mean the
@@ -41,8 +45,6 @@ __all__ = [
 _PRUNED_ROW_RTOL = 1e-9
 
 
-class UncertifiedDesignError(ValueError):
-    """A design without a passed certificate given to the controller."""
 
 
 def _check_certified(design, allow_uncertified):
@@ -71,17 +73,19 @@ def _check_gains(gains):
     try:
         K = np.array(gains, dtype=float)
     except (TypeError, ValueError) as e:
-        raise ValueError(f"gains must hold real numbers: {e}") from None
+        raise InvalidArgumentError(
+            f"gains must hold real numbers: {e}"
+        ) from None
     if K.ndim == 2:
         # A single (nu, nx) matrix: a constant (LTI or robust) gain.
         K = K[np.newaxis]
     if K.ndim != 3 or K.shape[1] == 0 or K.shape[2] == 0:
-        raise ValueError(
+        raise InvalidArgumentError(
             "gains must have shape (1 + p, nu, nx) = [K0, K1, ..., Kp] (or "
             f"one (nu, nx) matrix); got shape {np.shape(gains)}"
         )
     if not np.all(np.isfinite(K)):
-        raise ValueError("gains has non-finite entries (nan or inf)")
+        raise InvalidArgumentError("gains has non-finite entries (nan or inf)")
     return K
 
 
@@ -91,16 +95,18 @@ def _check_box(rho_lower, rho_upper, p):
     hi = np.array(rho_upper, dtype=float).reshape(-1)
     for name, v in (("rho_lower", lo), ("rho_upper", hi)):
         if v.size != p:
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"{name} has {v.size} entries but gains has {p} parameter "
                 f"coefficients K1..Kp (gains.shape[0] = {1 + p})"
             )
         if not np.all(np.isfinite(v)):
-            raise ValueError(f"{name} must be finite, got {v.tolist()}")
+            raise InvalidArgumentError(
+                f"{name} must be finite, got {v.tolist()}"
+            )
     bad = np.flatnonzero(lo > hi)
     if bad.size:
         j = int(bad[0])
-        raise ValueError(
+        raise InvalidArgumentError(
             f"the box is inverted: rho_lower[{j}] = {lo[j]} is above "
             f"rho_upper[{j}] = {hi[j]}"
         )
@@ -119,7 +125,7 @@ def _check_actuators(actuators, K):
         scale = float(np.max(np.abs(K))) if K.size else 0.0
         worst = float(np.max(np.abs(K[:, pruned, :])))
         if worst > _PRUNED_ROW_RTOL * scale:
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"gains has non-zero rows (max |K| = {worst:.3g}) for the "
                 f"pruned actuators {pruned}; actuators = {active} must list "
                 "every actuator with a non-zero gain row (0-based)"
@@ -225,13 +231,13 @@ def GainScheduledController_(T):
             active, K = _check_actuators(actuators, K)
             if p > 0:
                 if not callable(scheduling):
-                    raise ValueError(
+                    raise InvalidArgumentError(
                         f"scheduling must be a callable x -> rho (p = {p}), "
                         f"got {scheduling!r}"
                     )
                 probe = np.asarray(scheduling(np.zeros(nx)), dtype=float)
                 if probe.shape != (p,):
-                    raise ValueError(
+                    raise InvalidArgumentError(
                         f"scheduling(x) must return {p} values (one per "
                         f"gain coefficient K1..Kp) for x of size {nx}; got "
                         f"shape {probe.shape}"
@@ -339,7 +345,7 @@ def GainScheduledController_(T):
             x = self._x_port.Eval(context)
             if x.dtype != object and not np.all(np.isfinite(x)):
                 k = int(np.flatnonzero(~np.isfinite(x))[0])
-                raise RuntimeError(
+                raise SimulationError(
                     f"GainScheduledController {self.get_name()!r}: input "
                     f"port 'x' has a non-finite entry at t = "
                     f"{context.get_time():.9g} s (x[{k}] = {x[k]}); the "

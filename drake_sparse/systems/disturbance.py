@@ -38,6 +38,8 @@ from pydrake.systems.primitives import (
     Sine,
 )
 
+from drake_sparse.common.errors import InvalidArgumentError
+
 __all__ = ["DisturbanceConfig", "initial_condition", "make_disturbance"]
 
 
@@ -80,23 +82,23 @@ class DisturbanceConfig:
         ):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0.0):
-                raise ValueError(
+                raise InvalidArgumentError(
                     f"DisturbanceConfig.{name} must be finite and >= 0, got {v}"
                 )
         if not (math.isfinite(self.noise_period) and self.noise_period > 0.0):
-            raise ValueError(
+            raise InvalidArgumentError(
                 "DisturbanceConfig.noise_period must be finite and > 0 [s], "
                 f"got {self.noise_period}"
             )
         if int(self.seed) != self.seed or self.seed < 0:
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"DisturbanceConfig.seed must be an integer >= 0, got "
                 f"{self.seed}"
             )
         for name in ("initial_angles", "initial_rates"):
             v = np.asarray(getattr(self, name), dtype=float).reshape(-1)
             if v.size == 0 or not np.all(np.isfinite(v)):
-                raise ValueError(
+                raise InvalidArgumentError(
                     f"DisturbanceConfig.{name} must be one or more finite "
                     f"numbers, got {getattr(self, name)!r}"
                 )
@@ -107,7 +109,7 @@ def _broadcast(values: Sequence[float], n: int, name: str) -> np.ndarray:
     if v.size == 1:
         return np.full(n, float(v[0]))
     if v.size != n:
-        raise ValueError(
+        raise InvalidArgumentError(
             f"{name} must have 1 or {n} entries (one per joint), got {v.size}"
         )
     return v.copy()
@@ -158,7 +160,7 @@ def make_disturbance(
     config = DisturbanceConfig() if config is None else config
     config.validate()
     if int(size) < 1:
-        raise ValueError(f"size must be >= 1, got {size}")
+        raise InvalidArgumentError(f"size must be >= 1, got {size}")
     n = int(size)
     builder = DiagramBuilder()
     parts = []

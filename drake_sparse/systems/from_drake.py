@@ -35,6 +35,8 @@ from pydrake.systems.framework import (
     System,
 )
 
+from drake_sparse.common.errors import InvalidArgumentError
+
 # lpv_from_samples lives in lpv_fit (no Drake); imported from here too.
 from drake_sparse.model.fit import lpv_from_samples
 from drake_sparse.model.lpv import AffineLpvModel, with_control_weight
@@ -91,7 +93,9 @@ def _ports(system, ports, kind, arg):
     for p in ports:
         p = resolve_port(system, p, kind, arg)
         if p.get_data_type() != PortDataType.kVectorValued:
-            raise ValueError(f"{arg}: port {p.get_name()!r} is not a vector")
+            raise InvalidArgumentError(
+                f"{arg}: port {p.get_name()!r} is not a vector"
+            )
         out.append(p)
     return out
 
@@ -148,24 +152,28 @@ def linearize_ports(
     w_ports = _ports(system, disturbance, "input", "disturbance")
     z_ports = _ports(system, performance, "output", "performance")
     if not u_ports:
-        raise ValueError("actuation must name at least one input port")
+        raise InvalidArgumentError(
+            "actuation must name at least one input port"
+        )
     chosen = {int(p.get_index()) for p in u_ports + w_ports}
     if len(chosen) != len(u_ports) + len(w_ports):
-        raise ValueError("actuation and disturbance must be distinct ports")
+        raise InvalidArgumentError(
+            "actuation and disturbance must be distinct ports"
+        )
     if context.num_discrete_state_groups() or (
         context.num_abstract_states()
     ):
-        raise ValueError(
+        raise InvalidArgumentError(
             "the system has discrete or abstract state; linearize_ports "
             "needs a continuous-time system (MultibodyPlant(time_step=0))"
         )
     nx = context.num_continuous_states()
     if nx == 0:
-        raise ValueError("the system has no continuous state")
+        raise InvalidArgumentError("the system has no continuous state")
     try:
         ad = system.ToAutoDiffXd()
     except RuntimeError as e:
-        raise ValueError(
+        raise InvalidArgumentError(
             f"the system does not support AutoDiffXd: {e}".splitlines()[0]
         ) from None
     ad_ctx = ad.CreateDefaultContext()
@@ -205,7 +213,7 @@ def linearize_ports(
     except RuntimeError as e:
         # Typically an input port the system needs but has no value (the
         # message names it); ports it does not read may stay unfixed.
-        raise ValueError(
+        raise InvalidArgumentError(
             f"cannot evaluate the system at this operating point: {e} (fix "
             "every input port it reads, or name it as actuation or "
             "disturbance)".replace("\n", " ")
@@ -215,7 +223,7 @@ def linearize_ports(
     if equilibrium_tolerance is not None:
         k = int(np.argmax(np.abs(xdot0)))
         if abs(xdot0[k]) > equilibrium_tolerance:
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"not an equilibrium: |dx/dt[{k}]| = {abs(xdot0[k]):.3g} > "
                 f"equilibrium_tolerance = {equilibrium_tolerance:g} (trim "
                 "the inputs, e.g. with trim_actuation, or pass "
@@ -272,7 +280,7 @@ def trim_actuation(
         u[idx] = np.linalg.lstsq(lin.Bu[:, idx], -lin.xdot0, rcond=None)[0]
     residual = float(np.max(np.abs(lin.xdot0 + lin.Bu @ u)))
     if residual > tolerance * max(1.0, float(np.max(np.abs(lin.xdot0)))):
-        raise ValueError(
+        raise InvalidArgumentError(
             f"no actuation in {idx} holds this state: residual |dx/dt| = "
             f"{residual:.3g}"
         )
@@ -337,12 +345,12 @@ def _model_from(lin, state_weights, control_weight, performance, *, name,
     nx = lin.A.shape[0]
     if state_weights is not None:
         if performance is not None:
-            raise ValueError(
+            raise InvalidArgumentError(
                 "state_weights applies only with performance=None"
             )
         q = np.asarray(state_weights, dtype=float).reshape(-1)
         if q.size != nx or not np.all(np.isfinite(q)):
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"state_weights must have {nx} finite entries, got {q.size}"
             )
         Cz = np.diag(q) @ Cz

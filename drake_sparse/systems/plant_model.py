@@ -44,7 +44,7 @@ disturbance force, as a Diagram with ports ``u``, ``w`` and ``state``:
 ...     plant, heavy, scheduling=lambda x: x[:0], **ports)
 Traceback (most recent call last):
 ...
-drake_sparse.design.checks.ModelMismatchError: the design's model does not ...
+drake_sparse.common.errors.ModelMismatchError: the design's model does not ...
 """
 
 from collections.abc import Callable
@@ -61,7 +61,7 @@ from pydrake.systems.framework import (
     System,
 )
 
-from drake_sparse.design.checks import ModelMismatchError
+from drake_sparse.common.errors import InvalidArgumentError, ModelMismatchError
 from drake_sparse.systems.ports import PortName
 from drake_sparse.systems.ports import resolve_port as _port
 from drake_sparse.systems.scheduling_box import clip_to_box
@@ -110,18 +110,22 @@ def plant_ports(
         are the same port, or an input is not vector-valued.
     """
     if not isinstance(plant, System):
-        raise ValueError(f"plant must be a Drake System, got {plant!r}")
+        raise InvalidArgumentError(
+            f"plant must be a Drake System, got {plant!r}"
+        )
     u = _port(plant, actuation_input, "input", "actuation_input")
     w = _port(plant, disturbance_input, "input", "disturbance_input")
     x = _port(plant, state_output, "output", "state_output")
     if u.get_index() == w.get_index():
-        raise ValueError(
+        raise InvalidArgumentError(
             "actuation_input and disturbance_input are the same port "
             f"{u.get_name()!r}; the plant needs one input for each"
         )
     for name, p in (("actuation_input", u), ("disturbance_input", w)):
         if p.get_data_type() != PortDataType.kVectorValued:
-            raise ValueError(f"{name} must be a vector-valued input port")
+            raise InvalidArgumentError(
+                f"{name} must be a vector-valued input port"
+            )
     return u, w, x
 
 
@@ -158,7 +162,7 @@ def check_continuous_state(plant: System, nx: int) -> None:
     """
     nc = plant.num_continuous_states()
     if nc != nx or plant.num_discrete_state_groups():
-        raise ValueError(
+        raise InvalidArgumentError(
             f"the plant's state is {nc} continuous and "
             f"{plant.num_discrete_state_groups()} discrete groups; the "
             f"closed loop needs exactly the {nx} continuous states its "
@@ -208,11 +212,13 @@ def plant_linearization(
     nx, nu, nw = xp.size(), u.size(), w.size()
     x0 = np.zeros(nx) if state is None else np.asarray(state, dtype=float)
     if x0.shape != (nx,):
-        raise ValueError(f"state must have shape ({nx},), got {x0.shape}")
+        raise InvalidArgumentError(
+            f"state must have shape ({nx},), got {x0.shape}"
+        )
     try:
         ad = plant.ToAutoDiffXd()
     except RuntimeError as e:
-        raise ValueError(
+        raise InvalidArgumentError(
             f"the plant does not support AutoDiffXd, so it cannot be "
             f"linearised: {e}"
         ) from None
@@ -230,7 +236,7 @@ def plant_linearization(
     y = ad.get_output_port(xp.get_index()).Eval(context)
     C = ExtractGradient(y)[:, :nx] if nx else np.zeros((0, 0))
     if C.shape != (nx, nx) or not np.allclose(C, np.eye(nx), atol=1e-12):
-        raise ValueError(
+        raise InvalidArgumentError(
             f"state_output {xp.get_name()!r} is not the plant's continuous "
             "state (its Jacobian is not the identity)"
         )
@@ -244,7 +250,7 @@ def _model_rho(model, scheduling, nx):
         return np.zeros(0)
     rho = np.asarray(scheduling(np.zeros(nx)), dtype=float).reshape(-1)
     if rho.size != model.num_params:
-        raise ValueError(
+        raise InvalidArgumentError(
             f"scheduling(x) has {rho.size} entries but the design's model "
             f"has {model.num_params} parameters"
         )

@@ -25,6 +25,8 @@ from pydrake.multibody.plant import (
 from pydrake.systems.framework import DiagramBuilder, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
+from drake_sparse.common.errors import InvalidArgumentError
+
 __all__ = ["PointForce", "PointForces", "PointForces_", "add_point_forces"]
 
 
@@ -59,12 +61,12 @@ def _check_forces(group, forces):
     out = []
     for k, f in enumerate(forces):
         if not isinstance(f, PointForce):
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"groups[{group!r}][{k}] must be a PointForce, got "
                 f"{type(f).__name__}"
             )
         if f.frame not in ("body", "world"):
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"groups[{group!r}][{k}].frame must be 'body' or 'world', "
                 f"got {f.frame!r}"
             )
@@ -73,13 +75,15 @@ def _check_forces(group, forces):
         if p.size != 3 or d.size != 3 or not (
             np.all(np.isfinite(p)) and np.all(np.isfinite(d))
         ):
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"groups[{group!r}][{k}]: point and direction must be 3 "
                 "finite numbers each"
             )
         n = np.linalg.norm(d)
         if n == 0:
-            raise ValueError(f"groups[{group!r}][{k}].direction is zero")
+            raise InvalidArgumentError(
+                f"groups[{group!r}][{k}].direction is zero"
+            )
         out.append((f, p, d / n))
     return out
 
@@ -127,14 +131,14 @@ def PointForces_(T):
         def _construct(self, plant=None, groups=None, converter=None):
             LeafSystem_[T].__init__(self, converter)
             if not isinstance(plant, MultibodyPlant_[T]):
-                raise ValueError(
+                raise InvalidArgumentError(
                     f"plant must be a MultibodyPlant_[{T.__name__}], got "
                     f"{type(plant).__name__}"
                 )
             if not plant.is_finalized():
-                raise ValueError("plant must be finalized")
+                raise InvalidArgumentError("plant must be finalized")
             if not isinstance(groups, Mapping) or not groups:
-                raise ValueError(
+                raise InvalidArgumentError(
                     "groups must be a non-empty mapping of port name to "
                     "PointForce lists"
                 )
@@ -143,7 +147,7 @@ def PointForces_(T):
             self._groups = {}
             for name, forces in groups.items():
                 if not isinstance(forces, Sequence) or not forces:
-                    raise ValueError(
+                    raise InvalidArgumentError(
                         f"groups[{name!r}] must be a non-empty list"
                     )
                 items = []
@@ -159,7 +163,7 @@ def PointForces_(T):
                                 ),
                             )
                     except RuntimeError:
-                        raise ValueError(
+                        raise InvalidArgumentError(
                             f"groups[{name!r}][{k}]: no body {f.body!r} in "
                             "the plant"
                         ) from None

@@ -12,6 +12,8 @@ from typing import TypeAlias
 import numpy as np
 from pydrake.systems.framework import InputPort, OutputPort, System
 
+from drake_sparse.common.errors import InvalidArgumentError
+
 __all__ = ["PortName", "resolve_port"]
 
 #: A port of a system: its name, its index, or the port itself.
@@ -51,10 +53,10 @@ def resolve_port(
     InputPortIndex(1)
     >>> resolve_port(adder, "sum", "output", "y").get_name()
     'sum'
-    >>> resolve_port(adder, "x", "input", "u")
+    >>> resolve_port(adder, "x", "input", "u")  # doctest: +ELLIPSIS
     Traceback (most recent call last):
     ...
-    ValueError: u: the system has no input port 'x' (it has ['u0', 'u1'])
+    drake_sparse.common.errors.InvalidArgumentError: u: the system has no...
     """
     if kind == "input":
         count, get, cls = (
@@ -71,14 +73,14 @@ def resolve_port(
     names = [get(i).get_name() for i in range(count)]
     if isinstance(port, cls):
         if port.get_system() is not system:
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"{what} is a port of another system (export ports of "
                 "subsystems from the Diagram)"
             )
         return port
     if isinstance(port, str):
         if port not in names:
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"{what}: the system has no {kind} port {port!r} (it has "
                 f"{names})"
             )
@@ -86,7 +88,7 @@ def resolve_port(
     if (isinstance(port, int | np.integer) and not isinstance(port, bool)
             and 0 <= int(port) < count):
         return get(int(port))
-    raise ValueError(
+    raise InvalidArgumentError(
         f"{what} must name one of the system's {kind} ports {names} (a "
         f"name, an index or the port), got {port!r}"
     )

@@ -36,6 +36,8 @@ from pydrake.geometry import (
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import Context, DiagramBuilder, OutputPort
 
+from drake_sparse.common.errors import InvalidArgumentError
+
 
 class GeometrySource(Protocol):
     """What :func:`body_markers` needs of a closed loop: the plant system
@@ -154,7 +156,7 @@ def body_markers(
     """
     port = closed_loop.geometry_port
     if port is None:
-        raise ValueError("closed_loop has no geometry_output")
+        raise InvalidArgumentError("closed_loop has no geometry_output")
     query = port.Eval(closed_loop.plant.GetMyContextFromRoot(context))
     inspector = query.inspector()
     prefix = f"/drake/{VISUALIZER_PREFIX}"

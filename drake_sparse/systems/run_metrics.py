@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from drake_sparse.common.errors import InvalidArgumentError
 from drake_sparse.systems.simulation import Trajectory
 
 __all__ = ["metrics"]
@@ -123,14 +124,14 @@ def metrics(
         ("envelope_fraction", envelope_fraction),
     ):
         if not (0.0 < value < 1.0):
-            raise ValueError(f"{name} must be in (0, 1), got {value}")
+            raise InvalidArgumentError(f"{name} must be in (0, 1), got {value}")
     if not (math.isfinite(envelope_window) and envelope_window > 0.0):
-        raise ValueError(
+        raise InvalidArgumentError(
             f"envelope_window must be > 0 [s], got {envelope_window}"
         )
     tr = trajectory
     if tr.t.size < 2:
-        raise ValueError("trajectory must have at least 2 samples")
+        raise InvalidArgumentError("trajectory must have at least 2 samples")
     q, v, u = tr.q, tr.v, tr.u
     abs_q = np.abs(q)
     q0 = q[0]

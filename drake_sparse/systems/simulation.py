@@ -46,6 +46,7 @@ from pydrake.systems.analysis import (
     SimulatorConfig,
 )
 
+from drake_sparse.common.errors import InvalidArgumentError, SimulationError
 from drake_sparse.systems.closed_loop import ClosedLoop
 from drake_sparse.systems.disturbance import initial_condition
 from drake_sparse.systems.plant_model import set_plant_state
@@ -132,14 +133,14 @@ def _initial_state(closed_loop, initial_state):
     nx, n = closed_loop.num_states, closed_loop.num_positions
     if initial_state is None:
         if nx != 2 * n:
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"the state has {nx} entries, not [q; v] with {n} positions: "
                 "pass initial_state"
             )
         return initial_condition(closed_loop.disturbance_config, n)
     x0 = np.asarray(initial_state, dtype=float).reshape(-1)
     if x0.shape != (nx,) or not np.all(np.isfinite(x0)):
-        raise ValueError(
+        raise InvalidArgumentError(
             f"initial_state must be {nx} finite numbers [q; v], got "
             f"shape {x0.shape}"
         )
@@ -189,18 +190,18 @@ def simulate(
         negative seed, or ``record``/``html_path`` without a meshcat.
     """
     if not (math.isfinite(duration) and duration > 0.0):
-        raise ValueError(f"duration must be > 0 [s], got {duration}")
+        raise InvalidArgumentError(f"duration must be > 0 [s], got {duration}")
     if (record or html_path is not None) and closed_loop.meshcat is None:
-        raise ValueError(
+        raise InvalidArgumentError(
             "record and html_path need a loop built with a meshcat "
             "(build_closed_loop(meshcat=...))"
         )
     if html_path is not None and not record:
-        raise ValueError("html_path needs record=True")
+        raise InvalidArgumentError("html_path needs record=True")
     x0 = _initial_state(closed_loop, initial_state)
     seed = closed_loop.disturbance_config.seed if seed is None else seed
     if int(seed) != seed or seed < 0:
-        raise ValueError(f"seed must be an integer >= 0, got {seed}")
+        raise InvalidArgumentError(f"seed must be an integer >= 0, got {seed}")
     seed = int(seed)
 
     diagram = closed_loop.diagram
@@ -252,7 +253,7 @@ def simulate(
     for key, log in logs.items():
         values = log.data().T
         if values.shape[0] != t.size:
-            raise RuntimeError(
+            raise SimulationError(
                 f"logger {key!r} has {values.shape[0]} samples, the state "
                 f"logger {t.size}"
             )

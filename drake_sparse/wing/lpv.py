@@ -39,6 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.primitives import Linearize
 
+from drake_sparse.common.errors import InvalidArgumentError
 from drake_sparse.model.lpv import AffineLpvModel
 from drake_sparse.wing.plant import MakeWingPlant, validated_params, wing_plant
 
@@ -102,12 +103,12 @@ class OutputWeights:
                 and value >= 0
             )
             if not ok:
-                raise ValueError(
+                raise InvalidArgumentError(
                     f"OutputWeights.{name} must be a finite number >= 0, "
                     f"got {value!r}"
                 )
         if not (self.angle_weight or self.rate_weight or self.control_weight):
-            raise ValueError(
+            raise InvalidArgumentError(
                 "OutputWeights: angle_weight, rate_weight and control_weight "
                 "are all 0, so z would be empty"
             )
@@ -117,7 +118,7 @@ def _weights(weights):
     if weights is None:
         return OutputWeights()
     if not isinstance(weights, OutputWeights):
-        raise ValueError(
+        raise InvalidArgumentError(
             "weights must be an OutputWeights or None, got "
             f"{type(weights).__name__}"
         )
@@ -167,7 +168,7 @@ def _check_max_angle(max_angle):
         and max_angle > 0
     )
     if not ok:
-        raise ValueError(
+        raise InvalidArgumentError(
             "max_angle (the largest joint angle the box covers, in rad) must "
             f"be a finite number > 0, got {max_angle!r}"
         )
@@ -294,7 +295,7 @@ def wing_scheduling(x):
     """
     x = np.asarray(x)
     if x.ndim != 1 or x.size == 0 or x.size % 2:
-        raise ValueError(
+        raise InvalidArgumentError(
             f"x must be a 1-D state [q; v] of even length 2N, got shape "
             f"{x.shape}"
         )

@@ -42,6 +42,8 @@ from pydrake.symbolic import Expression
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
+from drake_sparse.common.errors import InvalidArgumentError
+
 __all__ = [
     "MakeWingPlant",
     "WingForce",
@@ -124,11 +126,11 @@ class WingParams:
         """
         n = self.num_bars
         if isinstance(n, bool) or not isinstance(n, numbers.Integral) or n < 1:
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"WingParams.num_bars must be an integer >= 1, got {n!r}"
             )
         if n > MAX_NUM_BARS:
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"WingParams.num_bars (--num-bars) must be at most "
                 f"{MAX_NUM_BARS}, got {n}: the wing's smallest LMI program "
                 f"would need far more memory than any machine has (about "
@@ -150,7 +152,7 @@ def _check_real(name, value, *, positive):
     )
     if not ok:
         bound = "> 0" if positive else ">= 0"
-        raise ValueError(
+        raise InvalidArgumentError(
             f"WingParams.{name} must be a finite number {bound}, got {value!r}"
         )
 
@@ -160,7 +162,7 @@ def validated_params(params: WingParams | None) -> WingParams:
     if params is None:
         return WingParams()
     if not isinstance(params, WingParams):
-        raise ValueError(
+        raise InvalidArgumentError(
             f"params must be a WingParams or None, got {type(params).__name__}"
         )
     params.validate()
@@ -296,7 +298,7 @@ def _kinematic_plant(params, T):
         return plant.ToAutoDiffXd()
     if T is Expression:
         return plant.ToSymbolic()
-    raise ValueError(f"unsupported scalar type {T}")
+    raise InvalidArgumentError(f"unsupported scalar type {T}")
 
 
 @TemplateSystem.define("WingForce_")
@@ -528,13 +530,13 @@ def wing_plant(diagram: Diagram) -> Any:
     except AttributeError:
         has = False
     if not has:
-        raise ValueError(
+        raise InvalidArgumentError(
             "diagram must be a wing Diagram from MakeWingPlant (with a "
             f"subsystem named 'plant'), got {diagram!r}"
         )
     plant = diagram.GetSubsystemByName("plant")
     if not any(isinstance(plant, MultibodyPlant_[T]) for T in _SCALARS):
-        raise ValueError(
+        raise InvalidArgumentError(
             f"diagram's subsystem 'plant' is not a MultibodyPlant: {plant!r}"
         )
     return plant

@@ -27,12 +27,12 @@ import os
 import shutil
 import tempfile
 
+from drake_sparse.common.errors import OutputPathError
 from drake_sparse.common.interrupt import deferred_signals, notify
 
 __all__ = [
     "MARKER",
     "MARKER_FORMAT",
-    "OutputPathError",
     "check_output_dir",
     "check_output_file",
     "discard_work_dir",
@@ -49,8 +49,6 @@ MARKER_FORMAT = "drake_sparse.study-output"
 MARKER_VERSION = 1
 
 
-class OutputPathError(ValueError):
-    """An output path that must not or cannot be written; says why."""
 
 
 def _fail(arg_name, path, why):
@@ -132,7 +130,7 @@ def check_output_file(path, arg_name="path", *, may_replace=None):
     >>> check_output_file(d, "--output")  # doctest: +ELLIPSIS
     Traceback (most recent call last):
     ...
-    drake_sparse.workflows.output.OutputPathError: --output '...': is a...
+    drake_sparse.common.errors.OutputPathError: --output '...': is a...
     """
     raw = os.fspath(path)
     if not raw:
@@ -239,7 +237,7 @@ def check_output_dir(path, arg_name="output_dir", *, overwrite=False,
     >>> check_output_dir(".", "--output")  # doctest: +ELLIPSIS
     Traceback (most recent call last):
     ...
-    drake_sparse.workflows.output.OutputPathError: --output '.': is the...
+    drake_sparse.common.errors.OutputPathError: --output '.': is the...
     """
     raw = os.fspath(path)
     if not raw:

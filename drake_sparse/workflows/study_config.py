@@ -16,6 +16,8 @@ from dataclasses import dataclass, field
 
 from pydrake.common.yaml import yaml_load_typed
 
+from drake_sparse.common.errors import InvalidArgumentError
+
 # One JSON encoding for the whole package (non-finite floats as strings).
 from drake_sparse.common.spec import NORMS, DesignSpec, validate_duration
 from drake_sparse.common.untrusted import read_input_text
@@ -112,25 +114,27 @@ class StudyConfig:
         for name in ("max_angle", "gamma0"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
-                raise ValueError(f"{name} must be finite and > 0, got {v}")
+                raise InvalidArgumentError(
+                    f"{name} must be finite and > 0, got {v}"
+                )
         # At least MIN_DURATION: 50 log samples, 10 noise periods.
         validate_duration(self.duration, minimum=MIN_DURATION)
         if not self.sqrt_gamma_ub or any(
             not (math.isfinite(g) and g > 0) for g in self.sqrt_gamma_ub
         ):
-            raise ValueError(
+            raise InvalidArgumentError(
                 "sqrt_gamma_ub must be a non-empty list of positive numbers, "
                 f"got {self.sqrt_gamma_ub}"
             )
         bad = [n for n in self.norms if n not in NORMS]
         if not self.norms or bad:
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"norms must be a non-empty subset of {list(NORMS)}, got "
                 f"{self.norms}"
             )
         bad = [m for m in self.models if m not in _MODELS]
         if not self.models or bad:
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"models must be a non-empty subset of {list(_MODELS)}, got "
                 f"{self.models}"
             )
@@ -144,11 +148,11 @@ class StudyConfig:
                 else values
             )
             if len(set(labels)) != len(labels):
-                raise ValueError(
+                raise InvalidArgumentError(
                     f"{name} lists an entry twice, got {values}"
                 )
         if self.certificate_samples < 0:
-            raise ValueError(
+            raise InvalidArgumentError(
                 "certificate_samples must be >= 0, got "
                 f"{self.certificate_samples}"
             )
@@ -166,7 +170,7 @@ _MAX_SEED = 2**32 - 1
 def _check_seed(seed):
     if (isinstance(seed, bool) or not isinstance(seed, numbers.Integral)
             or not 0 <= seed <= _MAX_SEED):
-        raise ValueError(
+        raise InvalidArgumentError(
             f"seed must be an integer in [0, {_MAX_SEED}], got {seed!r}"
         )
 
@@ -178,7 +182,9 @@ def _check_solver(name):
 
     allowed = ["default", "auto", *available_solvers()]
     if name not in allowed:
-        raise ValueError(f"solver must be one of {allowed}, got {name!r}")
+        raise InvalidArgumentError(
+            f"solver must be one of {allowed}, got {name!r}"
+        )
 
 
 def _check_reweighting(rw):
@@ -203,19 +209,25 @@ def _read_config_text(path):
     name = os.fspath(path)
     if os.path.isdir(name):
         # (The wording of the earlier versions.)
-        raise ValueError(f"config file {name!r}: is a folder, not a file")
+        raise InvalidArgumentError(
+            f"config file {name!r}: is a folder, not a file"
+        )
     try:
         return read_input_text(
             name, what="config file", limit=_MAX_CONFIG_BYTES
         )
     except FileNotFoundError:
-        raise ValueError(f"config file {name!r}: does not exist") from None
+        raise InvalidArgumentError(
+            f"config file {name!r}: does not exist"
+        ) from None
     except ValueError as e:
         # (The file name quoted, as in the other messages of a config.)
         why = str(e).removeprefix(f"config file {name}: ")
-        raise ValueError(f"config file {name!r}: {why}") from None
+        raise InvalidArgumentError(f"config file {name!r}: {why}") from None
     except OSError as e:
-        raise ValueError(f"config file {name!r}: {e.strerror}") from None
+        raise InvalidArgumentError(
+            f"config file {name!r}: {e.strerror}"
+        ) from None
 
 
 def _field_types(schema, parts, item):
@@ -225,17 +237,17 @@ def _field_types(schema, parts, item):
         names = {f.name: f for f in dataclasses.fields(schema)}
         if part not in names:
             where = ".".join(parts[:i]) or "the scenario"
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"--set {item!r}: {'.'.join(parts[:i + 1])!r} is not a "
                 f"field of {where} (fields: {', '.join(names)})"
             )
         schema = names[part].type
         if i < len(parts) - 1 and not dataclasses.is_dataclass(schema):
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"--set {item!r}: {'.'.join(parts[:i + 1])!r} has no fields"
             )
     if dataclasses.is_dataclass(schema):
-        raise ValueError(
+        raise InvalidArgumentError(
             f"--set {item!r}: {'.'.join(parts)!r} is a group of fields; set "
             "one of them (e.g. --set "
             f"{'.'.join(parts)}.{dataclasses.fields(schema)[0].name}=...)"
@@ -256,18 +268,18 @@ def _override_yaml(item):
     key, sep, value = item.partition("=")
     key, value = key.strip(), value.strip()
     if not sep or not key:
-        raise ValueError(
+        raise InvalidArgumentError(
             f"--set {item!r} must look like key=value, e.g. duration=10"
         )
     parts = key.split(".")
     if any(not p.isidentifier() for p in parts):
-        raise ValueError(
+        raise InvalidArgumentError(
             f"--set {item!r}: KEY must be a dotted field name such as "
             f"wing.num_bars, got {key!r}"
         )
     _field_types(StudyConfig, parts, item)
     if not value or "\n" in value or "\r" in value:
-        raise ValueError(
+        raise InvalidArgumentError(
             f"--set {item!r}: VALUE must be one YAML scalar or [list] on "
             "one line (e.g. 20, [14, 8], true)"
         )
@@ -279,14 +291,14 @@ def _override_yaml(item):
     try:
         parsed = yaml.safe_load(value)
     except yaml.YAMLError:
-        raise ValueError(
+        raise InvalidArgumentError(
             f"--set {item!r}: key {key!r}: {value!r} is not a YAML value "
             "(e.g. 20, [14, 8], true)"
         ) from None
     scalar = (str, int, float, bool)
     if not (isinstance(parsed, scalar) or (isinstance(parsed, list) and all(
             isinstance(v, scalar) for v in parsed))):
-        raise ValueError(bad)
+        raise InvalidArgumentError(bad)
     lines = [f"{'  ' * i}{p}:" for i, p in enumerate(parts)]
     lines[-1] += f" {value}"
     text = "\n".join(lines) + "\n"
@@ -298,7 +310,7 @@ def _override_yaml(item):
     except yaml.YAMLError:
         ok = False
     if not ok:
-        raise ValueError(bad)
+        raise InvalidArgumentError(bad)
     return text
 
 
@@ -343,11 +355,10 @@ def load_study_config(path=None, *, overrides=()):
 
     Examples
     --------
-    >>> load_study_config(overrides=["duration=abc"])
+    >>> load_study_config(overrides=["duration=abc"])  # doctest: +ELLIPSIS
     Traceback (most recent call last):
     ...
-    ValueError: --set 'duration=abc': key 'duration': could not convert \
-string to float: 'abc'
+    drake_sparse.common.errors.InvalidArgumentError: --set 'duration=abc':...
     """
     import yaml
 
@@ -358,7 +369,7 @@ string to float: 'abc'
             # yaml_load_typed fails on a document with no node at all.
             empty = yaml.safe_load(text) is None
         except yaml.YAMLError as e:
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"config file {os.fspath(path)!r}: {_yaml_problem(e)}"
             ) from None
         try:
@@ -367,11 +378,11 @@ string to float: 'abc'
                     schema=StudyConfig, data=text, defaults=config
                 )
         except yaml.YAMLError as e:
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"config file {os.fspath(path)!r}: {_yaml_problem(e)}"
             ) from None
         except (RuntimeError, ValueError, TypeError) as e:
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"config file {os.fspath(path)!r}: {' '.join(str(e).split())}"
             ) from None
     for item in overrides:
@@ -382,12 +393,12 @@ string to float: 'abc'
                 schema=StudyConfig, data=data, defaults=config
             )
         except yaml.YAMLError:
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"--set {item!r}: key {key!r}: not a YAML value (e.g. 20, "
                 "[14, 8], true)"
             ) from None
         except (RuntimeError, ValueError, TypeError) as e:
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"--set {item!r}: key {key!r}: {' '.join(str(e).split())}"
             ) from None
     config.validate()

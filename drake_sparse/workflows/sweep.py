@@ -45,6 +45,7 @@ import time
 import numpy as np
 
 from drake_sparse.common.codec import decode, encode
+from drake_sparse.common.errors import InvalidArgumentError
 from drake_sparse.systems.disturbance import DisturbanceConfig
 from drake_sparse.workflows.sweep_config import (
     SweepConfig,
@@ -130,11 +131,11 @@ def _peak_control(config, design):
 def point_task(task):
     """One sweep point (an executor task on plain data)."""
     from drake_sparse.common.errors import (
+        CertificationError,
         InfeasibleSpecificationError,
         SolverFailureError,
     )
     from drake_sparse.common.spec import DesignSpec
-    from drake_sparse.sparsity.polish import CertificationError
     from drake_sparse.sparsity.selection import select_actuators
     from drake_sparse.sparsity.subset_search import configured_solver
 
@@ -334,7 +335,7 @@ def check_sweep_folder(path):
             _probe_lock(real, raw)
         if entries - {LOCK}:
             if MARKER not in entries:
-                raise ValueError(
+                raise InvalidArgumentError(
                     f"--output {raw!r} is a non-empty folder that is not a "
                     f"sweep output (no {MARKER}); not touching it (give a "
                     "new or empty folder)")
@@ -383,7 +384,7 @@ def _read_marker(out):
     data = parse_json(read_input_text(path, what="sweep marker"),
                       source=f"sweep marker {path}")
     if not isinstance(data, dict) or not isinstance(data.get("files"), list):
-        raise ValueError(
+        raise InvalidArgumentError(
             f"sweep marker {path}: not a sweep marker (no list 'files')")
     return sorted({n for n in data["files"] if isinstance(n, str)
                    and n and os.path.basename(n) == n
@@ -456,7 +457,7 @@ def _read_state(out, raw, fp, nu):
         raise _bad(path, "encoded values", f"{type(e).__name__}: {e}"
                    ) from None
     if old["settings"] != fp:
-        raise ValueError(
+        raise InvalidArgumentError(
             f"--output {raw!r} holds a sweep with other settings "
             f"({old['settings']}); use a new folder")
     for key, row in old["points"].items():
@@ -480,12 +481,12 @@ def _check_in_the_way(out, raw, names, own):
         if not os.path.lexists(p):
             continue
         if name not in own:
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"--output {raw!r}: {p} is in the way: the sweep would "
                 f"write it, but did not write it (not in {MARKER}); move "
                 "it away first, it is never overwritten")
         if os.path.islink(p) or not os.path.isfile(p):
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"--output {raw!r}: {p} is not a regular file; move it "
                 "away first")
 

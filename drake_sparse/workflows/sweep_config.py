@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from drake_sparse.common.errors import InvalidArgumentError
 from drake_sparse.common.spec import NORMS
 
 __all__ = ["MAX_SWEEP_POINTS", "SweepConfig", "check_seed", "parse_values",
@@ -65,7 +66,7 @@ def check_seed(seed, name="seed"):
     """
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or (
             not 0 <= seed <= _MAX_SEED):
-        raise ValueError(
+        raise InvalidArgumentError(
             f"{name} must be an integer from 0 to {_MAX_SEED}, got {seed!r}")
     return int(seed)
 
@@ -111,42 +112,44 @@ class SweepConfig:
             v = getattr(self, name)
             if not v or any(x not in allowed for x in v) or len(set(v)) < len(
                     v):
-                raise ValueError(
+                raise InvalidArgumentError(
                     f"{name} must be distinct values among {list(allowed)}, "
                     f"got {v}")
         for name in ("gamma0", "sqrt_gamma_ub"):
             v = getattr(self, name)
             if not v or any(not (math.isfinite(x) and x > 0) for x in v):
-                raise ValueError(
+                raise InvalidArgumentError(
                     f"{name} must be positive finite numbers, got {v}")
             if len(set(v)) < len(v):
-                raise ValueError(f"{name} has repeated values: {v}")
+                raise InvalidArgumentError(f"{name} has repeated values: {v}")
         count = (len(self.models) * len(self.norms)
                  * len(self.sqrt_gamma_ub) * len(self.gamma0))
         if count > MAX_SWEEP_POINTS:
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"the grid models x norms x sqrt_gamma_ub x gamma0 has "
                 f"{count:,} points, more than the {MAX_SWEEP_POINTS:,} a "
                 "sweep runs")
         if not (isinstance(self.num_bars, int) and self.num_bars >= 1):
-            raise ValueError(f"num_bars must be >= 1, got {self.num_bars}")
+            raise InvalidArgumentError(
+                f"num_bars must be >= 1, got {self.num_bars}"
+            )
         for name in ("max_angle", "duration"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
-                raise ValueError(f"{name} must be positive, got {v}")
+                raise InvalidArgumentError(f"{name} must be positive, got {v}")
         for name in ("scheduled", "exact"):
             if not isinstance(getattr(self, name), bool):
-                raise ValueError(
+                raise InvalidArgumentError(
                     f"{name} must be True or False, got "
                     f"{getattr(self, name)!r}")
         n = self.certificate_samples
         if isinstance(n, bool) or not isinstance(n, int) or n < 0:
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"certificate_samples must be an integer >= 0, got {n!r}")
         check_seed(self.seed)
         allowed = solver_names()
         if self.solver not in allowed:
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"solver must be one of {allowed}, got {self.solver!r}")
 
 
@@ -192,27 +195,25 @@ def parse_values(text, name):
             items = text.split(",")
             _check_count(len(items), name)
             values = [float(x) for x in items]
-    except _TooMany as e:
-        raise ValueError(str(e)) from None
+    except InvalidArgumentError:
+        raise  # too many values: already says so
     except ValueError:
-        raise ValueError(
+        raise InvalidArgumentError(
             f"{name} must be a comma list (0.1,0.2) or start:stop:count "
             f"(0.07:0.5:12, start <= stop, count >= 1), got {text!r}"
         ) from None
     if not values or any(not (math.isfinite(v) and v > 0) for v in values):
-        raise ValueError(f"{name} values must be positive, got {text!r}")
+        raise InvalidArgumentError(
+            f"{name} values must be positive, got {text!r}"
+        )
     if len(set(values)) < len(values):
-        raise ValueError(f"{name} has repeated values: {text!r}")
+        raise InvalidArgumentError(f"{name} has repeated values: {text!r}")
     return values
-
-
-class _TooMany(ValueError):
-    pass
 
 
 def _check_count(n, name):
     if n > MAX_SWEEP_POINTS:
-        raise _TooMany(
+        raise InvalidArgumentError(
             f"{name} asks for {n:,} values, more than the "
             f"{MAX_SWEEP_POINTS:,} a sweep runs")
 

@@ -13,9 +13,9 @@ from pathlib import Path
 
 import pytest
 
+from drake_sparse.common.errors import OutputPathError
 from drake_sparse.workflows.output import (
     MARKER,
-    OutputPathError,
     check_output_dir,
     check_output_file,
 )

@@ -14,7 +14,7 @@ from conftest import two_oscillators
 import drake_sparse.design.sparse_design as design_module
 from drake_sparse.certify.certificate import design_fingerprints
 from drake_sparse.certify.certify import certify_design
-from drake_sparse.design.checks import DesignFileError, ModelMismatchError
+from drake_sparse.common.errors import DesignFileError, ModelMismatchError
 from drake_sparse.design.design_file import DESIGN_FORMAT
 from drake_sparse.design.history import ReweightIteration
 from drake_sparse.design.sparse_design import SparseDesign

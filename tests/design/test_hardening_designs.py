@@ -19,7 +19,7 @@ import pytest
 from conftest import two_oscillators
 
 from drake_sparse.certify.certify import certify_design
-from drake_sparse.design.checks import DesignFileError
+from drake_sparse.common.errors import DesignFileError
 from drake_sparse.design.sparse_design import SparseDesign
 from drake_sparse.lmi.synthesis import solve_sparse_lmi
 

@@ -24,10 +24,10 @@ import pytest
 from conftest import two_oscillators
 from test_cli_output import _ROOT
 
+from drake_sparse.common.errors import ProgramTooLargeError
 from drake_sparse.lmi.formulations import (
     MAX_VERTEX_PARAMETERS,
     MEMORY_LIMIT_ENV,
-    ProgramTooLargeError,
     build_lmi_problem,
     estimate_program_bytes,
     resolve_formulation,

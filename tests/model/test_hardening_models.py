@@ -25,8 +25,9 @@ import numpy.lib.format as npformat
 import pytest
 from conftest import two_oscillators
 
+from drake_sparse.common.errors import ModelFileError
 from drake_sparse.model.lpv import AffineLpvModel
-from drake_sparse.model.model_dict import MAX_ENTRY_MAGNITUDE, ModelFileError
+from drake_sparse.model.model_dict import MAX_ENTRY_MAGNITUDE
 from drake_sparse.model.model_file import (
     load_lpv_model,
     lpv_model_from_dict,

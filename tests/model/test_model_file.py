@@ -17,9 +17,9 @@ import numpy as np
 import pytest
 from conftest import two_oscillators
 
+from drake_sparse.common.errors import ModelFileError
 from drake_sparse.design.sparse_design import SparseDesign
 from drake_sparse.model.lpv import AffineLpvModel
-from drake_sparse.model.model_dict import ModelFileError
 from drake_sparse.model.model_file import (
     load_lpv_model,
     lpv_model_from_dict,

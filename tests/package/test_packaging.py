@@ -68,7 +68,7 @@ def test_non_editable_install_finds_the_default_scenario(tmp_path):
     code = (
         "import drake_sparse\n"
         "from drake_sparse.cli.arguments import default_scenario\n"
-        "from drake_sparse.workflows.study import (\n"
+        "from drake_sparse.workflows.study_config import (\n"
         "    StudyConfig, load_study_config)\n"
         "path = default_scenario()\n"
         "assert load_study_config(path) == StudyConfig()\n"

@@ -12,11 +12,9 @@ from pydrake.solvers import (
     SolverOptions,
 )
 
+from drake_sparse.common.errors import ClarabelError
 from drake_sparse.solvers import clarabel_solver as clarabel_direct
-from drake_sparse.solvers.clarabel_solver import (
-    ClarabelError,
-    solve_with_clarabel,
-)
+from drake_sparse.solvers.clarabel_solver import solve_with_clarabel
 from tests.conftest import two_oscillators
 
 

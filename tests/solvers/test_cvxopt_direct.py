@@ -11,9 +11,10 @@ from conftest import two_oscillators
 from cvxopt import matrix, misc
 from pydrake.solvers import MathematicalProgram, SolutionResult
 
+from drake_sparse.common.errors import CvxoptError
 from drake_sparse.solvers import cvxopt_solver as cvxopt_direct
 from drake_sparse.solvers.clarabel_solver import solve_with_clarabel
-from drake_sparse.solvers.cvxopt_solver import CvxoptError, solve_with_cvxopt
+from drake_sparse.solvers.cvxopt_solver import solve_with_cvxopt
 from drake_sparse.solvers.kkt import sparse_lmi_kkt as cvxopt_kkt
 
 

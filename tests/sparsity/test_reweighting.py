@@ -24,6 +24,7 @@ import drake_sparse.sparsity.polish as polish
 import drake_sparse.sparsity.reweighting as rw
 import drake_sparse.sparsity.subset_search as subset_search
 from drake_sparse.common.errors import (
+    CertificationError,
     InfeasibleSpecificationError,
     SolverFailureError,
 )
@@ -34,7 +35,7 @@ from drake_sparse.sparsity.baselines import (
     exhaustive_minimum_set,
     greedy_elimination,
 )
-from drake_sparse.sparsity.polish import CertificationError, polish_design
+from drake_sparse.sparsity.polish import polish_design
 from drake_sparse.sparsity.reweighting import design_sparse_actuators
 
 GAMMA0 = 2.0

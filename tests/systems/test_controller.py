@@ -316,7 +316,7 @@ def _osc_scheduling(x):
 def test_add_to_builder_refuses_an_uncertified_design(oscillator_design):
     import dataclasses
 
-    from drake_sparse.systems.controller import UncertifiedDesignError
+    from drake_sparse.common.errors import UncertifiedDesignError
 
     d = oscillator_design
     GainScheduledController.AddToBuilder(

@@ -19,6 +19,8 @@ import functools
 import numpy as np
 import scipy.sparse as sp
 
+from drake_sparse.common.errors import InvalidArgumentError
+
 __all__ = [
     "KronGroup",
     "congruence_rows",
@@ -67,7 +69,7 @@ def parallel_columns(C, rtol=_RTOL):
     C.sort_indices()
     n = C.shape[1]
     if np.any(np.diff(C.indptr) == 0):
-        raise ValueError("C has a zero column")
+        raise InvalidArgumentError("C has a zero column")
     if C.shape[0] * n <= _DENSE_MAX:
         return _parallel_dense(C.toarray(), rtol)
     classes = {}  # row pattern -> [(base index, normalised values)]
@@ -170,7 +172,7 @@ class KronGroup:
             key = (K.size, np.round(P, 9).tobytes())
             classes.setdefault(key, []).append(i)
         if len(classes) > max_classes:
-            raise ValueError(f"{len(classes)} scale classes")
+            raise InvalidArgumentError(f"{len(classes)} scale classes")
         self.classes = []  # (bases I_c, variable positions (n_c, a_c), P_c)
         for bases in classes.values():
             idx = np.asarray(bases)
@@ -179,7 +181,9 @@ class KronGroup:
             for row in pos[1:]:
                 if np.max(np.abs(S[:, row] - P)) > rtol * max(
                         np.max(np.abs(P)), 1.0):
-                    raise ValueError("scale patterns differ in a class")
+                    raise InvalidArgumentError(
+                        "scale patterns differ in a class"
+                    )
             self.classes.append((idx, pos, P))
         self.pairs = []
         for Ic, pc, Pc in self.classes:

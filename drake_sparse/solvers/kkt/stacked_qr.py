@@ -27,6 +27,8 @@ thin ``Q`` of ``Y``'s rows in their original order).
 import numpy as np
 import scipy.linalg.lapack as lapack
 
+from drake_sparse.common.errors import InvalidArgumentError
+
 __all__ = ["StackedQr"]
 
 
@@ -83,7 +85,7 @@ class StackedQr:
         self.blocks = [(int(lo), int(hi), np.asarray(c, int))
                        for lo, hi, c in blocks]
         if sum(hi - lo for lo, hi, _ in self.blocks) != self.rows:
-            raise ValueError("the blocks must cover the rows of Y")
+            raise InvalidArgumentError("the blocks must cover the rows of Y")
         widths = [c.size for _, _, c in self.blocks]
         wide = int(np.argmax(widths)) if widths else -1
         group = [i for i, (lo, hi, _) in enumerate(self.blocks)
