@@ -113,11 +113,11 @@ def install():
     for mod in (po, rw):
         if hasattr(mod, "certify_design"):
             wrap(mod, "certify_design", "certificate")
-    wrap(st, "_plot_trajectories", "figures")
-    wrap(st, "_plot_peak_u", "figures")
+    wrap(st, "plot_trajectories", "figures")
+    wrap(st, "plot_peak_u", "figures")
     import drake_sparse.workflows.study as study
 
-    wrap(study, "_build_model", "model build")
+    wrap(study, "build_model", "model build")
 
 
 def table():

@@ -15,6 +15,7 @@ formulation (a multiplier design is polished with multipliers: its
 vertex LMIs would be ``2**p``, and its set is the multiplier form's).
 """
 
+import logging
 import math
 import time
 
@@ -36,6 +37,8 @@ __all__ = [
     "certified_design",
     "polish_design",
 ]
+
+_log = logging.getLogger(__name__)
 
 _FAILURES = (InfeasibleSpecificationError, SolverFailureError)
 
@@ -152,7 +155,7 @@ def _set_min_gamma0(model, actuators, **spec):
 
 
 def polish_design(design, *, solver=None, solver_options=None,
-                  progress=print, num_samples=64, seed=0):
+                  progress=None, num_samples=64, seed=0):
     """Tries to drop each actuator of a design, smallest gamma_i first.
 
     Each try is one minimum-``gamma0`` solve on the set without that
@@ -171,7 +174,8 @@ def polish_design(design, *, solver=None, solver_options=None,
     solver_options : dict or SolverOptions, optional
         For the re-solve.
     progress : callable or None, optional
-        One line per try.
+        One line per try; None (default) logs it at INFO on this module's
+        logger.
     num_samples, seed : int, optional
         For the certificate of the re-solved design.
 
@@ -193,7 +197,7 @@ def polish_design(design, *, solver=None, solver_options=None,
         raise InvalidArgumentError(
             f"design must be a SparseDesign, got {type(design).__name__}"
         )
-    say = progress if progress is not None else (lambda _line: None)
+    say = progress if progress is not None else _log.info
     solver = solver or design.solver_stats.get("solver", "clarabel")
     model = design.model
     t0 = time.perf_counter()

@@ -91,6 +91,7 @@ The baselines (exact minimum, greedy elimination, comparison) live in
 """
 
 import itertools
+import logging
 import math
 import time
 from collections.abc import Callable
@@ -128,6 +129,8 @@ __all__ = [
     "finish_design",
     "reweight_step",
 ]
+
+_log = logging.getLogger(__name__)
 
 
 def check_common(model, norm, gamma0, gamma_ub, scheduled):
@@ -188,7 +191,7 @@ def design_sparse_actuators(
     model: AffineLpvModel,
     spec: DesignSpec | None = None,
     *,
-    progress: Callable[[str], Any] | None = print,
+    progress: Callable[[str], Any] | None = None,
     **fields: Any,
 ) -> SparseDesign:
     """Sparse actuator selection by reweighted l1 minimisation of Gamma.
@@ -240,8 +243,9 @@ def design_sparse_actuators(
     solver_options : dict or SolverOptions, optional
         Passed to :func:`~drake_sparse.lmi.synthesis.solve_sparse_lmi`.
     progress : callable or None, optional
-        Called with one line of text per solve (default ``print``); None for
-        silence.
+        Called with one line of text per solve. None (default): each line
+        is logged at INFO on this module's logger (silent unless logging
+        is configured); pass ``print`` to see them.
     num_samples : int, optional
         Random frozen rho checked by the certificate besides the vertices.
     seed : int, optional
@@ -362,7 +366,7 @@ class ReweightRun:
     spec : DesignSpec
         Validated and normalised (:func:`design_spec`).
     progress : callable or None, optional
-        One line per solve; None for silence.
+        One line per solve; None logs it at INFO (this module's logger).
 
     Attributes
     ----------
@@ -378,7 +382,7 @@ class ReweightRun:
     ) -> None:
         self.model = model
         self.spec = spec
-        self.say = progress if progress is not None else (lambda _line: None)
+        self.say = progress if progress is not None else _log.info
         self.nu = model.nu
         self.kw = dict(norm=spec.norm, gamma0=spec.gamma0,
                        gamma_ub=spec.gamma_ub, scheduled=spec.scheduled,

@@ -25,13 +25,17 @@ the figures and the summary's tables are drawn by
 """
 
 import json
+import logging
 import os
 import time
+from collections.abc import Callable
+from typing import Any
 
 from pydrake.common.yaml import yaml_dump_typed
 
 # One JSON encoding for the whole package (non-finite floats as strings).
 from drake_sparse.common.codec import encode
+from drake_sparse.model.lpv import AffineLpvModel
 from drake_sparse.wing.lpv import wing_lpv_model, wing_lti_model
 from drake_sparse.workflows.output import (
     check_output_dir,
@@ -46,6 +50,8 @@ __all__ = [
     "run_study",
 ]
 
+_log = logging.getLogger(__name__)
+
 def _run_name(norm, model, sqrt_ub):
     return f"{norm}_{model}_ub{ub_label(sqrt_ub)}"
 
@@ -57,7 +63,11 @@ def _write_text(path, text):
         f.write(text)
 
 
-def _build_model(config, model_name, say):
+def build_model(
+    config: StudyConfig, model_name: str, say: Callable[[str], Any]
+) -> AffineLpvModel:
+    """The study's LTI or LPV wing model (``model_name``), built from the
+    scenario and announced through ``say``."""
     say(f"[study] building the {model_name.upper()} wing model")
     t0 = time.time()
     if model_name == "lti":
@@ -68,14 +78,14 @@ def _build_model(config, model_name, say):
         )
     say(
         f"[study] {model_name.upper()} model built in {time.time() - t0:.1f} "
-        f"s: nx={model.nx}, nu={model.nu}, {model.vertices().shape[0]} "
+        f"s: nx={model.nx}, nu={model.nu}, {2**model.num_params} "
         "vertices"
     )
     return model
 
 
 def run_study(
-    config=None, *, output_dir="study_out", progress=print, overwrite=False,
+    config=None, *, output_dir="study_out", progress=None, overwrite=False,
     executor=None,
 ):
     """Runs the paper's study and writes every output into ``output_dir``.
@@ -96,7 +106,8 @@ def run_study(
         any error or interrupt it is removed and ``output_dir`` is
         unchanged.
     progress : callable or None
-        Receives one line per step; None is silent.
+        Receives one line per step; None (default) logs it at INFO on this
+        module's logger.
     overwrite : bool
         Replace an earlier study output (a folder with the marker and
         only the files the marker lists); anything else is refused.
@@ -111,7 +122,7 @@ def run_study(
     """
     config = config or StudyConfig()
     config.validate()
-    say = progress or (lambda *_: None)
+    say = progress or _log.info
     out_dir = check_output_dir(output_dir, overwrite=overwrite)
     t_start = time.time()
     work = make_work_dir(out_dir)
@@ -133,7 +144,7 @@ def run_study(
             for m in config.models
         }
         # Each model built once here (with progress), sent to the tasks.
-        models = {m: _build_model(config, m, say) for m in config.models}
+        models = {m: build_model(config, m, say) for m in config.models}
         # Designs and simulations as executor tasks, each simulation as
         # soon as its design is done.
         designs, sims, cpu = run_study_tasks(config, names, ex, say,

@@ -10,12 +10,18 @@ polished, exact minimum, used).
 
 import math
 import os
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 
 __all__ = ["sets_markdown", "summary_markdown", "write_figures"]
 
-def _plot_trajectories(path, title, runs, key, ylabel):
+def plot_trajectories(
+    path: str, title: str, runs: Mapping[str, Any], key: str, ylabel: str
+) -> None:
+    """Writes the figure of one trajectory (``key``: ``"q"`` or ``"v"``)
+    of every bar, one line per run (open loop, LTI, LPV), to ``path``."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -42,7 +48,11 @@ def _plot_trajectories(path, title, runs, key, ylabel):
     plt.close(fig)
 
 
-def _plot_peak_u(path, title, peaks, sqrt_ub):
+def plot_peak_u(
+    path: str, title: str, peaks: Mapping[str, Any], sqrt_ub: float
+) -> None:
+    """Writes the bar chart of each actuator's peak ``|u_i|`` per run, with
+    the limit ``sqrt_ub``, to ``path``."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -149,11 +159,11 @@ def write_figures(work, config, norm, sqrt_ub, trajs, peaks):
     tag = f"{norm}_ub{f'{sqrt_ub:g}'.replace('.', 'p')}"
     title = (f"{_NORM_TITLE[norm]}, gamma0 = {config.gamma0:g}, "
              f"sqrt(gamma_UB) = {sqrt_ub:g}")
-    _plot_trajectories(os.path.join(work, f"theta_{tag}.png"),
+    plot_trajectories(os.path.join(work, f"theta_{tag}.png"),
                        f"Joint angles, {title}", trajs, "q", "q")
-    _plot_trajectories(os.path.join(work, f"theta_dot_{tag}.png"),
+    plot_trajectories(os.path.join(work, f"theta_dot_{tag}.png"),
                        f"Joint rates, {title}", trajs, "v", "qdot")
-    _plot_peak_u(os.path.join(work, f"peak_u_{tag}.png"),
+    plot_peak_u(os.path.join(work, f"peak_u_{tag}.png"),
                  f"Peak control, {_NORM_TITLE[norm]}", peaks, sqrt_ub)
 
 

@@ -38,6 +38,7 @@ cluster); the tasks carry plain data and rebuild the models in the worker.
 import dataclasses
 import fcntl
 import json
+import logging
 import os
 import tempfile
 import time
@@ -57,6 +58,8 @@ from drake_sparse.workflows.sweep_config import (
 __all__ = ["MARKER", "check_sweep_folder", "run_sweep"]
 
 MARKER = ".drake_sparse_sweep.json"
+
+_log = logging.getLogger(__name__)
 
 
 def _model(config, name):
@@ -492,7 +495,7 @@ def _check_in_the_way(out, raw, names, own):
 
 
 def run_sweep(config=None, *, output_dir="sweep_out", executor=None,
-              progress=print):
+              progress=None):
     """Runs (or resumes) a sweep and writes its outputs.
 
     Parameters
@@ -505,7 +508,8 @@ def run_sweep(config=None, *, output_dir="sweep_out", executor=None,
     executor : Executor, optional
         Default: serial.
     progress : callable or None
-        One line per finished point.
+        One line per finished point; None (default) logs it at INFO on
+        this module's logger (and shows no progress bar).
 
     Returns
     -------
@@ -516,7 +520,7 @@ def run_sweep(config=None, *, output_dir="sweep_out", executor=None,
     """
     config = config or SweepConfig()
     config.validate()
-    say = progress or (lambda _line: None)
+    say = progress or _log.info
     raw = os.fspath(output_dir)
     out = check_sweep_folder(raw)
     os.makedirs(out, exist_ok=True)
