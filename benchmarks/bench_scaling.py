@@ -37,6 +37,7 @@ ratios within one run.
 """
 
 import argparse
+import dataclasses
 import inspect
 import json
 import math
@@ -75,10 +76,15 @@ _PARTS = ("build", "conservatism", "scale")
 
 
 def _has_formulation():
-    """Whether this checkout's design API takes ``formulation=``."""
-    return "formulation" in inspect.signature(
-        design_sparse_actuators
-    ).parameters
+    """Whether this checkout's design API takes ``formulation=`` (as a
+    keyword, or as a field of the DesignSpec it takes)."""
+    if "formulation" in inspect.signature(design_sparse_actuators).parameters:
+        return True
+    try:
+        from drake_sparse.common.spec import DesignSpec
+    except ImportError:  # an older checkout
+        return False
+    return "formulation" in {f.name for f in dataclasses.fields(DesignSpec)}
 
 
 def _timed(f, *args, **kwargs):

@@ -2,7 +2,7 @@
 
 - ``spec``: the vocabulary (norm names, actuator sets, ``DesignSpec``);
 - ``errors``: the one error hierarchy
-(:class:`~drake_sparse.common.errors.DrakeSparseError`);
+  (:class:`~drake_sparse.common.errors.DrakeSparseError`);
 - ``codec``: JSON encoding of numbers and arrays, fingerprints;
 - ``untrusted``: bounded reads of user files, strict JSON, safe text;
 - ``executor``: independent tasks serially, on a process pool or on Dask;

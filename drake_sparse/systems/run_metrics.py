@@ -60,7 +60,7 @@ def metrics(
     Definitions (every RMS is over the samples, uniformly spaced):
 
     - ``peak_u[i]`` = ``max_t |u_i(t)|``, the paper's ``||u_i||_inf``;
-    ``rms_u[i]``.
+      ``rms_u[i]``.
     - ``peak_q[j]`` = ``max_t |q_j(t)|``; ``peak_q_max`` = max over joints.
     - ``overshoot[j]``: the swing past zero, opposite to the initial
       deflection, relative to it: ``max_t max(0, -sign(q_j(0)) q_j(t)) /
