@@ -29,10 +29,14 @@ program that was solved.
 """
 
 import math
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from drake_sparse.certify.norms import h2_norm, hinf_norm
+from drake_sparse.model.lpv import AffineLpvModel
 
 __all__ = [
     "MAX_VERTEX_PARAMS",
@@ -103,7 +107,11 @@ def _factors(rows, kinds, m, X, L, R, V, actuator):
     return np.hstack(C), np.hstack(Y)
 
 
-def box_lmi_eigenvalues(model, *, norm, gamma0, X, W, gammas, Z, multipliers):
+def box_lmi_eigenvalues(
+    model: AffineLpvModel, *, norm: str, gamma0: float, X: ArrayLike,
+    W: ArrayLike, gammas: np.ndarray, Z: np.ndarray | None,
+    multipliers: Mapping[str, Any],
+) -> list[tuple[str, float, float]]:
     """The multiplier LMIs' largest eigenvalues, rebuilt in numpy.
 
     Parameters
@@ -159,6 +167,7 @@ def box_lmi_eigenvalues(model, *, norm, gamma0, X, W, gammas, Z, multipliers):
                 err, max(1.0, float(np.max(np.abs(W))))))
     if norm == "h2":
         # Theorem 2's trace bound (parameter-free).
+        assert Z is not None  # (certify_design requires Z for H2)
         out.append(("tr(Z) - gamma0^2", float(np.trace(Z)) - gamma0**2,
                     gamma0**2))
     m = model.evaluate(c)
@@ -220,8 +229,10 @@ def _closed_loop_norm(model, X_inv, W, norm, rho):
     return h2_norm(Acl, Bw, Ccl, Dw)
 
 
-def adversarial_vertices(model, *, X, W, norm, num_starts=4, seed=0,
-                         max_sweeps=3):
+def adversarial_vertices(model: AffineLpvModel, *, X: ArrayLike,
+                         W: ArrayLike, norm: str, num_starts: int = 4,
+                         seed: int | None = 0,
+                         max_sweeps: int = 3) -> np.ndarray:
     """Vertices of the box where the frozen closed loop is worst.
 
     Coordinate ascent on the closed-loop norm of ``w -> z`` over the

@@ -10,12 +10,16 @@ after certification is recognised on load.
 """
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from drake_sparse.common.codec import decode, encode, fingerprint
 from drake_sparse.common.errors import InvalidArgumentError
+from drake_sparse.model.lpv import AffineLpvModel
 
 __all__ = [
     "Certificate",
@@ -40,8 +44,10 @@ FULL_ACCURACY_STATUSES = (
 _RELATIONS = ("<", "<=", ">", "==")
 
 
-def check_record(name, value, relation, threshold, tolerance, *,
-                 where=None, num_points=1, num_not_strict=None):
+def check_record(name: str, value: float, relation: str, threshold: float,
+                 tolerance: float, *, where: str | None = None,
+                 num_points: int = 1,
+                 num_not_strict: int | None = None) -> dict[str, Any]:
     """One check of a certificate: what was compared with what.
 
     Parameters
@@ -114,7 +120,7 @@ def check_record(name, value, relation, threshold, tolerance, *,
     }
 
 
-def is_full_accuracy_status(status):
+def is_full_accuracy_status(status: object) -> bool:
     """True when ``status`` is in :data:`FULL_ACCURACY_STATUSES`, alone or
     followed by a parenthesised note of how it was reached (e.g.
     ``"Solved (qdldl, after faer's NumericalError)"``).
@@ -199,37 +205,37 @@ class Certificate:
 
     passed: bool
     failures: list[str]
-    margins: dict
+    margins: dict[str, Any]
     norm: str = ""
     gamma0: float = math.nan
     actuators: list[int] = field(default_factory=list)
-    tolerances: dict = field(default_factory=dict)
+    tolerances: dict[str, float] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
-    checks: list[dict] = field(default_factory=list)
+    checks: list[dict[str, Any]] = field(default_factory=list)
     solver_status: str | None = None
-    fingerprints: dict = field(default_factory=dict)
+    fingerprints: dict[str, str] = field(default_factory=dict)
     seed: int = 0
     gamma_ub: float | None = None
 
     @property
-    def num_strict(self):
+    def num_strict(self) -> int:
         """How many checks held strictly (as the theorems state them)."""
         return sum(1 for c in self.checks if c["strict"])
 
     @property
-    def num_within_tolerance(self):
+    def num_within_tolerance(self) -> int:
         """How many checks passed only thanks to their tolerance."""
         return sum(1 for c in self.checks if c["passed"] and not c["strict"])
 
     @property
-    def full_accuracy_solve(self):
+    def full_accuracy_solve(self) -> bool | None:
         """False when the design's solve reported less than full accuracy
         (None when no status was recorded)."""
         if self.solver_status is None:
             return None
         return is_full_accuracy_status(self.solver_status)
 
-    def to_dict(self):
+    def to_dict(self) -> dict[str, Any]:
         """A JSON-ready dict (non-finite floats written as strings)."""
         return encode({
             "passed": self.passed,
@@ -248,7 +254,7 @@ class Certificate:
         })
 
     @classmethod
-    def from_dict(cls, d):
+    def from_dict(cls, d: Mapping[str, Any]) -> "Certificate":
         """Inverse of :meth:`to_dict` (also reads certificates written
         before ``checks``, ``solver_status``, ``fingerprints``, ``seed`` and
         ``gamma_ub`` were kept).
@@ -413,7 +419,9 @@ def _check_check(c):
 _MODEL_KEYS = ("A", "Bu", "Bw", "Cz", "Du", "Dw", "rho_lower", "rho_upper")
 
 
-def design_fingerprints(model, *, X, W, gammas, Z=None):
+def design_fingerprints(model: AffineLpvModel, *, X: ArrayLike,
+                        W: ArrayLike, gammas: ArrayLike,
+                        Z: ArrayLike | None = None) -> dict[str, str]:
     """SHA-256 fingerprints of the data a certificate checks.
 
     Parameters

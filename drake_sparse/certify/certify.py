@@ -401,7 +401,9 @@ def certify_design(
                 f"gamma_ub must be positive and finite, got {gamma_ub}"
             )
 
-    failures, notes, checks = [], [], []
+    failures: list[str] = []
+    notes: list[str] = []
+    checks: list[dict[str, Any]] = []
     rel_lmi, rel_norm = tol["lmi_rtol"], tol["norm_rtol"]
     fingerprints = design_fingerprints(model, X=X, W=W, gammas=gammas, Z=Z)
     if solver_status is not None:

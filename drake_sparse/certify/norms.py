@@ -10,13 +10,16 @@ import math
 
 import numpy as np
 import scipy.linalg
+from numpy.typing import ArrayLike
 
 from drake_sparse.common.errors import InvalidArgumentError
 
 __all__ = ["h2_norm", "hinf_norm"]
 
 
-def _state_space(A, B, C, D):
+def _state_space(
+    A: ArrayLike, B: ArrayLike, C: ArrayLike, D: ArrayLike | None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Validates (A, B, C, D) and returns float arrays (D zero if None)."""
     A = np.asarray(A, dtype=float)
     B = np.asarray(B, dtype=float)
@@ -76,7 +79,8 @@ def _is_zero_system(A, B, C, D):
     return True
 
 
-def hinf_norm(A, B, C, D=None, *, rtol=1e-6):
+def hinf_norm(A: ArrayLike, B: ArrayLike, C: ArrayLike,
+              D: ArrayLike | None = None, *, rtol: float = 1e-6) -> float:
     """H-infinity norm of ``G(s) = C (sI - A)^-1 B + D``.
 
     Bisection on gamma with the Hamiltonian test of Boyd, Balakrishnan and
@@ -190,7 +194,8 @@ def hinf_norm(A, B, C, D=None, *, rtol=1e-6):
     return float(max(hi, lo))
 
 
-def h2_norm(A, B, C, D=None):
+def h2_norm(A: ArrayLike, B: ArrayLike, C: ArrayLike,
+            D: ArrayLike | None = None) -> float:
     """H2 norm of ``G(s) = C (sI - A)^-1 B + D``.
 
     ``||G||_2^2 = tr(C P C^T)`` with the controllability Gramian ``P``,

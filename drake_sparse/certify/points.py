@@ -18,11 +18,14 @@ index or None, largest eigenvalue, scale); the LMI passes when eigenvalue
 """
 
 import math
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
 from drake_sparse.certify.certificate import check_record
 from drake_sparse.certify.norms import h2_norm, hinf_norm
+from drake_sparse.model.lpv import AffineLpvModel
 
 __all__ = ["FrozenChecks"]
 
@@ -105,8 +108,11 @@ class FrozenChecks:
     :meth:`closed_loop_checks` append the check records.
     """
 
-    def __init__(self, *, norm, gamma0, X, W, gammas, Z, actuators, nu,
-                 tol, points, num_vertices):
+    def __init__(self, *, norm: str, gamma0: float, X: np.ndarray,
+                 W: np.ndarray, gammas: np.ndarray, Z: np.ndarray | None,
+                 actuators: Sequence[int], nu: int,
+                 tol: Mapping[str, float], points: np.ndarray,
+                 num_vertices: int) -> None:
         self.norm, self.gamma0, self.tol = norm, gamma0, tol
         self.X, self.W, self.gammas, self.Z = X, W, gammas, Z
         self.act = act = actuators
@@ -117,17 +123,22 @@ class FrozenChecks:
         self.lmi_v = dict.fromkeys(families, -math.inf)
         self.lmi_s = dict.fromkeys(families, -math.inf)
         self.lmi_rel = dict.fromkeys(families, -math.inf)
-        self.lmi_act = [None] * nu
+        self.lmi_act: list[float | None] = [None] * nu
         # Per check key ("gramian", "actuator 3", ...): the worst point
         # (relative eigenvalue, eigenvalue, scale, point index) and how
         # many points were not strictly negative.
-        self.lmi_worst, self.lmi_not_strict = {}, {}
+        self.lmi_worst: dict[str, tuple[float, float, float, int]] = {}
+        self.lmi_not_strict: dict[str, int] = {}
         self.max_re = -math.inf
-        self.stab_worst = (-math.inf, -math.inf, 0.0, None)  # (re/||Acl||,..)
+        # (re/||Acl||, re, ||Acl||, point index)
+        self.stab_worst: tuple[float, float, float, int | None] = (
+            -math.inf, -math.inf, 0.0, None)
         self.stab_not_strict = 0
-        self.perf_worst, self.perf_rho, self.perf_k = -math.inf, None, None
+        self.perf_worst = -math.inf
+        self.perf_rho: np.ndarray | None = None
+        self.perf_k: int | None = None
         self.act_h2 = [0.0 if i in pruned else -math.inf for i in range(nu)]
-        self.act_k = {}
+        self.act_k: dict[int, int] = {}
         self.perf_not_strict = 0
         self.act_not_strict = dict.fromkeys(act, 0)
 
@@ -146,7 +157,7 @@ class FrozenChecks:
             self.lmi_not_strict.get(key, 0) + (not lam < 0)
         )
 
-    def run(self, model):
+    def run(self, model: AffineLpvModel) -> "FrozenChecks":
         """Evaluates the LMIs and the closed loop at every point."""
         X, W, gammas, gamma0 = self.X, self.W, self.gammas, self.gamma0
         act, pruned, tol = self.act, self.pruned, self.tol
@@ -194,7 +205,7 @@ class FrozenChecks:
                     max(gammas[i], 0.0))
         return self
 
-    def where(self, k):
+    def where(self, k: int | None) -> str | None:
         """The point ``k`` in words (None for None)."""
         if k is None:
             return None
@@ -205,7 +216,7 @@ class FrozenChecks:
         w = self.where(k)
         return "" if w is None else f" at {w}"
 
-    def lmi_checks(self, checks):
+    def lmi_checks(self, checks: list[dict[str, Any]]) -> list[str]:
         """Appends the LMI checks; returns the failures (in order)."""
         rel_lmi = self.tol["lmi_rtol"]
         failures = []
@@ -222,7 +233,8 @@ class FrozenChecks:
                 )
         return failures
 
-    def closed_loop_checks(self, checks, failures):
+    def closed_loop_checks(self, checks: list[dict[str, Any]],
+                           failures: list[str]) -> None:
         """Appends the stability and norm checks (and their failures)."""
         tol, gamma0, gammas = self.tol, self.gamma0, self.gammas
         rel_norm, num_points = tol["norm_rtol"], self.num_points

@@ -9,7 +9,10 @@ MathematicalProgram from its coefficient matrices and checked at a point
 with one ``tensordot``.
 """
 
+from collections.abc import Sequence
+
 import numpy as np
+from numpy.typing import ArrayLike
 
 
 class Affine:
@@ -17,59 +20,64 @@ class Affine:
 
     __slots__ = ("const", "coef")
 
-    def __init__(self, const, coef):
+    def __init__(self, const: np.ndarray, coef: np.ndarray) -> None:
         self.const = const
         self.coef = coef
 
     @classmethod
-    def constant(cls, M, n):
+    def constant(cls, M: ArrayLike, n: int) -> "Affine":
         M = np.asarray(M, dtype=float)
         return cls(M, np.zeros((n,) + M.shape))
 
     @property
-    def shape(self):
+    def shape(self) -> tuple[int, ...]:
         return self.const.shape
 
-    def __add__(self, other):
+    def __add__(self, other: "Affine") -> "Affine":
         return Affine(self.const + other.const, self.coef + other.coef)
 
-    def __neg__(self):
+    def __neg__(self) -> "Affine":
         return Affine(-self.const, -self.coef)
 
     @property
-    def T(self):
+    def T(self) -> "Affine":
         return Affine(self.const.T, self.coef.transpose(0, 2, 1))
 
-    def lmul(self, M):
+    def lmul(self, M: np.ndarray) -> "Affine":
         """``M @ self``."""
         return Affine(M @ self.const, np.matmul(M, self.coef))
 
-    def rmul(self, M):
+    def rmul(self, M: np.ndarray) -> "Affine":
         """``self @ M``."""
         return Affine(self.const @ M, np.matmul(self.coef, M))
 
-    def he(self):
+    def he(self) -> "Affine":
         """``He(self) = self + self^T``."""
         return self + self.T
 
 
-def take_rows(M, idx):
+def take_rows(M: Affine, idx: np.ndarray) -> Affine:
     """Rows ``idx`` of an Affine."""
     return Affine(M.const[idx], M.coef[:, idx])
 
 
-def submatrix(M, rows, cols):
+def submatrix(M: Affine, rows: np.ndarray, cols: np.ndarray) -> Affine:
     """The sub-block ``M[rows][:, cols]`` of an Affine."""
     return Affine(M.const[np.ix_(rows, cols)], M.coef[:, rows][:, :, cols])
 
 
-def block_matrix(rows, n):
+def block_matrix(rows: Sequence[Sequence[Affine | None]],
+                 n: int) -> Affine:
     """Assembles a symmetric block matrix of Affine (None = zero block).
 
     Only the blocks on and below the diagonal are read; the upper ones are
     their transposes.
     """
-    sizes = [rows[i][i].shape[0] for i in range(len(rows))]
+    sizes = []
+    for i in range(len(rows)):
+        diagonal = rows[i][i]
+        assert diagonal is not None, "a diagonal block is never zero"
+        sizes.append(diagonal.shape[0])
     offs = np.concatenate([[0], np.cumsum(sizes)])
     m = int(offs[-1])
     const = np.zeros((m, m))
@@ -95,24 +103,35 @@ class LayoutOps:
     ``sgam`` for the gamma_i and ``ig`` for gamma0); shared by the vertex
     and the multiplier layouts."""
 
-    def scalar(self, index, coefficient=1.0):
+    n: int
+    ns: int
+    sz: slice
+    iuz: tuple[np.ndarray, np.ndarray]
+    sgam: slice
+    ig: int | None
+
+    def scalar(self, index: int, coefficient: float = 1.0) -> Affine:
         """``coefficient * v[index]`` as a 1 x 1 Affine."""
         coef = np.zeros((self.n, 1, 1))
         coef[index, 0, 0] = coefficient
         return Affine(np.zeros((1, 1)), coef)
 
-    def scaled_identity(self, index, size, coefficient):
+    def scaled_identity(self, index: int | None, size: int,
+                        coefficient: float) -> Affine:
         """``coefficient * v[index] * I`` of the given size."""
         coef = np.zeros((self.n, size, size))
         coef[index] = coefficient * np.eye(size)
         return Affine(np.zeros((size, size)), coef)
 
-    def z_diagonal(self):
+    def z_diagonal(self) -> np.ndarray:
         """Indices in v of the diagonal entries of Z."""
         diag = self.iuz[0] == self.iuz[1]
         return np.arange(self.sz.start, self.sz.stop)[diag]
 
-    def objective(self, *, norm, gamma0, alpha, selected, minimise_gamma0):
+    def objective(
+        self, *, norm: str, gamma0: float, alpha: np.ndarray,
+        selected: Sequence[int], minimise_gamma0: bool,
+    ) -> tuple[np.ndarray, list[tuple[str, np.ndarray, float]]]:
         """The cost vector and the linear ``tr(Z) < gamma0^2`` (H2).
 
         Returns ``(cost, linear)``: ``cost . v`` is ``sum_i alpha_i
@@ -148,7 +167,8 @@ class Layout(LayoutOps):
     ``gamma0`` itself (minimum-gamma0 H-infinity problems only).
     """
 
-    def __init__(self, *, nx, nu, nz, selected, pw, with_z, with_g, gram):
+    def __init__(self, *, nx: int, nu: int, nz: int, selected: Sequence[int],
+                 pw: int, with_z: bool, with_g: bool, gram: bool) -> None:
         self.nx, self.nu, self.nz = nx, nu, nz
         self.selected = list(selected)
         self.ns = len(self.selected)
@@ -171,18 +191,18 @@ class Layout(LayoutOps):
         self.EZ = sym_basis(nz) if with_z else None
         self.EG = sym_basis(pw + 1) if gram else None
 
-    def X(self):
+    def X(self) -> Affine:
         """X as an Affine of v."""
         coef = np.zeros((self.n, self.nx, self.nx))
         coef[self.sx] = self.EX
         return Affine(np.zeros((self.nx, self.nx)), coef)
 
-    def Z(self):
+    def Z(self) -> Affine:
         coef = np.zeros((self.n, self.nz, self.nz))
         coef[self.sz] = self.EZ
         return Affine(np.zeros((self.nz, self.nz)), coef)
 
-    def W(self, r):
+    def W(self, r: ArrayLike) -> Affine:
         """W(rho) (``nu x nx``, zero rows for unselected actuators)."""
         w = np.concatenate([[1.0], np.asarray(r, dtype=float)[: self.pw]])
         coef = np.zeros((self.n, self.nu, self.nx))
@@ -193,12 +213,12 @@ class Layout(LayoutOps):
                 blk[j, s, :, a, :] = w[j] * np.eye(self.nx)
         return Affine(np.zeros((self.nu, self.nx)), coef)
 
-    def row_W(self, r, s):
+    def row_W(self, r: ArrayLike, s: int) -> Affine:
         """row_s(W(rho)) of the s-th selected actuator (``1 x nx``)."""
         w = np.concatenate([[1.0], np.asarray(r, dtype=float)[: self.pw]])
         return self.W_rows(s).lmul(w.reshape(1, -1))
 
-    def W_rows(self, s):
+    def W_rows(self, s: int) -> Affine:
         """``[w_0; w_1; ...; w_pw]`` of the s-th selected actuator: row s of
         ``W_0, W_1, ...`` stacked, ``(1 + pw) x nx``."""
         coef = np.zeros((self.n, 1 + self.pw, self.nx))
@@ -208,7 +228,7 @@ class Layout(LayoutOps):
             blk[j, s, :, j, :] = np.eye(self.nx)
         return Affine(np.zeros((1 + self.pw, self.nx)), coef)
 
-    def G(self, s):
+    def G(self, s: int) -> Affine:
         """The Gram bound ``G_s`` (``(1 + pw) x (1 + pw)``)."""
         m = 1 + self.pw
         coef = np.zeros((self.n, m, m))
@@ -216,7 +236,9 @@ class Layout(LayoutOps):
         coef[start:start + self.ng] = self.EG
         return Affine(np.zeros((m, m)), coef)
 
-    def unpack(self, v):
+    def unpack(
+        self, v: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
         X = np.zeros((self.nx, self.nx))
         X[self.iu] = v[self.sx]
         X = X + np.triu(X, 1).T
@@ -234,7 +256,7 @@ class Layout(LayoutOps):
         return X, W, gammas, Z
 
 
-def sym_basis(n):
+def sym_basis(n: int) -> np.ndarray:
     iu = np.triu_indices(n)
     E = np.zeros((len(iu[0]), n, n))
     k = np.arange(len(iu[0]))

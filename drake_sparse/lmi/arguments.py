@@ -2,8 +2,11 @@
 naming the argument)."""
 
 import math
+from collections.abc import Iterable, Sequence
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from drake_sparse.common.errors import InvalidArgumentError
 from drake_sparse.common.spec import validate_actuators, validate_norm
@@ -11,7 +14,7 @@ from drake_sparse.lmi.solve import Reductions
 from drake_sparse.model.lpv import AffineLpvModel
 
 
-def check_positive(name, value, *, allow_inf=False):
+def check_positive(name: str, value: Any, *, allow_inf: bool = False) -> float:
     try:
         x = float(value)
     except (TypeError, ValueError):
@@ -25,7 +28,9 @@ def check_positive(name, value, *, allow_inf=False):
     return x
 
 
-def check_common(model, norm, actuators, scheduled):
+def check_common(model: AffineLpvModel, norm: str,
+                 actuators: Iterable[int] | None,
+                 scheduled: bool) -> tuple[list[int], int]:
     if not isinstance(model, AffineLpvModel):
         raise InvalidArgumentError(
             f"model must be an AffineLpvModel, got {type(model).__name__}"
@@ -55,7 +60,9 @@ def check_common(model, norm, actuators, scheduled):
     return selected, pw
 
 
-def check_weights(weights, nu, selected, actuators):
+def check_weights(weights: ArrayLike | None, nu: int,
+                  selected: Sequence[int],
+                  actuators: Iterable[int] | None) -> np.ndarray:
     """alpha of the (sorted) selected actuators; a short weights vector
     follows the order in which `actuators` lists them."""
     if weights is None:
@@ -83,7 +90,7 @@ def check_weights(weights, nu, selected, actuators):
     return a
 
 
-def check_reductions(reductions):
+def check_reductions(reductions: Reductions | None) -> Reductions:
     if reductions is None:
         return Reductions()
     if not isinstance(reductions, Reductions):

@@ -23,6 +23,11 @@ decision variables and the dense coefficient stack of every LMI,
 
 import logging
 import os
+from collections.abc import Sequence
+from typing import Any, Protocol, cast
+
+import numpy as np
+from numpy.typing import ArrayLike
 
 from drake_sparse.common.errors import (
     InvalidArgumentError,
@@ -38,9 +43,14 @@ from drake_sparse.lmi.multiplier import (
     build_multiplier_problem,
     multiplier_program_size,
 )
-from drake_sparse.lmi.solve import in_coordinates
+from drake_sparse.lmi.solve import LmiProblem, Reductions, in_coordinates
 from drake_sparse.lmi.vertex import build_vertex_problem, vertex_program_size
-from drake_sparse.model.parameter_factors import check_factors, scaled_factors
+from drake_sparse.model.lpv import AffineLpvModel
+from drake_sparse.model.parameter_factors import (
+    ParameterFactor,
+    check_factors,
+    scaled_factors,
+)
 from drake_sparse.solvers.registry import (
     AUTO_SOLVERS,
     SOLVERS,
@@ -80,6 +90,16 @@ MEMORY_LIMIT_ENV = "DRAKE_SPARSE_MAX_PROGRAM_BYTES"
 _TEMPORARIES = 4
 
 
+
+
+class LmiBuilder(Protocol):
+    """What :func:`make_builder` returns: ``build(t, eps)``, the LmiProblem
+    in the coordinates ``x = t x~`` with the margin ``eps``; ``factors``
+    the multiplier form's parameter factors (None for the vertex form)."""
+
+    factors: Sequence[ParameterFactor] | None
+
+    def __call__(self, t: float, eps: float) -> LmiProblem: ...
 
 
 def program_memory_limit() -> int:
@@ -148,7 +168,7 @@ def _gib(b):
     return f"{b / 2**20:.3g} MiB"
 
 
-def check_program_size(model, kind: str, n: int,
+def check_program_size(model: AffineLpvModel, kind: str, n: int,
                        blocks: list[tuple[int, int]]) -> int:
     """Refuses a program too large to build (before building it).
 
@@ -190,7 +210,8 @@ def check_program_size(model, kind: str, n: int,
     return need
 
 
-def resolve_formulation(model, formulation):
+def resolve_formulation(model: AffineLpvModel | None,
+                        formulation: str) -> str:
     """``"vertices"`` or ``"multiplier"`` for ``formulation`` (validated).
 
     Parameters
@@ -219,6 +240,7 @@ def resolve_formulation(model, formulation):
             f"formulation must be one of {FORMULATIONS}, got "
                          f"{formulation!r}")
     if formulation == "auto":
+        assert model is not None, "formulation='auto' needs the model"
         return ("vertices" if model.num_params <= AUTO_MAX_VERTEX_PARAMS
                 else "multiplier")
     if (formulation == "vertices" and model is not None
@@ -230,35 +252,43 @@ def resolve_formulation(model, formulation):
             "parameters it accepts; use formulation='multiplier' "
             "(--formulation multiplier), whose size is linear in p"
         )
-    if formulation == "multiplier" and (model.depends_on_parameter("Bu")
-                                        or model.depends_on_parameter("Du")):
-        raise InvalidArgumentError(
-            "formulation='multiplier' needs Bu and Du independent of rho "
-            "(the model's vary); use formulation='vertices'"
-        )
+    if formulation == "multiplier":
+        assert model is not None, "formulation='multiplier' needs the model"
+        if (model.depends_on_parameter("Bu")
+                or model.depends_on_parameter("Du")):
+            raise InvalidArgumentError(
+                "formulation='multiplier' needs Bu and Du independent of "
+                "rho (the model's vary); use formulation='vertices'"
+            )
     return formulation
 
 
-def make_builder(model, *, formulation, factors, norm, gamma0, gamma_ub,
-                 alpha, selected, pw, minimise_gamma0, reductions):
+def make_builder(model: AffineLpvModel, *, formulation: str,
+                 factors: Sequence[ParameterFactor] | None, norm: str,
+                 gamma0: float, gamma_ub: float, alpha: np.ndarray,
+                 selected: Sequence[int], pw: int, minimise_gamma0: bool,
+                 reductions: Reductions) -> LmiBuilder:
     """``build(t, eps)``: the LmiProblem in the coordinates ``x = t x~``
     with the margin ``eps``, in the resolved formulation."""
     kind = resolve_formulation(model, formulation)
-    kw = dict(norm=norm, gamma0=gamma0, gamma_ub=gamma_ub, alpha=alpha,
-              selected=selected, minimise_gamma0=minimise_gamma0,
-              reductions=reductions)
-    size = dict(norm=norm, gamma0=gamma0, selected=selected,
-                minimise_gamma0=minimise_gamma0, reductions=reductions)
+    kw: dict[str, Any] = dict(
+        norm=norm, gamma0=gamma0, gamma_ub=gamma_ub, alpha=alpha,
+        selected=selected, minimise_gamma0=minimise_gamma0,
+        reductions=reductions)
+    size: dict[str, Any] = dict(
+        norm=norm, gamma0=gamma0, selected=selected,
+        minimise_gamma0=minimise_gamma0, reductions=reductions)
     if kind == "vertices":
         # Before any LMI is built (issue 15, defect 19): nx = 300 once
         # asked for 30 GiB in the first dense stack.
         check_program_size(model, kind, *vertex_program_size(
             model, pw=pw, **size))
-        def build(t, eps):
+        def build(t: float, eps: float) -> LmiProblem:
             return build_vertex_problem(in_coordinates(model, t), eps=eps,
                                         pw=pw, **kw)
-        build.factors = None
-        return build
+        builder = cast(LmiBuilder, build)
+        builder.factors = None
+        return builder
     # Without the factors (no multipliers) first: a lower bound that needs
     # no SVD of a huge model; then the exact count.
     check_program_size(model, kind, *multiplier_program_size(
@@ -267,15 +297,17 @@ def make_builder(model, *, formulation, factors, norm, gamma0, gamma_ub,
     check_program_size(model, kind, *multiplier_program_size(
         model, scheduled=pw > 0, factors=factors, **size))
 
-    def build(t, eps):
+    def build_box(t: float, eps: float) -> LmiProblem:
         return build_multiplier_problem(
             in_coordinates(model, t), eps=eps, scheduled=pw > 0,
             factors=scaled_factors(factors, model.nx, t), **kw)
-    build.factors = factors
-    return build
+    builder = cast(LmiBuilder, build_box)
+    builder.factors = factors
+    return builder
 
 
-def resolve_solver(solver, model, formulation, norm="hinf"):
+def resolve_solver(solver: str, model: AffineLpvModel | None,
+                   formulation: str, norm: str = "hinf") -> str:
     """The solver name for ``solver`` (``"auto"`` resolved by formulation
     and norm: :func:`drake_sparse.solvers.registry.resolve_auto`).
 
@@ -307,7 +339,7 @@ def resolve_solver(solver, model, formulation, norm="hinf"):
     return resolve_auto(solver, formulation, norm)
 
 
-def lmi_margin_eps(solver="clarabel"):
+def lmi_margin_eps(solver: str = "clarabel") -> float:
     """The relative LMI margin ``eps`` used with ``solver``.
 
     Every LMI ``M < 0`` is posed as ``M <= -delta I`` with ``delta = eps *
@@ -337,10 +369,15 @@ def lmi_margin_eps(solver="clarabel"):
     return SOLVERS[solver].lmi_margin
 
 
-def build_lmi_problem(model, *, norm, gamma0, gamma_ub, weights=None,
-                      actuators=None, scheduled=True, solver="clarabel",
-                      reductions=None, minimise_gamma0=False,
-                      formulation="vertices", factors=None):
+def build_lmi_problem(model: AffineLpvModel, *, norm: str, gamma0: float,
+                      gamma_ub: float, weights: ArrayLike | None = None,
+                      actuators: Sequence[int] | None = None,
+                      scheduled: bool = True, solver: str = "clarabel",
+                      reductions: Reductions | None = None,
+                      minimise_gamma0: bool = False,
+                      formulation: str = "vertices",
+                      factors: Sequence[ParameterFactor] | None = None,
+                      ) -> LmiProblem:
     """The LMI program that :func:`solve_sparse_lmi` solves first.
 
     The same arguments as :func:`solve_sparse_lmi` (``solver`` only sets

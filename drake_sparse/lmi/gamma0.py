@@ -11,6 +11,8 @@ searches, the polish and the sweep read a set's feasibility off
 
 import math
 import time
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -25,12 +27,21 @@ from drake_sparse.lmi.arguments import (
     check_reductions,
 )
 from drake_sparse.lmi.formulations import (
+    LmiBuilder,
     lmi_margin_eps,
     make_builder,
     resolve_solver,
 )
-from drake_sparse.lmi.solution import solution_from_attempt
-from drake_sparse.lmi.solve import solve_with_retries, solver_failure
+from drake_sparse.lmi.solution import LmiSolution, solution_from_attempt
+from drake_sparse.lmi.solve import (
+    LmiProblem,
+    Reductions,
+    _Attempt,
+    solve_with_retries,
+    solver_failure,
+)
+from drake_sparse.model.lpv import AffineLpvModel
+from drake_sparse.model.parameter_factors import ParameterFactor
 from drake_sparse.solvers.contract import Outcome
 from drake_sparse.solvers.registry import get_solver, merged_options
 
@@ -54,13 +65,13 @@ _LOOSE = 100.0
 _MEANINGFUL = 1000.0
 
 
-def margin(problem):
+def margin(problem: LmiProblem) -> float:
     """The largest margin ``delta`` of the problem's imposed LMIs."""
     return max((lmi.delta for lmi in problem.lmis if lmi.imposed),
                default=0.0)
 
 
-def margin_dominated(att):
+def margin_dominated(att: _Attempt) -> bool:
     """Whether the attempt's every gamma_i is within _LOOSE margins."""
     lay = att.problem.layout
     if att.v is None or not lay.ns or not att.ok:
@@ -68,7 +79,8 @@ def margin_dominated(att):
     return bool(np.max(att.v[lay.sgam]) <= _LOOSE * margin(att.problem))
 
 
-def refuse_loose(model, spec, alpha, att):
+def refuse_loose(model: AffineLpvModel, spec: Mapping[str, Any],
+                 alpha: np.ndarray, att: _Attempt) -> None:
     """Raises LooseSpecificationError when ``spec["gamma0"]`` is above the
     largest meaningful gamma0 and the attempt shows it (its gamma_i at the
     margin, or a margin inflated by gamma0); returns otherwise (also when
@@ -120,9 +132,13 @@ def refuse_loose(model, spec, alpha, att):
         requested=gamma0, largest_gamma0=g_max)
 
 
-def minimum_gamma0(model, *, norm, gamma_ub, actuators=None, scheduled=True,
-                   solver="auto", reductions=None, formulation="vertices",
-                   factors=None):
+def minimum_gamma0(model: AffineLpvModel, *, norm: str, gamma_ub: float,
+                   actuators: Sequence[int] | None = None,
+                   scheduled: bool = True, solver: str = "auto",
+                   reductions: Reductions | None = None,
+                   formulation: str = "vertices",
+                   factors: Sequence[ParameterFactor] | None = None,
+                   ) -> float:
     """The smallest ``gamma0`` achievable with every ``gamma_i <= gamma_ub``.
 
     Solves Theorem 1 with ``gamma0`` as a decision variable in the
@@ -175,8 +191,12 @@ def minimum_gamma0(model, *, norm, gamma_ub, actuators=None, scheduled=True,
         formulation=formulation, factors=factors)[1]
 
 
-def minimum_attempt(model, *, norm, gamma_ub, actuators, scheduled, solver,
-                     reductions, formulation, factors):
+def minimum_attempt(
+    model: AffineLpvModel, *, norm: str, gamma_ub: float,
+    actuators: Sequence[int] | None, scheduled: bool, solver: str,
+    reductions: Reductions | None, formulation: str,
+    factors: Sequence[ParameterFactor] | None,
+) -> tuple[_Attempt, float, list[int], LmiBuilder, str]:
     """The minimum-gamma0 solve: (attempt, gamma0, selected, build, name)."""
     selected, pw = check_common(model, norm, actuators, scheduled)
     gamma_ub = check_positive("gamma_ub", gamma_ub, allow_inf=True)
@@ -220,9 +240,13 @@ def minimum_attempt(model, *, norm, gamma_ub, actuators, scheduled, solver,
     return att, best, selected, build, name
 
 
-def minimum_gamma0_design(model, *, norm, gamma0, gamma_ub, actuators=None,
-                          scheduled=True, solver="auto", reductions=None,
-                          formulation="vertices", factors=None):
+def minimum_gamma0_design(
+    model: AffineLpvModel, *, norm: str, gamma0: float, gamma_ub: float,
+    actuators: Sequence[int] | None = None, scheduled: bool = True,
+    solver: str = "auto", reductions: Reductions | None = None,
+    formulation: str = "vertices",
+    factors: Sequence[ParameterFactor] | None = None,
+) -> LmiSolution:
     """A point of the minimum-``gamma0`` problem, as a design for ``gamma0``.
 
     The l1 problem of :func:`solve_sparse_lmi` can fail numerically close
@@ -278,9 +302,12 @@ def _gamma0_of(att, norm):
     return float(math.sqrt(max(np.sum(att.v[lay.z_diagonal()]), 0.0)))
 
 
-def compare_with_minimum(model, *, norm, gamma0, gamma_ub, actuators,
-                          scheduled, solver, reductions, formulation,
-                          factors):
+def compare_with_minimum(
+    model: AffineLpvModel, *, norm: str, gamma0: float, gamma_ub: float,
+    actuators: Sequence[int] | None, scheduled: bool, solver: str,
+    reductions: Reductions | None, formulation: str,
+    factors: Sequence[ParameterFactor] | None,
+) -> float:
     """Raises InfeasibleSpecificationError when ``gamma0`` (or ``gamma_ub``)
     cannot be met; else returns the minimum gamma0."""
     g_min = minimum_gamma0(model, norm=norm, gamma_ub=gamma_ub,

@@ -76,11 +76,15 @@ per-term bound, exact for rank-1 terms when the terms are constant).
 """
 
 import math
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from drake_sparse.lmi.algebra import Affine, LayoutOps, block_matrix, sym_basis
 from drake_sparse.lmi.solve import Lmi, LmiProblem, Reductions, set_margins
+from drake_sparse.model.lpv import AffineLpvModel
 
 # The factors live in parameter_factors; formulations and synthesis import
 # them from here.
@@ -104,8 +108,10 @@ class MultiplierLayout(LayoutOps):
     allocated by :meth:`new_sym`.
     """
 
-    def __init__(self, *, nx, nu, nz, selected, ranks, scheduled, with_z,
-                 with_g, center, Rx):
+    def __init__(self, *, nx: int, nu: int, nz: int,
+                 selected: Sequence[int], ranks: Sequence[int],
+                 scheduled: bool, with_z: bool, with_g: bool,
+                 center: ArrayLike, Rx: Sequence[np.ndarray]) -> None:
         self.nx, self.nu, self.nz = nx, nu, nz
         self.selected = list(selected)
         self.ns = ns = len(self.selected)
@@ -133,11 +139,12 @@ class MultiplierLayout(LayoutOps):
         self.ig = take(1).start if with_g else None
         self.pw = self.p if scheduled else 0
         self.n = n
-        self.sym = []  # (key, slice, size) of the multipliers
+        # (key, slice, size) of the multipliers
+        self.sym: list[tuple[str, slice, int]] = []
         self.iu = np.triu_indices(nx)
         self.iuz = np.triu_indices(nz)
 
-    def new_sym(self, key, m):
+    def new_sym(self, key: str, m: int) -> int:
         s = slice(self.n, self.n + m * (m + 1) // 2)
         self.n = s.stop
         self.sym.append((key, s, m))
@@ -148,13 +155,13 @@ class MultiplierLayout(LayoutOps):
         coef[s] = sym_basis(m)
         return Affine(np.zeros((m, m)), coef)
 
-    def X(self):
+    def X(self) -> Affine:
         return self._sym_affine(self.sx, self.nx)
 
-    def Z(self):
+    def Z(self) -> Affine:
         return self._sym_affine(self.sz, self.nz)
 
-    def S(self, k):
+    def S(self, k: int) -> Affine:
         _, s, m = self.sym[k]
         return self._sym_affine(s, m)
 
@@ -167,10 +174,10 @@ class MultiplierLayout(LayoutOps):
             blk[k, :, a, :] = np.eye(cols)
         return Affine(np.zeros((self.nu, cols)), coef)
 
-    def Wc(self):
+    def Wc(self) -> Affine:
         return self._rows_affine(self.swc, self.nx, self.selected)
 
-    def V(self, j):
+    def V(self, j: int) -> Affine:
         return self._rows_affine(self.sv[j], self.ranks[j], self.selected)
 
     def _sym(self, v, s, m):
@@ -178,7 +185,7 @@ class MultiplierLayout(LayoutOps):
         M[np.triu_indices(m)] = v[s]
         return M + np.triu(M, 1).T
 
-    def V_values(self, v):
+    def V_values(self, v: np.ndarray) -> list[np.ndarray]:
         """The ``V_j`` (``nu x r_j``; zeros where there is none)."""
         out = []
         for j in range(self.p):
@@ -188,7 +195,9 @@ class MultiplierLayout(LayoutOps):
             out.append(Vj)
         return out
 
-    def unpack(self, v):
+    def unpack(
+        self, v: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
         X = self._sym(v, self.sx, self.nx)
         Wc = np.zeros((self.nu, self.nx))
         Wc[self.selected] = v[self.swc].reshape(self.ns, self.nx)
@@ -204,7 +213,7 @@ class MultiplierLayout(LayoutOps):
             else None
         return X, W, gammas, Z
 
-    def multipliers(self, v):
+    def multipliers(self, v: np.ndarray) -> dict[str, np.ndarray]:
         """``{key: S}`` of every multiplier at ``v``."""
         return {key: self._sym(v, s, m) for key, s, m in self.sym}
 
@@ -244,7 +253,10 @@ class Terms:
     or variable factor is structurally zero is left out.
     """
 
-    def __init__(self, model, factors, lay, j, rows, actuator=None):
+    def __init__(self, model: AffineLpvModel,
+                 factors: Sequence[ParameterFactor], lay: MultiplierLayout,
+                 j: int, rows: Sequence[str],
+                 actuator: int | None = None) -> None:
         self.model, self.lay, self.j, self.rows = model, lay, j, rows
         self.actuator = actuator
         nx = model.nx
@@ -298,7 +310,7 @@ class Terms:
                 parts.append(np.zeros((m, self.r)))
         return _vstack(parts, n)
 
-    def factors(self, X):
+    def factors(self, X: Affine) -> tuple[np.ndarray, Affine]:
         """``(C, Y)``: the constant ``[P, Q']`` and variable ``[Q, P']``
         of the kept terms."""
         C, Y = [], []
@@ -339,9 +351,12 @@ def _robust_lmi(name, Mc, terms, keys, d, lay, X):
     return Lmi(name, block_matrix(rows, n), 0.0)
 
 
-def multiplier_program_size(model, *, norm, gamma0, selected, scheduled,
-                            factors=None, minimise_gamma0=False,
-                            reductions=_ALL):
+def multiplier_program_size(
+    model: AffineLpvModel, *, norm: str, gamma0: float,
+    selected: Sequence[int], scheduled: bool,
+    factors: Sequence[ParameterFactor] | None = None,
+    minimise_gamma0: bool = False, reductions: Reductions = _ALL,
+) -> tuple[int, list[tuple[int, int]]]:
     """The size of :func:`build_multiplier_problem`'s program, without
     building it.
 
@@ -415,9 +430,12 @@ def multiplier_program_size(model, *, norm, gamma0, selected, scheduled,
     return n, blocks
 
 
-def build_multiplier_problem(model, *, norm, gamma0, gamma_ub, alpha,
-                             selected, scheduled, eps, factors,
-                             minimise_gamma0=False, reductions=_ALL):
+def build_multiplier_problem(
+    model: AffineLpvModel, *, norm: str, gamma0: float, gamma_ub: float,
+    alpha: np.ndarray, selected: Sequence[int], scheduled: bool, eps: float,
+    factors: Sequence[ParameterFactor], minimise_gamma0: bool = False,
+    reductions: Reductions = _ALL,
+) -> LmiProblem:
     """Poses Theorem 1 or 2 (or the minimum-gamma0 problem) on the whole
     box with multipliers (see the module docstring).
 
@@ -443,7 +461,7 @@ def build_multiplier_problem(model, *, norm, gamma0, gamma_ub, alpha,
                   and not minimise_gamma0)
     gramian_implied = red.drop_implied and eliminated and gamma0 <= 1.0
     # The robust LMIs: (name, rows, actuator, nominal-matrix builder).
-    specs = []
+    specs: list[tuple[str, list[str], int | None, str | int]] = []
     if norm == "hinf":
         specs.append(("bounded-real LMI",
                       ["x", "z"] if eliminated else ["x", "w", "z"], None,
@@ -454,14 +472,15 @@ def build_multiplier_problem(model, *, norm, gamma0, gamma_ub, alpha,
                   "gram"))
     for s_, a in enumerate(selected):
         specs.append((f"actuator {a} LMI", ["g", "xr"], a, s_))
-    structure = []
-    for name, rows, a, kind in specs:
-        terms = [Terms(model, factors, lay, j, rows, actuator=a)
+    structure: list[dict[str, Any]] = []
+    for name, rows, actuator, kind in specs:
+        terms = [Terms(model, factors, lay, j, rows, actuator=actuator)
                  for j in range(p)]
         implied = kind == "gram" and gramian_implied
         keys = {t.j: lay.new_sym(f"{name}: S_{t.j}", t.width)
                 for t in terms if t.width and not implied}
-        structure.append(dict(name=name, rows=rows, actuator=a, kind=kind,
+        structure.append(dict(name=name, rows=rows, actuator=actuator,
+                              kind=kind,
                               terms=terms, keys=keys, implied=implied))
     n = lay.n
     X = lay.X()
@@ -496,6 +515,7 @@ def build_multiplier_problem(model, *, norm, gamma0, gamma_ub, alpha,
             else:
                 Mc = HE + Affine.constant(m.Bw @ m.Bw.T, n)
         else:
+            assert isinstance(kind, int)  # the actuator's place in selected
             s_ = kind
             gam = lay.scalar(lay.sgam.start + s_)
             row = Affine(Wc.const[[st["actuator"]]],
@@ -512,10 +532,10 @@ def build_multiplier_problem(model, *, norm, gamma0, gamma_ub, alpha,
     if (not selected and norm == "hinf") or not red.drop_implied:
         # X > 0 is otherwise implied by the -X blocks.
         lmis.append(Lmi("X > 0", -X, 0.0))
-    cost, linear = lay.objective(norm=norm, gamma0=gamma0, alpha=alpha,
+    cost, bounds = lay.objective(norm=norm, gamma0=gamma0, alpha=alpha,
                                  selected=selected,
                                  minimise_gamma0=minimise_gamma0)
-    linear = set_margins(lmis, linear, eps)
+    linear = set_margins(lmis, bounds, eps)
     extra = dict(structure=[
         dict(name=st["name"], rows=list(st["rows"]), actuator=st["actuator"],
              implied=st["implied"],
@@ -530,7 +550,8 @@ def build_multiplier_problem(model, *, norm, gamma0, gamma_ub, alpha,
                       extra=extra)
 
 
-def multiplier_data(problem, v, t, factors):
+def multiplier_data(problem: LmiProblem, v: np.ndarray, t: float,
+                    factors: Sequence[ParameterFactor]) -> dict[str, Any]:
     """What the certificate needs, in the model's coordinates.
 
     ``v`` is the solution of ``problem``, built in the coordinates
@@ -539,6 +560,7 @@ def multiplier_data(problem, v, t, factors):
     ``Y -> Y``), ``V_j`` as ``t``.
     """
     lay = problem.layout
+    assert isinstance(lay, MultiplierLayout)  # a multiplier-form problem
     S = lay.multipliers(v)
     keyed = [key for key, _, _ in lay.sym]
     lmis = []

@@ -8,11 +8,15 @@ and the solve's statistics.
 
 import time
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from drake_sparse.common.errors import InvalidArgumentError
+from drake_sparse.lmi.formulations import LmiBuilder
 from drake_sparse.lmi.multiplier import multiplier_data
+from drake_sparse.lmi.solve import _Attempt
 
 __all__ = ["LmiSolution", "solution_from_attempt"]
 
@@ -88,7 +92,7 @@ class LmiSolution:
     norm: str
     gamma0: float
     gamma_ub: float
-    actuators: list
+    actuators: list[int]
     scheduled: bool
     solver: str
     status: str
@@ -99,9 +103,9 @@ class LmiSolution:
     iterations: int | None
     scaling: float
     formulation: str = "vertices"
-    multipliers: dict | None = None
+    multipliers: dict[str, Any] | None = None
 
-    def gain(self, rho=()):
+    def gain(self, rho: ArrayLike = ()) -> np.ndarray:
         """The gain ``K(rho) = W(rho) X^-1``, shape ``(nu, nx)``.
 
         Parameters
@@ -123,8 +127,11 @@ class LmiSolution:
         return np.linalg.solve(self.X, Wr.T).T
 
 
-def solution_from_attempt(att, build, *, alpha, norm, gamma0, gamma_ub,
-                          selected, scheduled, name, t_start, status):
+def solution_from_attempt(
+    att: _Attempt, build: LmiBuilder, *, alpha: np.ndarray, norm: str,
+    gamma0: float, gamma_ub: float, selected: list[int], scheduled: bool,
+    name: str, t_start: float, status: str,
+) -> LmiSolution:
     """The :class:`LmiSolution` of a successful attempt of
     :func:`~drake_sparse.lmi.solve.solve_with_retries` (``build`` its
     builder, ``t_start`` the call's start, from ``time.perf_counter``)."""
@@ -140,6 +147,11 @@ def solution_from_attempt(att, build, *, alpha, norm, gamma0, gamma_ub,
         iterations=att.iterations, scaling=att.scaling,
         formulation=att.problem.formulation,
         multipliers=(None if att.problem.formulation != "multiplier" else
-                     multiplier_data(att.problem, att.v, att.scaling,
-                                     build.factors)),
+                     _multiplier_data(att, build)),
     )
+
+
+def _multiplier_data(att: _Attempt, build: LmiBuilder) -> dict[str, Any]:
+    """:func:`multiplier_data` of a successful multiplier-form attempt."""
+    assert att.v is not None and build.factors is not None
+    return multiplier_data(att.problem, att.v, att.scaling, build.factors)

@@ -31,16 +31,22 @@ answer is a :class:`drake_sparse.solvers.contract.SolverResult`, whose
 ``outcome`` this module acts on.
 """
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from pydrake.solvers import MathematicalProgram, SolutionResult
+from pydrake.solvers import MathematicalProgram, SolutionResult, SolverOptions
 
 from drake_sparse.common.errors import SolverFailureError
-from drake_sparse.lmi.algebra import Affine
+from drake_sparse.lmi.algebra import Affine, Layout
 from drake_sparse.model.lpv import AffineLpvModel
 from drake_sparse.solvers.contract import Outcome
 from drake_sparse.solvers.registry import get_solver
+
+if TYPE_CHECKING:
+    # multiplier imports this module.
+    from drake_sparse.lmi.multiplier import MultiplierLayout
 
 # Strictness of the numpy check, relative to the LMI's size at the point.
 STRICT = 1e-12
@@ -105,25 +111,26 @@ class LmiProblem:
         ``"vertices"`` or ``"multiplier"``.
     """
 
-    layout: object
-    lmis: list  # of Lmi
-    linear: list  # of (name, a, b, delta): a . v <= b - delta
+    layout: "Layout | MultiplierLayout"
+    lmis: list[Lmi]
+    # (name, a, b, delta): a . v <= b - delta
+    linear: list[tuple[str, np.ndarray, float, float]]
     cost: np.ndarray  # linear cost on v
     gamma_ub: float
     formulation: str = "vertices"
-    extra: dict = field(default_factory=dict)
+    extra: dict[str, Any] = field(default_factory=dict)
 
-    def to_program(self):
+    def to_program(self) -> tuple[MathematicalProgram, np.ndarray, int]:
         """``(prog, v, count)``: the MathematicalProgram, its decision
         vector and the number of LMI constraints in it."""
         return _to_program(self)
 
-    def violations(self, v):
+    def violations(self, v: np.ndarray) -> list[str]:
         """Descriptions of the LMIs and inequalities violated at ``v``."""
         return _violations(self, v)
 
 
-def in_coordinates(model, t):
+def in_coordinates(model: AffineLpvModel, t: float) -> AffineLpvModel:
     """The model in the coordinates ``x = t x~`` (a scalar state scaling).
 
     Every LMI of the new model is congruent to the old one (``X = t^2 X~``,
@@ -144,7 +151,10 @@ def in_coordinates(model, t):
     )
 
 
-def set_margins(lmis, linear, eps):
+def set_margins(
+    lmis: Sequence[Lmi], linear: Sequence[tuple[str, np.ndarray, float]],
+    eps: float,
+) -> list[tuple[str, np.ndarray, float, float]]:
     """One margin ``delta = eps * max(1, S)`` for every imposed LMI and
     linear inequality, ``S`` the largest ``|entry|`` of the LMIs' data.
 
@@ -247,7 +257,7 @@ class _Attempt:
     iterations: int | None
     num_variables: int
     num_lmis: int
-    violations: list
+    violations: list[str]
     scaling: float
 
     @property
@@ -262,7 +272,8 @@ class _Attempt:
         return t * t * X, t * W, gammas, Z
 
 
-def solve_once(problem, name, options, *, scaling=1.0):
+def solve_once(problem: LmiProblem, name: str, options: SolverOptions, *,
+               scaling: float = 1.0) -> _Attempt:
     """Solves one built problem with one solver: the single solve step.
 
     Parameters
@@ -307,7 +318,10 @@ STATE_SCALINGS = (1.0, 0.3, 3.0)
 _MARGIN_GROWTH = 100.0
 
 
-def solve_with_retries(build, name, options, on_failure=None, retries=True):
+def solve_with_retries(build: Callable[[float, float], LmiProblem],
+                       name: str, options: SolverOptions,
+                       on_failure: Callable[[], object] | None = None,
+                       retries: bool = True) -> _Attempt:
     """Solves with retries; returns the first good _Attempt, else the last.
 
     With ``retries=False`` one attempt only (no other state scaling, no
@@ -366,10 +380,12 @@ def solve_with_retries(build, name, options, on_failure=None, retries=True):
             # margin, same coordinates, once.
             grown = True
             queue.insert(0, (t, _MARGIN_GROWTH))
+    assert last is not None  # (the queue starts with one attempt or more)
     return last
 
 
-def solver_failure(name, attempt, what):
+def solver_failure(name: str, attempt: _Attempt,
+                   what: str) -> SolverFailureError:
     detail = "; ".join(attempt.violations[:3]) if attempt.violations else ""
     msg = (
         f"{what}: solver {name!r} failed, also after retries with the state "

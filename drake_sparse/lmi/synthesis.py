@@ -41,6 +41,11 @@ numerical failure (:class:`SolverFailureError`).
 """
 
 import time
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+from numpy.typing import ArrayLike
+from pydrake.solvers import SolverOptions
 
 from drake_sparse.common.errors import SolverFailureError
 from drake_sparse.lmi.arguments import (
@@ -58,11 +63,14 @@ from drake_sparse.lmi.gamma0 import (
     margin_dominated,
     refuse_loose,
 )
-from drake_sparse.lmi.solution import solution_from_attempt
+from drake_sparse.lmi.solution import LmiSolution, solution_from_attempt
 from drake_sparse.lmi.solve import (
+    Reductions,
     solve_with_retries,
     solver_failure,
 )
+from drake_sparse.model.lpv import AffineLpvModel
+from drake_sparse.model.parameter_factors import ParameterFactor
 from drake_sparse.solvers.registry import (
     get_solver,
     merged_options,
@@ -73,10 +81,15 @@ __all__ = [
 ]
 
 
-def solve_sparse_lmi(model, *, norm, gamma0, gamma_ub, weights=None,
-                     actuators=None, scheduled=True, solver="auto",
-                     solver_options=None, reductions=None,
-                     formulation="vertices", factors=None, retries=True):
+def solve_sparse_lmi(
+    model: AffineLpvModel, *, norm: str, gamma0: float, gamma_ub: float,
+    weights: ArrayLike | None = None,
+    actuators: Sequence[int] | None = None, scheduled: bool = True,
+    solver: str = "auto",
+    solver_options: Mapping[Any, Any] | SolverOptions | None = None,
+    reductions: Reductions | None = None, formulation: str = "vertices",
+    factors: Sequence[ParameterFactor] | None = None, retries: bool = True,
+) -> LmiSolution:
     """Solves Theorem 1 (H-infinity) or Theorem 2 (H2) for one weight vector.
 
     Minimises ``alpha^T Gamma`` subject to the LMIs of the theorem at every
@@ -180,14 +193,14 @@ def solve_sparse_lmi(model, *, norm, gamma0, gamma_ub, weights=None,
         model, formulation=formulation, factors=factors, norm=norm,
         gamma0=gamma0, gamma_ub=gamma_ub, alpha=alpha, selected=selected,
         pw=pw, minimise_gamma0=False, reductions=reductions)
-    spec = dict(norm=norm, gamma0=gamma0, gamma_ub=gamma_ub,
+    spec: dict[str, Any] = dict(norm=norm, gamma0=gamma0, gamma_ub=gamma_ub,
                 actuators=selected, scheduled=scheduled, solver=name,
                 reductions=reductions, formulation=formulation,
                 factors=build.factors)
 
-    diagnosed = []
+    diagnosed: list[bool] = []
 
-    def diagnose():
+    def diagnose() -> None:
         # Only an infeasible specification is reported from here; when the
         # minimum-gamma0 solve itself fails, the retries go on.
         diagnosed.append(True)

@@ -36,6 +36,8 @@ coefficient matrices assembled here (no slack matrices). Exact reductions
   in docs/performance.md, "Figures behind the code's choices").
 """
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from drake_sparse.lmi.algebra import (
@@ -46,6 +48,7 @@ from drake_sparse.lmi.algebra import (
     take_rows,
 )
 from drake_sparse.lmi.solve import Lmi, LmiProblem, Reductions, set_margins
+from drake_sparse.model.lpv import AffineLpvModel
 
 _ALL = Reductions()
 
@@ -84,8 +87,11 @@ def _flags(model, *, norm, gamma0, pw, minimise_gamma0, reductions):
     )
 
 
-def vertex_program_size(model, *, norm, gamma0, selected, pw,
-                        minimise_gamma0=False, reductions=_ALL):
+def vertex_program_size(
+    model: AffineLpvModel, *, norm: str, gamma0: float,
+    selected: Sequence[int], pw: int, minimise_gamma0: bool = False,
+    reductions: Reductions = _ALL,
+) -> tuple[int, list[tuple[int, int]]]:
     """The size of :func:`build_vertex_problem`'s program, without
     building it (nor listing the vertices).
 
@@ -141,9 +147,11 @@ def vertex_program_size(model, *, norm, gamma0, selected, pw,
     return n, blocks
 
 
-def build_vertex_problem(model, *, norm, gamma0, gamma_ub, alpha, selected,
-                         pw, eps, minimise_gamma0=False,
-                         reductions=_ALL):
+def build_vertex_problem(
+    model: AffineLpvModel, *, norm: str, gamma0: float, gamma_ub: float,
+    alpha: np.ndarray, selected: Sequence[int], pw: int, eps: float,
+    minimise_gamma0: bool = False, reductions: Reductions = _ALL,
+) -> LmiProblem:
     """Poses Theorem 1 or 2 (or the minimum-gamma0 problem) at the vertices.
 
     ``alpha`` are the weights of the ``selected`` actuators, ``pw`` the
@@ -166,7 +174,8 @@ def build_vertex_problem(model, *, norm, gamma0, gamma_ub, alpha, selected,
     s0, s1 = fl["s0"], fl["s1"]
     X = lay.X()
     lmis = []
-    linear = []  # (name, a, b, delta): a . v <= b - delta
+    # (name, a, b): a . v <= b - delta, delta from set_margins
+    linear: list[tuple[str, np.ndarray, float]] = []
     for k, r in enumerate(_vertex_list(model)):
         m = model.evaluate(r)
         W = lay.W(r)
@@ -252,6 +261,7 @@ def build_vertex_problem(model, *, norm, gamma0, gamma_ub, alpha, selected,
                 rr = np.concatenate([[1.0], r[:pw]])
                 row = np.zeros(n)
                 start = lay.sh.start + s_ * lay.ng
+                assert lay.EG is not None  # (gram)
                 row[start:start + lay.ng] = np.einsum(
                     "i,kij,j->k", rr, lay.EG, rr)
                 row[lay.sgam.start + s_] = -1.0
@@ -277,6 +287,6 @@ def build_vertex_problem(model, *, norm, gamma0, gamma_ub, alpha, selected,
     cost, trace = lay.objective(norm=norm, gamma0=gamma0, alpha=alpha,
                                 selected=selected,
                                 minimise_gamma0=minimise_gamma0)
-    linear = set_margins(lmis, linear + trace, eps)
-    return LmiProblem(layout=lay, lmis=lmis, linear=linear, cost=cost,
+    margins = set_margins(lmis, linear + trace, eps)
+    return LmiProblem(layout=lay, lmis=lmis, linear=margins, cost=cost,
                       gamma_ub=gamma_ub, formulation="vertices")
