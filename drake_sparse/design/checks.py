@@ -9,19 +9,27 @@ whether a plant is the model a design was certified for.
 
 import math
 import re
+from collections.abc import Mapping, Sequence
+from typing import Any, Protocol
 
 import numpy as np
 
-from drake_sparse.certify.certificate import check_record, design_fingerprints
+from drake_sparse.certify.certificate import (
+    Certificate,
+    check_record,
+    design_fingerprints,
+)
 from drake_sparse.certify.certify import DEFAULT_TOLERANCES, certify_design
 from drake_sparse.common.errors import (
     DesignFileError,
     InvalidArgumentError,
     ModelMismatchError,
 )
+from drake_sparse.design.history import ReweightIteration
 from drake_sparse.model.lpv import AffineLpvModel
 
 __all__ = [
+    "DesignData",
     "as_array",
     "check_certificate",
     "check_model_matches",
@@ -32,8 +40,33 @@ __all__ = [
 ]
 
 
+class DesignData(Protocol):
+    """What the checks and the report read of a design: a
+    :class:`~drake_sparse.design.sparse_design.SparseDesign` (a protocol,
+    as that module imports this one)."""
 
+    norm: str
+    gamma0: float
+    gamma_ub: float
+    actuators: list[int]
+    gammas: np.ndarray
+    X: np.ndarray
+    W: np.ndarray
+    Z: np.ndarray | None
+    model: AffineLpvModel
+    history: list[ReweightIteration]
+    solver_stats: dict
+    certificate: Certificate | None
+    multipliers: dict | None
 
+    @property
+    def pruned(self) -> list[int]:
+        """The actuators not in the design."""
+        ...
+
+    def gain_coefficients(self) -> np.ndarray:
+        """``[K_0, ..., K_p]``, ``K_j = W_j X^-1``."""
+        ...
 
 
 # The design's numbers checked on load, with the certificate's tolerances:
@@ -46,7 +79,9 @@ _GAIN_RTOL = 1e-9
 _MATRIX_NAMES = ("A", "Bu", "Bw", "Cz", "Du", "Dw")
 
 
-def as_array(key, value, shape=None, ndim=None):
+def as_array(key: str, value: object,
+             shape: tuple[int, ...] | None = None,
+             ndim: int | None = None) -> np.ndarray:
     """A float array from ``value``, with errors naming ``key``."""
     try:
         arr = np.asarray(value)
@@ -95,7 +130,7 @@ def _coefficients(M, p):
     return out
 
 
-def check_numbers(design, d):
+def check_numbers(design: DesignData, d: Mapping[str, Any]) -> None:
     """The cheap invariants of a loaded design (see ``from_dict``)."""
     X, nu = design.X, design.model.nu
     scale = float(np.max(np.abs(X))) if X.size else 0.0
@@ -153,7 +188,8 @@ def check_numbers(design, d):
         )
 
 
-def check_certificate(design, *, allow_uncertified, recertify=False):
+def check_certificate(design: DesignData, *, allow_uncertified: bool,
+                      recertify: bool = False) -> None:
     """The certificate is present, passed and about this design's data.
 
     With ``recertify`` the stored certificate is about to be replaced by a
@@ -217,7 +253,7 @@ def check_certificate(design, *, allow_uncertified, recertify=False):
         check_records_fit_data(design)
 
 
-def recertify(design):
+def recertify(design: DesignData) -> Certificate:
     """Runs certify_design on the design's own data; refuses a failure."""
     old = design.certificate
     num_samples = 64
@@ -226,7 +262,7 @@ def recertify(design):
     ub = design.gamma_ub
     # A multiplier-form design (drake_sparse.lmi.formulations) is re-certified
     # with its stored multipliers, as when it was made.
-    extra = {}
+    extra: dict[str, Any] = {}
     if getattr(design, "multipliers", None) is not None:
         extra["multipliers"] = design.multipliers
     cert = certify_design(
@@ -245,8 +281,10 @@ def recertify(design):
     return cert
 
 
-def check_model_matches(design, model, *, rtol=1e-6, atol=1e-9,
-                        matrices=_MATRIX_NAMES, box=True):
+def check_model_matches(design: DesignData, model: AffineLpvModel, *,
+                        rtol: float = 1e-6, atol: float = 1e-9,
+                        matrices: Sequence[str] = _MATRIX_NAMES,
+                        box: bool = True) -> None:
     """Raises unless ``model`` is ``design.model``, up to rounding.
 
     Use it before running the design on a plant: the certificate
@@ -457,7 +495,7 @@ def _margin(cert, key, expected, check):
         )
 
 
-def check_records_fit_specification(design):
+def check_records_fit_specification(design: DesignData) -> None:
     """Every check a passed certificate recorded fits the file's spec.
 
     A certificate records, per check, the measured value and the
@@ -486,6 +524,7 @@ def check_records_fit_specification(design):
         ``--recertify``.
     """
     cert = design.certificate
+    assert cert is not None, "called for a design with a certificate"
     tol = _tolerances(cert)
     records = _records(cert)
     rel_norm = tol["norm_rtol"]
@@ -592,7 +631,7 @@ def check_records_fit_specification(design):
             )
 
 
-def check_records_fit_data(design):
+def check_records_fit_data(design: DesignData) -> None:
     """The recorded checks whose thresholds come from the data (``gammas``
     and ``X``, known by now to be the data certified) used that data.
 
@@ -602,6 +641,7 @@ def check_records_fit_data(design):
         One line naming the key, suggesting ``--recertify``.
     """
     cert = design.certificate
+    assert cert is not None, "called for a design with a certificate"
     tol = _tolerances(cert)
     records = _records(cert)
     g, rel_norm = design.gammas, tol["norm_rtol"]

@@ -14,7 +14,9 @@ import json
 import math
 import os
 import tempfile
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -75,7 +77,7 @@ def _check_actuators(act, nu):
         )
 
 
-def design_kwargs(d):
+def design_kwargs(d: object) -> dict[str, Any]:
     """The keyword arguments of ``SparseDesign`` from a design dict.
 
     Checks the keys, their types and the shapes of the matrices (see
@@ -215,7 +217,8 @@ def design_kwargs(d):
     )
 
 
-def write_design_file(path, d):
+def write_design_file(path: str | os.PathLike[str],
+                      d: Mapping[str, Any]) -> Path:
     """Writes the JSON object ``d`` to ``path`` atomically.
 
     The JSON is written to a temporary file in the same folder and moved
@@ -256,7 +259,7 @@ def write_design_file(path, d):
     return path
 
 
-def read_design_file(path):
+def read_design_file(path: str | os.PathLike[str]) -> Any:
     """The JSON object in ``path``, refusing what is not strict JSON.
 
     Parameters

@@ -7,7 +7,9 @@ Wakin and Boyd 2008), the resulting ``gamma_i``, the active set and the
 solver's status.
 """
 
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any, Self
 
 from drake_sparse.common.codec import decode, encode
 from drake_sparse.common.errors import DesignFileError
@@ -56,7 +58,7 @@ class ReweightIteration:
     status: str
     stage: str = "reweight"
 
-    def to_dict(self):
+    def to_dict(self) -> dict[str, Any]:
         """A JSON-ready dict."""
         return encode({
             "iteration": self.iteration,
@@ -70,7 +72,7 @@ class ReweightIteration:
         })
 
     @classmethod
-    def from_dict(cls, d):
+    def from_dict(cls, d: Mapping[str, Any]) -> Self:
         """Inverse of :meth:`to_dict`."""
         if not isinstance(d, dict):
             raise DesignFileError(

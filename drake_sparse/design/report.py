@@ -11,6 +11,7 @@ import math
 
 from drake_sparse.certify.certificate import is_full_accuracy_status
 from drake_sparse.common.untrusted import for_terminal
+from drake_sparse.design.checks import DesignData
 
 __all__ = ["design_summary"]
 
@@ -22,7 +23,7 @@ def _num(v, spec):
     return repr(v)
 
 
-def design_summary(design):
+def design_summary(design: DesignData) -> str:
     """A plain-text table of ``design`` and its certificate.
 
     Parameters

@@ -94,10 +94,14 @@ report is :mod:`drake_sparse.design.report`.
 """
 
 import math
+import os
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any, Self
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from drake_sparse.certify.certificate import Certificate
 from drake_sparse.common.codec import encode
@@ -189,7 +193,7 @@ class SparseDesign:
     formulation: str = "vertices"
     multipliers: dict | None = None
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if not isinstance(self.model, AffineLpvModel):
             raise InvalidArgumentError(
                 "model must be an AffineLpvModel, got "
@@ -215,7 +219,7 @@ class SparseDesign:
         # A scheduled design on a model whose matrices do not depend on rho
         # may carry one slice (the synthesis drops the unused W_j).
         if not self.scheduled or p == 0:
-            allowed = (1,)
+            allowed: tuple[int, ...] = (1,)
         else:
             allowed = (1, 1 + p) if m.is_lti else (1 + p,)
         if self.W.shape[1:] != (nu, nx) or self.W.shape[0] not in allowed:
@@ -257,11 +261,11 @@ class SparseDesign:
             )
 
     @property
-    def pruned(self):
+    def pruned(self) -> list[int]:
         """The actuators not in the design (sorted, 0-based)."""
         return [i for i in range(self.model.nu) if i not in self.actuators]
 
-    def gain_coefficients(self):
+    def gain_coefficients(self) -> np.ndarray:
         """The gain's coefficients ``[K_0, K_1, ..., K_p]``, ``K_j = W_j X^-1``.
 
         Returns
@@ -275,7 +279,7 @@ class SparseDesign:
         K[:, self.pruned, :] = 0.0
         return K
 
-    def gain(self, rho=()):
+    def gain(self, rho: ArrayLike = ()) -> np.ndarray:
         """The gain ``K(rho) = W(rho) X^-1`` at ``rho``.
 
         Parameters
@@ -298,7 +302,7 @@ class SparseDesign:
 
     # ------------------------------------------------------------ JSON --
 
-    def to_dict(self):
+    def to_dict(self) -> dict[str, Any]:
         """The design as a JSON-ready dict (keys: the module docstring)."""
         return {
             "format": DESIGN_FORMAT,
@@ -325,7 +329,8 @@ class SparseDesign:
         }
 
     @classmethod
-    def from_dict(cls, d, *, recertify=False, allow_uncertified=False):
+    def from_dict(cls, d: Mapping[str, Any], *, recertify: bool = False,
+                  allow_uncertified: bool = False) -> Self:
         """Inverse of :meth:`to_dict`, validating every key and invariant.
 
         Besides the types and shapes of every key, it checks what can be
@@ -390,7 +395,7 @@ class SparseDesign:
             design.certificate = _recertify(design)
         return design
 
-    def save(self, path):
+    def save(self, path: str | os.PathLike[str]) -> Path:
         """Writes the design to one JSON file, atomically.
 
         The JSON is written to a temporary file in the same folder and moved
@@ -410,7 +415,8 @@ class SparseDesign:
         return write_design_file(path, self.to_dict())
 
     @classmethod
-    def load(cls, path, *, recertify=False, allow_uncertified=False):
+    def load(cls, path: str | os.PathLike[str], *, recertify: bool = False,
+             allow_uncertified: bool = False) -> Self:
         """Reads a design written by :meth:`save`, checking it.
 
         Every invariant that can be checked cheaply is checked (see
@@ -449,8 +455,11 @@ class SparseDesign:
         except DesignFileError as e:
             raise DesignFileError(f"design file {path}: {e}") from None
 
-    def check_model(self, model, *, rtol=1e-6, atol=1e-9,
-                    matrices=("A", "Bu", "Bw", "Cz", "Du", "Dw"), box=True):
+    def check_model(self, model: AffineLpvModel, *, rtol: float = 1e-6,
+                    atol: float = 1e-9,
+                    matrices: Sequence[str] = ("A", "Bu", "Bw", "Cz", "Du",
+                                               "Dw"),
+                    box: bool = True) -> None:
         """Raises unless ``model`` is this design's model, up to rounding.
 
         See :func:`drake_sparse.design.checks.check_model_matches` (this
@@ -474,7 +483,7 @@ class SparseDesign:
 
     # --------------------------------------------------------- reports --
 
-    def summary(self):
+    def summary(self) -> str:
         """A plain-text table of the design and its certificate.
 
         Returns

@@ -14,15 +14,21 @@ and the comparison's verdict is ``"inconclusive"``, never ``"same set"``.
 
 import math
 import time
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any
+
+from pydrake.solvers import SolverOptions
 
 from drake_sparse.common.errors import (
     InfeasibleSpecificationError,
     InvalidArgumentError,
     SolverFailureError,
 )
+from drake_sparse.common.executor import Executor
 from drake_sparse.design.sparse_design import SparseDesign
 from drake_sparse.lmi.synthesis import solve_sparse_lmi
+from drake_sparse.model.lpv import AffineLpvModel
 from drake_sparse.sparsity.subset_search import (
     MAX_EXHAUSTIVE_ACTUATORS,
     search_subsets,
@@ -84,17 +90,17 @@ class BaselineResult:
 
 
 def exhaustive_minimum_set(
-    model,
+    model: AffineLpvModel,
     *,
-    norm,
-    gamma0,
-    gamma_ub,
-    scheduled=True,
-    solver="clarabel",
-    known_feasible=(),
-    executor=None,
-    progress=None,
-):
+    norm: str,
+    gamma0: float,
+    gamma_ub: float,
+    scheduled: bool = True,
+    solver: str = "clarabel",
+    known_feasible: Iterable[tuple[Sequence[int], float]] = (),
+    executor: Executor | None = None,
+    progress: Callable[[str], Any] | None = None,
+) -> BaselineResult:
     """The exact minimum-cardinality feasible actuator set.
 
     Parameters
@@ -160,16 +166,16 @@ def _feasible(model, subset, kw, failures):
 
 
 def greedy_elimination(
-    model,
+    model: AffineLpvModel,
     *,
-    norm,
-    gamma0,
-    gamma_ub,
-    scheduled=True,
-    solver="clarabel",
-    solver_options=None,
-    progress=None,
-):
+    norm: str,
+    gamma0: float,
+    gamma_ub: float,
+    scheduled: bool = True,
+    solver: str = "clarabel",
+    solver_options: Mapping[str, Any] | SolverOptions | None = None,
+    progress: Callable[[str], Any] | None = None,
+) -> BaselineResult:
     """Backward greedy actuator elimination.
 
     Starting from all actuators, solve with equal weights; try removing the
@@ -201,7 +207,7 @@ def greedy_elimination(
               scheduled=scheduled, solver=solver,
               solver_options=solver_options)
     t0 = time.perf_counter()
-    failures = []
+    failures: list[list[int]] = []
     current = list(range(model.nu))
     sol = solve_sparse_lmi(model, actuators=current, **kw)
     num = 1
@@ -227,7 +233,7 @@ def greedy_elimination(
     )
 
 
-def verdict_of(actuators, result):
+def verdict_of(actuators: list[int], result: BaselineResult) -> str:
     if not result.conclusive:
         return "inconclusive"
     if result.method == "exhaustive" and actuators in result.minimum_sets:
@@ -240,14 +246,14 @@ def verdict_of(actuators, result):
 
 
 def compare_with_baselines(
-    design,
+    design: SparseDesign,
     *,
-    baselines=None,
-    solver=None,
-    solver_options=None,
-    executor=None,
-    progress=None,
-):
+    baselines: Sequence[str] | None = None,
+    solver: str | None = None,
+    solver_options: Mapping[str, Any] | SolverOptions | None = None,
+    executor: Executor | None = None,
+    progress: Callable[[str], Any] | None = None,
+) -> dict[str, Any]:
     """Compares a reweighted design's actuator set with the baselines.
 
     Parameters
@@ -295,10 +301,10 @@ def compare_with_baselines(
         )
     if solver is None:
         solver = design.solver_stats.get("solver", "clarabel")
-    spec = dict(norm=design.norm, gamma0=design.gamma0,
+    spec: dict[str, Any] = dict(norm=design.norm, gamma0=design.gamma0,
                 gamma_ub=design.gamma_ub, scheduled=design.scheduled,
                 solver=solver, progress=progress)
-    out = {"reweighted": list(design.actuators)}
+    out: dict[str, Any] = {"reweighted": list(design.actuators)}
     for name in baselines:
         if name == "exhaustive":
             res = exhaustive_minimum_set(design.model, executor=executor,

@@ -18,6 +18,10 @@ vertex LMIs would be ``2**p``, and its set is the multiplier form's).
 import logging
 import math
 import time
+from collections.abc import Callable, Iterable, Mapping
+from typing import Any
+
+from pydrake.solvers import SolverOptions
 
 from drake_sparse.certify.certify import certify_design
 from drake_sparse.common.errors import (
@@ -30,7 +34,9 @@ from drake_sparse.design.history import ReweightIteration
 from drake_sparse.design.sparse_design import SparseDesign
 from drake_sparse.lmi.formulations import resolve_solver
 from drake_sparse.lmi.gamma0 import minimum_gamma0, minimum_gamma0_design
+from drake_sparse.lmi.solution import LmiSolution
 from drake_sparse.lmi.synthesis import solve_sparse_lmi
+from drake_sparse.model.lpv import AffineLpvModel
 from drake_sparse.sparsity.subset_search import FEASIBILITY_MARGIN
 
 __all__ = [
@@ -52,7 +58,13 @@ _FAILURES = (InfeasibleSpecificationError, SolverFailureError)
 FALLBACK_MAXITERS = 50
 
 
-def fallback_options(solver_options, solver, model, formulation, norm):
+def fallback_options(
+    solver_options: Mapping[str, Any] | SolverOptions | None,
+    solver: str,
+    model: AffineLpvModel | None,
+    formulation: str,
+    norm: str,
+) -> Mapping[str, Any] | SolverOptions | None:
     """``solver_options`` with :data:`FALLBACK_MAXITERS` as CVXOPT's
     ``maxiters`` when the solve is CVXOPT's and the caller gave a dict
     without one (or None); otherwise ``solver_options`` unchanged.
@@ -78,8 +90,10 @@ def fallback_options(solver_options, solver, model, formulation, norm):
 
 
 
-def certified_design(model, sol, *, history=(), stats=None, num_samples=64,
-                     seed=0):
+def certified_design(model: AffineLpvModel, sol: LmiSolution, *,
+                     history: Iterable[ReweightIteration] = (),
+                     stats: Mapping[str, Any] | None = None,
+                     num_samples: int = 64, seed: int = 0) -> SparseDesign:
     """A certified :class:`SparseDesign` from an LMI solution.
 
     Parameters
@@ -154,8 +168,15 @@ def _set_min_gamma0(model, actuators, **spec):
         return math.nan
 
 
-def polish_design(design, *, solver=None, solver_options=None,
-                  progress=None, num_samples=64, seed=0):
+def polish_design(
+    design: SparseDesign,
+    *,
+    solver: str | None = None,
+    solver_options: Mapping[str, Any] | SolverOptions | None = None,
+    progress: Callable[[str], Any] | None = None,
+    num_samples: int = 64,
+    seed: int = 0,
+) -> tuple[SparseDesign, dict[str, Any]]:
     """Tries to drop each actuator of a design, smallest gamma_i first.
 
     Each try is one minimum-``gamma0`` solve on the set without that
@@ -215,9 +236,10 @@ def polish_design(design, *, solver=None, solver_options=None,
             f"{value:.6g} ({'feasible: dropped' if ok else 'needed'})")
         if ok:
             current = trial
-    report = {"tried": tried, "reweighted": list(design.actuators),
-              "actuators": list(design.actuators), "changed": False,
-              "num_solves": len(tried), "error": None}
+    report: dict[str, Any] = {
+        "tried": tried, "reweighted": list(design.actuators),
+        "actuators": list(design.actuators), "changed": False,
+        "num_solves": len(tried), "error": None}
     if current != list(design.actuators):
         try:
             spec = dict(norm=design.norm, gamma0=design.gamma0,

@@ -94,7 +94,7 @@ import itertools
 import logging
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -133,7 +133,8 @@ __all__ = [
 _log = logging.getLogger(__name__)
 
 
-def check_common(model, norm, gamma0, gamma_ub, scheduled):
+def check_common(model: object, norm: str, gamma0: float, gamma_ub: float,
+                 scheduled: bool | np.bool_) -> tuple[float, float, bool]:
     if not isinstance(model, AffineLpvModel):
         raise InvalidArgumentError(
             f"model must be an AffineLpvModel, got {type(model).__name__}"
@@ -160,7 +161,8 @@ def check_common(model, norm, gamma0, gamma_ub, scheduled):
     return gamma0, gamma_ub, bool(scheduled)
 
 
-def check_number(name, value, *, minimum=0.0, strict=True):
+def check_number(name: str, value: object, *, minimum: float = 0.0,
+                 strict: bool = True) -> None:
     ok = isinstance(value, int | float | np.floating | np.integer) and (
         not isinstance(value, bool)) and math.isfinite(value) and (
         value > minimum if strict else value >= minimum)
@@ -171,7 +173,7 @@ def check_number(name, value, *, minimum=0.0, strict=True):
         )
 
 
-def check_int(name, value, minimum):
+def check_int(name: str, value: object, minimum: int) -> None:
     if isinstance(value, bool) or not isinstance(
         value, int | np.integer
     ) or value < minimum:
@@ -180,7 +182,7 @@ def check_int(name, value, minimum):
         )
 
 
-def fmt_vec(v):
+def fmt_vec(v: Iterable[float]) -> str:
     return "[" + ", ".join(f"{x:.3g}" for x in v) + "]"
 
 
@@ -655,6 +657,7 @@ def _step(run: ReweightRun, state: ReweightState) -> bool:
     except _FAILURES as e:
         if state.sol is None:
             raise
+        sol = state.sol
         removed = state.removed
         if removed and isinstance(e, SolverFailureError) and (
                 run.feasible_without(state.current, it)):
@@ -669,7 +672,7 @@ def _step(run: ReweightRun, state: ReweightState) -> bool:
         if removed:
             # The early removal was not negligible after all: put back
             # the largest of the removed (kept to the end), retry.
-            i = max(removed, key=lambda j: (state.sol.gammas[j], j))
+            i = max(removed, key=lambda j: (sol.gammas[j], j))
             say(f"[reweight {it:2d}] without {removed} the solve fails "
                 f"({type(e).__name__}); keeping actuator {i}")
             state.kept.add(i)
@@ -773,6 +776,7 @@ def finish_design(run: ReweightRun, state: ReweightState) -> SparseDesign:
         When the design fails its certificate.
     """
     spec, say, sol = run.spec, run.say, state.sol
+    assert sol is not None, "a stopped loop has a solve (state.sol)"
     removed, current, kept = state.removed, state.current, state.kept
     stop_reason = state.stop_reason
     why = ("still falling" if stop_reason.startswith("settled but")
@@ -782,7 +786,9 @@ def finish_design(run: ReweightRun, state: ReweightState) -> SparseDesign:
     # Equal-weight re-solve; put back the last removals (largest gamma_i
     # first) if it fails.
     queue = sorted(removed, key=lambda i: -sol.gammas[i])
-    restored, final, keep = [], None, list(current)
+    restored: list[int] = []
+    final: LmiSolution | None = None
+    keep = list(current)
     while final is None:
         stage = "final" if not restored else "restore"
         try:
@@ -809,6 +815,8 @@ def finish_design(run: ReweightRun, state: ReweightState) -> SparseDesign:
             f"objective {final.objective:.6g}  {dt:.2f} s  {final.status}")
 
     history = run.history
+    # design_spec resolved it (eps when None).
+    assert spec.eps_start is not None
     stats = {
         "num_solves": len(history),
         "total_solve_time": float(sum(h.solve_time for h in history)),
@@ -828,6 +836,7 @@ def finish_design(run: ReweightRun, state: ReweightState) -> SparseDesign:
     design.solver_stats["wall_time"] = float(
         time.perf_counter() - run.t_start)
     cert = design.certificate
+    assert cert is not None  # certified_design certified it
     say(f"[certify] passed at {cert.margins['num_points']} frozen rho: "
         f"performance {cert.margins['performance_norm']:.6g} <= gamma0 "
         f"{spec.gamma0:.6g}")

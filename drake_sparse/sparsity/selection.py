@@ -82,7 +82,7 @@ class Selection:
     times: dict = field(default_factory=dict)
     table: object = None
 
-    def to_dict(self):
+    def to_dict(self) -> dict[str, Any]:
         """The report without the design (plain data)."""
         return {k: getattr(self, k) for k in (
             "reweighted", "polished", "exact_cardinality", "exact_sets",
@@ -165,7 +165,7 @@ def select_actuators(
     # reweighting's knobs).
     lmi = dict(norm=norm, gamma0=gamma0, gamma_ub=gamma_ub,
                scheduled=scheduled, solver=solver)
-    cert = dict(num_samples=spec.num_samples, seed=spec.seed)
+    cert: dict[str, Any] = dict(num_samples=spec.num_samples, seed=spec.seed)
     t0 = time.perf_counter()
     design = design_sparse_actuators(model, spec, progress=progress)
     t1 = time.perf_counter()

@@ -9,11 +9,16 @@ converging to a positive value falls ever slower.
 """
 
 import math
+from collections.abc import Sequence
+
+import numpy as np
 
 __all__ = ["still_falling"]
 
 
-def still_falling(trail, candidates, *, prune_threshold, horizon, tol):
+def still_falling(trail: Sequence[np.ndarray], candidates: Sequence[int], *,
+                  prune_threshold: float, horizon: int,
+                  tol: float) -> list[int]:
     """The candidates whose ``gamma_i`` is still on its way out.
 
     Parameters

@@ -34,13 +34,16 @@ that such a set could change is reported as not conclusive.
 import itertools
 import math
 import time
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any, Self
 
 from drake_sparse.common.errors import (
     InfeasibleSpecificationError,
     InvalidArgumentError,
     SolverFailureError,
 )
+from drake_sparse.common.executor import Executor
 from drake_sparse.lmi.gamma0 import minimum_gamma0
 from drake_sparse.model.lpv import AffineLpvModel
 from drake_sparse.model.relaxation import is_relaxation
@@ -63,7 +66,7 @@ FEASIBILITY_MARGIN = 1e-3
 MAX_EXHAUSTIVE_ACTUATORS = 10
 
 
-def default_solver():
+def default_solver() -> str:
     """The project's default SDP solver, decided in one place.
 
     ``drake_sparse.lmi.synthesis.DEFAULT_SOLVER`` when the synthesis module
@@ -87,7 +90,7 @@ def default_solver():
     return str(sig.parameters["solver"].default)
 
 
-def configured_solver(name):
+def configured_solver(name: str | None) -> str:
     """The solver a configuration names: ``name``, or
     :func:`default_solver` for None or ``"default"`` (what the synthesis
     functions take; :func:`drake_sparse.lmi.formulations.resolve_solver` then
@@ -189,7 +192,7 @@ class SubsetTable:
     spec: dict = field(default_factory=dict)
     relaxed: "SubsetTable | None" = None
 
-    def to_dict(self):
+    def to_dict(self) -> dict[str, Any]:
         """Plain data (JSON, or an executor task); :meth:`from_dict`
         inverts it."""
         return {
@@ -204,7 +207,7 @@ class SubsetTable:
         }
 
     @classmethod
-    def from_dict(cls, d):
+    def from_dict(cls, d: Mapping[str, Any]) -> Self:
         """The table of :meth:`to_dict`."""
         return cls(
             nu=int(d["nu"]), threshold=float(d["threshold"]),
@@ -223,7 +226,9 @@ class SubsetTable:
     def _masks(self):
         return {_mask(s): v for s, v in self.values.items()}
 
-    def bounds(self, subset, _masks=None):
+    def bounds(self, subset: Iterable[int],
+               _masks: Mapping[int, float] | None = None,
+               ) -> tuple[float, float]:
         """Lower and upper bounds on ``g(subset)`` from the tested sets.
 
         The lower bound is the largest ``g`` of a tested superset, the
@@ -245,7 +250,8 @@ class SubsetTable:
                 hi = min(hi, v)
         return lo, hi
 
-    def status(self, subset, gamma0, _masks=None):
+    def status(self, subset: Iterable[int], gamma0: float,
+               _masks: Mapping[int, float] | None = None) -> str:
         """``"feasible"``, ``"infeasible"`` or ``"unknown"`` at gamma0."""
         m = _mask(subset)
         for s, g in self.known_feasible:
@@ -258,7 +264,7 @@ class SubsetTable:
             return "infeasible"
         return "unknown"
 
-    def minimum(self, gamma0):
+    def minimum(self, gamma0: float) -> MinimumResult:
         """The minimum-cardinality feasible sets at ``gamma0``.
 
         Parameters
@@ -330,7 +336,7 @@ def _check_relaxation(relaxation, model, norm, gamma_ub):
     return table
 
 
-def subset_min_gamma0(task):
+def subset_min_gamma0(task: Mapping[str, Any]) -> dict[str, Any]:
     """``g(S)`` for one set: an executor task on plain data.
 
     Parameters
@@ -365,19 +371,20 @@ def subset_min_gamma0(task):
 
 
 def search_subsets(
-    model,
+    model: AffineLpvModel,
     *,
-    norm,
-    gamma_ub,
-    threshold,
-    scheduled=True,
-    solver=None,
-    known_feasible=(),
-    prior=(),
-    relaxation=None,
-    executor=None,
-    progress=None,
-):
+    norm: str,
+    gamma_ub: float,
+    threshold: float,
+    scheduled: bool = True,
+    solver: str | None = None,
+    known_feasible: Iterable[tuple[Sequence[int], float]] = (),
+    prior: Iterable[tuple[Sequence[int], float]] = (),
+    relaxation: tuple[AffineLpvModel | Mapping[str, Any],
+                      SubsetTable | Mapping[str, Any]] | None = None,
+    executor: Executor | None = None,
+    progress: Callable[[str], Any] | None = None,
+) -> SubsetTable:
     """Pruned top-down search for ``g(S)`` over the actuator sets.
 
     Level by level from the full set down to the empty set, solves for
@@ -459,7 +466,7 @@ def search_subsets(
                   scheduled=bool(scheduled), solver=solver))
     num_prior = len(table.values)
     own = executor is None
-    ex = make_executor(workers=1) if own else executor
+    ex = make_executor(workers=1) if executor is None else executor
     base = dict(model=model.to_dict(), norm=norm, gamma_ub=float(gamma_ub),
                 scheduled=bool(scheduled), solver=solver)
     t0 = time.perf_counter()

@@ -604,7 +604,8 @@ def build_closed_loop(
     builder.AddSystem(plant)
     if design is None:
         controller = None
-        zero = builder.AddSystem(ConstantVectorSource(np.zeros(nu)))
+        # pydrake's stubs: ndarray[float64] matches no numpy array.
+        zero = builder.AddSystem(ConstantVectorSource(np.zeros(nu)))  # type: ignore[arg-type]
         zero.set_name("zero_control")
         builder.Connect(zero.get_output_port(0), u_in)
         u_port = zero.get_output_port(0)
@@ -620,7 +621,8 @@ def build_closed_loop(
         u_port = controller.get_control_output_port()
         actuators = list(controller.actuators)
 
-    source = builder.AddSystem(make_disturbance(disturbance, size=nw))
+    source = make_disturbance(disturbance, size=nw)
+    builder.AddSystem(source)
     builder.Connect(source.GetOutputPort("w"), w_in)
 
     p = np.asarray(scheduling(np.zeros(nx)), dtype=float).size
@@ -651,6 +653,7 @@ def build_closed_loop(
 
     visualizer = None
     if meshcat is not None:
+        assert geometry is not None  # meshcat needs it (checked above)
         visualizer = add_visualizer(
             builder, geometry, meshcat, publish_period=visualizer_period
         )
@@ -728,7 +731,8 @@ def linearize_closed_loop(
     builder = DiagramBuilder()
     builder.AddSystem(plant)
     if design is None:
-        zero = builder.AddSystem(ConstantVectorSource(np.zeros(nu)))
+        # pydrake's stubs: ndarray[float64] matches no numpy array.
+        zero = builder.AddSystem(ConstantVectorSource(np.zeros(nu)))  # type: ignore[arg-type]
         builder.Connect(zero.get_output_port(0), u_in)
     else:
         GainScheduledController.AddToBuilder(

@@ -136,7 +136,7 @@ def _check_actuators(actuators, K):
 
 
 @TemplateSystem.define("GainScheduledController_")
-def GainScheduledController_(T):
+def GainScheduledController_(T: type) -> type:
     """Instantiates the controller for scalar type ``T``."""
 
     class Impl(LeafSystem_[T]):

@@ -171,14 +171,16 @@ def make_disturbance(
         )
         uniform.set_name("uniform_noise")
         # wn = 2 U - 1 ~ U[-1, 1]; a * wn = (2 a) U - a.
+        # pydrake's stubs type these ndarray[float64] (a shape of float64),
+        # which no numpy array matches: ignored per argument.
         shift = builder.AddSystem(
             AffineSystem(
-                A=np.zeros((0, 0)),
-                B=np.zeros((0, n)),
-                f0=np.zeros(0),
-                C=np.zeros((n, 0)),
-                D=2.0 * a * np.eye(n),
-                y0=-a * np.ones(n),
+                A=np.zeros((0, 0)),  # type: ignore[arg-type]
+                B=np.zeros((0, n)),  # type: ignore[arg-type]
+                f0=np.zeros(0),  # type: ignore[arg-type]
+                C=np.zeros((n, 0)),  # type: ignore[arg-type]
+                D=2.0 * a * np.eye(n),  # type: ignore[arg-type]
+                y0=-a * np.ones(n),  # type: ignore[arg-type]
             )
         )
         shift.set_name("noise_scale")
@@ -190,7 +192,8 @@ def make_disturbance(
         gust.set_name("gust")
         parts.append(gust.get_output_port(0))
     if not parts:
-        zero = builder.AddSystem(ConstantVectorSource(np.zeros(n)))
+        # pydrake's stubs: ndarray[float64] matches no numpy array.
+        zero = builder.AddSystem(ConstantVectorSource(np.zeros(n)))  # type: ignore[arg-type]
         zero.set_name("no_disturbance")
         parts.append(zero.get_output_port(0))
     if len(parts) == 1:

@@ -48,7 +48,7 @@ drake_sparse.common.errors.ModelMismatchError: the design's model does not ...
 """
 
 from collections.abc import Callable
-from typing import Any, TypeAlias
+from typing import Any, TypeAlias, cast
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -148,7 +148,8 @@ def set_plant_state(plant: System, context: Context, x: np.ndarray) -> None:
         has discrete state: the generic loop cannot place ``x`` there.
     """
     check_continuous_state(plant, int(np.size(x)))
-    context.SetContinuousState(x)
+    # pydrake's stubs: ndarray[float64] matches no numpy array.
+    context.SetContinuousState(x)  # type: ignore[arg-type]
 
 
 def check_continuous_state(plant: System, nx: int) -> None:
@@ -223,8 +224,10 @@ def plant_linearization(
             f"linearised: {e}"
         ) from None
     context = ad.CreateDefaultContext()
-    z = InitializeAutoDiff(np.concatenate([x0, np.zeros(nu + nw)]))[:, 0]
-    set_plant_state(ad, context, z[:nx])
+    # pydrake's stubs: ndarray[float64] matches no numpy array.
+    z = InitializeAutoDiff(np.concatenate([x0, np.zeros(nu + nw)]))[:, 0]  # type: ignore[arg-type]
+    # The AutoDiffXd instantiation: set_plant_state works for any scalar.
+    set_plant_state(ad, context, z[:nx])  # type: ignore[arg-type]
     for i in range(ad.num_input_ports()):
         port = ad.get_input_port(i)
         if i == u.get_index():
@@ -233,14 +236,17 @@ def plant_linearization(
             port.FixValue(context, z[nx + nu :])
         elif port.get_data_type() == PortDataType.kVectorValued:
             port.FixValue(context, np.zeros(port.size()))
-    y = ad.get_output_port(xp.get_index()).Eval(context)
+    # A vector port's value is an array (the stubs say object).
+    y = cast(np.ndarray,
+             ad.get_output_port(int(xp.get_index())).Eval(context))
     C = ExtractGradient(y)[:, :nx] if nx else np.zeros((0, 0))
     if C.shape != (nx, nx) or not np.allclose(C, np.eye(nx), atol=1e-12):
         raise InvalidArgumentError(
             f"state_output {xp.get_name()!r} is not the plant's continuous "
             "state (its Jacobian is not the identity)"
         )
-    J = ExtractGradient(ad.EvalTimeDerivatives(context).CopyToVector())
+    J = np.asarray(
+        ExtractGradient(ad.EvalTimeDerivatives(context).CopyToVector()))
     J = J.reshape(nx, nx + nu + nw)
     return J[:, :nx], J[:, nx : nx + nu], J[:, nx + nu :]
 

@@ -89,7 +89,7 @@ def _check_forces(group, forces):
 
 
 @TemplateSystem.define("PointForces_", T_list=[float, AutoDiffXd])
-def PointForces_(T):
+def PointForces_(T: type) -> type:
     """Instantiates :class:`PointForces` for scalar type ``T``."""
 
     class Impl(LeafSystem_[T]):

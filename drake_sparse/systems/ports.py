@@ -7,7 +7,8 @@ and
 list the ports the system has.
 """
 
-from typing import TypeAlias
+from collections.abc import Callable
+from typing import Literal, TypeAlias, overload
 
 import numpy as np
 from pydrake.systems.framework import InputPort, OutputPort, System
@@ -20,6 +21,18 @@ __all__ = ["PortName", "resolve_port"]
 PortName: TypeAlias = str | int | InputPort | OutputPort
 
 
+@overload
+def resolve_port(
+    system: System, port: PortName, kind: Literal["input"], what: str
+) -> InputPort: ...
+@overload
+def resolve_port(
+    system: System, port: PortName, kind: Literal["output"], what: str
+) -> OutputPort: ...
+@overload
+def resolve_port(
+    system: System, port: PortName, kind: str, what: str
+) -> InputPort | OutputPort: ...
 def resolve_port(
     system: System, port: PortName, kind: str, what: str
 ) -> InputPort | OutputPort:
@@ -58,6 +71,8 @@ def resolve_port(
     ...
     drake_sparse.common.errors.InvalidArgumentError: u: the system has no...
     """
+    get: Callable[[int], InputPort | OutputPort]
+    cls: type[InputPort] | type[OutputPort]
     if kind == "input":
         count, get, cls = (
             system.num_input_ports(),

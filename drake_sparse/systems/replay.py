@@ -20,7 +20,7 @@ Examples
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any, Protocol, cast
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -29,6 +29,7 @@ from pydrake.geometry import (
     Meshcat,
     MeshcatVisualizer,
     MeshcatVisualizerParams,
+    QueryObject,
     Rgba,
     Role,
     Sphere,
@@ -157,7 +158,11 @@ def body_markers(
     port = closed_loop.geometry_port
     if port is None:
         raise InvalidArgumentError("closed_loop has no geometry_output")
-    query = port.Eval(closed_loop.plant.GetMyContextFromRoot(context))
+    # A geometry output holds a QueryObject (the stubs say object).
+    query = cast(
+        QueryObject,
+        port.Eval(closed_loop.plant.GetMyContextFromRoot(context)),
+    )
     inspector = query.inspector()
     prefix = f"/drake/{VISUALIZER_PREFIX}"
     out = []

@@ -23,7 +23,8 @@ import pydrake.math as drake_math
 __all__ = ["box_excess", "clip_to_box"]
 
 
-def clip_to_box(rho, lower, upper):
+def clip_to_box(rho: np.ndarray, lower: np.ndarray,
+                upper: np.ndarray) -> np.ndarray:
     """Clips a parameter to a box, per entry, for any Drake scalar type.
 
     Parameters
@@ -53,7 +54,8 @@ def clip_to_box(rho, lower, upper):
     )
 
 
-def box_excess(rho, lower, upper):
+def box_excess(rho: np.ndarray, lower: np.ndarray,
+               upper: np.ndarray) -> np.ndarray:
     """How far a parameter lies outside a box, per entry.
 
     Parameters

@@ -232,8 +232,10 @@ def simulate(
             )
         if closed_loop.camera is not None:
             camera, target = closed_loop.camera
+            # pydrake's stubs want ndarray[float64]; pybind takes sequences.
             meshcat.SetCameraPose(
-                camera_in_world=camera, target_in_world=target
+                camera_in_world=camera,  # type: ignore[arg-type]
+                target_in_world=target,  # type: ignore[arg-type]
             )
     simulator.AdvanceTo(float(duration))
     wall = time.perf_counter() - start
