@@ -100,17 +100,27 @@ def test_progress_lines_are_printed(run):
     assert lines[-1].startswith("[certify] passed")
 
 
-def test_default_progress_prints_and_none_is_silent(model, capsys):
+def test_default_progress_logs_and_print_prints(model, capsys, caplog):
+    # Library code logs (issue 16): by default each line goes to the
+    # module's logger at INFO, and nothing is printed.
+    import logging
+
+    with caplog.at_level(logging.INFO,
+                         logger="drake_sparse.sparsity.reweighting"):
+        design_sparse_actuators(model, norm="h2", gamma0=GAMMA0,
+                                gamma_ub=GAMMA_UB, max_iterations=2,
+                                num_samples=4)
+    logged = "\n".join(r.getMessage() for r in caplog.records)
+    assert "[reweight  0]" in logged and "[reweight  1]" in logged
+    assert "[prune] iteration cap (2)" in logged
+    assert capsys.readouterr().out == ""
+    # progress=print shows the same lines on stdout.
     design_sparse_actuators(model, norm="h2", gamma0=GAMMA0,
                             gamma_ub=GAMMA_UB, max_iterations=2,
-                            num_samples=4)
+                            num_samples=4, progress=print)
     out = capsys.readouterr().out
     assert "[reweight  0]" in out and "[reweight  1]" in out
     assert "[prune] iteration cap (2)" in out
-    design_sparse_actuators(model, norm="h2", gamma0=GAMMA0,
-                            gamma_ub=GAMMA_UB, max_iterations=2,
-                            num_samples=4, progress=None)
-    assert capsys.readouterr().out == ""
 
 
 def test_eps_schedule_decreases_to_eps(model):
