@@ -29,7 +29,7 @@ Conventions and corrections to the paper:
   (H-infinity; ``gamma0 / sqrt(2)`` for H2): the stated bound is off by
   that factor and the smallest feasible ``gamma0`` is twice (sqrt(2) times)
   the Riccati optimum, which the He form reaches (checked against Riccati
-  in ``tests/test_synthesis.py``).
+  in ``tests/lmi/test_synthesis.py``).
 - Theorem 2's per-actuator block uses ``row_i(W)`` (the paper writes ``W``).
 - Theorem 1's Gramian bound is a constraint of its own when ``gamma0 > 1``:
   there Theorem 1's optimum can exceed the plain state-feedback H-infinity

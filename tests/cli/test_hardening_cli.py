@@ -23,7 +23,7 @@ from drake_sparse.workflows.study_config import StudyConfig, load_study_config
 ROOT = Path(__file__).resolve().parents[2]
 EXAMPLE = ROOT / "examples" / "model_files" / "mass_spring.json"
 HOSTILE = "evil\x1b]0;pwned\x07\x1b[2J\x1b[31mred"
-# A study of a few seconds (as tests/test_cli_output.py's TINY).
+# A study of a few seconds (as tests/cli/test_cli_output.py's TINY).
 TINY = ["--set", "norms=[hinf]", "--set", "models=[lti]",
         "--set", "sqrt_gamma_ub=[14]", "--set", "wing.num_bars=2",
         "--set", "reweighting.max_iterations=2",

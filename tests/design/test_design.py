@@ -488,7 +488,7 @@ def test_check_model_refuses_another_wing():
 
 def test_summary_lists_checks_passed_only_within_tolerance(design):
     # A certificate whose trace check held within tolerance only (as
-    # tests/test_certify.py produces with gamma0^2 = tr(Z) (1 - 5e-8)).
+    # tests/certify/test_certify.py produces with gamma0^2 = tr(Z) (1 - 5e-8)).
     from drake_sparse.certify.certificate import check_record
 
     tr = float(np.trace(design.Z))
