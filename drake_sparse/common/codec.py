@@ -10,15 +10,17 @@ lists).
 
 import hashlib
 import math
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 __all__ = ["decode", "encode", "fingerprint"]
 
 _NON_FINITE = ("inf", "-inf", "nan")
 
 
-def encode(value):
+def encode(value: object) -> Any:
     """A JSON-ready copy of ``value``.
 
     Parameters
@@ -58,7 +60,7 @@ def encode(value):
     return value
 
 
-def decode(value):
+def decode(value: Any) -> Any:
     """Inverse of :func:`encode`: the strings ``"inf"``, ``"-inf"``,
     ``"nan"`` become floats again, everywhere in dicts and lists.
 
@@ -76,7 +78,7 @@ def decode(value):
     return value
 
 
-def fingerprint(array):
+def fingerprint(array: ArrayLike) -> str:
     """SHA-256 of a float array's shape and float64 values, as hex.
 
     Identical for arrays that are equal bit for bit (whatever their

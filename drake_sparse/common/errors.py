@@ -30,6 +30,7 @@ True
 True
 """
 
+from collections.abc import Iterable
 from typing import Any
 
 __all__ = [
@@ -134,7 +135,9 @@ class CertificationError(DrakeSparseError, RuntimeError):
         The uncertified design, for inspection only.
     """
 
-    def __init__(self, message: str, *, certificate: Any, design: Any):
+    def __init__(
+        self, message: str, *, certificate: Any, design: Any
+    ) -> None:
         super().__init__(message)
         self.certificate = certificate
         self.design = design
@@ -161,7 +164,14 @@ class InfeasibleSpecificationError(DrakeSparseError, ValueError):
         ``"gamma_ub"``.
     """
 
-    def __init__(self, message, *, bound, requested, feasible_gamma0=None):
+    def __init__(
+        self,
+        message: str,
+        *,
+        bound: str,
+        requested: float,
+        feasible_gamma0: float | None = None,
+    ) -> None:
         super().__init__(message)
         self.bound = bound
         self.requested = float(requested)
@@ -190,7 +200,9 @@ class LooseSpecificationError(DrakeSparseError, ValueError):
         use next to no actuation).
     """
 
-    def __init__(self, message, *, requested, largest_gamma0):
+    def __init__(
+        self, message: str, *, requested: float, largest_gamma0: float
+    ) -> None:
         super().__init__(message)
         self.requested = float(requested)
         self.largest_gamma0 = float(largest_gamma0)
@@ -208,7 +220,7 @@ class SolverFailureError(DrakeSparseError, RuntimeError):
         the LMIs.
     """
 
-    def __init__(self, message, *, status):
+    def __init__(self, message: str, *, status: str) -> None:
         super().__init__(message)
         self.status = str(status)
 
@@ -222,6 +234,8 @@ class SolverUnavailableError(DrakeSparseError, ValueError):
         The solver names that can be used here.
     """
 
-    def __init__(self, message, *, available):
+    def __init__(
+        self, message: str, *, available: Iterable[str]
+    ) -> None:
         super().__init__(message)
         self.available = list(available)

@@ -36,6 +36,7 @@ Examples
 [1, 2, 3]
 """
 
+import argparse
 import collections
 import contextlib
 import logging
@@ -45,7 +46,14 @@ import os
 import re
 import signal
 import sys
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from collections.abc import Callable, Iterable
+from concurrent.futures import (
+    FIRST_COMPLETED,
+    Future,
+    ProcessPoolExecutor,
+    wait,
+)
+from typing import Any
 
 from drake_sparse.common import interrupt
 from drake_sparse.common.errors import InvalidArgumentError
@@ -82,7 +90,7 @@ _ADDRESS = re.compile(
 _ADDRESS_FORM = "tcp://HOST:PORT (or tls://, ws://, wss://)"
 
 
-def check_scheduler_address(address):
+def check_scheduler_address(address: str) -> str:
     """``address`` if it is a Dask scheduler address this package connects
     to, ``scheme://HOST:PORT`` with scheme tcp, tls, ws or wss.
 
@@ -155,7 +163,7 @@ def _check_supervisor():
         raise interrupt.Interrupted(signal.SIGTERM)
 
 
-def default_workers():
+def default_workers() -> int:
     """The number of cores this process may use (at least 1)."""
     try:
         return max(1, len(os.sched_getaffinity(0)))
@@ -191,15 +199,23 @@ class Executor:
         when connected).
     """
 
-    def __init__(self, backend, workers, scheduler=None, *,
-                 connect_timeout=CONNECT_TIMEOUT, worker_wait=WORKER_WAIT):
+    def __init__(
+        self,
+        backend: str,
+        workers: int,
+        scheduler: str | None = None,
+        *,
+        connect_timeout: float = CONNECT_TIMEOUT,
+        worker_wait: float = WORKER_WAIT,
+    ) -> None:
         self.backend = backend
         self.workers = int(workers)
         self._scheduler = scheduler
         self._connect_timeout = connect_timeout
         self._worker_wait = worker_wait
-        self._pool = None
-        self._client = None
+        self._pool: ProcessPoolExecutor | None = None
+        # A distributed.Client (an optional dependency).
+        self._client: Any = None
 
     def __repr__(self):
         where = f", scheduler={self._scheduler!r}" if self._scheduler else ""
@@ -215,7 +231,7 @@ class Executor:
         # After an error or an interrupt, do not wait for running tasks.
         self.close(wait=exc_type is None)
 
-    def close(self, wait=True):
+    def close(self, wait: bool = True) -> None:
         """Stops the worker pool or disconnects from the cluster.
 
         Parameters
@@ -293,7 +309,15 @@ class Executor:
             threads = sum(client.nthreads().values())
         self.workers = max(1, threads)
 
-    def map(self, fn, items, *, desc=None, progress=True, on_result=None):
+    def map(
+        self,
+        fn: Callable[[Any], Any],
+        items: Iterable[Any],
+        *,
+        desc: str | None = None,
+        progress: bool = True,
+        on_result: Callable[[int, Any], Iterable[Any] | None] | None = None,
+    ) -> list[Any]:
         """``[fn(x) for x in items]``, run on this executor's back end.
 
         Parameters
@@ -329,7 +353,7 @@ class Executor:
             cancelled).
         """
         items = list(items)
-        results = [None] * len(items)
+        results: list[Any] = [None] * len(items)
         if not items:
             return results
         bar = _bar(len(items), desc, progress)
@@ -363,7 +387,7 @@ class Executor:
                 return results
             if self.backend == "process":
                 pool = self._process_pool()
-                futures = {}
+                futures: dict[Future[Any], int] = {}
                 # At most one task per worker is handed to the pool, so
                 # that the order above decides what starts next (the
                 # pool's own queue would run in submission order).
@@ -373,7 +397,7 @@ class Executor:
                             k = queue.popleft()
                             futures[pool.submit(fn, items[k])] = k
                         done, _ = wait(futures, return_when=FIRST_COMPLETED)
-                        for fut in sorted(done, key=futures.get):
+                        for fut in sorted(done, key=futures.__getitem__):
                             got(futures.pop(fut), fut.result())
                 except BaseException:
                     for fut in futures:
@@ -383,28 +407,34 @@ class Executor:
             from distributed import as_completed as dask_completed
 
             client = self._dask_client()
-            futures = client.map(fn, items, pure=False)
-            index = {f.key: k for k, f in enumerate(futures)}
+            dask_futures = client.map(fn, items, pure=False)
+            index = {f.key: k for k, f in enumerate(dask_futures)}
             queue.clear()  # (the cluster's scheduler orders the tasks)
             try:
                 with client.as_current():
-                    running = dask_completed(futures)
+                    running = dask_completed(dask_futures)
                     for fut in running:
                         got(index[fut.key], fut.result())
                         for j in queue:
                             new = client.submit(fn, items[j], pure=False)
                             index[new.key] = j
-                            futures.append(new)
+                            dask_futures.append(new)
                             running.add(new)
                         queue.clear()
             except BaseException:
-                client.cancel(futures)
+                client.cancel(dask_futures)
                 raise
             return results
 
 
-def make_executor(workers=None, scheduler=None, *, backend=None,
-                  connect_timeout=None, worker_wait=None):
+def make_executor(
+    workers: int | None = None,
+    scheduler: str | None = None,
+    *,
+    backend: str | None = None,
+    connect_timeout: float | None = None,
+    worker_wait: float | None = None,
+) -> Executor:
     """An :class:`Executor` for the command line's ``--workers`` and
     ``--scheduler``.
 
@@ -481,8 +511,6 @@ def make_executor(workers=None, scheduler=None, *, backend=None,
 
 
 def _workers_arg(text):
-    import argparse
-
     try:
         n = int(text)
     except ValueError:
@@ -494,8 +522,6 @@ def _workers_arg(text):
 
 
 def _scheduler_arg(text):
-    import argparse
-
     try:
         return check_scheduler_address(text)
     except ValueError as e:
@@ -503,7 +529,7 @@ def _scheduler_arg(text):
             str(e).removeprefix("scheduler ")) from None
 
 
-def add_executor_arguments(parser):
+def add_executor_arguments(parser: argparse.ArgumentParser) -> None:
     """Adds ``--workers`` and ``--scheduler`` to an argparse parser; pass
     ``args.workers`` and ``args.scheduler`` to :func:`make_executor`."""
     parser.add_argument(

@@ -41,6 +41,8 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable, Iterator, Sequence
+from typing import Any
 
 __all__ = [
     "GRACE",
@@ -69,21 +71,21 @@ SUPERVISOR_ENV = "DRAKE_SPARSE_SUPERVISOR_PID"
 _PR_SET_PDEATHSIG = 1
 
 _SIGNALS = (signal.SIGINT, signal.SIGTERM)
-_state = dict(first=None, pending=None, defer=0)
+_state: dict[str, Any] = dict(first=None, pending=None, defer=0)
 # The supervisor's pid, once install_worker_handlers took it from the
 # environment (so that the worker's own children do not inherit it).
-_supervisor = []
+_supervisor: list[int] = []
 
 
 class Interrupted(KeyboardInterrupt):
     """Raised in the worker's main thread on SIGINT or SIGTERM."""
 
-    def __init__(self, signum):
+    def __init__(self, signum: int) -> None:
         super().__init__(signal.Signals(signum).name)
         self.signum = signum
 
     @property
-    def exit_code(self):
+    def exit_code(self) -> int:
         """The conventional exit code, ``128 + signum`` (130, 143)."""
         return 128 + self.signum
 
@@ -98,7 +100,7 @@ def _handler(signum, frame):
     raise Interrupted(signum)
 
 
-def install_worker_handlers():
+def install_worker_handlers() -> None:
     """SIGINT and SIGTERM raise :class:`Interrupted` (main thread only).
 
     In a worker started by :func:`supervise`, also asks for SIGTERM when
@@ -119,7 +121,9 @@ def install_worker_handlers():
             os._exit(128 + signal.SIGTERM)
 
 
-def die_with_parent(signum=signal.SIGTERM, parent=None):
+def die_with_parent(
+    signum: int = signal.SIGTERM, parent: int | None = None
+) -> bool:
     """Asks the kernel to send ``signum`` to this process when its parent
     dies (Linux ``prctl(PR_SET_PDEATHSIG)``).
 
@@ -162,7 +166,7 @@ def _supervisor_pid():
         return None
 
 
-def supervisor_gone():
+def supervisor_gone() -> bool:
     """True if this process was started by :func:`supervise` and its
     supervisor is no longer its parent (it died: nothing may be published
     any more). False when not supervised.
@@ -172,7 +176,7 @@ def supervisor_gone():
 
 
 @contextlib.contextmanager
-def deferred_signals():
+def deferred_signals() -> Iterator[None]:
     """Holds :class:`Interrupted` back inside the block, raises after it.
 
     Raises :class:`Interrupted` (SIGTERM) at once, before the block, if
@@ -195,7 +199,7 @@ def deferred_signals():
                 raise Interrupted(pending)
 
 
-def notify(kind, text):
+def notify(kind: str, text: str) -> None:
     """Tells the supervisor (if any) one status line; never raises.
 
     Kinds: ``work`` (a temporary folder now exists), ``gone`` (it was
@@ -232,7 +236,9 @@ def _kill_group(pgid):
         os.killpg(pgid, signal.SIGKILL)
 
 
-def supervise(worker_argv, *, message):
+def supervise(
+    worker_argv: Sequence[str], *, message: Callable[[str], str]
+) -> int:
     """Runs ``worker_argv`` as a child process and watches it.
 
     Parameters
@@ -249,7 +255,7 @@ def supervise(worker_argv, *, message):
         The worker's exit code, or ``128 + signal`` after an interrupt.
     """
     r, w = os.pipe()
-    caught = []
+    caught: list[int] = []
 
     def on_signal(signum, frame):
         caught.append(signum)
@@ -272,7 +278,9 @@ def supervise(worker_argv, *, message):
         raise
     os.close(w)
     every = _heartbeat_period()
-    work, beat, buf = set(), None, b""
+    work: set[str] = set()
+    beat: str | None = None
+    buf = b""
     since = last = time.monotonic()
     forwarded = None
     kill_at = None

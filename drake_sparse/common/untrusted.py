@@ -15,6 +15,7 @@ import os
 import stat
 import unicodedata
 from pathlib import Path
+from typing import Any
 
 from drake_sparse.common.errors import InputFileError
 
@@ -52,7 +53,9 @@ def _kind(mode):
     return "not a regular file"
 
 
-def read_input_bytes(path, *, what, limit=MAX_INPUT_BYTES):
+def read_input_bytes(
+    path: str | os.PathLike[str], *, what: str, limit: int = MAX_INPUT_BYTES
+) -> bytes:
     """The bytes of a user's input file, refused unless it is a regular
     file of at most ``limit`` bytes.
 
@@ -125,7 +128,9 @@ def read_input_bytes(path, *, what, limit=MAX_INPUT_BYTES):
     return data
 
 
-def read_input_text(path, *, what, limit=MAX_INPUT_BYTES):
+def read_input_text(
+    path: str | os.PathLike[str], *, what: str, limit: int = MAX_INPUT_BYTES
+) -> str:
     """The UTF-8 text of a user's input file (:func:`read_input_bytes`).
 
     Raises
@@ -144,7 +149,7 @@ def read_input_text(path, *, what, limit=MAX_INPUT_BYTES):
         ) from None
 
 
-def parse_json(text, *, source):
+def parse_json(text: str, *, source: str) -> Any:
     """Strict JSON from an untrusted text.
 
     Differs from ``json.loads`` in what it refuses, each with a one-line
@@ -197,7 +202,7 @@ def parse_json(text, *, source):
         raise InputFileError(f"{source}: not valid JSON ({msg})") from None
 
 
-def for_terminal(text):
+def for_terminal(text: object) -> str:
     """``text`` with every control and format character escaped, so that
     printing it cannot move the cursor, clear the screen, set the window
     title or reorder the line (ANSI escapes, bidi overrides).
@@ -224,7 +229,7 @@ def for_terminal(text):
     return "".join(out)
 
 
-def for_html(text):
+def for_html(text: object) -> str:
     """``text`` escaped for HTML text and attribute values (``&``, ``<``,
     ``>``, both quotes), with control characters escaped as by
     :func:`for_terminal`.

@@ -19,10 +19,12 @@ An LTI model is the same type with no parameters (one vertex).
 """
 
 import itertools
-from collections.abc import Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any, Self
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from drake_sparse.common.errors import InvalidArgumentError, ModelFileError
 from drake_sparse.common.spec import validate_actuators
@@ -55,7 +57,9 @@ class LtiMatrices:
     Du: np.ndarray
     Dw: np.ndarray
 
-    def closed_loop(self, K):
+    def closed_loop(
+        self, K: ArrayLike
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Closed-loop matrices under ``u = K x`` (the paper's Eq. (2)).
 
         Parameters
@@ -82,7 +86,12 @@ class LtiMatrices:
         )
 
 
-def with_control_weight(Cz, Du, Dw, control_weight):
+def with_control_weight(
+    Cz: np.ndarray,
+    Du: np.ndarray,
+    Dw: np.ndarray,
+    control_weight: float | None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(Cz, Du, Dw)`` with the rows ``r u`` appended to the performance
     output, ``z = [Cz x + Du u + Dw w; r u]`` (``r = control_weight``);
     unchanged for None."""
@@ -205,17 +214,17 @@ class AffineLpvModel:
     def __init__(
         self,
         *,
-        A,
-        Bu,
-        Bw,
-        Cz,
-        Du,
-        Dw,
-        rho_lower=(),
-        rho_upper=(),
-        parameter_names=None,
-        name="",
-    ):
+        A: ArrayLike,
+        Bu: ArrayLike,
+        Bw: ArrayLike,
+        Cz: ArrayLike,
+        Du: ArrayLike,
+        Dw: ArrayLike,
+        rho_lower: ArrayLike = (),
+        rho_upper: ArrayLike = (),
+        parameter_names: Sequence[str] | None = None,
+        name: str = "",
+    ) -> None:
         lo = np.array(rho_lower, dtype=float).reshape(-1)
         hi = np.array(rho_upper, dtype=float).reshape(-1)
         if lo.shape != hi.shape:
@@ -292,78 +301,78 @@ class AffineLpvModel:
 
     # Coefficient stacks, shape (1 + num_params, rows, cols).
     @property
-    def A(self):
+    def A(self) -> np.ndarray:
         """Coefficients of A(rho), shape ``(1 + num_params, nx, nx)``."""
         return self._coeffs["A"]
 
     @property
-    def Bu(self):
+    def Bu(self) -> np.ndarray:
         """Coefficients of Bu(rho), shape ``(1 + num_params, nx, nu)``."""
         return self._coeffs["Bu"]
 
     @property
-    def Bw(self):
+    def Bw(self) -> np.ndarray:
         """Coefficients of Bw(rho), shape ``(1 + num_params, nx, nw)``."""
         return self._coeffs["Bw"]
 
     @property
-    def Cz(self):
+    def Cz(self) -> np.ndarray:
         """Coefficients of Cz(rho), shape ``(1 + num_params, nz, nx)``."""
         return self._coeffs["Cz"]
 
     @property
-    def Du(self):
+    def Du(self) -> np.ndarray:
         """Coefficients of Du(rho), shape ``(1 + num_params, nz, nu)``."""
         return self._coeffs["Du"]
 
     @property
-    def Dw(self):
+    def Dw(self) -> np.ndarray:
         """Coefficients of Dw(rho), shape ``(1 + num_params, nz, nw)``."""
         return self._coeffs["Dw"]
 
     @property
-    def rho_lower(self):
+    def rho_lower(self) -> np.ndarray:
         """Lower corner of the parameter box, shape ``(num_params,)``."""
         return self._lo
 
     @property
-    def rho_upper(self):
+    def rho_upper(self) -> np.ndarray:
         """Upper corner of the parameter box, shape ``(num_params,)``."""
         return self._hi
 
     @property
-    def num_params(self):
+    def num_params(self) -> int:
         """Number of scheduling parameters (0 for an LTI model)."""
         return self._lo.size
 
     @property
-    def nx(self):
+    def nx(self) -> int:
         """Number of states."""
         return self.A.shape[1]
 
     @property
-    def nu(self):
+    def nu(self) -> int:
         """Number of control inputs (candidate actuators)."""
         return self.Bu.shape[2]
 
     @property
-    def nw(self):
+    def nw(self) -> int:
         """Number of disturbance inputs."""
         return self.Bw.shape[2]
 
     @property
-    def nz(self):
+    def nz(self) -> int:
         """Number of regulated outputs."""
         return self.Cz.shape[1]
 
     @property
-    def is_lti(self):
+    def is_lti(self) -> bool:
         """True when no matrix depends on the parameter."""
         return all(
             not np.any(c[1:]) for c in self._coeffs.values()
         )
 
-    def depends_on_parameter(self, name):
+    def depends_on_parameter(self, name: str) -> bool:
         """Whether matrix ``name`` (e.g. ``"Bu"``) varies with rho."""
         if name not in self._coeffs:
             raise InvalidArgumentError(
@@ -371,7 +380,9 @@ class AffineLpvModel:
             )
         return bool(np.any(self._coeffs[name][1:]))
 
-    def check_rho(self, rho, *, name="rho"):
+    def check_rho(
+        self, rho: ArrayLike, *, name: str = "rho"
+    ) -> np.ndarray:
         """Validates a parameter value and returns it as a float array."""
         r = np.asarray(rho, dtype=float).reshape(-1)
         if r.size != self.num_params:
@@ -382,14 +393,14 @@ class AffineLpvModel:
             raise InvalidArgumentError(f"{name} has non-finite entries")
         return r
 
-    def contains(self, rho, *, tol=0.0):
+    def contains(self, rho: ArrayLike, *, tol: float = 0.0) -> bool:
         """Whether ``rho`` lies in the box (with slack ``tol``)."""
         r = self.check_rho(rho)
         return bool(
             np.all(r >= self._lo - tol) and np.all(r <= self._hi + tol)
         )
 
-    def vertices(self):
+    def vertices(self) -> np.ndarray:
         """The ``2**num_params`` corners of the box.
 
         Returns
@@ -404,7 +415,7 @@ class AffineLpvModel:
             -1 if self.num_params else 1, self.num_params
         )
 
-    def sample(self, num, *, seed=0):
+    def sample(self, num: int, *, seed: int | None = 0) -> np.ndarray:
         """Uniform random parameter values inside the box.
 
         Returns
@@ -419,7 +430,7 @@ class AffineLpvModel:
         c = self._coeffs[name]
         return c[0] + np.tensordot(r, c[1:], axes=1)
 
-    def evaluate(self, rho=()):
+    def evaluate(self, rho: ArrayLike = ()) -> LtiMatrices:
         """The model frozen at ``rho`` (an LTI system).
 
         Parameters
@@ -438,7 +449,9 @@ class AffineLpvModel:
 
     frozen = evaluate
 
-    def select_actuators(self, actuators):
+    def select_actuators(
+        self, actuators: Iterable[int]
+    ) -> "AffineLpvModel":
         """The same model with only some columns of ``Bu`` and ``Du``.
 
         Parameters
@@ -463,7 +476,7 @@ class AffineLpvModel:
             name=self.name,
         )
 
-    def to_dict(self):
+    def to_dict(self) -> dict[str, Any]:
         """A JSON-ready description (matrices as nested lists)."""
         d = {n: self._coeffs[n].tolist() for n in MATRIX_NAMES}
         d["rho_lower"] = self._lo.tolist()
@@ -473,7 +486,7 @@ class AffineLpvModel:
         return d
 
     @classmethod
-    def from_dict(cls, d):
+    def from_dict(cls, d: Mapping[str, Any]) -> Self:
         """Inverse of :meth:`to_dict`, strictly checked.
 
         The keys are those of the LPV model file

@@ -11,7 +11,7 @@ this module, not the other way round).
 """
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -67,7 +67,7 @@ _MAX_DEPTH = 8
 
 
 
-def show_value(value, limit=60):
+def show_value(value: object, limit: int = 60) -> str:
     """``repr(value)`` cut to ``limit`` characters, for a message (a
     hostile key or string must not make the line huge)."""
     text = repr(value)
@@ -152,7 +152,9 @@ def _vector(key, value):
     return arr
 
 
-def stack_shape(key, shape, p):
+def stack_shape(
+    key: str, shape: Sequence[int], p: int
+) -> tuple[tuple[int, ...], bool]:
     """The coefficient-stack shape ``(1 + p, rows, cols)`` of matrix
     ``key`` given as an array of ``shape``, and whether it is one matrix
     (constant in rho). Shared by the dict and the NPZ-header checks."""
@@ -174,7 +176,9 @@ def stack_shape(key, shape, p):
     return shape, False
 
 
-def check_dimensions(shapes, constant):
+def check_dimensions(
+    shapes: Mapping[str, Sequence[int]], constant: Mapping[str, bool]
+) -> None:
     """Checks the coefficient-stack shapes ``{key: (1 + p, rows, cols)}``
     against each other (the model's dimensions), for empty dimensions and
     against :data:`MAX_ENTRIES`, before any stack is built."""
@@ -222,7 +226,7 @@ def check_dimensions(shapes, constant):
         )
 
 
-def check_version(v):
+def check_version(v: object) -> None:
     if isinstance(v, np.ndarray) and v.shape == () and v.dtype.kind in "iu":
         v = v[()]
     if (isinstance(v, bool | np.bool_)

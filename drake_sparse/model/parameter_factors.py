@@ -8,11 +8,13 @@ by the user; :func:`scaled_factors` moves them to the coordinates the
 synthesis solves in.
 """
 
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
 
 from drake_sparse.common.errors import InvalidArgumentError
+from drake_sparse.model.lpv import AffineLpvModel
 
 __all__ = [
     "ParameterFactor",
@@ -38,12 +40,14 @@ class ParameterFactor:
     R: np.ndarray
 
     @property
-    def rank(self):
+    def rank(self) -> int:
         """The number of columns ``r``."""
         return self.L.shape[1]
 
 
-def parameter_factors(model, tol=1e-10):
+def parameter_factors(
+    model: AffineLpvModel, tol: float = 1e-10
+) -> list[ParameterFactor]:
     """Low-rank factors of each parameter's coefficient matrices (by SVD).
 
     Parameters
@@ -94,7 +98,12 @@ def parameter_factors(model, tol=1e-10):
     return out
 
 
-def check_factors(model, factors, *, rtol=1e-9):
+def check_factors(
+    model: AffineLpvModel,
+    factors: Iterable[ParameterFactor] | None,
+    *,
+    rtol: float = 1e-9,
+) -> list[ParameterFactor]:
     """Validated factors (computed when None); a one-line error naming
     ``factors`` when they do not reproduce the model's coefficients."""
     if factors is None:
@@ -126,7 +135,9 @@ def check_factors(model, factors, *, rtol=1e-9):
     return factors
 
 
-def scaled_factors(factors, nx, t):
+def scaled_factors(
+    factors: list[ParameterFactor], nx: int, t: float
+) -> list[ParameterFactor]:
     """The factors in the coordinates ``x = t x~``: ``Bw/t`` and ``t Cz``
     give ``L_z -> t L_z`` and ``R_w -> R_w / t`` (``A_j`` unchanged)."""
     if t == 1.0:

@@ -22,7 +22,9 @@ __all__ = ["is_relaxation"]
 MAX_SEARCHED_PARAMETERS = 16
 
 
-def is_relaxation(relaxed, model, *, rtol=1e-12):
+def is_relaxation(
+    relaxed: AffineLpvModel, model: AffineLpvModel, *, rtol: float = 1e-12
+) -> bool:
     """Whether ``relaxed`` is ``model`` frozen at a vertex of its box.
 
     Then every LMI of ``relaxed`` (its one vertex) is one of ``model``'s

@@ -29,7 +29,9 @@ non-finite entries in the data, which are refused before Clarabel sees them
 """
 
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any, cast
 
 import clarabel
 import numpy as np
@@ -37,6 +39,7 @@ import scipy.sparse as sp
 from pydrake.solvers import (
     ClarabelSolver,
     LinearConstraint,
+    LinearCost,
     MathematicalProgram,
     SolutionResult,
     SolverOptions,
@@ -149,12 +152,14 @@ class ClarabelResult:
     objective: float
     settings: dict = field(default_factory=dict)
 
-    def is_success(self):
+    def is_success(self) -> bool:
         """True when Clarabel reports ``Solved`` or ``AlmostSolved``."""
         return self.solution_result == SolutionResult.kSolutionFound
 
 
-def assemble(prog):
+def assemble(
+    prog: MathematicalProgram,
+) -> tuple[np.ndarray, float, sp.csc_matrix, np.ndarray, list[Any]]:
     """(q, const, A, b, cones) of Clarabel's conic form of ``prog``: the
     rows of :func:`drake_sparse.solvers.conic_program.read_program`'s data, PSD
     blocks as ``s = svec(F(x)) = b - A x`` (off-diagonals times sqrt 2)."""
@@ -185,7 +190,7 @@ def assemble(prog):
     return d.q, d.const, A, np.concatenate(b), cones
 
 
-def drake_abort_risk(prog):
+def drake_abort_risk(prog: MathematicalProgram) -> str | None:
     """Why Drake's bundled Clarabel would abort on ``prog``, or None.
 
     Drake 1.51's ClarabelSolver passes a finite bound beyond Clarabel's
@@ -214,17 +219,20 @@ def drake_abort_risk(prog):
                 return (f"a bound of {float(b[huge][0]):g} (beyond "
                         f"Clarabel's infinity {big:g}) in a linear "
                         "constraint")
-    for binding in prog.GetAllCosts():
-        ev = binding.evaluator()
-        if type(ev).__name__ == "LinearCost" and not (
-                np.all(np.isfinite(ev.a())) and np.isfinite(ev.b())):
-            return "a non-finite linear cost"
+    for cost in prog.GetAllCosts():
+        cev = cost.evaluator()
+        if type(cev).__name__ == "LinearCost":
+            lin = cast(LinearCost, cev)  # (its type, just above)
+            if not (np.all(np.isfinite(lin.a())) and np.isfinite(lin.b())):
+                return "a non-finite linear cost"
     return None
 
 
-def clarabel_settings(overrides):
+def clarabel_settings(
+    overrides: Mapping[str, Any] | None,
+) -> tuple[clarabel.DefaultSettings, dict[str, Any]]:
     s = clarabel.DefaultSettings()
-    merged = dict(DEFAULT_SETTINGS)
+    merged: dict[str, Any] = dict(DEFAULT_SETTINGS)
     merged.update(overrides or {})
     for k, val in merged.items():
         if not hasattr(s, k):
@@ -245,7 +253,14 @@ def clarabel_settings(overrides):
     return s, merged
 
 
-def run_clarabel(P, q, A, b, cones, settings):
+def run_clarabel(
+    P: sp.csc_matrix,
+    q: np.ndarray,
+    A: sp.csc_matrix,
+    b: np.ndarray,
+    cones: Sequence[Any],
+    settings: clarabel.DefaultSettings,
+) -> clarabel.DefaultSolution:
     """Clarabel's solve, a panic turned into ClarabelError."""
     try:
         return clarabel.DefaultSolver(P, q, A, b, cones, settings).solve()
@@ -257,7 +272,9 @@ def run_clarabel(P, q, A, b, cones, settings):
         ) from e
 
 
-def solve_with_clarabel(prog, settings=None):
+def solve_with_clarabel(
+    prog: MathematicalProgram, settings: Mapping[str, Any] | None = None
+) -> ClarabelResult:
     """Solves ``prog`` with the pip Clarabel.
 
     Parameters

@@ -24,13 +24,17 @@ non-finite entry raises :class:`NonFiniteDataError`. A bound beyond
 """
 
 from dataclasses import dataclass, field
+from typing import cast
 
 import numpy as np
 import scipy.sparse as sp
+from numpy.typing import ArrayLike
 from pydrake.solvers import (
     BoundingBoxConstraint,
     LinearConstraint,
+    LinearCost,
     LinearMatrixInequalityConstraint,
+    MathematicalProgram,
     PositiveSemidefiniteConstraint,
 )
 
@@ -89,14 +93,14 @@ class ConicData:
     blocks: list = field(default_factory=list)  # of PsdBlock
 
 
-def upper_indices(m):
+def upper_indices(m: int) -> tuple[np.ndarray, np.ndarray]:
     """``(i, j)``: the upper triangle of an ``m x m`` matrix, column by
     column."""
     j, i = np.tril_indices(m)  # (j, i) row-major lower = (i, j) col-major
     return i, j
 
 
-def check_finite(what, *arrays):
+def check_finite(what: str, *arrays: ArrayLike) -> None:
     """Raises :class:`NonFiniteDataError` unless every entry is finite."""
     for a in arrays:
         if not np.all(np.isfinite(a)):
@@ -181,7 +185,9 @@ def _psd_block(cols, n):
     return PsdBlock(m, i, j, np.zeros(k), C)
 
 
-def read_program(prog, who="the solver", infinity=1e20):
+def read_program(
+    prog: MathematicalProgram, who: str = "the solver", infinity: float = 1e20
+) -> ConicData:
     """The :class:`ConicData` of ``prog``.
 
     Parameters
@@ -220,38 +226,39 @@ def read_program(prog, who="the solver", infinity=1e20):
                 f"supported: {SUPPORTED}")
     q = np.zeros(n)
     const = 0.0
-    for binding in prog.GetAllCosts():
-        ev = binding.evaluator()
-        if type(ev).__name__ != "LinearCost":
+    for cost in prog.GetAllCosts():
+        cev = cost.evaluator()
+        if type(cev).__name__ != "LinearCost":
             raise UnsupportedProgramError(
-                f"{who} does not support {type(ev).__name__} ({binding}); "
+                f"{who} does not support {type(cev).__name__} ({cost}); "
                 "supported costs: LinearCost")
-        a = np.asarray(ev.a(), dtype=float)
-        check_finite(f"linear cost {binding}", a, [ev.b()])
-        np.add.at(q, prog.FindDecisionVariableIndices(binding.variables()),
+        lin = cast(LinearCost, cev)  # (its type, just above)
+        a = np.asarray(lin.a(), dtype=float)
+        check_finite(f"linear cost {cost}", a, [lin.b()])
+        np.add.at(q, prog.FindDecisionVariableIndices(cost.variables()),
                   a)
-        const += float(ev.b())
+        const += float(lin.b())
     eq, ineq = _Rows(), _Rows()
     for binding in prog.GetAllConstraints():
         if isinstance(binding.evaluator(), LinearConstraint):
             _linear_rows(prog, eq, ineq, binding, infinity)
     blocks = []
-    for binding in prog.linear_matrix_inequality_constraints():
-        F = [np.asarray(f, dtype=float) for f in binding.evaluator().F()]
+    for lmi in prog.linear_matrix_inequality_constraints():
+        F = [np.asarray(f, dtype=float) for f in lmi.evaluator().F()]
         F0 = F[0]
         Fk = np.array(F[1:]).reshape(len(F) - 1, *F0.shape)
         check_finite("a linear matrix inequality", F0, Fk)
-        cols = prog.FindDecisionVariableIndices(binding.variables())
+        cols = prog.FindDecisionVariableIndices(lmi.variables())
         if F0.shape[0] == 1:
             # A 1 x 1 LMI is a linear inequality F0 + f^T x >= 0.
             ineq.add(-Fk[:, 0, 0].reshape(1, -1), F0[0, 0], cols)
             continue
         blocks.append(_lmi_block(F0, Fk, cols, n))
-    for binding in prog.positive_semidefinite_constraints():
-        m = binding.evaluator().matrix_rows()
-        cols = np.asarray(prog.FindDecisionVariableIndices(
-            binding.variables())).reshape(m, m, order="F")
-        blocks.append(_psd_block(cols, n))
+    for psd in prog.positive_semidefinite_constraints():
+        m = psd.evaluator().matrix_rows()
+        idx = np.asarray(prog.FindDecisionVariableIndices(
+            psd.variables())).reshape(m, m, order="F")
+        blocks.append(_psd_block(idx, n))
     A_eq, b_eq = eq.matrix(n)
     G_l, h_l = ineq.matrix(n)
     check_finite("the constraint right-hand side", b_eq, h_l)

@@ -30,7 +30,7 @@ import sys
 import time
 from collections.abc import Mapping
 from contextlib import redirect_stdout
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, TextIO
 
 import numpy as np
 import scipy.sparse as sp
@@ -122,7 +122,12 @@ class ProgressWatch:
     _OWN = re.compile(r"^\s*(pcost\b|Optimal solution found|Terminated|"
                       r"Certificate of|Primal infeasib|Dual infeasib)")
 
-    def __init__(self, echo=None, growth=5.0, passthrough=None):
+    def __init__(
+        self,
+        echo: TextIO | None = None,
+        growth: float = 5.0,
+        passthrough: TextIO | None = None,
+    ) -> None:
         self.echo = echo
         self.passthrough = passthrough
         self.growth = growth
@@ -132,7 +137,7 @@ class ProgressWatch:
         self.lines = 0
         self._buf = ""
 
-    def write(self, text):
+    def write(self, text: str) -> int:
         self._buf += text
         *done, self._buf = self._buf.split("\n")
         for line in done:
@@ -142,7 +147,7 @@ class ProgressWatch:
                 out.write(line + "\n")
         return len(text)
 
-    def flush(self):
+    def flush(self) -> None:
         for out in (self.echo, self.passthrough):
             if out is not None:
                 out.flush()
@@ -165,7 +170,7 @@ class ProgressWatch:
         self.best = min(self.best, res)
         return True
 
-    def diverged(self):
+    def diverged(self) -> bool:
         """Whether the latest iterate diverges from a nearly converged
         one (see the class docstring)."""
         return self.near and self.last > self.growth * self.best
@@ -305,7 +310,9 @@ def _result(x, key, iters, elapsed, q, const, merged):
         settings=merged)
 
 
-def solve_with_cvxopt(prog, settings=None):
+def solve_with_cvxopt(
+    prog: MathematicalProgram, settings: Mapping[str, Any] | None = None
+) -> CvxoptResult:
     """Solves ``prog`` with CVXOPT's ``conelp`` and the sparse KKT solver.
 
     Parameters

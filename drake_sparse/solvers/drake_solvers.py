@@ -24,16 +24,19 @@ result with ``SolutionResult.kInvalidInput``).
 
 import time
 from collections.abc import Mapping
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from pydrake.solvers import (
     ClarabelSolver,
+    ClarabelSolverDetails,
     CsdpSolver,
     MathematicalProgram,
     MathematicalProgramResult,
     MosekSolver,
+    MosekSolverDetails,
     ScsSolver,
+    ScsSolverDetails,
     SolutionResult,
     SolverOptions,
 )
@@ -119,7 +122,8 @@ class DrakeSdpSolver(SdpSolver):
         -------
         tuple
         """
-        d = result.get_solver_details()
+        # The solver's own details type (CSDP's has return_code).
+        d: Any = result.get_solver_details()
         return f"return_code {d.return_code}", float(elapsed), None
 
     def outcome(self, result: MathematicalProgramResult,
@@ -217,7 +221,7 @@ class DrakeClarabelSolver(DrakeSdpSolver):
         -------
         tuple
         """
-        d = result.get_solver_details()
+        d = cast(ClarabelSolverDetails, result.get_solver_details())
         return d.status, float(d.solve_time), int(d.iterations)
 
     def outcome(self, result: MathematicalProgramResult,
@@ -278,7 +282,7 @@ class DrakeMosekSolver(DrakeSdpSolver):
         -------
         tuple
         """
-        d = result.get_solver_details()
+        d = cast(MosekSolverDetails, result.get_solver_details())
         return (f"rescode {d.rescode}, solution_status {d.solution_status}",
                 float(d.optimizer_time), None)
 
@@ -312,7 +316,7 @@ class DrakeScsSolver(DrakeSdpSolver):
         -------
         tuple
         """
-        d = result.get_solver_details()
+        d = cast(ScsSolverDetails, result.get_solver_details())
         # Drake reports SCS's times in milliseconds.
         t = (d.scs_setup_time + d.scs_solve_time) / 1e3
         return f"scs_status {d.scs_status}", float(t), int(d.iter)
@@ -333,7 +337,7 @@ class DrakeScsSolver(DrakeSdpSolver):
         Outcome
         """
         out = super().outcome(result, status)
-        d = result.get_solver_details()
+        d = cast(ScsSolverDetails, result.get_solver_details())
         if out is Outcome.SOLVED and d.scs_status == _SCS_SOLVED_INACCURATE:
             return Outcome.ALMOST_SOLVED
         return out

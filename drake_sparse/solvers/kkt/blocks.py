@@ -13,9 +13,13 @@ blocks of one LMI in compressed form
 (:class:`drake_sparse.solvers.kkt.compress.KronGroup`).
 """
 
+from collections.abc import Sequence
+from typing import Any
+
 import numpy as np
 import scipy.sparse as sp
 
+from drake_sparse.solvers.conic_program import PsdBlock
 from drake_sparse.solvers.kkt.compress import (
     KronGroup,
     parallel_columns,
@@ -61,13 +65,16 @@ class Block:
     (:func:`drake_sparse.solvers.kkt.compress.parallel_columns`).
     """
 
-    def __init__(self, blk, cols, compress=True):
+    def __init__(
+        self, blk: PsdBlock, cols: np.ndarray, compress: bool = True
+    ) -> None:
         C = blk.C[:, cols].tocsr()
         rows = np.flatnonzero(np.diff(C.indptr))
         Cr = C[rows].tocsc()
         self.vars = np.flatnonzero(np.diff(Cr.indptr))
         C = Cr[:, self.vars].tocsc()  # (n_p, n_v)
-        self.base, self.scale = None, None
+        self.base: np.ndarray | None = None
+        self.scale: np.ndarray | None = None
         if compress and _may_have_parallel(C):
             keep, base, scale = parallel_columns(C)
             if keep.size < C.shape[1]:
@@ -81,7 +88,8 @@ class Block:
         # Dense when that is cheaper (the vertex form's small blocks).
         # ``Cg = diag(g) C``: T's row factor g_p (see schur).
         if C.nnz > _DENSE * C.shape[0] * C.shape[1]:
-            self.C = C.toarray()
+            # (numpy.ndarray, or a scipy.sparse CSR matrix)
+            self.C: Any = C.toarray()
             self.CgT, self.CT = (self.g[:, None] * self.C).T.copy(), None
         else:
             self.C = C
@@ -89,11 +97,12 @@ class Block:
             self.CgT = (sp.diags(self.g) @ C).T.tocsr()
         # T' (see schur), kept between calls: a fresh n_p^2 array every
         # iteration is page faults (the 16-bar wing's 96-block: 2368^2).
-        self._T = None
-        self._parts = None  # scaled_rows' chunks, made at first use
+        self._T: np.ndarray | None = None
+        # scaled_rows' chunks, made at first use
+        self._parts: Any = None
         # schur()'s expansion indices, n_v^2 each: made on first use (a
         # block summed in a KronGroup never needs them).
-        self._expand = None
+        self._expand: tuple[np.ndarray, np.ndarray] | None = None
 
     def _t_columns(self, S):
         """``T'[p, q] = 2 g_q (S_ac S_bd + S_ad S_bc)`` (``p = (a, b)``,
@@ -117,12 +126,13 @@ class Block:
             t += u
         return T
 
-    def schur(self, R):
+    def schur(self, R: np.ndarray) -> np.ndarray:
         """``C^T T C`` for the scaling ``R`` (see the module docstring)."""
         Q = self.base_schur(R)
         if self.base is None:
             return Q
         base, scale, n_v = self.base, self.scale, self.base.size
+        assert scale is not None  # set with base
         if self._expand is None:
             self._expand = ((base[:, None] * Q.shape[0]
                              + base[None, :]).ravel(),
@@ -130,7 +140,7 @@ class Block:
         bidx, outer = self._expand
         return (Q.ravel().take(bidx) * outer).reshape(n_v, n_v)
 
-    def base_schur(self, R):
+    def base_schur(self, R: np.ndarray) -> np.ndarray:
         """``Cb^T T Cb`` over the base columns (all columns when not
         compressed): ``(diag(g) Cb)^T T' Cb`` with ``T'`` of
         :meth:`_t_columns`."""
@@ -163,7 +173,7 @@ class Block:
         c, d, w = sym_packing(m)
         return parts, c, d, w
 
-    def scaled_rows(self, R):
+    def scaled_rows(self, R: np.ndarray) -> np.ndarray:
         """``Y``, shape ``(m (m + 1) / 2, n_b)`` (``n_b`` base columns,
         Fortran order): column ``k`` is
         :func:`~drake_sparse.solvers.kkt.compress.pack_sym` of ``R^T F_k R``.
@@ -190,7 +200,9 @@ class Block:
             Yt[k0:k1] = Yk
         return Yt.T
 
-    def scaled(self, R):
+    def scaled(
+        self, R: np.ndarray
+    ) -> tuple[Reflectors | None, np.ndarray]:
         """``(Q, Y)``: ``Q Y`` the upper-triangle entries of ``R^T F_k R``
         (off-diagonal ones times ``sqrt 2``; ``Y^T Y`` the block's ``H``,
         without forming it), reduced by a QR factorisation to at most
@@ -203,11 +215,14 @@ class Block:
             Q = Reflectors.factor(Y)
             Y = np.triu(Q.qr[:Y.shape[1]])
         if self.base is not None:
+            assert self.scale is not None  # set with base
             Y = Y[:, self.base] * self.scale[None, :]
         return Q, Y
 
 
-def group_blocks(blocks, n):
+def group_blocks(
+    blocks: Sequence[Block], n: int
+) -> list[tuple[list[int], np.ndarray, KronGroup | None]]:
     """Blocks summed before the scatter into ``H`` (one scatter a group,
     not a block): ``(members, flat indices into H, KronGroup or None)``.
 
@@ -225,7 +240,7 @@ def group_blocks(blocks, n):
         return b.vars[first], b.base, b.scale
 
     made = [bases(b) for b in blocks]
-    by_keep = {}
+    by_keep: dict[bytes, list[int]] = {}
     for k, mk in enumerate(made):
         by_keep.setdefault(mk[0].tobytes(), []).append(k)
     groups = []

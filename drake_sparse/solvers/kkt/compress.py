@@ -15,9 +15,11 @@ to those of ``R^T F R`` in the packed storage of :func:`pack_sym`.
 """
 
 import functools
+from collections.abc import Sequence
 
 import numpy as np
 import scipy.sparse as sp
+from numpy.typing import ArrayLike
 
 from drake_sparse.common.errors import InvalidArgumentError
 
@@ -37,7 +39,9 @@ _RTOL = 1e-12
 _DENSE_MAX = 4_000_000
 
 
-def parallel_columns(C, rtol=_RTOL):
+def parallel_columns(
+    C: np.ndarray | sp.spmatrix, rtol: float = _RTOL
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Base columns of ``C`` and every column as a multiple of one.
 
     Parameters
@@ -72,8 +76,10 @@ def parallel_columns(C, rtol=_RTOL):
         raise InvalidArgumentError("C has a zero column")
     if C.shape[0] * n <= _DENSE_MAX:
         return _parallel_dense(C.toarray(), rtol)
-    classes = {}  # row pattern -> [(base index, normalised values)]
-    keep, base, scale = [], np.empty(n, int), np.empty(n)
+    # row pattern -> [(base index, normalised values, first entry)]
+    classes: dict[bytes, list[tuple[int, np.ndarray, float]]] = {}
+    keep: list[int] = []
+    base, scale = np.empty(n, int), np.empty(n)
     for k in range(n):
         lo, hi = C.indptr[k], C.indptr[k + 1]
         data = C.data[lo:hi]
@@ -160,13 +166,20 @@ class KronGroup:
     True
     """
 
-    def __init__(self, base, scales, max_classes=4, rtol=_RTOL):
+    def __init__(
+        self,
+        base: ArrayLike,
+        scales: ArrayLike,
+        max_classes: int = 4,
+        rtol: float = _RTOL,
+    ) -> None:
         base = np.asarray(base)
         S = np.atleast_2d(np.asarray(scales, dtype=float))
         n_v = base.size
         nb = int(base.max()) + 1
         members = [np.flatnonzero(base == i) for i in range(nb)]
-        classes = {}  # (size, rounded pattern) -> [base indices]
+        # (size, rounded pattern) -> [base indices]
+        classes: dict[tuple[int, bytes], list[int]] = {}
         for i, K in enumerate(members):
             P = S[:, K]
             key = (K.size, np.round(P, 9).tobytes())
@@ -196,7 +209,7 @@ class KronGroup:
                                     pd.shape[1])))
         self.n_v = n_v
 
-    def sum(self, Q):
+    def sum(self, Q: Sequence[np.ndarray] | np.ndarray) -> np.ndarray:
         """``sum_v D_v^T Q_v D_v`` (``n_v x n_v``) of the blocks'
         compressed Schur complements ``Q`` (a sequence of ``nb x nb``)."""
         Qs = np.asarray(Q)
@@ -209,7 +222,9 @@ class KronGroup:
         return H
 
 
-def congruence_rows(R, a, b, g):
+def congruence_rows(
+    R: np.ndarray, a: np.ndarray, b: np.ndarray, g: np.ndarray
+) -> np.ndarray:
     """The linear map from ``F``'s upper-triangle entries ``(a_p, b_p)``
     to ``pack_sym(R^T F R)``.
 
@@ -245,7 +260,7 @@ def congruence_rows(R, a, b, g):
 
 
 @functools.lru_cache(maxsize=64)
-def sym_packing(m):
+def sym_packing(m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(c, d, w)``: the upper triangle of an ``m x m`` matrix by rows and
     the weights (1 on the diagonal, ``sqrt 2`` off it), read-only (made
     once a size: the KKT solves pack every block several times an
@@ -257,7 +272,7 @@ def sym_packing(m):
     return c, d, w
 
 
-def pack_sym(Z):
+def pack_sym(Z: np.ndarray) -> np.ndarray:
     """The upper triangle of a symmetric ``Z`` by rows, off-diagonal
     entries times ``sqrt 2`` (so that ``|pack_sym(Z)|^2 = tr(Z^2)``).
 
@@ -272,7 +287,7 @@ def pack_sym(Z):
     return Z[c, d] * w
 
 
-def unpack_sym(v, m):
+def unpack_sym(v: np.ndarray, m: int) -> np.ndarray:
     """The symmetric ``m x m`` matrix of :func:`pack_sym`'s ``v``."""
     c, d, w = sym_packing(m)
     v = v / w

@@ -9,11 +9,19 @@ the ``f(x, y, z)`` CVXOPT's ``conelp`` calls: it overwrites ``x, y, z``
 with ``ux, uy, W uz``.
 """
 
+from collections.abc import Sequence
+from typing import Any, Self
+
 import numpy as np
 import scipy.linalg as sla
 import scipy.linalg.lapack as lapack
+from numpy.typing import ArrayLike
 
 from drake_sparse.solvers.kkt.compress import pack_sym, unpack_sym
+from drake_sparse.solvers.kkt.stacked_qr import StackedQr
+
+# A Cholesky factor as scipy.linalg.cho_factor returns it: (c, lower).
+_Cholesky = tuple[np.ndarray, bool]
 
 # Refinement of each solve on the exact operator: at most this many steps,
 # until the residual is below this fraction of the right-hand side.
@@ -24,13 +32,23 @@ _REFINE_TOL = 1e-13
 class Solve:
     """``f(x, y, z)`` of one factorisation (see :class:`SparseLmiKkt`)."""
 
-    def __init__(self, kkt, di, R, L, K, plus_ata):
+    def __init__(
+        self,
+        kkt: Any,
+        di: np.ndarray,
+        R: Sequence[np.ndarray],
+        L: _Cholesky,
+        K: _Cholesky | None,
+        plus_ata: bool,
+    ) -> None:
+        # kkt: the SparseLmiKkt (its module imports this one).
         self.kkt, self.di, self.R = kkt, di, R
         self.L, self.K, self.plus_ata = L, K, plus_ata
         # Runs of consecutive blocks of one size (the vertex form's blocks
         # of one LMI), their scalings stacked: one batched product a run
         # instead of one a block (37 blocks on the 5-bar wing).
-        self.runs = []
+        self.runs: list[tuple[int, int, int, np.ndarray, np.ndarray,
+                              np.ndarray]] = []
         sizes, off = kkt.sizes, kkt.offsets
         t0 = 0
         while t0 < len(sizes):
@@ -171,12 +189,12 @@ class Reflectors:
     True
     """
 
-    def __init__(self, qr, tau):
+    def __init__(self, qr: np.ndarray, tau: np.ndarray) -> None:
         self.qr, self.tau = qr, tau
         self.ncols = qr.shape[1]
 
     @classmethod
-    def factor(cls, Y):
+    def factor(cls, Y: np.ndarray) -> Self:
         """The reflectors of ``Y`` (copied; ``ArithmeticError`` when
         LAPACK fails)."""
         if Y.shape[1] == 0:
@@ -197,11 +215,11 @@ class Reflectors:
             raise ArithmeticError(f"LAPACK dormqr failed ({info})")
         return cq.ravel()
 
-    def t_apply(self, u):
+    def t_apply(self, u: ArrayLike) -> np.ndarray:
         """``Q^T u`` (the first ``n`` entries: thin ``Q``)."""
         return self._ormqr(np.array(u, dtype=float), True)[:self.ncols]
 
-    def apply(self, v):
+    def apply(self, v: ArrayLike) -> np.ndarray:
         """``Q v`` (thin ``Q``: ``v`` of length ``n``)."""
         c = np.zeros(self.qr.shape[0])
         c[:self.ncols] = v
@@ -214,7 +232,17 @@ class QrSolve(Solve):
     + Q^T u)`` and ``W uz = Q (R_Y^-T (bx - A^T uy) + Q^T u) - u``, ``uy``
     from ``K uy = A H^-1 (bx + R_Y^T Q^T u) - by``."""
 
-    def __init__(self, kkt, di, R, L, K, plus_ata, Q, Qb):
+    def __init__(
+        self,
+        kkt: Any,
+        di: np.ndarray,
+        R: Sequence[np.ndarray],
+        L: _Cholesky,
+        K: _Cholesky | None,
+        plus_ata: bool,
+        Q: StackedQr,
+        Qb: Sequence[Reflectors | None],
+    ) -> None:
         super().__init__(kkt, di, R, L, K, plus_ata)
         self.Q, self.Qb = Q, Qb
 
@@ -274,7 +302,7 @@ class QrSolve(Solve):
         z[:] = _cvx(out)
 
 
-_TRI = {}
+_TRI: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
 
 def _masks(m):

@@ -55,10 +55,14 @@ solve 0.77x Clarabel's time instead of 1.6x (loaded machine, medians of
 3 in one process; ``benchmarks/bench_synthesis.py`` case ``paper``).
 """
 
+from collections.abc import Callable, Sequence
+from typing import Any
+
 import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 
+from drake_sparse.solvers.conic_program import PsdBlock
 from drake_sparse.solvers.kkt.blocks import Block, group_blocks
 from drake_sparse.solvers.kkt.factor_solve import QrSolve, Solve
 from drake_sparse.solvers.kkt.stacked_qr import StackedQr
@@ -118,9 +122,20 @@ class SparseLmiKkt:
     and those that needed a ridge.
     """
 
-    def __init__(self, G_l, blocks, A, cols, max_pivot_loss=1e9,
-                 accurate=None, switch_pivot_loss=1e8, compress=True,
-                 own_qr=True, qr_max_entries=2e7, diverged=None):
+    def __init__(
+        self,
+        G_l: sp.spmatrix | np.ndarray,
+        blocks: Sequence[PsdBlock],
+        A: sp.spmatrix | np.ndarray,
+        cols: np.ndarray,
+        max_pivot_loss: float = 1e9,
+        accurate: Callable[[], Callable[[Any], Any]] | None = None,
+        switch_pivot_loss: float = 1e8,
+        compress: bool = True,
+        own_qr: bool = True,
+        qr_max_entries: float = 2e7,
+        diverged: Callable[[], bool] | None = None,
+    ) -> None:
         self.G_l = sp.csr_matrix(G_l)
         self.A = sp.csr_matrix(A)
         self.n = len(cols)
@@ -157,7 +172,8 @@ class SparseLmiKkt:
         self.ridged = 0
         self.refine_norm = 0.0  # the largest relative residual left
         self.max_pivot_loss = max_pivot_loss
-        self.accurate = accurate
+        # The factory, then (once switched) the kktsolver it made.
+        self.accurate: Any = accurate
         self.switch_pivot_loss = switch_pivot_loss
         self.switched = False
         # The QR endgame's rows: 'l' rows, then at most min(m (m + 1) / 2,
@@ -321,7 +337,7 @@ class SparseLmiKkt:
         raise ArithmeticError("singular KKT system")
 
 
-def full_vec(blk, cols):
+def full_vec(blk: PsdBlock, cols: np.ndarray) -> sp.csr_matrix:
     """``G`` rows of a PSD block: ``-vec(F_k)`` for every variable ``k`` in
     ``cols``, both triangles, column-major (CVXOPT's 's' storage)."""
     C = blk.C[:, cols].tocoo()

@@ -24,8 +24,12 @@ by ``dormqr`` (:meth:`StackedQr.t_apply`, :meth:`StackedQr.apply`; the
 thin ``Q`` of ``Y``'s rows in their original order).
 """
 
+from collections.abc import Sequence
+from typing import Self
+
 import numpy as np
 import scipy.linalg.lapack as lapack
+from numpy.typing import ArrayLike
 
 from drake_sparse.common.errors import InvalidArgumentError
 
@@ -74,8 +78,25 @@ class StackedQr:
     True
     """
 
+    # Set by factor (see its steps).
+    n: int
+    rows: int
+    blocks: list[tuple[int, int, np.ndarray]]
+    local: dict[int, tuple[np.ndarray | None, np.ndarray | None, int]]
+    rest_rows: list[tuple[int, int]]
+    shared: np.ndarray
+    r2: int
+    q2: tuple[np.ndarray, np.ndarray] | None
+    others: list[int]
+    top_rows: list[tuple[int, int]]
+    qf: tuple[np.ndarray, np.ndarray]
+    f_rows: int
+    R: np.ndarray
+
     @classmethod
-    def factor(cls, Y, blocks):
+    def factor(
+        cls, Y: np.ndarray, blocks: Sequence[tuple[int, int, ArrayLike]]
+    ) -> Self:
         """Factors ``Y``; ``blocks`` lists ``(lo, hi, cols)`` per row block
         (rows ``lo:hi`` of ``Y``, in order, covering every row; ``cols``
         the increasing columns outside which the rows are zero)."""
@@ -148,7 +169,7 @@ class StackedQr:
             self.R = np.vstack([self.R, np.zeros((n - self.f_rows, n))])
         return self
 
-    def t_apply(self, u):
+    def t_apply(self, u: ArrayLike) -> np.ndarray:
         """``Q^T u`` for ``u`` of length ``Y.shape[0]`` (length ``n``)."""
         u = np.asarray(u, dtype=float)
         parts = [u[self.blocks[i][0]:self.blocks[i][1]]
@@ -169,7 +190,7 @@ class StackedQr:
         out[:m] = _ormqr(*self.qf, f, True).ravel()[:m]
         return out
 
-    def apply(self, v):
+    def apply(self, v: ArrayLike) -> np.ndarray:
         """``Q v`` (thin ``Q``: ``v`` of length ``n``; length
         ``Y.shape[0]``, rows in ``Y``'s order)."""
         c = np.zeros(self.f_rows)
