@@ -118,15 +118,11 @@ def test_the_names_typed_for_checkers_are_the_api_table():
         assert name in defined, f"{name} is not defined in {module}"
 
 
-# Modules whose every public function and class is annotated, checked by
+# Every module: each public function and class annotated, and checked by
 # mypy (with the configuration in pyproject.toml).
-TYPED = [
-    "__init__.py", "common/spec.py", "systems/disturbance.py",
-    "systems/closed_loop.py", "systems/plant_model.py",
-    "systems/simulation.py", "systems/replay.py", "systems/run_metrics.py",
-    "common/resources.py",
-    "wing/closed_loop.py", "wing/plant.py",
-]  # fmt: skip
+TYPED = sorted(
+    str(p.relative_to(PACKAGE)) for p in PACKAGE.rglob("*.py")
+)
 
 USER_SCRIPT = '''
 import numpy as np
@@ -230,14 +226,14 @@ def test_public_functions_of_the_typed_modules_are_annotated():
                 if not isinstance(fn, ast.FunctionDef):
                     continue
                 if fn.name.startswith("_") and fn.name not in (
-                    "__getattr__", "__dir__",
+                    "__getattr__", "__dir__", "__init__",
                 ):  # fmt: skip
                     continue
                 args = [
                     a for a in fn.args.args + fn.args.kwonlyargs
                     if a.arg not in ("self", "cls")
                 ]  # fmt: skip
-                if fn.returns is None or any(
+                if (fn.returns is None and fn.name != "__init__") or any(
                     a.annotation is None for a in args
                 ):
                     missing.append(f"{name}:{fn.lineno} {fn.name}")
@@ -247,7 +243,7 @@ def test_public_functions_of_the_typed_modules_are_annotated():
 def test_no_test_skips_on_an_import_error_of_the_project():
     # An import error of the package must fail the suite, not skip tests.
     offenders = []
-    for path in sorted((ROOT / "tests").glob("*.py")):
+    for path in sorted((ROOT / "tests").rglob("*.py")):
         for node in ast.walk(ast.parse(path.read_text())):
             if (
                 isinstance(node, ast.Call)
