@@ -10,8 +10,10 @@ Kept apart from the commands so that the defaults can be read
 import argparse
 import json
 import math
+import os
 import sys
 from collections.abc import Iterable
+from typing import TYPE_CHECKING, NoReturn
 
 from drake_sparse.common.errors import InvalidArgumentError
 from drake_sparse.common.spec import (
@@ -21,6 +23,10 @@ from drake_sparse.common.spec import (
     validate_duration,
 )
 from drake_sparse.common.untrusted import for_terminal
+
+if TYPE_CHECKING:
+    # Imported when used: the command line starts without numpy (--help).
+    from drake_sparse.model.lpv import AffineLpvModel
 
 __all__: list[str] = []
 
@@ -36,7 +42,7 @@ _WING_FLAGS = {"model": "--model", "max_angle": "--max-angle",
                "num_bars": "--num-bars"}
 
 
-def box_warning(max_angle, arg_name):
+def box_warning(max_angle: float, arg_name: str) -> str | None:
     """The warning for a box too large for the model, or None."""
     if max_angle <= BOX_WARNING_ANGLE:
         return None
@@ -118,7 +124,7 @@ def check_max_angle(
     return warning
 
 
-def check_sweep_args(args) -> None:
+def check_sweep_args(args: argparse.Namespace) -> None:
     """The checks of ``sweep`` shared with ``design`` and ``study`` (the
     box angle, the simulated duration), before any work.
 
@@ -132,7 +138,7 @@ def check_sweep_args(args) -> None:
     validate_duration(args.duration, name="--duration")
 
 
-def is_design_file(path):
+def is_design_file(path: str | os.PathLike[str]) -> bool:
     """True if ``path`` holds a JSON design file (``format`` matches)."""
     from drake_sparse.design.design_file import DESIGN_FORMAT
 
@@ -144,7 +150,7 @@ def is_design_file(path):
     return isinstance(data, dict) and data.get("format") == DESIGN_FORMAT
 
 
-def check_design_args(args):
+def check_design_args(args: argparse.Namespace) -> None:
     """Input checks of ``design`` that need no model (before any work)."""
     for name in ("gamma_ub", "sqrt_gamma_ub", "gamma0"):
         v = getattr(args, name)
@@ -157,7 +163,9 @@ def check_design_args(args):
         check_max_angle(args.max_angle, [args.model], command="design")
 
 
-def model_from_file(args, defaults):
+def model_from_file(
+    args: argparse.Namespace, defaults: argparse.Namespace
+) -> "AffineLpvModel":
     """The plant of ``--model-file``; the wing's own flags do not apply.
 
     ``defaults`` are the ``design`` options of an empty command line
@@ -223,7 +231,7 @@ class _AvailableSolvers:
 class OneLineParser(argparse.ArgumentParser):
     """argparse with one-line errors (exit code 2, no usage block)."""
 
-    def error(self, message):
+    def error(self, message: str) -> NoReturn:
         from drake_sparse.common.untrusted import for_terminal
 
         # The message quotes the offending argument as typed.
@@ -231,7 +239,7 @@ class OneLineParser(argparse.ArgumentParser):
         self.exit(2, for_terminal(f"{line} (see --help)") + "\n")
 
 
-def default_scenario():
+def default_scenario() -> str | None:
     """The default ``--config`` of ``study``: ``study.yaml``, installed
     (drake_sparse/models) or in a checkout (models/); None if absent."""
     from drake_sparse.common.resources import model_path
@@ -242,7 +250,7 @@ def default_scenario():
         return None
 
 
-def add_design_arguments(parser):
+def add_design_arguments(parser: argparse.ArgumentParser) -> None:
     """Adds the options of ``drake-sparse design`` to ``parser``."""
     parser.add_argument("--model", choices=["lti", "lpv"], default="lpv")
     parser.add_argument(
@@ -334,7 +342,7 @@ def add_design_arguments(parser):
     )
 
 
-def add_study_arguments(parser):
+def add_study_arguments(parser: argparse.ArgumentParser) -> None:
     """Adds the options of ``drake-sparse study`` to ``parser``."""
     parser.add_argument(
         "--config",
@@ -369,7 +377,7 @@ def add_study_arguments(parser):
     add_executor_arguments(parser)
 
 
-def add_verify_arguments(parser):
+def add_verify_arguments(parser: argparse.ArgumentParser) -> None:
     """Adds the options of ``drake-sparse verify`` to ``parser``."""
     parser.add_argument(
         "file", help="a design file written by 'design' or 'study'"
@@ -382,7 +390,7 @@ def add_verify_arguments(parser):
     )
 
 
-def design_defaults():
+def design_defaults() -> argparse.Namespace:
     """The ``design`` options as parsed from an empty command line.
 
     Returns
@@ -394,7 +402,9 @@ def design_defaults():
     return parser.parse_args([])
 
 
-def add_sweep_parser(sub):
+def add_sweep_parser(
+    sub: argparse._SubParsersAction,
+) -> argparse.ArgumentParser:
     """Adds the ``sweep`` sub-command to the CLI's sub-parsers; returns
     its parser (the command is bound in :mod:`drake_sparse.cli.main`)."""
     from drake_sparse.common.executor import add_executor_arguments

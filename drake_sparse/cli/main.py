@@ -31,6 +31,7 @@ import os
 import re
 import sys
 import time
+from collections.abc import Sequence
 
 from drake_sparse.cli.arguments import (
     OneLineParser,
@@ -90,7 +91,7 @@ class _Progress:
         notify("step", f"{self.prefix} still {doing}")
 
 
-def next_step(line):
+def next_step(line: str) -> str:
     """What runs after a progress line of the reweighting loop or study."""
     stage = re.search(r"; now ((?:designing|simulating) .*)$", line)
     if stage:
@@ -297,7 +298,7 @@ def _sweep(args):
     return 0
 
 
-def make_parser():
+def make_parser() -> OneLineParser:
     """The argument parser of the ``drake-sparse`` command."""
     parser = OneLineParser(
         prog="drake-sparse",
@@ -349,7 +350,7 @@ def _interrupt_message(command, output=None):
     )
 
 
-def run_command(args):
+def run_command(args: argparse.Namespace) -> int:
     """Runs a parsed command; the user's errors become one line (2).
 
     The user's errors, by class: every :class:`DrakeSparseError` (bad
@@ -381,7 +382,7 @@ def _worker_main(argv):
         return e.exit_code  # the supervisor prints the line
 
 
-def main(argv=None):
+def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``drake-sparse``.
 
     Parameters

@@ -14,12 +14,12 @@ Examples
 (10, [])
 """
 
-from collections.abc import Sequence
-from typing import Any
+from collections.abc import Callable, Sequence
+from typing import Any, cast
 
 import numpy as np
 from pydrake.geometry import Meshcat
-from pydrake.systems.framework import Context
+from pydrake.systems.framework import Context, Diagram
 from pydrake.systems.primitives import LinearSystem
 
 from drake_sparse.systems.closed_loop import (
@@ -52,7 +52,9 @@ WING_PORTS: dict[str, Any] = dict(
 )
 
 
-def wing_markers(params: WingParams) -> Any:
+def wing_markers(
+    params: WingParams,
+) -> Callable[[ClosedLoop, Context], list[ActuatorMarker]]:
     """The marker callback for a wing: each bar's force point and normal.
 
     The wing's SDF has a sphere named ``actuator_marker`` at each bar's
@@ -66,8 +68,12 @@ def wing_markers(params: WingParams) -> Any:
     """
     n, thickness = int(params.num_bars), float(params.thickness)
 
-    def markers(closed_loop: ClosedLoop, context: Context):
-        plant = wing_plant(closed_loop.plant)
+    def markers(
+        closed_loop: ClosedLoop, context: Context
+    ) -> list[ActuatorMarker]:
+        # The wing loop's plant is MakeWingPlant's Diagram (ClosedLoop types
+        # it as any System).
+        plant = wing_plant(cast(Diagram, closed_loop.plant))
         bodies = [plant.GetBodyByName(f"bar_{j}") for j in range(n)]
         found: list[ActuatorMarker] = body_markers(
             closed_loop, context, plant, bodies, clearance=0.5 * thickness

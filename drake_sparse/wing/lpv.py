@@ -37,11 +37,17 @@ import numbers
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 from pydrake.systems.primitives import Linearize
 
 from drake_sparse.common.errors import InvalidArgumentError
 from drake_sparse.model.lpv import AffineLpvModel
-from drake_sparse.wing.plant import MakeWingPlant, validated_params, wing_plant
+from drake_sparse.wing.plant import (
+    MakeWingPlant,
+    WingParams,
+    validated_params,
+    wing_plant,
+)
 
 __all__ = [
     "OutputWeights",
@@ -85,7 +91,7 @@ class OutputWeights:
     # Weight c on each control force u_i in z [1/N]; 0 leaves u out of z.
     control_weight: float = 0.0
 
-    def validate(self):
+    def validate(self) -> None:
         """Checks every field.
 
         Raises
@@ -95,7 +101,8 @@ class OutputWeights:
             least one of them > 0.
         """
         for name in ("angle_weight", "rate_weight", "control_weight"):
-            value = getattr(self, name)
+            # (Declared float; checked here, whatever it holds.)
+            value: float = getattr(self, name)
             ok = (
                 isinstance(value, numbers.Real)
                 and not isinstance(value, bool)
@@ -175,7 +182,12 @@ def _check_max_angle(max_angle):
     return float(max_angle)
 
 
-def wing_lpv_model(params=None, *, max_angle=0.5, weights=None):
+def wing_lpv_model(
+    params: WingParams | None = None,
+    *,
+    max_angle: float = 0.5,
+    weights: OutputWeights | None = None,
+) -> AffineLpvModel:
     """The wing's quasi-LPV model with ``rho_j = q_j^2``.
 
     Parameters
@@ -239,7 +251,11 @@ def wing_lpv_model(params=None, *, max_angle=0.5, weights=None):
     )
 
 
-def wing_lti_model(params=None, *, weights=None):
+def wing_lti_model(
+    params: WingParams | None = None,
+    *,
+    weights: OutputWeights | None = None,
+) -> AffineLpvModel:
     """The wing linearised at rest (the cubic spring dropped, ``k2 = 0``).
 
     Parameters
@@ -270,7 +286,7 @@ def wing_lti_model(params=None, *, weights=None):
     )
 
 
-def wing_scheduling(x):
+def wing_scheduling(x: ArrayLike) -> np.ndarray:
     """The scheduling parameter ``rho = q**2`` of a wing state.
 
     Parameters

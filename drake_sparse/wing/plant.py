@@ -39,7 +39,13 @@ from pydrake.multibody.plant import (
 )
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.symbolic import Expression
-from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem_
+from pydrake.systems.framework import (
+    Diagram,
+    DiagramBuilder,
+    InputPort_,
+    LeafSystem_,
+    OutputPort_,
+)
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from drake_sparse.common.errors import InvalidArgumentError
@@ -375,23 +381,23 @@ def WingForce_(T: Any) -> type:
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, params=other._params, converter=converter)
 
-        def params(self):
+        def params(self) -> WingParams:
             """The (validated copy of the) parameters."""
             return dataclasses.replace(self._params)
 
-        def get_state_input_port(self):
+        def get_state_input_port(self) -> InputPort_[T]:
             """Input port ``state``, ``[q; v]`` (size 2N)."""
             return self._state_port
 
-        def get_u_input_port(self):
+        def get_u_input_port(self) -> InputPort_[T]:
             """Input port ``u``, control forces [N] (size N)."""
             return self._u_port
 
-        def get_w_input_port(self):
+        def get_w_input_port(self) -> InputPort_[T]:
             """Input port ``w``, disturbance forces [N] (size N)."""
             return self._w_port
 
-        def get_generalized_force_output_port(self):
+        def get_generalized_force_output_port(self) -> OutputPort_[T]:
             """Output port ``generalized_force`` [N m] (size N)."""
             return self._force_port
 
@@ -492,7 +498,8 @@ def MakeWingPlant(params: WingParams | None = None) -> Diagram:
     # The paper omits gravity (it would be one more disturbance).
     plant.mutable_gravity_field().set_gravity_vector(np.zeros(3))
     plant.Finalize()
-    force = builder.AddNamedSystem("wing_force", WingForce(params=p))
+    force = WingForce(params=p)
+    builder.AddNamedSystem("wing_force", force)
     builder.Connect(plant.get_state_output_port(), force.get_state_input_port())
     builder.Connect(
         force.get_generalized_force_output_port(),

@@ -26,6 +26,8 @@ import json
 import os
 import shutil
 import tempfile
+from collections.abc import Callable
+from typing import Any, NoReturn
 
 from drake_sparse.common.errors import OutputPathError
 from drake_sparse.common.interrupt import deferred_signals, notify
@@ -51,7 +53,7 @@ MARKER_VERSION = 1
 
 
 
-def _fail(arg_name, path, why):
+def _fail(arg_name: str, path: str | os.PathLike[str], why: str) -> NoReturn:
     raise OutputPathError(f"{arg_name} {os.fspath(path)!r}: {why}")
 
 
@@ -61,7 +63,11 @@ def _fail(arg_name, path, why):
 TEMP_NAME_EXTRA = 16
 
 
-def check_parent_writable(arg_name, path, parent):
+def check_parent_writable(
+    arg_name: str, path: str | os.PathLike[str], parent: str | os.PathLike[str]
+) -> None:
+    """Refuses (:class:`OutputPathError` naming ``arg_name`` and ``path``)
+    unless ``parent`` is an existing folder a file can be created in."""
     if not os.path.isdir(parent):
         _fail(arg_name, path, f"the folder {parent} does not exist")
     # Try it: os.access says yes to root even where a write then fails
@@ -94,7 +100,12 @@ def _check_name_fits(arg_name, path, folder, name, extra):
         )
 
 
-def check_output_file(path, arg_name="path", *, may_replace=None):
+def check_output_file(
+    path: str | os.PathLike[str],
+    arg_name: str = "path",
+    *,
+    may_replace: Callable[[str], bool] | None = None,
+) -> str:
     """Checks that ``path`` can take one output file; returns where to write.
 
     Parameters
@@ -166,7 +177,7 @@ def check_output_file(path, arg_name="path", *, may_replace=None):
     return real
 
 
-def read_marker(folder):
+def read_marker(folder: str | os.PathLike[str]) -> dict[str, Any] | None:
     """The marker of a study output folder, or None if it has none.
 
     Returns the marker's dict only if it is a valid marker of this format
@@ -188,7 +199,7 @@ def read_marker(folder):
     return data
 
 
-def protected(real):
+def protected(real: str) -> str | None:
     """Why ``real`` (a resolved path) may never be an output folder."""
     cwd = os.path.realpath(os.getcwd())
     if os.path.commonpath([real, cwd]) == real:
@@ -201,8 +212,13 @@ def protected(real):
     return None
 
 
-def check_output_dir(path, arg_name="output_dir", *, overwrite=False,
-                     work_dir=True):
+def check_output_dir(
+    path: str | os.PathLike[str],
+    arg_name: str = "output_dir",
+    *,
+    overwrite: bool = False,
+    work_dir: bool = True,
+) -> str:
     """Checks that ``path`` may become an output folder; returns it resolved.
 
     Allowed: a folder that does not exist yet (its parent must), an empty
@@ -298,7 +314,7 @@ def check_output_dir(path, arg_name="output_dir", *, overwrite=False,
     return real
 
 
-def make_work_dir(target):
+def make_work_dir(target: str) -> str:
     """A new hidden sibling folder of ``target`` to build the output in.
 
     Registered for removal if the process is interrupted; pass it to
@@ -315,13 +331,13 @@ def make_work_dir(target):
     return work
 
 
-def discard_work_dir(work):
+def discard_work_dir(work: str) -> None:
     """Removes a work folder of :func:`make_work_dir` (never raises)."""
     shutil.rmtree(work, ignore_errors=True)
     notify("gone", work)
 
 
-def write_marker(work, **info):
+def write_marker(work: str, **info: Any) -> None:
     """Writes the marker into ``work``, listing every file now in it."""
     files = sorted(n for n in os.listdir(work) if n != MARKER)
     data = dict(
@@ -349,7 +365,13 @@ def _remove_listed(folder):
     return True
 
 
-def publish_dir(work, target, arg_name="output_dir", *, overwrite=False):
+def publish_dir(
+    work: str,
+    target: str | os.PathLike[str],
+    arg_name: str = "output_dir",
+    *,
+    overwrite: bool = False,
+) -> str | None:
     """Moves the finished ``work`` folder to ``target``.
 
     ``target`` is checked again (:func:`check_output_dir`), since the run

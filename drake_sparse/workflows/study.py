@@ -35,6 +35,7 @@ from pydrake.common.yaml import yaml_dump_typed
 
 # One JSON encoding for the whole package (non-finite floats as strings).
 from drake_sparse.common.codec import encode
+from drake_sparse.common.executor import Executor
 from drake_sparse.model.lpv import AffineLpvModel
 from drake_sparse.wing.lpv import wing_lpv_model, wing_lti_model
 from drake_sparse.workflows.output import (
@@ -85,9 +86,13 @@ def build_model(
 
 
 def run_study(
-    config=None, *, output_dir="study_out", progress=None, overwrite=False,
-    executor=None,
-):
+    config: StudyConfig | None = None,
+    *,
+    output_dir: str | os.PathLike[str] = "study_out",
+    progress: Callable[[str], Any] | None = None,
+    overwrite: bool = False,
+    executor: Executor | None = None,
+) -> dict[str, Any]:
     """Runs the paper's study and writes every output into ``output_dir``.
 
     Parameters
@@ -161,6 +166,8 @@ def run_study(
                     name = _run_name(norm, model_name, sqrt_ub)
                     design, selection, t_design = designs[name]
                     traj, m = sims[name]
+                    # The study's designs are certified (select_actuators).
+                    assert design.certificate is not None
                     label = MODEL_LABEL[model_name]
                     trajs[label] = traj
                     peaks[label] = m["peak_u"]

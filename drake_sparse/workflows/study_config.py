@@ -12,6 +12,7 @@ import dataclasses
 import math
 import numbers
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 from pydrake.common.yaml import yaml_load_typed
@@ -106,7 +107,7 @@ class StudyConfig:
     # Write a self-contained Meshcat HTML replay of every run.
     replays: bool = True
 
-    def validate(self):
+    def validate(self) -> None:
         """Raises ValueError naming the first field that is out of range."""
         self.wing.validate()
         self.weights.validate()
@@ -324,7 +325,9 @@ def _yaml_problem(e):
     return f"invalid YAML{where}: {' '.join(str(problem).split())}"
 
 
-def load_study_config(path=None, *, overrides=()):
+def load_study_config(
+    path: str | os.PathLike[str] | None = None, *, overrides: Sequence[str] = ()
+) -> StudyConfig:
     """Loads a study scenario, then applies ``key=value`` overrides.
 
     Parameters

@@ -10,10 +10,14 @@ polished, exact minimum, used).
 
 import math
 import os
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
+
+from drake_sparse.systems.simulation import Trajectory
+from drake_sparse.workflows.study_config import StudyConfig
 
 __all__ = ["sets_markdown", "summary_markdown", "write_figures"]
 
@@ -95,7 +99,11 @@ def _fmt(v, digits=3):
     return f"{v:.{digits}g}"
 
 
-def summary_markdown(config, rows, open_loop):
+def summary_markdown(
+    config: StudyConfig,
+    rows: Iterable[Mapping[str, Any]],
+    open_loop: Mapping[str, Any],
+) -> str:
     """The metrics table of ``summary.md`` (one row per run, then the open
     loop) and its notes."""
     lines = [
@@ -150,7 +158,14 @@ def summary_markdown(config, rows, open_loop):
     return "\n".join(lines)
 
 
-def write_figures(work, config, norm, sqrt_ub, trajs, peaks):
+def write_figures(
+    work: str,
+    config: StudyConfig,
+    norm: str,
+    sqrt_ub: float,
+    trajs: Mapping[str, Trajectory],
+    peaks: Mapping[str, ArrayLike],
+) -> None:
     """The three figures of one norm and limit, into the folder ``work``.
 
     ``trajs`` maps a label ("open loop", "LTI model", "LPV model") to its
@@ -167,15 +182,17 @@ def write_figures(work, config, norm, sqrt_ub, trajs, peaks):
                  f"Peak control, {_NORM_TITLE[norm]}", peaks, sqrt_ub)
 
 
-def format_set(s):
+def format_set(s: Iterable[int]) -> str:
+    """An actuator set, 1-based: ``[0, 2]`` -> ``"{1, 3}"``."""
     return "{" + ", ".join(str(i + 1) for i in s) + "}"
 
 
-def format_sets(sets):
+def format_sets(sets: Sequence[Iterable[int]]) -> str:
+    """Sets joined by ``or``; ``-`` for none."""
     return " or ".join(format_set(s) for s in sets) if sets else "-"
 
 
-def sets_markdown(rows):
+def sets_markdown(rows: Iterable[Mapping[str, Any]]) -> str:
     """The summary's table: reweighted, polished, exact, used (1-based)."""
     lines = [
         "## Actuator sets",

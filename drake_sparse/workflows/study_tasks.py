@@ -20,24 +20,33 @@ import dataclasses
 import os
 import tempfile
 import time
+from collections.abc import Callable, Mapping
+from typing import Any
 
 import numpy as np
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
+from pydrake.geometry import Meshcat
 
+from drake_sparse.common.executor import Executor
+from drake_sparse.design.sparse_design import SparseDesign
+from drake_sparse.model.lpv import AffineLpvModel
 from drake_sparse.systems.disturbance import initial_condition
 from drake_sparse.systems.run_metrics import metrics
-from drake_sparse.systems.simulation import simulate
+from drake_sparse.systems.simulation import Trajectory, simulate
 from drake_sparse.wing.closed_loop import build_wing_closed_loop
 from drake_sparse.wing.lpv import wing_scheduling
+from drake_sparse.workflows.study_config import StudyConfig
 
 __all__ = ["design_order", "run_study_tasks", "simulate_runs", "study_stage"]
 
-_meshcat = []  # one Meshcat per worker process, started on first use
+#: A run's ``(norm, model, sqrt_ub)``.
+_RunSpec = tuple[str, str, float]
+
+# One Meshcat per worker process, started on first use.
+_meshcat: list[Meshcat] = []
 
 
 def _config(text):
-    from drake_sparse.workflows.study_config import StudyConfig
-
     return yaml_load_typed(schema=StudyConfig, data=text)
 
 
@@ -50,12 +59,14 @@ def _model(config, name):
                           weights=config.weights)
 
 
-def design_task(task):
+def design_task(task: Mapping[str, Any]) -> dict[str, Any]:
     """One study design (an executor task)."""
     from drake_sparse.common.spec import DesignSpec
-    from drake_sparse.model.lpv import AffineLpvModel
     from drake_sparse.sparsity.selection import select_actuators
-    from drake_sparse.sparsity.subset_search import configured_solver
+    from drake_sparse.sparsity.subset_search import (
+        SubsetTable,
+        configured_solver,
+    )
 
     config = _config(task["config"])
     model = task.get("model_data")
@@ -72,6 +83,9 @@ def design_task(task):
         num_samples=config.certificate_samples, seed=config.seed)
     sel = select_actuators(model, spec, relaxation=task.get("relaxation"))
     table = sel.table
+    # (Selection types both as object.)
+    assert isinstance(sel.design, SparseDesign)
+    assert table is None or isinstance(table, SubsetTable)
     return {"design": sel.design.to_dict(), "report": sel.to_dict(),
             "time": time.perf_counter() - t0,
             # CPU seconds of this task: its wall time on an idle core when
@@ -81,7 +95,13 @@ def design_task(task):
             "table": None if table is None else table.to_dict()}
 
 
-def simulate_runs(config, design, out_dir, name, meshcat):
+def simulate_runs(
+    config: StudyConfig,
+    design: SparseDesign | None,
+    out_dir: str,
+    name: str,
+    meshcat: Meshcat | None,
+) -> tuple[Trajectory, dict[str, Any]]:
     """Two runs of one controller: the paper's disturbance and a free decay.
 
     The disturbance run gives the trajectories, peak controls and the
@@ -125,9 +145,8 @@ def simulate_runs(config, design, out_dir, name, meshcat):
     return traj, m
 
 
-def simulation_task(task):
+def simulation_task(task: Mapping[str, Any]) -> dict[str, Any]:
     """One design's (or the open loop's) two runs (an executor task)."""
-    from drake_sparse.design.sparse_design import SparseDesign
     c0 = time.process_time()
     config = _config(task["config"])
     design = task["design"]
@@ -152,14 +171,14 @@ def simulation_task(task):
             "cpu": time.process_time() - c0}
 
 
-def study_task(task):
+def study_task(task: Mapping[str, Any]) -> dict[str, Any]:
     """A design or a simulation (the study's one executor function)."""
     if task["kind"] == "design":
         return design_task(task)
     return simulation_task(task)
 
 
-def design_order(names):
+def design_order(names: Mapping[str, _RunSpec]) -> list[str]:
     """The order the designs start in: the LTI designs, whose exact
     searches are the LPV searches' relaxations, first; H-infinity (the
     long LPV designs) before H2; then as listed."""
@@ -171,7 +190,9 @@ def design_order(names):
                                        keys.index(k)))
 
 
-def study_stage(designs_done, num_designs, sims_done, num_sims):
+def study_stage(
+    designs_done: int, num_designs: int, sims_done: int, num_sims: int
+) -> str:
     """What the study is doing, for its progress lines and the heartbeat.
 
     Designing while any design is unfinished (simulations run in between,
@@ -190,8 +211,19 @@ def study_stage(designs_done, num_designs, sims_done, num_sims):
     return f"simulating {min(sims_done + 1, num_sims)} of {num_sims}"
 
 
-def run_study_tasks(config, names, executor, say, *, models=None,
-                    work=None):
+def run_study_tasks(
+    config: StudyConfig,
+    names: Mapping[str, _RunSpec],
+    executor: Executor,
+    say: Callable[[str], Any],
+    *,
+    models: Mapping[str, AffineLpvModel] | None = None,
+    work: str | None = None,
+) -> tuple[
+    dict[str, tuple[SparseDesign, dict[str, Any], float]],
+    dict[str, tuple[Trajectory, dict[str, Any]]],
+    dict[str, dict[str, float | None]],
+]:
     """Every design and simulation, each simulation as soon as its design
     is done, each LPV design as soon as its LTI design is done (the LTI
     exact search is the LPV one's relaxation: its infeasible sets are not
@@ -211,7 +243,6 @@ def run_study_tasks(config, names, executor, say, *, models=None,
     cpu : dict
         ``{name: {"design": s, "simulation": s}}``, each task's CPU time.
     """
-    from drake_sparse.design.sparse_design import SparseDesign
     from drake_sparse.model.relaxation import is_relaxation
     from drake_sparse.workflows.study_report import format_set, format_sets
 
@@ -242,7 +273,9 @@ def run_study_tasks(config, names, executor, say, *, models=None,
     items = [design(k) for k in design_order(names) if not waits(k)]
     items.append(dict(kind="simulation", config=text, design=None,
                       name="open_loop"))
-    designs, sims, cpu = {}, {}, {}
+    designs: dict[str, tuple[SparseDesign, dict[str, Any], float]] = {}
+    sims: dict[str, tuple[Trajectory, dict[str, Any]]] = {}
+    cpu: dict[str, dict[str, float | None]] = {}
     tasks = list(items)  # the executor's list: what got() returns is added
     say(f"[study] {len(names)} designs and {len(names) + 1} simulations"
         f"{now()}")

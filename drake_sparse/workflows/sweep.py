@@ -42,11 +42,14 @@ import logging
 import os
 import tempfile
 import time
+from collections.abc import Callable, Mapping
+from typing import Any
 
 import numpy as np
 
 from drake_sparse.common.codec import decode, encode
 from drake_sparse.common.errors import InvalidArgumentError
+from drake_sparse.common.executor import Executor
 from drake_sparse.systems.disturbance import DisturbanceConfig
 from drake_sparse.workflows.sweep_config import (
     SweepConfig,
@@ -131,7 +134,7 @@ def _peak_control(config, design):
     return [float(u) for u in metrics(traj, design=design)["peak_u"]]
 
 
-def point_task(task):
+def point_task(task: Mapping[str, Any]) -> dict[str, Any]:
     """One sweep point (an executor task on plain data)."""
     from drake_sparse.common.errors import (
         CertificationError,
@@ -139,6 +142,7 @@ def point_task(task):
         SolverFailureError,
     )
     from drake_sparse.common.spec import DesignSpec
+    from drake_sparse.design.sparse_design import SparseDesign
     from drake_sparse.sparsity.selection import select_actuators
     from drake_sparse.sparsity.subset_search import configured_solver
 
@@ -168,6 +172,7 @@ def point_task(task):
                    time=time.perf_counter() - t0)
         return {"row": row, "design": None}
     used = sel.design
+    assert isinstance(used, SparseDesign)  # (Selection types it as object)
     peak = _peak_control(c, used)
     g = np.asarray(used.gammas)
     row.update(
@@ -177,7 +182,7 @@ def point_task(task):
         gammas=g.tolist(), sum_gamma=float(g.sum()),
         sum_sqrt_gamma=float(np.sqrt(np.maximum(g, 0)).sum()),
         peak_u=peak, peak_u_max=max(peak),
-        num_solves=sel.num_solves + sel.design.solver_stats.get(
+        num_solves=sel.num_solves + used.solver_stats.get(
             "num_solves", 0),
         time=time.perf_counter() - t0)
     if task.get("exact"):
@@ -316,7 +321,7 @@ class _FolderLock:
         self.fd = None
 
 
-def check_sweep_folder(path):
+def check_sweep_folder(path: str | os.PathLike[str]) -> str:
     """The output folder: new, empty, or an earlier sweep (resumed).
 
     Checked before any work: not in use by another run, writable, and,
@@ -494,8 +499,13 @@ def _check_in_the_way(out, raw, names, own):
                 "away first")
 
 
-def run_sweep(config=None, *, output_dir="sweep_out", executor=None,
-              progress=None):
+def run_sweep(
+    config: SweepConfig | None = None,
+    *,
+    output_dir: str | os.PathLike[str] = "sweep_out",
+    executor: Executor | None = None,
+    progress: Callable[[str], Any] | None = None,
+) -> dict[str, Any]:
     """Runs (or resumes) a sweep and writes its outputs.
 
     Parameters

@@ -10,6 +10,7 @@ fingerprint is what an earlier output must match to be resumed.
 import dataclasses
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -34,7 +35,7 @@ _SOLVER_ALIASES = ("default", "auto")
 _MAX_SEED = 2**32 - 1
 
 
-def solver_names():
+def solver_names() -> list[str]:
     """The ``solver`` values a sweep accepts.
 
     Returns
@@ -49,7 +50,7 @@ def solver_names():
     return [*_SOLVER_ALIASES, *available_solvers()]
 
 
-def check_seed(seed, name="seed"):
+def check_seed(seed: object, name: str = "seed") -> int:
     """``seed`` as an int, or a ValueError naming ``name``.
 
     Parameters
@@ -102,7 +103,7 @@ class SweepConfig:
     # Noise seed of that run.
     seed: int = 0
 
-    def validate(self):
+    def validate(self) -> None:
         """Raises ValueError naming the first field out of range.
 
         Every setting is checked here, so that a sweep with a bad one
@@ -147,13 +148,13 @@ class SweepConfig:
             raise InvalidArgumentError(
                 f"certificate_samples must be an integer >= 0, got {n!r}")
         check_seed(self.seed)
-        allowed = solver_names()
-        if self.solver not in allowed:
+        solvers = solver_names()
+        if self.solver not in solvers:
             raise InvalidArgumentError(
-                f"solver must be one of {allowed}, got {self.solver!r}")
+                f"solver must be one of {solvers}, got {self.solver!r}")
 
 
-def parse_values(text, name):
+def parse_values(text: str, name: str) -> list[float]:
     """A list of positive numbers from ``a,b,c`` or ``start:stop:count``.
 
     Parameters
@@ -222,15 +223,17 @@ def _label(x):
     return f"{x:g}".replace(".", "p")
 
 
-def group_key(model, norm, sqrt_ub):
+def group_key(model: str, norm: str, sqrt_ub: float) -> str:
+    """The key of one exact search (``lti_hinf_ub14``)."""
     return f"{model}_{norm}_ub{_label(sqrt_ub)}"
 
 
-def point_key(model, norm, sqrt_ub, gamma0):
+def point_key(model: str, norm: str, sqrt_ub: float, gamma0: float) -> str:
+    """The key of one point (``lti_hinf_ub14_g0p15``)."""
     return f"{group_key(model, norm, sqrt_ub)}_g{_label(gamma0)}"
 
 
-def settings_fingerprint(config):
+def settings_fingerprint(config: SweepConfig) -> dict[str, Any]:
     """The settings that change a point's result (not the grid)."""
     d = dataclasses.asdict(config)
     for k in ("models", "norms", "gamma0", "sqrt_gamma_ub"):

@@ -16,6 +16,8 @@ import csv
 import io
 import os
 import tempfile
+from collections.abc import Iterable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -36,7 +38,7 @@ _CSV = ["model", "norm", "sqrt_gamma_ub", "gamma0", "status", "reason",
         "stop_reason", "num_solves", "time"]
 
 
-def csv_text(rows):
+def csv_text(rows: Iterable[Mapping[str, Any]]) -> str:
     """The rows as CSV text (lists space-separated, sets by ';')."""
 
     buf = io.StringIO()
@@ -90,7 +92,9 @@ def _name(key):
     return f"{model.upper()} {_NORM[norm]}, sqrt(gamma_UB)={ub:g}"
 
 
-def write_plots(out_dir, rows, nu):
+def write_plots(
+    out_dir: str, rows: Sequence[Mapping[str, Any]], nu: int
+) -> list[str]:
     """Writes the three figures; returns their file names.
 
     Parameters
