@@ -203,7 +203,7 @@ def greedy_elimination(
         For invalid arguments.
     """
     say = progress if progress is not None else (lambda _line: None)
-    kw = dict(norm=norm, gamma0=gamma0, gamma_ub=gamma_ub,
+    kw: dict[str, Any] = dict(norm=norm, gamma0=gamma0, gamma_ub=gamma_ub,
               scheduled=scheduled, solver=solver,
               solver_options=solver_options)
     t0 = time.perf_counter()

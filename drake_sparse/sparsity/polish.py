@@ -223,7 +223,7 @@ def polish_design(
     model = design.model
     t0 = time.perf_counter()
     form = design.formulation
-    base = dict(norm=design.norm, gamma_ub=design.gamma_ub,
+    base: dict[str, Any] = dict(norm=design.norm, gamma_ub=design.gamma_ub,
                 scheduled=design.scheduled, solver=solver, formulation=form)
     current = list(design.actuators)
     tried = []
@@ -242,7 +242,8 @@ def polish_design(
         "num_solves": len(tried), "error": None}
     if current != list(design.actuators):
         try:
-            spec = dict(norm=design.norm, gamma0=design.gamma0,
+            spec: dict[str, Any] = dict(norm=design.norm,
+                                        gamma0=design.gamma0,
                         gamma_ub=design.gamma_ub, actuators=current,
                         scheduled=design.scheduled, solver=solver,
                         formulation=form)

@@ -386,7 +386,7 @@ class ReweightRun:
         self.spec = spec
         self.say = progress if progress is not None else _log.info
         self.nu = model.nu
-        self.kw = dict(norm=spec.norm, gamma0=spec.gamma0,
+        self.kw: dict[str, Any] = dict(norm=spec.norm, gamma0=spec.gamma0,
                        gamma_ub=spec.gamma_ub, scheduled=spec.scheduled,
                        solver=spec.solver,
                        solver_options=spec.solver_options,

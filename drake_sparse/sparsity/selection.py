@@ -163,7 +163,7 @@ def select_actuators(
     scheduled, solver = spec.scheduled, spec.solver
     # The exact sets' solves take the same specification (not the
     # reweighting's knobs).
-    lmi = dict(norm=norm, gamma0=gamma0, gamma_ub=gamma_ub,
+    lmi: dict[str, Any] = dict(norm=norm, gamma0=gamma0, gamma_ub=gamma_ub,
                scheduled=scheduled, solver=solver)
     cert: dict[str, Any] = dict(num_samples=spec.num_samples, seed=spec.seed)
     t0 = time.perf_counter()
