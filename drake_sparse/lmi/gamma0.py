@@ -34,9 +34,9 @@ from drake_sparse.lmi.formulations import (
 )
 from drake_sparse.lmi.solution import LmiSolution, solution_from_attempt
 from drake_sparse.lmi.solve import (
+    Attempt,
     LmiProblem,
     Reductions,
-    _Attempt,
     solve_with_retries,
     solver_failure,
 )
@@ -71,7 +71,7 @@ def margin(problem: LmiProblem) -> float:
                default=0.0)
 
 
-def margin_dominated(att: _Attempt) -> bool:
+def margin_dominated(att: Attempt) -> bool:
     """Whether the attempt's every gamma_i is within _LOOSE margins."""
     lay = att.problem.layout
     if att.v is None or not lay.ns or not att.ok:
@@ -80,7 +80,7 @@ def margin_dominated(att: _Attempt) -> bool:
 
 
 def refuse_loose(model: AffineLpvModel, spec: Mapping[str, Any],
-                 alpha: np.ndarray, att: _Attempt) -> None:
+                 alpha: np.ndarray, att: Attempt) -> None:
     """Raises LooseSpecificationError when ``spec["gamma0"]`` is above the
     largest meaningful gamma0 and the attempt shows it (its gamma_i at the
     margin, or a margin inflated by gamma0); returns otherwise (also when
@@ -196,7 +196,7 @@ def minimum_attempt(
     actuators: Sequence[int] | None, scheduled: bool, solver: str,
     reductions: Reductions | None, formulation: str,
     factors: Sequence[ParameterFactor] | None,
-) -> tuple[_Attempt, float, list[int], LmiBuilder, str]:
+) -> tuple[Attempt, float, list[int], LmiBuilder, str]:
     """The minimum-gamma0 solve: (attempt, gamma0, selected, build, name)."""
     selected, pw = check_common(model, norm, actuators, scheduled)
     gamma_ub = check_positive("gamma_ub", gamma_ub, allow_inf=True)

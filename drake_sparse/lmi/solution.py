@@ -16,7 +16,7 @@ from numpy.typing import ArrayLike
 from drake_sparse.common.errors import InvalidArgumentError
 from drake_sparse.lmi.formulations import LmiBuilder
 from drake_sparse.lmi.multiplier import multiplier_data
-from drake_sparse.lmi.solve import _Attempt
+from drake_sparse.lmi.solve import Attempt
 
 __all__ = ["LmiSolution", "solution_from_attempt"]
 
@@ -128,7 +128,7 @@ class LmiSolution:
 
 
 def solution_from_attempt(
-    att: _Attempt, build: LmiBuilder, *, alpha: np.ndarray, norm: str,
+    att: Attempt, build: LmiBuilder, *, alpha: np.ndarray, norm: str,
     gamma0: float, gamma_ub: float, selected: list[int], scheduled: bool,
     name: str, t_start: float, status: str,
 ) -> LmiSolution:
@@ -151,7 +151,7 @@ def solution_from_attempt(
     )
 
 
-def _multiplier_data(att: _Attempt, build: LmiBuilder) -> dict[str, Any]:
+def _multiplier_data(att: Attempt, build: LmiBuilder) -> dict[str, Any]:
     """:func:`multiplier_data` of a successful multiplier-form attempt."""
     assert att.v is not None and build.factors is not None
     return multiplier_data(att.problem, att.v, att.scaling, build.factors)

@@ -33,20 +33,16 @@ answer is a :class:`drake_sparse.solvers.contract.SolverResult`, whose
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 from pydrake.solvers import MathematicalProgram, SolutionResult, SolverOptions
 
 from drake_sparse.common.errors import SolverFailureError
-from drake_sparse.lmi.algebra import Affine, Layout
+from drake_sparse.lmi.algebra import Affine, LayoutOps
 from drake_sparse.model.lpv import AffineLpvModel
 from drake_sparse.solvers.contract import Outcome
 from drake_sparse.solvers.registry import get_solver
-
-if TYPE_CHECKING:
-    # multiplier imports this module.
-    from drake_sparse.lmi.multiplier import MultiplierLayout
 
 # Strictness of the numpy check, relative to the LMI's size at the point.
 STRICT = 1e-12
@@ -111,7 +107,8 @@ class LmiProblem:
         ``"vertices"`` or ``"multiplier"``.
     """
 
-    layout: "Layout | MultiplierLayout"
+    # The vertex form's Layout or the multiplier form's MultiplierLayout.
+    layout: LayoutOps
     lmis: list[Lmi]
     # (name, a, b, delta): a . v <= b - delta
     linear: list[tuple[str, np.ndarray, float, float]]
@@ -245,7 +242,7 @@ def _violations(problem, v):
 
 
 @dataclass
-class _Attempt:
+class Attempt:
     """One solve of one LmiProblem (see :func:`solve_once`)."""
 
     problem: LmiProblem
@@ -273,7 +270,7 @@ class _Attempt:
 
 
 def solve_once(problem: LmiProblem, name: str, options: SolverOptions, *,
-               scaling: float = 1.0) -> _Attempt:
+               scaling: float = 1.0) -> Attempt:
     """Solves one built problem with one solver: the single solve step.
 
     Parameters
@@ -291,7 +288,7 @@ def solve_once(problem: LmiProblem, name: str, options: SolverOptions, *,
 
     Returns
     -------
-    _Attempt
+    Attempt
         With the numpy check of every LMI of the problem at the returned
         point in ``violations`` (empty: all hold); ``v`` is None for an
         infeasibility verdict or non-finite values.
@@ -305,7 +302,7 @@ def solve_once(problem: LmiProblem, name: str, options: SolverOptions, *,
         viol = problem.violations(x)
     else:
         x, viol = None, ["the solver returned non-finite values"]
-    return _Attempt(problem, x, r.status, r.outcome, r.solution_result,
+    return Attempt(problem, x, r.status, r.outcome, r.solution_result,
                     r.solve_time, r.iterations, prog.num_vars(), count,
                     viol, scaling)
 
@@ -321,8 +318,8 @@ _MARGIN_GROWTH = 100.0
 def solve_with_retries(build: Callable[[float, float], LmiProblem],
                        name: str, options: SolverOptions,
                        on_failure: Callable[[], object] | None = None,
-                       retries: bool = True) -> _Attempt:
-    """Solves with retries; returns the first good _Attempt, else the last.
+                       retries: bool = True) -> Attempt:
+    """Solves with retries; returns the first good Attempt, else the last.
 
     With ``retries=False`` one attempt only (no other state scaling, no
     larger margin): for callers with a cheaper fallback of their own.
@@ -384,7 +381,7 @@ def solve_with_retries(build: Callable[[float, float], LmiProblem],
     return last
 
 
-def solver_failure(name: str, attempt: _Attempt,
+def solver_failure(name: str, attempt: Attempt,
                    what: str) -> SolverFailureError:
     detail = "; ".join(attempt.violations[:3]) if attempt.violations else ""
     msg = (

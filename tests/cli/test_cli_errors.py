@@ -13,7 +13,7 @@ import math
 import os
 
 import pytest
-from test_cli_output import TINY, run_cli
+from cli_runs import TINY, run_cli
 
 from drake_sparse.cli import arguments as cli_inputs
 from drake_sparse.cli import main as cli

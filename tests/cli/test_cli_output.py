@@ -7,11 +7,9 @@ current folder and `-o DIR` deleted unrelated files in DIR).
 
 import json
 import os
-import subprocess
-import sys
-from pathlib import Path
 
 import pytest
+from cli_runs import TINY, run_cli
 
 from drake_sparse.common.errors import OutputPathError
 from drake_sparse.workflows.output import (
@@ -19,35 +17,6 @@ from drake_sparse.workflows.output import (
     check_output_dir,
     check_output_file,
 )
-
-_ROOT = str(Path(__file__).resolve().parents[2])
-
-# A study of about two seconds: one norm, the LTI model only, a 2-bar wing,
-# two reweighting iterations, a 1 s simulation, no replays.
-TINY = [
-    "--set", "norms=[hinf]",
-    "--set", "models=[lti]",
-    "--set", "sqrt_gamma_ub=[14]",
-    "--set", "wing.num_bars=2",
-    "--set", "reweighting.max_iterations=2",
-    "--set", "certificate_samples=0",
-    "--set", "duration=1",
-    "--set", "replays=false",
-]
-
-
-def run_cli(args, cwd, env=None, **kwargs):
-    """Runs this checkout's CLI in ``cwd``; returns the CompletedProcess."""
-    full_env = dict(os.environ, PYTHONPATH=_ROOT, **(env or {}))
-    return subprocess.run(
-        [sys.executable, "-m", "drake_sparse.cli", *args],
-        cwd=cwd,
-        env=full_env,
-        capture_output=True,
-        text=True,
-        timeout=120,
-        **kwargs,
-    )
 
 
 def user_files(folder):

@@ -11,68 +11,12 @@ returned.
 import os
 import shutil
 import signal
-import subprocess
-import sys
-import threading
 import time
 
 import pytest
-from test_cli_output import _ROOT, TINY, run_cli
+from cli_runs import TINY, Child, descendants, run_cli
 
 from drake_sparse.common import interrupt
-
-# The wait for a state of the child (a temporary folder, a line) [s].
-_WAIT = 90
-
-
-class Child:
-    """A CLI subprocess whose stdout and stderr lines are collected."""
-
-    def __init__(self, args, cwd, env=None):
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "drake_sparse.cli", *args],
-            cwd=cwd,
-            env=dict(os.environ, PYTHONPATH=_ROOT, **(env or {})),
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-        )
-        self.out, self.err = [], []
-        self._readers = [
-            threading.Thread(target=self._read, args=(s, lines), daemon=True)
-            for s, lines in ((self.proc.stdout, self.out),
-                             (self.proc.stderr, self.err))
-        ]
-        for t in self._readers:
-            t.start()
-
-    @staticmethod
-    def _read(stream, lines):
-        for line in stream:
-            lines.append(line.rstrip("\n"))
-
-    def wait_for(self, condition, what):
-        deadline = time.monotonic() + _WAIT
-        while not condition():
-            if self.proc.poll() is not None:
-                pytest.fail(f"ended ({self.proc.returncode}) before {what}: "
-                            f"{self.out} {self.err}")
-            if time.monotonic() > deadline:
-                self.proc.kill()
-                pytest.fail(f"no {what} within {_WAIT} s")
-            time.sleep(0.05)
-
-    def finish(self):
-        try:
-            code = self.proc.wait(timeout=_WAIT)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            pytest.fail("did not end after the signal")
-        for t in self._readers:
-            # A process left behind would hold the pipes open.
-            t.join(timeout=_WAIT)
-            assert not t.is_alive(), "a child process still holds the pipes"
-        return code
 
 
 def tree_bytes(folder):
@@ -184,25 +128,6 @@ def test_deferred_signals_hold_the_interrupt(monkeypatch):
             signal.signal(s, h)
 
 
-def _descendants(pid):
-    """Live (non-zombie) processes below ``pid``, from /proc."""
-    parents = {}
-    for entry in os.listdir("/proc"):
-        if entry.isdigit():
-            try:
-                with open(f"/proc/{entry}/stat") as f:
-                    stat = f.read().rsplit(")", 1)[1].split()
-            except OSError:
-                continue
-            if stat[0] != "Z":
-                parents[int(entry)] = int(stat[1])
-    found, todo = set(), [pid]
-    while todo:
-        p = todo.pop()
-        kids = [c for c, pp in parents.items() if pp == p]
-        found.update(kids)
-        todo += kids
-    return found
 
 
 @pytest.mark.skipif(not os.path.isdir("/proc"), reason="needs /proc")
@@ -220,12 +145,12 @@ def test_interrupted_parallel_study_leaves_no_process(tmp_path):
         "both designs",
     )
     time.sleep(1.0)
-    procs = _descendants(child.proc.pid)
+    procs = descendants(child.proc.pid)
     assert len(procs) >= 3  # the worker, the forkserver, the pool
     child.proc.send_signal(signal.SIGTERM)
     assert child.finish() == 143
     deadline = time.monotonic() + 10
-    while procs & _descendants(1) and time.monotonic() < deadline:
+    while procs & descendants(1) and time.monotonic() < deadline:
         time.sleep(0.1)
     alive = [p for p in procs if os.path.exists(f"/proc/{p}")
              and open(f"/proc/{p}/stat").read().rsplit(")", 1)[1].split()[0]

@@ -20,8 +20,7 @@ import sys
 import time
 
 import pytest
-from test_cli_output import _ROOT, TINY
-from test_cli_signals import Child, _descendants
+from cli_runs import ROOT, TINY, Child, descendants
 
 from drake_sparse.common import executor
 
@@ -35,7 +34,7 @@ def _cli(args, cwd, env=None, timeout=120):
     t0 = time.monotonic()
     proc = subprocess.run(
         [sys.executable, "-m", "drake_sparse.cli", *args], cwd=cwd,
-        env=dict(os.environ, PYTHONPATH=_ROOT, **(env or {})),
+        env=dict(os.environ, PYTHONPATH=ROOT, **(env or {})),
         capture_output=True, text=True, timeout=timeout,
     )
     return proc, time.monotonic() - t0
@@ -73,10 +72,10 @@ def test_kill_9_of_the_supervisor_ends_every_process(tmp_path):
         # The worker, the resource tracker, the fork server, two pool
         # processes.
         child.wait_for(
-            lambda: len(_descendants(child.proc.pid)) >= 5,
+            lambda: len(descendants(child.proc.pid)) >= 5,
             "the pool's processes",
         )
-        procs = _descendants(child.proc.pid)
+        procs = descendants(child.proc.pid)
         child.proc.kill()  # SIGKILL: the supervisor can do nothing
         child.proc.wait(timeout=10)
         deadline = time.monotonic() + 10
@@ -98,7 +97,7 @@ def test_nothing_is_published_once_the_supervisor_is_gone():
 
     # The supervisor's pid reaches the child, which checks it.
     assert interrupt.SUPERVISOR_ENV == "DRAKE_SPARSE_SUPERVISOR_PID"
-    env = dict(os.environ, PYTHONPATH=_ROOT)
+    env = dict(os.environ, PYTHONPATH=ROOT)
     env[interrupt.SUPERVISOR_ENV] = str(os.getpid())
     # A child whose supervisor is not its parent: gone, so it refuses to
     # publish (deferred_signals raises Interrupted at once).
@@ -170,7 +169,7 @@ def test_unreachable_scheduler_fails_in_bounded_time(tmp_path, command):
 def test_help_states_the_timeouts():
     proc = subprocess.run(
         [sys.executable, "-m", "drake_sparse.cli", "sweep", "--help"],
-        env=dict(os.environ, PYTHONPATH=_ROOT), capture_output=True,
+        env=dict(os.environ, PYTHONPATH=ROOT), capture_output=True,
         text=True, timeout=60,
     )
     text = " ".join(proc.stdout.split())

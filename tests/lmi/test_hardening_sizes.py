@@ -21,8 +21,8 @@ import tracemalloc
 
 import numpy as np
 import pytest
+from cli_runs import ROOT
 from conftest import two_oscillators
-from test_cli_output import _ROOT
 
 from drake_sparse.common.errors import ProgramTooLargeError
 from drake_sparse.lmi.formulations import (
@@ -67,7 +67,7 @@ def _model(nx, p, nu=1, nz=None):
 def _start(args, cwd):
     return subprocess.Popen(
         [sys.executable, "-m", "drake_sparse.cli", *args], cwd=cwd,
-        env=dict(os.environ, PYTHONPATH=_ROOT), stdout=subprocess.PIPE,
+        env=dict(os.environ, PYTHONPATH=ROOT), stdout=subprocess.PIPE,
         stderr=subprocess.PIPE, text=True)
 
 

@@ -193,11 +193,15 @@ def _sources():
 
 
 def test_no_private_name_is_imported_from_another_module():
+    # The tests' shared helpers (tests/*.py: conftest, cli_runs, ...) are
+    # held to the same rule as the package.
+    helpers = {p.stem for p in (ROOT / "tests").glob("*.py")}
     offenders = []
     for path in _sources():
         me = _module_name(path)
         for module, name in imports(path.read_text(), _package_of(path)):
-            if (module.startswith("drake_sparse") and name
+            ours = module.startswith("drake_sparse") or module in helpers
+            if (ours and name
                     and name.startswith("_") and not name.startswith("__")
                     and module != me):
                 offenders.append(f"{path.relative_to(ROOT)}: {module}.{name}")

@@ -63,9 +63,9 @@ def test_compressed_schur_matches_plain_on_wing_vertex_form():
     from drake_sparse.solvers.conic_program import read_program
 
     prog = _wing_vertex_program(3)
-    from test_cvxopt_direct import _captured_kkt
+    from kkt_programs import captured_kkt
 
-    kkt, W = _captured_kkt(prog, 12)
+    kkt, W = captured_kkt(prog, 12)
     d = read_program(prog, "test")
     used = np.zeros(d.n, bool)
     for M in [d.A_eq, d.G_l] + [b.C for b in d.blocks]:
@@ -98,9 +98,9 @@ def test_qr_solve_matches_dense_numpy():
     # by numpy; as test_cvxopt_direct.test_kkt_solve_matches_dense_numpy)
     # at iteration 6 of the two-oscillator H-inf LMIs.
     from cvxopt import matrix
-    from test_cvxopt_direct import _qr_endgame, _symmetrised
+    from kkt_programs import qr_endgame, symmetrised
 
-    kkt, W, f, bx, bz, ux_ref, wuz_ref = _qr_endgame()
+    kkt, W, f, bx, bz, ux_ref, wuz_ref = qr_endgame()
     assert isinstance(f, QrSolve)
     # Some blocks are reduced by their own QR (more rows than columns).
     assert any(q is not None for q in f.Qb)
@@ -108,7 +108,7 @@ def test_qr_solve_matches_dense_numpy():
     f(x, y, z)
     np.testing.assert_allclose(np.array(x).ravel(), ux_ref, rtol=1e-8,
                                atol=1e-10 * np.linalg.norm(ux_ref))
-    got = _symmetrised(np.array(z), kkt).ravel()
+    got = symmetrised(np.array(z), kkt).ravel()
     np.testing.assert_allclose(got, wuz_ref, rtol=1e-7,
                                atol=1e-9 * np.linalg.norm(wuz_ref))
 
@@ -118,8 +118,8 @@ def test_qr_solve_with_equalities():
     # saddle-point system of the same H (numpy), on a random LMI program
     # with two equality constraints at iteration 3.
     from cvxopt import matrix
+    from kkt_programs import captured_kkt, scaled
     from pydrake.solvers import MathematicalProgram
-    from test_cvxopt_direct import _captured_kkt, _scaled
 
     rng = np.random.default_rng(5)
     prog = MathematicalProgram()
@@ -133,17 +133,17 @@ def test_qr_solve_with_equalities():
                                      rng.normal(size=2) * 0.1, x)
     prog.AddLinearCost(rng.normal(size=5), 0.0, x)
     prog.AddBoundingBoxConstraint(-5.0, 5.0, x)
-    kkt, W = _captured_kkt(prog, 3)
+    kkt, W = captured_kkt(prog, 3)
     G = sp.vstack([kkt.G_l, kkt.G_S]).tocsr()
     A = kkt.A.toarray()
     n, p = G.shape[1], A.shape[0]
-    B = _scaled(G.toarray(), W, kkt)
+    B = scaled(G.toarray(), W, kkt)
     bx, by = rng.normal(size=n), rng.normal(size=p)
     bz = np.zeros(G.shape[0])
     bz[:kkt.ml] = rng.normal(size=kkt.ml)
     Zs = rng.normal(size=(4, 4))
     bz[kkt.ml:] = (Zs + Zs.T).ravel()
-    bzs = _scaled(bz.reshape(-1, 1), W, kkt).ravel()
+    bzs = scaled(bz.reshape(-1, 1), W, kkt).ravel()
     M = np.block([[B.T @ B, A.T], [A, np.zeros((p, p))]])
     sol = np.linalg.solve(M, np.concatenate([bx + B.T @ bzs, by]))
     kkt.switched = True

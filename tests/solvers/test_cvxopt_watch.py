@@ -6,7 +6,7 @@ import io
 
 import numpy as np
 import pytest
-from test_cvxopt_direct import _captured_kkt, _hinf_program
+from kkt_programs import captured_kkt, hinf_program
 
 from drake_sparse.solvers.cvxopt_solver import ProgressWatch, solve_with_cvxopt
 from drake_sparse.solvers.kkt import sparse_lmi_kkt as cvxopt_kkt
@@ -68,7 +68,7 @@ def test_diverged_stops_conelp_with_its_iterate():
     orig = cd.ProgressWatch
     cd.ProgressWatch = Stop
     try:
-        r = solve_with_cvxopt(_hinf_program())
+        r = solve_with_cvxopt(hinf_program())
     finally:
         cd.ProgressWatch = orig
     assert r.iterations == 5
@@ -83,7 +83,7 @@ def _wing_vertex_kkt(num_bars, iterations):
     model = wing_lpv_model(WingParams(num_bars=num_bars), max_angle=0.5)
     p = build_lmi_problem(model, norm="hinf", gamma0=0.15, gamma_ub=196,
                           formulation="vertices")
-    return _captured_kkt(p.to_program()[0], iterations)
+    return captured_kkt(p.to_program()[0], iterations)
 
 
 def test_grouped_schur_matches_block_by_block_on_wing_vertex_form():
@@ -143,6 +143,6 @@ def test_qr_max_entries_reaches_the_kkt_solver(monkeypatch):
         seen.append(self.own_qr)
 
     monkeypatch.setattr(cvxopt_kkt.SparseLmiKkt, "__init__", init)
-    solve_with_cvxopt(_hinf_program(), {"qr_max_entries": 1.0})
-    solve_with_cvxopt(_hinf_program())
+    solve_with_cvxopt(hinf_program(), {"qr_max_entries": 1.0})
+    solve_with_cvxopt(hinf_program())
     assert seen == [False, True]

@@ -75,11 +75,11 @@ def test_qr_solve_with_stacked_q_matches_dense_numpy():
     # test_cvxopt_kkt_compress.test_qr_solve_matches_dense_numpy).
     import scipy.sparse as sp
     from cvxopt import matrix
-    from test_cvxopt_direct import _qr_endgame, _symmetrised
+    from kkt_programs import qr_endgame, symmetrised
 
     from drake_sparse.solvers.kkt.factor_solve import QrSolve
 
-    kkt, W, f, bx, bz, ux_ref, wuz_ref = _qr_endgame()
+    kkt, W, f, bx, bz, ux_ref, wuz_ref = qr_endgame()
     # The endgame itself factors by StackedQr (SparseLmiKkt._factor_qr).
     assert isinstance(f, QrSolve) and isinstance(f.Q, StackedQr)
     di = np.asarray(W["di"]).ravel()
@@ -100,6 +100,6 @@ def test_qr_solve_with_stacked_q_matches_dense_numpy():
     g(x, y, z)
     np.testing.assert_allclose(np.array(x).ravel(), ux_ref, rtol=1e-8,
                                atol=1e-10 * np.linalg.norm(ux_ref))
-    got = _symmetrised(np.array(z), kkt).ravel()
+    got = symmetrised(np.array(z), kkt).ravel()
     np.testing.assert_allclose(got, wuz_ref, rtol=1e-7,
                                atol=1e-9 * np.linalg.norm(wuz_ref))

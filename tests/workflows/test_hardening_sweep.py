@@ -19,7 +19,7 @@ import time
 from pathlib import Path
 
 import pytest
-from test_cli_output import TINY
+from cli_runs import TINY
 
 import drake_sparse
 import drake_sparse.workflows.sweep as sweep
@@ -36,10 +36,10 @@ from drake_sparse.workflows.sweep_config import (
 )
 
 # The checkout whose package this test imports: the subprocesses run it.
-_ROOT = str(Path(drake_sparse.__file__).resolve().parents[1])
+ROOT = str(Path(drake_sparse.__file__).resolve().parents[1])
 
 # The wait for a CLI run [s] (machines are shared and noisy).
-_WAIT = 240
+WAIT = 240
 
 # The CLI arguments of a tiny sweep (without --gamma0 and --output).
 _ARGS = ["sweep", "--model", "lti", "--norm", "h2", "--sqrt-gamma-ub", "14",
@@ -59,11 +59,11 @@ def _tiny(**kw):
 def _start(args, cwd):
     return subprocess.Popen(
         [sys.executable, "-m", "drake_sparse.cli", *args], cwd=cwd,
-        env=dict(os.environ, PYTHONPATH=_ROOT), stdout=subprocess.PIPE,
+        env=dict(os.environ, PYTHONPATH=ROOT), stdout=subprocess.PIPE,
         stderr=subprocess.PIPE, text=True, start_new_session=True)
 
 
-def _finish(proc, timeout=_WAIT):
+def _finish(proc, timeout=WAIT):
     try:
         out, err = proc.communicate(timeout=timeout)
     except subprocess.TimeoutExpired:
@@ -162,7 +162,7 @@ def test_a_folder_in_use_is_refused_with_the_holders_pid(tmp_path):
     first = _start([*_ARGS, "--gamma0", "0.1:0.5:30", "-o", "S"], tmp_path)
     out = tmp_path / "S"
     try:
-        deadline = time.monotonic() + _WAIT
+        deadline = time.monotonic() + WAIT
         while not (out / "sweep.json").exists():
             assert first.poll() is None, first.communicate()
             assert time.monotonic() < deadline, "the first run never began"
