@@ -2,7 +2,7 @@
 
 Build it from the repository root with
 ``python3 -m sphinx -W --keep-going -b html docs docs/_build/html``
-(``tests/test_docs.py`` runs the same build). The Markdown pages in
+(``tests/package/test_docs.py`` runs the same build). The Markdown pages in
 ``docs/`` are read on GitHub and are not part of this build.
 """
 
@@ -69,6 +69,39 @@ def _pydrake_system_directive():
     return PydrakeSystem
 
 
+# The layers, lowest first (as drake_sparse/__init__.py lists them); one
+# page each, made from the package tree at every build so that a new
+# module is documented without editing a list.
+LAYERS = ["common", "model", "solvers", "lmi", "certify", "design",
+          "sparsity", "systems", "wing", "workflows", "cli"]
+
+
+def _layer_pages(app):
+    from pathlib import Path
+
+    package = Path(__file__).resolve().parents[1] / "drake_sparse"
+    out = Path(app.srcdir) / "api"
+    out.mkdir(exist_ok=True)
+    for layer in LAYERS:
+        name = f"drake_sparse.{layer}"
+        lines = [name, "=" * len(name), "", f".. automodule:: {name}",
+                 "   :no-members:", ""]
+        modules = sorted(
+            p.relative_to(package.parent).with_suffix("")
+            for p in (package / layer).rglob("*.py")
+            if not p.name.startswith("__")
+        )
+        for module in modules:
+            dotted = ".".join(module.parts)
+            lines += [dotted, "-" * len(dotted), "",
+                      f".. automodule:: {dotted}", ""]
+        text = "\n".join(lines)
+        page = out / f"{layer}.rst"
+        if not page.exists() or page.read_text() != text:
+            page.write_text(text)
+
+
 def setup(app):
     app.add_directive("pydrake_system", _pydrake_system_directive())
+    app.connect("builder-inited", _layer_pages)
     return {"parallel_read_safe": True}

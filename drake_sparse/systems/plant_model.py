@@ -90,7 +90,7 @@ MODEL_ATOL = 1e-9
 
 #: The scheduling map ``x -> rho`` (numpy in, numpy out; any Drake scalar).
 Scheduling: TypeAlias = Callable[[np.ndarray], Any]
-#: A box ``(rho_lower, rho_upper)``.
+# A box ``(rho_lower, rho_upper)``.
 Box: TypeAlias = tuple[ArrayLike, ArrayLike]
 
 
