@@ -4,6 +4,7 @@
 - ``errors``: the one error hierarchy
   (:class:`~drake_sparse.common.errors.DrakeSparseError`);
 - ``codec``: JSON encoding of numbers and arrays, fingerprints;
+- ``files``: files written atomically;
 - ``untrusted``: bounded reads of user files, strict JSON, safe text;
 - ``executor``: independent tasks serially, on a process pool or on Dask;
 - ``interrupt``: the supervisor around long work (signals, heartbeat,

@@ -13,7 +13,6 @@ are in :mod:`drake_sparse.design.checks`.
 import json
 import math
 import os
-import tempfile
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -23,6 +22,7 @@ import numpy as np
 from drake_sparse.certify.certificate import Certificate
 from drake_sparse.common.codec import decode
 from drake_sparse.common.errors import DesignFileError
+from drake_sparse.common.files import atomic_write
 from drake_sparse.common.spec import NORMS
 from drake_sparse.common.untrusted import parse_json, read_input_text
 from drake_sparse.design.checks import as_array
@@ -41,13 +41,6 @@ __all__ = [
 DESIGN_FORMAT = "drake_sparse.SparseDesign"
 #: Value of the ``version`` key of a design file.
 DESIGN_VERSION = 1
-
-
-def _umask():
-    """The process umask (read by setting and restoring it)."""
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask
 
 
 def _short(value, limit=60):
@@ -240,22 +233,9 @@ def write_design_file(path: str | os.PathLike[str],
     """
     path = Path(path)
     text = json.dumps(d, indent=1, allow_nan=False)
-    fd, tmp = tempfile.mkstemp(
-        prefix=f".{path.name}.", suffix=".tmp", dir=path.parent
-    )
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-            f.write("\n")
-            f.flush()
-            os.fsync(f.fileno())
-        # mkstemp creates the file 0600; give it the usual mode.
-        os.chmod(tmp, 0o666 & ~_umask())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with atomic_write(path) as f:
+        f.write(text)
+        f.write("\n")
     return path
 
 

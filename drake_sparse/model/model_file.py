@@ -53,7 +53,6 @@ import io
 import json
 import math
 import os
-import tempfile
 import tokenize
 import zipfile
 import zlib
@@ -66,6 +65,7 @@ import numpy.lib.format as npformat
 
 from drake_sparse.common import untrusted
 from drake_sparse.common.errors import InvalidArgumentError, ModelFileError
+from drake_sparse.common.files import atomic_write
 from drake_sparse.model.lpv import AffineLpvModel
 from drake_sparse.model.model_dict import (
     KEYS,
@@ -401,30 +401,16 @@ def save_lpv_model(
             f"{path} exists; pass overwrite=True to replace it"
         )
     d = {"format": MODEL_FORMAT, "version": MODEL_VERSION, **model.to_dict()}
-    fd, tmp = tempfile.mkstemp(
-        prefix=f".{path.name}.", suffix=".tmp", dir=path.parent
-    )
-    try:
-        with os.fdopen(fd, "wb") as f:
-            if path.suffix.lower() == ".npz":
-                arrays: dict[str, Any] = {
-                    k: np.asarray(v) for k, v in d.items()
-                }
-                arrays["parameter_names"] = np.array(
-                    list(model.parameter_names), dtype=str
-                ).reshape(-1)
-                np.savez(f, **arrays)
-            else:
-                text = json.dumps(d, indent=1, allow_nan=False)
-                f.write((text + "\n").encode("utf-8"))
-            f.flush()
-            os.fsync(f.fileno())
-        mask = os.umask(0o022)
-        os.umask(mask)
-        os.chmod(tmp, 0o666 & ~mask)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with atomic_write(path, "wb") as f:
+        if path.suffix.lower() == ".npz":
+            arrays: dict[str, Any] = {
+                k: np.asarray(v) for k, v in d.items()
+            }
+            arrays["parameter_names"] = np.array(
+                list(model.parameter_names), dtype=str
+            ).reshape(-1)
+            np.savez(f, **arrays)
+        else:
+            text = json.dumps(d, indent=1, allow_nan=False)
+            f.write((text + "\n").encode("utf-8"))
     return path

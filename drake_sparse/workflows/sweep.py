@@ -40,7 +40,6 @@ import fcntl
 import json
 import logging
 import os
-import tempfile
 import time
 from collections.abc import Callable, Mapping
 from typing import Any
@@ -50,6 +49,7 @@ import numpy as np
 from drake_sparse.common.codec import decode, encode
 from drake_sparse.common.errors import InvalidArgumentError
 from drake_sparse.common.executor import Executor
+from drake_sparse.common.files import atomic_write
 from drake_sparse.systems.disturbance import DisturbanceConfig
 from drake_sparse.workflows.sweep_config import (
     SweepConfig,
@@ -357,28 +357,10 @@ def check_sweep_folder(path: str | os.PathLike[str]) -> str:
 
 
 def _write(path, text):
-    """Atomic write of a file the sweep owns: a temporary file in the same
-    folder (a short, unique name: two processes never share it), flushed
-    to disk, then moved over ``path``."""
-    folder = os.path.dirname(path)
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", dir=folder)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, 0o666 & ~_umask())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.lexists(tmp):
-            os.unlink(tmp)
-        raise
-
-
-def _umask():
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
+    """Atomic write of a file the sweep owns (:func:`atomic_write`: a
+    unique temporary name, so two processes never share it)."""
+    with atomic_write(path) as f:
+        f.write(text)
 
 
 def _read_marker(out):

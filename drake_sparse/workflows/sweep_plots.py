@@ -15,11 +15,12 @@ gamma0 axis.
 import csv
 import io
 import os
-import tempfile
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
+
+from drake_sparse.common.files import atomic_write
 
 __all__ = ["PLOT_NAMES", "csv_text", "write_plots"]
 
@@ -73,18 +74,8 @@ def _save(fig, out_dir, name):
     """Saves ``fig`` as ``out_dir/name`` atomically (a temporary file in
     the same folder, then ``os.replace``): an interrupted run never leaves
     a half-written figure."""
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".png", dir=out_dir)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            fig.savefig(f, format="png", dpi=110)
-        mask = os.umask(0)
-        os.umask(mask)
-        os.chmod(tmp, 0o666 & ~mask)
-        os.replace(tmp, os.path.join(out_dir, name))
-    except BaseException:
-        if os.path.lexists(tmp):
-            os.unlink(tmp)
-        raise
+    with atomic_write(os.path.join(out_dir, name), "wb") as f:
+        fig.savefig(f, format="png", dpi=110)
 
 
 def _name(key):
