@@ -58,9 +58,9 @@ def _fail(arg_name: str, path: str | os.PathLike[str], why: str) -> NoReturn:
 
 
 # The temporary names beside an output add at most this many bytes to its
-# name (common.files.TEMP_NAME_EXTRA for a file written atomically):
-# name: mkstemp's ".NAME.XXXXXXXX.tmp" (design files) and mkdtemp's
-# ".NAME.tmp-XXXXXXXX" (the study's work folder).
+# name: common.files' ".NAME.XXXXXXXX.tmp" (a file written atomically,
+# common.files.TEMP_NAME_EXTRA) and mkdtemp's ".NAME.tmp-XXXXXXXX" (the
+# study's work folder).
 TEMP_NAME_EXTRA = 16
 
 
