@@ -258,13 +258,16 @@ class Attempt:
     scaling: float
 
     @property
-    def ok(self):
+    def ok(self) -> bool:
+        """A found point at which every LMI holds (the numpy check)."""
         return (self.v is not None and not self.violations
                 and self.outcome.found)
 
-    def unpack(self):
+    def unpack(self) -> tuple[Any, Any, Any, Any]:
         """(X, W, gammas, Z) in the model's own coordinates."""
-        X, W, gammas, Z = self.problem.layout.unpack(self.v)
+        # Each formulation's layout unpacks its own decision vector.
+        layout: Any = self.problem.layout
+        X, W, gammas, Z = layout.unpack(self.v)
         t = self.scaling
         return t * t * X, t * W, gammas, Z
 

@@ -22,7 +22,7 @@ refuse the fit, giving the residual, when the dependence is not affine
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeAlias
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -51,7 +51,7 @@ __all__ = [
 ]
 
 #: A port, its name or index, or a list of them.
-Ports = InputPort | OutputPort | str | int | Sequence[Any]
+Ports: TypeAlias = InputPort | OutputPort | str | int | Sequence[Any]
 
 
 @dataclass(frozen=True)
