@@ -49,8 +49,8 @@ def box_warning(max_angle: float, arg_name: str) -> str | None:
     return (
         f"{arg_name} {max_angle:g} rad exceeds pi/2: the quasi-LPV model "
         "keeps the mass matrix and force directions at q = 0 (its error "
-        "grows like |q|^2; README 'The quasi-LPV model'), so a certificate "
-        "on this box says little about the wing there"
+        "grows like |q|^2; docs/formulations.md, 'The quasi-LPV model'), so "
+        "a certificate on this box says little about the wing there"
     )
 
 
@@ -258,7 +258,7 @@ def add_design_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         metavar="FILE",
         help="design for your own plant: an LPV model file (.json or .npz; "
-        "see the README's 'LPV model file') instead of the wing; "
+        "see docs/file-formats.md, 'LPV model file') instead of the wing; "
         "--model, --max-angle and --num-bars do not apply",
     )
     parser.add_argument(
