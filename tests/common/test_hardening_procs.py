@@ -102,7 +102,7 @@ def test_nothing_is_published_once_the_supervisor_is_gone():
     # A child whose supervisor is not its parent: gone, so it refuses to
     # publish (deferred_signals raises Interrupted at once).
     code = (
-        "import os; from drake_sparse import interrupt as i\n"
+        "import os; from drake_sparse.common import interrupt as i\n"
         "assert i.supervisor_gone()\n"
         "try:\n"
         "    with i.deferred_signals():\n"
@@ -118,7 +118,7 @@ def test_nothing_is_published_once_the_supervisor_is_gone():
     assert proc.stdout.strip() == "refused 143", proc.stderr
     # Its real parent: not gone, the block runs.
     code = (
-        "from drake_sparse import interrupt as i\n"
+        "from drake_sparse.common import interrupt as i\n"
         "assert not i.supervisor_gone()\n"
         "with i.deferred_signals():\n"
         "    print('published')\n"

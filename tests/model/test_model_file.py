@@ -232,7 +232,8 @@ def test_readme_drake_example_runs():
 
 
 @pytest.mark.parametrize(
-    "module", ["lpv", "model_file", "interop", "from_drake", "point_forces"])
+    "module", ["model.lpv", "model.model_file", "model.interop",
+               "systems.from_drake", "systems.point_forces"])
 def test_docstring_examples_run(module):
     import doctest
     import importlib
@@ -240,4 +241,4 @@ def test_docstring_examples_run(module):
     mod = importlib.import_module(f"drake_sparse.{module}")
     result = doctest.testmod(mod, optionflags=doctest.ELLIPSIS)
     assert result.failed == 0
-    assert module == "point_forces" or result.attempted > 0
+    assert module == "systems.point_forces" or result.attempted > 0
