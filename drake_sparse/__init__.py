@@ -99,7 +99,7 @@ _API: dict[str, tuple[str, ...]] = {
     "systems.run_metrics": ("metrics",),
     "systems.from_drake": (
         "Linearization", "linearize_ports", "lpv_from_drake_system",
-        "lti_from_drake_system",
+        "lti_from_drake_system", "trim_actuation",
     ),
     "systems.point_forces": ("PointForce", "PointForces", "add_point_forces"),
     "systems.replay": (
@@ -192,6 +192,7 @@ if TYPE_CHECKING:
         linearize_ports,
         lpv_from_drake_system,
         lti_from_drake_system,
+        trim_actuation,
     )
     from drake_sparse.systems.plant_model import (
         check_plant_model,

@@ -483,6 +483,18 @@ class SparseDesign:
 
     # --------------------------------------------------------- reports --
 
+    def __repr__(self) -> str:
+        """One line: what the design is (:meth:`summary` for the table;
+        the matrices are attributes, not part of the repr)."""
+        cert = self.certificate
+        certified = None if cert is None else bool(cert.passed)
+        return (
+            f"SparseDesign(norm={self.norm!r}, gamma0={self.gamma0:g}, "
+            f"actuators={list(self.actuators)}, nx={self.model.nx}, "
+            f"nu={self.model.nu}, scheduled={self.scheduled}, "
+            f"certified={certified})"
+        )
+
     def summary(self) -> str:
         """A plain-text table of the design and its certificate.
 

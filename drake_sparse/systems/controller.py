@@ -9,6 +9,10 @@ LMIs certify the closed loop only for :math:`\\rho` inside the design box, so
 the controller clips :math:`\\rho` to the box before evaluating the gain and
 reports how far the raw value left it.
 
+Sign convention: the controller applies :math:`u = +K(\\rho) x`, as the
+paper writes it. Drake's and python-control's ``lqr`` return the gain of
+:math:`u = -K x`; pass its negative to compare or to wrap one here.
+
 The system is templated on the scalar type (float, AutoDiffXd, Expression):
 Drake converts it to AutoDiffXd to linearize a closed loop and to Expression
 at ``DiagramBuilder.Build()`` to find direct feedthrough.

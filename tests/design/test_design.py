@@ -525,3 +525,13 @@ def test_check_model_can_compare_the_physical_plant_only(design):
         design.check_model(_model_with(m, A=A), matrices=("A",), box=False)
     with pytest.raises(ValueError, match="matrices must be among"):
         design.check_model(m, matrices=("K",))
+
+
+def test_repr_is_one_readable_line(design):
+    # print(design) says what the design is, without dumping X and W
+    # (issue 17, small things); summary() stays the full table.
+    text = repr(design)
+    assert "\n" not in text and len(text) < 200
+    assert text.startswith("SparseDesign(norm=")
+    assert f"actuators={list(design.actuators)}" in text
+    assert "certified=" in text and "X=" not in text
