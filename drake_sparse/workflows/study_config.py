@@ -10,7 +10,6 @@ simulations as executor tasks.
 
 import dataclasses
 import math
-import numbers
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -25,6 +24,7 @@ from drake_sparse.common.untrusted import read_input_text
 from drake_sparse.systems.disturbance import DisturbanceConfig
 from drake_sparse.wing.lpv import OutputWeights
 from drake_sparse.wing.plant import WingParams
+from drake_sparse.workflows.sweep_config import check_seed, solver_names
 
 __all__ = [
     "MIN_DURATION",
@@ -159,35 +159,16 @@ class StudyConfig:
             )
         # The fields the designs and simulations use late, checked here so
         # that a bad one fails before any work.
-        _check_seed(self.seed)
-        _check_solver(self.solver)
+        check_seed(self.seed)
+        solvers = solver_names()
+        if self.solver not in solvers:
+            raise InvalidArgumentError(
+                f"solver must be one of {solvers}, got {self.solver!r}"
+            )
         _check_reweighting(self.reweighting)
 
 
 # Drake's RandomGenerator takes a 32-bit seed.
-_MAX_SEED = 2**32 - 1
-
-
-def _check_seed(seed):
-    if (isinstance(seed, bool) or not isinstance(seed, numbers.Integral)
-            or not 0 <= seed <= _MAX_SEED):
-        raise InvalidArgumentError(
-            f"seed must be an integer in [0, {_MAX_SEED}], got {seed!r}"
-        )
-
-
-def _check_solver(name):
-    """``solver``: ``"default"``, ``"auto"`` or a solver usable here
-    (:func:`drake_sparse.solvers.registry.available_solvers`)."""
-    from drake_sparse.solvers.registry import available_solvers
-
-    allowed = ["default", "auto", *available_solvers()]
-    if name not in allowed:
-        raise InvalidArgumentError(
-            f"solver must be one of {allowed}, got {name!r}"
-        )
-
-
 def _check_reweighting(rw):
     # The reweighting loop's own checks (what design_sparse_actuators
     # would raise at the first design), under the config's field names.
