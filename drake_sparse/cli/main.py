@@ -45,7 +45,6 @@ from drake_sparse.cli.arguments import (
     design_defaults,
     is_design_file,
     model_from_file,
-    warn,
 )
 from drake_sparse.common.errors import DrakeSparseError
 from drake_sparse.common.untrusted import for_terminal
@@ -126,9 +125,6 @@ def _quiet_drake():
 
     logging.getLogger("drake").setLevel(logging.WARNING)
 
-
-# (One warning line for every command: drake_sparse.cli.arguments.warn.)
-_warn = warn
 
 
 def _design(args):

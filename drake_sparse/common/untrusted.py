@@ -27,6 +27,7 @@ __all__ = [
     "parse_json",
     "read_input_bytes",
     "read_input_text",
+    "show_value",
 ]
 
 #: The largest input file read (bytes): far above any real model, design
@@ -200,6 +201,19 @@ def parse_json(text: str, *, source: str) -> Any:
         # json.JSONDecodeError's message has line and column.
         msg = str(e).splitlines()[0] if str(e) else type(e).__name__
         raise InputFileError(f"{source}: not valid JSON ({msg})") from None
+
+
+def show_value(value: object, limit: int = 60) -> str:
+    """``repr(value)`` cut to ``limit`` characters, for a message (a
+    hostile key, string or pasted matrix must not make the line huge).
+
+    Examples
+    --------
+    >>> show_value("x" * 100, limit=10)
+    "'xxxxxx..."
+    """
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def for_terminal(text: object) -> str:

@@ -24,7 +24,11 @@ from drake_sparse.common.codec import decode
 from drake_sparse.common.errors import DesignFileError
 from drake_sparse.common.files import atomic_write
 from drake_sparse.common.spec import NORMS
-from drake_sparse.common.untrusted import parse_json, read_input_text
+from drake_sparse.common.untrusted import (
+    parse_json,
+    read_input_text,
+    show_value,
+)
 from drake_sparse.design.checks import as_array
 from drake_sparse.design.history import ReweightIteration
 from drake_sparse.model.lpv import AffineLpvModel
@@ -43,13 +47,6 @@ DESIGN_FORMAT = "drake_sparse.SparseDesign"
 DESIGN_VERSION = 1
 
 
-def _short(value, limit=60):
-    """``repr(value)``, cut to ``limit`` characters (a whole matrix pasted
-    into a key must not become a megabyte error line)."""
-    text = repr(value)
-    return text if len(text) <= limit else text[:limit - 3] + "..."
-
-
 def _check_actuators(act, nu):
     """The active set as the format states it: distinct indices in
     ``[0, nu)``, sorted."""
@@ -61,11 +58,11 @@ def _check_actuators(act, nu):
             )
     if len(set(act)) != len(act):
         raise DesignFileError(
-            f"key 'actuators': repeated indices in {_short(act)}"
+            f"key 'actuators': repeated indices in {show_value(act)}"
         )
     if act != sorted(act):
         raise DesignFileError(
-            f"key 'actuators': not sorted: {_short(act)} (the format "
+            f"key 'actuators': not sorted: {show_value(act)} (the format "
             "stores the active set sorted)"
         )
 
@@ -104,16 +101,16 @@ def design_kwargs(d: object) -> dict[str, Any]:
     if d["format"] != DESIGN_FORMAT:
         raise DesignFileError(
             f"key 'format': expected {DESIGN_FORMAT!r}, got "
-            f"{_short(d['format'])}"
+            f"{show_value(d['format'])}"
         )
     if d["version"] != DESIGN_VERSION or isinstance(d["version"], bool):
         raise DesignFileError(
             f"key 'version': this reader understands version "
-            f"{DESIGN_VERSION}, got {_short(d['version'])}"
+            f"{DESIGN_VERSION}, got {show_value(d['version'])}"
         )
     if d["norm"] not in NORMS:
         raise DesignFileError(
-            f"key 'norm': must be one of {NORMS}, got {_short(d['norm'])}"
+            f"key 'norm': must be one of {NORMS}, got {show_value(d['norm'])}"
         )
     for key in ("gamma0", "gamma_ub"):
         v = decode(d[key])
@@ -124,7 +121,7 @@ def design_kwargs(d: object) -> dict[str, Any]:
             what = "finite number" if finite else 'number or "inf"'
             raise DesignFileError(
                 f"key {key!r}: must be a positive {what}, got "
-                f"{_short(d[key])}"
+                f"{show_value(d[key])}"
             )
     if not isinstance(d["scheduled"], bool):
         raise DesignFileError(
@@ -137,7 +134,7 @@ def design_kwargs(d: object) -> dict[str, Any]:
     ):
         raise DesignFileError(
             "key 'actuators': must be a list of 0-based ints, got "
-            f"{_short(act)}"
+            f"{show_value(act)}"
         )
     if not isinstance(d["model"], dict):
         raise DesignFileError("key 'model': must be an object")
@@ -186,7 +183,7 @@ def design_kwargs(d: object) -> dict[str, Any]:
     if formulation not in ("vertices", "multiplier"):
         raise DesignFileError(
             "key 'formulation': must be 'vertices' or 'multiplier', got "
-            f"{_short(formulation)}"
+            f"{show_value(formulation)}"
         )
     multipliers = decode(d.get("multipliers"))
     if multipliers is not None and not isinstance(multipliers, dict):

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from drake_sparse.common.errors import ModelFileError
+from drake_sparse.common.untrusted import show_value
 
 __all__ = [
     "KEYS",
@@ -28,7 +29,6 @@ __all__ = [
     "check_dimensions",
     "check_version",
     "model_arrays_from_dict",
-    "show_value",
     "stack_shape",
 ]
 
@@ -65,13 +65,6 @@ MAX_ENTRIES = 2**25
 _MAX_DEPTH = 8
 
 
-
-
-def show_value(value: object, limit: int = 60) -> str:
-    """``repr(value)`` cut to ``limit`` characters, for a message (a
-    hostile key or string must not make the line huge)."""
-    text = repr(value)
-    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def _too_large(path, v):

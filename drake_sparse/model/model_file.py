@@ -66,6 +66,7 @@ import numpy.lib.format as npformat
 from drake_sparse.common import untrusted
 from drake_sparse.common.errors import InvalidArgumentError, ModelFileError
 from drake_sparse.common.files import atomic_write
+from drake_sparse.common.untrusted import show_value
 from drake_sparse.model.lpv import AffineLpvModel
 from drake_sparse.model.model_dict import (
     KEYS,
@@ -74,7 +75,6 @@ from drake_sparse.model.model_dict import (
     MODEL_FORMAT,
     MODEL_VERSION,
     check_dimensions,
-    show_value,
     stack_shape,
 )
 
