@@ -636,6 +636,11 @@ def _lmi_data(design, failed, mode, act):
                 return (c.X, c.W, c.Z,
                         [j for j in act if j not in failed]), None
         return None, "the design's bank has no controller for it"
+    for c in getattr(design, "scenario_lyapunov", None) or ():
+        # A passive design with a Lyapunov matrix per scenario: its own
+        # X_F and W_F = K X_F (the failed rows zero), the healthy gain.
+        if tuple(c.failed) == tuple(failed):
+            return (c.X, c.W, c.Z, [j for j in act if j not in failed]), None
     X, W = getattr(design, "X", None), getattr(design, "W", None)
     if X is None or W is None:
         return None, "the design has no X and W"

@@ -44,7 +44,7 @@ import itertools
 import math
 import numbers
 from collections.abc import Iterable, Iterator, Mapping
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from typing import Any, Literal
 
 from drake_sparse.common.errors import InvalidArgumentError
@@ -285,6 +285,11 @@ class FailureSpec:
     mode : {"passive", "reconfigure"}
         One controller for all scenarios, or a bank with one controller per
         scenario (:data:`FAILURE_MODES`).
+    lyapunov : dict or None
+        Passive only: the Lyapunov matrix of the healthy loop (key ``()``)
+        and of each scenario, held fixed by the passive problem
+        (:mod:`drake_sparse.lmi.passive`); None: one common ``X``. Not part
+        of the specification (not compared, not in :meth:`to_dict`).
 
     Examples
     --------
@@ -300,6 +305,8 @@ class FailureSpec:
     k: int = 1
     gamma0_failed: float = 0.3
     mode: str = "passive"
+    lyapunov: Mapping[tuple[int, ...], Any] | None = field(
+        default=None, compare=False, hash=False, repr=False)
 
     def validate(self, *, gamma0: float | None = None,
                  actuators: Iterable[int] | None = None) -> None:

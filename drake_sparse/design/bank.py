@@ -104,7 +104,8 @@ def bank_to_json(bank: Sequence[ScenarioController] | None,
 
 
 def bank_from_json(value: object, *, nx: int, nu: int, nz: int,
-                   w_shape: tuple[int, ...]) -> list[ScenarioController] | None:
+                   w_shape: tuple[int, ...], key: str = "bank",
+                   ) -> list[ScenarioController] | None:
     """Reads the design file's ``"bank"`` value (shapes checked).
 
     Parameters
@@ -115,6 +116,9 @@ def bank_from_json(value: object, *, nx: int, nu: int, nz: int,
         The model's sizes.
     w_shape : tuple of int
         The healthy controller's ``W`` shape (every entry's must equal it).
+    key : str, optional
+        The file's key (``"bank"``, or ``"scenario_lyapunov"``: a passive
+        design's Lyapunov matrix per scenario, the same objects).
 
     Returns
     -------
@@ -128,10 +132,10 @@ def bank_from_json(value: object, *, nx: int, nu: int, nz: int,
     if value is None:
         return None
     if not isinstance(value, list):
-        raise DesignFileError("key 'bank': must be a list or null")
+        raise DesignFileError(f"key {key!r}: must be a list or null")
     out = []
     for j, d in enumerate(value):
-        where = f"key 'bank' entry {j}"
+        where = f"key {key!r} entry {j}"
         if not isinstance(d, dict) or not {"failed", "X", "W"} <= set(d):
             raise DesignFileError(
                 f"{where}: must be an object with 'failed', 'X', 'W'")
@@ -143,10 +147,10 @@ def bank_from_json(value: object, *, nx: int, nu: int, nz: int,
             raise DesignFileError(
                 f"{where}: 'failed' must be sorted distinct actuator "
                 f"indices in 0..{nu - 1}")
-        X = as_array(f"bank[{j}].X", d["X"], (nx, nx))
-        W = as_array(f"bank[{j}].W", d["W"], w_shape)
+        X = as_array(f"{key}[{j}].X", d["X"], (nx, nx))
+        W = as_array(f"{key}[{j}].W", d["W"], w_shape)
         Z = d.get("Z")
-        Z = None if Z is None else as_array(f"bank[{j}].Z", Z, (nz, nz))
+        Z = None if Z is None else as_array(f"{key}[{j}].Z", Z, (nz, nz))
         out.append(ScenarioController(tuple(failed), X, W, Z))
     return out
 

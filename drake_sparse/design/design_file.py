@@ -198,6 +198,9 @@ def design_kwargs(d: object) -> dict[str, Any]:
             raise DesignFileError(f"key 'failures': {e}") from None
     bank = bank_from_json(d.get("bank"), nx=nx, nu=nu, nz=nz,
                           w_shape=W.shape)
+    scenario_lyapunov = bank_from_json(
+        d.get("scenario_lyapunov"), nx=nx, nu=nu, nz=nz, w_shape=W.shape,
+        key="scenario_lyapunov")
     failure_cert = decode(d.get("failure_certificate"))
     if failure_cert is not None and not isinstance(failure_cert, dict):
         raise DesignFileError(
@@ -255,6 +258,7 @@ def design_kwargs(d: object) -> dict[str, Any]:
         bank=bank,
         passive_Z=passive_Z,
         failure_certificate=failure_cert,
+        scenario_lyapunov=scenario_lyapunov,
         X_coeffs=X_coeffs,
         rate_bounds=rate_bounds,
         pdlf=pdlf,

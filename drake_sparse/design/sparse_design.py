@@ -112,6 +112,13 @@ statistics and certificate are written as the strings ``"inf"``, ``"-inf"``,
     ``notes``, ``worst_norm``). :meth:`SparseDesign.load` refuses a
     tolerant design whose per-scenario certificate is missing or failed
     (unless ``allow_uncertified=True``).
+``scenario_lyapunov``
+    absent (older files, and a passive design with the common ``X``), or
+    for a passive design with a Lyapunov matrix per scenario
+    (:mod:`drake_sparse.lmi.passive`) one object per failure scenario as
+    in ``bank`` (``failed``, ``X`` = ``X_F``, ``W`` = ``K X_F`` with the
+    failed rows zero, ``Z``, ``gain_coefficients``): the certificate's LMI
+    data of each scenario; the controller is the healthy one.
 ``scenario_Z``
     null (absent in older files), or for a passive H2 design Theorem 2's
     slack of each failure scenario: a list of objects ``failed``, ``Z``
@@ -225,6 +232,11 @@ class SparseDesign:
     passive_Z : list of numpy.ndarray or None
         For a passive H2 design: Theorem 2's slack ``Z_F`` of each failure
         scenario, in that order (:meth:`scenario_Z`); None otherwise.
+    scenario_lyapunov : list of ScenarioController or None
+        For a passive design with a Lyapunov matrix per scenario
+        (:mod:`drake_sparse.lmi.passive`): each scenario's ``X_F`` and
+        ``W_F = K X_F`` (rows of the failed actuators zero), in the order
+        of the scenarios; None for the common ``X``.
     failure_certificate : dict or None
         The per-scenario certificate of a tolerant design, as
         :meth:`~drake_sparse.certify.failures.FailureCertificate.to_dict`
@@ -256,6 +268,7 @@ class SparseDesign:
     bank: list[ScenarioController] | None = None
     passive_Z: list[np.ndarray] | None = None
     failure_certificate: dict | None = None
+    scenario_lyapunov: list[ScenarioController] | None = None
     X_coeffs: np.ndarray | None = None
     rate_bounds: np.ndarray | None = None
     pdlf: dict | None = None
@@ -370,9 +383,10 @@ class SparseDesign:
         exactly for a reconfiguring design, one controller per scenario."""
         f = self.failures
         if f is None:
-            if self.bank is not None or self.passive_Z is not None:
+            if self.bank is not None or self.passive_Z is not None or (
+                    self.scenario_lyapunov is not None):
                 raise InvalidArgumentError(
-                    "bank and passive_Z need failures")
+                    "bank, passive_Z and scenario_lyapunov need failures")
             return
         if not isinstance(f, FailureSpec):
             raise InvalidArgumentError(
@@ -392,21 +406,32 @@ class SparseDesign:
                     raise InvalidArgumentError(
                         f"passive_Z must hold one {nz} x {nz} Z per failure "
                         f"scenario ({want_n}) of an H2 design")
+            if self.scenario_lyapunov is not None:
+                self.scenario_lyapunov = list(self.scenario_lyapunov)
+                self._check_scenario_controllers(self.scenario_lyapunov,
+                                                 "scenario_lyapunov")
             return
-        if self.passive_Z is not None:
+        if self.passive_Z is not None or self.scenario_lyapunov is not None:
             raise InvalidArgumentError(
-                "passive_Z is for failures with mode 'passive'")
+                "passive_Z and scenario_lyapunov are for failures with mode "
+                "'passive'")
         if self.bank is None:
             raise InvalidArgumentError(
                 "bank is required for failures with mode 'reconfigure'")
         self.bank = list(self.bank)
-        want = list(failure_scenarios(self.actuators, f.k))
-        got = [c.failed for c in self.bank]
+        self._check_scenario_controllers(self.bank, "bank")
+
+    def _check_scenario_controllers(self, held: list[ScenarioController],
+                                    what: str) -> None:
+        """One entry per scenario, in order; shapes; zero rows."""
+        assert self.failures is not None
+        want = list(failure_scenarios(self.actuators, self.failures.k))
+        got = [c.failed for c in held]
         if got != want:
             raise InvalidArgumentError(
-                f"bank must hold one controller per failure scenario "
+                f"{what} must hold one controller per failure scenario "
                 f"{want}, in that order, got {got}")
-        for c in self.bank:
+        for c in held:
             if c.X.shape != self.X.shape or c.W.shape != self.W.shape:
                 raise InvalidArgumentError(
                     f"bank controller {list(c.failed)}: shapes X "
@@ -631,6 +656,8 @@ class SparseDesign:
                          else self.failures.to_dict()),
             "bank": bank_to_json(self.bank),
             "failure_certificate": encode(self.failure_certificate),
+            **({} if self.scenario_lyapunov is None else {
+                "scenario_lyapunov": bank_to_json(self.scenario_lyapunov)}),
             "scenario_Z": None if self.passive_Z is None else [
                 {"failed": list(sc), "Z": Z.tolist()}
                 for sc, Z in zip(failure_scenarios(
@@ -704,6 +731,8 @@ class SparseDesign:
             raise DesignFileError(str(e)) from None
         check_numbers(design, d)
         check_bank_numbers(design.bank, d.get("bank"))
+        check_bank_numbers(design.scenario_lyapunov,
+                           d.get("scenario_lyapunov"))
         fc = design.failure_certificate
         if design.failures is not None and not allow_uncertified and (
                 fc is None or fc.get("passed") is not True):

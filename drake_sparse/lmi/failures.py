@@ -61,7 +61,9 @@ from drake_sparse.model.lpv import AffineLpvModel
 __all__ = [
     "FAILURE_FORMULATIONS",
     "FailureLayout",
+    "ScenarioLayout",
     "build_failure_problem",
+    "build_scenario_problem",
     "check_failure_formulation",
     "failure_program_size",
     "scenario_model",
@@ -347,8 +349,341 @@ def make_failure_builder(
     """``build(t, eps)`` of the fault-tolerant problem (see
     :func:`~drake_sparse.lmi.formulations.make_builder`)."""
     check_failure_formulation(formulation)
+    if failures.mode == "passive" and failures.lyapunov is not None:
+        # The scenario-dependent Lyapunov matrices held fixed (the passive
+        # descent's, drake_sparse.lmi.passive): an LMI in W and gamma_i.
+        lyap = dict(failures.lyapunov)
+        minimise = bool(kw.pop("minimise_gamma0", False))
+
+        def build_fixed(t: float, eps: float) -> LmiProblem:
+            return build_scenario_problem(
+                in_coordinates(model, t), failures=failures, eps=eps,
+                fixed="lyapunov", lyapunov=lyap,
+                objective="minimum" if minimise else "l1", t=t, **kw)
+        return build_fixed
 
     def build(t: float, eps: float) -> LmiProblem:
         return build_failure_problem(in_coordinates(model, t),
                                      failures=failures, eps=eps, **kw)
     return build
+
+
+# ----------------------------------------- scenario-dependent Lyapunov --
+#
+# The passive problem with one X for every plant (above) is a sufficient
+# condition that is far too conservative on the wing (docs/failures.md).
+# Its less conservative form keeps ONE controller K(rho) and gives every
+# scenario F its own Lyapunov matrix X_F (the healthy loop X_0): the
+# scenario's LMIs are Theorem 1 or 2 at (X_F, W_F = K X_F). That is
+# bilinear in (K, X_F); it is solved by the alternating scheme of the
+# "iterative LMI" literature (e.g. the analysis/synthesis alternation of
+# El Ghaoui & Balakrishnan, "Synthesis of fixed-structure controllers via
+# numerical optimization", CDC 1994; the multiobjective motivation for
+# X_F per objective as in Scherer, Gahinet & Chilali, IEEE TAC 1997):
+#
+# - gain fixed ("gain" step): W_F = K X_F is linear in X_F, so every
+#   scenario's LMIs are LMIs in its own X_F (an analysis of K);
+# - Lyapunov matrices fixed ("lyapunov" step): with W the healthy
+#   variable and K = W X_0^-1, W_F = W X_0^-1 X_F is linear in W, so the
+#   LMIs are LMIs in W (a synthesis at fixed X_F).
+#
+# Both are substitutions v = S u + c of the variables of the vertex-form
+# problems of each plant, so the theorem's LMIs (and their exact
+# reductions) are reused unchanged. Each scenario keeps its own Gramian
+# bound and per-actuator blocks [[-gamma_i, row_i W_F], [*, -X_F]] < 0
+# against the shared gamma_i (for its surviving actuators): X_F is above
+# the scenario's controllability Gramian, so gamma_i bounds
+# ||G_{w->u_i}||_H2^2 in every scenario, as for the common X. Every
+# iterate is a design certified by its own (X_F, W_F).
+
+
+class ScenarioLayout(FailureLayout):
+    """The decision vector ``u`` of a scenario-Lyapunov passive problem.
+
+    Each plant's (healthy, then every scenario's) vertex-form vector is
+    ``v_P = S_P u + c_P``; :meth:`unpack` is the healthy design's
+    ``(X_0, W, gammas, Z_0)``, :meth:`unpack_scenarios` each scenario's
+    ``X_F``, ``W_F = K X_F`` and ``Z_F``. ``i_scale`` is the index of the
+    descent's scale ``s`` (None outside the descent).
+    """
+
+    def __init__(self, nominal: Layout, n: int, *, sgam: slice, sz: slice,
+                 ig: int | None, i_scale: int | None,
+                 maps: list[tuple[tuple[int, ...], Layout, np.ndarray,
+                                  np.ndarray]]) -> None:
+        super().__init__(nominal, n, "passive")
+        self.sgam = sgam
+        self.sz = sz
+        self.ig = ig
+        self.i_scale = i_scale
+        self.maps = maps
+        self.scenarios = [(f, lay, np.arange(0)) for f, lay, _, _ in maps[1:]]
+
+    def _local(self, j: int, u: np.ndarray) -> np.ndarray:
+        _, _, S, c = self.maps[j]
+        return np.asarray(S @ u + c)
+
+    def unpack(
+        self, v: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
+        """The healthy design's ``(X_0, W, gammas, Z_0)``."""
+        return self.nominal.unpack(self._local(0, v))
+
+    def unpack_scenarios(self, v: np.ndarray,
+                         t: float = 1.0) -> list[dict[str, Any]]:
+        """Per scenario ``failed``, ``X``, ``W`` (``K X_F``, the failed
+        rows zero) and ``Z``, in the model's coordinates."""
+        out = []
+        for j, (failed, lay, _, _) in enumerate(self.maps[1:], start=1):
+            X, W, _, Z = lay.unpack(self._local(j, v))
+            out.append({"failed": list(failed), "X": t * t * X,
+                        "W": t * W, "Z": Z})
+        return out
+
+
+class _Substituted(Affine):
+    """``M(S u + c)`` as an Affine of ``u``, its coefficient stack built
+    only when read (as :class:`_Embedded`)."""
+
+    __slots__ = ("_local", "_S")
+
+    def __init__(self, M: Affine, S: np.ndarray, c: np.ndarray) -> None:
+        coef = M.coef
+        self.const = M.const + np.tensordot(c, coef, axes=1)
+        self._local = coef
+        self._S = S
+
+    @property
+    def coef(self) -> np.ndarray:  # type: ignore[override]
+        used = np.flatnonzero(np.any(self._local != 0, axis=(1, 2)))
+        return np.tensordot(self._S[used].T, self._local[used], axes=1)
+
+
+def _tri_index(n: int) -> np.ndarray:
+    """``idx[a, b]``: the position of ``X[a, b]`` in the packed upper
+    triangle (the vertex layout's ``x``)."""
+    iu = np.triu_indices(n)
+    idx = np.zeros((n, n), dtype=int)
+    idx[iu] = np.arange(len(iu[0]))
+    idx[iu[1], iu[0]] = np.arange(len(iu[0]))
+    return idx
+
+
+def build_scenario_problem(
+    model: AffineLpvModel, *, failures: FailureSpec, norm: str,
+    gamma0: float, gamma_ub: float, alpha: np.ndarray,
+    selected: Sequence[int], pw: int, eps: float,
+    fixed: str, lyapunov: dict[tuple[int, ...], np.ndarray] | None = None,
+    gain: np.ndarray | None = None, objective: str = "l1",
+    t: float = 1.0, reductions: Reductions = _ALL,
+) -> LmiProblem:
+    """The passive problem with a Lyapunov matrix per scenario, one step.
+
+    Parameters
+    ----------
+    model : AffineLpvModel
+        The plant in the coordinates ``x = t x~`` (``t`` below).
+    failures : FailureSpec
+        ``mode`` must be ``"passive"``.
+    norm, gamma0, gamma_ub, alpha, selected, pw, eps, reductions
+        As :func:`build_failure_problem`.
+    fixed : {"lyapunov", "gain"}
+        What is held: the Lyapunov matrices ``lyapunov`` (a variable
+        ``W``, ``K = W X_0^-1``) or the gain ``gain`` (variable ``X_F``).
+    lyapunov : dict, optional
+        ``{(): X_0, F: X_F, ...}`` in the model's own coordinates (every
+        scenario of ``selected`` needed).
+    gain : numpy.ndarray, optional
+        ``K`` coefficients ``(1 + pw, nu, nx)`` in the model's coordinates.
+    objective : {"l1", "minimum", "descent"}
+        The weighted l1 of the ``gamma_i`` (healthy ``gamma0``, scenarios
+        ``gamma0_failed``); the smallest healthy ``gamma0`` (scenarios
+        ``gamma0_failed``); or the smallest scale ``s`` with the healthy
+        bound ``s gamma0`` and every scenario's ``s gamma0_failed`` (H2:
+        ``s`` scales the squared bounds).
+    t : float, optional
+        The state scaling of ``model``.
+
+    Returns
+    -------
+    LmiProblem
+        Its layout a :class:`ScenarioLayout`.
+    """
+    if failures.mode != "passive" or fixed not in (
+            "lyapunov", "gain", "common"):
+        raise InvalidArgumentError(
+            f"build_scenario_problem: fixed={fixed!r} with mode "
+            f"{failures.mode!r} (needs 'lyapunov', 'gain' or 'common', "
+            "passive)")
+    sel = list(selected)
+    nx = model.nx
+    plants: list[tuple[tuple[int, ...], AffineLpvModel, float]] = [
+        ((), model, gamma0)]
+    plants += [(f, scenario_model(model, f), failures.gamma0_failed)
+               for f in _scenario_list(sel, failures.k)]
+    tri = _tri_index(nx)
+    nsym = nx * (nx + 1) // 2
+    # Reduced variables, allocated in order.
+    count = 0
+
+    def new(k: int) -> np.ndarray:
+        nonlocal count
+        out = np.arange(count, count + k)
+        count += k
+        return out
+
+    i_gam = new(len(sel))
+    i_scale = int(new(1)[0]) if objective == "descent" else None
+    i_w: np.ndarray | None = None
+    i_x: np.ndarray | None = None
+    lyap: dict[tuple[int, ...], np.ndarray] = dict(lyapunov or {})
+    if fixed == "common":
+        # The common-X form (every plant in the one X and W, as
+        # build_failure_problem), posed here for the descent's start.
+        i_x = new(nsym)
+        i_w = new((1 + pw) * len(sel) * nx)
+    elif fixed == "lyapunov":
+        X0 = np.asarray(lyap[()], dtype=float)
+        i_w = new((1 + pw) * len(sel) * nx)
+    else:
+        assert gain is not None
+        Kt = t * np.asarray(gain, dtype=float)[: 1 + pw]  # K~ = t K
+    built = []
+    for failed, pm, bound in plants:
+        healthy = not failed
+        mg = objective == "descent" or (objective == "minimum" and healthy)
+        prob = build_vertex_problem(
+            pm, norm=norm, gamma0=bound, gamma_ub=gamma_ub, alpha=alpha,
+            selected=sel, pw=pw, eps=eps, minimise_gamma0=mg,
+            reductions=reductions)
+        built.append((failed, prob, bound, mg))
+    # The maps, per plant: sparse pieces assembled into dense S, c.
+    entries: list[tuple[list[tuple[int, int, float]], dict[int, float]]] = []
+    extra_linear: list[tuple[int, float]] = []  # (plant, bound^2)
+    healthy_z = healthy_ig = None
+    for j, (failed, prob, bound, _) in enumerate(built):
+        lay = prob.layout
+        assert isinstance(lay, Layout)
+        trip: list[tuple[int, int, float]] = []  # (local, u index, coef)
+        const: dict[int, float] = {}
+        # gamma_i: the shared ones.
+        for s_ in range(len(sel)):
+            trip.append((lay.sgam.start + s_, int(i_gam[s_]), 1.0))
+        # X_P.
+        if fixed == "lyapunov":
+            XP = np.asarray(lyap[failed], dtype=float) / (t * t)
+            for k, v in enumerate(XP[np.triu_indices(nx)]):
+                const[lay.sx.start + k] = float(v)
+            T = np.linalg.solve(X0, np.asarray(lyap[failed], float))
+        else:
+            if fixed == "gain":
+                i_x = new(nsym)
+            assert i_x is not None
+            for k in range(nsym):
+                trip.append((lay.sx.start + k, int(i_x[k]), 1.0))
+        # W_P = K X_P; the failed actuators' rows zero (their force is).
+        for jj in range(1 + pw):
+            for s_, a in enumerate(sel):
+                if a in failed:
+                    continue
+                base = lay.sw.start + (jj * len(sel) + s_) * nx
+                for c in range(nx):
+                    wb = (jj * len(sel) + s_) * nx
+                    if fixed == "common":
+                        assert i_w is not None
+                        trip.append((base + c, int(i_w[wb + c]), 1.0))
+                    elif fixed == "lyapunov":
+                        assert i_w is not None
+                        for d in range(nx):
+                            if T[d, c] != 0.0:
+                                trip.append((base + c, int(i_w[wb + d]),
+                                             float(T[d, c])))
+                    else:
+                        assert i_x is not None
+                        for d in range(nx):
+                            if Kt[jj, a, d] != 0.0:
+                                trip.append((base + c, int(i_x[tri[d, c]]),
+                                             float(Kt[jj, a, d])))
+        # Z_P, the Gram bounds: own (the failed actuators' Gram bounds are
+        # not in any kept LMI: zero).
+        if lay.sz.stop > lay.sz.start:
+            iz = new(lay.sz.stop - lay.sz.start)
+            if not failed:
+                healthy_z = iz
+            for k in range(len(iz)):
+                trip.append((lay.sz.start + k, int(iz[k]), 1.0))
+        for s_, a in enumerate(sel):
+            st = lay.sh.start + s_ * lay.ng
+            if a in failed or (failed and fixed == "common"):
+                continue
+            ih = new(lay.ng)
+            for k in range(lay.ng):
+                trip.append((st + k, int(ih[k]), 1.0))
+        if lay.ig is not None:
+            if objective == "descent":
+                assert i_scale is not None
+                trip.append((lay.ig, i_scale, float(bound)))
+            else:
+                healthy_ig = int(new(1)[0])
+                trip.append((lay.ig, healthy_ig, 1.0))
+        if objective == "descent" and norm == "h2":
+            extra_linear.append((j, float(bound) ** 2))
+        entries.append((trip, const))
+    n = count
+    lmis: list[Lmi] = []
+    linear: list[tuple[str, np.ndarray, float]] = []
+    cost = np.zeros(n)
+    maps = []
+    for j, ((failed, prob, _, _), (trip, const)) in enumerate(
+            zip(built, entries, strict=True)):
+        lay = prob.layout
+        assert isinstance(lay, Layout)
+        S = np.zeros((lay.n, n))
+        c0 = np.zeros(lay.n)
+        for loc, iu_, co in trip:
+            S[loc, iu_] += co
+        for loc, val in const.items():
+            c0[loc] = val
+        maps.append((failed, lay, S, c0))
+        tag = f"failed {list(failed)}: " if failed else ""
+        # The failed actuators' blocks (their force is zero); with the
+        # common X every scenario's blocks are the healthy ones: once.
+        drop = tuple(f"actuator {a} " for a in (
+            sel if fixed == "common" else failed)) if failed else ()
+        for x in prob.lmis:
+            if drop and x.name.startswith(drop):
+                continue
+            M = _Substituted(x.M, S, c0)
+            if not np.any(x.M.coef[np.any(S != 0, axis=1)] != 0):
+                continue  # constant here (an X held fixed, X > 0)
+            lmis.append(Lmi(tag + x.name, M, 0.0, x.imposed))
+        for name, arow, b, _ in prob.linear:
+            if drop and name.startswith(drop):
+                continue
+            linear.append((tag + name, arow @ S, float(b - arow @ c0)))
+        if j == 0 and objective != "descent":
+            cost = prob.cost @ S
+    for j, b2 in extra_linear:
+        # H2 descent: tr(Z_P) <= s bound_P^2.
+        assert i_scale is not None
+        lay = maps[j][1]
+        row = np.zeros(lay.n)
+        row[lay.z_diagonal()] = 1.0
+        r = row @ maps[j][2]
+        r[i_scale] -= b2
+        tag = f"failed {list(maps[j][0])}: " if maps[j][0] else ""
+        linear.append((tag + "tr(Z) < s gamma0^2", r, 0.0))
+    if objective == "descent":
+        assert i_scale is not None
+        cost[i_scale] = 1.0
+    nlay = built[0][1].layout
+    assert isinstance(nlay, Layout)
+    sz = (slice(int(healthy_z[0]), int(healthy_z[-1]) + 1)
+          if healthy_z is not None else slice(n, n))
+    lay_out = ScenarioLayout(
+        nlay, n, sgam=slice(int(i_gam[0]), int(i_gam[-1]) + 1) if len(sel)
+        else slice(0, 0), sz=sz, ig=healthy_ig, i_scale=i_scale, maps=maps)
+    margins = set_margins(lmis, linear, eps)
+    return LmiProblem(layout=lay_out, lmis=lmis, linear=margins, cost=cost,
+                      gamma_ub=gamma_ub, formulation="vertices",
+                      extra={"failures": failures, "scenario_form": fixed})

@@ -229,6 +229,11 @@ def minimum_attempt(
             hint = (" (one controller with a common X for the healthy and "
                     "every failed plant, a sufficient condition: try "
                     "failure_mode='reconfigure' or a larger gamma0_failed)"
+                    if failures.mode == "passive"
+                    and failures.lyapunov is None else
+                    " (one controller, each plant's Lyapunov matrix held "
+                    "at the passive descent's, drake_sparse.lmi.passive: "
+                    "a sufficient condition)"
                     if failures.mode == "passive" else
                     " (try a larger gamma0_failed or gamma_ub)")
             raise InfeasibleSpecificationError(

@@ -45,6 +45,7 @@ __all__ = [
     "certified_design",
     "scenario_records",
     "solution_bank",
+    "solution_lyapunov",
     "polish_design",
 ]
 
@@ -140,6 +141,7 @@ def certified_design(model: AffineLpvModel, sol: LmiSolution, *,
         solver_stats={**base, **(stats or {})},
         formulation=sol.formulation, multipliers=sol.multipliers,
         failures=sol.failures, bank=solution_bank(sol),
+        scenario_lyapunov=solution_lyapunov(sol),
         passive_Z=(None if sol.failures is None or sol.norm != "h2"
                    or sol.failures.mode != "passive" else
                    [s["Z"] for s in (sol.scenarios or [])]),
@@ -208,6 +210,28 @@ def solution_bank(sol: LmiSolution) -> list[ScenarioController] | None:
             for s in sol.scenarios]
 
 
+def solution_lyapunov(sol: LmiSolution,
+                      ) -> list[ScenarioController] | None:
+    """A passive solution's Lyapunov matrix per scenario, with its
+    ``W_F = K X_F`` (:mod:`drake_sparse.lmi.passive`); None for the common
+    ``X`` (and for a bank).
+
+    Parameters
+    ----------
+    sol : LmiSolution
+
+    Returns
+    -------
+    list of ScenarioController or None
+        In the order of :func:`~drake_sparse.common.spec.failure_scenarios`.
+    """
+    if sol.failures is None or sol.failures.mode != "passive" or not (
+            sol.scenarios and "X" in sol.scenarios[0]):
+        return None
+    return [ScenarioController(tuple(s["failed"]), s["X"], s["W"], s["Z"])
+            for s in sol.scenarios]
+
+
 def scenario_records(sol: LmiSolution) -> list[dict[str, Any]]:
     """What was solved per failure scenario: JSON-ready records.
 
@@ -233,6 +257,9 @@ def scenario_records(sol: LmiSolution) -> list[dict[str, Any]]:
         "gamma0_failed": float(f.gamma0_failed),
         "mode": f.mode,
         "controller": "shared" if f.mode == "passive" else "own",
+        "lyapunov": ("own X_F, W_F = K X_F" if "X" in s and f.mode ==
+                     "passive" else "common X" if f.mode == "passive"
+                     else "own"),
         "lmis": f"{theorem} at every vertex, Bu and Du without columns "
                 f"{list(s['failed'])}" + (
                     ", per-actuator blocks against the shared gamma_i"

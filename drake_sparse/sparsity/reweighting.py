@@ -108,10 +108,11 @@ from drake_sparse.common.errors import (
     InvalidArgumentError,
     SolverFailureError,
 )
-from drake_sparse.common.spec import DesignSpec, validate_norm
+from drake_sparse.common.spec import DesignSpec, FailureSpec, validate_norm
 from drake_sparse.design.history import ReweightIteration
 from drake_sparse.design.sparse_design import SparseDesign
 from drake_sparse.lmi.gamma0 import minimum_gamma0, minimum_gamma0_design
+from drake_sparse.lmi.passive import passive_failures
 from drake_sparse.lmi.solution import LmiSolution
 from drake_sparse.lmi.synthesis import solve_sparse_lmi
 from drake_sparse.model.lpv import AffineLpvModel
@@ -418,12 +419,32 @@ class ReweightRun:
                        solver=spec.solver,
                        solver_options=spec.solver_options,
                        formulation=spec.formulation,
-                       failures=spec.failure_spec())
+                       failures=self._failures(model, spec))
         # A design tolerating k failures keeps at least k + 1 actuators.
         self.min_keep = spec.failures + 1 if spec.failures else 0
         self.t_start = time.perf_counter()
         self.history: list[ReweightIteration] = []
         self.counter = itertools.count()
+
+    def _failures(self, model: AffineLpvModel,
+                  spec: DesignSpec) -> FailureSpec | None:
+        """The spec's failures; passive ones with the Lyapunov matrices
+        per scenario when the common X does not meet them
+        (:func:`~drake_sparse.lmi.passive.passive_failures`)."""
+        failures = spec.failure_spec()
+        if failures is not None and failures.mode == "passive":
+            self.say("[passive] one controller for every failure: the "
+                     "common-X form, then a Lyapunov matrix per scenario "
+                     "if it falls short")
+            failures = passive_failures(
+                model, failures=failures, norm=spec.norm,
+                gamma0=spec.gamma0, gamma_ub=spec.gamma_ub, actuators=None,
+                scheduled=spec.scheduled, solver=spec.solver,
+                formulation=spec.formulation)
+            if failures is not None and failures.lyapunov is not None:
+                self.say("[passive] a Lyapunov matrix per scenario, held "
+                         "fixed by the search (the common X falls short)")
+        return failures
 
     def solve(
         self,

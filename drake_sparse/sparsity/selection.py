@@ -171,6 +171,10 @@ def select_actuators(
     # selection's own (seeded from one search for a whole sweep).
     design = design_sparse_actuators(
         model, spec.replace(polish=False, exact=False), progress=progress)
+    # (A passive design's failures carry the Lyapunov matrices the
+    # reweighting held fixed, drake_sparse.lmi.passive: the same here.)
+    failures = design.failures
+    lmi["failures"] = failures
     t1 = time.perf_counter()
     if polish:
         used, report = polish_design(design, progress=progress, **cert)

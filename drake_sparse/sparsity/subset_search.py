@@ -31,12 +31,15 @@ needs. A solve that fails numerically leaves its set unknown; a minimum
 that such a set could change is reported as not conclusive.
 """
 
+import dataclasses
 import itertools
 import math
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Self
+
+import numpy as np
 
 from drake_sparse.common.errors import (
     InfeasibleSpecificationError,
@@ -368,6 +371,12 @@ def subset_min_gamma0(task: Mapping[str, Any]) -> dict[str, Any]:
     failures = task.get("failures")
     if failures is not None:
         failures = FailureSpec.from_dict(failures)
+        if task.get("lyapunov") is not None:
+            # The passive problem's fixed Lyapunov matrices
+            # (drake_sparse.lmi.passive), not part of the spec's dict.
+            failures = dataclasses.replace(failures, lyapunov={
+                tuple(f): np.asarray(X, dtype=float)
+                for f, X in task["lyapunov"]})
     t0 = time.perf_counter()
     error = None
     try:
@@ -496,7 +505,10 @@ def search_subsets(
     ex = make_executor(workers=1) if executor is None else executor
     base = dict(model=model.to_dict(), norm=norm, gamma_ub=float(gamma_ub),
                 scheduled=bool(scheduled), solver=solver,
-                failures=None if failures is None else failures.to_dict())
+                failures=None if failures is None else failures.to_dict(),
+                lyapunov=None if failures is None or failures.lyapunov is None
+                else [(list(f), np.asarray(X).tolist())
+                      for f, X in failures.lyapunov.items()])
     if failures is not None:
         table.spec["failures"] = failures.to_dict()
         for k in range(min(failures.k, nu) + 1):
