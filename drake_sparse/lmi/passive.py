@@ -32,7 +32,7 @@ it unchanged.
 
 import logging
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -113,7 +113,8 @@ def passive_descent(
     model: AffineLpvModel, *, failures: FailureSpec, norm: str,
     gamma0: float, gamma_ub: float, selected: Sequence[int], pw: int,
     solver: str, reductions: Reductions | None = None,
-    max_steps: int = 8, tol: float = 0.01,
+    max_steps: int = 8, tol: float = 0.01, stop_below: float | None = None,
+    start_gain: np.ndarray | Callable[[], np.ndarray | None] | None = None,
 ) -> PassiveDescent:
     """The alternating descent of the module docstring on ``selected``.
 
@@ -131,6 +132,14 @@ def passive_descent(
     tol : float, optional
         Stop when a step lowers ``s`` by less than this (relative) and
         ``s <= 1`` already, or by less than a tenth of it otherwise.
+    stop_below : float, optional
+        Return the common-X start when its ``s`` is at most this (None:
+        always descend).
+    start_gain : numpy.ndarray, optional
+        A second start, ``K`` coefficients ``(1 + pw, nu, nx)`` (e.g. the
+        descent's gain on the model frozen at one point): analysed after
+        the common-X start, the better of the two is descended from; a
+        callable is called only when the common-X start falls short.
 
     Returns
     -------
@@ -179,8 +188,22 @@ def passive_descent(
     K, lyap = _gain_of(att)
     best = (s, K, lyap)
     history = [s]
+    if stop_below is not None and s <= stop_below:
+        return PassiveDescent(scale=s, common_scale=s, lyapunov=lyap,
+                              gain=K, history=history, solver_time=spent)
     _log.info("passive descent: common X, scale %.4g (healthy %.4g, "
               "failed %.4g)", s, s * gamma0, s * failures.gamma0_failed)
+    if callable(start_gain):
+        start_gain = start_gain()
+    if start_gain is not None:
+        att = run("gain", gain=np.asarray(start_gain, dtype=float))
+        if att.ok:  # type: ignore[attr-defined]
+            s_w = _scale(att, norm)
+            history.append(s_w)
+            _log.info("passive descent: the start gain, scale %.4g", s_w)
+            if s_w < best[0]:
+                K_w, lyap_w = _gain_of(att)
+                best = (s_w, K_w, lyap_w)
     for step in range(max_steps):
         for fixed in ("gain", "lyapunov"):
             kw = ({"gain": best[1]} if fixed == "gain" else
@@ -219,11 +242,18 @@ def passive_descent(
                           solver_time=spent)
 
 
+def _frozen(model: AffineLpvModel, rho: np.ndarray) -> AffineLpvModel:
+    """``model`` at the point ``rho``, as an LTI model."""
+    m = model.evaluate(rho)
+    return AffineLpvModel(A=m.A, Bu=m.Bu, Bw=m.Bw, Cz=m.Cz, Du=m.Du,
+                          Dw=m.Dw)
+
+
 def passive_failures(
     model: AffineLpvModel, *, failures: FailureSpec | None, norm: str,
     gamma0: float, gamma_ub: float, actuators: Sequence[int] | None,
     scheduled: bool, solver: str | None, formulation: str = "auto",
-    max_steps: int = 8,
+    max_steps: int = 3, start_steps: int = 12,
 ) -> FailureSpec | None:
     """The failure specification a passive design's solves take.
 
@@ -252,10 +282,24 @@ def passive_failures(
     # times smaller than the scheduled ones, and the X_F it finds hold a
     # scheduled W(rho) too (a constant W is one), so the scheduled problem
     # with them fixed is feasible wherever the constant one is.
+    start = None
+    if not model.is_lti:
+        # A start from the model frozen at the box centre: its descent is
+        # 2**p times cheaper per step, and on the wing its gain is within
+        # a few percent of the specification on the whole box
+        # (docs/failures.md), where the common X is several times off.
+        centre = _frozen(model, 0.5 * (model.rho_lower + model.rho_upper))
+        try:
+            start = passive_descent(
+                centre, failures=failures, norm=norm, gamma0=gamma0,
+                gamma_ub=gamma_ub, selected=selected, pw=0, solver=name,
+                max_steps=start_steps).gain
+        except InfeasibleSpecificationError:
+            start = None
     res = passive_descent(
         model, failures=failures, norm=norm, gamma0=gamma0,
         gamma_ub=gamma_ub, selected=selected, pw=0, solver=name,
-        max_steps=max_steps)
+        max_steps=max_steps, stop_below=1.0, start_gain=start)
     cpu = time.process_time() - t0
     if res.common_scale <= 1.0:
         return failures  # the common X meets it: today's problem
