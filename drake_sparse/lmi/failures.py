@@ -521,6 +521,19 @@ def build_scenario_problem(
         ((), model, gamma0)]
     plants += [(f, scenario_model(model, f), failures.gamma0_failed)
                for f in _scenario_list(sel, failures.k)]
+    if fixed == "lyapunov":
+        missing = [list(f) for f, _, _ in plants if lyapunov is None
+                   or np.shape(lyapunov.get(f, ())) != (nx, nx)]
+        if missing:
+            raise InvalidArgumentError(
+                f"lyapunov must hold an {nx} x {nx} matrix for the healthy "
+                f"loop () and every scenario; missing or misshapen for "
+                f"{missing}")
+    elif fixed == "gain" and (gain is None or np.ndim(gain) != 3 or np.shape(
+            gain)[1:] != (model.nu, nx) or np.shape(gain)[0] < 1 + pw):
+        raise InvalidArgumentError(
+            f"gain must be K coefficients of shape ({1 + pw}, {model.nu}, "
+            f"{nx}), got {np.shape(gain) if gain is not None else None}")
     tri = _tri_index(nx)
     nsym = nx * (nx + 1) // 2
     # Reduced variables, allocated in order.

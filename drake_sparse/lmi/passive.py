@@ -115,6 +115,7 @@ def passive_descent(
     solver: str, reductions: Reductions | None = None,
     max_steps: int = 8, tol: float = 0.01, stop_below: float | None = None,
     start_gain: np.ndarray | Callable[[], np.ndarray | None] | None = None,
+    progress: Callable[[str], object] | None = None,
 ) -> PassiveDescent:
     """The alternating descent of the module docstring on ``selected``.
 
@@ -140,6 +141,8 @@ def passive_descent(
         descent's gain on the model frozen at one point): analysed after
         the common-X start, the better of the two is descended from; a
         callable is called only when the common-X start falls short.
+    progress : callable, optional
+        Called with one line per solve (default: logged at INFO).
 
     Returns
     -------
@@ -153,6 +156,7 @@ def passive_descent(
         bounds ``gamma_i <= gamma_ub`` at any scale).
     """
     reductions = Reductions() if reductions is None else reductions
+    say = progress if progress is not None else _log.info
     name = get_solver(solver).name
     options = merged_options(name, None)
     alpha = np.ones(len(selected))
@@ -191,27 +195,36 @@ def passive_descent(
     if stop_below is not None and s <= stop_below:
         return PassiveDescent(scale=s, common_scale=s, lyapunov=lyap,
                               gain=K, history=history, solver_time=spent)
-    _log.info("passive descent: common X, scale %.4g (healthy %.4g, "
-              "failed %.4g)", s, s * gamma0, s * failures.gamma0_failed)
+    say(f"passive descent: common X, scale {s:.4g} (healthy "
+        f"{s * gamma0:.4g}, failed {s * failures.gamma0_failed:.4g}; "
+        f"{time.process_time() - t0:.0f} s CPU)")
     if callable(start_gain):
         start_gain = start_gain()
+    # Whether the next X_F-step would analyse the gain of best again, and
+    # whether best's X_F are an analysis of its gain.
+    analysed = best_analysed = False
     if start_gain is not None:
         att = run("gain", gain=np.asarray(start_gain, dtype=float))
         if att.ok:  # type: ignore[attr-defined]
             s_w = _scale(att, norm)
             history.append(s_w)
-            _log.info("passive descent: the start gain, scale %.4g", s_w)
+            say(f"passive descent: the start gain, scale {s_w:.4g} "
+                f"({time.process_time() - t0:.0f} s CPU)")
             if s_w < best[0]:
                 K_w, lyap_w = _gain_of(att)
                 best = (s_w, K_w, lyap_w)
+                analysed = best_analysed = True
     for step in range(max_steps):
         for fixed in ("gain", "lyapunov"):
+            if analysed:
+                analysed = False
+                continue
             kw = ({"gain": best[1]} if fixed == "gain" else
                   {"lyapunov": best[2]})
             att = run(fixed, **kw)
             if not att.ok:  # type: ignore[attr-defined]
-                _log.info("passive descent: step %d (%s fixed) failed: %s",
-                          step + 1, fixed, att.status)  # type: ignore
+                say(f"passive descent: step {step + 1} ({fixed} fixed) "
+                    f"failed: {att.status}")  # type: ignore[attr-defined]
                 continue
             s_new = _scale(att, norm)
             K_new, lyap_new = _gain_of(att)
@@ -220,23 +233,24 @@ def passive_descent(
                 # the new gain (its own analysis follows next step).
                 lyap_new = best[2]
             history.append(s_new)
-            _log.info("passive descent: step %d (%s fixed), scale %.4g",
-                      step + 1, fixed, s_new)
+            say(f"passive descent: step {step + 1} ({fixed} fixed), scale "
+                f"{s_new:.4g} ({time.process_time() - t0:.0f} s CPU)")
             if s_new < best[0]:
                 best = (s_new, K_new, lyap_new)
+                best_analysed = fixed == "gain"
         gain_ = history[-3] - history[-1] if len(history) >= 3 else 1.0
         if gain_ < (tol if best[0] <= 1.0 else 0.1 * tol) * best[0]:
             break
     # The Lyapunov matrices to hold are an analysis of the best gain.
-    att = run("gain", gain=best[1])
-    if att.ok:  # type: ignore[attr-defined]
+    att = None if best_analysed else run("gain", gain=best[1])
+    if att is not None and att.ok:  # type: ignore[attr-defined]
         s_fin = _scale(att, norm)
         _, lyap = _gain_of(att)
         history.append(s_fin)
         if s_fin <= best[0] * (1 + 1e-6):
             best = (min(s_fin, best[0]), best[1], lyap)
-    _log.info("passive descent: scale %.4g after %d solves (%.1f s CPU)",
-              best[0], len(history), time.process_time() - t0)
+    say(f"passive descent: scale {best[0]:.4g} after {len(history)} solves "
+        f"({time.process_time() - t0:.0f} s CPU)")
     return PassiveDescent(scale=best[0], common_scale=common,
                           lyapunov=best[2], gain=best[1], history=history,
                           solver_time=spent)
@@ -253,7 +267,8 @@ def passive_failures(
     model: AffineLpvModel, *, failures: FailureSpec | None, norm: str,
     gamma0: float, gamma_ub: float, actuators: Sequence[int] | None,
     scheduled: bool, solver: str | None, formulation: str = "auto",
-    max_steps: int = 3, start_steps: int = 12,
+    max_steps: int = 1, start_steps: int = 12,
+    progress: Callable[[str], object] | None = None,
 ) -> FailureSpec | None:
     """The failure specification a passive design's solves take.
 
@@ -274,6 +289,7 @@ def passive_failures(
     if failures is None or failures.mode != "passive" or (
             failures.lyapunov is not None):
         return failures
+    say = progress if progress is not None else _log.info
     selected, _ = check_common(model, norm, actuators, scheduled)
     check_failure_formulation(resolve_formulation(model, formulation))
     name = resolve_solver(solver or "auto", model, "vertices", norm)
@@ -293,13 +309,15 @@ def passive_failures(
             start = passive_descent(
                 centre, failures=failures, norm=norm, gamma0=gamma0,
                 gamma_ub=gamma_ub, selected=selected, pw=0, solver=name,
-                max_steps=start_steps).gain
+                max_steps=start_steps,
+                progress=lambda line: say("[centre] " + line)).gain
         except InfeasibleSpecificationError:
             start = None
     res = passive_descent(
         model, failures=failures, norm=norm, gamma0=gamma0,
         gamma_ub=gamma_ub, selected=selected, pw=0, solver=name,
-        max_steps=max_steps, stop_below=1.0, start_gain=start)
+        max_steps=max_steps, stop_below=1.0, start_gain=start,
+        progress=say)
     cpu = time.process_time() - t0
     if res.common_scale <= 1.0:
         return failures  # the common X meets it: today's problem
@@ -318,6 +336,6 @@ def passive_failures(
             f"{res.common_scale * failures.gamma0_failed:.4g}); try those "
             "bounds or failure_mode='reconfigure'",
             bound="gamma0_failed", requested=failures.gamma0_failed)
-    _log.info("passive: a Lyapunov matrix per scenario (scale %.4g, common "
-              "X %.4g, %.0f s CPU)", res.scale, res.common_scale, cpu)
+    say(f"passive: a Lyapunov matrix per scenario (scale {res.scale:.4g}, "
+        f"common X {res.common_scale:.4g}, {cpu:.0f} s CPU)")
     return replace(failures, lyapunov=res.lyapunov)

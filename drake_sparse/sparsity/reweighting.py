@@ -440,7 +440,8 @@ class ReweightRun:
                 model, failures=failures, norm=spec.norm,
                 gamma0=spec.gamma0, gamma_ub=spec.gamma_ub, actuators=None,
                 scheduled=spec.scheduled, solver=spec.solver,
-                formulation=spec.formulation)
+                formulation=spec.formulation,
+                progress=lambda line: self.say("[passive] " + line))
             if failures is not None and failures.lyapunov is not None:
                 self.say("[passive] a Lyapunov matrix per scenario, held "
                          "fixed by the search (the common X falls short)")
