@@ -8,6 +8,10 @@
   batched oracle over all vertices (exact, the vertex form's answer);
 - ``multiplier``: the LMIs on the whole box by multipliers (polynomial
   in ``p``, sufficient);
+- ``failures``: the theorems under actuator failures (passive with a
+  common X or held Lyapunov matrices per scenario, or a bank);
+- ``passive``: the passive problem's descent to a Lyapunov matrix per
+  failure scenario (one controller);
 - ``algebra``: affine matrix functions of the decision vector;
 - ``solve``: posing, solving and checking one LMI program;
 - ``solution``: the solution of one problem;

@@ -298,21 +298,24 @@ def passive_failures(
     # times smaller than the scheduled ones, and the X_F it finds hold a
     # scheduled W(rho) too (a constant W is one), so the scheduled problem
     # with them fixed is feasible wherever the constant one is.
-    start = None
-    if not model.is_lti:
-        # A start from the model frozen at the box centre: its descent is
-        # 2**p times cheaper per step, and on the wing its gain is within
-        # a few percent of the specification on the whole box
-        # (docs/failures.md), where the common X is several times off.
+    def start() -> np.ndarray | None:
+        # Called only when the common X falls short: a start from the
+        # model frozen at the box centre, whose descent is 2**p times
+        # cheaper per step; on the wing its gain is well within the
+        # specification on the whole box, where the common X is several
+        # times off (docs/failures.md).
+        if model.is_lti:
+            return None
         centre = _frozen(model, 0.5 * (model.rho_lower + model.rho_upper))
         try:
-            start = passive_descent(
+            return passive_descent(
                 centre, failures=failures, norm=norm, gamma0=gamma0,
                 gamma_ub=gamma_ub, selected=selected, pw=0, solver=name,
                 max_steps=start_steps,
                 progress=lambda line: say("[centre] " + line)).gain
         except InfeasibleSpecificationError:
-            start = None
+            return None
+
     res = passive_descent(
         model, failures=failures, norm=norm, gamma0=gamma0,
         gamma_ub=gamma_ub, selected=selected, pw=0, solver=name,
