@@ -229,7 +229,7 @@ def _rate_value(text: str) -> float:
 def check_rate_bound_args(values: list[str] | None) -> None:
     """Syntax of ``--rate-bound`` (before the model is read)."""
     for text in values or []:
-        _rate_value(text.partition("=")[2] if "=" in text else text)
+        _rate_value(text.rpartition("=")[2] if "=" in text else text)
 
 
 def rate_bounds_from_args(values: list[str] | None,
@@ -250,7 +250,7 @@ def rate_bounds_from_args(values: list[str] | None,
     names = list(model.parameter_names)
     for text in values:
         if "=" in text:
-            name, _, val = text.partition("=")
+            name, _, val = text.rpartition("=")
             if name not in names:
                 raise InvalidArgumentError(
                     f"--rate-bound {text!r}: {name!r} is not a parameter "

@@ -224,6 +224,8 @@ def _design(args):
         polish=args.polish,
         exact=args.exact,
         exact_time_budget=args.exact_time_budget,
+        rate_bounds=None if nu_rate is None else dict(zip(
+            model.parameter_names, nu_rate.tolist(), strict=True)),
     )
     spec.validate()
     # The reweighting, then the polish and the exact minimum: what

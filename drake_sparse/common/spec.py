@@ -56,6 +56,7 @@ __all__ = [
     "DesignSpec",
     "FailureSpec",
     "Norm",
+    "check_rate_bound_map",
     "failure_scenarios",
     "validate_actuators",
     "validate_duration",
@@ -212,6 +213,57 @@ def _positive(
         raise InvalidArgumentError(
             f"DesignSpec.{name} must be {bound}, got {value!r}"
         )
+
+
+def check_rate_bound_map(value: Any, *,
+                         name: str = "rate_bounds") -> dict[str, float]:
+    """Validates rate bounds by parameter name: a mapping of names to
+    numbers ``>= 0`` (``inf``: unbounded); None is no bound.
+
+    Parameters
+    ----------
+    value : mapping or None
+    name : str, optional
+        The argument's name in the error message.
+
+    Returns
+    -------
+    dict
+        ``{name: float}`` (empty for None).
+
+    Raises
+    ------
+    InvalidArgumentError
+        In one line naming ``name`` and the entry.
+
+    Examples
+    --------
+    >>> check_rate_bound_map({"airspeed": 2})
+    {'airspeed': 2.0}
+    >>> check_rate_bound_map({"airspeed": float("nan")})  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    drake_sparse.common.errors.InvalidArgumentError: rate_bounds['airspeed']...
+    """
+    if value is None:
+        return {}
+    if not isinstance(value, Mapping):
+        raise InvalidArgumentError(
+            f"{name} must map parameter names to numbers >= 0 (inf: "
+            f"unbounded), got {value!r}")
+    out = {}
+    for key, v in value.items():
+        if not isinstance(key, str) or not key:
+            raise InvalidArgumentError(
+                f"{name}: keys must be parameter names, got {key!r}")
+        ok = (isinstance(v, numbers.Real) and not isinstance(v, bool)
+              and float(v) >= 0)  # (False for NaN)
+        if not ok:
+            raise InvalidArgumentError(
+                f"{name}[{key!r}] must be a number >= 0 (inf: unbounded), "
+                f"got {v!r}")
+        out[key] = float(v)
+    return out
 
 
 def _integer(name: str, value: Any, minimum: int) -> None:
@@ -456,6 +508,13 @@ class DesignSpec:
     # "passive" (one controller) or "reconfigure" (a bank of controllers,
     # one per failure scenario); used when failures >= 1.
     failure_mode: str = "passive"
+    # Rate bounds |d rho_j/dt| <= nu_j by parameter name (the model's
+    # parameter_names; [1/s] in the parameter's units), for a
+    # parameter-dependent Lyapunov matrix X(rho) = X_0 + sum_j rho_j X_j
+    # (drake_sparse.lmi.pdlf; docs/lpv.md); inf: unbounded. Parameters not
+    # named keep the model's own bound; None or {} (default): the model's
+    # bounds, unbounded unless it states them (one constant X).
+    rate_bounds: dict[str, float] | None = None
 
     def validate(self, nu: int | None = None) -> None:
         """Checks every field (and the actuators against ``nu`` if given).
@@ -531,6 +590,7 @@ class DesignSpec:
             _check_gamma0_failed("DesignSpec.gamma0_failed",
                                  self.gamma0_failed, self.gamma0)
         _check_failure_mode("DesignSpec.failure_mode", self.failure_mode)
+        check_rate_bound_map(self.rate_bounds, name="DesignSpec.rate_bounds")
         if self.seed is not None and (
             isinstance(self.seed, bool)
             or not isinstance(self.seed, numbers.Integral)
@@ -538,6 +598,54 @@ class DesignSpec:
             raise InvalidArgumentError(
                 f"DesignSpec.seed must be an integer, got {self.seed!r}"
             )
+
+    def model_with_rate_bounds(self, model: Any) -> Any:
+        """``model`` with :attr:`rate_bounds` applied (by parameter name;
+        the model itself when there are none).
+
+        Parameters
+        ----------
+        model : AffineLpvModel
+
+        Returns
+        -------
+        AffineLpvModel
+
+        Raises
+        ------
+        InvalidArgumentError
+            In one line, for a bad value or a name that is not one of the
+            model's parameters.
+
+        Examples
+        --------
+        >>> from drake_sparse.wing.lpv import wing_lpv_model
+        >>> from drake_sparse.wing.plant import WingParams
+        >>> m = wing_lpv_model(WingParams(num_bars=2))
+        >>> m.parameter_names
+        ('rho_0 = q_0^2', 'rho_1 = q_1^2')
+        >>> spec = DesignSpec(rate_bounds={"rho_1 = q_1^2": 0.5})
+        >>> spec.model_with_rate_bounds(m).rate_bounds.tolist()
+        [inf, 0.5]
+        >>> DesignSpec(rate_bounds={"rho_2": 0.5}).model_with_rate_bounds(
+        ...     m)  # doctest: +ELLIPSIS
+        Traceback (most recent call last):
+        ...
+        drake_sparse.common.errors.InvalidArgumentError: DesignSpec.rate_bounds:...
+        """
+        bounds = check_rate_bound_map(self.rate_bounds,
+                                      name="DesignSpec.rate_bounds")
+        if not bounds:
+            return model
+        names = list(model.parameter_names)
+        nu = [float(v) for v in model.rate_bounds]
+        for key, value in bounds.items():
+            if key not in names:
+                raise InvalidArgumentError(
+                    f"DesignSpec.rate_bounds: {key!r} is not a parameter "
+                    f"of the model (parameters: {names})")
+            nu[names.index(key)] = value
+        return model.with_scheduling(rate_bounds=nu)
 
     def failure_spec(self) -> FailureSpec | None:
         """The failures to tolerate, or None for ``failures = 0``.

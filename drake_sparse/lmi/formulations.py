@@ -63,10 +63,14 @@ from drake_sparse.lmi.multiplier import (
     multiplier_program_size,
 )
 from drake_sparse.lmi.pdlf import (
+    AUTO_MAX_PDLF_PAIRS,
+    PdlfCutsBuilder,
     build_pdlf_problem,
     check_pdlf_formulation,
     pdlf_active,
+    pdlf_pairs,
     pdlf_program_size,
+    solve_pdlf_cuts,
 )
 from drake_sparse.lmi.solve import (
     Attempt,
@@ -327,13 +331,26 @@ def make_builder(model: AffineLpvModel, *, formulation: str,
     default the one shared by the model's solves; with ``failures``, the
     fault-tolerant problem of :mod:`drake_sparse.lmi.failures`)."""
     kind = resolve_formulation(model, formulation)
+    if (formulation == "auto" and kind == "vertices" and pdlf_active(model)
+            and pdlf_pairs(model) > AUTO_MAX_PDLF_PAIRS):
+        # The parameter-dependent vertex form has 2**p * 2**k LMI blocks
+        # (k bounded rates): the vertex generation beyond a few dozen.
+        kind = "cuts"
+        _log.info("formulation='auto' with rate bounds: the vertex "
+                  "generation (%d (rho, d rho/dt) vertices)",
+                  pdlf_pairs(model))
     # Rate bounds on the model: a parameter-dependent X (lmi.pdlf), in
-    # the vertex form only.
+    # the vertex form or the vertex generation.
     check_pdlf_formulation(model, kind)
     if failures is not None:
         # (Before any other form: the scenarios are posed in the vertex
         # form only, drake_sparse.lmi.failures.)
         check_failure_formulation(kind)
+    if kind == "cuts" and pdlf_active(model) and failures is None:
+        return cast(LmiBuilder, PdlfCutsBuilder(
+            model, working_set=working_set, pw=pw, **dict(
+                norm=norm, gamma0=gamma0, gamma_ub=gamma_ub, alpha=alpha,
+                selected=selected, minimise_gamma0=minimise_gamma0)))
     if kind == "cuts":
         ws = working_set if working_set is not None else shared_working_set(
             model, norm, pw > 0)
@@ -421,6 +438,9 @@ def solve_formulation(build: LmiBuilder, name: str, options: SolverOptions,
     -------
     Attempt
     """
+    if isinstance(build, PdlfCutsBuilder):
+        return solve_pdlf_cuts(build, name, options, on_failure=on_failure,
+                               retries=retries)
     if isinstance(build, CutsBuilder):
         return solve_cuts(build, name, options, on_failure=on_failure,
                           retries=retries)

@@ -276,6 +276,10 @@ def design_sparse_actuators(
     exact_time_budget : float, optional
         [s] The exact search runs only when its predicted time is within
         it, and stops once it has run this long.
+    rate_bounds : dict, optional
+        ``{parameter name: nu}``: ``|d rho/dt| <= nu`` for those
+        parameters, applied to ``model`` (a parameter-dependent ``X(rho)``,
+        :mod:`drake_sparse.lmi.pdlf`); default the model's own bounds.
 
     Returns
     -------
@@ -300,6 +304,9 @@ def design_sparse_actuators(
         When the final design fails its certificate.
     """
     spec = design_spec(model, spec, progress, **fields)
+    # DesignSpec.rate_bounds (by parameter name) on the model: a
+    # parameter-dependent X(rho) where a rate is bounded.
+    model = spec.model_with_rate_bounds(model)
     run = ReweightRun(model, spec, progress)
     state = ReweightState.initial(spec, model.nu)
     while not reweight_step(run, state):

@@ -158,6 +158,8 @@ def select_actuators(
         spec = DesignSpec()
     spec = spec.replace(**fields, **(reweighting or {}))
     spec = spec.replace(solver=configured_solver(spec.solver))
+    # DesignSpec.rate_bounds (by parameter name) on the model.
+    model = spec.model_with_rate_bounds(model)
     norm, gamma0, gamma_ub = spec.norm, spec.gamma0, spec.gamma_ub
     scheduled, solver = spec.scheduled, spec.solver
     # The exact sets' solves take the same specification (not the

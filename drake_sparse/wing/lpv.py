@@ -53,8 +53,21 @@ __all__ = [
     "OutputWeights",
     "wing_lpv_model",
     "wing_lti_model",
+    "wing_parameter_names",
     "wing_scheduling",
 ]
+
+
+def wing_parameter_names(num_bars: int) -> list[str]:
+    """The LPV model's parameter names, ``rho_j = q_j^2`` (the names
+    ``DesignSpec.rate_bounds`` and ``--rate-bound NAME=NU`` take).
+
+    Examples
+    --------
+    >>> wing_parameter_names(2)
+    ['rho_0 = q_0^2', 'rho_1 = q_1^2']
+    """
+    return [f"rho_{j} = q_{j}^2" for j in range(int(num_bars))]
 
 
 @dataclass
@@ -246,7 +259,7 @@ def wing_lpv_model(
         Dw=Dw,
         rho_lower=np.zeros(n),
         rho_upper=np.full(n, max_angle**2),
-        parameter_names=[f"rho_{j} = q_{j}^2" for j in range(n)],
+        parameter_names=wing_parameter_names(n),
         name=f"wing{n}_lpv",
     )
 

@@ -13,16 +13,22 @@ import math
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 from pydrake.common.yaml import yaml_load_typed
 
 from drake_sparse.common.errors import InvalidArgumentError
 
 # One JSON encoding for the whole package (non-finite floats as strings).
-from drake_sparse.common.spec import NORMS, DesignSpec, validate_duration
+from drake_sparse.common.spec import (
+    NORMS,
+    DesignSpec,
+    check_rate_bound_map,
+    validate_duration,
+)
 from drake_sparse.common.untrusted import read_input_text
 from drake_sparse.systems.disturbance import DisturbanceConfig
-from drake_sparse.wing.lpv import OutputWeights
+from drake_sparse.wing.lpv import OutputWeights, wing_parameter_names
 from drake_sparse.wing.plant import WingParams
 from drake_sparse.wing.scenario import wing_disturbance
 from drake_sparse.workflows.sweep_config import (
@@ -35,6 +41,7 @@ __all__ = [
     "MIN_DURATION",
     "ReweightingConfig",
     "StudyConfig",
+    "check_config_rate_bounds",
     "load_study_config",
     "ub_label",
 ]
@@ -117,6 +124,12 @@ class StudyConfig:
     # simulate, so the wing, weights, max_angle, models, disturbance,
     # duration and replays fields do not apply).
     plant: PlantConfig = field(default_factory=PlantConfig)
+    # Rate bounds |d rho_j/dt| <= nu_j [1/s] of the LPV designs by
+    # parameter name (the wing's "rho_j = q_j^2"; a model file's own
+    # names): a parameter-dependent X(rho) (DesignSpec.rate_bounds,
+    # docs/lpv.md); the wing's nu_j = 2 max_angle v for |dq_j/dt| <= v.
+    # Empty (default): one constant X.
+    rate_bounds: dict[str, float] = field(default_factory=dict)
 
     def validate(self) -> None:
         """Raises ValueError naming the first field that is out of range."""
@@ -178,6 +191,28 @@ class StudyConfig:
             )
         _check_reweighting(self.reweighting)
         self.plant.validate()
+        check_config_rate_bounds(self.rate_bounds, self.plant.model_file,
+                                 self.wing.num_bars)
+
+
+def check_config_rate_bounds(rate_bounds: Any, model_file: str,
+                             num_bars: int) -> None:
+    """A config's ``rate_bounds``: numbers >= 0 by parameter name, the
+    wing's names when there is no model file (a model file's are checked
+    against the file at the first design).
+
+    Raises
+    ------
+    InvalidArgumentError
+        In one line naming ``rate_bounds`` and the entry.
+    """
+    bounds = check_rate_bound_map(rate_bounds, name="rate_bounds")
+    names = wing_parameter_names(num_bars)
+    for key in bounds:
+        if not model_file and key not in names:
+            raise InvalidArgumentError(
+                f"rate_bounds: {key!r} is not a parameter of the wing's "
+                f"LPV model (parameters: {names})")
 
 
 # Drake's RandomGenerator takes a 32-bit seed.

@@ -91,7 +91,9 @@ def design_task(task: Mapping[str, Any]) -> dict[str, Any]:
         solver=configured_solver(config.solver), eps=rw.eps,
         max_iterations=rw.max_iterations, tol=rw.tol,
         prune_threshold=rw.prune_threshold,
-        num_samples=config.certificate_samples, seed=config.seed)
+        num_samples=config.certificate_samples, seed=config.seed,
+        rate_bounds=(dict(config.rate_bounds) or None)
+        if model.num_params else None)
     sel = select_actuators(model, spec, relaxation=task.get("relaxation"))
     table = sel.table
     # (Selection types both as object.)

@@ -178,7 +178,9 @@ def point_task(task: Mapping[str, Any]) -> dict[str, Any]:
             norm=task["norm"], gamma0=task["gamma0"],
             gamma_ub=task["sqrt_ub"] ** 2, scheduled=c["scheduled"],
             solver=configured_solver(c["solver"]),
-            num_samples=c["certificate_samples"], seed=c["seed"])
+            num_samples=c["certificate_samples"], seed=c["seed"],
+            rate_bounds=(dict(c.get("rate_bounds") or {}) or None)
+            if model.num_params else None)
         sel = select_actuators(
             model, spec, exact=task.get("exact") or False,
             # With the exact minimum known, the polish adds nothing.

@@ -16,7 +16,8 @@ from typing import Any
 import numpy as np
 
 from drake_sparse.common.errors import InvalidArgumentError
-from drake_sparse.common.spec import NORMS
+from drake_sparse.common.spec import NORMS, check_rate_bound_map
+from drake_sparse.wing.lpv import wing_parameter_names
 
 __all__ = ["MAX_SWEEP_POINTS", "PLANT_MODEL", "PlantConfig", "SweepConfig",
            "check_seed", "parse_values", "solver_names"]
@@ -136,6 +137,11 @@ class SweepConfig:
     seed: int = 0
     # The plant (default: the wing of the fields above).
     plant: PlantConfig = field(default_factory=PlantConfig)
+    # Rate bounds |d rho_j/dt| <= nu_j [1/s] of the LPV designs by
+    # parameter name (the wing's "rho_j = q_j^2"): a parameter-dependent
+    # X(rho) (DesignSpec.rate_bounds, docs/lpv.md). Empty (default): one
+    # constant X.
+    rate_bounds: dict[str, float] = field(default_factory=dict)
 
     def validate(self) -> None:
         """Raises ValueError naming the first field out of range.
@@ -187,6 +193,13 @@ class SweepConfig:
             raise InvalidArgumentError(
                 f"solver must be one of {solvers}, got {self.solver!r}")
         self.plant.validate()
+        bounds = check_rate_bound_map(self.rate_bounds, name="rate_bounds")
+        names = wing_parameter_names(self.num_bars)
+        for key in bounds:
+            if not self.plant.model_file and key not in names:
+                raise InvalidArgumentError(
+                    f"rate_bounds: {key!r} is not a parameter of the "
+                    f"wing's LPV model (parameters: {names})")
 
 
 def parse_values(text: str, name: str) -> list[float]:
