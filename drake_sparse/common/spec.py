@@ -627,11 +627,11 @@ class DesignSpec:
         >>> spec = DesignSpec(rate_bounds={"rho_1 = q_1^2": 0.5})
         >>> spec.model_with_rate_bounds(m).rate_bounds.tolist()
         [inf, 0.5]
-        >>> DesignSpec(rate_bounds={"rho_2": 0.5}).model_with_rate_bounds(
-        ...     m)  # doctest: +ELLIPSIS
-        Traceback (most recent call last):
-        ...
-        drake_sparse.common.errors.InvalidArgumentError: DesignSpec.rate_bounds:...
+        >>> try:
+        ...     DesignSpec(rate_bounds={"rho_2": 0.5}).model_with_rate_bounds(m)
+        ... except InvalidArgumentError as e:
+        ...     print(str(e).split(" (")[0])
+        DesignSpec.rate_bounds: 'rho_2' is not a parameter of the model
         """
         bounds = check_rate_bound_map(self.rate_bounds,
                                       name="DesignSpec.rate_bounds")
