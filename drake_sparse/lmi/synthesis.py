@@ -84,6 +84,10 @@ __all__ = [
     "solve_sparse_lmi",
 ]
 
+# CVXOPT's options for a bank's programs unless the caller sets them
+# (solve_sparse_lmi, below).
+_BANK_CVXOPT = {"refinement": 3}
+
 
 def solve_sparse_lmi(
     model: AffineLpvModel, *, norm: str, gamma0: float, gamma_ub: float,
@@ -207,6 +211,15 @@ def solve_sparse_lmi(
     reductions = check_reductions(reductions)
     failures = check_failures(failures, gamma0)
     name = get_solver(resolve_solver(solver, model, formulation, norm)).name
+    if (failures is not None and failures.mode == "reconfigure"
+            and name == "cvxopt" and (solver_options is None or (
+                isinstance(solver_options, Mapping)
+                and "refinement" not in solver_options))):
+        # The bank's l1 programs (one controller per scenario sharing the
+        # gamma_i) stop on a numerical error with one step of iterative
+        # refinement of the KKT solves, where three converge (the 3-bar
+        # LPV wing at every gamma_ub up to 1000, docs/failures.md).
+        solver_options = {**_BANK_CVXOPT, **(solver_options or {})}
     opts = merged_options(name, solver_options)
     build = make_builder(
         model, formulation=formulation, factors=factors, norm=norm,
