@@ -43,6 +43,14 @@ after the other, ``--repeats`` times each:
   (drake_sparse's settings) or by CVXOPT (CVXPY's CVXOPT interface, its
   default KKT solver).
 
+- drake-reweight, cvxpy-same-reweight (``paper`` and ``multiplier8`` by
+  default): one reweighting solve, the weights ``1 / (1e-3 + gamma_i)``
+  of an equal-weight solve, on a program built before the timing: drake
+  (solver ``"auto"``) solving its kept program with the new cost
+  (``drake_sparse.lmi.solve.ProgramCache``), CVXPY (Clarabel, as
+  cvxpy-same) its compiled program with the cost a DPP parameter. The
+  ratio drake-reweight / best CVXPY reweight form is printed too.
+
 Reported per backend: the median time inside Clarabel and in all (building
 the problem and, for drake_sparse, checking the answer included), the
 iteration count, Clarabel's status, and the ratios drake / each CVXPY form
@@ -64,13 +72,13 @@ import time
 
 import cvxpy as cp
 import numpy as np
-from cvxpy_same_lmis import time_cvxpy_same
+from cvxpy_same_lmis import time_cvxpy_same, time_cvxpy_same_reweight
 from cvxpy_theorem1 import CvxpyTheorem1, cvxpy_design
 from cvxpy_theorem2 import CvxpyTheorem2
 
 from drake_sparse.lmi import synthesis
 from drake_sparse.lmi.formulations import build_lmi_problem
-from drake_sparse.lmi.solve import Reductions
+from drake_sparse.lmi.solve import ProgramCache, Reductions
 from drake_sparse.wing.lpv import OutputWeights, wing_lpv_model, wing_lti_model
 from drake_sparse.wing.plant import WingParams
 
@@ -79,12 +87,24 @@ _CVXPY_BACKENDS = ("cvxpy-paper", "cvxpy-paper-noncompact", "cvxpy-reduced",
 
 
 def _time_drake(model, gamma0, gamma_ub, norm="hinf", solver="clarabel",
-                formulation="vertices"):
+                formulation="vertices", weights=None):
+    programs = None
+    if weights is not None:
+        # A reweighting solve: the program built (and solved with equal
+        # weights) before the timing, solved again with the weights.
+        programs = ProgramCache()
+        synthesis.solve_sparse_lmi(model, norm=norm, gamma0=gamma0,
+                                   gamma_ub=gamma_ub, solver=solver,
+                                   formulation=formulation,
+                                   programs=programs)
     t0 = time.perf_counter()
     sol = synthesis.solve_sparse_lmi(model, norm=norm, gamma0=gamma0,
                                      gamma_ub=gamma_ub, solver=solver,
-                                     formulation=formulation)
+                                     formulation=formulation,
+                                     weights=weights, programs=programs)
     total = time.perf_counter() - t0
+    if programs is not None:
+        assert programs.hits == 1  # (the kept program was solved)
     return dict(total=total, solver=sol.solver_time, iters=sol.iterations,
                 status=sol.status, nvars=sol.num_variables,
                 nlmi=sol.num_lmi_constraints, objective=sol.objective,
@@ -216,7 +236,8 @@ def _median(rows, key):
 _CASES = {
     "paper": ("hinf", 0.15, "lpv5",
               ("drake", "drake-clarabel", "drake-qdldl") + _CVXPY_BACKENDS
-              + ("cvxpy-same", "cvxpy-same-cvxopt")),
+              + ("cvxpy-same", "cvxpy-same-cvxopt", "drake-reweight",
+                 "cvxpy-same-reweight")),
     "h2-u": ("h2", 1.5, "lti10", ("drake", "drake-clarabel", "drake-qdldl",
                                   "cvxpy-h2", "cvxpy-same",
                                   "cvxpy-same-cvxopt")),
@@ -225,7 +246,8 @@ _CASES = {
                "cvxpy-same", "cvxpy-same-cvxopt")),
     "multiplier8": ("hinf", 1.0, "lpv8",
                     ("drake", "drake-clarabel", "cvxpy-same",
-                     "cvxpy-same-cvxopt")),
+                     "cvxpy-same-cvxopt", "drake-reweight",
+                     "cvxpy-same-reweight")),
 }
 
 # The formulation of each model kind's program (the vertex form else).
@@ -242,7 +264,15 @@ def _model(kind, args):
     return wing_lti_model(WingParams(num_bars=10), weights=weights)
 
 
-def _run_backend(b, model, norm, gamma0, gamma_ub, formulation):
+def _run_backend(b, model, norm, gamma0, gamma_ub, formulation,
+                 weights=None):
+    if b == "drake-reweight":
+        return _time_drake(model, gamma0, gamma_ub, norm, "auto",
+                           formulation, weights=weights)
+    if b == "cvxpy-same-reweight":
+        return time_cvxpy_same_reweight(
+            model, norm=norm, gamma0=gamma0, gamma_ub=gamma_ub,
+            formulation=formulation, weights=weights)
     if b in ("drake", "drake-clarabel", "drake-cvxopt", "drake-qdldl"):
         solver = {"drake": "auto", "drake-clarabel": "clarabel",
                   "drake-cvxopt": "cvxopt",
@@ -280,10 +310,19 @@ def _run_case(name, args, gamma0=None):
           f"{norm}, gamma0 = {g0:g}, gamma_ub = {args.gamma_ub:g}",
           flush=True)
     runs = {b: [] for b in backends}
+    formulation = _FORMULATION.get(kind, "vertices")
+    weights = None
+    if any(b.endswith("-reweight") for b in backends):
+        # The reweighting's first weights: 1 / (eps + gamma_i) after an
+        # equal-weight solve (eps = 1e-3, DesignSpec's).
+        first = synthesis.solve_sparse_lmi(
+            model, norm=norm, gamma0=g0, gamma_ub=args.gamma_ub,
+            formulation=formulation)
+        weights = 1.0 / (1e-3 + first.gammas)
     for k in range(args.repeats):
         for b in backends:
             r = _run_backend(b, model, norm, g0, args.gamma_ub,
-                             _FORMULATION.get(kind, "vertices"))
+                             formulation, weights)
             runs[b].append(r)
             print(f"  run {k}: {b:22s} total {r['total']:7.2f} s  in "
                   f"the solver {r['solver']:7.2f} s  iterations {r['iters']}  "
@@ -296,9 +335,13 @@ def _run_case(name, args, gamma0=None):
         print(f"  {b:22s} {_median(rows, 'total'):10.2f} "
               f"{_median(rows, 'solver'):13.2f} {rows[0]['iters']!s:>6s} "
               f"{rows[0]['nvars']:10d} {rows[0]['nlmi']:12d}")
-    cvx = [b for b in runs if b.startswith("cvxpy")]
+    cvx = [b for b in runs if b.startswith("cvxpy")
+           and not b.endswith("-reweight")]
     if "drake" in runs:
         _print_ratios("drake", runs, ["drake-qdldl"] + cvx)
+    if "drake-reweight" in runs:
+        _print_ratios("drake-reweight", runs, [
+            b for b in runs if b.startswith("cvxpy")])
     return model
 
 
@@ -341,7 +384,7 @@ def main():
                         help="largest joint angle of the box [rad]")
     parser.add_argument("--backends", default=None,
                         help="comma-separated subset of drake, drake-clarabel, "
-                        "drake-cvxopt, "
+                        "drake-cvxopt, drake-reweight, cvxpy-same-reweight, "
                         "drake-qdldl, cvxpy-same, cvxpy-same-cvxopt, "
                         "cvxpy-h2, " + ", ".join(_CVXPY_BACKENDS)
                         + " (default: each case's)")

@@ -20,9 +20,13 @@ from drake_sparse.lmi.formulations import build_lmi_problem
 
 
 class CvxpySameLmis:
-    """The LmiProblem ``problem`` as a CVXPY problem (see the module)."""
+    """The LmiProblem ``problem`` as a CVXPY problem (see the module).
 
-    def __init__(self, problem):
+    With ``cost_parameter`` the cost vector is a CVXPY Parameter
+    (``self.cost``, DPP): a new cost is solved without compiling again
+    (CVXPY's reuse, against drake_sparse's kept program)."""
+
+    def __init__(self, problem, cost_parameter=False):
         lay = problem.layout
         v = cp.Variable(lay.n)
         cons = []
@@ -40,7 +44,12 @@ class CvxpySameLmis:
         for _, a, b, d in problem.linear:
             cons.append(a @ v <= b - d)
         self.v, self.layout = v, lay
-        self.problem = cp.Problem(cp.Minimize(problem.cost @ v), cons)
+        self.cost = None
+        if cost_parameter:
+            self.cost = cp.Parameter(lay.n, value=problem.cost)
+            self.problem = cp.Problem(cp.Minimize(self.cost @ v), cons)
+        else:
+            self.problem = cp.Problem(cp.Minimize(problem.cost @ v), cons)
 
     def solve(self, solver, **settings):
         """``(gammas, status, solver time, iterations)``."""
@@ -75,6 +84,34 @@ def time_cvxpy_same(model, *, norm, gamma0, gamma_ub, formulation, solver):
         # CVXPY reports no solve time for CVXOPT: the solve call's time
         # (CVXPY's compilation included).
         stime = time.perf_counter() - t1
+    nvars = sum(x.size for x in prob.problem.variables())
+    return dict(total=total, solver=stime, iters=iters, status=status,
+                nvars=nvars, nlmi=len(prob.problem.constraints),
+                objective=float(np.nansum(gam)), gammas=gam, scaling=1.0)
+
+
+def time_cvxpy_same_reweight(model, *, norm, gamma0, gamma_ub, formulation,
+                             weights):
+    """One timed re-solve of drake_sparse's program through CVXPY and
+    Clarabel with the weights ``weights``, the program compiled (and
+    solved once, equal weights) before the timing: a reweighting solve
+    with CVXPY's DPP reuse."""
+    problem = build_lmi_problem(
+        model, norm=norm, gamma0=gamma0, gamma_ub=gamma_ub,
+        formulation=formulation)
+    prob = CvxpySameLmis(problem, cost_parameter=True)
+    args = dict(solver=cp.CLARABEL, chordal_decomposition_compact=False)
+    prob.solve(**args)
+    prob.cost.value = build_lmi_problem(
+        model, norm=norm, gamma0=gamma0, gamma_ub=gamma_ub,
+        formulation=formulation, weights=weights).cost
+    t0 = time.perf_counter()
+    try:
+        gam, status, stime, iters = prob.solve(**args)
+    except cp.error.SolverError as e:
+        gam, status, stime, iters = np.full(model.nu, np.nan), str(e), \
+            None, None
+    total = time.perf_counter() - t0
     nvars = sum(x.size for x in prob.problem.variables())
     return dict(total=total, solver=stime, iters=iters, status=status,
                 nvars=nvars, nlmi=len(prob.problem.constraints),

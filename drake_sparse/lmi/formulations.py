@@ -70,7 +70,9 @@ from drake_sparse.lmi.pdlf import (
 )
 from drake_sparse.lmi.solve import (
     Attempt,
+    CostOnly,
     LmiProblem,
+    ProgramCache,
     Reductions,
     in_coordinates,
     solve_with_retries,
@@ -132,9 +134,12 @@ _TEMPORARIES = 4
 class LmiBuilder(Protocol):
     """What :func:`make_builder` returns: ``build(t, eps)``, the LmiProblem
     in the coordinates ``x = t x~`` with the margin ``eps``; ``factors``
-    the multiplier form's parameter factors (None for the vertex form)."""
+    the multiplier form's parameter factors (None for the vertex form);
+    ``reuse`` (where set) how its problems share a program with those of
+    other weights (:class:`~drake_sparse.lmi.solve.CostOnly`)."""
 
     factors: Sequence[ParameterFactor] | None
+    reuse: CostOnly | None
 
     def __call__(self, t: float, eps: float) -> LmiProblem: ...
 
@@ -372,6 +377,15 @@ def make_builder(model: AffineLpvModel, *, formulation: str,
         pd_builder = cast(LmiBuilder, build_pdlf)
         pd_builder.factors = None
         return pd_builder
+    # The vertex and multiplier problems of other weights differ in their
+    # cost only (LayoutOps.objective; tests/lmi/test_program_reuse.py).
+    def cost(problem: LmiProblem) -> np.ndarray:
+        return problem.layout.objective(
+            norm=norm, gamma0=gamma0, alpha=alpha, selected=selected,
+            minimise_gamma0=minimise_gamma0)[0]
+
+    key = (kind, id(model), norm, gamma0, gamma_ub, tuple(selected), pw,
+           minimise_gamma0, reductions)
     if kind == "vertices":
         # Before any LMI is built (issue 15, defect 19): nx = 300 once
         # asked for 30 GiB in the first dense stack.
@@ -382,11 +396,13 @@ def make_builder(model: AffineLpvModel, *, formulation: str,
                                         pw=pw, **kw)
         builder = cast(LmiBuilder, build)
         builder.factors = None
+        builder.reuse = CostOnly(key, cost, model)
         return builder
     # Without the factors (no multipliers) first: a lower bound that needs
     # no SVD of a huge model; then the exact count.
     check_program_size(model, kind, *multiplier_program_size(
         model, scheduled=pw > 0, factors=None, **size))
+    given = factors
     factors = check_factors(model, factors)
     check_program_size(model, kind, *multiplier_program_size(
         model, scheduled=pw > 0, factors=factors, **size))
@@ -397,12 +413,15 @@ def make_builder(model: AffineLpvModel, *, formulation: str,
             factors=scaled_factors(factors, model.nx, t), **kw)
     builder = cast(LmiBuilder, build_box)
     builder.factors = factors
+    # (Factors given by the caller: not part of the key, so no reuse.)
+    builder.reuse = CostOnly(key, cost, model) if given is None else None
     return builder
 
 
 def solve_formulation(build: LmiBuilder, name: str, options: SolverOptions,
                       on_failure: Callable[[], object] | None = None,
-                      retries: bool = True) -> Attempt:
+                      retries: bool = True,
+                      programs: ProgramCache | None = None) -> Attempt:
     """Solves what :func:`make_builder` built: the vertex generation's cut
     loop (:func:`drake_sparse.lmi.cuts.solve_cuts`) for ``"cuts"``, else
     :func:`drake_sparse.lmi.solve.solve_with_retries`.
@@ -416,6 +435,10 @@ def solve_formulation(build: LmiBuilder, name: str, options: SolverOptions,
     on_failure : callable, optional
     retries : bool, optional
         As :func:`~drake_sparse.lmi.solve.solve_with_retries`'s.
+    programs : ProgramCache, optional
+        Programs kept across solves that differ in their weights only
+        (used where the builder has a ``reuse``; the vertex and the
+        multiplier forms).
 
     Returns
     -------
@@ -425,7 +448,8 @@ def solve_formulation(build: LmiBuilder, name: str, options: SolverOptions,
         return solve_cuts(build, name, options, on_failure=on_failure,
                           retries=retries)
     return solve_with_retries(build, name, options, on_failure=on_failure,
-                              retries=retries)
+                              retries=retries, programs=programs,
+                              reuse=getattr(build, "reuse", None))
 
 
 def resolve_solver(solver: str, model: AffineLpvModel | None,

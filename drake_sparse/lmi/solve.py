@@ -29,19 +29,30 @@ solver's status. The solvers themselves (names, margins, options, the
 solve) are the backends of :mod:`drake_sparse.solvers.registry`; their
 answer is a :class:`drake_sparse.solvers.contract.SolverResult`, whose
 ``outcome`` this module acts on.
+
+Solves that differ only in their linear cost (the reweighting's weights,
+:mod:`drake_sparse.sparsity.reweighting`) share one program: a
+:class:`ProgramCache` keeps the :class:`BuiltProgram` of a problem (the
+LmiProblem, its MathematicalProgram and the solver's prepared program,
+:meth:`drake_sparse.solvers.contract.SdpSolver.prepare`) under a key that
+names everything the build depends on but the cost
+(:class:`CostOnly`), and :func:`solve_with_retries` given both solves the
+kept program with the new cost instead of building it again. The answer is
+the one a fresh build gives (the solver sees the same data).
 """
 
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from collections import OrderedDict
+from collections.abc import Callable, Hashable, Sequence
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 from pydrake.solvers import MathematicalProgram, SolutionResult, SolverOptions
 
-from drake_sparse.common.errors import SolverFailureError
+from drake_sparse.common.errors import InvalidArgumentError, SolverFailureError
 from drake_sparse.lmi.algebra import Affine, LayoutOps
 from drake_sparse.model.lpv import AffineLpvModel
-from drake_sparse.solvers.contract import Outcome
+from drake_sparse.solvers.contract import Outcome, PreparedProgram
 from drake_sparse.solvers.registry import get_solver
 
 # Strictness of the numpy check, relative to the LMI's size at the point.
@@ -286,7 +297,8 @@ class Attempt:
 
 
 def solve_once(problem: LmiProblem, name: str, options: SolverOptions, *,
-               scaling: float = 1.0) -> Attempt:
+               scaling: float = 1.0,
+               built: "BuiltProgram | None" = None) -> Attempt:
     """Solves one built problem with one solver: the single solve step.
 
     Parameters
@@ -301,6 +313,10 @@ def solve_once(problem: LmiProblem, name: str, options: SolverOptions, *,
         :func:`drake_sparse.solvers.registry.merged_options`).
     scaling : float, optional
         The state scaling the problem was built in (recorded only).
+    built : BuiltProgram, optional
+        The program of a problem that differs from ``problem`` in its
+        cost only: solved with ``problem.cost`` instead of building
+        ``problem``'s program.
 
     Returns
     -------
@@ -309,8 +325,12 @@ def solve_once(problem: LmiProblem, name: str, options: SolverOptions, *,
         point in ``violations`` (empty: all hold); ``v`` is None for an
         infeasibility verdict or non-finite values.
     """
-    prog, v, count = problem.to_program()
-    r = get_solver(name).solve(prog, v, options)
+    if built is None:
+        prog, v, count = problem.to_program()
+        r = get_solver(name).solve(prog, v, options)
+    else:
+        prog, count = built.prog, built.count
+        r = built.prepared(name).solve(problem.cost, options)
     x, infeasible = r.x, r.outcome.infeasible
     if infeasible or x is None:
         x, viol = None, [] if infeasible else [r.status]
@@ -324,6 +344,173 @@ def solve_once(problem: LmiProblem, name: str, options: SolverOptions, *,
 
 
 
+@dataclass
+class BuiltProgram:
+    """One LmiProblem's MathematicalProgram, kept for solves that change
+    only its cost (:func:`solve_once`'s ``built``).
+
+    Attributes
+    ----------
+    problem : LmiProblem
+        The problem it was built from (with that build's cost).
+    prog : pydrake.solvers.MathematicalProgram
+    v : numpy.ndarray of pydrake.symbolic.Variable
+        Its decision vector (the problem's ``v``).
+    count : int
+        The number of LMI constraints in it.
+    solvers : dict
+        The solvers' prepared programs, by solver name
+        (:meth:`~drake_sparse.solvers.contract.SdpSolver.prepare`, made at
+        the first solve with that solver).
+    """
+
+    problem: LmiProblem
+    prog: MathematicalProgram
+    v: np.ndarray
+    count: int
+    solvers: dict[str, PreparedProgram] = field(default_factory=dict)
+
+    @classmethod
+    def build(cls, problem: LmiProblem) -> "BuiltProgram":
+        """The program of ``problem`` (:meth:`LmiProblem.to_program`).
+
+        Parameters
+        ----------
+        problem : LmiProblem
+
+        Returns
+        -------
+        BuiltProgram
+        """
+        prog, v, count = problem.to_program()
+        return cls(problem, prog, v, count)
+
+    def prepared(self, name: str) -> PreparedProgram:
+        """The program prepared for solver ``name`` (made once).
+
+        Parameters
+        ----------
+        name : str
+            A validated solver name.
+
+        Returns
+        -------
+        PreparedProgram
+        """
+        if name not in self.solvers:
+            self.solvers[name] = get_solver(name).prepare(self.prog, self.v)
+        return self.solvers[name]
+
+
+@dataclass(frozen=True)
+class CostOnly:
+    """How the problems of one builder differ from those of another that
+    only weights differently: the key of their program and their cost.
+
+    A formulation's builder (:func:`drake_sparse.lmi.formulations.
+    make_builder`) carries one when its problems for the same ``(t,
+    eps)`` differ, across weights, in their linear cost alone.
+
+    Attributes
+    ----------
+    key : hashable
+        Everything the build depends on but the cost (with the model's
+        ``id``; ``keep`` holds the model so that the id stays its own).
+    cost : callable
+        ``cost(problem)``: this builder's cost vector for a problem of
+        the same key (built with other weights).
+    keep : object
+        Kept alive with the program (the model).
+    """
+
+    key: Hashable
+    cost: Callable[[LmiProblem], np.ndarray]
+    keep: object = None
+
+
+class ProgramCache:
+    """Built programs kept across solves that differ only in their cost.
+
+    Holds at most ``size`` programs (the most recent; at N = 16 one is
+    several hundred MB); a program not held is built, after the oldest is
+    dropped when the cache is full.
+
+    Parameters
+    ----------
+    size : int, optional
+        The number of programs kept (default 1: the reweighting's solves
+        on one actuator set follow one another).
+
+    Attributes
+    ----------
+    hits, misses : int
+        Solves that found their program, and builds.
+
+    Examples
+    --------
+    >>> cache = ProgramCache()
+    >>> cache.hits, cache.misses, len(cache)
+    (0, 0, 0)
+    """
+
+    def __init__(self, size: int = 1) -> None:
+        if isinstance(size, bool) or not isinstance(size, int) or size < 1:
+            raise InvalidArgumentError(
+                f"size must be an integer >= 1, got {size!r}")
+        self.size = size
+        self.hits = 0
+        self.misses = 0
+        self._programs: OrderedDict[Hashable, tuple[object, BuiltProgram]] = (
+            OrderedDict())
+
+    def __len__(self) -> int:
+        return len(self._programs)
+
+    def program(self, key: Hashable, build: Callable[[], LmiProblem],
+                keep: object = None) -> BuiltProgram:
+        """The program kept under ``key``, else ``build()``'s (kept).
+
+        Parameters
+        ----------
+        key : hashable
+        build : callable
+            Of no arguments: the LmiProblem to build the program of.
+        keep : object, optional
+            Kept alive with it (see :class:`CostOnly`).
+
+        Returns
+        -------
+        BuiltProgram
+        """
+        if key in self._programs:
+            self.hits += 1
+            self._programs.move_to_end(key)
+            return self._programs[key][1]
+        self.misses += 1
+        while len(self._programs) >= self.size:
+            # (Before the build: two large programs are never held.)
+            self._programs.popitem(last=False)
+        built = BuiltProgram.build(build())
+        self._programs[key] = (keep, built)
+        return built
+
+    def clear(self) -> None:
+        """Drops every program."""
+        self._programs.clear()
+
+
+def _attempt(build, t, eps, name, options, programs, reuse):
+    """One attempt of :func:`solve_with_retries`: the kept program with
+    this builder's cost when ``programs`` and ``reuse`` allow, else a
+    fresh build."""
+    if programs is None or reuse is None:
+        return solve_once(build(t, eps), name, options, scaling=t)
+    built = programs.program((reuse.key, t, eps), lambda: build(t, eps),
+                             keep=reuse.keep)
+    problem = replace(built.problem, cost=reuse.cost(built.problem))
+    return solve_once(problem, name, options, scaling=t, built=built)
+
+
 # Retries on numerical failure: state scalings x = t x~ tried in turn
 # (first-attempt failures on the wing were cured by t = 0.3), and a larger
 # LMI margin when the solver's point misses the margin.
@@ -334,8 +521,15 @@ _MARGIN_GROWTH = 100.0
 def solve_with_retries(build: Callable[[float, float], LmiProblem],
                        name: str, options: SolverOptions,
                        on_failure: Callable[[], object] | None = None,
-                       retries: bool = True) -> Attempt:
+                       retries: bool = True,
+                       programs: ProgramCache | None = None,
+                       reuse: CostOnly | None = None) -> Attempt:
     """Solves with retries; returns the first good Attempt, else the last.
+
+    With ``programs`` and ``reuse`` (the builder's :class:`CostOnly`),
+    each attempt solves the program kept in ``programs`` for its ``(t,
+    eps)`` with this builder's cost, building it only when none is kept
+    (the same answer as a fresh build).
 
     With ``retries=False`` one attempt only (no other state scaling, no
     larger margin): for callers with a cheaper fallback of their own.
@@ -361,7 +555,8 @@ def solve_with_retries(build: Callable[[float, float], LmiProblem],
     doubt = None  # an AlmostPrimalInfeasible verdict awaiting a second one
     while queue:
         t, growth = queue.pop(0)
-        att = solve_once(build(t, eps * growth), name, options, scaling=t)
+        att = _attempt(build, t, eps * growth, name, options, programs,
+                       reuse)
         spent += att.solver_time
         att.solver_time = spent
         if doubt is not None:

@@ -70,6 +70,7 @@ from drake_sparse.lmi.gamma0 import (
 )
 from drake_sparse.lmi.solution import LmiSolution, solution_from_attempt
 from drake_sparse.lmi.solve import (
+    ProgramCache,
     Reductions,
     solver_failure,
 )
@@ -95,6 +96,7 @@ def solve_sparse_lmi(
     factors: Sequence[ParameterFactor] | None = None, retries: bool = True,
     failures: FailureSpec | None = None,
     working_set: WorkingSet | None = None,
+    programs: ProgramCache | None = None,
 ) -> LmiSolution:
     """Solves Theorem 1 (H-infinity) or Theorem 2 (H2) for one weight vector.
 
@@ -163,6 +165,11 @@ def solve_sparse_lmi(
         ``formulation="cuts"``: the vertices to start from, updated in
         place (default: the one shared by this model's cuts solves,
         :func:`drake_sparse.lmi.cuts.shared_working_set`).
+    programs : ProgramCache, optional
+        Programs kept across calls that differ only in ``weights`` (the
+        reweighting's solves): the vertex and multiplier forms solve the
+        kept program with the new weights instead of building it again
+        (the same answer). Default: built for this call.
 
     Returns
     -------
@@ -240,7 +247,8 @@ def solve_sparse_lmi(
             pass
 
     att = solve_formulation(build, name, opts,
-                             on_failure=diagnose, retries=bool(retries))
+                             on_failure=diagnose, retries=bool(retries),
+                             programs=programs)
     if att.v is None and att.outcome.infeasible:
         g_min = compare_with_minimum(model, **spec)
         refuse_loose(model, spec, alpha, att)

@@ -26,7 +26,13 @@ from pydrake.solvers import (
     SolverOptions,
 )
 
-__all__ = ["Outcome", "SdpSolver", "SolverResult", "adapter_settings"]
+__all__ = [
+    "Outcome",
+    "PreparedProgram",
+    "SdpSolver",
+    "SolverResult",
+    "adapter_settings",
+]
 
 
 class Outcome(enum.Enum):
@@ -181,8 +187,77 @@ class SdpSolver(abc.ABC):
         SolverResult
         """
 
+    def prepare(self, prog: MathematicalProgram,
+                variables: np.ndarray) -> "PreparedProgram":
+        """``prog`` made ready for solves that change only its linear
+        cost (:meth:`PreparedProgram.solve`).
+
+        The default keeps the program and rewrites its cost before each
+        :meth:`solve`; a backend that can keep what it reads from the
+        program overrides this.
+
+        Parameters
+        ----------
+        prog : pydrake.solvers.MathematicalProgram
+            The program; its constraints must not change afterwards.
+        variables : numpy.ndarray of pydrake.symbolic.Variable
+            The decision variables the cost is given on and whose values
+            are returned.
+
+        Returns
+        -------
+        PreparedProgram
+        """
+        return PreparedProgram(self, prog, variables)
+
     def __repr__(self) -> str:
         return f"<{type(self).__name__} {self.name!r}>"
+
+
+class PreparedProgram:
+    """A program prepared by :meth:`SdpSolver.prepare`, solved once per
+    linear cost.
+
+    This default rewrites the program's costs (one ``LinearCost`` on the
+    variables with a nonzero entry) and calls the backend's
+    :meth:`SdpSolver.solve`: the same answer as a program built with that
+    cost, for every backend.
+
+    Parameters
+    ----------
+    solver : SdpSolver
+    prog : pydrake.solvers.MathematicalProgram
+    variables : numpy.ndarray of pydrake.symbolic.Variable
+    """
+
+    def __init__(self, solver: SdpSolver, prog: MathematicalProgram,
+                 variables: np.ndarray) -> None:
+        self.solver = solver
+        self.prog = prog
+        self.variables = np.asarray(variables)
+
+    def solve(self, cost: np.ndarray, options: SolverOptions) -> SolverResult:
+        """Minimises ``cost @ variables`` over the program's constraints.
+
+        Parameters
+        ----------
+        cost : numpy.ndarray
+            The linear cost, one entry per variable of ``variables``.
+        options : pydrake.solvers.SolverOptions
+
+        Returns
+        -------
+        SolverResult
+        """
+        # (Any: pydrake's stubs type the coefficients oddly.)
+        c: Any = np.asarray(cost, dtype=float)
+        prog = self.prog
+        for binding in prog.GetAllCosts():
+            prog.RemoveCost(binding)
+        used = np.flatnonzero(c)
+        if used.size:
+            prog.AddLinearCost(c[used], 0.0, self.variables[used])
+        return self.solver.solve(prog, self.variables, options)
 
 
 def adapter_settings(options: SolverOptions,

@@ -48,9 +48,10 @@ from drake_sparse.common.errors import (
     NonFiniteDataError,
 )
 from drake_sparse.solvers.clarabel_solver import ClarabelResult
-from drake_sparse.solvers.conic_program import read_program
+from drake_sparse.solvers.conic_program import check_finite, read_program
 from drake_sparse.solvers.contract import (
     Outcome,
+    PreparedProgram,
     SdpSolver,
     SolverResult,
     adapter_settings,
@@ -58,11 +59,13 @@ from drake_sparse.solvers.contract import (
 from drake_sparse.solvers.kkt.sparse_lmi_kkt import SparseLmiKkt, full_vec
 
 __all__ = [
+    "CvxoptProgram",
     "CvxoptSdpSolver",
     "CvxoptVerdict",
     "ProgressWatch",
     "CvxoptResult",
     "DEFAULT_SETTINGS",
+    "PreparedCvxopt",
     "VERDICTS",
     "solve_with_cvxopt",
     "verdict",
@@ -353,81 +356,245 @@ def solve_with_cvxopt(
     >>> r.status, round(r.objective, 6)
     ('Solved', 1.0)
     """
-    from cvxopt import matrix, solvers
+    program = CvxoptProgram(prog, settings)
+    r = program.solve(settings=settings)
+    # (The time of the program's preparation counts, as it did when this
+    # function did both.)
+    r.solve_time += program.setup_time
+    return r
 
-    if not isinstance(prog, MathematicalProgram):
-        raise InvalidArgumentError(
-            f"prog must be a MathematicalProgram, got {type(prog).__name__}")
-    merged = _settings(settings)
-    try:
-        d = read_program(prog, "solve_with_cvxopt")
-    except NonFiniteDataError as e:
-        raise CvxoptError(f"{e}: CVXOPT needs finite data") from None
-    t0 = time.perf_counter()
-    used = np.zeros(d.n, bool)
-    for M in [d.A_eq, d.G_l] + [b.C for b in d.blocks]:
-        used[sp.csr_matrix(M).indices] = True
-    cols = np.flatnonzero(used)
-    x = np.zeros(d.n)
-    if np.any(d.q[~used] != 0):
-        # A free variable with a cost: unbounded below (when feasible).
-        x[:] = np.nan
-        return _result(x, "dual infeasible", 0, 0.0, d.q, d.const, merged)
-    if cols.size == 0:
-        return _result(x, "optimal", 0, 0.0, d.q, d.const, merged)
-    G_l = d.G_l[:, cols]
-    blocks = [b for b in d.blocks if b.C[:, cols].nnz or np.any(b.f0)]
-    h_s = []
-    for b in blocks:
-        F0 = np.zeros((b.m, b.m))
-        F0[b.i, b.j] = b.f0
-        F0[b.j, b.i] = b.f0
-        h_s.append(F0.ravel(order="F"))
-    G = sp.vstack([G_l] + [full_vec(b, cols) for b in blocks], format="csr")
-    h = np.concatenate([d.h_l] + h_s)
-    if G.shape[0] == 0:
-        # conelp needs a cone: 0 <= 1.
-        G, h, G_l = sp.csr_matrix((1, cols.size)), np.ones(1), None
-    A = d.A_eq[:, cols]
-    Gc, Ac = _spmatrix(G), _spmatrix(A)
-    dims = {"l": G.shape[0] - sum(b.m ** 2 for b in blocks), "q": [],
-            "s": [b.m for b in blocks]}
-    accurate = None
-    if G.shape[0] * cols.size <= merged["qr_max_entries"]:
+
+class CvxoptProgram:
+    """A program read once for CVXOPT and solved for any linear cost.
+
+    What does not depend on the cost is done once: the program read
+    (:func:`~drake_sparse.solvers.conic_program.read_program`), ``G``,
+    ``h``, the cone dimensions, ``A``, ``b`` in CVXOPT's storage and the
+    structure of :class:`~drake_sparse.solvers.kkt.sparse_lmi_kkt.
+    SparseLmiKkt` (blocks, compressed columns, groups); each
+    :meth:`solve` hands CVXOPT the same data with its cost, so its answer
+    is the one :func:`solve_with_cvxopt` gives for the program with that
+    cost (the same iterates).
+
+    Parameters
+    ----------
+    prog : pydrake.solvers.MathematicalProgram
+        A program with linear costs and linear, LMI and PSD constraints
+        (its cost is the default of :meth:`solve`).
+    settings : dict, optional
+        Checked only (as :func:`solve_with_cvxopt`'s); each solve takes
+        its own.
+
+    Attributes
+    ----------
+    n : int
+        The program's number of variables.
+    q : numpy.ndarray
+        The program's own cost (by ``prog.decision_variables()``).
+    setup_time : float
+        [s] The preparation's time, the reading excluded.
+
+    Raises
+    ------
+    CvxoptError
+        Non-finite data.
+    NotImplementedError
+        An unsupported cost or constraint (named).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from pydrake.solvers import MathematicalProgram
+    >>> prog = MathematicalProgram()
+    >>> x = prog.NewContinuousVariables(2)
+    >>> # [[t, a], [a, t]] >= 0 with 0 <= a <= 1, t <= 5.
+    >>> _ = prog.AddLinearMatrixInequalityConstraint(
+    ...     [np.zeros((2, 2)), np.eye(2), np.array([[0., 1], [1, 0]])], x)
+    >>> _ = prog.AddBoundingBoxConstraint([0.0, 0.0], [5.0, 1.0], x)
+    >>> program = CvxoptProgram(prog)
+    >>> [round(program.solve(q).objective, 6)
+    ...  for q in (np.array([1.0, 0.0]), np.array([1.0, -3.0]))]
+    [0.0, -2.0]
+    """
+
+    def __init__(self, prog: MathematicalProgram,
+                 settings: Mapping[str, Any] | None = None) -> None:
         from cvxopt import misc
+
+        if not isinstance(prog, MathematicalProgram):
+            raise InvalidArgumentError(
+                "prog must be a MathematicalProgram, got "
+                f"{type(prog).__name__}")
+        _settings(settings)
+        try:
+            d = read_program(prog, "solve_with_cvxopt")
+        except NonFiniteDataError as e:
+            raise CvxoptError(f"{e}: CVXOPT needs finite data") from None
+        t0 = time.perf_counter()
+        self.n, self.q, self.const = d.n, d.q, d.const
+        used = np.zeros(d.n, bool)
+        for M in [d.A_eq, d.G_l] + [b.C for b in d.blocks]:
+            used[sp.csr_matrix(M).indices] = True
+        self.used = used
+        self.cols = cols = np.flatnonzero(used)
+        self.kkt: SparseLmiKkt | None = None
+        if cols.size == 0:
+            self.setup_time = time.perf_counter() - t0
+            return
+        G_l = d.G_l[:, cols]
+        blocks = [b for b in d.blocks if b.C[:, cols].nnz or np.any(b.f0)]
+        h_s = []
+        for b in blocks:
+            F0 = np.zeros((b.m, b.m))
+            F0[b.i, b.j] = b.f0
+            F0[b.j, b.i] = b.f0
+            h_s.append(F0.ravel(order="F"))
+        # The blocks' rows of G (both G and the KKT solver use them).
+        G_S = sp.vstack([sp.csr_matrix((0, cols.size))]
+                        + [full_vec(b, cols) for b in blocks], format="csr")
+        G = sp.vstack([G_l, G_S], format="csr")
+        self.h = np.concatenate([d.h_l] + h_s)
+        if G.shape[0] == 0:
+            # conelp needs a cone: 0 <= 1.
+            G, self.h, G_l = sp.csr_matrix((1, cols.size)), np.ones(1), None
+        A = d.A_eq[:, cols]
+        self.b = d.b_eq.reshape(-1, 1)
+        self.Gc, self.Ac = _spmatrix(G), _spmatrix(A)
+        self.dims = {"l": G.shape[0] - sum(b.m ** 2 for b in blocks),
+                     "q": [], "s": [b.m for b in blocks]}
+        self.qr_entries = G.shape[0] * cols.size
+        Gc, dims, Ac = self.Gc, self.dims, self.Ac
 
         def accurate():
             return misc.kkt_qr(Gc, dims, Ac)
-    watch = ProgressWatch(sys.stdout if merged["show_progress"] else None,
-                          passthrough=sys.stdout)
-    kkt = SparseLmiKkt(G_l if G_l is not None else G, blocks, A, cols,
-                       max_pivot_loss=merged["max_pivot_loss"],
-                       accurate=accurate,
-                       switch_pivot_loss=merged["switch_pivot_loss"],
-                       qr_max_entries=merged["qr_max_entries"],
-                       diverged=watch.diverged)
-    opts = {k: v for k, v in merged.items()
-            if k not in ("blas_threads", "max_pivot_loss",
-                         "switch_pivot_loss", "qr_max_entries")}
-    opts["show_progress"] = True  # read by the watch
-    try:
-        with threadpool_limits(limits=merged["blas_threads"],
-                               user_api="blas"), redirect_stdout(watch):
-            sol = solvers.conelp(
-                matrix(d.q[cols]), Gc, matrix(h), dims,
-                Ac, matrix(d.b_eq.reshape(-1, 1)),
-                kktsolver=kkt, options=opts)
-    except (ValueError, ArithmeticError) as e:
-        raise CvxoptError(f"CVXOPT refused the program: {e}") from None
-    elapsed = time.perf_counter() - t0
-    key = verdict(sol, merged["maxiters"])
-    if sol["x"] is not None and key not in ("primal infeasible",
-                                            "dual infeasible"):
-        x[cols] = np.array(sol["x"]).ravel()
-    else:
-        x[:] = np.nan
-    return _result(x, key, int(sol["iterations"]), elapsed, d.q, d.const,
-                   merged)
+
+        self._accurate = accurate
+        # The structure only: each solve sets its own options (reset).
+        self.kkt = SparseLmiKkt(G_l if G_l is not None else G, blocks, A,
+                                cols, G_S=G_S if G_l is not None else None)
+        self.setup_time = time.perf_counter() - t0
+
+    def solve(self, q: np.ndarray | None = None, const: float | None = None,
+              settings: Mapping[str, Any] | None = None) -> CvxoptResult:
+        """Solves the program with the cost ``q @ x + const``.
+
+        Parameters
+        ----------
+        q : numpy.ndarray, optional
+            The cost on ``prog.decision_variables()`` (default the
+            program's own).
+        const : float, optional
+            The cost's constant (default the program's own with its own
+            cost, else 0).
+        settings : dict, optional
+            As :func:`solve_with_cvxopt`'s.
+
+        Returns
+        -------
+        CvxoptResult
+            As :func:`solve_with_cvxopt`'s; ``solve_time`` this solve's.
+        """
+        from cvxopt import matrix, solvers
+
+        merged = _settings(settings)
+        if q is None:
+            q, const = self.q, self.const if const is None else const
+        else:
+            q = np.asarray(q, dtype=float).reshape(-1)
+            if q.size != self.n:
+                raise InvalidArgumentError(
+                    f"q must have {self.n} entries (the program's "
+                    f"variables), got {q.size}")
+            check_finite("the cost q", q)
+            const = 0.0 if const is None else float(const)
+        t0 = time.perf_counter()
+        used, cols = self.used, self.cols
+        x = np.zeros(self.n)
+        if np.any(q[~used] != 0):
+            # A free variable with a cost: unbounded below (when feasible).
+            x[:] = np.nan
+            return _result(x, "dual infeasible", 0, 0.0, q, const, merged)
+        if self.kkt is None:
+            return _result(x, "optimal", 0, 0.0, q, const, merged)
+        watch = ProgressWatch(sys.stdout if merged["show_progress"] else None,
+                              passthrough=sys.stdout)
+        self.kkt.reset(
+            max_pivot_loss=merged["max_pivot_loss"],
+            accurate=(self._accurate
+                      if self.qr_entries <= merged["qr_max_entries"]
+                      else None),
+            switch_pivot_loss=merged["switch_pivot_loss"],
+            qr_max_entries=merged["qr_max_entries"],
+            diverged=watch.diverged)
+        opts = {k: v for k, v in merged.items()
+                if k not in ("blas_threads", "max_pivot_loss",
+                             "switch_pivot_loss", "qr_max_entries")}
+        opts["show_progress"] = True  # read by the watch
+        try:
+            with threadpool_limits(limits=merged["blas_threads"],
+                                   user_api="blas"), redirect_stdout(watch):
+                sol = solvers.conelp(
+                    matrix(q[cols]), self.Gc, matrix(self.h), self.dims,
+                    self.Ac, matrix(self.b), kktsolver=self.kkt,
+                    options=opts)
+        except (ValueError, ArithmeticError) as e:
+            raise CvxoptError(f"CVXOPT refused the program: {e}") from None
+        elapsed = time.perf_counter() - t0
+        key = verdict(sol, merged["maxiters"])
+        if sol["x"] is not None and key not in ("primal infeasible",
+                                                "dual infeasible"):
+            x[cols] = np.array(sol["x"]).ravel()
+        else:
+            x[:] = np.nan
+        return _result(x, key, int(sol["iterations"]), elapsed, q, const,
+                       merged)
+
+
+class PreparedCvxopt(PreparedProgram):
+    """:meth:`CvxoptSdpSolver.prepare`'s program: a
+    :class:`CvxoptProgram` (read once), solved for each cost."""
+
+    def __init__(self, solver: "CvxoptSdpSolver", prog: MathematicalProgram,
+                 variables: np.ndarray) -> None:
+        super().__init__(solver, prog, variables)
+        self.idx = np.asarray(prog.FindDecisionVariableIndices(variables))
+        self.error = ""
+        self.program: CvxoptProgram | None = None
+        try:
+            self.program = CvxoptProgram(prog)
+        except CvxoptError as e:
+            self.error = str(e)
+
+    def solve(self, cost: np.ndarray, options: SolverOptions) -> SolverResult:
+        """As :meth:`PreparedProgram.solve` (the program is not read
+        again).
+
+        Parameters
+        ----------
+        cost : numpy.ndarray
+        options : pydrake.solvers.SolverOptions
+
+        Returns
+        -------
+        SolverResult
+        """
+        settings = adapter_settings(options, self.solver.solver_id)
+        if self.program is None:
+            _settings(settings)
+            return _failed(self.error)
+        q = np.zeros(self.program.n)
+        q[self.idx] = np.asarray(cost, dtype=float)
+        try:
+            r = self.program.solve(q, 0.0, settings)
+        except CvxoptError as e:
+            return _failed(str(e))
+        return SolverResult(r.x[self.idx], r.outcome, r.status,
+                            r.solution_result, r.solve_time, r.iterations)
+
+
+def _failed(message):
+    return SolverResult(None, Outcome.FAILED, message,
+                        SolutionResult.kSolverSpecificError, 0.0, None)
 
 
 class CvxoptSdpSolver(SdpSolver):
@@ -479,8 +646,24 @@ class CvxoptSdpSolver(SdpSolver):
         try:
             r = solve_with_cvxopt(prog, settings)
         except CvxoptError as e:
-            return SolverResult(None, Outcome.FAILED, str(e),
-                                SolutionResult.kSolverSpecificError, 0.0,
-                                None)
+            return _failed(str(e))
         return SolverResult(r.x[idx], r.outcome, r.status,
                             r.solution_result, r.solve_time, r.iterations)
+
+    def prepare(self, prog: MathematicalProgram,
+                variables: np.ndarray) -> PreparedProgram:
+        """``prog`` read once into a :class:`CvxoptProgram` (see
+        :meth:`SdpSolver.prepare`).
+
+        Parameters
+        ----------
+        prog : pydrake.solvers.MathematicalProgram
+        variables : numpy.ndarray of pydrake.symbolic.Variable
+
+        Returns
+        -------
+        PreparedProgram
+            Its solves fail (FAILED, the message as the status) when
+            CVXOPT cannot take the program (non-finite data).
+        """
+        return PreparedCvxopt(self, prog, variables)

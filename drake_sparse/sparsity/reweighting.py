@@ -113,6 +113,7 @@ from drake_sparse.design.history import ReweightIteration
 from drake_sparse.design.sparse_design import SparseDesign
 from drake_sparse.lmi.gamma0 import minimum_gamma0, minimum_gamma0_design
 from drake_sparse.lmi.solution import LmiSolution
+from drake_sparse.lmi.solve import ProgramCache
 from drake_sparse.lmi.synthesis import solve_sparse_lmi
 from drake_sparse.model.lpv import AffineLpvModel
 from drake_sparse.sparsity.minimum import smallest_design
@@ -424,6 +425,9 @@ class ReweightRun:
         self.t_start = time.perf_counter()
         self.history: list[ReweightIteration] = []
         self.counter = itertools.count()
+        # The program of the current actuator set, kept across the solves
+        # that only reweight it (and the final equal-weight re-solve).
+        self.programs = ProgramCache()
 
     def solve(
         self,
@@ -466,7 +470,7 @@ class ReweightRun:
             sol = solve_sparse_lmi(
                 self.model, actuators=actuators,
                 weights=None if alpha is None else alpha[actuators],
-                retries=retries, **args)
+                retries=retries, programs=self.programs, **args)
         except _FAILURES as e:
             self.history.append(ReweightIteration(
                 iteration=k, weights=weights.tolist(),

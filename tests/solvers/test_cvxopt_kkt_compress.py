@@ -206,8 +206,9 @@ def test_own_qr_only_when_affordable():
 def test_cvxopt_qr_made_only_at_the_switch(monkeypatch):
     # Without the own QR, CVXOPT's kkt_qr takes over at the switch; the
     # adapter hands over a factory, called once there (kkt_qr allocates
-    # its dense array when made). Reference: the default solve (own QR),
-    # objective within 1e-6 relative.
+    # its dense array when made; the adapter sets it at each run's
+    # reset). Reference: the default solve (own QR), objective within
+    # 1e-6 relative.
     from drake_sparse.lmi.formulations import build_lmi_problem
     from drake_sparse.solvers.cvxopt_solver import solve_with_cvxopt
     from drake_sparse.wing.lpv import wing_lpv_model
@@ -219,20 +220,22 @@ def test_cvxopt_qr_made_only_at_the_switch(monkeypatch):
                              formulation="vertices").to_program()[0]
     ref = solve_with_cvxopt(prog)
     made, seen = [], []
-    orig = cvxopt_kkt.SparseLmiKkt.__init__
+    orig = cvxopt_kkt.SparseLmiKkt.reset
 
-    def init(self, *args, **kwargs):
-        factory = kwargs["accurate"]
+    def reset(self, **kwargs):
+        factory = kwargs.get("accurate")
+        if factory is None:  # (the constructor's own reset)
+            return orig(self, **kwargs)
 
         def counted():
             made.append(True)
             return factory()
 
         kwargs.update(own_qr=False, accurate=counted)
-        orig(self, *args, **kwargs)
+        orig(self, **kwargs)
         seen.append(self)
 
-    monkeypatch.setattr(cvxopt_kkt.SparseLmiKkt, "__init__", init)
+    monkeypatch.setattr(cvxopt_kkt.SparseLmiKkt, "reset", reset)
     r = solve_with_cvxopt(prog)
     assert seen[0].switched and made == [True]
     assert r.status == ref.status == "Solved"

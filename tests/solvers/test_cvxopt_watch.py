@@ -134,15 +134,16 @@ def test_qr_max_entries_reaches_the_kkt_solver(monkeypatch):
     # The adapter's qr_max_entries bounds the own QR endgame too (before
     # 14 Dec only CVXOPT's kkt_qr factory saw it): with 1 the endgame is
     # off (1 entry), with the default it is on for the two-oscillator
-    # program.
+    # program. (The adapter sets it at the reset before each run.)
     seen = []
-    orig = cvxopt_kkt.SparseLmiKkt.__init__
+    orig = cvxopt_kkt.SparseLmiKkt.reset
 
-    def init(self, *args, **kw):
-        orig(self, *args, **kw)
-        seen.append(self.own_qr)
+    def reset(self, **kw):
+        orig(self, **kw)
+        if kw.get("diverged") is not None:  # (not the constructor's)
+            seen.append(self.own_qr)
 
-    monkeypatch.setattr(cvxopt_kkt.SparseLmiKkt, "__init__", init)
+    monkeypatch.setattr(cvxopt_kkt.SparseLmiKkt, "reset", reset)
     solve_with_cvxopt(hinf_program(), {"qr_max_entries": 1.0})
     solve_with_cvxopt(hinf_program())
     assert seen == [False, True]

@@ -113,13 +113,18 @@ class SparseLmiKkt:
         Of no arguments; when it returns true at a factorisation, that
         raises :class:`ArithmeticError` (CVXOPT stops with its current
         iterate; :class:`drake_sparse.solvers.cvxopt_solver.ProgressWatch`).
+    G_S : scipy.sparse matrix, optional
+        The blocks' rows of ``G`` (:func:`full_vec` of every block,
+        stacked), when the caller has them; else formed here.
 
     Notes
     -----
     The instance is the ``kktsolver``: ``f = kkt(W)`` factors and returns
     ``f(x, y, z)``, which overwrites ``x, y, z`` (CVXOPT matrices) with
     ``ux, uy, W uz``. ``factorisations`` and ``ridged`` count the calls
-    and those that needed a ridge.
+    and those that needed a ridge. :meth:`reset` makes it ready for
+    another ``conelp`` run on the same data (any cost): the structure
+    (blocks, groups, ``G``'s rows) is kept.
     """
 
     def __init__(
@@ -135,6 +140,7 @@ class SparseLmiKkt:
         own_qr: bool = True,
         qr_max_entries: float = 2e7,
         diverged: Callable[[], bool] | None = None,
+        G_S: sp.spmatrix | None = None,
     ) -> None:
         self.G_l = sp.csr_matrix(G_l)
         self.A = sp.csr_matrix(A)
@@ -145,9 +151,10 @@ class SparseLmiKkt:
         self.groups = group_blocks(self.blocks, self.n)
         # -F(x) of every block, vec'd column-major in full (CVXOPT's 's'
         # storage): the blocks' rows of G.
-        self.G_S = sp.vstack([sp.csr_matrix((0, len(cols)))]
-                             + [full_vec(b, cols) for b in blocks],
-                             format="csr")
+        self.G_S = (sp.vstack([sp.csr_matrix((0, len(cols)))]
+                              + [full_vec(b, cols) for b in blocks],
+                              format="csr") if G_S is None
+                    else sp.csr_matrix(G_S))
         self.G_ST = self.G_S.T.tocsr()
         self.G_lT = self.G_l.T.tocsr()
         # The columns the 'l' rows occupy (StackedQr's first row block),
@@ -168,6 +175,38 @@ class SparseLmiKkt:
         self.A_T = self.A.T.tocsr()
         self.offsets = np.concatenate([[0], np.cumsum(
             [b.m ** 2 for b in blocks])]).astype(int)
+        # The QR endgame's rows: 'l' rows, then at most min(m (m + 1) / 2,
+        # base columns) rows per block (Block.scaled).
+        self.qr_rows = self.ml + sum(
+            min(b.m * (b.m + 1) // 2, b.C.shape[1]) for b in self.blocks)
+        self._own_qr = bool(own_qr)
+        self.reset(max_pivot_loss=max_pivot_loss, accurate=accurate,
+                   switch_pivot_loss=switch_pivot_loss,
+                   qr_max_entries=qr_max_entries, diverged=diverged)
+
+    def reset(
+        self,
+        max_pivot_loss: float = 1e9,
+        accurate: Callable[[], Callable[[Any], Any]] | None = None,
+        switch_pivot_loss: float = 1e8,
+        qr_max_entries: float = 2e7,
+        diverged: Callable[[], bool] | None = None,
+        own_qr: bool | None = None,
+    ) -> None:
+        """Ready for a new ``conelp`` run on the same data: the counters
+        and the endgame's switch cleared, the options of that run set (as
+        the constructor's).
+
+        Parameters
+        ----------
+        max_pivot_loss, accurate, switch_pivot_loss, qr_max_entries, \
+diverged
+            As the constructor's.
+        own_qr : bool or None, optional
+            As the constructor's (None: the constructor's choice).
+        """
+        if own_qr is not None:
+            self._own_qr = bool(own_qr)
         self.factorisations = 0
         self.ridged = 0
         self.refine_norm = 0.0  # the largest relative residual left
@@ -176,11 +215,8 @@ class SparseLmiKkt:
         self.accurate: Any = accurate
         self.switch_pivot_loss = switch_pivot_loss
         self.switched = False
-        # The QR endgame's rows: 'l' rows, then at most min(m (m + 1) / 2,
-        # base columns) rows per block (Block.scaled).
-        qr_rows = self.ml + sum(
-            min(b.m * (b.m + 1) // 2, b.C.shape[1]) for b in self.blocks)
-        self.own_qr = bool(own_qr) and qr_rows * self.n <= qr_max_entries
+        self.own_qr = self._own_qr and (
+            self.qr_rows * self.n <= qr_max_entries)
         self.pivot_loss = 0.0
         self.stopped = False
         self.diverged = diverged
