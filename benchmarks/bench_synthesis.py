@@ -43,13 +43,17 @@ after the other, ``--repeats`` times each:
   (drake_sparse's settings) or by CVXOPT (CVXPY's CVXOPT interface, its
   default KKT solver).
 
-- drake-reweight, cvxpy-same-reweight (``paper`` and ``multiplier8`` by
-  default): one reweighting solve, the weights ``1 / (1e-3 + gamma_i)``
-  of an equal-weight solve, on a program built before the timing: drake
-  (solver ``"auto"``) solving its kept program with the new cost
+- drake-kept, cvxpy-same-kept (``paper`` and ``multiplier8`` by
+  default): a solve on a program built (and solved) before the timing,
+  as every reweighting solve after the first is: drake (solver
+  ``"auto"``) solving its kept program with the cost given again
   (``drake_sparse.lmi.solve.ProgramCache``), CVXPY (Clarabel, as
   cvxpy-same) its compiled program with the cost a DPP parameter. The
-  ratio drake-reweight / best CVXPY reweight form is printed too.
+  weights are the equal ones of the cold solve, so the iterations are the
+  cold solve's and the difference is the build alone (new weights change
+  the iterations: the 5-bar case's first reweighting, ``1 / (1e-3 +
+  gamma_i)``, needs a second state scaling, fresh or kept alike). The
+  ratio drake-kept / best CVXPY form is printed too.
 
 Reported per backend: the median time inside Clarabel and in all (building
 the problem and, for drake_sparse, checking the answer included), the
@@ -72,7 +76,7 @@ import time
 
 import cvxpy as cp
 import numpy as np
-from cvxpy_same_lmis import time_cvxpy_same, time_cvxpy_same_reweight
+from cvxpy_same_lmis import time_cvxpy_same, time_cvxpy_same_kept
 from cvxpy_theorem1 import CvxpyTheorem1, cvxpy_design
 from cvxpy_theorem2 import CvxpyTheorem2
 
@@ -87,25 +91,28 @@ _CVXPY_BACKENDS = ("cvxpy-paper", "cvxpy-paper-noncompact", "cvxpy-reduced",
 
 
 def _time_drake(model, gamma0, gamma_ub, norm="hinf", solver="clarabel",
-                formulation="vertices", weights=None):
-    programs = None
-    if weights is not None:
-        # A reweighting solve: the program built (and solved with equal
-        # weights) before the timing, solved again with the weights.
+                formulation="vertices", kept=False):
+    programs, weights = None, None
+    if kept:
+        # As a reweighting solve: the program built (and solved) before
+        # the timing, solved again with a cost (the same weights, so the
+        # same iterations: the difference is the build).
+        weights = np.ones(model.nu)
         programs = ProgramCache()
         synthesis.solve_sparse_lmi(model, norm=norm, gamma0=gamma0,
                                    gamma_ub=gamma_ub, solver=solver,
                                    formulation=formulation,
                                    programs=programs)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     sol = synthesis.solve_sparse_lmi(model, norm=norm, gamma0=gamma0,
                                      gamma_ub=gamma_ub, solver=solver,
                                      formulation=formulation,
                                      weights=weights, programs=programs)
-    total = time.perf_counter() - t0
+    total, cpu = time.perf_counter() - t0, time.process_time() - c0
     if programs is not None:
         assert programs.hits == 1  # (the kept program was solved)
-    return dict(total=total, solver=sol.solver_time, iters=sol.iterations,
+    return dict(total=total, cpu=cpu, solver=sol.solver_time,
+                iters=sol.iterations,
                 status=sol.status, nvars=sol.num_variables,
                 nlmi=sol.num_lmi_constraints, objective=sol.objective,
                 gammas=sol.gammas, scaling=sol.scaling)
@@ -228,7 +235,7 @@ def _ablation(model, gamma0, gamma_ub, repeats):
 
 
 def _median(rows, key):
-    vals = [r[key] for r in rows if r[key] is not None]
+    vals = [r[key] for r in rows if r.get(key) is not None]
     return statistics.median(vals) if vals else float("nan")
 
 
@@ -236,8 +243,8 @@ def _median(rows, key):
 _CASES = {
     "paper": ("hinf", 0.15, "lpv5",
               ("drake", "drake-clarabel", "drake-qdldl") + _CVXPY_BACKENDS
-              + ("cvxpy-same", "cvxpy-same-cvxopt", "drake-reweight",
-                 "cvxpy-same-reweight")),
+              + ("cvxpy-same", "cvxpy-same-cvxopt", "drake-kept",
+                 "cvxpy-same-kept")),
     "h2-u": ("h2", 1.5, "lti10", ("drake", "drake-clarabel", "drake-qdldl",
                                   "cvxpy-h2", "cvxpy-same",
                                   "cvxpy-same-cvxopt")),
@@ -246,8 +253,8 @@ _CASES = {
                "cvxpy-same", "cvxpy-same-cvxopt")),
     "multiplier8": ("hinf", 1.0, "lpv8",
                     ("drake", "drake-clarabel", "cvxpy-same",
-                     "cvxpy-same-cvxopt", "drake-reweight",
-                     "cvxpy-same-reweight")),
+                     "cvxpy-same-cvxopt", "drake-kept",
+                     "cvxpy-same-kept")),
 }
 
 # The formulation of each model kind's program (the vertex form else).
@@ -264,15 +271,14 @@ def _model(kind, args):
     return wing_lti_model(WingParams(num_bars=10), weights=weights)
 
 
-def _run_backend(b, model, norm, gamma0, gamma_ub, formulation,
-                 weights=None):
-    if b == "drake-reweight":
+def _run_backend(b, model, norm, gamma0, gamma_ub, formulation):
+    if b == "drake-kept":
         return _time_drake(model, gamma0, gamma_ub, norm, "auto",
-                           formulation, weights=weights)
-    if b == "cvxpy-same-reweight":
-        return time_cvxpy_same_reweight(
+                           formulation, kept=True)
+    if b == "cvxpy-same-kept":
+        return time_cvxpy_same_kept(
             model, norm=norm, gamma0=gamma0, gamma_ub=gamma_ub,
-            formulation=formulation, weights=weights)
+            formulation=formulation)
     if b in ("drake", "drake-clarabel", "drake-cvxopt", "drake-qdldl"):
         solver = {"drake": "auto", "drake-clarabel": "clarabel",
                   "drake-cvxopt": "cvxopt",
@@ -311,36 +317,31 @@ def _run_case(name, args, gamma0=None):
           flush=True)
     runs = {b: [] for b in backends}
     formulation = _FORMULATION.get(kind, "vertices")
-    weights = None
-    if any(b.endswith("-reweight") for b in backends):
-        # The reweighting's first weights: 1 / (eps + gamma_i) after an
-        # equal-weight solve (eps = 1e-3, DesignSpec's).
-        first = synthesis.solve_sparse_lmi(
-            model, norm=norm, gamma0=g0, gamma_ub=args.gamma_ub,
-            formulation=formulation)
-        weights = 1.0 / (1e-3 + first.gammas)
     for k in range(args.repeats):
         for b in backends:
             r = _run_backend(b, model, norm, g0, args.gamma_ub,
-                             formulation, weights)
+                             formulation)
             runs[b].append(r)
-            print(f"  run {k}: {b:22s} total {r['total']:7.2f} s  in "
+            print(f"  run {k}: {b:22s} total {r['total']:7.2f} s  CPU "
+                  f"{r.get('cpu', float('nan')):7.2f} s  in "
                   f"the solver {r['solver']:7.2f} s  iterations {r['iters']}  "
                   f"{r['status']}  objective {r['objective']:.6g}",
                   flush=True)
     print(f"medians over {args.repeats} runs ({name}):")
-    print(f"  {'backend':22s} {'total [s]':>10s} {'solver [s]':>13s} "
+    print(f"  {'backend':22s} {'total [s]':>10s} {'CPU [s]':>8s} "
+          f"{'solver [s]':>13s} "
           f"{'iters':>6s} {'variables':>10s} {'constraints':>12s}")
     for b, rows in runs.items():
         print(f"  {b:22s} {_median(rows, 'total'):10.2f} "
+              f"{_median(rows, 'cpu'):8.2f} "
               f"{_median(rows, 'solver'):13.2f} {rows[0]['iters']!s:>6s} "
               f"{rows[0]['nvars']:10d} {rows[0]['nlmi']:12d}")
     cvx = [b for b in runs if b.startswith("cvxpy")
-           and not b.endswith("-reweight")]
+           and not b.endswith("-kept")]
     if "drake" in runs:
         _print_ratios("drake", runs, ["drake-qdldl"] + cvx)
-    if "drake-reweight" in runs:
-        _print_ratios("drake-reweight", runs, [
+    if "drake-kept" in runs:
+        _print_ratios("drake-kept", runs, [
             b for b in runs if b.startswith("cvxpy")])
     return model
 
@@ -361,7 +362,8 @@ def _print_ratios(me, runs, others):
     if ok:
         best = min(ok, key=lambda b: _median(runs[b], "total"))
         print(f"  ratio {me} / best CVXPY form ({best}): total "
-              f"{_median(d, 'total') / _median(runs[best], 'total'):.2f}")
+              f"{_median(d, 'total') / _median(runs[best], 'total'):.2f}, "
+              f"CPU {_median(d, 'cpu') / _median(runs[best], 'cpu'):.2f}")
 
 
 def main():
@@ -384,7 +386,7 @@ def main():
                         help="largest joint angle of the box [rad]")
     parser.add_argument("--backends", default=None,
                         help="comma-separated subset of drake, drake-clarabel, "
-                        "drake-cvxopt, drake-reweight, cvxpy-same-reweight, "
+                        "drake-cvxopt, drake-kept, cvxpy-same-kept, "
                         "drake-qdldl, cvxpy-same, cvxpy-same-cvxopt, "
                         "cvxpy-h2, " + ", ".join(_CVXPY_BACKENDS)
                         + " (default: each case's)")

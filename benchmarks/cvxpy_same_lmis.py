@@ -64,7 +64,7 @@ def time_cvxpy_same(model, *, norm, gamma0, gamma_ub, formulation, solver):
     """One timed solve of drake_sparse's program through CVXPY with
     ``solver`` ("clarabel": Clarabel with drake_sparse's settings, faer and
     the standard chordal decomposition; "cvxopt": CVXOPT's defaults)."""
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     problem = build_lmi_problem(
         model, norm=norm, gamma0=gamma0, gamma_ub=gamma_ub,
         formulation=formulation)
@@ -79,40 +79,38 @@ def time_cvxpy_same(model, *, norm, gamma0, gamma_ub, formulation, solver):
     except cp.error.SolverError as e:
         gam, status, stime, iters = np.full(model.nu, np.nan), str(e), \
             None, None
-    total = time.perf_counter() - t0
+    total, cpu = time.perf_counter() - t0, time.process_time() - c0
     if stime is None:
         # CVXPY reports no solve time for CVXOPT: the solve call's time
         # (CVXPY's compilation included).
         stime = time.perf_counter() - t1
     nvars = sum(x.size for x in prob.problem.variables())
-    return dict(total=total, solver=stime, iters=iters, status=status,
-                nvars=nvars, nlmi=len(prob.problem.constraints),
+    return dict(total=total, cpu=cpu, solver=stime, iters=iters,
+                status=status, nvars=nvars,
+                nlmi=len(prob.problem.constraints),
                 objective=float(np.nansum(gam)), gammas=gam, scaling=1.0)
 
 
-def time_cvxpy_same_reweight(model, *, norm, gamma0, gamma_ub, formulation,
-                             weights):
+def time_cvxpy_same_kept(model, *, norm, gamma0, gamma_ub, formulation):
     """One timed re-solve of drake_sparse's program through CVXPY and
-    Clarabel with the weights ``weights``, the program compiled (and
-    solved once, equal weights) before the timing: a reweighting solve
-    with CVXPY's DPP reuse."""
+    Clarabel, the program compiled (and solved once) before the timing,
+    the cost a DPP parameter given again: a reweighting solve with
+    CVXPY's reuse (the same weights, so the same iterations)."""
     problem = build_lmi_problem(
         model, norm=norm, gamma0=gamma0, gamma_ub=gamma_ub,
         formulation=formulation)
     prob = CvxpySameLmis(problem, cost_parameter=True)
     args = dict(solver=cp.CLARABEL, chordal_decomposition_compact=False)
     prob.solve(**args)
-    prob.cost.value = build_lmi_problem(
-        model, norm=norm, gamma0=gamma0, gamma_ub=gamma_ub,
-        formulation=formulation, weights=weights).cost
-    t0 = time.perf_counter()
+    prob.cost.value = problem.cost.copy()
+    t0, c0 = time.perf_counter(), time.process_time()
     try:
         gam, status, stime, iters = prob.solve(**args)
     except cp.error.SolverError as e:
         gam, status, stime, iters = np.full(model.nu, np.nan), str(e), \
             None, None
-    total = time.perf_counter() - t0
+    total, cpu = time.perf_counter() - t0, time.process_time() - c0
     nvars = sum(x.size for x in prob.problem.variables())
-    return dict(total=total, solver=stime, iters=iters, status=status,
+    return dict(total=total, cpu=cpu, solver=stime, iters=iters, status=status,
                 nvars=nvars, nlmi=len(prob.problem.constraints),
                 objective=float(np.nansum(gam)), gammas=gam, scaling=1.0)
