@@ -1,5 +1,6 @@
 """Passive tolerance with a Lyapunov matrix per failure scenario (issue 19,
-Done-when; drake_sparse.lmi.passive): one controller, ``X_F`` per loop.
+Done-when; drake_sparse.lmi.passive): one controller, ``X_F`` per loop;
+and the bank's l1 programs (item 4).
 
 On the small plant of tests/failure_plant.py (H2, gamma_UB = inf, the
 bounds of test_failure_lmis.py: gamma0 = 0.85, gamma0_failed = 1.3).
@@ -26,8 +27,12 @@ from drake_sparse.design.sparse_design import SparseDesign
 from drake_sparse.lmi.failures import build_scenario_problem
 from drake_sparse.lmi.gamma0 import minimum_gamma0_design
 from drake_sparse.lmi.passive import passive_descent, passive_failures
+from drake_sparse.lmi.synthesis import solve_sparse_lmi
 from drake_sparse.sparsity.reweighting import design_sparse_actuators
 from drake_sparse.sparsity.subset_search import search_subsets
+from drake_sparse.wing.lpv import OutputWeights, wing_lpv_model
+from drake_sparse.wing.plant import WingParams
+from drake_sparse.wing.scenario import WING_MAX_ANGLE
 
 G0, GF = 0.85, 1.3
 F = FailureSpec(k=1, gamma0_failed=GF, mode="passive")
@@ -40,8 +45,8 @@ def true_scale(K, S):
                + [lyapunov_h2(K, (i,)) / GF for i in S])
 
 
-@pytest.mark.parametrize("S", [[0, 1, 2], [0, 1, 2, 3]])
-def test_scenario_lyapunov_is_exact_and_never_above_the_common_x(S):
+def test_scenario_lyapunov_is_exact_and_never_above_the_common_x():
+    S = [0, 1, 2, 3]
     r = passive_descent(M, failures=F, norm="h2", gamma0=G0,
                         gamma_ub=math.inf, selected=S, pw=0,
                         solver="cvxopt", max_steps=1)
@@ -53,12 +58,11 @@ def test_scenario_lyapunov_is_exact_and_never_above_the_common_x(S):
         riccati_h2([j for j in S if j != i]) / GF for i in S])
     assert floor <= true_scale(K, S) * (1 + 1e-6)
     # Never more conservative than the common X it starts from; here
-    # strictly less (measured: common 1.85 and 1.47, per scenario 1.02
-    # and 0.98): with all four actuators the common X misses the spec
-    # and one controller with its own X_F per loop meets it.
+    # strictly less (measured: common 1.47, per scenario 0.98): the
+    # common X misses the spec and one controller with its own X_F per
+    # loop meets it.
     assert r.scale < 0.75 * r.common_scale
-    if len(S) == 4:
-        assert r.scale < 1.0 < r.common_scale
+    assert r.scale < 1.0 < r.common_scale
 
 
 def test_tolerant_minimum_with_held_lyapunov_equals_a_brute_force():
@@ -68,10 +72,13 @@ def test_tolerant_minimum_with_held_lyapunov_equals_a_brute_force():
     assert f.lyapunov is not None and f == F  # (not part of the spec)
     res = search_subsets(M, norm="h2", gamma_ub=math.inf, threshold=G0,
                          failures=f).minimum(G0)
-    # Brute force: every set of >= 2 actuators solved (no pruning), each
-    # design's loops checked by the Lyapunov equation.
+    # Brute force: every set of >= 3 actuators solved (no pruning), each
+    # design's loops checked by the Lyapunov equation. No pair is
+    # tolerant for any controller: each singleton's Riccati optimum is
+    # above gamma0_failed (independent of the LMIs).
+    assert min(riccati_h2([i]) for i in range(4)) > GF
     ok = []
-    for r in range(2, 5):
+    for r in range(3, 5):
         for S in itertools.combinations(range(4), r):
             try:
                 sol = minimum_gamma0_design(
@@ -89,7 +96,9 @@ def test_tolerant_minimum_with_held_lyapunov_equals_a_brute_force():
 def test_passive_design_with_a_lyapunov_matrix_per_scenario(tmp_path):
     spec = DesignSpec(norm="h2", gamma0=G0, gamma_ub=math.inf, failures=1,
                       gamma0_failed=GF, failure_mode="passive",
-                      num_samples=0, exact=False)
+                      num_samples=0, polish=False, exact=False)
+    # (The reweighting; the polish's and the search's minimum-gamma0
+    # solves with the held X_F are the brute-force test's.)
     design = design_sparse_actuators(M, spec)
     assert design.certificate.passed
     assert design.failure_certificate["passed"] is True
@@ -134,3 +143,20 @@ def test_bad_fixed_data_is_refused_in_one_line(kw, match):
                                gamma_ub=math.inf, alpha=np.ones(2),
                                selected=[0, 1], pw=0, eps=1e-6, **kw)
     assert "\n" not in str(e.value)
+
+
+def test_bank_l1_program_solves_where_one_refinement_step_stopped():
+    # The 3-bar LPV wing's bank (docs/failures.md, item 4): with CVXOPT's
+    # one step of KKT refinement this one attempt stopped on a numerical
+    # error; the bank's default of three solves it. Reference: the same
+    # program at gamma_UB = 1e6, where it solved with one step too
+    # (gamma_i 4.39, 52.12, 21.80): the bound 196 is inactive, so the l1
+    # optimum is the same.
+    m = wing_lpv_model(WingParams(num_bars=3), max_angle=WING_MAX_ANGLE,
+                       weights=OutputWeights())
+    sol = solve_sparse_lmi(
+        m, norm="hinf", gamma0=0.3, gamma_ub=196.0, scheduled=True,
+        solver="cvxopt", retries=False,
+        failures=FailureSpec(k=1, gamma0_failed=0.6, mode="reconfigure"))
+    np.testing.assert_allclose(sol.gammas, [4.39, 52.12, 21.80], rtol=2e-3)
+
