@@ -115,16 +115,35 @@ def _child(payload):
     return row
 
 
+#: Seconds a row may take (``--row-timeout``; rows then run in a child
+#: process, which is ended past it: the row says "not finished in T s").
+ROW_TIMEOUT = None
+
+
 def _call(isolate, fn, **kwargs):
-    """``fn(**kwargs)``, in a forked child process when ``isolate`` (so the
-    row's peak memory is its own: ``ru_maxrss`` only grows)."""
-    if not isolate:
+    """``fn(**kwargs)``, in a forked child process when ``isolate`` or a
+    :data:`ROW_TIMEOUT` is set (so the row's peak memory is its own:
+    ``ru_maxrss`` only grows); a child past the time limit is ended and
+    its row says so."""
+    if not isolate and ROW_TIMEOUT is None:
         row = fn(**kwargs)
         row["peak_rss_mb"] = _peak_mb()
         return row
     ctx = multiprocessing.get_context("fork")
-    with ctx.Pool(1, maxtasksperchild=1) as pool:
-        return pool.map(_child, [(fn, kwargs)])[0]
+    pool = ctx.Pool(1, maxtasksperchild=1)
+    try:
+        job = pool.apply_async(_child, [(fn, kwargs)])
+        try:
+            return job.get(timeout=ROW_TIMEOUT)
+        except multiprocessing.TimeoutError:
+            print(f"  N={kwargs.get('n')} {kwargs.get('form')}: not "
+                  f"finished in {ROW_TIMEOUT:g} s (ended)", flush=True)
+            return dict(N=kwargs.get("n"), form=kwargs.get("form"),
+                        error=f"not finished in {ROW_TIMEOUT:g} s",
+                        design_time=float(ROW_TIMEOUT), timed_out=True)
+    finally:
+        pool.terminate()
+        pool.join()
 
 
 def _working_set(model, form, row):
@@ -492,6 +511,9 @@ def main(argv=None):
     parser.add_argument("--scale-forms", nargs="+", choices=_FORMS,
                         default=["cuts"],
                         help="formulations of the scale part")
+    parser.add_argument("--row-timeout", type=float, default=None,
+                        help="seconds per row (each row in a child "
+                        "process, ended past it; the table says so)")
     parser.add_argument("--isolate", action="store_true",
                         help="each row in a forked child process (its own "
                         "peak memory)")
@@ -525,6 +547,8 @@ def main(argv=None):
         if any(n < 1 for n in getattr(args, name)):
             parser.error(f"--{name.replace('_', '-')} must be >= 1")
     gamma_ub = args.sqrt_gamma_ub**2
+    global ROW_TIMEOUT
+    ROW_TIMEOUT = args.row_timeout
     print(f"python {sys.version.split()[0]}; formulation= available: "
           f"{_has_formulation()}", flush=True)
     out = {}

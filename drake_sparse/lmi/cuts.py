@@ -8,8 +8,8 @@ bind. Here the SDP holds the LMIs at a working set of vertices only
 (:class:`WorkingSet`, per LMI: the bounded-real LMI, Theorem 2's output
 LMI, the Gramian bound, each actuator's block); an oracle evaluates the
 LMIs of the returned point at every vertex, adds the most violated ones
-(at most :data:`ADD_PER_ROUND` per LMI and round) and the SDP is solved
-again, until no vertex violates (the numpy check of
+(per LMI and round at least :data:`ADD_PER_ROUND`, up to its working
+set's size: :data:`GROWTH`) and the SDP is solved again, until no vertex violates (the numpy check of
 :mod:`drake_sparse.lmi.solve`: every LMI strictly negative definite). The
 optimum is then the vertex form's: the relaxation's optimum is feasible
 for all vertices.
@@ -42,8 +42,13 @@ restriction alone (the bound here is exact), is measured against the full
 
 The reductions are the vertex form's where they keep the LMIs per vertex
 (the Schur elimination of the constant ``w`` block, the Gramian bound
-implied when ``gamma0 <= 1``); the per-actuator blocks stay LMIs per
-vertex (not the vertex form's Gram form, which needs all vertices).
+implied when ``gamma0 <= 1``, the Gram form of the per-actuator blocks
+with one linear inequality per vertex of the working set). In the SDP,
+too, the bounded-real LMI's rows that are constant over the box are
+Schur-reduced (:data:`REDUCE_ROWS`): one LMI with a variable ``P`` bounds
+their Schur complement and each vertex block keeps the varying rows only
+(on the wing ``nx`` rows instead of ``nx + nz``), with the vertex form's
+margin exactly (:attr:`_Config.brl_rows`).
 """
 
 import hashlib
@@ -115,8 +120,26 @@ FULL_W_MAX_VARIABLES = 1500
 #: inequalities, imposed at every vertex up to this many parameters.
 GRAM_ALL_VERTICES = 10
 
-#: Violated vertices added per LMI and oracle round (the worst first).
+#: Violated vertices added per LMI and oracle round (the worst first): at
+#: least this many, and up to the LMI's working-set size times
+#: :data:`GROWTH` (the set grows geometrically, so a working set of k
+#: vertices takes about log2(k) rounds instead of k / 8; the total cost of
+#: the rounds' solves stays within a small multiple of the last one's).
 ADD_PER_ROUND = 8
+
+#: See :data:`ADD_PER_ROUND`.
+GROWTH = 1.0
+
+#: The structured class's per-actuator blocks in the Gram form too (one
+#: LMI ``[[-G_a, What_a], [*, -X]] < 0`` of ``1 + p + nx`` rows per
+#: actuator and one linear cut ``r^T G_a r <= gamma_a`` per vertex of its
+#: working set) while the oracle enumerates the vertices; else (and with
+#: False) one Gram LMI over the working set, ``k + nx`` rows.
+STRUCTURED_GRAM = False
+
+#: Schur-reduce the bounded-real LMI's rows constant over the box in the
+#: SDP too (one P, :attr:`_Config.brl_rows`); False for the full blocks.
+REDUCE_ROWS = True
 
 #: Oracle rounds per solve before the point is given up as not certified.
 MAX_ROUNDS = 60
@@ -264,7 +287,7 @@ class CutsLayout(LayoutOps):
     def __init__(self, *, nx: int, nu: int, nz: int,
                  selected: Sequence[int], bases: Sequence[np.ndarray],
                  with_z: bool, with_g: bool, gram: bool = False,
-                 set_sizes: Sequence[int] = ()) -> None:
+                 set_sizes: Sequence[int] = (), reduced: int = 0) -> None:
         self.nx, self.nu, self.nz = nx, nu, nz
         self.selected = list(selected)
         self.ns = ns = len(self.selected)
@@ -292,6 +315,10 @@ class CutsLayout(LayoutOps):
         self.set_sizes = list(set_sizes) or [0] * ns
         self.sgs = [take(k * (k + 1) // 2) for k in self.set_sizes]
         self.ig = take(1).start if with_g else None
+        # P (reduced x reduced): the bound on the Schur complement of the
+        # bounded-real LMI's rows constant over the box (_Config.brl_rows).
+        self.nred = int(reduced)
+        self.sp = take(self.nred * (self.nred + 1) // 2)
         self.n = n
         self.iu = np.triu_indices(nx)
         self.iuz = np.triu_indices(nz)
@@ -303,6 +330,10 @@ class CutsLayout(LayoutOps):
 
     def X(self) -> Affine:
         return self._sym(self.sx, self.nx)
+
+    def P(self) -> Affine:
+        """The Schur-complement bound ``P`` (:attr:`_Config.brl_rows`)."""
+        return self._sym(self.sp, self.nred)
 
     def Z(self) -> Affine:
         return self._sym(self.sz, self.nz)
@@ -362,13 +393,15 @@ class CutsLayout(LayoutOps):
         return out
 
     def W_rows(self, s: int) -> Affine:
-        """``[w_0; w_1; ...]``: row s of ``W_0, W_1, ...`` (full class)."""
+        """``[w_0; w_1; ...]``: row s of ``W_0, W_1, ...`` (``W_j = V_j
+        B_j^T``)."""
         nx, m = self.nx, 1 + self.pw
         coef = np.zeros((self.n, m, nx))
         coef[self.sw0.start + s * nx + np.arange(nx), 0, np.arange(nx)] = 1
-        for j in range(self.pw):
-            start = self.sv[j].start + s * nx
-            coef[start + np.arange(nx), 1 + j, np.arange(nx)] = 1.0
+        for j, B in enumerate(self.bases):
+            rj = B.shape[1]
+            start = self.sv[j].start + s * rj
+            coef[start:start + rj, 1 + j, :] = B.T
         return Affine(np.zeros((m, nx)), coef)
 
     def unpack(
@@ -410,6 +443,15 @@ class _Config:
     # others, s1): the same split LMI, so the same margin's effect.
     s0: Any = None
     s1: Any = None
+    # The bounded-real LMI's rows that vary over the box when the others
+    # (w, z) are constant (else None). Then M_v = [[A_v, B^T], [B, C]] < 0
+    # at every vertex iff, with one P, A_v + P < 0 at every vertex and
+    # [[-P, B^T], [B, C]] <= 0 (P >= -B^T C^-1 B, C < 0): the working set's
+    # blocks have the varying rows only (the wing: nx rows, not nx + nz)
+    # and one LMI ("brlschur") carries the constant rows. Exact: given a
+    # point of the full LMIs, P = -B^T C^-1 B + e I (the reduction the
+    # oracle makes numerically, box_scan.reduce_constant_rows).
+    brl_rows: Any = None
 
 
 def _config(model, *, norm, gamma0, pw, minimise_gamma0, reductions,
@@ -424,24 +466,34 @@ def _config(model, *, norm, gamma0, pw, minimise_gamma0, reductions,
     # z rows without u (Du = 0 and Cz constant over the box).
     no_u = ~np.any(model.Du != 0, axis=(0, 2)) & ~np.any(model.Cz[1:] != 0,
                                                          axis=(0, 2))
+    # The w and z rows of the bounded-real LMI are constant over the box
+    # when Bw, Dw, Cz and Du W(rho) are.
+    const_wz = not (varies_f or dep("Bw") or dep("Dw"))
+    brl_rows = (np.arange(model.nx) if REDUCE_ROWS
+                and norm == "hinf" and pw > 0 and const_wz else None)
     return _Config(
+        brl_rows=brl_rows,
         norm=norm, gamma0=gamma0, minimise_gamma0=minimise_gamma0,
         eliminated=eliminated, gramian_imposed=not implied,
         bw_const=not dep("Bw"),
         # The vertex form's Gram form of the per-actuator blocks (full W
         # only: G_a has (1 + p)(2 + p)/2 entries): one LMI per actuator and
         # a linear inequality per vertex of the working set.
-        gram_form=bool(reductions.gram and pw > 0 and full),
+        gram_form=bool(reductions.gram and pw > 0 and (
+            full or (STRUCTURED_GRAM and model.num_params
+                     <= EXHAUSTIVE_MAX_PARAMS))),
         # The structured class: the per-actuator blocks of the working set
         # in one Gram LMI per actuator, [[-G, W_V], [*, -X]] < 0 with
         # W_V = [w_a(rho_v)]_v and G_vv < gamma_a (exact, as the vertex
         # form's Gram form: G = W_V X^-1 W_V^T + e I), one cone per
         # actuator instead of one per vertex.
-        set_gram=bool(reductions.gram and pw > 0 and not full),
+        set_gram=bool(reductions.gram and pw > 0 and not full and not (
+            STRUCTURED_GRAM and model.num_params <= EXHAUSTIVE_MAX_PARAMS)),
         s0=(np.flatnonzero(no_u) if reductions.h2_congruence and norm == "h2"
             and np.any(no_u) else None),
         s1=np.flatnonzero(~no_u),
-        varies=dict(gramlmi=False, brl=varies_he or varies_f or varies_bw,
+        varies=dict(gramlmi=False, brlschur=False,
+                    brl=varies_he or varies_f or varies_bw,
                     h2=varies_f, gram=varies_he or dep("Bw"), act=pw > 0))
 
 
@@ -485,9 +537,19 @@ def _numeric(key, cfg, m, X, Wr, gammas, Z, g, extra=None):
     return np.block([[np.array([[-gammas[a]]]), row], [row.T, -X]])
 
 
-def _affine(key, cfg, m, lay, r):
+def _affine(key, cfg, m, lay, r, reduce=True):
     """The LMI ``key`` at the frozen model ``m`` (parameter ``r``) as an
-    Affine of the decision vector (the vertex form's blocks)."""
+    Affine of the decision vector (the vertex form's blocks; with
+    ``reduce``, the bounded-real LMI's varying rows plus ``P`` and the
+    constant rows' LMI ``brlschur``: :attr:`_Config.brl_rows`)."""
+    if cfg.brl_rows is not None and key in ("brl", "brlschur") and reduce:
+        full = _affine("brl", cfg, m, lay, r, reduce=False)
+        R = cfg.brl_rows
+        K = np.setdiff1d(np.arange(full.const.shape[0]), R)
+        if key == "brl":
+            return submatrix(full, R, R) + lay.P()
+        return block_matrix([[-lay.P()], [submatrix(full, K, R),
+                                          submatrix(full, K, K)]], lay.n)
     n = lay.n
     X = lay.X()
     if key.startswith("gramlmi"):
@@ -548,6 +610,8 @@ def _keys(cfg, selected, imposed_only=True):
     out += [(f"act {a}", True) for a in selected]
     if cfg.gram_form:
         out += [(f"gramlmi {a}", True) for a in selected]
+    if cfg.brl_rows is not None:
+        out.append(("brlschur", True))
     return [(k, imp) for k, imp in out if imp or not imposed_only]
 
 
@@ -637,6 +701,10 @@ class CutsProblem(LmiProblem):
         GS = lay.G_set_values(v)
         bad = []
         for key, k in self.items():
+            if key == "brlschur":
+                # Auxiliary (P): the full bounded-real LMI is checked
+                # at each vertex below.
+                continue
             if k < 0:
                 M = self._set_numeric(key, X, W, GS)
                 lam = float(np.linalg.eigvalsh(0.5 * (M + M.T))[-1])
@@ -671,7 +739,12 @@ def _program(problem):
             M = _affine(key, problem.cfg, problem.model.evaluate(r), lay, r)
         used = np.flatnonzero(np.any(M.coef != 0, axis=(1, 2)))
         m = M.const.shape[0]
-        F = [-M.const - problem.delta * np.eye(m)]
+        shift = np.full(m, problem.delta)
+        if key == "brlschur":
+            # [[P, -B^T], [-B, -C - delta I]] >= 0 and A_v + P <= -delta I
+            # are M_v <= -delta I, the vertex form's margin exactly.
+            shift[:problem.layout.nred] = 0.0
+        F = [-M.const - np.diag(shift)]
         F.extend(-M.coef[used])
         prog.AddLinearMatrixInequalityConstraint(F, v[used])
         count += 1
@@ -778,8 +851,8 @@ def vertex_violations(model: AffineLpvModel, cfg: Any,
         Qs = np.array([T.T @ G[a] @ T for a in selected])
         cs = np.array([gammas[a] - STRICT * max(1.0, abs(gammas[a]))
                        for a in selected])
-        # (The full class, so the Gram form, is for small p only:
-        # FULL_W_MAX_VARIABLES; every vertex is enumerated.)
+        # (The Gram form is for p <= EXHAUSTIVE_MAX_PARAMS only: every
+        # vertex is enumerated.)
         results = scan_quadratic(QuadraticFamily(Qs, cs), top=top)
         for a, res in zip(selected, results, strict=True):
             if res.worst:
@@ -833,9 +906,9 @@ def _data_scale(model, cfg, lay, selected):
     lo, hi = model.rho_lower, model.rho_upper
     best = 1.0
     for key, _ in _keys(cfg, selected, imposed_only=False):
-        if key.startswith("act"):
+        if key.startswith("act") or key == "brlschur":
             continue
-        M = _affine(key, cfg, model.evaluate(lo), lay, lo)
+        M = _affine(key, cfg, model.evaluate(lo), lay, lo, reduce=False)
         if not _varies(cfg, key) or p == 0:
             best = max(best, float(np.max(np.abs(M.const), initial=0.0)),
                        float(np.max(np.abs(M.coef), initial=0.0)))
@@ -845,7 +918,7 @@ def _data_scale(model, cfg, lay, selected):
         for j in range(p):
             r = lo.copy()
             r[j] = hi[j]
-            Mj = _affine(key, cfg, model.evaluate(r), lay, r)
+            Mj = _affine(key, cfg, model.evaluate(r), lay, r, reduce=False)
             dc, dk = Mj.const - M.const, Mj.coef - M.coef
             top_c += np.maximum(dc, 0)
             bot_c += np.minimum(dc, 0)
@@ -915,7 +988,9 @@ class CutsBuilder:
                           bases=self.bases, with_z=self.norm == "h2",
                           with_g=self.minimise_gamma0
                           and self.norm == "hinf",
-                          gram=self.cfg.gram_form, set_sizes=set_sizes)
+                          gram=self.cfg.gram_form, set_sizes=set_sizes,
+                          reduced=0 if self.cfg.brl_rows is None
+                          else self.cfg.brl_rows.size)
 
     def vertices(self) -> dict[str, list[int]]:
         """The working set of every imposed LMI (vertex 0 alone for an
@@ -925,7 +1000,7 @@ class CutsBuilder:
         for key, _ in _keys(self.cfg, self.selected):
             if p and _varies(self.cfg, key):
                 if key.startswith("act") and self.cfg.gram_form and (
-                        p <= GRAM_ALL_VERTICES):
+                        p <= GRAM_ALL_VERTICES and self.cls == "full"):
                     # Linear inequalities only: all of them, no rounds.
                     out[key] = list(range(1 << p))
                     continue
@@ -994,8 +1069,8 @@ def solve_cuts(build: CutsBuilder, name: str, options: SolverOptions,
     Each round is :func:`~drake_sparse.lmi.solve.solve_with_retries` on
     the current working set; its good point goes to the oracle
     (:func:`vertex_violations`, at all ``2**p`` vertices or by branch and
-    bound); violated vertices are added (:data:`ADD_PER_ROUND` per LMI,
-    worst first) and the program solved again. Returns the first attempt
+    bound); violated vertices are added (:data:`ADD_PER_ROUND` to
+    :data:`GROWTH` times the working set per LMI, worst first) and the program solved again. Returns the first attempt
     whose point holds at every vertex, else a failed attempt (its
     ``violations`` name the vertices): a point that holds only on the
     working set is never returned as good.
@@ -1042,9 +1117,11 @@ def solve_cuts(build: CutsBuilder, name: str, options: SolverOptions,
             return att
         t0 = time.perf_counter()
         X, W, gammas, Z, g, G = problem.point(att.v)
+        quota = {key: max(ADD_PER_ROUND, int(GROWTH * len(vs)))
+                 for key, vs in problem.vertices.items()}
         found, decided = vertex_violations(
             problem.model, problem.cfg, build.selected, X, W, gammas, Z, g,
-            G=G)
+            G=G, top=max(quota.values(), default=ADD_PER_ROUND))
         dt = time.perf_counter() - t0
         ws.scans += 1
         ws.oracle_time += dt
@@ -1054,11 +1131,13 @@ def solve_cuts(build: CutsBuilder, name: str, options: SolverOptions,
         found = {k: v for k, v in found.items() if imposed.get(k)}
         added = 0
         for key, worst in found.items():
-            added += ws.add(key, [k for _, k in worst[:ADD_PER_ROUND]])
+            added += ws.add(key, [k for _, k in worst[:quota.get(
+                key, ADD_PER_ROUND)]])
         say(f"[cuts] round {rnd}: {problem.num_lmis_text()} imposed, "
             f"solve {att.solver_time:.2f} s ({att.iterations} iterations), "
             f"violated: " + (", ".join(
-                f"{k} ({len(v)}{'+' if len(v) >= 8 else ''})"
+                f"{k} ({len(v)}{'+' if len(v) >= quota.get(k, 8) else ''}"
+                f", worst {v[0][0]:.2g})"
                 for k, v in found.items()) or "none")
             + f"; {added} added, oracle {dt:.2f} s")
         if not found and decided:

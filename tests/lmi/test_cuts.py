@@ -183,3 +183,26 @@ def test_a_working_set_missing_a_binding_vertex_is_refused(monkeypatch):
                            gammas=gammas, Z=None, actuators=[0, 1],
                            lmi_rtol=1e-7)
     assert sum(d["failing"] for d in scan) > 0
+
+
+def test_reduced_blocks_and_gram_cuts_keep_the_optimum(wing3, monkeypatch):
+    # The structured class (forced here at N = 3) with the SDP-side
+    # reductions (the bounded-real LMI's constant rows Schur-reduced with
+    # one P, the per-actuator blocks in the Gram form with linear cuts)
+    # against the same class without them: the same program up to exact
+    # reformulation, so the same optimum (reference: the plain blocks).
+    monkeypatch.setattr(cuts, "FULL_W_MAX_VARIABLES", 0)
+    monkeypatch.setattr(cuts, "GRAM_ALL_VERTICES", 0)
+    kw = dict(norm="hinf", gamma_ub=196.0)
+    out = {}
+    for on in (False, True):
+        monkeypatch.setattr(cuts, "REDUCE_ROWS", on)
+        monkeypatch.setattr(cuts, "STRUCTURED_GRAM", on)
+        ws = WorkingSet(3)
+        sol = solve_sparse_lmi(wing3, gamma0=0.1, formulation="cuts",
+                               working_set=ws, **kw)
+        out[on] = sol.objective, ws.summary()["per_lmi"]
+    assert out[True][0] == pytest.approx(out[False][0], rel=RTOL)
+    # The reduced program imposes one P block and Gram LMIs, and the
+    # per-actuator vertices are linear cuts (its working sets by actuator).
+    assert any(k.startswith("act") for k in out[True][1])
