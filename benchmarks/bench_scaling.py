@@ -108,11 +108,11 @@ def _peak_mb():
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def _child(payload):
-    fn, kwargs = payload
+def _child(conn, fn, kwargs):
     row = fn(**kwargs)
     row["peak_rss_mb"] = _peak_mb()
-    return row
+    conn.send(row)
+    conn.close()
 
 
 #: Seconds a row may take (``--row-timeout``; rows then run in a child
@@ -130,20 +130,31 @@ def _call(isolate, fn, **kwargs):
         row["peak_rss_mb"] = _peak_mb()
         return row
     ctx = multiprocessing.get_context("fork")
-    pool = ctx.Pool(1, maxtasksperchild=1)
+    recv, send = ctx.Pipe(duplex=False)
+    proc = ctx.Process(target=_child, args=(send, fn, kwargs))
+    proc.start()
+    send.close()
     try:
-        job = pool.apply_async(_child, [(fn, kwargs)])
-        try:
-            return job.get(timeout=ROW_TIMEOUT)
-        except multiprocessing.TimeoutError:
+        if recv.poll(ROW_TIMEOUT):
+            return recv.recv()
+        if ROW_TIMEOUT is None or proc.is_alive():
             print(f"  N={kwargs.get('n')} {kwargs.get('form')}: not "
                   f"finished in {ROW_TIMEOUT:g} s (ended)", flush=True)
             return dict(N=kwargs.get("n"), form=kwargs.get("form"),
                         error=f"not finished in {ROW_TIMEOUT:g} s",
                         design_time=float(ROW_TIMEOUT), timed_out=True)
+        return dict(N=kwargs.get("n"), form=kwargs.get("form"),
+                    error=f"child ended with code {proc.exitcode}",
+                    design_time=float("nan"))
+    except EOFError:
+        return dict(N=kwargs.get("n"), form=kwargs.get("form"),
+                    error=f"child ended with code {proc.exitcode}",
+                    design_time=float("nan"))
     finally:
-        pool.terminate()
-        pool.join()
+        if proc.is_alive():
+            proc.terminate()
+        proc.join()
+        recv.close()
 
 
 def _working_set(model, form, row):

@@ -67,3 +67,19 @@ def test_conservatism_rows_and_table(bench, capsys):
     mult = next(line for line in table.splitlines()
                 if line.startswith("| 2 | multiplier"))
     assert f"{by_form['multiplier']['polished']} (" in mult
+
+
+def _slow_row(n, form):
+    import time
+
+    time.sleep(30)
+    return dict(N=n, form=form)
+
+
+def test_a_row_past_its_time_limit_says_so(bench, monkeypatch):
+    # --row-timeout: the row's child process is ended and the table row
+    # says "not finished in T s" (the limit, not a measured time).
+    monkeypatch.setattr(bench, "ROW_TIMEOUT", 0.5)
+    row = bench._call(False, _slow_row, n=24, form="cuts")
+    assert row["error"] == "not finished in 0.5 s" and row["N"] == 24
+    assert "not finished in 0.5 s" in bench.scale_table([row])
