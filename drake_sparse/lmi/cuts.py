@@ -9,8 +9,9 @@ bind. Here the SDP holds the LMIs at a working set of vertices only
 LMI, the Gramian bound, each actuator's block); an oracle evaluates the
 LMIs of the returned point at every vertex, adds the most violated ones
 (per LMI and round at least :data:`ADD_PER_ROUND`, up to its working
-set's size: :data:`GROWTH`) and the SDP is solved again, until no vertex violates (the numpy check of
-:mod:`drake_sparse.lmi.solve`: every LMI strictly negative definite). The
+set's size: :data:`GROWTH`) and the SDP is solved again, until no
+vertex violates (the numpy check of :mod:`drake_sparse.lmi.solve`: every
+LMI strictly negative definite). The
 optimum is then the vertex form's: the relaxation's optimum is feasible
 for all vertices.
 
@@ -1070,10 +1071,11 @@ def solve_cuts(build: CutsBuilder, name: str, options: SolverOptions,
     the current working set; its good point goes to the oracle
     (:func:`vertex_violations`, at all ``2**p`` vertices or by branch and
     bound); violated vertices are added (:data:`ADD_PER_ROUND` to
-    :data:`GROWTH` times the working set per LMI, worst first) and the program solved again. Returns the first attempt
-    whose point holds at every vertex, else a failed attempt (its
-    ``violations`` name the vertices): a point that holds only on the
-    working set is never returned as good.
+    :data:`GROWTH` times the working set per LMI, worst first) and the
+    program solved again. Returns the first attempt whose point holds at
+    every vertex, else a failed attempt (its ``violations`` name the
+    vertices): a point that holds only on the working set is never
+    returned as good.
 
     Parameters
     ----------
