@@ -669,6 +669,18 @@ def add_sweep_parser(
                    "available_solvers())")
     p.add_argument("--no-exact", action="store_true",
                    help="skip the exact minimum search")
+    p.add_argument(
+        "--failures", type=int, default=0, metavar="K",
+        help="every design tolerates the failure (force zero) of up to K "
+        "actuators at once (default 0: none); docs/failures.md")
+    p.add_argument(
+        "--gamma0-failed", type=float, default=None, metavar="G",
+        help="with --failures: the bound on w -> z under each failure, one "
+        "value >= every --gamma0")
+    p.add_argument(
+        "--failure-mode", choices=list(FAILURE_MODES), default="passive",
+        help="passive (one controller) or reconfigure (a bank); default "
+        "passive")
     add_executor_arguments(p)
     p.add_argument("--output", "-o", default="sweep_out",
                    help="output folder: new, empty, or an earlier sweep "

@@ -363,10 +363,20 @@ def _sweep(args):
         sqrt_gamma_ub=args.sqrt_gamma_ub, num_bars=args.num_bars,
         max_angle=args.max_angle, exact=not args.no_exact,
         solver=args.solver, duration=args.duration, seed=args.seed,
-        plant=PlantConfig(model_file=args.model_file or ""))
-    config.validate()  # every setting, before anything is created
+        plant=PlantConfig(model_file=args.model_file or ""),
+        failures=args.failures, gamma0_failed=args.gamma0_failed,
+        failure_mode=args.failure_mode)
+    # The failure flags under their own names, then every setting, before
+    # anything is created.
+    flags = {"failures": "--failures", "gamma0_failed": "--gamma0-failed",
+             "failure_mode": "--failure-mode"}
+    config.validate_failures(None if args.model_file else args.num_bars,
+                             names=flags)
+    config.validate()
     # The model file, read and checked before any work.
     plant = configured_plant(config.plant)
+    if plant is not None:
+        config.validate_failures(plant.nu, names=flags)
     check_sweep_folder(args.output)  # before any work
     with make_executor(workers=args.workers,
                        scheduler=args.scheduler) as ex:

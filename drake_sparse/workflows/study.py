@@ -209,6 +209,8 @@ def run_study(
                         design_time=t_design, selection=selection,
                         metrics=m))
                 write_figures(work, config, norm, sqrt_ub, trajs, peaks)
+        resilience = _resilience(config, names, models, rows, designs, ex,
+                                 say, work)
         summary = dict(
             config=yaml_dump_typed(config),
             open_loop=ol_metrics,
@@ -217,6 +219,8 @@ def run_study(
             # Per task: CPU seconds (the task's time on an idle core).
             cpu_time=cpu,
         )
+        if resilience is not None:
+            summary["resilience"] = resilience
         _write_text(
             os.path.join(work, "summary.json"),
             json.dumps(encode(summary), indent=1),
@@ -227,7 +231,8 @@ def run_study(
             + "\n"
             + sets_markdown(rows)
             + "\n"
-            + fragility_markdown(rows),
+            + fragility_markdown(rows)
+            + _resilience_markdown(resilience),
         )
         return _publish(work, out_dir, overwrite, summary, say, t_start)
     except BaseException:
@@ -236,6 +241,97 @@ def run_study(
     finally:
         if executor is None:
             ex.close()
+
+
+def _resilience(config, names, models, rows, designs, ex, say, work):
+    """The price of resilience (``resilience.modes``) and the
+    failure-injected runs (:mod:`drake_sparse.workflows.study_resilience`);
+    their part of the summary, or None when the study has neither."""
+    from drake_sparse.workflows.study_resilience import (
+        FAILURE_FIGURE,
+        PRICE_FIGURE,
+        failure_choice,
+        plot_failure_runs,
+        plot_price,
+        price_rows,
+        tolerant_designs,
+    )
+    from drake_sparse.workflows.study_tasks import study_task
+
+    res = config.resilience
+    out: dict[str, Any] = {}
+    tolerant = (tolerant_designs(config, names, models, ex, say)
+                if res.modes else {})
+    if tolerant:
+        for mode, t in tolerant.items():
+            for name, (design, _, _) in t["designs"].items():
+                design.save(os.path.join(work, f"design_{name}_{mode}.json"))
+        price = price_rows(rows, tolerant, config)
+        plot_price(os.path.join(work, PRICE_FIGURE), price, res.modes)
+        out["modes"] = list(res.modes)
+        out["price"] = price
+        out["cpu_time"] = {m: t["cpu"] for m, t in tolerant.items()}
+    choice = (failure_choice(rows)
+              if 0 < res.failure_time < config.duration else None)
+    if choice is not None:
+        run, actuator = choice
+        runs = {"nominal": designs[run][0]}
+        for mode, t in tolerant.items():
+            if run in t["designs"]:
+                runs[mode] = t["designs"][run][0]
+        text = yaml_dump_typed(config)
+        labels = list(runs)
+        tasks = [dict(kind="failure_run", config=text, name=run,
+                      label=label, design=d.to_dict(), actuator=actuator)
+                 for label, d in runs.items()]
+        say(f"[study] {len(tasks)} failure-injected runs of {run}: "
+            f"actuator {actuator + 1} failing at {res.failure_time:g} s")
+        results: dict[str, Any] = {}
+
+        def got(k, r):
+            label = labels[k]
+            if r["html"] is not None:
+                _write_text(os.path.join(
+                    work, f"replay_{run}_failure_{label}.html"), r["html"])
+            results[label] = r
+            say(f"[study] {run} ({label}), actuator {actuator + 1} "
+                "failed: simulated")
+            return ()
+
+        ex.map(study_task, tasks, desc="study: failure-injected runs",
+               on_result=got)
+        plot_failure_runs(
+            os.path.join(work, FAILURE_FIGURE),
+            {label: results[label]["trajectory"] for label in labels},
+            res.failure_time,
+            f"{run}, actuator {actuator + 1} failing at "
+            f"{res.failure_time:g} s")
+        out["failure_run"] = dict(
+            run=run, actuator=actuator, time=res.failure_time,
+            detection_delay=res.detection_delay,
+            runs={label: dict(active=list(runs[label].actuators),
+                              metrics=results[label]["metrics"],
+                              cpu=results[label]["cpu"])
+                  for label in labels})
+    return out or None
+
+
+def _resilience_markdown(resilience):
+    from drake_sparse.workflows.study_resilience import (
+        failure_markdown,
+        price_markdown,
+    )
+
+    if resilience is None:
+        return ""
+    text = ""
+    if "price" in resilience:
+        text += "\n" + price_markdown(resilience["price"],
+                                      resilience["modes"])
+    f = resilience.get("failure_run")
+    if f is not None:
+        text += "\n" + failure_markdown(f["runs"], f)
+    return text
 
 
 def _publish(work, out_dir, overwrite, summary, say, t_start):

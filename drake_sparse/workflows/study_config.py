@@ -19,7 +19,12 @@ from pydrake.common.yaml import yaml_load_typed
 from drake_sparse.common.errors import InvalidArgumentError
 
 # One JSON encoding for the whole package (non-finite floats as strings).
-from drake_sparse.common.spec import NORMS, DesignSpec, validate_duration
+from drake_sparse.common.spec import (
+    FAILURE_MODES,
+    NORMS,
+    DesignSpec,
+    validate_duration,
+)
 from drake_sparse.common.untrusted import read_input_text
 from drake_sparse.systems.disturbance import DisturbanceConfig
 from drake_sparse.wing.lpv import OutputWeights
@@ -33,6 +38,7 @@ from drake_sparse.workflows.sweep_config import (
 
 __all__ = [
     "MIN_DURATION",
+    "ResilienceConfig",
     "ReweightingConfig",
     "StudyConfig",
     "load_study_config",
@@ -68,6 +74,60 @@ class ReweightingConfig:
     tol: float = DesignSpec.tol
     # Actuators with gamma_i below this are pruned (the paper's 1e-3).
     prune_threshold: float = DesignSpec.prune_threshold
+
+
+@dataclass
+class ResilienceConfig:
+    """What tolerating actuator failures costs, and a failure injected
+    (issue 19, docs/failures.md).
+
+    The defaults add one run to the study (the failure-injected run of its
+    minimal design) and no design: the tolerant designs take from seconds
+    (LTI model) to minutes of CPU each (the LPV model's reconfiguring
+    bank), so they are asked for with ``modes``.
+    """
+
+    # Fault-tolerant designs of every run of the study, one per mode:
+    # "passive" (one controller meets gamma0_failed under every failure)
+    # and/or "reconfigure" (a bank, one controller per failure scenario);
+    # the summary's "price of resilience" compares them with the nominal
+    # ones. Empty (the default): none.
+    modes: list[str] = field(default_factory=list)
+    # Failures tolerated at once by those designs (k).
+    failures: int = 1
+    # Their bound under failure, gamma0_failed = this x gamma0 (>= 1; the
+    # fragility table's 2).
+    gamma0_failed_factor: float = 2.0
+    # The failure-injected runs: the study's minimal design (fewest
+    # actuators; the LPV model's where both tie) and its tolerant
+    # versions, with the actuator whose failure is worst for the minimal
+    # design failing at failure_time [s] (0, or not before the end of the
+    # runs, duration: no such runs).
+    failure_time: float = 20.0
+    # Seconds between the failure and the controller bank learning it.
+    detection_delay: float = 0.1
+
+    def validate(self) -> None:
+        """Raises ValueError naming the first field out of range."""
+        bad = [m for m in self.modes if m not in FAILURE_MODES]
+        if bad or len(set(self.modes)) < len(self.modes):
+            raise InvalidArgumentError(
+                "resilience.modes must be distinct values among "
+                f"{list(FAILURE_MODES)}, got {self.modes}")
+        k = self.failures
+        if isinstance(k, bool) or not isinstance(k, int) or k < 1:
+            raise InvalidArgumentError(
+                f"resilience.failures must be an integer >= 1, got {k!r}")
+        f = self.gamma0_failed_factor
+        if not (math.isfinite(f) and f >= 1):
+            raise InvalidArgumentError(
+                "resilience.gamma0_failed_factor must be >= 1 (a failure "
+                f"cannot improve on the healthy bound), got {f}")
+        for name in ("failure_time", "detection_delay"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise InvalidArgumentError(
+                    f"resilience.{name} must be finite and >= 0, got {v}")
 
 
 @dataclass
@@ -117,6 +177,9 @@ class StudyConfig:
     # simulate, so the wing, weights, max_angle, models, disturbance,
     # duration and replays fields do not apply).
     plant: PlantConfig = field(default_factory=PlantConfig)
+    # Designs that tolerate actuator failures (the price of resilience)
+    # and the failure-injected runs (issue 19; the wing only).
+    resilience: ResilienceConfig = field(default_factory=ResilienceConfig)
 
     def validate(self) -> None:
         """Raises ValueError naming the first field that is out of range."""
@@ -178,6 +241,12 @@ class StudyConfig:
             )
         _check_reweighting(self.reweighting)
         self.plant.validate()
+        self.resilience.validate()
+        if self.resilience.failures > self.wing.num_bars - 1:
+            raise InvalidArgumentError(
+                f"resilience.failures = {self.resilience.failures} must be "
+                f"at most {self.wing.num_bars - 1}: one less than the "
+                f"{self.wing.num_bars} candidate actuators")
 
 
 # Drake's RandomGenerator takes a 32-bit seed.

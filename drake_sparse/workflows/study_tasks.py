@@ -43,6 +43,7 @@ __all__ = [
     "run_study_tasks",
     "simulate_runs",
     "study_stage",
+    "worker_meshcat",
 ]
 
 #: The study's failure analysis compares every single failure of a
@@ -92,7 +93,29 @@ def design_task(task: Mapping[str, Any]) -> dict[str, Any]:
         max_iterations=rw.max_iterations, tol=rw.tol,
         prune_threshold=rw.prune_threshold,
         num_samples=config.certificate_samples, seed=config.seed)
-    sel = select_actuators(model, spec, relaxation=task.get("relaxation"))
+    failures = task.get("failures")
+    if failures is not None:
+        # A fault-tolerant design (the price of resilience): infeasible is
+        # a result, with what would be feasible.
+        from drake_sparse.common.errors import InfeasibleSpecificationError
+        from drake_sparse.workflows.study_resilience import (
+            smallest_gamma0_failed,
+        )
+
+        spec = spec.replace(failures=failures["k"],
+                            gamma0_failed=failures["gamma0_failed"],
+                            failure_mode=failures["mode"])
+        try:
+            sel = select_actuators(model, spec,
+                                   relaxation=task.get("relaxation"))
+        except InfeasibleSpecificationError as e:
+            return {"infeasible": str(e),
+                    "feasible": smallest_gamma0_failed(model, spec),
+                    "time": time.perf_counter() - t0,
+                    "cpu": time.process_time() - c0}
+    else:
+        sel = select_actuators(model, spec,
+                               relaxation=task.get("relaxation"))
     table = sel.table
     # (Selection types both as object.)
     assert isinstance(sel.design, SparseDesign)
@@ -156,6 +179,15 @@ def simulate_runs(
     return traj, m
 
 
+def worker_meshcat() -> Meshcat:
+    """This worker process's one Meshcat (started on first use)."""
+    if not _meshcat:
+        from pydrake.geometry import StartMeshcat
+
+        _meshcat.append(StartMeshcat())
+    return _meshcat[0]
+
+
 def simulation_task(task: Mapping[str, Any]) -> dict[str, Any]:
     """One design's (or the open loop's) two runs (an executor task)."""
     c0 = time.process_time()
@@ -163,13 +195,7 @@ def simulation_task(task: Mapping[str, Any]) -> dict[str, Any]:
     design = task["design"]
     if design is not None:
         design = SparseDesign.from_dict(design)
-    meshcat = None
-    if config.replays:
-        if not _meshcat:
-            from pydrake.geometry import StartMeshcat
-
-            _meshcat.append(StartMeshcat())
-        meshcat = _meshcat[0]
+    meshcat = worker_meshcat() if config.replays else None
     with tempfile.TemporaryDirectory() as tmp:
         traj, m = simulate_runs(config, design, tmp, task["name"],
                                   meshcat)
@@ -194,6 +220,10 @@ def study_task(task: Mapping[str, Any]) -> dict[str, Any]:
     """A design or a simulation (the study's one executor function)."""
     if task["kind"] == "design":
         return design_task(task)
+    if task["kind"] == "failure_run":
+        from drake_sparse.workflows.study_resilience import failure_run_task
+
+        return failure_run_task(task)
     return simulation_task(task)
 
 
@@ -239,6 +269,8 @@ def run_study_tasks(
     models: Mapping[str, AffineLpvModel] | None = None,
     work: str | None = None,
     simulate: bool = True,
+    failures: Mapping[str, Any] | None = None,
+    infeasible: dict[str, dict[str, Any]] | None = None,
 ) -> tuple[
     dict[str, tuple[SparseDesign, dict[str, Any], float]],
     dict[str, tuple[Trajectory, dict[str, Any]]],
@@ -253,7 +285,12 @@ def run_study_tasks(
     (optional) the model names to built models, sent to the tasks (else
     each task builds its own); replays are written into ``work``.
     ``simulate`` False: the designs only (a plant of your own, which the
-    study has as a model, not as a plant to run).
+    study has as a model, not as a plant to run). ``failures``
+    (:meth:`~drake_sparse.common.spec.FailureSpec.to_dict`): fault-tolerant
+    designs, whose infeasible specifications are results, put into
+    ``infeasible`` (``{name: {"reason", "feasible", ...}}``, an LPV one
+    without a solve when its LTI relaxation is infeasible) and left out of
+    ``designs``.
 
     Returns
     -------
@@ -279,7 +316,8 @@ def run_study_tasks(
         norm, model, sqrt_ub = names[k]
         return dict(kind="design", name=k, config=text, norm=norm,
                     model=model, sqrt_ub=sqrt_ub,
-                    model_data=data.get(model), relaxation=relaxation)
+                    model_data=data.get(model), relaxation=relaxation,
+                    failures=failures)
 
     def waits(k):
         norm, model, sqrt_ub = names[k]
@@ -289,10 +327,10 @@ def run_study_tasks(
     def now():
         # The stage after each line ("; now ..."): what the CLI's
         # heartbeat says while the next result is awaited.
-        if not simulate and len(designs) == len(names):
+        if not simulate and len(designs) + len(failed) == len(names):
             return "; now writing the outputs"
-        return "; now " + study_stage(len(designs), len(names), len(sims),
-                                      num_sims)
+        return "; now " + study_stage(len(designs) + len(failed),
+                                      len(names), len(sims), num_sims)
 
     num_sims = len(names) + 1 if simulate else 0
     items = [design(k) for k in design_order(names) if not waits(k)]
@@ -302,6 +340,7 @@ def run_study_tasks(
     designs: dict[str, tuple[SparseDesign, dict[str, Any], float]] = {}
     sims: dict[str, tuple[Trajectory, dict[str, Any]]] = {}
     cpu: dict[str, dict[str, float | None]] = {}
+    failed = {} if infeasible is None else infeasible
     tasks = list(items)  # the executor's list: what got() returns is added
     say(f"[study] {len(names)} designs and {num_sims} simulations"
         f"{now()}")
@@ -318,6 +357,23 @@ def run_study_tasks(
             sims[name] = (r["trajectory"], r["metrics"])
             say(f"[study] {name}: simulated{now()}")
             return ()
+        norm, model, sqrt_ub = names[name]
+        lpv = by_spec.get((norm, "lpv", sqrt_ub))
+        if "infeasible" in r:
+            failed[name] = {"reason": r["infeasible"],
+                            "feasible": r["feasible"], "time": r["time"]}
+            say(f"[study] {name}: infeasible ({r['infeasible']}){now()}")
+            if model == "lti" and lpv is not None and waits(lpv):
+                # The LTI model's LMIs are among the LPV model's (its
+                # vertex rho = 0): infeasible there too, without a solve.
+                failed[lpv] = {
+                    "reason": "infeasible: the LTI model's LMIs (the LPV "
+                    "box's vertex rho = 0) are among these, and they are "
+                    "infeasible", "feasible": r["feasible"],
+                    "feasible_is_lower_bound": True, "time": 0.0}
+                say(f"[study] {lpv}: infeasible, as its LTI relaxation"
+                    f"{now()}")
+            return ()
         rep = r["report"]
         designs[name] = (SparseDesign.from_dict(r["design"]), rep, r["time"])
         say(f"[study] {name}: reweighted {format_set(rep['reweighted'])} "
@@ -327,8 +383,6 @@ def run_study_tasks(
             f"({r['time']:.0f} s, {rep['num_solves']} selection solves)"
             f"{now()}")
         more = []
-        norm, model, sqrt_ub = names[name]
-        lpv = by_spec.get((norm, "lpv", sqrt_ub))
         if model == "lti" and lpv is not None and waits(lpv):
             relaxation = (None if r["table"] is None
                           else (data["lti"], r["table"]))

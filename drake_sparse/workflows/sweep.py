@@ -105,12 +105,23 @@ def _search_task(task):
     table = search_subsets(
         model, norm=task["norm"], gamma_ub=task["sqrt_ub"] ** 2,
         threshold=task["threshold"], scheduled=c["scheduled"],
-        solver=c["solver"], relaxation=task.get("relaxation"))
+        solver=c["solver"], relaxation=task.get("relaxation"),
+        failures=_failure_spec(c))
     # The whole table (its relaxed one included: the sets it decided have
     # no value of their own).
     return {"table": table.to_dict(), "num_solves": table.num_solves,
             "num_skipped": table.num_skipped,
             "threshold": table.threshold, "wall_time": table.wall_time}
+
+
+def _failure_spec(c):
+    """The FailureSpec of a task's config dict, or None (nominal)."""
+    from drake_sparse.common.spec import FailureSpec
+
+    if not c.get("failures"):
+        return None
+    return FailureSpec(k=c["failures"], gamma0_failed=c["gamma0_failed"],
+                       mode=c["failure_mode"])
 
 
 def _table(nu, data):
@@ -179,6 +190,10 @@ def point_task(task: Mapping[str, Any]) -> dict[str, Any]:
             gamma_ub=task["sqrt_ub"] ** 2, scheduled=c["scheduled"],
             solver=configured_solver(c["solver"]),
             num_samples=c["certificate_samples"], seed=c["seed"])
+        f = _failure_spec(c)
+        if f is not None:
+            spec = spec.replace(failures=f.k, gamma0_failed=f.gamma0_failed,
+                                failure_mode=f.mode)
         sel = select_actuators(
             model, spec, exact=task.get("exact") or False,
             # With the exact minimum known, the polish adds nothing.
@@ -553,6 +568,7 @@ def run_sweep(
     if model is not None:
         check_plant_scheduling(model, config.scheduled,
                                config.plant.model_file or "plant")
+        config.validate_failures(model.nu)
     say = progress or _log.info
     raw = os.fspath(output_dir)
     out = check_sweep_folder(raw)
@@ -668,7 +684,10 @@ def _run_locked(config, out, raw, executor, say, progress, model):
                 r["feasible_gamma0"] = full
     add_files("sweep.csv", *PLOT_NAMES)
     _write(os.path.join(out, "sweep.csv"), csv_text(rows))
-    write_plots(out, rows, nu)
+    f = config.failure_spec()
+    write_plots(out, rows, nu, subtitle="" if f is None else (
+        f"tolerating {f.k} failure{'s' if f.k > 1 else ''} "
+        f"({f.mode}, gamma0_failed = {f.gamma0_failed:g})"))
     wall = time.time() - t0
     say(f"[sweep] {len(todo)} points computed, {len(points) - len(todo)} "
         f"reused, {ran_searches} exact searches; {wall:.0f} s; outputs in "

@@ -10,13 +10,14 @@ fingerprint is what an earlier output must match to be resumed.
 import dataclasses
 import math
 import os
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from drake_sparse.common.errors import InvalidArgumentError
-from drake_sparse.common.spec import NORMS
+from drake_sparse.common.spec import FAILURE_MODES, NORMS, FailureSpec
 
 __all__ = ["MAX_SWEEP_POINTS", "PLANT_MODEL", "PlantConfig", "SweepConfig",
            "check_seed", "parse_values", "solver_names"]
@@ -136,6 +137,17 @@ class SweepConfig:
     seed: int = 0
     # The plant (default: the wing of the fields above).
     plant: PlantConfig = field(default_factory=PlantConfig)
+    # Failure tolerance (issue 19, docs/failures.md): every point's design
+    # tolerates the failure of up to this many actuators at once; 0 (the
+    # default): none, the nominal sweep.
+    failures: int = 0
+    # The bound on w -> z under each failure, one value for the whole grid
+    # (>= every gamma0 of it, so that one exact search answers every
+    # gamma0); required with failures >= 1.
+    gamma0_failed: float | None = None
+    # How the designs tolerate failures: "passive" (one controller) or
+    # "reconfigure" (a bank, one controller per failure scenario).
+    failure_mode: str = "passive"
 
     def validate(self) -> None:
         """Raises ValueError naming the first field out of range.
@@ -187,6 +199,73 @@ class SweepConfig:
             raise InvalidArgumentError(
                 f"solver must be one of {solvers}, got {self.solver!r}")
         self.plant.validate()
+        self.validate_failures(None if self.plant.model_file else
+                               self.num_bars)
+
+    def validate_failures(self, nu: int | None, *,
+                          names: Mapping[str, str] | None = None) -> None:
+        """Raises ValueError for a bad failure specification.
+
+        Parameters
+        ----------
+        nu : int or None
+            The candidate actuators, when known (a model file's once it is
+            read).
+        names : dict, optional
+            How the message names a field (e.g. ``{"failures":
+            "--failures"}`` on the command line); default the field names.
+
+        Examples
+        --------
+        >>> SweepConfig(failures=1, gamma0_failed=0.1).validate()
+        ... # doctest: +ELLIPSIS
+        Traceback (most recent call last):
+        ...
+        drake_sparse.common.errors.InvalidArgumentError: gamma0_failed = 0.1...
+        """
+        shown = {"failures": "failures", "gamma0_failed": "gamma0_failed",
+                 "failure_mode": "failure_mode", **(names or {})}
+        nk, ng, nm = (shown["failures"], shown["gamma0_failed"],
+                      shown["failure_mode"])
+        k, g = self.failures, self.gamma0_failed
+        if isinstance(k, bool) or not isinstance(k, int) or k < 0:
+            raise InvalidArgumentError(
+                f"{nk} must be an integer >= 0, got {k!r}")
+        if self.failure_mode not in FAILURE_MODES:
+            raise InvalidArgumentError(
+                f"{nm} must be one of {list(FAILURE_MODES)}, got "
+                f"{self.failure_mode!r}")
+        if g is not None:
+            if isinstance(g, bool) or not isinstance(g, (int, float)) or (
+                    not (math.isfinite(g) and g > 0)):
+                raise InvalidArgumentError(
+                    f"{ng} must be a finite number > 0, got {g!r}")
+            if not k:
+                raise InvalidArgumentError(f"{ng} needs {nk} >= 1")
+            if g < max(self.gamma0):
+                raise InvalidArgumentError(
+                    f"{ng} = {g:g} must be >= every gamma0 of the grid "
+                    f"(the largest is {max(self.gamma0):g}): a failure "
+                    "cannot improve on the healthy bound")
+        elif k:
+            raise InvalidArgumentError(
+                f"{nk} = {k} needs {ng} (the bound under failure, one "
+                "value >= every gamma0 of the grid)")
+        if k and nu is not None and k > nu - 1:
+            raise InvalidArgumentError(
+                f"{nk} = {k} must be at most {nu - 1}: one less than the "
+                f"{nu} candidate actuators (a design needs one working "
+                "actuator)")
+
+    def failure_spec(self) -> FailureSpec | None:
+        """The sweep's :class:`~drake_sparse.common.spec.FailureSpec`, or
+        None (``failures = 0``)."""
+        if not self.failures:
+            return None
+        assert self.gamma0_failed is not None  # (validate)
+        return FailureSpec(k=self.failures,
+                           gamma0_failed=float(self.gamma0_failed),
+                           mode=self.failure_mode)
 
 
 def parse_values(text: str, name: str) -> list[float]:
@@ -281,6 +360,11 @@ def settings_fingerprint(
     d = dataclasses.asdict(config)
     for k in ("models", "norms", "gamma0", "sqrt_gamma_ub", "plant"):
         d.pop(k)
+    if not config.failures:
+        # A nominal sweep's fingerprint is that of the sweeps written
+        # before failures were configurable (so that they resume).
+        for k in ("failures", "gamma0_failed", "failure_mode"):
+            d.pop(k)
     if plant is not None:
         # The wing's fields do not apply.
         for k in ("num_bars", "max_angle"):

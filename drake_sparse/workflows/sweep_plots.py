@@ -84,7 +84,8 @@ def _name(key):
 
 
 def write_plots(
-    out_dir: str, rows: Sequence[Mapping[str, Any]], nu: int
+    out_dir: str, rows: Sequence[Mapping[str, Any]], nu: int, *,
+    subtitle: str = "",
 ) -> list[str]:
     """Writes the three figures; returns their file names.
 
@@ -96,6 +97,9 @@ def write_plots(
         The sweep's rows (:func:`drake_sparse.workflows.sweep.run_sweep`).
     nu : int
         Candidate actuators.
+    subtitle : str
+        Added to each figure's title (e.g. the failures the designs
+        tolerate).
 
     Returns
     -------
@@ -150,7 +154,8 @@ def write_plots(
         ax.legend(fontsize=7, loc="upper right")
     for ax in list(axes.flat)[len(panels):]:
         ax.axis("off")
-    fig.suptitle("Minimum number of actuators against gamma0", fontsize=10)
+    fig.suptitle("Minimum number of actuators against gamma0"
+                 + (f"\n{subtitle}" if subtitle else ""), fontsize=10)
     fig.tight_layout()
     names.append(PLOT_NAMES[0])
     _save(fig, out_dir, names[-1])
@@ -181,8 +186,8 @@ def write_plots(
         ax.set_ylabel("actuator", fontsize=8)
     for ax in list(axes.flat)[n:]:
         ax.axis("off")
-    fig.suptitle("Actuators used (green) by gamma0; grey: infeasible",
-                 fontsize=9)
+    fig.suptitle("Actuators used (green) by gamma0; grey: infeasible"
+                 + (f"\n{subtitle}" if subtitle else ""), fontsize=9)
     fig.tight_layout()
     names.append(PLOT_NAMES[1])
     _save(fig, out_dir, names[-1])
@@ -199,7 +204,8 @@ def write_plots(
     ax.set_ylabel("sum_i sqrt(gamma_i)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
-    ax.set_title("Control effort bound of the design used")
+    ax.set_title("Control effort bound of the design used"
+                 + (f"\n{subtitle}" if subtitle else ""))
     fig.tight_layout()
     names.append(PLOT_NAMES[2])
     _save(fig, out_dir, names[-1])

@@ -1,0 +1,533 @@
+"""The study's price of resilience and its failure-injected runs (issue 19).
+
+With ``resilience.modes`` (:class:`~drake_sparse.workflows.study_config.
+ResilienceConfig`) the study designs, for every run, a design that
+tolerates the failure of up to ``k`` actuators (``passive``: one
+controller; ``reconfigure``: a bank) with ``gamma0_failed = factor x
+gamma0`` (:func:`tolerant_designs`, the same selection as the nominal
+designs: reweighted, polished, exact minimum, certified per scenario), and
+the summary compares the minimum number of actuators and the installed
+capacity ``sum sqrt(gamma_i)`` with the nominal design
+(:func:`price_rows`, :func:`price_markdown`, :func:`plot_price`). An
+infeasible tolerant specification is a row that says so and what would be
+feasible (:func:`smallest_gamma0_failed`).
+
+With ``resilience.failure_time`` inside the runs, the study's minimal
+design (and its tolerant versions) is simulated on the nonlinear wing with
+the actuator whose failure is worst for it failing at that time
+(:func:`failure_choice`, :func:`failure_run_task`); the summary has the
+metrics before and after the failure (:func:`failure_markdown`) and the
+replay draws the failed actuator in red from the moment it fails.
+"""
+
+import math
+import os
+import tempfile
+import time
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
+
+import numpy as np
+from pydrake.common.yaml import yaml_load_typed
+
+from drake_sparse.common.executor import Executor
+from drake_sparse.common.spec import DesignSpec, FailureSpec
+from drake_sparse.design.sparse_design import SparseDesign
+from drake_sparse.model.lpv import AffineLpvModel
+from drake_sparse.systems.simulation import Trajectory
+from drake_sparse.workflows.study_config import StudyConfig
+
+__all__ = [
+    "FAILURE_FIGURE",
+    "PRICE_FIGURE",
+    "failure_choice",
+    "failure_markdown",
+    "failure_run_task",
+    "plot_failure_runs",
+    "plot_price",
+    "price_markdown",
+    "price_rows",
+    "smallest_gamma0_failed",
+    "tolerant_designs",
+]
+
+#: The figure of the price of resilience in the study's folder.
+PRICE_FIGURE = "price_of_resilience.png"
+#: The figure of the failure-injected runs.
+FAILURE_FIGURE = "failure_runs.png"
+
+# The bisection of smallest_gamma0_failed: at most this many doublings of
+# gamma0_failed above the requested one, then down to this ratio.
+_MAX_DOUBLINGS = 4
+_RATIO = 1.05
+
+
+def _feasible_margin(g):
+    # A set is feasible when its minimum beats the bound by 1e-3
+    # (drake_sparse.sparsity.subset_search's rule).
+    return g * (1 + 1e-3)
+
+
+def smallest_gamma0_failed(
+    model: AffineLpvModel, spec: DesignSpec
+) -> dict[str, Any]:
+    """What would be feasible when a tolerant specification is not: the
+    smallest ``gamma0_failed`` with every actuator installed.
+
+    Reconfigure: each scenario has its own controller and every shared
+    ``gamma_i`` may sit at ``gamma_UB``, so the scenarios are independent
+    and the smallest ``gamma0_failed`` is the largest minimum ``gamma0``
+    of the plant without each scenario's failed actuators (one
+    minimum-gamma0 solve per scenario, exact up to the solver). Passive:
+    the shared ``X`` couples them, so a bisection on ``gamma0_failed``
+    (doubling up to 16 times the requested value, then to within 5 %) of
+    the tolerant minimum-gamma0 problem against the healthy ``gamma0``.
+
+    Parameters
+    ----------
+    model : AffineLpvModel
+    spec : DesignSpec
+        The infeasible tolerant specification (``failures >= 1``).
+
+    Returns
+    -------
+    dict
+        ``gamma0_failed`` (float, or None when none was found: ``how``
+        says up to where), ``how`` (one line), ``solves``.
+    """
+    from drake_sparse.common.errors import (
+        InfeasibleSpecificationError,
+        SolverFailureError,
+    )
+    from drake_sparse.common.spec import failure_scenarios
+    from drake_sparse.lmi.gamma0 import minimum_gamma0
+
+    f = spec.failure_spec()
+    assert f is not None  # (a tolerant specification)
+    every = list(range(model.nu))
+    kw = dict(norm=spec.norm, gamma_ub=spec.gamma_ub,
+              scheduled=spec.scheduled, solver=spec.solver or "auto")
+    solves = [0]
+
+    def g_min(actuators, failures=None):
+        solves[0] += 1
+        try:
+            return minimum_gamma0(model, actuators=actuators,
+                                  failures=failures, **kw)
+        except InfeasibleSpecificationError:
+            return math.inf
+
+    try:
+        if f.mode == "reconfigure":
+            worst = max(g_min([i for i in every if i not in s])
+                        for s in failure_scenarios(every, f.k))
+            value = _feasible_margin(worst)
+            return {"gamma0_failed": value if math.isfinite(value) else None,
+                    "how": "the largest minimum gamma0 of the plant "
+                    "without a scenario's actuators (each scenario its own "
+                    "controller, every gamma_i at gamma_UB)",
+                    "solves": solves[0]}
+
+        last = [math.inf]
+
+        def ok(g1):
+            g = g_min(every, FailureSpec(k=f.k, gamma0_failed=g1,
+                                         mode=f.mode))
+            last[0] = g
+            return _feasible_margin(g) < spec.gamma0
+
+        lo, hi = f.gamma0_failed, 2 * f.gamma0_failed
+        for _ in range(_MAX_DOUBLINGS):
+            if ok(hi):
+                break
+            lo, hi = hi, 2 * hi
+        else:
+            healthy = ("no design at all" if not math.isfinite(last[0])
+                       else f"the smallest healthy gamma0 is "
+                       f"{last[0]:.3g} > {spec.gamma0:g}")
+            return {"gamma0_failed": None,
+                    "how": f"none with gamma0_failed up to {lo:.3g}, all "
+                    f"actuators: there {healthy}",
+                    "healthy_gamma0": (last[0] if math.isfinite(last[0])
+                                       else None),
+                    "solves": solves[0]}
+        while hi / lo > _RATIO:
+            mid = math.sqrt(lo * hi)
+            lo, hi = (lo, mid) if ok(mid) else (mid, hi)
+        return {"gamma0_failed": hi,
+                "how": "bisection of the passive minimum-gamma0 problem, "
+                f"all actuators, to within {100 * (_RATIO - 1):.0f} %",
+                "solves": solves[0]}
+    except SolverFailureError as e:
+        return {"gamma0_failed": None,
+                "how": f"not found: a solve failed ({e})",
+                "solves": solves[0]}
+
+
+def tolerant_designs(
+    config: StudyConfig,
+    names: Mapping[str, tuple[str, str, float]],
+    models: Mapping[str, AffineLpvModel],
+    executor: Executor,
+    say: Callable[[str], Any],
+) -> dict[str, dict[str, Any]]:
+    """Every run's fault-tolerant design, one per ``resilience.modes``.
+
+    Returns
+    -------
+    dict
+        ``{mode: {"designs": {name: (design, report, s)}, "infeasible":
+        {name: {...}}, "cpu": {name: {...}}}}``.
+    """
+    from drake_sparse.workflows.study_tasks import run_study_tasks
+
+    r = config.resilience
+    out = {}
+    for mode in r.modes:
+        spec = FailureSpec(k=r.failures,
+                           gamma0_failed=r.gamma0_failed_factor
+                           * config.gamma0, mode=mode)
+        say(f"[study] designs tolerating {spec.k} failure(s), {mode}, "
+            f"gamma0_failed = {spec.gamma0_failed:g}")
+        infeasible: dict[str, dict[str, Any]] = {}
+        def tagged(line: str, m: str = mode) -> Any:
+            return say(line.replace("[study]", f"[study {m}]"))
+
+        designs, _, cpu = run_study_tasks(
+            config, names, executor, tagged,
+            models=models, simulate=False, failures=spec.to_dict(),
+            infeasible=infeasible)
+        out[mode] = {"designs": designs, "infeasible": infeasible,
+                     "cpu": cpu, "spec": spec.to_dict()}
+    return out
+
+
+def _sum_sqrt(gammas):
+    return float(sum(math.sqrt(max(float(g), 0.0)) for g in gammas))
+
+
+def _analysis_summary(a: Mapping[str, Any]) -> dict[str, Any]:
+    """Healthy and worst failure of a FailureAnalysis dict."""
+    def value(s):
+        v = s["worst_norm"]
+        return math.inf if isinstance(v, str) else float(v)
+
+    worst = max(a["scenarios"], key=value)
+    return {"healthy_norm": value(a["nominal"]),
+            "worst_failure": list(worst["failed"]),
+            "worst_failure_norm": value(worst),
+            "worst_failure_stable": bool(worst["stable"]),
+            "meet_gamma0_failed": sum(bool(s["meets"])
+                                      for s in a["scenarios"]),
+            "num_scenarios": len(a["scenarios"])}
+
+
+def price_rows(
+    rows: Sequence[Mapping[str, Any]],
+    tolerant: Mapping[str, Mapping[str, Any]],
+    config: StudyConfig,
+) -> list[dict[str, Any]]:
+    """The price of resilience, one row per run: nominal against each
+    mode (JSON-ready; actuators 0-based).
+
+    Each entry: ``status`` ("done" or "infeasible"), ``active``,
+    ``num_active``, ``sum_sqrt_gamma``, the failure analysis at
+    ``gamma0_failed`` (healthy and worst failure norm, how many scenarios
+    meet it), ``certified``; an infeasible one ``reason`` and
+    ``feasible`` (:func:`smallest_gamma0_failed`).
+    """
+    from drake_sparse.certify.failures import analyze_failures
+
+    r = config.resilience
+    g1 = r.gamma0_failed_factor * config.gamma0
+    out = []
+    for row in rows:
+        name = row["name"]
+        entry: dict[str, Any] = dict(
+            name=name, norm=row["norm"], model=row["model"],
+            sqrt_gamma_ub=row["sqrt_gamma_ub"], gamma0=config.gamma0,
+            gamma0_failed=g1, k=r.failures)
+        nominal = dict(status="done", active=list(row["active"]),
+                       num_active=len(row["active"]),
+                       sum_sqrt_gamma=_sum_sqrt(row["gammas"]),
+                       certified=bool(row["certified"]))
+        a = row.get("metrics", {}).get("single_failures")
+        if a is not None and r.failures == 1 and math.isclose(
+                a["gamma0_failed"], g1):
+            nominal.update(_analysis_summary(a))
+        entry["nominal"] = nominal
+        for mode, t in tolerant.items():
+            if name in t["infeasible"]:
+                entry[mode] = dict(status="infeasible", **t["infeasible"][name])
+                continue
+            design = t["designs"][name][0]
+            fc = design.failure_certificate or {}
+            e = dict(status="done", active=list(design.actuators),
+                     num_active=len(design.actuators),
+                     sum_sqrt_gamma=_sum_sqrt(design.gammas),
+                     certified=bool(design.certificate is not None
+                                    and design.certificate.passed
+                                    and fc.get("passed", True)),
+                     time=t["designs"][name][2])
+            e.update(_analysis_summary(analyze_failures(
+                design, k=r.failures, gamma0_failed=g1).to_dict()))
+            entry[mode] = e
+        out.append(entry)
+    return out
+
+
+def _set(s):
+    return "{" + ", ".join(str(i + 1) for i in s) + "}"
+
+
+def _cell(e: Mapping[str, Any], nominal: Mapping[str, Any] | None) -> str:
+    if e["status"] != "done":
+        f = e.get("feasible") or {}
+        v = f.get("gamma0_failed")
+        bound = ">= " if e.get("feasible_is_lower_bound") else ""
+        hint = (f"feasible from gamma0_failed {bound}{v:.3g} with all "
+                "actuators" if v is not None else f.get("how", ""))
+        return f"infeasible ({hint})"
+    text = f"{_set(e['active'])}, {e['sum_sqrt_gamma']:.1f}"
+    if nominal is not None and nominal["status"] == "done":
+        more = 100 * (e["sum_sqrt_gamma"] / nominal["sum_sqrt_gamma"] - 1)
+        text += (f" (+{e['num_active'] - nominal['num_active']}, "
+                 f"{more:+.0f} %)")
+    if "worst_failure_norm" in e:
+        w = e["worst_failure_norm"]
+        text += ("; worst failure unstable" if not e["worst_failure_stable"]
+                 else f"; worst failure {w:.3g}")
+    if not e.get("certified", True):
+        text += "; NOT certified"
+    return text
+
+
+def price_markdown(
+    price: Sequence[Mapping[str, Any]], modes: Sequence[str]
+) -> str:
+    """The summary's "price of resilience" section (1-based actuators)."""
+    if not price:
+        return ""
+    p0 = price[0]
+    lines = [
+        "## The price of resilience",
+        "",
+        f"Designs tolerating the failure of up to {p0['k']} actuator(s) "
+        f"with gamma0_failed = {p0['gamma0_failed']:g} "
+        f"({p0['gamma0_failed'] / p0['gamma0']:g} gamma0), against the "
+        "nominal ones: the set used (minimum number of actuators), sum "
+        "sqrt(gamma_i) (the installed capacity) and, in brackets, what "
+        "tolerance adds; the worst failure is the closed-loop norm under "
+        "the worst failure scenario (drake_sparse.certify.failures, at the "
+        f"certificate's frozen rho). {PRICE_FIGURE} draws it.",
+        "",
+        "| run | nominal | " + " | ".join(modes) + " |",
+        "|---|---|" + "---|" * len(modes),
+    ]
+    for p in price:
+        cells = [_cell(p["nominal"], None)] + [
+            _cell(p[m], p["nominal"]) for m in modes]
+        lines.append(f"| {p['name']} | " + " | ".join(cells) + " |")
+    lines += [
+        "",
+        "Infeasible: no design on the wing's actuators meets gamma0 "
+        "healthy and gamma0_failed under every failure; what would be "
+        "feasible is the smallest gamma0_failed with every actuator "
+        "(drake_sparse.workflows.study_resilience.smallest_gamma0_failed; "
+        ">=: a bound from the LTI model, whose LMIs are among the LPV "
+        "model's). Files: design_<run>_<mode>.json.",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def plot_price(
+    path: str, price: Sequence[Mapping[str, Any]], modes: Sequence[str]
+) -> None:
+    """The price of resilience as a figure: per run, the number of
+    actuators and sum sqrt(gamma_i), nominal against each mode (an x on
+    the axis where infeasible)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    kinds = ["nominal", *modes]
+    colors = {"nominal": "0.45", "passive": "tab:orange",
+              "reconfigure": "tab:blue"}
+    x = np.arange(len(price))
+    width = 0.8 / len(kinds)
+    fig, axes = plt.subplots(2, 1, figsize=(max(7.0, 1.1 * len(price) + 2),
+                                            6.0), sharex=True)
+    for j, kind in enumerate(kinds):
+        xs = x + (j - (len(kinds) - 1) / 2) * width
+        for ax, key in zip(axes, ("num_active", "sum_sqrt_gamma"),
+                           strict=True):
+            vals = [p[kind].get(key) if p[kind]["status"] == "done"
+                    else np.nan for p in price]
+            ax.bar(xs, vals, width, color=colors.get(kind), label=kind)
+            bad = [xi for xi, v in zip(xs, vals, strict=True)
+                   if not np.isfinite(v)]
+            if bad:
+                ax.plot(bad, [0] * len(bad), "x", color=colors.get(kind),
+                        ms=9, mew=2)
+    axes[0].set_ylabel("actuators")
+    axes[0].legend(fontsize=8, ncol=len(kinds))
+    axes[1].set_ylabel("sum sqrt(gamma_i)")
+    axes[1].set_xticks(x, [p["name"] for p in price], rotation=30,
+                       ha="right", fontsize=8)
+    for ax in axes:
+        ax.grid(axis="y", alpha=0.3)
+    p0 = price[0]
+    fig.suptitle(
+        f"The price of resilience: tolerating {p0['k']} failure(s) at "
+        f"gamma0_failed = {p0['gamma0_failed']:g} (x: infeasible)",
+        fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def failure_choice(
+    rows: Sequence[Mapping[str, Any]],
+) -> tuple[str, int] | None:
+    """The failure-injected run's design and failed actuator.
+
+    The design: the study's minimal one (fewest active actuators; the LPV
+    model's first, its model being the nonlinear plant's quasi-LPV form,
+    then in the study's order). The actuator: the one whose single
+    failure is worst for it (unstable first, then the largest norm; the
+    fragility analysis, ``metrics["single_failures"]``). None when no
+    design has that analysis.
+    """
+    cands = [r for r in rows if "single_failures" in r.get("metrics", {})
+             and r["active"]]
+    if not cands:
+        return None
+    order = {id(r): k for k, r in enumerate(cands)}
+    best = min(cands, key=lambda r: (len(r["active"]), r["model"] != "lpv",
+                                     order[id(r)]))
+    scen = best["metrics"]["single_failures"]["scenarios"]
+
+    def badness(s):
+        v = s["worst_norm"]
+        v = math.inf if isinstance(v, str) else float(v)
+        return (bool(s["stable"]), -v)
+
+    worst = min(scen, key=badness)
+    return best["name"], int(worst["failed"][0])
+
+
+def failure_run_task(task: Mapping[str, Any]) -> dict[str, Any]:
+    """One failure-injected run of the wing (an executor task): the
+    paper's disturbance, ``task["actuator"]`` failing at
+    ``resilience.failure_time``, detected ``detection_delay`` later by a
+    bank, with its replay (HTML text)."""
+    from drake_sparse.systems.actuator_failures import FailureSchedule
+    from drake_sparse.systems.disturbance import initial_condition
+    from drake_sparse.systems.run_metrics import metrics
+    from drake_sparse.systems.simulation import simulate
+    from drake_sparse.wing.closed_loop import build_wing_closed_loop
+    from drake_sparse.wing.lpv import wing_scheduling
+    from drake_sparse.workflows.study_tasks import worker_meshcat
+
+    c0 = time.process_time()
+    config = yaml_load_typed(schema=StudyConfig, data=task["config"])
+    design = SparseDesign.from_dict(task["design"])
+    r = config.resilience
+    schedule = FailureSchedule(events=[(r.failure_time, task["actuator"])],
+                               detection_delay=r.detection_delay)
+    meshcat = worker_meshcat() if config.replays else None
+    loop = build_wing_closed_loop(
+        wing_params=config.wing, design=design, scheduling=wing_scheduling,
+        disturbance=config.disturbance, meshcat=meshcat, failures=schedule)
+    html = None
+    with tempfile.TemporaryDirectory() as tmp:
+        path = os.path.join(tmp, "replay.html")
+        traj = simulate(
+            loop, duration=config.duration,
+            initial_state=initial_condition(config.disturbance,
+                                            config.wing.num_bars),
+            seed=config.seed, record=meshcat is not None,
+            html_path=path if meshcat is not None else None)
+        if os.path.exists(path):
+            with open(path, encoding="utf-8") as f:
+                html = f.read()
+    m = metrics(traj, design=design)
+    return {"trajectory": traj, "metrics": m, "html": html,
+            "cpu": time.process_time() - c0}
+
+
+def failure_markdown(
+    runs: Mapping[str, Mapping[str, Any]], info: Mapping[str, Any]
+) -> str:
+    """The summary's section of the failure-injected runs."""
+    if not runs:
+        return ""
+    lines = [
+        "## A failure injected",
+        "",
+        f"The nonlinear wing under the paper's disturbance, design "
+        f"{info['run']} (the study's minimal design) and its tolerant "
+        f"versions, actuator {info['actuator'] + 1} failing at t = "
+        f"{info['time']:g} s (its force zero from then on; a bank learns "
+        f"it {info['detection_delay']:g} s later): the actuator whose "
+        "single failure is worst for the minimal design (the fragility "
+        f"table). {FAILURE_FIGURE} draws the angles; the replays "
+        "(replay_<run>_failure_<design>.html) draw the failed actuator in "
+        "red from the moment it fails.",
+        "",
+        "| design | active | RMS q before [rad] | RMS q after [rad] "
+        "| peak abs q after [rad] | peak abs u after [N] "
+        "| failed actuator's force after [N] |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for label, r in runs.items():
+        f = r["metrics"]["failures"]
+        b, a = f["before"] or {}, f["after"] or {}
+
+        def g(d, k):
+            v = d.get(k)
+            return "-" if v is None else f"{v:.3g}"
+
+        peak_u = max(a.get("peak_u") or [0.0])
+        lines.append(
+            f"| {label} | {_set(r['active'])} | {g(b, 'rms_q')} | "
+            f"{g(a, 'rms_q')} | {g(a, 'peak_q_max')} | {peak_u:.3g} | "
+            f"{f['failed_peak_u_after']:.3g} |")
+    lines += [
+        "",
+        "Before: t < the failure; after: from the failure to the end of "
+        "the run.",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def plot_failure_runs(
+    path: str, trajs: Mapping[str, Trajectory], t_fail: float,
+    title: str,
+) -> None:
+    """The angles of the failure-injected runs (largest |q_j| over the
+    bars), one line per design, the failure time marked."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8, 3.6))
+    colors = {"nominal": "tab:red", "passive": "tab:orange",
+              "reconfigure": "tab:blue"}
+    for label, tr in trajs.items():
+        ax.plot(tr.t, np.abs(tr.q).max(axis=1), label=label, lw=1.1,
+                color=colors.get(label))
+    ax.axvline(t_fail, color="k", ls=":", lw=1, label="failure")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("max_j |q_j| [rad]")
+    ax.set_yscale("log")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(title, fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
