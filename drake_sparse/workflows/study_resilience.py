@@ -10,29 +10,26 @@ the summary compares the minimum number of actuators and the installed
 capacity ``sum sqrt(gamma_i)`` with the nominal design
 (:func:`price_rows`, :func:`price_markdown`, :func:`plot_price`). An
 infeasible tolerant specification is a row that says so and what would be
-feasible (:func:`smallest_gamma0_failed`).
+feasible (:func:`~drake_sparse.workflows.study_tasks.
+smallest_gamma0_failed`).
 
 With ``resilience.failure_time`` inside the runs, the study's minimal
 design (and its tolerant versions) is simulated on the nonlinear wing with
 the actuator whose failure is worst for it failing at that time
-(:func:`failure_choice`, :func:`failure_run_task`); the summary has the
+(:func:`failure_choice`, :func:`~drake_sparse.workflows.study_tasks.
+failure_run_task`); the summary has the
 metrics before and after the failure (:func:`failure_markdown`) and the
 replay draws the failed actuator in red from the moment it fails.
 """
 
 import math
-import os
-import tempfile
-import time
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
-from pydrake.common.yaml import yaml_load_typed
 
 from drake_sparse.common.executor import Executor
-from drake_sparse.common.spec import DesignSpec, FailureSpec
-from drake_sparse.design.sparse_design import SparseDesign
+from drake_sparse.common.spec import FailureSpec
 from drake_sparse.model.lpv import AffineLpvModel
 from drake_sparse.systems.simulation import Trajectory
 from drake_sparse.workflows.study_config import StudyConfig
@@ -42,12 +39,10 @@ __all__ = [
     "PRICE_FIGURE",
     "failure_choice",
     "failure_markdown",
-    "failure_run_task",
     "plot_failure_runs",
     "plot_price",
     "price_markdown",
     "price_rows",
-    "smallest_gamma0_failed",
     "tolerant_designs",
 ]
 
@@ -55,114 +50,6 @@ __all__ = [
 PRICE_FIGURE = "price_of_resilience.png"
 #: The figure of the failure-injected runs.
 FAILURE_FIGURE = "failure_runs.png"
-
-# The bisection of smallest_gamma0_failed: at most this many doublings of
-# gamma0_failed above the requested one, then down to this ratio.
-_MAX_DOUBLINGS = 4
-_RATIO = 1.05
-
-
-def _feasible_margin(g):
-    # A set is feasible when its minimum beats the bound by 1e-3
-    # (drake_sparse.sparsity.subset_search's rule).
-    return g * (1 + 1e-3)
-
-
-def smallest_gamma0_failed(
-    model: AffineLpvModel, spec: DesignSpec
-) -> dict[str, Any]:
-    """What would be feasible when a tolerant specification is not: the
-    smallest ``gamma0_failed`` with every actuator installed.
-
-    Reconfigure: each scenario has its own controller and every shared
-    ``gamma_i`` may sit at ``gamma_UB``, so the scenarios are independent
-    and the smallest ``gamma0_failed`` is the largest minimum ``gamma0``
-    of the plant without each scenario's failed actuators (one
-    minimum-gamma0 solve per scenario, exact up to the solver). Passive:
-    the shared ``X`` couples them, so a bisection on ``gamma0_failed``
-    (doubling up to 16 times the requested value, then to within 5 %) of
-    the tolerant minimum-gamma0 problem against the healthy ``gamma0``.
-
-    Parameters
-    ----------
-    model : AffineLpvModel
-    spec : DesignSpec
-        The infeasible tolerant specification (``failures >= 1``).
-
-    Returns
-    -------
-    dict
-        ``gamma0_failed`` (float, or None when none was found: ``how``
-        says up to where), ``how`` (one line), ``solves``.
-    """
-    from drake_sparse.common.errors import (
-        InfeasibleSpecificationError,
-        SolverFailureError,
-    )
-    from drake_sparse.common.spec import failure_scenarios
-    from drake_sparse.lmi.gamma0 import minimum_gamma0
-
-    f = spec.failure_spec()
-    assert f is not None  # (a tolerant specification)
-    every = list(range(model.nu))
-    kw = dict(norm=spec.norm, gamma_ub=spec.gamma_ub,
-              scheduled=spec.scheduled, solver=spec.solver or "auto")
-    solves = [0]
-
-    def g_min(actuators, failures=None):
-        solves[0] += 1
-        try:
-            return minimum_gamma0(model, actuators=actuators,
-                                  failures=failures, **kw)
-        except InfeasibleSpecificationError:
-            return math.inf
-
-    try:
-        if f.mode == "reconfigure":
-            worst = max(g_min([i for i in every if i not in s])
-                        for s in failure_scenarios(every, f.k))
-            value = _feasible_margin(worst)
-            return {"gamma0_failed": value if math.isfinite(value) else None,
-                    "how": "the largest minimum gamma0 of the plant "
-                    "without a scenario's actuators (each scenario its own "
-                    "controller, every gamma_i at gamma_UB)",
-                    "solves": solves[0]}
-
-        last = [math.inf]
-
-        def ok(g1):
-            g = g_min(every, FailureSpec(k=f.k, gamma0_failed=g1,
-                                         mode=f.mode))
-            last[0] = g
-            return _feasible_margin(g) < spec.gamma0
-
-        lo, hi = f.gamma0_failed, 2 * f.gamma0_failed
-        for _ in range(_MAX_DOUBLINGS):
-            if ok(hi):
-                break
-            lo, hi = hi, 2 * hi
-        else:
-            healthy = ("no design at all" if not math.isfinite(last[0])
-                       else f"the smallest healthy gamma0 is "
-                       f"{last[0]:.3g} > {spec.gamma0:g}")
-            return {"gamma0_failed": None,
-                    "how": f"none with gamma0_failed up to {lo:.3g}, all "
-                    f"actuators: there {healthy}",
-                    "healthy_gamma0": (last[0] if math.isfinite(last[0])
-                                       else None),
-                    "solves": solves[0]}
-        while hi / lo > _RATIO:
-            mid = math.sqrt(lo * hi)
-            lo, hi = (lo, mid) if ok(mid) else (mid, hi)
-        return {"gamma0_failed": hi,
-                "how": "bisection of the passive minimum-gamma0 problem, "
-                f"all actuators, to within {100 * (_RATIO - 1):.0f} %",
-                "solves": solves[0]}
-    except SolverFailureError as e:
-        return {"gamma0_failed": None,
-                "how": f"not found: a solve failed ({e})",
-                "solves": solves[0]}
-
 
 def tolerant_designs(
     config: StudyConfig,
@@ -234,7 +121,8 @@ def price_rows(
     ``num_active``, ``sum_sqrt_gamma``, the failure analysis at
     ``gamma0_failed`` (healthy and worst failure norm, how many scenarios
     meet it), ``certified``; an infeasible one ``reason`` and
-    ``feasible`` (:func:`smallest_gamma0_failed`).
+    ``feasible`` (:func:`~drake_sparse.workflows.study_tasks.
+    smallest_gamma0_failed`).
     """
     from drake_sparse.certify.failures import analyze_failures
 
@@ -333,7 +221,7 @@ def price_markdown(
         "Infeasible: no design on the wing's actuators meets gamma0 "
         "healthy and gamma0_failed under every failure; what would be "
         "feasible is the smallest gamma0_failed with every actuator "
-        "(drake_sparse.workflows.study_resilience.smallest_gamma0_failed; "
+        "(drake_sparse.workflows.study_tasks.smallest_gamma0_failed; "
         ">=: a bound from the LTI model, whose LMIs are among the LPV "
         "model's). Files: design_<run>_<mode>.json.",
         "",
@@ -418,46 +306,6 @@ def failure_choice(
     return best["name"], int(worst["failed"][0])
 
 
-def failure_run_task(task: Mapping[str, Any]) -> dict[str, Any]:
-    """One failure-injected run of the wing (an executor task): the
-    paper's disturbance, ``task["actuator"]`` failing at
-    ``resilience.failure_time``, detected ``detection_delay`` later by a
-    bank, with its replay (HTML text)."""
-    from drake_sparse.systems.actuator_failures import FailureSchedule
-    from drake_sparse.systems.disturbance import initial_condition
-    from drake_sparse.systems.run_metrics import metrics
-    from drake_sparse.systems.simulation import simulate
-    from drake_sparse.wing.closed_loop import build_wing_closed_loop
-    from drake_sparse.wing.lpv import wing_scheduling
-    from drake_sparse.workflows.study_tasks import worker_meshcat
-
-    c0 = time.process_time()
-    config = yaml_load_typed(schema=StudyConfig, data=task["config"])
-    design = SparseDesign.from_dict(task["design"])
-    r = config.resilience
-    schedule = FailureSchedule(events=[(r.failure_time, task["actuator"])],
-                               detection_delay=r.detection_delay)
-    meshcat = worker_meshcat() if config.replays else None
-    loop = build_wing_closed_loop(
-        wing_params=config.wing, design=design, scheduling=wing_scheduling,
-        disturbance=config.disturbance, meshcat=meshcat, failures=schedule)
-    html = None
-    with tempfile.TemporaryDirectory() as tmp:
-        path = os.path.join(tmp, "replay.html")
-        traj = simulate(
-            loop, duration=config.duration,
-            initial_state=initial_condition(config.disturbance,
-                                            config.wing.num_bars),
-            seed=config.seed, record=meshcat is not None,
-            html_path=path if meshcat is not None else None)
-        if os.path.exists(path):
-            with open(path, encoding="utf-8") as f:
-                html = f.read()
-    m = metrics(traj, design=design)
-    return {"trajectory": traj, "metrics": m, "html": html,
-            "cpu": time.process_time() - c0}
-
-
 def failure_markdown(
     runs: Mapping[str, Mapping[str, Any]], info: Mapping[str, Any]
 ) -> str:
@@ -508,8 +356,8 @@ def plot_failure_runs(
     path: str, trajs: Mapping[str, Trajectory], t_fail: float,
     title: str,
 ) -> None:
-    """The angles of the failure-injected runs (largest |q_j| over the
-    bars), one line per design, the failure time marked."""
+    """The angles of the failure-injected runs (the largest ``abs(q_j)``
+    over the bars), one line per design, the failure time marked."""
     import matplotlib
 
     matplotlib.use("Agg")

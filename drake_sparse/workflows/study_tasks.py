@@ -17,6 +17,7 @@ Meshcat in the worker; a replay comes back as HTML text.
 """
 
 import dataclasses
+import math
 import os
 import tempfile
 import time
@@ -28,6 +29,7 @@ from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.geometry import Meshcat
 
 from drake_sparse.common.executor import Executor
+from drake_sparse.common.spec import DesignSpec, FailureSpec
 from drake_sparse.design.sparse_design import SparseDesign
 from drake_sparse.model.lpv import AffineLpvModel
 from drake_sparse.systems.disturbance import initial_condition
@@ -40,8 +42,10 @@ from drake_sparse.workflows.study_config import StudyConfig
 __all__ = [
     "FRAGILITY_FACTOR",
     "design_order",
+    "failure_run_task",
     "run_study_tasks",
     "simulate_runs",
+    "smallest_gamma0_failed",
     "study_stage",
     "worker_meshcat",
 ]
@@ -98,10 +102,6 @@ def design_task(task: Mapping[str, Any]) -> dict[str, Any]:
         # A fault-tolerant design (the price of resilience): infeasible is
         # a result, with what would be feasible.
         from drake_sparse.common.errors import InfeasibleSpecificationError
-        from drake_sparse.workflows.study_resilience import (
-            smallest_gamma0_failed,
-        )
-
         spec = spec.replace(failures=failures["k"],
                             gamma0_failed=failures["gamma0_failed"],
                             failure_mode=failures["mode"])
@@ -216,13 +216,158 @@ def simulation_task(task: Mapping[str, Any]) -> dict[str, Any]:
             "cpu": time.process_time() - c0}
 
 
+# The bisection of smallest_gamma0_failed: at most this many doublings of
+# gamma0_failed above the requested one, then down to this ratio.
+_MAX_DOUBLINGS = 4
+_RATIO = 1.05
+
+
+def _feasible_margin(g):
+    # A set is feasible when its minimum beats the bound by 1e-3
+    # (drake_sparse.sparsity.subset_search's rule).
+    return g * (1 + 1e-3)
+
+
+def smallest_gamma0_failed(
+    model: AffineLpvModel, spec: DesignSpec
+) -> dict[str, Any]:
+    """What would be feasible when a tolerant specification is not: the
+    smallest ``gamma0_failed`` with every actuator installed.
+
+    Reconfigure: each scenario has its own controller and every shared
+    ``gamma_i`` may sit at ``gamma_UB``, so the scenarios are independent
+    and the smallest ``gamma0_failed`` is the largest minimum ``gamma0``
+    of the plant without each scenario's failed actuators (one
+    minimum-gamma0 solve per scenario, exact up to the solver). Passive:
+    the shared ``X`` couples them, so a bisection on ``gamma0_failed``
+    (doubling up to 16 times the requested value, then to within 5 %) of
+    the tolerant minimum-gamma0 problem against the healthy ``gamma0``.
+
+    Parameters
+    ----------
+    model : AffineLpvModel
+    spec : DesignSpec
+        The infeasible tolerant specification (``failures >= 1``).
+
+    Returns
+    -------
+    dict
+        ``gamma0_failed`` (float, or None when none was found: ``how``
+        says up to where), ``how`` (one line), ``solves``.
+    """
+    from drake_sparse.common.errors import (
+        InfeasibleSpecificationError,
+        SolverFailureError,
+    )
+    from drake_sparse.common.spec import failure_scenarios
+    from drake_sparse.lmi.gamma0 import minimum_gamma0
+
+    f = spec.failure_spec()
+    assert f is not None  # (a tolerant specification)
+    every = list(range(model.nu))
+    kw = dict(norm=spec.norm, gamma_ub=spec.gamma_ub,
+              scheduled=spec.scheduled, solver=spec.solver or "auto")
+    solves = [0]
+
+    def g_min(actuators, failures=None):
+        solves[0] += 1
+        try:
+            return minimum_gamma0(model, actuators=actuators,
+                                  failures=failures, **kw)
+        except InfeasibleSpecificationError:
+            return math.inf
+
+    try:
+        if f.mode == "reconfigure":
+            worst = max(g_min([i for i in every if i not in s])
+                        for s in failure_scenarios(every, f.k))
+            value = _feasible_margin(worst)
+            return {"gamma0_failed": value if math.isfinite(value) else None,
+                    "how": "the largest minimum gamma0 of the plant "
+                    "without a scenario's actuators (each scenario its own "
+                    "controller, every gamma_i at gamma_UB)",
+                    "solves": solves[0]}
+
+        last = [math.inf]
+
+        def ok(g1):
+            g = g_min(every, FailureSpec(k=f.k, gamma0_failed=g1,
+                                         mode=f.mode))
+            last[0] = g
+            return _feasible_margin(g) < spec.gamma0
+
+        lo, hi = f.gamma0_failed, 2 * f.gamma0_failed
+        for _ in range(_MAX_DOUBLINGS):
+            if ok(hi):
+                break
+            lo, hi = hi, 2 * hi
+        else:
+            healthy = ("no design at all" if not math.isfinite(last[0])
+                       else f"the smallest healthy gamma0 is "
+                       f"{last[0]:.3g} > {spec.gamma0:g}")
+            return {"gamma0_failed": None,
+                    "how": f"none with gamma0_failed up to {lo:.3g}, all "
+                    f"actuators: there {healthy}",
+                    "healthy_gamma0": (last[0] if math.isfinite(last[0])
+                                       else None),
+                    "solves": solves[0]}
+        while hi / lo > _RATIO:
+            mid = math.sqrt(lo * hi)
+            lo, hi = (lo, mid) if ok(mid) else (mid, hi)
+        return {"gamma0_failed": hi,
+                "how": "bisection of the passive minimum-gamma0 problem, "
+                f"all actuators, to within {100 * (_RATIO - 1):.0f} %",
+                "solves": solves[0]}
+    except SolverFailureError as e:
+        return {"gamma0_failed": None,
+                "how": f"not found: a solve failed ({e})",
+                "solves": solves[0]}
+
+
+def failure_run_task(task: Mapping[str, Any]) -> dict[str, Any]:
+    """One failure-injected run of the wing (an executor task): the
+    paper's disturbance, ``task["actuator"]`` failing at
+    ``resilience.failure_time``, detected ``detection_delay`` later by a
+    bank, with its replay (HTML text)."""
+    from drake_sparse.systems.actuator_failures import FailureSchedule
+    from drake_sparse.systems.disturbance import initial_condition
+    from drake_sparse.systems.run_metrics import metrics
+    from drake_sparse.systems.simulation import simulate
+    from drake_sparse.wing.closed_loop import build_wing_closed_loop
+    from drake_sparse.wing.lpv import wing_scheduling
+
+    c0 = time.process_time()
+    config = yaml_load_typed(schema=StudyConfig, data=task["config"])
+    design = SparseDesign.from_dict(task["design"])
+    r = config.resilience
+    schedule = FailureSchedule(events=[(r.failure_time, task["actuator"])],
+                               detection_delay=r.detection_delay)
+    meshcat = worker_meshcat() if config.replays else None
+    loop = build_wing_closed_loop(
+        wing_params=config.wing, design=design, scheduling=wing_scheduling,
+        disturbance=config.disturbance, meshcat=meshcat, failures=schedule)
+    html = None
+    with tempfile.TemporaryDirectory() as tmp:
+        path = os.path.join(tmp, "replay.html")
+        traj = simulate(
+            loop, duration=config.duration,
+            initial_state=initial_condition(config.disturbance,
+                                            config.wing.num_bars),
+            seed=config.seed, record=meshcat is not None,
+            html_path=path if meshcat is not None else None)
+        if os.path.exists(path):
+            with open(path, encoding="utf-8") as f:
+                html = f.read()
+    m = metrics(traj, design=design)
+    return {"trajectory": traj, "metrics": m, "html": html,
+            "cpu": time.process_time() - c0}
+
+
 def study_task(task: Mapping[str, Any]) -> dict[str, Any]:
     """A design or a simulation (the study's one executor function)."""
     if task["kind"] == "design":
         return design_task(task)
     if task["kind"] == "failure_run":
-        from drake_sparse.workflows.study_resilience import failure_run_task
-
         return failure_run_task(task)
     return simulation_task(task)
 

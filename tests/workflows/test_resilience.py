@@ -31,7 +31,7 @@ from drake_sparse.common.spec import DesignSpec
 from drake_sparse.design.sparse_design import SparseDesign
 from drake_sparse.workflows.study import run_study
 from drake_sparse.workflows.study_config import load_study_config
-from drake_sparse.workflows.study_resilience import smallest_gamma0_failed
+from drake_sparse.workflows.study_tasks import smallest_gamma0_failed
 from drake_sparse.workflows.sweep import run_sweep
 from drake_sparse.workflows.sweep_config import SweepConfig
 
