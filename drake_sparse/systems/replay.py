@@ -35,6 +35,7 @@ from numpy.typing import ArrayLike
 from pydrake.geometry import (
     Cylinder,
     Meshcat,
+    MeshcatAnimation,
     MeshcatVisualizer,
     MeshcatVisualizerParams,
     QueryObject,
@@ -61,6 +62,7 @@ class GeometrySource(Protocol):
 
 __all__ = [
     "ACTIVE_RGBA",
+    "ARROW_SHAFT",
     "PRUNED_RGBA",
     "VISUALIZER_PREFIX",
     "ActuatorMarker",
@@ -68,6 +70,7 @@ __all__ = [
     "actuator_markers",
     "add_actuator_markers",
     "add_visualizer",
+    "animate_force_arrows",
     "body_markers",
 ]
 
@@ -75,6 +78,9 @@ __all__ = [
 # pruned one (or every one in the open loop) grey and translucent.
 ACTIVE_RGBA = Rgba(0.1, 0.75, 0.2, 1.0)
 PRUNED_RGBA = Rgba(0.55, 0.55, 0.55, 0.45)
+# The node under an actuator's force arrow that a replay scales with the
+# force (animate_force_arrows).
+ARROW_SHAFT = "shaft"
 # MeshcatVisualizer's prefix: its geometry lives under /drake/<prefix>/.
 VISUALIZER_PREFIX = "visualizer"
 
@@ -321,7 +327,7 @@ def add_actuator_markers(
     active: Sequence[int],
     *,
     radius: float = 0.06,
-    rod_length: float = 0.3,
+    rod_length: float = 1.0,
 ) -> list[str]:
     """Draws each actuator in Meshcat: green active, grey pruned.
 
@@ -359,19 +365,84 @@ def add_actuator_markers(
                 path, "color", [rgba.r(), rgba.g(), rgba.b(), rgba.a()]
             )
         if j in on:
-            # Meshcat cylinders lie along their own z axis: turn it onto
-            # the force direction.
-            rod = f"{marker.frame_path}/actuator_force_{j}"
+            # The force arrow: a frame at the rod's foot whose z axis is
+            # the force direction (Meshcat cylinders lie along their own
+            # z axis), a "shaft" node that a replay scales along z with
+            # u_j(t) (animate_force_arrows), and the rod itself from the
+            # foot to rod_length along z.
+            arrow = f"{marker.frame_path}/actuator_force_{j}"
             direction = np.asarray(marker.direction, dtype=float)
             direction = direction / np.linalg.norm(direction)
-            meshcat.SetObject(rod, Cylinder(0.2 * radius, rod_length), rgba)
             meshcat.SetTransform(
-                rod,
+                arrow,
                 RigidTransform(
                     RotationMatrix.MakeFromOneVector(direction, 2),
-                    position
-                    + direction * (marker.clearance + 0.5 * rod_length),
+                    position + direction * marker.clearance,
                 ),
             )
+            rod = f"{arrow}/{ARROW_SHAFT}/rod"
+            meshcat.SetObject(rod, Cylinder(0.4 * radius, rod_length), rgba)
+            meshcat.SetTransform(
+                rod, RigidTransform([0.0, 0.0, 0.5 * rod_length]))
         paths.append(path)
     return paths
+
+
+def animate_force_arrows(
+    animation: MeshcatAnimation,
+    markers: Sequence[ActuatorMarker],
+    active: Sequence[int],
+    t: ArrayLike,
+    u: ArrayLike,
+    *,
+    duration: float,
+) -> float:
+    """Makes each active actuator's force arrow follow ``u_j(t)`` in a
+    replay.
+
+    The arrow drawn by :func:`add_actuator_markers` is scaled along the
+    force direction, frame by frame of the recording, by ``u_j(t) /
+    max |u|`` (the largest force of the run over every actuator draws
+    the full ``rod_length``; a negative force points the other way). Call
+    it between the visualizer's ``StopRecording`` and
+    ``PublishRecording``.
+
+    Parameters
+    ----------
+    animation : MeshcatAnimation
+        The visualizer's recording (``get_mutable_recording()``).
+    markers : sequence of ActuatorMarker
+        As given to ``add_actuator_markers``.
+    active : sequence of int
+        The active actuators (the ones with an arrow).
+    t : array_like, shape (N,)
+        Log times [s], increasing.
+    u : array_like, shape (N, nu)
+        The applied forces at those times.
+    duration : float
+        The recording's length [s].
+
+    Returns
+    -------
+    float
+        The force drawn at full length (0: no arrow is animated).
+    """
+    t = np.asarray(t, dtype=float)
+    u = np.asarray(u, dtype=float)
+    on = [int(j) for j in active if 0 <= int(j) < len(markers)]
+    if t.size == 0 or not on:
+        return 0.0
+    full = float(np.max(np.abs(u[:, on])))
+    if not full > 0.0:
+        return 0.0
+    last = int(animation.frame(float(duration)))
+    frames = np.arange(last + 1)
+    times = np.minimum(frames / animation.frames_per_second(), t[-1])
+    for j in on:
+        path = f"{markers[j].frame_path}/actuator_force_{j}/{ARROW_SHAFT}"
+        # A zero scale makes a singular matrix in three.js: at least 1e-3.
+        scale = np.interp(times, t, u[:, j]) / full
+        scale = np.where(np.abs(scale) < 1e-3, 1e-3, scale)
+        for f, s in zip(frames, scale, strict=True):
+            animation.SetProperty(int(f), path, "scale", [1.0, 1.0, float(s)])
+    return full

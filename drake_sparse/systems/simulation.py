@@ -52,7 +52,10 @@ from drake_sparse.systems.actuator_failures import add_failure_markers
 from drake_sparse.systems.closed_loop import ClosedLoop
 from drake_sparse.systems.disturbance import initial_condition
 from drake_sparse.systems.plant_model import set_plant_state
-from drake_sparse.systems.replay import add_actuator_markers
+from drake_sparse.systems.replay import (
+    add_actuator_markers,
+    animate_force_arrows,
+)
 from drake_sparse.systems.scheduling_signal import rate_exceedance
 
 __all__ = ["Trajectory", "default_simulator_config", "simulate"]
@@ -268,6 +271,13 @@ def simulate(
     wall = time.perf_counter() - start
     if record:
         visualizer.StopRecording()
+        if marks and meshcat is not None:
+            # Each force arrow's length follows the applied force.
+            u_log = closed_loop.loggers["u"].FindLog(context)
+            animate_force_arrows(
+                visualizer.get_mutable_recording(), marks,
+                closed_loop.actuators, u_log.sample_times(),
+                u_log.data().T, duration=float(duration))
         if marks and meshcat is not None and (
                 closed_loop.failures is not None):
             # The failed actuators turn red from their failure frames on.

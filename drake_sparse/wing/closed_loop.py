@@ -88,9 +88,11 @@ def wing_markers(
 def wing_camera(
     params: WingParams,
 ) -> tuple[Sequence[float], Sequence[float]]:
-    """A side view, a little above, framing the N bars along +x."""
+    """A side view, a little above, framing the N bars along +x (the
+    wall's end and the tip at the picture's edges, room for the tip's
+    swing above and below)."""
     span = params.num_bars * params.length
-    return [0.5 * span, -1.3 * span, 0.35 * span], [0.5 * span, 0.0, 0.0]
+    return [0.5 * span, -0.75 * span, 0.25 * span], [0.5 * span, 0.0, 0.0]
 
 
 def _wing_box(params):

@@ -53,6 +53,15 @@ def _visible_keys(animation, suffix):
     raise AssertionError(f"no visibility track for {suffix}")
 
 
+def _scale_keys(animation, suffix):
+    for a in animation["animations"]:
+        if a["path"].endswith(suffix):
+            for track in a["clip"]["tracks"]:
+                if track["name"] == ".scale":
+                    return [(k["time"], k["value"]) for k in track["keys"]]
+    raise AssertionError(f"no scale track for {suffix}")
+
+
 def _colours(png):
     from PIL import Image
 
@@ -82,6 +91,19 @@ def test_a_failure_injected_replay_shows_the_failed_actuator_in_red(
         (0, False), (frame, True)]
     assert _visible_keys(anim, f"actuator_force_{FAILED}") == [
         (0, True), (frame, False)]
+    # Each force arrow's length follows the applied force: its shaft's z
+    # scale at frame f is u_j(f / 32) / max |u| (linear interpolation of
+    # the 0.02 s log; systems.replay.animate_force_arrows), here checked
+    # against the trajectory at the log times that are frames (every
+    # 0.5 s: 16 frames, 25 log periods).
+    full = np.max(np.abs(tr.u[:, ACTIVE]))
+    for j in ACTIVE:
+        keys = dict(_scale_keys(anim, f"actuator_force_{j}/shaft"))
+        for f in range(0, round(T_FAIL * 32), 16):
+            (k,) = np.flatnonzero(np.isclose(tr.t, f / 32))
+            want = tr.u[k, j] / full
+            want = want if abs(want) >= 1e-3 else 1e-3
+            assert keys[f][2] == pytest.approx(want, abs=1e-9), (j, f)
     if shutil.which("chromium") is None:
         pytest.skip("chromium is not installed (apt-get install chromium)")
     png = tmp_path / "shot.png"
