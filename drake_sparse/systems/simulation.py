@@ -46,6 +46,7 @@ from pydrake.systems.analysis import (
     Simulator,
     SimulatorConfig,
 )
+from pydrake.systems.framework import EventStatus
 
 from drake_sparse.common.errors import InvalidArgumentError, SimulationError
 from drake_sparse.systems.actuator_failures import add_failure_markers
@@ -107,6 +108,10 @@ class Trajectory:
         nu_j`` between log samples,
         :func:`~drake_sparse.systems.scheduling_signal.rate_exceedance`);
         0 for unbounded parameters and for the open loop.
+    stopped : str or None
+        Why the run ended before its ``duration`` (a diverging loop
+        stopped by ``simulate(max_angle=...)``); None when it ran to the
+        end.
     """
 
     t: np.ndarray
@@ -123,6 +128,9 @@ class Trajectory:
     failure_mask: np.ndarray | None = None
     scenario: np.ndarray | None = None
     failure_times: dict[int, float] = field(default_factory=dict)
+    #: Why the run ended before ``duration`` (``simulate(max_angle=...)``:
+    #: the first time some ``abs(q_j)`` exceeded it), None when it did not.
+    stopped: str | None = None
     rate_exceeded: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     @property
@@ -187,6 +195,7 @@ def simulate(
     record: bool = False,
     html_path: str | PathLike | None = None,
     simulator_config: SimulatorConfig | None = None,
+    max_angle: float | None = None,
 ) -> Trajectory:
     """Simulates a built loop and returns the logged trajectory.
 
@@ -210,6 +219,12 @@ def simulate(
         self-contained replay file.
     simulator_config : SimulatorConfig, optional
         Default :func:`default_simulator_config`.
+    max_angle : float, optional
+        Stop the run when some ``abs(q_j)`` exceeds this (a diverging
+        loop, e.g. one destabilised by a failure, whose growing angles
+        only make the integrator's steps smaller);
+        :attr:`Trajectory.stopped` then says when. None (default): run
+        to ``duration``.
 
     Returns
     -------
@@ -267,7 +282,29 @@ def simulate(
                 camera_in_world=camera,  # type: ignore[arg-type]
                 target_in_world=target,  # type: ignore[arg-type]
             )
+    if max_angle is not None:
+        if not (math.isfinite(max_angle) and max_angle > 0):
+            raise InvalidArgumentError(
+                f"max_angle must be finite and > 0 [rad], got {max_angle}")
+        n = closed_loop.num_positions
+        port = closed_loop.state_port
+
+        def monitor(root):
+            q = np.asarray(port.Eval(port.get_system()
+                                     .GetMyContextFromRoot(root)))[:n]
+            if np.max(np.abs(q), initial=0.0) > max_angle:
+                return EventStatus.ReachedTermination(
+                    diagram, f"an angle exceeded {max_angle:g} rad")
+            return EventStatus.Succeeded()
+
+        simulator.set_monitor(monitor)
     simulator.AdvanceTo(float(duration))
+    end = float(context.get_time())
+    stopped = None
+    if end < float(duration):
+        stopped = (f"stopped at t = {end:.3g} s: an angle exceeded "
+                   f"{max_angle:g} rad")
+        duration = end
     wall = time.perf_counter() - start
     if record:
         visualizer.StopRecording()
@@ -335,4 +372,5 @@ def simulate(
             {} if closed_loop.failures is None
             else closed_loop.failures.schedule.failure_times()),
         rate_exceeded=exceeded,
+        stopped=stopped,
     )

@@ -106,6 +106,11 @@ class ResilienceConfig:
     failure_time: float = 20.0
     # Seconds between the failure and the controller bank learning it.
     detection_delay: float = 0.1
+    # A failure-injected run stops when some |q_j| exceeds this [rad]
+    # (three times the LPV box's 0.5: a loop the failure destabilised,
+    # whose growing angles would only make the integrator's steps ever
+    # smaller); the summary says when.
+    stop_angle: float = 1.5
 
     def validate(self) -> None:
         """Raises ValueError naming the first field out of range."""
@@ -123,6 +128,10 @@ class ResilienceConfig:
             raise InvalidArgumentError(
                 "resilience.gamma0_failed_factor must be >= 1 (a failure "
                 f"cannot improve on the healthy bound), got {f}")
+        if not (math.isfinite(self.stop_angle) and self.stop_angle > 0):
+            raise InvalidArgumentError(
+                "resilience.stop_angle must be finite and > 0, got "
+                f"{self.stop_angle}")
         for name in ("failure_time", "detection_delay"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):

@@ -327,8 +327,8 @@ def failure_markdown(
         "",
         "| design | active | RMS q before [rad] | RMS q after [rad] "
         "| peak abs q after [rad] | peak abs u after [N] "
-        "| failed actuator's force after [N] |",
-        "|---|---|---|---|---|---|---|",
+        "| failed actuator's force after [N] | run |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for label, r in runs.items():
         f = r["metrics"]["failures"]
@@ -342,11 +342,13 @@ def failure_markdown(
         lines.append(
             f"| {label} | {_set(r['active'])} | {g(b, 'rms_q')} | "
             f"{g(a, 'rms_q')} | {g(a, 'peak_q_max')} | {peak_u:.3g} | "
-            f"{f['failed_peak_u_after']:.3g} |")
+            f"{f['failed_peak_u_after']:.3g} | "
+            + (r["metrics"].get("stopped") or "to the end") + " |")
     lines += [
         "",
         "Before: t < the failure; after: from the failure to the end of "
-        "the run.",
+        "the run (a run stops when an angle exceeds resilience.stop_angle: "
+        "a loop the failure destabilised).",
         "",
     ]
     return "\n".join(lines)

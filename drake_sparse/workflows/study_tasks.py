@@ -354,11 +354,14 @@ def failure_run_task(task: Mapping[str, Any]) -> dict[str, Any]:
             initial_state=initial_condition(config.disturbance,
                                             config.wing.num_bars),
             seed=config.seed, record=meshcat is not None,
-            html_path=path if meshcat is not None else None)
+            html_path=path if meshcat is not None else None,
+            max_angle=r.stop_angle)
         if os.path.exists(path):
             with open(path, encoding="utf-8") as f:
                 html = f.read()
-    m = metrics(traj, design=design)
+    m = dict(metrics(traj, design=design))
+    m["stopped"] = traj.stopped
+    m["end_time"] = float(traj.t[-1])
     return {"trajectory": traj, "metrics": m, "html": html,
             "cpu": time.process_time() - c0}
 
