@@ -158,6 +158,8 @@ def select_actuators(
         spec = DesignSpec()
     spec = spec.replace(**fields, **(reweighting or {}))
     spec = spec.replace(solver=configured_solver(spec.solver))
+    # DesignSpec.rate_bounds (by parameter name) on the model.
+    model = spec.model_with_rate_bounds(model)
     norm, gamma0, gamma_ub = spec.norm, spec.gamma0, spec.gamma_ub
     scheduled, solver = spec.scheduled, spec.solver
     # The exact sets' solves take the same specification (not the
@@ -171,6 +173,10 @@ def select_actuators(
     # selection's own (seeded from one search for a whole sweep).
     design = design_sparse_actuators(
         model, spec.replace(polish=False, exact=False), progress=progress)
+    # (A passive design's failures carry the Lyapunov matrices the
+    # reweighting held fixed, drake_sparse.lmi.passive: the same here.)
+    failures = design.failures
+    lmi["failures"] = failures
     t1 = time.perf_counter()
     if polish:
         used, report = polish_design(design, progress=progress, **cert)

@@ -96,7 +96,9 @@ def design_task(task: Mapping[str, Any]) -> dict[str, Any]:
         solver=configured_solver(config.solver), eps=rw.eps,
         max_iterations=rw.max_iterations, tol=rw.tol,
         prune_threshold=rw.prune_threshold,
-        num_samples=config.certificate_samples, seed=config.seed)
+        num_samples=config.certificate_samples, seed=config.seed,
+        rate_bounds=(dict(config.rate_bounds) or None)
+        if model.num_params else None)
     failures = task.get("failures")
     if failures is not None:
         # A fault-tolerant design (the price of resilience): infeasible is

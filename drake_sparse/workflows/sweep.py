@@ -189,7 +189,9 @@ def point_task(task: Mapping[str, Any]) -> dict[str, Any]:
             norm=task["norm"], gamma0=task["gamma0"],
             gamma_ub=task["sqrt_ub"] ** 2, scheduled=c["scheduled"],
             solver=configured_solver(c["solver"]),
-            num_samples=c["certificate_samples"], seed=c["seed"])
+            num_samples=c["certificate_samples"], seed=c["seed"],
+            rate_bounds=(dict(c.get("rate_bounds") or {}) or None)
+            if model.num_params else None)
         f = _failure_spec(c)
         if f is not None:
             spec = spec.replace(failures=f.k, gamma0_failed=f.gamma0_failed,
