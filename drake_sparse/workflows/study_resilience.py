@@ -173,8 +173,14 @@ def _cell(e: Mapping[str, Any], nominal: Mapping[str, Any] | None) -> str:
         f = e.get("feasible") or {}
         v = f.get("gamma0_failed")
         bound = ">= " if e.get("feasible_is_lower_bound") else ""
-        hint = (f"feasible from gamma0_failed {bound}{v:.3g} with all "
-                "actuators" if v is not None else f.get("how", ""))
+        if v is not None and f.get("gamma0") is not None:
+            hint = (f"reached: gamma0 {f['gamma0']:.3g} with gamma0_failed "
+                    f"{v:.3g}, all actuators")
+        elif v is not None:
+            hint = (f"feasible from gamma0_failed {bound}{v:.3g} with all "
+                    "actuators")
+        else:
+            hint = f.get("how", "")
         return f"infeasible ({hint})"
     text = f"{_set(e['active'])}, {e['sum_sqrt_gamma']:.1f}"
     if nominal is not None and nominal["status"] == "done":
@@ -220,10 +226,11 @@ def price_markdown(
         "",
         "Infeasible: no design on the wing's actuators meets gamma0 "
         "healthy and gamma0_failed under every failure; what would be "
-        "feasible is the smallest gamma0_failed with every actuator "
-        "(drake_sparse.workflows.study_tasks.smallest_gamma0_failed; "
-        ">=: a bound from the LTI model, whose LMIs are among the LPV "
-        "model's). Files: design_<run>_<mode>.json.",
+        "feasible (drake_sparse.workflows.study_tasks."
+        "smallest_gamma0_failed): reconfigure, the smallest gamma0_failed "
+        "with every actuator (>=: a bound from the LTI model, whose LMIs "
+        "are among the LPV model's); passive, the bounds its synthesis "
+        "reached. Files: design_<run>_<mode>.json.",
         "",
     ]
     return "\n".join(lines)

@@ -19,6 +19,7 @@ Meshcat in the worker; a replay comes back as HTML text.
 import dataclasses
 import math
 import os
+import re
 import tempfile
 import time
 from collections.abc import Callable, Mapping
@@ -112,7 +113,8 @@ def design_task(task: Mapping[str, Any]) -> dict[str, Any]:
                                    relaxation=task.get("relaxation"))
         except InfeasibleSpecificationError as e:
             return {"infeasible": str(e),
-                    "feasible": smallest_gamma0_failed(model, spec),
+                    "feasible": smallest_gamma0_failed(model, spec,
+                                                       reason=str(e)),
                     "time": time.perf_counter() - t0,
                     "cpu": time.process_time() - c0}
     else:
@@ -222,6 +224,10 @@ def simulation_task(task: Mapping[str, Any]) -> dict[str, Any]:
 # gamma0_failed above the requested one, then down to this ratio.
 _MAX_DOUBLINGS = 4
 _RATIO = 1.05
+# The point a passive refusal reports (drake_sparse.lmi.passive).
+_REACHED = re.compile(
+    r"the best found meets gamma0 = ([0-9.eE+-]+) with gamma0_failed = "
+    r"([0-9.eE+-]+)")
 
 
 def _feasible_margin(g):
@@ -231,7 +237,7 @@ def _feasible_margin(g):
 
 
 def smallest_gamma0_failed(
-    model: AffineLpvModel, spec: DesignSpec
+    model: AffineLpvModel, spec: DesignSpec, *, reason: str = ""
 ) -> dict[str, Any]:
     """What would be feasible when a tolerant specification is not: the
     smallest ``gamma0_failed`` with every actuator installed.
@@ -241,15 +247,20 @@ def smallest_gamma0_failed(
     and the smallest ``gamma0_failed`` is the largest minimum ``gamma0``
     of the plant without each scenario's failed actuators (one
     minimum-gamma0 solve per scenario, exact up to the solver). Passive:
-    the shared ``X`` couples them, so a bisection on ``gamma0_failed``
-    (doubling up to 16 times the requested value, then to within 5 %) of
-    the tolerant minimum-gamma0 problem against the healthy ``gamma0``.
+    the point the passive synthesis reached, when its refusal (``reason``)
+    names one (:mod:`drake_sparse.lmi.passive`: both bounds scaled by the
+    one factor its descent minimises); else a bisection on
+    ``gamma0_failed`` (doubling up to 16 times the requested value, then
+    to within 5 %) of the common-X minimum-gamma0 problem against the
+    healthy ``gamma0``.
 
     Parameters
     ----------
     model : AffineLpvModel
     spec : DesignSpec
         The infeasible tolerant specification (``failures >= 1``).
+    reason : str
+        The refusal's message.
 
     Returns
     -------
@@ -291,6 +302,14 @@ def smallest_gamma0_failed(
                     "solves": solves[0]}
 
         last = [math.inf]
+
+        found = _REACHED.search(reason)
+        if found is not None:
+            return {"gamma0_failed": float(found.group(2)),
+                    "gamma0": float(found.group(1)),
+                    "how": "the passive synthesis's best point (a "
+                    "Lyapunov matrix per scenario): both bounds scaled",
+                    "solves": 0}
 
         def ok(g1):
             g = g_min(every, FailureSpec(k=f.k, gamma0_failed=g1,
