@@ -199,3 +199,23 @@ def test_study_prices_resilience_and_injects_a_failure(tmp_path):
     for name in ("price_of_resilience.png", "failure_runs.png"):
         assert (out / name).stat().st_size > 0
     assert math.isfinite(bank["worst_failure_norm"])
+
+
+def test_a_passive_refusal_says_which_bounds_were_reached():
+    # The passive synthesis (drake_sparse.lmi.passive) scales both bounds
+    # by one factor; its refusal names the point reached, which the
+    # price-of-resilience row reports as what would be feasible.
+    from drake_sparse.common.errors import InfeasibleSpecificationError
+    from drake_sparse.sparsity.reweighting import design_sparse_actuators
+
+    spec = DesignSpec(norm="h2", gamma0=0.8, gamma_ub=1e4, failures=1,
+                      gamma0_failed=0.9, failure_mode="passive",
+                      num_samples=0, polish=False, exact=False)
+    with pytest.raises(InfeasibleSpecificationError) as e:
+        design_sparse_actuators(M, spec)
+    hint = smallest_gamma0_failed(M, spec, reason=str(e.value))
+    assert hint["solves"] == 0
+    # One scale s > 1 for both bounds (rounded to 4 digits in the message).
+    s = hint["gamma0"] / 0.8
+    assert s > 1
+    assert hint["gamma0_failed"] == pytest.approx(s * 0.9, rel=1e-3)
