@@ -21,6 +21,7 @@ from drake_sparse.common.errors import InvalidArgumentError
 
 # One JSON encoding for the whole package (non-finite floats as strings).
 from drake_sparse.common.spec import (
+    FAILURE_MODES,
     NORMS,
     DesignSpec,
     check_rate_bound_map,
@@ -39,6 +40,7 @@ from drake_sparse.workflows.sweep_config import (
 
 __all__ = [
     "MIN_DURATION",
+    "ResilienceConfig",
     "ReweightingConfig",
     "StudyConfig",
     "check_config_rate_bounds",
@@ -75,6 +77,69 @@ class ReweightingConfig:
     tol: float = DesignSpec.tol
     # Actuators with gamma_i below this are pruned (the paper's 1e-3).
     prune_threshold: float = DesignSpec.prune_threshold
+
+
+@dataclass
+class ResilienceConfig:
+    """What tolerating actuator failures costs, and a failure injected
+    (issue 19, docs/failures.md).
+
+    The defaults add one run to the study (the failure-injected run of its
+    minimal design) and no design: the tolerant designs take from seconds
+    (LTI model) to minutes of CPU each (the LPV model's reconfiguring
+    bank), so they are asked for with ``modes``.
+    """
+
+    # Fault-tolerant designs of every run of the study, one per mode:
+    # "passive" (one controller meets gamma0_failed under every failure)
+    # and/or "reconfigure" (a bank, one controller per failure scenario);
+    # the summary's "price of resilience" compares them with the nominal
+    # ones. Empty (the default): none.
+    modes: list[str] = field(default_factory=list)
+    # Failures tolerated at once by those designs (k).
+    failures: int = 1
+    # Their bound under failure, gamma0_failed = this x gamma0 (>= 1; the
+    # fragility table's 2).
+    gamma0_failed_factor: float = 2.0
+    # The failure-injected runs: the study's minimal design (fewest
+    # actuators; the LPV model's where both tie) and its tolerant
+    # versions, with the actuator whose failure is worst for the minimal
+    # design failing at failure_time [s] (0, or not before the end of the
+    # runs, duration: no such runs).
+    failure_time: float = 20.0
+    # Seconds between the failure and the controller bank learning it.
+    detection_delay: float = 0.1
+    # A failure-injected run stops when some |q_j| exceeds this [rad]
+    # (three times the LPV box's 0.5: a loop the failure destabilised,
+    # whose growing angles would only make the integrator's steps ever
+    # smaller); the summary says when.
+    stop_angle: float = 1.5
+
+    def validate(self) -> None:
+        """Raises ValueError naming the first field out of range."""
+        bad = [m for m in self.modes if m not in FAILURE_MODES]
+        if bad or len(set(self.modes)) < len(self.modes):
+            raise InvalidArgumentError(
+                "resilience.modes must be distinct values among "
+                f"{list(FAILURE_MODES)}, got {self.modes}")
+        k = self.failures
+        if isinstance(k, bool) or not isinstance(k, int) or k < 1:
+            raise InvalidArgumentError(
+                f"resilience.failures must be an integer >= 1, got {k!r}")
+        f = self.gamma0_failed_factor
+        if not (math.isfinite(f) and f >= 1):
+            raise InvalidArgumentError(
+                "resilience.gamma0_failed_factor must be >= 1 (a failure "
+                f"cannot improve on the healthy bound), got {f}")
+        if not (math.isfinite(self.stop_angle) and self.stop_angle > 0):
+            raise InvalidArgumentError(
+                "resilience.stop_angle must be finite and > 0, got "
+                f"{self.stop_angle}")
+        for name in ("failure_time", "detection_delay"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise InvalidArgumentError(
+                    f"resilience.{name} must be finite and >= 0, got {v}")
 
 
 @dataclass
@@ -130,6 +195,9 @@ class StudyConfig:
     # docs/lpv.md); the wing's nu_j = 2 max_angle v for |dq_j/dt| <= v.
     # Empty (default): one constant X.
     rate_bounds: dict[str, float] = field(default_factory=dict)
+    # Designs that tolerate actuator failures (the price of resilience)
+    # and the failure-injected runs (issue 19; the wing only).
+    resilience: ResilienceConfig = field(default_factory=ResilienceConfig)
 
     def validate(self) -> None:
         """Raises ValueError naming the first field that is out of range."""
@@ -193,6 +261,13 @@ class StudyConfig:
         self.plant.validate()
         check_config_rate_bounds(self.rate_bounds, self.plant.model_file,
                                  self.wing.num_bars)
+
+        self.resilience.validate()
+        if self.resilience.failures > self.wing.num_bars - 1:
+            raise InvalidArgumentError(
+                f"resilience.failures = {self.resilience.failures} must be "
+                f"at most {self.wing.num_bars - 1}: one less than the "
+                f"{self.wing.num_bars} candidate actuators")
 
 
 def check_config_rate_bounds(rate_bounds: Any, model_file: str,
