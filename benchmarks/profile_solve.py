@@ -7,12 +7,18 @@ conic form, the KKT solver's structure, CVXOPT's iterations, the numpy
 check. ``design``: one reweighted design (no polish, no exact search)
 with a program built per solve and with the kept program
 (``drake_sparse.lmi.solve.ProgramCache``), one after the other, with the
-maximum difference of the gammas of every solve.
+maximum difference of the gammas of every solve. ``kept``: one program
+built and solved ``--repeats`` times through one ProgramCache (equal
+weights, so the same iterations): the first solve's time is a fresh
+build's, the others the kept program's (run it under ``/usr/bin/time
+-v`` for the peak memory).
 
     PYTHONPATH=. python3 benchmarks/profile_solve.py phases --num-bars 5
     PYTHONPATH=. python3 benchmarks/profile_solve.py phases --num-bars 12 \\
         --formulation multiplier --gamma0 1
     PYTHONPATH=. python3 benchmarks/profile_solve.py design --num-bars 5
+    PYTHONPATH=. python3 benchmarks/profile_solve.py kept --num-bars 16 \
+        --formulation multiplier --gamma0 1 --repeats 2
 """
 
 import argparse
@@ -106,11 +112,27 @@ def _design(model, args):
         print(f"different numbers of solves: {len(a)} and {len(b)}")
 
 
+def _kept(model, args):
+    programs = lmi_solve.ProgramCache()
+    first = None
+    for k in range(args.repeats):
+        c0, w0 = time.process_time(), time.perf_counter()
+        sol = synthesis.solve_sparse_lmi(
+            model, norm="hinf", gamma0=args.gamma0, gamma_ub=args.gamma_ub,
+            formulation=args.formulation, programs=programs)
+        first = sol.gammas if first is None else first
+        print(f"solve {k} ({'built' if k == 0 else 'kept'}): "
+              f"{time.process_time() - c0:.2f} s CPU, "
+              f"{time.perf_counter() - w0:.2f} s wall, {sol.iterations} "
+              f"iterations, {sol.status}, max |gamma - first's| "
+              f"{np.max(np.abs(sol.gammas - first)):.3g}", flush=True)
+
+
 def main():
     parser = argparse.ArgumentParser(
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("mode", choices=["phases", "design"])
+    parser.add_argument("mode", choices=["phases", "design", "kept"])
     parser.add_argument("--num-bars", type=int, default=5)
     parser.add_argument("--formulation", default="vertices")
     parser.add_argument("--gamma0", type=float, default=0.15)
@@ -118,7 +140,7 @@ def main():
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--control-weight", type=float, default=None,
                         help="weight of u in z (phases: default 0.1, the "
-                        "synthesis benchmark's; design: none, z = x)")
+                        "synthesis benchmark's; design, kept: none, z = x)")
     args = parser.parse_args()
     cw = args.control_weight
     if cw is None and args.mode == "phases":
@@ -126,7 +148,8 @@ def main():
     kw = {} if cw is None else dict(
         weights=OutputWeights(control_weight=cw), max_angle=0.5)
     model = wing_lpv_model(WingParams(num_bars=args.num_bars), **kw)
-    (_phases if args.mode == "phases" else _design)(model, args)
+    {"phases": _phases, "design": _design, "kept": _kept}[args.mode](
+        model, args)
 
 
 if __name__ == "__main__":
