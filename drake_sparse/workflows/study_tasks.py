@@ -17,7 +17,9 @@ Meshcat in the worker; a replay comes back as HTML text.
 """
 
 import dataclasses
+import math
 import os
+import re
 import tempfile
 import time
 from collections.abc import Callable, Mapping
@@ -28,6 +30,7 @@ from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.geometry import Meshcat
 
 from drake_sparse.common.executor import Executor
+from drake_sparse.common.spec import DesignSpec, FailureSpec
 from drake_sparse.design.sparse_design import SparseDesign
 from drake_sparse.model.lpv import AffineLpvModel
 from drake_sparse.systems.disturbance import initial_condition
@@ -40,9 +43,12 @@ from drake_sparse.workflows.study_config import StudyConfig
 __all__ = [
     "FRAGILITY_FACTOR",
     "design_order",
+    "failure_run_task",
     "run_study_tasks",
     "simulate_runs",
+    "smallest_gamma0_failed",
     "study_stage",
+    "worker_meshcat",
 ]
 
 #: The study's failure analysis compares every single failure of a
@@ -94,7 +100,26 @@ def design_task(task: Mapping[str, Any]) -> dict[str, Any]:
         num_samples=config.certificate_samples, seed=config.seed,
         rate_bounds=(dict(config.rate_bounds) or None)
         if model.num_params else None)
-    sel = select_actuators(model, spec, relaxation=task.get("relaxation"))
+    failures = task.get("failures")
+    if failures is not None:
+        # A fault-tolerant design (the price of resilience): infeasible is
+        # a result, with what would be feasible.
+        from drake_sparse.common.errors import InfeasibleSpecificationError
+        spec = spec.replace(failures=failures["k"],
+                            gamma0_failed=failures["gamma0_failed"],
+                            failure_mode=failures["mode"])
+        try:
+            sel = select_actuators(model, spec,
+                                   relaxation=task.get("relaxation"))
+        except InfeasibleSpecificationError as e:
+            return {"infeasible": str(e),
+                    "feasible": smallest_gamma0_failed(model, spec,
+                                                       reason=str(e)),
+                    "time": time.perf_counter() - t0,
+                    "cpu": time.process_time() - c0}
+    else:
+        sel = select_actuators(model, spec,
+                               relaxation=task.get("relaxation"))
     table = sel.table
     # (Selection types both as object.)
     assert isinstance(sel.design, SparseDesign)
@@ -158,6 +183,15 @@ def simulate_runs(
     return traj, m
 
 
+def worker_meshcat() -> Meshcat:
+    """This worker process's one Meshcat (started on first use)."""
+    if not _meshcat:
+        from pydrake.geometry import StartMeshcat
+
+        _meshcat.append(StartMeshcat())
+    return _meshcat[0]
+
+
 def simulation_task(task: Mapping[str, Any]) -> dict[str, Any]:
     """One design's (or the open loop's) two runs (an executor task)."""
     c0 = time.process_time()
@@ -165,13 +199,7 @@ def simulation_task(task: Mapping[str, Any]) -> dict[str, Any]:
     design = task["design"]
     if design is not None:
         design = SparseDesign.from_dict(design)
-    meshcat = None
-    if config.replays:
-        if not _meshcat:
-            from pydrake.geometry import StartMeshcat
-
-            _meshcat.append(StartMeshcat())
-        meshcat = _meshcat[0]
+    meshcat = worker_meshcat() if config.replays else None
     with tempfile.TemporaryDirectory() as tmp:
         traj, m = simulate_runs(config, design, tmp, task["name"],
                                   meshcat)
@@ -192,10 +220,179 @@ def simulation_task(task: Mapping[str, Any]) -> dict[str, Any]:
             "cpu": time.process_time() - c0}
 
 
+# The bisection of smallest_gamma0_failed: at most this many doublings of
+# gamma0_failed above the requested one, then down to this ratio.
+_MAX_DOUBLINGS = 4
+_RATIO = 1.05
+# The point a passive refusal reports (drake_sparse.lmi.passive).
+_REACHED = re.compile(
+    r"the best found meets gamma0 = ([0-9.eE+-]+) with gamma0_failed = "
+    r"([0-9.eE+-]+)")
+
+
+def _feasible_margin(g):
+    # A set is feasible when its minimum beats the bound by 1e-3
+    # (drake_sparse.sparsity.subset_search's rule).
+    return g * (1 + 1e-3)
+
+
+def smallest_gamma0_failed(
+    model: AffineLpvModel, spec: DesignSpec, *, reason: str = ""
+) -> dict[str, Any]:
+    """What would be feasible when a tolerant specification is not: the
+    smallest ``gamma0_failed`` with every actuator installed.
+
+    Reconfigure: each scenario has its own controller and every shared
+    ``gamma_i`` may sit at ``gamma_UB``, so the scenarios are independent
+    and the smallest ``gamma0_failed`` is the largest minimum ``gamma0``
+    of the plant without each scenario's failed actuators (one
+    minimum-gamma0 solve per scenario, exact up to the solver). Passive:
+    the point the passive synthesis reached, when its refusal (``reason``)
+    names one (:mod:`drake_sparse.lmi.passive`: both bounds scaled by the
+    one factor its descent minimises); else a bisection on
+    ``gamma0_failed`` (doubling up to 16 times the requested value, then
+    to within 5 %) of the common-X minimum-gamma0 problem against the
+    healthy ``gamma0``.
+
+    Parameters
+    ----------
+    model : AffineLpvModel
+    spec : DesignSpec
+        The infeasible tolerant specification (``failures >= 1``).
+    reason : str
+        The refusal's message.
+
+    Returns
+    -------
+    dict
+        ``gamma0_failed`` (float, or None when none was found: ``how``
+        says up to where), ``how`` (one line), ``solves``.
+    """
+    from drake_sparse.common.errors import (
+        InfeasibleSpecificationError,
+        SolverFailureError,
+    )
+    from drake_sparse.common.spec import failure_scenarios
+    from drake_sparse.lmi.gamma0 import minimum_gamma0
+
+    f = spec.failure_spec()
+    assert f is not None  # (a tolerant specification)
+    every = list(range(model.nu))
+    kw = dict(norm=spec.norm, gamma_ub=spec.gamma_ub,
+              scheduled=spec.scheduled, solver=spec.solver or "auto")
+    solves = [0]
+
+    def g_min(actuators, failures=None):
+        solves[0] += 1
+        try:
+            return minimum_gamma0(model, actuators=actuators,
+                                  failures=failures, **kw)
+        except InfeasibleSpecificationError:
+            return math.inf
+
+    try:
+        if f.mode == "reconfigure":
+            worst = max(g_min([i for i in every if i not in s])
+                        for s in failure_scenarios(every, f.k))
+            value = _feasible_margin(worst)
+            return {"gamma0_failed": value if math.isfinite(value) else None,
+                    "how": "the largest minimum gamma0 of the plant "
+                    "without a scenario's actuators (each scenario its own "
+                    "controller, every gamma_i at gamma_UB)",
+                    "solves": solves[0]}
+
+        last = [math.inf]
+
+        found = _REACHED.search(reason)
+        if found is not None:
+            return {"gamma0_failed": float(found.group(2)),
+                    "gamma0": float(found.group(1)),
+                    "how": "the passive synthesis's best point (a "
+                    "Lyapunov matrix per scenario): both bounds scaled",
+                    "solves": 0}
+
+        def ok(g1):
+            g = g_min(every, FailureSpec(k=f.k, gamma0_failed=g1,
+                                         mode=f.mode))
+            last[0] = g
+            return _feasible_margin(g) < spec.gamma0
+
+        lo, hi = f.gamma0_failed, 2 * f.gamma0_failed
+        for _ in range(_MAX_DOUBLINGS):
+            if ok(hi):
+                break
+            lo, hi = hi, 2 * hi
+        else:
+            healthy = ("no design at all" if not math.isfinite(last[0])
+                       else f"the smallest healthy gamma0 is "
+                       f"{last[0]:.3g} > {spec.gamma0:g}")
+            return {"gamma0_failed": None,
+                    "how": f"none with gamma0_failed up to {lo:.3g}, all "
+                    f"actuators: there {healthy}",
+                    "healthy_gamma0": (last[0] if math.isfinite(last[0])
+                                       else None),
+                    "solves": solves[0]}
+        while hi / lo > _RATIO:
+            mid = math.sqrt(lo * hi)
+            lo, hi = (lo, mid) if ok(mid) else (mid, hi)
+        return {"gamma0_failed": hi,
+                "how": "bisection of the passive minimum-gamma0 problem, "
+                f"all actuators, to within {100 * (_RATIO - 1):.0f} %",
+                "solves": solves[0]}
+    except SolverFailureError as e:
+        return {"gamma0_failed": None,
+                "how": f"not found: a solve failed ({e})",
+                "solves": solves[0]}
+
+
+def failure_run_task(task: Mapping[str, Any]) -> dict[str, Any]:
+    """One failure-injected run of the wing (an executor task): the
+    paper's disturbance, ``task["actuator"]`` failing at
+    ``resilience.failure_time``, detected ``detection_delay`` later by a
+    bank, with its replay (HTML text)."""
+    from drake_sparse.systems.actuator_failures import FailureSchedule
+    from drake_sparse.systems.disturbance import initial_condition
+    from drake_sparse.systems.run_metrics import metrics
+    from drake_sparse.systems.simulation import simulate
+    from drake_sparse.wing.closed_loop import build_wing_closed_loop
+    from drake_sparse.wing.lpv import wing_scheduling
+
+    c0 = time.process_time()
+    config = yaml_load_typed(schema=StudyConfig, data=task["config"])
+    design = SparseDesign.from_dict(task["design"])
+    r = config.resilience
+    schedule = FailureSchedule(events=[(r.failure_time, task["actuator"])],
+                               detection_delay=r.detection_delay)
+    meshcat = worker_meshcat() if config.replays else None
+    loop = build_wing_closed_loop(
+        wing_params=config.wing, design=design, scheduling=wing_scheduling,
+        disturbance=config.disturbance, meshcat=meshcat, failures=schedule)
+    html = None
+    with tempfile.TemporaryDirectory() as tmp:
+        path = os.path.join(tmp, "replay.html")
+        traj = simulate(
+            loop, duration=config.duration,
+            initial_state=initial_condition(config.disturbance,
+                                            config.wing.num_bars),
+            seed=config.seed, record=meshcat is not None,
+            html_path=path if meshcat is not None else None,
+            max_angle=r.stop_angle)
+        if os.path.exists(path):
+            with open(path, encoding="utf-8") as f:
+                html = f.read()
+    m = dict(metrics(traj, design=design))
+    m["stopped"] = traj.stopped
+    m["end_time"] = float(traj.t[-1])
+    return {"trajectory": traj, "metrics": m, "html": html,
+            "cpu": time.process_time() - c0}
+
+
 def study_task(task: Mapping[str, Any]) -> dict[str, Any]:
     """A design or a simulation (the study's one executor function)."""
     if task["kind"] == "design":
         return design_task(task)
+    if task["kind"] == "failure_run":
+        return failure_run_task(task)
     return simulation_task(task)
 
 
@@ -241,6 +438,8 @@ def run_study_tasks(
     models: Mapping[str, AffineLpvModel] | None = None,
     work: str | None = None,
     simulate: bool = True,
+    failures: Mapping[str, Any] | None = None,
+    infeasible: dict[str, dict[str, Any]] | None = None,
 ) -> tuple[
     dict[str, tuple[SparseDesign, dict[str, Any], float]],
     dict[str, tuple[Trajectory, dict[str, Any]]],
@@ -255,7 +454,12 @@ def run_study_tasks(
     (optional) the model names to built models, sent to the tasks (else
     each task builds its own); replays are written into ``work``.
     ``simulate`` False: the designs only (a plant of your own, which the
-    study has as a model, not as a plant to run).
+    study has as a model, not as a plant to run). ``failures``
+    (:meth:`~drake_sparse.common.spec.FailureSpec.to_dict`): fault-tolerant
+    designs, whose infeasible specifications are results, put into
+    ``infeasible`` (``{name: {"reason", "feasible", ...}}``, an LPV one
+    without a solve when its LTI relaxation is infeasible) and left out of
+    ``designs``.
 
     Returns
     -------
@@ -281,7 +485,8 @@ def run_study_tasks(
         norm, model, sqrt_ub = names[k]
         return dict(kind="design", name=k, config=text, norm=norm,
                     model=model, sqrt_ub=sqrt_ub,
-                    model_data=data.get(model), relaxation=relaxation)
+                    model_data=data.get(model), relaxation=relaxation,
+                    failures=failures)
 
     def waits(k):
         norm, model, sqrt_ub = names[k]
@@ -291,10 +496,10 @@ def run_study_tasks(
     def now():
         # The stage after each line ("; now ..."): what the CLI's
         # heartbeat says while the next result is awaited.
-        if not simulate and len(designs) == len(names):
+        if not simulate and len(designs) + len(failed) == len(names):
             return "; now writing the outputs"
-        return "; now " + study_stage(len(designs), len(names), len(sims),
-                                      num_sims)
+        return "; now " + study_stage(len(designs) + len(failed),
+                                      len(names), len(sims), num_sims)
 
     num_sims = len(names) + 1 if simulate else 0
     items = [design(k) for k in design_order(names) if not waits(k)]
@@ -304,6 +509,7 @@ def run_study_tasks(
     designs: dict[str, tuple[SparseDesign, dict[str, Any], float]] = {}
     sims: dict[str, tuple[Trajectory, dict[str, Any]]] = {}
     cpu: dict[str, dict[str, float | None]] = {}
+    failed = {} if infeasible is None else infeasible
     tasks = list(items)  # the executor's list: what got() returns is added
     say(f"[study] {len(names)} designs and {num_sims} simulations"
         f"{now()}")
@@ -320,6 +526,23 @@ def run_study_tasks(
             sims[name] = (r["trajectory"], r["metrics"])
             say(f"[study] {name}: simulated{now()}")
             return ()
+        norm, model, sqrt_ub = names[name]
+        lpv = by_spec.get((norm, "lpv", sqrt_ub))
+        if "infeasible" in r:
+            failed[name] = {"reason": r["infeasible"],
+                            "feasible": r["feasible"], "time": r["time"]}
+            say(f"[study] {name}: infeasible ({r['infeasible']}){now()}")
+            if model == "lti" and lpv is not None and waits(lpv):
+                # The LTI model's LMIs are among the LPV model's (its
+                # vertex rho = 0): infeasible there too, without a solve.
+                failed[lpv] = {
+                    "reason": "infeasible: the LTI model's LMIs (the LPV "
+                    "box's vertex rho = 0) are among these, and they are "
+                    "infeasible", "feasible": r["feasible"],
+                    "feasible_is_lower_bound": True, "time": 0.0}
+                say(f"[study] {lpv}: infeasible, as its LTI relaxation"
+                    f"{now()}")
+            return ()
         rep = r["report"]
         designs[name] = (SparseDesign.from_dict(r["design"]), rep, r["time"])
         say(f"[study] {name}: reweighted {format_set(rep['reweighted'])} "
@@ -329,8 +552,6 @@ def run_study_tasks(
             f"({r['time']:.0f} s, {rep['num_solves']} selection solves)"
             f"{now()}")
         more = []
-        norm, model, sqrt_ub = names[name]
-        lpv = by_spec.get((norm, "lpv", sqrt_ub))
         if model == "lti" and lpv is not None and waits(lpv):
             relaxation = (None if r["table"] is None
                           else (data["lti"], r["table"]))
