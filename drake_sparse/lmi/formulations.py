@@ -246,7 +246,10 @@ def check_program_size(model: AffineLpvModel, kind: str, n: int,
             f"needs an estimated {_gib(need)} to build, above the limit of "
             f"{_gib(limit)} ({MEMORY_LIMIT_ENV}, default half the physical "
             "memory); use a smaller model"
-            + (" or formulation='multiplier'" if kind == "vertices"
+            + (" or formulation='cuts' (--formulation cuts: the vertex "
+               "generation of the rate-bounded X(rho))"
+               if kind == "vertices" and pdlf_active(model) else
+               " or formulation='multiplier'" if kind == "vertices"
                and model.num_params else ""))
     return need
 
