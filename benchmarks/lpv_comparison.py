@@ -28,10 +28,14 @@ sweep 12 -> 4 -> 22 m/s at 1 m/s^2 under the turbulent gust; the wing under
 the paper's disturbance from rest, 20 s): the run's energy gain
 ``||z|| / ||w||`` and its worst 4 s window, the peak response, the peak
 control, whether both stayed below gamma0, and the fraction of time the
-rate bound was exceeded. The wing's X(rho) rows give the minimum gamma0
-only (unless ``--wing-pdlf-designs``): with its 5 parameters each solve
-has 2**5 vertices times 2**5 rate vertices, 2048 LMI blocks, and a
-design is some 30 solves.
+rate bound was exceeded. The wing's X(rho) rows (unless
+``--wing-pdlf-designs``) give the minimum gamma0 and one design on the
+constant-X design's actuators, both by the vertex generation of
+``drake_sparse.lmi.pdlf`` (with its 5 parameters, 2**5 vertices times
+2**5 rate vertices, 1,024 LMI blocks per family): more than an hour on a
+shared 2-core machine, so the documented run leaves them out
+(``--wing-rates`` with no value) and docs/lpv.md bounds them
+(``benchmarks/pdlf_wing_bounds.py``).
 
 Writes ``docs/lpv_comparison.md`` (the tables, the command, the CPU time)
 and ``docs/lpv_comparison.png`` with ``--docs``; otherwise into
@@ -39,7 +43,9 @@ and ``docs/lpv_comparison.png`` with ``--docs``; otherwise into
 
     python3 benchmarks/lpv_comparison.py --docs
 
-(``--plants section`` or ``--plants wing`` for one of them.)
+(``--plants section`` or ``--plants wing`` for one of them: the other's
+part of the page is kept; the documented runs are ``--plants section
+--docs`` and ``--plants wing --wing-rates --docs``.)
 """
 
 import argparse
@@ -331,9 +337,10 @@ def main(argv=None):
     parser.add_argument("--section-rates", type=float, nargs="+",
                         default=[20.0, 5.0, 1.0],
                         help="bounds on |dU/dt| [m/s^2]")
-    parser.add_argument("--wing-rates", type=float, nargs="+",
+    parser.add_argument("--wing-rates", type=float, nargs="*",
                         default=[2.0, 0.5],
-                        help="bounds on |dq_j/dt| [rad/s]")
+                        help="bounds on |dq_j/dt| [rad/s] (none: no X(rho) "
+                        "rows for the wing)")
     parser.add_argument("--wing-pdlf-designs", action="store_true",
                         help="also design and simulate the wing's X(rho) "
                         "rows (hours: each solve has 2048 LMI blocks); "
@@ -389,7 +396,11 @@ def main(argv=None):
             "|q_j| <= 0.5 rad; the X(rho) rows bound every "
             "|d rho_j/dt| = |2 q_j dq_j/dt| <= 2 (0.5 rad) v from "
             "|dq_j/dt| <= v (docs/lpv.md). "
-            + ("" if args.wing_pdlf_designs else
+            + ("No X(rho) rows (`--wing-rates` empty): on the wing, with "
+               "all five rates bounded, they did not finish in the time "
+               "available; docs/lpv.md (\"The wing with every rate "
+               "bounded\") bounds them." if not args.wing_rates else
+               "" if args.wing_pdlf_designs else
                "Their minimum gamma0 is the vertex generation's (all 2**5 "
                "x 2**5 (rho, d rho/dt) vertices checked); their design is "
                "one l1 solve with X(rho) on the constant-X design's "
