@@ -20,9 +20,13 @@ from drake_sparse.lmi.formulations import build_lmi_problem
 
 
 class CvxpySameLmis:
-    """The LmiProblem ``problem`` as a CVXPY problem (see the module)."""
+    """The LmiProblem ``problem`` as a CVXPY problem (see the module).
 
-    def __init__(self, problem):
+    With ``cost_parameter`` the cost vector is a CVXPY Parameter
+    (``self.cost``, DPP): a new cost is solved without compiling again
+    (CVXPY's reuse, against drake_sparse's kept program)."""
+
+    def __init__(self, problem, cost_parameter=False):
         lay = problem.layout
         v = cp.Variable(lay.n)
         cons = []
@@ -40,7 +44,12 @@ class CvxpySameLmis:
         for _, a, b, d in problem.linear:
             cons.append(a @ v <= b - d)
         self.v, self.layout = v, lay
-        self.problem = cp.Problem(cp.Minimize(problem.cost @ v), cons)
+        self.cost = None
+        if cost_parameter:
+            self.cost = cp.Parameter(lay.n, value=problem.cost)
+            self.problem = cp.Problem(cp.Minimize(self.cost @ v), cons)
+        else:
+            self.problem = cp.Problem(cp.Minimize(problem.cost @ v), cons)
 
     def solve(self, solver, **settings):
         """``(gammas, status, solver time, iterations)``."""
@@ -55,7 +64,7 @@ def time_cvxpy_same(model, *, norm, gamma0, gamma_ub, formulation, solver):
     """One timed solve of drake_sparse's program through CVXPY with
     ``solver`` ("clarabel": Clarabel with drake_sparse's settings, faer and
     the standard chordal decomposition; "cvxopt": CVXOPT's defaults)."""
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     problem = build_lmi_problem(
         model, norm=norm, gamma0=gamma0, gamma_ub=gamma_ub,
         formulation=formulation)
@@ -70,12 +79,38 @@ def time_cvxpy_same(model, *, norm, gamma0, gamma_ub, formulation, solver):
     except cp.error.SolverError as e:
         gam, status, stime, iters = np.full(model.nu, np.nan), str(e), \
             None, None
-    total = time.perf_counter() - t0
+    total, cpu = time.perf_counter() - t0, time.process_time() - c0
     if stime is None:
         # CVXPY reports no solve time for CVXOPT: the solve call's time
         # (CVXPY's compilation included).
         stime = time.perf_counter() - t1
     nvars = sum(x.size for x in prob.problem.variables())
-    return dict(total=total, solver=stime, iters=iters, status=status,
+    return dict(total=total, cpu=cpu, solver=stime, iters=iters,
+                status=status, nvars=nvars,
+                nlmi=len(prob.problem.constraints),
+                objective=float(np.nansum(gam)), gammas=gam, scaling=1.0)
+
+
+def time_cvxpy_same_kept(model, *, norm, gamma0, gamma_ub, formulation):
+    """One timed re-solve of drake_sparse's program through CVXPY and
+    Clarabel, the program compiled (and solved once) before the timing,
+    the cost a DPP parameter given again: a reweighting solve with
+    CVXPY's reuse (the same weights, so the same iterations)."""
+    problem = build_lmi_problem(
+        model, norm=norm, gamma0=gamma0, gamma_ub=gamma_ub,
+        formulation=formulation)
+    prob = CvxpySameLmis(problem, cost_parameter=True)
+    args = dict(solver=cp.CLARABEL, chordal_decomposition_compact=False)
+    prob.solve(**args)
+    prob.cost.value = problem.cost.copy()
+    t0, c0 = time.perf_counter(), time.process_time()
+    try:
+        gam, status, stime, iters = prob.solve(**args)
+    except cp.error.SolverError as e:
+        gam, status, stime, iters = np.full(model.nu, np.nan), str(e), \
+            None, None
+    total, cpu = time.perf_counter() - t0, time.process_time() - c0
+    nvars = sum(x.size for x in prob.problem.variables())
+    return dict(total=total, cpu=cpu, solver=stime, iters=iters, status=status,
                 nvars=nvars, nlmi=len(prob.problem.constraints),
                 objective=float(np.nansum(gam)), gammas=gam, scaling=1.0)
