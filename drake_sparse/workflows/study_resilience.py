@@ -174,8 +174,10 @@ def _cell(e: Mapping[str, Any], nominal: Mapping[str, Any] | None) -> str:
         v = f.get("gamma0_failed")
         bound = ">= " if e.get("feasible_is_lower_bound") else ""
         if v is not None and f.get("gamma0") is not None:
-            hint = (f"reached: gamma0 {f['gamma0']:.3g} with gamma0_failed "
-                    f"{v:.3g}, all actuators")
+            where = ("on the LTI model" if e.get("feasible_is_lower_bound")
+                     else "with all actuators")
+            hint = (f"reached {where}: gamma0 {f['gamma0']:.3g} with "
+                    f"gamma0_failed {v:.3g}")
         elif v is not None:
             hint = (f"feasible from gamma0_failed {bound}{v:.3g} with all "
                     "actuators")

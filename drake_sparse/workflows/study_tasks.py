@@ -536,9 +536,9 @@ def run_study_tasks(
                 # The LTI model's LMIs are among the LPV model's (its
                 # vertex rho = 0): infeasible there too, without a solve.
                 failed[lpv] = {
-                    "reason": "infeasible: the LTI model's LMIs (the LPV "
-                    "box's vertex rho = 0) are among these, and they are "
-                    "infeasible", "feasible": r["feasible"],
+                    "reason": "not met on the LTI model, whose LMIs (the "
+                    "LPV box's vertex rho = 0) are among these: not met "
+                    "here either", "feasible": r["feasible"],
                     "feasible_is_lower_bound": True, "time": 0.0}
                 say(f"[study] {lpv}: infeasible, as its LTI relaxation"
                     f"{now()}")
