@@ -81,6 +81,8 @@ PRUNED_RGBA = Rgba(0.55, 0.55, 0.55, 0.45)
 # The node under an actuator's force arrow that a replay scales with the
 # force (animate_force_arrows).
 ARROW_SHAFT = "shaft"
+# The longest arrow, in rod lengths (animate_force_arrows).
+_LONGEST = 1.5
 # MeshcatVisualizer's prefix: its geometry lives under /drake/<prefix>/.
 VISUALIZER_PREFIX = "visualizer"
 
@@ -401,11 +403,11 @@ def animate_force_arrows(
     replay.
 
     The arrow drawn by :func:`add_actuator_markers` is scaled along the
-    force direction, frame by frame of the recording, by ``u_j(t) /
-    max |u|`` (the largest force of the run over every actuator draws
-    the full ``rod_length``; a negative force points the other way). Call
-    it between the visualizer's ``StopRecording`` and
-    ``PublishRecording``.
+    force direction, frame by frame of the recording, by ``u_j(t) / F``,
+    ``F`` the 99th percentile of ``abs(u)`` over the run and the active
+    actuators (``F`` draws the full ``rod_length``; a larger force at
+    most 1.5 times it; a negative force points the other way). Call it
+    between the visualizer's ``StopRecording`` and ``PublishRecording``.
 
     Parameters
     ----------
@@ -432,7 +434,11 @@ def animate_force_arrows(
     on = [int(j) for j in active if 0 <= int(j) < len(markers)]
     if t.size == 0 or not on:
         return 0.0
-    full = float(np.max(np.abs(u[:, on])))
+    # The 99th percentile, so that a few large forces (a loop diverging
+    # after a failure) do not shrink every other arrow to nothing.
+    full = float(np.percentile(np.abs(u[:, on]), 99))
+    if not full > 0.0:
+        full = float(np.max(np.abs(u[:, on])))
     if not full > 0.0:
         return 0.0
     last = int(animation.frame(float(duration)))
@@ -441,7 +447,8 @@ def animate_force_arrows(
     for j in on:
         path = f"{markers[j].frame_path}/actuator_force_{j}/{ARROW_SHAFT}"
         # A zero scale makes a singular matrix in three.js: at least 1e-3.
-        scale = np.interp(times, t, u[:, j]) / full
+        scale = np.clip(np.interp(times, t, u[:, j]) / full, -_LONGEST,
+                        _LONGEST)
         scale = np.where(np.abs(scale) < 1e-3, 1e-3, scale)
         for f, s in zip(frames, scale, strict=True):
             animation.SetProperty(int(f), path, "scale", [1.0, 1.0, float(s)])

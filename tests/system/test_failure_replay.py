@@ -92,16 +92,17 @@ def test_a_failure_injected_replay_shows_the_failed_actuator_in_red(
     assert _visible_keys(anim, f"actuator_force_{FAILED}") == [
         (0, True), (frame, False)]
     # Each force arrow's length follows the applied force: its shaft's z
-    # scale at frame f is u_j(f / 32) / max |u| (linear interpolation of
-    # the 0.02 s log; systems.replay.animate_force_arrows), here checked
-    # against the trajectory at the log times that are frames (every
-    # 0.5 s: 16 frames, 25 log periods).
-    full = np.max(np.abs(tr.u[:, ACTIVE]))
+    # scale at frame f is u_j(f / 32) / F, F the 99th percentile of |u|,
+    # clipped to +-1.5 (linear interpolation of the 0.02 s log;
+    # systems.replay.animate_force_arrows), here checked against the
+    # trajectory at the log times that are frames (every 0.5 s: 16
+    # frames, 25 log periods).
+    full = np.percentile(np.abs(tr.u[:, ACTIVE]), 99)
     for j in ACTIVE:
         keys = dict(_scale_keys(anim, f"actuator_force_{j}/shaft"))
         for f in range(0, round(T_FAIL * 32), 16):
             (k,) = np.flatnonzero(np.isclose(tr.t, f / 32))
-            want = tr.u[k, j] / full
+            want = np.clip(tr.u[k, j] / full, -1.5, 1.5)
             want = want if abs(want) >= 1e-3 else 1e-3
             assert keys[f][2] == pytest.approx(want, abs=1e-9), (j, f)
     if shutil.which("chromium") is None:
