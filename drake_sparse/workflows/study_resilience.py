@@ -187,6 +187,7 @@ def _cell(e: Mapping[str, Any], nominal: Mapping[str, Any] | None) -> str:
     text = f"{_set(e['active'])}, {e['sum_sqrt_gamma']:.1f}"
     if nominal is not None and nominal["status"] == "done":
         more = 100 * (e["sum_sqrt_gamma"] / nominal["sum_sqrt_gamma"] - 1)
+        more = 0.0 if abs(more) < 0.5 else more
         text += (f" (+{e['num_active'] - nominal['num_active']}, "
                  f"{more:+.0f} %)")
     if "worst_failure_norm" in e:
