@@ -457,9 +457,9 @@ def run_study_tasks(
     study has as a model, not as a plant to run). ``failures``
     (:meth:`~drake_sparse.common.spec.FailureSpec.to_dict`): fault-tolerant
     designs, whose infeasible specifications are results, put into
-    ``infeasible`` (``{name: {"reason", "feasible", ...}}``, an LPV one
-    without a solve when its LTI relaxation is infeasible) and left out of
-    ``designs``.
+    ``infeasible`` (``{name: {"reason", "feasible", ...}}``; a
+    reconfiguring LPV one without a solve when its LTI relaxation is
+    infeasible) and left out of ``designs``.
 
     Returns
     -------
@@ -532,9 +532,17 @@ def run_study_tasks(
             failed[name] = {"reason": r["infeasible"],
                             "feasible": r["feasible"], "time": r["time"]}
             say(f"[study] {name}: infeasible ({r['infeasible']}){now()}")
+            if model == "lti" and lpv is not None and waits(lpv) and (
+                    failures is not None and failures["mode"] == "passive"):
+                # The passive synthesis is a descent (lmi.passive), not a
+                # proof: the LPV design is tried on its own.
+                more = [design(lpv)]
+                tasks.extend(more)
+                return more
             if model == "lti" and lpv is not None and waits(lpv):
                 # The LTI model's LMIs are among the LPV model's (its
-                # vertex rho = 0): infeasible there too, without a solve.
+                # vertex rho = 0), a convex problem: infeasible there
+                # too, without a solve.
                 failed[lpv] = {
                     "reason": "not met on the LTI model, whose LMIs (the "
                     "LPV box's vertex rho = 0) are among these: not met "
