@@ -51,3 +51,15 @@ disturbance:
 duration: 60.0
 seed: 0
 replays: true
+
+# Actuator failures (docs/failures.md): tolerant designs of every run for
+# the modes listed (empty: none; e.g. [passive, reconfigure], minutes of
+# CPU on the LPV model) with gamma0_failed = factor x gamma0, and the
+# minimal design's run with its worst actuator failing at failure_time.
+resilience:
+  modes: []
+  failures: 1
+  gamma0_failed_factor: 2.0
+  failure_time: 20.0
+  detection_delay: 0.1
+  stop_angle: 1.5
