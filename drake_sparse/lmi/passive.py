@@ -267,7 +267,7 @@ def passive_failures(
     model: AffineLpvModel, *, failures: FailureSpec | None, norm: str,
     gamma0: float, gamma_ub: float, actuators: Sequence[int] | None,
     scheduled: bool, solver: str | None, formulation: str = "auto",
-    max_steps: int = 1, start_steps: int = 12,
+    max_steps: int | None = None, start_steps: int = 12,
     progress: Callable[[str], object] | None = None,
 ) -> FailureSpec | None:
     """The failure specification a passive design's solves take.
@@ -278,6 +278,15 @@ def passive_failures(
     ``actuators`` (every candidate), so that every later solve (the
     reweighting, the polish, the exact search) poses the passive problem
     with those Lyapunov matrices held fixed.
+
+    Parameters
+    ----------
+    max_steps : int, optional
+        Alternations of the descent on ``model`` itself. Default: one
+        after the start from the LPV model frozen at its box centre, and
+        ``start_steps`` on an LTI model (its own centre, no cheaper start).
+    start_steps : int, optional
+        Alternations of the descent at the box centre.
 
     Raises
     ------
@@ -316,11 +325,17 @@ def passive_failures(
         except InfeasibleSpecificationError:
             return None
 
+    # An LTI model is its own centre: no cheaper start exists, so by
+    # default its descent gets the start's steps (one alternation stopped
+    # the LTI wing at scale 1.41 where the descent goes on below 1); an
+    # LPV model's one alternation refines the centre's gain on the box.
+    if max_steps is None:
+        max_steps = start_steps if model.is_lti else 1
     res = passive_descent(
         model, failures=failures, norm=norm, gamma0=gamma0,
         gamma_ub=gamma_ub, selected=selected, pw=0, solver=name,
-        max_steps=max_steps, stop_below=1.0, start_gain=start,
-        progress=say)
+        max_steps=max_steps,
+        stop_below=1.0, start_gain=start, progress=say)
     cpu = time.process_time() - t0
     if res.common_scale <= 1.0:
         return failures  # the common X meets it: today's problem

@@ -13,6 +13,7 @@ the descent's certified scale must equal the Lyapunov norms of its gain.
 
 import itertools
 import math
+import re
 
 import numpy as np
 import pytest
@@ -160,3 +161,24 @@ def test_bank_l1_program_solves_where_one_refinement_step_stopped():
         failures=FailureSpec(k=1, gamma0_failed=0.6, mode="reconfigure"))
     np.testing.assert_allclose(sol.gammas, [4.39, 52.12, 21.80], rtol=2e-3)
 
+
+
+def test_lti_descent_goes_on_past_one_alternation_by_default():
+    # An LTI model has no cheaper centre start, so by default its descent
+    # alternates until it stalls (the LTI wing stopped at scale 1.41 after
+    # one alternation while it goes on below 1): more solves than with
+    # max_steps=1, and never a worse pair reached.
+    def reached(**kw):
+        with pytest.raises(InfeasibleSpecificationError) as e:
+            passive_failures(M, failures=F, norm="h2", gamma0=G0,
+                             gamma_ub=math.inf, actuators=[0, 1, 2],
+                             scheduled=False, solver="cvxopt", **kw)
+        m = re.search(r"meets gamma0 = ([\d.]+) .* (\d+) alternating solves",
+                      str(e.value))
+        assert m is not None
+        return float(m.group(1)), int(m.group(2))
+
+    g_one, n_one = reached(max_steps=1)
+    g_def, n_def = reached()
+    assert n_def > n_one
+    assert g_def <= g_one * (1 + 1e-3)
