@@ -269,8 +269,12 @@ def plot_price(
             if bad:
                 ax.plot(bad, [0] * len(bad), "x", color=colors.get(kind),
                         ms=9, mew=2)
+    for ax in axes:
+        # Headroom above the tallest bar, so the legend covers no bar.
+        top = ax.get_ylim()[1]
+        ax.set_ylim(0.0, 1.3 * top)
     axes[0].set_ylabel("actuators")
-    axes[0].legend(fontsize=8, ncol=len(kinds))
+    axes[0].legend(fontsize=8, ncol=len(kinds), loc="upper left")
     axes[1].set_ylabel("sum sqrt(gamma_i)")
     axes[1].set_xticks(x, [p["name"] for p in price], rotation=30,
                        ha="right", fontsize=8)
