@@ -102,6 +102,7 @@ __all__ = [
     "controller_class",
     "shared_working_set",
     "solve_cuts",
+    "solve_in_rounds",
     "vertex_violations",
 ]
 
@@ -1097,26 +1098,12 @@ def solve_cuts(build: CutsBuilder, name: str, options: SolverOptions,
     """
     say = progress if progress is not None else _log.debug
     ws = build.working_set
-    hooks = [on_failure]
 
-    def once():
-        if hooks[0] is not None:
-            hook, hooks[0] = hooks[0], None
-            hook()
-
-    spent = 0.0
-    att = None
-    for rnd in range(MAX_ROUNDS):
-        att = solve_with_retries(build, name, options, on_failure=once,
-                                 retries=retries)
-        spent += att.solver_time
-        att.solver_time = spent
-        if not att.ok:
-            return att
+    def scan(att: Attempt, rnd: int) -> list[str] | None:
         problem = att.problem
         assert isinstance(problem, CutsProblem) and att.v is not None
         if not problem.model.num_params:
-            return att
+            return []
         t0 = time.perf_counter()
         X, W, gammas, Z, g, G = problem.point(att.v)
         quota = {key: max(ADD_PER_ROUND, int(GROWTH * len(vs)))
@@ -1145,7 +1132,7 @@ def solve_cuts(build: CutsBuilder, name: str, options: SolverOptions,
         if not found and decided:
             att.status += (f" (cuts: {rnd + 1} rounds, working set "
                            f"{ws.size()} of 2**{ws.p} vertices)")
-            return att
+            return []
         ws.rounds += 1
         if not found or not added:
             # Undecided (the branch and bound ran out) or nothing new to
@@ -1153,13 +1140,80 @@ def solve_cuts(build: CutsBuilder, name: str, options: SolverOptions,
             why = ("the oracle could not decide every vertex (branch and "
                    "bound node budget)" if not found else
                    "violated vertices already in the working set")
-            att.violations = [f"cuts: {why}"] + [
+            return [f"cuts: {why}"] + [
                 f"{k} LMI violated at vertex {w[0][1]} ({w[0][0]:.3g})"
                 for k, w in found.items()]
-            att.outcome = Outcome.FAILED
+        return None
+
+    return solve_in_rounds(build, name, options, scan=scan,
+                           max_rounds=MAX_ROUNDS, label="cuts",
+                           on_failure=on_failure, retries=retries)
+
+
+def solve_in_rounds(
+    build: Any, name: str, options: SolverOptions, *,
+    scan: Callable[[Attempt, int], list[str] | None], max_rounds: int,
+    label: str, on_failure: Callable[[], object] | None = None,
+    retries: bool = True,
+) -> Attempt:
+    """The vertex generation's loop, shared by every form that has one.
+
+    Each round is :func:`~drake_sparse.lmi.solve.solve_with_retries` on
+    ``build``'s current working set; a good point goes to ``scan(attempt,
+    round)``, which adds the vertices it violates to the working set and
+    returns ``None`` to solve again, ``[]`` when the point holds at every
+    vertex (the attempt is returned), or the reasons it cannot be
+    certified (the attempt is returned failed with them as its
+    ``violations``). ``on_failure`` is called at most once over all
+    rounds; the solver time is summed over them. After ``max_rounds``
+    rounds the attempt fails ("<label>: still violated after ...").
+
+    Parameters
+    ----------
+    build : object
+        The program builder (``working_set`` and the builder protocol of
+        :func:`~drake_sparse.lmi.solve.solve_with_retries`).
+    name : str
+        The solver.
+    options : SolverOptions
+    scan : callable
+        As above.
+    max_rounds : int
+    label : str
+        Names the form in the failure message.
+    on_failure : callable, optional
+    retries : bool, optional
+        As :func:`~drake_sparse.lmi.solve.solve_with_retries`'s.
+
+    Returns
+    -------
+    Attempt
+    """
+    hooks = [on_failure]
+
+    def once():
+        if hooks[0] is not None:
+            hook, hooks[0] = hooks[0], None
+            hook()
+
+    spent = 0.0
+    att = None
+    for rnd in range(max_rounds):
+        att = solve_with_retries(build, name, options, on_failure=once,
+                                 retries=retries)
+        spent += att.solver_time
+        att.solver_time = spent
+        if not att.ok:
             return att
+        reasons = scan(att, rnd)
+        if reasons is None:
+            continue
+        if reasons:
+            att.violations = reasons
+            att.outcome = Outcome.FAILED
+        return att
     assert att is not None
-    att.violations = [f"cuts: still violated after {MAX_ROUNDS} rounds"]
+    att.violations = [f"{label}: still violated after {max_rounds} rounds"]
     att.outcome = Outcome.FAILED
     return att
 

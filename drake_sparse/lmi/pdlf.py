@@ -75,7 +75,7 @@ import numpy as np
 
 from drake_sparse.common.errors import InvalidArgumentError
 from drake_sparse.lmi.algebra import Affine, Layout, block_matrix, sym_basis
-from drake_sparse.lmi.cuts import WorkingSet
+from drake_sparse.lmi.cuts import WorkingSet, solve_in_rounds
 from drake_sparse.lmi.solve import (
     STRICT,
     Attempt,
@@ -83,10 +83,8 @@ from drake_sparse.lmi.solve import (
     LmiProblem,
     in_coordinates,
     set_margins,
-    solve_with_retries,
 )
 from drake_sparse.model.lpv import AffineLpvModel
-from drake_sparse.solvers.contract import Outcome
 
 __all__ = [
     "AUTO_MAX_PDLF_PAIRS",
@@ -751,22 +749,8 @@ def solve_pdlf_cuts(build: PdlfCutsBuilder, name: str, options: Any,
     """
     say = progress if progress is not None else _log.debug
     ws = build.working_set
-    hooks = [on_failure]
 
-    def once():
-        if hooks[0] is not None:
-            hook, hooks[0] = hooks[0], None
-            hook()
-
-    spent = 0.0
-    att = None
-    for rnd in range(PDLF_MAX_ROUNDS):
-        att = solve_with_retries(build, name, options, on_failure=once,
-                                 retries=retries)
-        spent += att.solver_time
-        att.solver_time = spent
-        if not att.ok:
-            return att
+    def scan(att: Attempt, rnd: int) -> list[str] | None:
         assert att.v is not None
         t0 = time.perf_counter()
         found = pdlf_vertex_violations(att.problem, att.v)
@@ -786,17 +770,15 @@ def solve_pdlf_cuts(build: PdlfCutsBuilder, name: str, options: Any,
             att.status += (f" (pdlf cuts: {rnd + 1} rounds, working set "
                            f"{sizes} of 2**{ws.p} (rho, d rho/dt) "
                            "vertices)")
-            return att
+            return []
         ws.rounds += 1
         if not added:
-            att.violations = [
+            return [
                 "pdlf cuts: violated vertices already in the working set"
             ] + [f"{_LMI_NAMES[f]} violated at (rho, d rho/dt) vertex "
                  f"{w[0][1]} ({w[0][0]:.3g})" for f, w in found.items()]
-            att.outcome = Outcome.FAILED
-            return att
-    assert att is not None
-    att.violations = [f"pdlf cuts: still violated after {PDLF_MAX_ROUNDS} "
-                      "rounds"]
-    att.outcome = Outcome.FAILED
-    return att
+        return None
+
+    return solve_in_rounds(build, name, options, scan=scan,
+                           max_rounds=PDLF_MAX_ROUNDS, label="pdlf cuts",
+                           on_failure=on_failure, retries=retries)
