@@ -60,6 +60,24 @@ class CvxpySameLmis:
         return gam, self.problem.status, st.solve_time, st.num_iters
 
 
+def _solve_or_status(prob, nu, args):
+    """``prob.solve(**args)``, or NaN gammas and the error as the status
+    when CVXPY's solver refuses."""
+    try:
+        return prob.solve(**args)
+    except cp.error.SolverError as e:
+        return np.full(nu, np.nan), str(e), None, None
+
+
+def _row(prob, gam, status, stime, iters, total, cpu):
+    """One timed solve's result row."""
+    nvars = sum(x.size for x in prob.problem.variables())
+    return dict(total=total, cpu=cpu, solver=stime, iters=iters,
+                status=status, nvars=nvars,
+                nlmi=len(prob.problem.constraints),
+                objective=float(np.nansum(gam)), gammas=gam, scaling=1.0)
+
+
 def time_cvxpy_same(model, *, norm, gamma0, gamma_ub, formulation, solver):
     """One timed solve of drake_sparse's program through CVXPY with
     ``solver`` ("clarabel": Clarabel with drake_sparse's settings, faer and
@@ -74,21 +92,13 @@ def time_cvxpy_same(model, *, norm, gamma0, gamma_ub, formulation, solver):
     else:
         args = dict(solver=cp.CVXOPT)
     t1 = time.perf_counter()
-    try:
-        gam, status, stime, iters = prob.solve(**args)
-    except cp.error.SolverError as e:
-        gam, status, stime, iters = np.full(model.nu, np.nan), str(e), \
-            None, None
+    gam, status, stime, iters = _solve_or_status(prob, model.nu, args)
     total, cpu = time.perf_counter() - t0, time.process_time() - c0
     if stime is None:
         # CVXPY reports no solve time for CVXOPT: the solve call's time
         # (CVXPY's compilation included).
         stime = time.perf_counter() - t1
-    nvars = sum(x.size for x in prob.problem.variables())
-    return dict(total=total, cpu=cpu, solver=stime, iters=iters,
-                status=status, nvars=nvars,
-                nlmi=len(prob.problem.constraints),
-                objective=float(np.nansum(gam)), gammas=gam, scaling=1.0)
+    return _row(prob, gam, status, stime, iters, total, cpu)
 
 
 def time_cvxpy_same_kept(model, *, norm, gamma0, gamma_ub, formulation):
@@ -104,13 +114,6 @@ def time_cvxpy_same_kept(model, *, norm, gamma0, gamma_ub, formulation):
     prob.solve(**args)
     prob.cost.value = problem.cost.copy()
     t0, c0 = time.perf_counter(), time.process_time()
-    try:
-        gam, status, stime, iters = prob.solve(**args)
-    except cp.error.SolverError as e:
-        gam, status, stime, iters = np.full(model.nu, np.nan), str(e), \
-            None, None
+    gam, status, stime, iters = _solve_or_status(prob, model.nu, args)
     total, cpu = time.perf_counter() - t0, time.process_time() - c0
-    nvars = sum(x.size for x in prob.problem.variables())
-    return dict(total=total, cpu=cpu, solver=stime, iters=iters, status=status,
-                nvars=nvars, nlmi=len(prob.problem.constraints),
-                objective=float(np.nansum(gam)), gammas=gam, scaling=1.0)
+    return _row(prob, gam, status, stime, iters, total, cpu)

@@ -19,7 +19,7 @@ import logging
 import math
 import time
 from collections.abc import Callable, Iterable, Mapping
-from typing import Any
+from typing import Any, NoReturn
 
 from pydrake.solvers import SolverOptions
 
@@ -160,15 +160,19 @@ def certified_design(model: AffineLpvModel, sol: LmiSolution, *,
         X_coeffs=sol.X_coeffs, rate_bounds=sol.rate_bounds, pdlf=sol.pdlf,
     )
     design.certificate = cert
-    if not cert.passed:
+
+    def refuse(which: str, failures: list[str]) -> NoReturn:
         design.solver_stats["certify_time"] = float(
             time.perf_counter() - t0)
         raise CertificationError(
-            "the design failed its independent certificate: "
-            + "; ".join(cert.failures),
+            f"the design failed its {which} certificate: "
+            + "; ".join(failures),
             certificate=cert,
             design=design,
         )
+
+    if not cert.passed:
+        refuse("independent", cert.failures)
     f = design.failures
     if f is not None:
         # Every failure scenario, by the same independent means
@@ -178,14 +182,7 @@ def certified_design(model: AffineLpvModel, sol: LmiSolution, *,
             num_samples=num_samples, seed=seed)
         design.failure_certificate = fc.to_dict()
         if not fc.passed:
-            design.solver_stats["certify_time"] = float(
-                time.perf_counter() - t0)
-            raise CertificationError(
-                "the design failed its per-scenario certificate: "
-                + "; ".join(fc.failures),
-                certificate=cert,
-                design=design,
-            )
+            refuse("per-scenario", fc.failures)
     design.solver_stats["certify_time"] = float(time.perf_counter() - t0)
     return design
 
@@ -206,8 +203,7 @@ def solution_bank(sol: LmiSolution) -> list[ScenarioController] | None:
     if sol.failures is None or sol.failures.mode != "reconfigure":
         return None
     assert sol.scenarios is not None
-    return [ScenarioController(tuple(s["failed"]), s["X"], s["W"], s["Z"])
-            for s in sol.scenarios]
+    return _controllers(sol.scenarios)
 
 
 def solution_lyapunov(sol: LmiSolution,
@@ -228,8 +224,13 @@ def solution_lyapunov(sol: LmiSolution,
     if sol.failures is None or sol.failures.mode != "passive" or not (
             sol.scenarios and "X" in sol.scenarios[0]):
         return None
+    return _controllers(sol.scenarios)
+
+
+def _controllers(scenarios: list[dict[str, Any]]) -> list[ScenarioController]:
+    """A solution's scenario records as controllers (X_F, W_F, Z_F)."""
     return [ScenarioController(tuple(s["failed"]), s["X"], s["W"], s["Z"])
-            for s in sol.scenarios]
+            for s in scenarios]
 
 
 def scenario_records(sol: LmiSolution) -> list[dict[str, Any]]:
